@@ -1,0 +1,47 @@
+"""lowthrust-shaping: shape-based design of 3D low-thrust rendezvous trajectories.
+
+Conventions
+-----------
+* Public inputs and outputs are SI (m, m/s, m/s^2, s) unless a name says otherwise
+  (``*_km_s``, ``*_days``); epochs are Julian dates (JD), with ISO 8601 strings (UTC) and
+  MJD2000 accepted at the boundary (:mod:`shaping.epochs`).
+* States are heliocentric, ecliptic and equinox J2000.
+* Inside the solvers everything is canonical: 1 DU = 1 AU, mu_sun = 1, 1 TU = sqrt(AU^3/mu_sun)
+  (:mod:`shaping.constants`). Decision vectors ``x = [X_r, X_theta, X_z, T]`` are canonical.
+* Cylindrical coordinates (r, theta, z) with theta unwrapped; ``n_rev`` counts whole
+  revolutions, theta_f - theta_i in [2 pi n_rev, 2 pi (n_rev + 1)) (:mod:`shaping.boundary`).
+
+This package never imports gymnasium, stable_baselines3 or torch.
+"""
+
+from .boundary import BoundaryModel, Transfer
+from .config import ConfigError, Scenario, builtin_scenarios, load_scenario, parse_scenario
+from .ephemeris import Body, FixedState, JPLPlanet, KeplerianBody, builtin_bodies, get_body
+from .nlp import ShapingProblem, SolverOptions, build_shape
+from .result import ShapingResult
+from .shape import ShapeModel
+from .verify import verify
+
+__all__ = [
+    "Body",
+    "BoundaryModel",
+    "ConfigError",
+    "FixedState",
+    "JPLPlanet",
+    "KeplerianBody",
+    "Scenario",
+    "ShapeModel",
+    "ShapingProblem",
+    "ShapingResult",
+    "SolverOptions",
+    "Transfer",
+    "build_shape",
+    "builtin_bodies",
+    "builtin_scenarios",
+    "get_body",
+    "load_scenario",
+    "parse_scenario",
+    "verify",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,40 @@
+"""Math backends so each formula is written once and runs on numpy arrays or CasADi symbols.
+
+The Kepler solver, the ephemerides, the cylindrical transformations and the inverse dynamics
+take an ``ops`` argument: :data:`NUMPY` evaluates numbers, :data:`CASADI` builds the exact
+expression graph the NLP differentiates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Ops:
+    """The handful of elementary functions the kernels need."""
+
+    name: str
+    sin: Any
+    cos: Any
+    sqrt: Any
+    atan2: Any
+    floor: Any
+    sign: Any
+    symbolic: bool
+
+
+NUMPY = Ops("numpy", np.sin, np.cos, np.sqrt, np.arctan2, np.floor, np.sign, False)
+CASADI = Ops("casadi", ca.sin, ca.cos, ca.sqrt, ca.atan2, ca.floor, ca.sign, True)
+
+
+def ops_for(*values: Any) -> Ops:
+    """Return :data:`CASADI` if any value is a CasADi symbol or matrix, else :data:`NUMPY`."""
+    for v in values:
+        if isinstance(v, ca.SX | ca.MX | ca.DM):
+            return CASADI
+    return NUMPY

@@ -1,0 +1,236 @@
+"""Transfers and their boundary conditions in cylindrical coordinates (r, theta, z).
+
+A :class:`Transfer` names the two bodies, the departure epoch, the time of flight (fixed, or
+free within bounds; when free the arrival state is the target's at t0 + T) and the revolution
+count. :class:`BoundaryModel` turns it into the twelve rendezvous conditions of eq. (4) of
+Fan et al. (2020) as functions of T, with theta_f unwrapped by N_rev revolutions.
+
+Unwrapping: the target's azimuth is made continuous in time as
+``L(t) + wrap_pi(atan2(y, x) - L(t))`` with ``L`` the body's mean longitude (continuous, within
+pi of the azimuth for prograde orbits), so theta_f(T) is smooth in T. A whole number of turns
+``K`` is fixed once at the reference time of flight so that theta_f - theta_i lies in
+[2 pi N_rev, 2 pi (N_rev + 1)) there; :meth:`BoundaryModel.n_rev_at` reports the count actually
+flown at any other T.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .backend import NUMPY, Ops
+from .constants import ACC_U, DAY, TU
+from .ephemeris import Body, propagate_linear
+from .kepler import TWO_PI, wrap_pi
+
+
+def cartesian_to_cylindrical(pos, vel, ops: Ops = NUMPY):
+    """``(r, theta, z, r_dot, theta_dot, z_dot)`` of a Cartesian state (theta in (-pi, pi])."""
+    x, y, z = pos
+    vx, vy, vz = vel
+    r2 = x * x + y * y
+    r = ops.sqrt(r2)
+    return r, ops.atan2(y, x), z, (x * vx + y * vy) / r, (x * vy - y * vx) / r2, vz
+
+
+def cylindrical_to_cartesian(r, theta, z, r_dot, theta_dot, z_dot, ops: Ops = NUMPY):
+    """Cartesian position and velocity (two 3-tuples) of a cylindrical state."""
+    c, s = ops.cos(theta), ops.sin(theta)
+    vt = r * theta_dot
+    return (r * c, r * s, z), (r_dot * c - vt * s, r_dot * s + vt * c, z_dot)
+
+
+def cylindrical_vector_to_cartesian(theta, v_r, v_theta, v_z, ops: Ops = NUMPY):
+    """Rotate a vector with radial, transverse, axial components to Cartesian components."""
+    c, s = ops.cos(theta), ops.sin(theta)
+    return v_r * c - v_theta * s, v_r * s + v_theta * c, v_z
+
+
+def hohmann_tof_estimate(r1: float, r2: float, max_accel: float) -> float:
+    """T_APP of eq. (17) of Fan et al. (2020): twice the Hohmann delta-V over a_max.
+
+    Canonical units (r in DU, a_max in DU/TU^2); returns TU.
+    """
+    dv = abs(math.sqrt(1.0 / r2) * (math.sqrt(2.0 * r1 / (r1 + r2)) * (1.0 - r2 / r1)
+                                    + math.sqrt(r2 / r1) - 1.0))
+    return 2.0 * dv / max_accel
+
+
+@dataclass(frozen=True)
+class Transfer:
+    """A rendezvous transfer problem (physical units at this boundary).
+
+    Parameters
+    ----------
+    departure, arrival
+        Bodies (see :mod:`shaping.ephemeris`).
+    departure_jd
+        Departure epoch (JD).
+    tof_days
+        ``(min, max)`` time of flight in days; equal values mean a fixed time of flight.
+    n_rev
+        Whole revolutions around the Sun, or ``"auto"`` for eq. (5) of Fan et al. (2020).
+    max_accel
+        Thrust-acceleration limit in m/s^2, or ``None`` for the unconstrained problem.
+    name
+        A label for reports.
+    """
+
+    departure: Body
+    arrival: Body
+    departure_jd: float
+    tof_days: tuple[float, float]
+    n_rev: int | str = "auto"
+    max_accel: float | None = None
+    name: str = "transfer"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.departure, Body):
+            raise ValueError(f"departure: expected a Body, got {self.departure!r}")
+        if not isinstance(self.arrival, Body):
+            raise ValueError(f"arrival: expected a Body, got {self.arrival!r}")
+        if not _finite(self.departure_jd):
+            raise ValueError(f"departure_jd: must be a finite number, got {self.departure_jd!r}")
+        try:
+            lo, hi = (float(v) for v in self.tof_days)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"tof_days: expected (min, max) numbers, got {self.tof_days!r}") from exc
+        if not (_finite(lo) and _finite(hi)):
+            raise ValueError(f"tof_days: must be finite, got {self.tof_days!r}")
+        if lo <= 0.0:
+            raise ValueError(f"tof_days: must be > 0, got {self.tof_days!r}")
+        if lo > hi:
+            raise ValueError(f"tof_days: bounds are inverted (min {lo} > max {hi})")
+        object.__setattr__(self, "tof_days", (lo, hi))
+        if self.n_rev != "auto" and (isinstance(self.n_rev, bool) or not isinstance(self.n_rev, int)
+                                     or self.n_rev < 0):
+            raise ValueError(f"n_rev: expected a whole number >= 0 or 'auto', got {self.n_rev!r}")
+        if self.max_accel is not None:
+            if not _finite(self.max_accel) or self.max_accel <= 0.0:
+                raise ValueError(f"max_accel_m_s2: must be a finite number > 0, got {self.max_accel!r}")
+
+    @property
+    def tof_free(self) -> bool:
+        return self.tof_days[1] > self.tof_days[0]
+
+    @property
+    def tof_bounds(self) -> tuple[float, float]:
+        """Time-of-flight bounds in TU."""
+        return self.tof_days[0] * DAY / TU, self.tof_days[1] * DAY / TU
+
+    @property
+    def max_accel_canonical(self) -> float | None:
+        return None if self.max_accel is None else self.max_accel / ACC_U
+
+    def tof_estimate(self) -> float:
+        """The reference time of flight in TU: T_APP of eq. (17) clipped to the bounds when the
+        time is free and a limit is set, the midpoint of the bounds otherwise."""
+        lo, hi = self.tof_bounds
+        if not self.tof_free:
+            return lo
+        if self.max_accel is None:
+            return 0.5 * (lo + hi)
+        r1 = self.departure.semi_major_axis or _radius(self.departure, self.departure_jd)
+        r2 = self.arrival.semi_major_axis or _radius(self.arrival, self.departure_jd)
+        return float(np.clip(hohmann_tof_estimate(r1, r2, self.max_accel_canonical), lo, hi))
+
+
+def _finite(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _radius(body: Body, jd: float) -> float:
+    pos, _ = body.state(jd)
+    return float(math.hypot(pos[0], pos[1]))
+
+
+def arrival_parameters(body: Body, jd0: float) -> tuple[str, np.ndarray]:
+    """``(kind, q)``: how :func:`arrival_cylindrical` evaluates ``body`` at ``jd0 + T``.
+
+    ``kind`` is ``"orbit"`` (``q`` = the 12 :func:`shaping.ephemeris.propagate_linear`
+    parameters referred to jd0) or ``"fixed"`` (``q`` = the constant cylindrical state).
+    """
+    lin = body.linear_elements(jd0)
+    if lin is not None:
+        return "orbit", np.asarray(lin, dtype=float)
+    cyl = cartesian_to_cylindrical(*body.state(jd0))
+    return "fixed", np.array([float(v) for v in cyl])
+
+
+def arrival_cylindrical(kind: str, q, turns, T, ops: Ops = NUMPY):
+    """Cylindrical arrival state at time of flight T (TU) with theta unwrapped continuously in T
+    and shifted by ``turns`` (a multiple of 2 pi). ``q`` and ``turns`` may be symbolic."""
+    if kind == "orbit":
+        pos, vel, L = propagate_linear(q, T, ops)
+        r, th, z, r_dot, th_dot, z_dot = cartesian_to_cylindrical(pos, vel, ops)
+        return r, L + wrap_pi(th - L, ops) + turns, z, r_dot, th_dot, z_dot
+    r, th, z, r_dot, th_dot, z_dot = (q[k] for k in range(6))
+    return r + 0.0 * T, th + turns + 0.0 * T, z + 0.0 * T, r_dot, th_dot, z_dot
+
+
+class BoundaryModel:
+    """Boundary conditions of a transfer as functions of the time of flight T (TU).
+
+    Parameters
+    ----------
+    transfer
+        The transfer.
+    tof_ref
+        Reference time of flight (TU) at which the revolution count fixes the unwrapping;
+        default :meth:`Transfer.tof_estimate`.
+
+    Attributes
+    ----------
+    departure : tuple
+        Cylindrical departure state (canonical units).
+    kind, target : str, ndarray
+        The arrival body's parameters (:func:`arrival_parameters`).
+    turns : float
+        The fixed 2 pi K added to the target's continuous azimuth.
+    n_rev : int
+        Revolutions set (given, or by eq. (5) at ``tof_ref``).
+    """
+
+    def __init__(self, transfer: Transfer, tof_ref: float | None = None) -> None:
+        self.transfer = transfer
+        self.tof_ref = transfer.tof_estimate() if tof_ref is None else float(tof_ref)
+        jd0 = transfer.departure_jd
+        self.departure = tuple(float(v) for v in cartesian_to_cylindrical(*transfer.departure.state(jd0)))
+        if not self.departure[0] > 0.0:
+            raise ValueError("departure: the departure point lies on the z axis (r = 0)")
+        self.kind, self.target = arrival_parameters(transfer.arrival, jd0)
+        self.turns = 0.0
+        delta = float(self.arrival_state(self.tof_ref)[1]) - self.departure[1]
+        if transfer.n_rev == "auto":
+            self.n_rev = self.auto_n_rev(self.tof_ref)
+        else:
+            self.n_rev = int(transfer.n_rev)
+        self.turns = TWO_PI * (self.n_rev - math.floor(delta / TWO_PI))
+
+    def arrival_state(self, T, ops: Ops = NUMPY):
+        """Cylindrical arrival state ``(r, theta, z, r_dot, theta_dot, z_dot)`` at T."""
+        return arrival_cylindrical(self.kind, self.target, self.turns, T, ops)
+
+    def auto_n_rev(self, T: float) -> int:
+        """Revolutions by eq. (5) of Fan et al. (2020), rounded, with theta_f the target's
+        azimuth taken in [theta_i, theta_i + 2 pi); never below zero."""
+        th_i, th_dot_i = self.departure[1], self.departure[4]
+        arr = arrival_cylindrical(self.kind, self.target, 0.0, T)
+        th_f = th_i + (float(arr[1]) - th_i) % TWO_PI
+        n = (th_i + 0.5 * (th_dot_i + float(arr[4])) * T - th_f) / TWO_PI
+        return max(0, int(round(n)))
+
+    def n_rev_at(self, T: float) -> int:
+        """Whole revolutions flown with the fixed unwrapping when the time of flight is T."""
+        theta_f = float(self.arrival_state(T)[1])
+        return int(math.floor((theta_f - self.departure[1]) / TWO_PI))
+
+    def tau_conditions(self, T, ops: Ops = NUMPY, arrival=None):
+        """For r, theta, z the four conditions ``[q(0), q(1), q'(0), q'(1)]`` in scaled time
+        (eq. (4): q' = T dq/dt). ``arrival`` overrides the arrival state (the NLP passes its
+        auxiliary variables here)."""
+        ri, thi, zi, rdi, thdi, zdi = self.departure
+        rf, thf, zf, rdf, thdf, zdf = self.arrival_state(T, ops) if arrival is None else arrival
+        return ((ri, rf, T * rdi, T * rdf), (thi, thf, T * thdi, T * thdf), (zi, zf, T * zdi, T * zdf))

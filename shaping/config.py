@@ -1,0 +1,298 @@
+"""Scenario files: TOML with a ``[transfer]`` and a ``[shape]`` table, validated once at load
+time with errors that name the key.
+
+.. code-block:: toml
+
+    name = "earth-mars"
+    [transfer]
+    departure = "earth"                  # a body name, {elements = {...}} or {state = [...]}
+    arrival = "mars"
+    departure_jd = 2461102.0             # exactly one of departure_date / _jd / _mjd2000
+    tof_days = [500, 1500]               # a number: fixed; [min, max]: free
+    n_rev = 1                            # whole revolutions, or "auto" (eq. (5) of Fan et al.)
+    max_accel_m_s2 = 1.5e-4              # omitted: unconstrained
+    [shape]
+    method = "bezier"
+    order = {r = 12, theta = 12, z = 8}
+    nodes = 90
+    n_app = 300                          # points of the cubic initial-guess fit
+    limit_nodes = 400                    # optional: also enforce the limit on this many points
+    [shape.fourier]                      # per-method overrides of order / nodes / n_app
+    order = {r = 6, theta = 6, z = 4}
+
+A body table: ``{elements = {a_au, e, i_deg, raan_deg, argp_deg, M_deg, epoch}}`` (``epoch``
+an ISO date, or ``epoch_jd`` / ``epoch_mjd2000``), or ``{state = [x, y, z, vx, vy, vz]}`` in m
+and m/s: a fixed point, or with an epoch key the two-body orbit through that state. An optional
+``name`` labels it. ``[reference]`` holds published values for the benchmarks.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .boundary import Transfer
+from .ephemeris import Body, FixedState, KeplerianBody, get_body
+from .epochs import iso_to_jd, mjd2000_to_jd
+from .nlp import ShapingProblem, SolverOptions, build_shape
+
+METHODS = ("bezier", "fourier")
+_TOP_KEYS = {"name", "description", "transfer", "shape", "reference"}
+_TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000",
+                  "tof_days", "n_rev", "max_accel_m_s2"}
+_SHAPE_KEYS = {"method", "order", "nodes", "n_app", "limit_nodes", *METHODS}
+_METHOD_KEYS = {"order", "nodes", "n_app", "limit_nodes"}
+_ELEMENT_KEYS = {"a_au", "e", "i_deg", "raan_deg", "argp_deg", "M_deg"}
+_EPOCH_KEYS = ("epoch", "epoch_jd", "epoch_mjd2000")
+
+
+class ConfigError(ValueError):
+    """A scenario file or table is malformed; the message names the key."""
+
+
+@dataclass(frozen=True)
+class ShapeConfig:
+    """Orders and discretisation of one shape method."""
+
+    method: str
+    orders: tuple[int, int, int]
+    nodes: int
+    n_app: int
+    limit_nodes: int | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named transfer with the shape settings of each method and reference values."""
+
+    name: str
+    transfer: Transfer
+    shapes: dict[str, ShapeConfig]
+    method: str
+    description: str = ""
+    reference: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+    def shape_config(self, method: str | None = None) -> ShapeConfig:
+        method = method or self.method
+        if method not in METHODS:
+            raise ConfigError(f"method: unknown shape method {method!r}; choose from {', '.join(METHODS)}")
+        if method not in self.shapes:
+            raise ConfigError(f"shape.{method}.order: the scenario {self.name!r} gives no {method} orders")
+        return self.shapes[method]
+
+    def problem(self, method: str | None = None, options: SolverOptions | None = None) -> ShapingProblem:
+        """The :class:`ShapingProblem` of this scenario with ``method``'s shape settings."""
+        sc = self.shape_config(method)
+        shape = build_shape(sc.method, sc.orders, sc.nodes)
+        opts = options or SolverOptions(n_app=sc.n_app, limit_nodes=sc.limit_nodes)
+        return ShapingProblem(self.transfer, shape, opts)
+
+    def with_transfer(self, **changes) -> Scenario:
+        """A copy with fields of the transfer replaced (validated again)."""
+        return replace(self, transfer=replace(self.transfer, **changes))
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    files = resources.files("shaping") / "scenarios"
+    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A built-in scenario by name, or a scenario file by path."""
+    text = str(name_or_path)
+    path = Path(text)
+    if text.endswith(".toml") or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"scenario: no such file {text!r}")
+        return parse_scenario(_read_toml(path), source=str(path), default_name=path.stem)
+    if text not in builtin_scenarios():
+        raise ConfigError(f"scenario: unknown scenario {text!r}; built-in scenarios are "
+                          f"{', '.join(builtin_scenarios())} (or give a .toml path)")
+    res = resources.files("shaping") / "scenarios" / f"{text}.toml"
+    return parse_scenario(tomllib.loads(res.read_text(encoding="utf-8")), source=f"builtin:{text}",
+                          default_name=text)
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+
+
+def _unknown(table: dict, allowed: set, where: str) -> None:
+    extra = sorted(set(table) - allowed)
+    if extra:
+        key = f"{where}.{extra[0]}" if where else extra[0]
+        raise ConfigError(f"{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
+
+
+def _number(value, key: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{key}: expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ConfigError(f"{key}: must be > 0, got {value!r}")
+    return float(value)
+
+
+def _int(value, key: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{key}: expected an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def _epoch(table: dict, keys: tuple[str, str, str], where: str, required: bool = True) -> float | None:
+    given = [k for k in keys if k in table]
+    if len(given) > 1:
+        raise ConfigError(f"{where}.{given[1]}: give exactly one of {', '.join(keys)}")
+    if not given:
+        if required:
+            raise ConfigError(f"{where}.{keys[0]}: missing; give exactly one of {', '.join(keys)}")
+        return None
+    key = given[0]
+    value = table[key]
+    if key == keys[0]:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}.{key}: expected an ISO date string, got {value!r}")
+        try:
+            return iso_to_jd(value)
+        except ValueError as exc:
+            raise ConfigError(f"{where}.{key}: {exc}") from exc
+    number = _number(value, f"{where}.{key}")
+    return number if key.endswith("_jd") else mjd2000_to_jd(number)
+
+
+def parse_body(value, key: str) -> Body:
+    """A body from a config value: a name, ``{elements = {...}}`` or ``{state = [...]}``."""
+    if isinstance(value, str):
+        try:
+            return get_body(value)
+        except ValueError as exc:
+            raise ConfigError(f"{key}: {exc}") from exc
+    if not isinstance(value, dict):
+        raise ConfigError(f"{key}: expected a body name or a table with elements or state, got {value!r}")
+    _unknown(value, {"name", "elements", "state", *_EPOCH_KEYS}, key)
+    name = value.get("name", key.rsplit(".", 1)[-1])
+    if not isinstance(name, str):
+        raise ConfigError(f"{key}.name: expected a string, got {name!r}")
+    if ("elements" in value) == ("state" in value):
+        raise ConfigError(f"{key}: give exactly one of elements or state")
+    try:
+        if "elements" in value:
+            el = value["elements"]
+            where = f"{key}.elements"
+            if not isinstance(el, dict):
+                raise ConfigError(f"{where}: expected a table, got {el!r}")
+            _unknown(el, _ELEMENT_KEYS | set(_EPOCH_KEYS), where)
+            missing = sorted(_ELEMENT_KEYS - set(el))
+            if missing:
+                raise ConfigError(f"{where}.{missing[0]}: missing")
+            nums = {k: _number(el[k], f"{where}.{k}") for k in _ELEMENT_KEYS}
+            epoch = _epoch(el, _EPOCH_KEYS, where)
+            return KeplerianBody.from_elements(name, nums["a_au"], nums["e"], nums["i_deg"], nums["raan_deg"],
+                                               nums["argp_deg"], nums["M_deg"], epoch)
+        st = value["state"]
+        if not isinstance(st, list) or len(st) != 6:
+            raise ConfigError(f"{key}.state: expected [x, y, z, vx, vy, vz] (6 numbers), got {st!r}")
+        nums = [_number(v, f"{key}.state[{i}]") for i, v in enumerate(st)]
+        epoch = _epoch(value, _EPOCH_KEYS, key, required=False)
+        if epoch is None:
+            return FixedState.from_si(name, nums)
+        return KeplerianBody.from_state(name, nums, epoch)
+    except ConfigError:
+        raise
+    except ValueError as exc:  # the body classes prefix their messages with the field name
+        raise ConfigError(f"{key}.{exc}") from exc
+
+
+def _orders(value, where: str) -> tuple[int, int, int]:
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where}: expected a table {{r = .., theta = .., z = ..}}, got {value!r}")
+    _unknown(value, {"r", "theta", "z"}, where)
+    out = []
+    for c in ("r", "theta", "z"):
+        if c not in value:
+            raise ConfigError(f"{where}.{c}: missing")
+        out.append(_int(value[c], f"{where}.{c}", 1))
+    return tuple(out)
+
+
+def parse_scenario(data: dict, source: str = "", default_name: str = "scenario") -> Scenario:
+    """Validate a parsed TOML document and build the :class:`Scenario`."""
+    if not isinstance(data, dict):
+        raise ConfigError("scenario: expected a table")
+    _unknown(data, _TOP_KEYS, "")
+    name = data.get("name", default_name)
+    if not isinstance(name, str):
+        raise ConfigError(f"name: expected a string, got {name!r}")
+    tr = data.get("transfer")
+    if not isinstance(tr, dict):
+        raise ConfigError("transfer: missing [transfer] table")
+    _unknown(tr, _TRANSFER_KEYS, "transfer")
+    for k in ("departure", "arrival", "tof_days"):
+        if k not in tr:
+            raise ConfigError(f"transfer.{k}: missing")
+    dep = parse_body(tr["departure"], "transfer.departure")
+    arr = parse_body(tr["arrival"], "transfer.arrival")
+    jd0 = _epoch(tr, ("departure_date", "departure_jd", "departure_mjd2000"), "transfer")
+    tof = tr["tof_days"]
+    if isinstance(tof, list):
+        if len(tof) != 2:
+            raise ConfigError(f"transfer.tof_days: expected a number or [min, max], got {tof!r}")
+        lo, hi = (_number(v, "transfer.tof_days", positive=True) for v in tof)
+        if lo > hi:
+            raise ConfigError(f"transfer.tof_days: bounds are inverted (min {lo} > max {hi})")
+    else:
+        lo = hi = _number(tof, "transfer.tof_days", positive=True)
+    n_rev = tr.get("n_rev", "auto")
+    if n_rev != "auto":
+        n_rev = _int(n_rev, "transfer.n_rev", 0)
+    amax = tr.get("max_accel_m_s2")
+    if amax is not None:
+        amax = _number(amax, "transfer.max_accel_m_s2", positive=True)
+    try:
+        transfer = Transfer(dep, arr, jd0, (lo, hi), n_rev, amax, name=name)
+    except ValueError as exc:
+        raise ConfigError(f"transfer.{exc}") from exc
+
+    sh = data.get("shape")
+    if not isinstance(sh, dict):
+        raise ConfigError("shape: missing [shape] table")
+    _unknown(sh, _SHAPE_KEYS, "shape")
+    method = sh.get("method", "bezier")
+    if method not in METHODS:
+        raise ConfigError(f"shape.method: unknown shape method {method!r}; choose from {', '.join(METHODS)}")
+    shapes = {}
+    for m in METHODS:
+        sub = sh.get(m, {})
+        if not isinstance(sub, dict):
+            raise ConfigError(f"shape.{m}: expected a table, got {sub!r}")
+        _unknown(sub, _METHOD_KEYS, f"shape.{m}")
+        merged = {k: sh[k] for k in _METHOD_KEYS if k in sh}
+        merged.update(sub)
+        if "order" not in merged:
+            continue
+        where = f"shape.{m}" if m in sh else "shape"
+        orders = _orders(merged["order"], f"{where}.order")
+        fam_min = 3 if m == "bezier" else 2
+        for c, o in zip(("r", "theta", "z"), orders, strict=True):
+            if o < fam_min:
+                raise ConfigError(f"{where}.order.{c}: {m} needs an order >= {fam_min}, got {o}")
+        nodes = _int(merged.get("nodes", 90), f"{where}.nodes", 3)
+        n_app = _int(merged.get("n_app", max(300, nodes + 1)), f"{where}.n_app", nodes + 1)
+        limit = merged.get("limit_nodes")
+        if limit is not None:
+            limit = _int(limit, f"{where}.limit_nodes", 3)
+        shapes[m] = ShapeConfig(m, orders, nodes, n_app, limit)
+    if method not in shapes:
+        raise ConfigError(f"shape.order: missing for the method {method!r}")
+    ref = data.get("reference", {})
+    if not isinstance(ref, dict):
+        raise ConfigError("reference: expected a table")
+    return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source)

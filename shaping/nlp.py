@@ -1,0 +1,395 @@
+"""The shaping NLP: minimum delta-V subject to a thrust-acceleration limit (eq. (16) of Fan et
+al. 2020), over the free shape coefficients and the time of flight, solved by IPOPT via CasADi
+with exact first and second derivatives.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .backend import CASADI, NUMPY
+from .boundary import BoundaryModel, Transfer, arrival_cylindrical
+from .constants import ACC_U, TU, VU
+from .dynamics import thrust_acceleration
+from .nodes import lgl_nodes
+from .result import STATUS, ShapingResult
+from .shape import ShapeModel, make_family
+
+#: Dense grid (points) on which the limit is checked after a solve.
+DENSE_POINTS = 2001
+
+#: Relative tolerance on |a| / a_max counted as meeting the limit.
+LIMIT_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Settings of a shaping solve.
+
+    Parameters
+    ----------
+    n_app
+        Points of the cubic initial-guess fit (n_APP of Fan et al.; must exceed the nodes).
+    limit_nodes
+        Enforce the limit on this many extra Lobatto points as well (``None``: on the nodes
+        only, as the papers). A denser set closes the between-node excess.
+    tof_starts
+        Fractions of the time-of-flight range at which extra starts are always tried when the
+        time is free (see :meth:`ShapingProblem.solve`).
+    fallback_starts
+        Fractions tried only when the first start fails or ends on a time-of-flight bound.
+    tol, max_iter
+        IPOPT tolerance and iteration limit.
+    """
+
+    n_app: int = 300
+    limit_nodes: int | None = None
+    tof_starts: tuple[float, ...] = ()
+    fallback_starts: tuple[float, ...] = (0.25, 0.5, 0.75)
+    tol: float = 1e-9
+    max_iter: int = 3000
+    ipopt: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_app, int) or self.n_app < 4:
+            raise ValueError(f"n_app: need an integer >= 4, got {self.n_app!r}")
+        if self.limit_nodes is not None and (not isinstance(self.limit_nodes, int) or self.limit_nodes < 3):
+            raise ValueError(f"limit_nodes: need an integer >= 3, got {self.limit_nodes!r}")
+        for f in (*self.tof_starts, *self.fallback_starts):
+            if not (isinstance(f, int | float) and 0.0 <= f <= 1.0):
+                raise ValueError(f"tof_starts: fractions must lie in [0, 1], got {f!r}")
+
+
+def build_shape(method: str, orders, nodes: int) -> ShapeModel:
+    """A :class:`ShapeModel` of ``method`` with ``orders = (n_r, n_theta, n_z)`` at ``nodes``
+    Lobatto points."""
+    if not isinstance(nodes, int) or isinstance(nodes, bool) or nodes < 3:
+        raise ValueError(f"nodes: need an integer >= 3, got {nodes!r}")
+    fams = tuple(make_family(method, o) for o in orders)
+    return ShapeModel(fams, lgl_nodes(nodes)[0])
+
+
+class ShapingProblem:
+    """A shaped rendezvous transfer as an NLP.
+
+    Decision vector (canonical units: DU, rad, TU)::
+
+        x = [X_r, X_theta, X_z, T]
+
+    with ``X_q`` the free coefficients of coordinate q (see :class:`shaping.shape.ShapeModel`)
+    and ``T`` the time of flight. IPOPT sees ``w = [x / scale, sigma]``: ``scale`` is
+    :attr:`scale` (1 DU for r, the arrival azimuth for theta, the larger |z| boundary value for
+    z, the reference time of flight for T) and ``sigma`` are slacks, ``s_k = a_ref sigma_k``,
+    of the exact smooth form of min T sum_k w_k |a_k|: ``a_k^2 <= s_k^2``, ``0 <= s_k <= a_max``.
+    At a solution ``s_k = |a_k|``. ``a_ref`` is a_max (or, unconstrained, the initial peak).
+
+    Parameters
+    ----------
+    transfer
+        The transfer.
+    shape
+        The shape model; its nodes are the discretisation (quadrature with Lobatto weights).
+    options
+        :class:`SolverOptions`.
+    """
+
+    def __init__(self, transfer: Transfer, shape: ShapeModel, options: SolverOptions | None = None) -> None:
+        t_start = time.perf_counter()
+        self.transfer = transfer
+        self.shape = shape
+        self.options = options or SolverOptions()
+        m = shape.nodes.size
+        tau, w = lgl_nodes(m)
+        if not np.allclose(tau, shape.nodes):
+            raise ValueError("shape: the NLP needs a shape model built on Lobatto nodes (build_shape)")
+        if self.options.n_app <= m:
+            raise ValueError(f"n_app: must exceed the number of nodes ({m}), got {self.options.n_app}")
+        self.weights = w
+        self.boundary = BoundaryModel(transfer)
+        self.n_x = shape.n_free + 1
+        self.a_max = transfer.max_accel_canonical
+        self.x_paper = self.paper_initial_guess()
+        self.scale = self._scales()
+        self._build()
+        self.setup_time = time.perf_counter() - t_start
+
+    # ------------------------------------------------------------------ guesses and scaling
+    def paper_initial_guess(self) -> np.ndarray:
+        """The initial decision vector of the papers: :meth:`cubic_guess` at T_APP (eq. (17) of
+        Fan et al., clipped to the bounds; the fixed time when the time of flight is fixed)."""
+        return self.cubic_guess(self.boundary.tof_ref)
+
+    def cubic_guess(self, T: float) -> np.ndarray:
+        """The cubic Bezier of eqs. (18)-(19) of Fan et al. (equal to Taheri's cubic polynomial,
+        eq. (4.21)) at time of flight T, sampled at n_APP Lobatto points and fitted by least
+        squares with the boundary conditions forced (Taheri eq. (4.19)). Fourier z coefficients
+        start at zero, as Taheri section 4.3 does."""
+        cond = self.boundary.tau_conditions(T)
+        tau_app = lgl_nodes(self.options.n_app)[0]
+        cubic = _CUBIC.families[0]
+        samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
+        if self.shape.method == "fourier":
+            samples[2] = None
+        return np.concatenate([self.shape.fit(tau_app, samples, cond), [T]])
+
+    def _scales(self) -> np.ndarray:
+        d = self.boundary.departure
+        a = self.boundary.arrival_state(self.boundary.tof_ref)
+        s_th = max(1.0, abs(d[1]), abs(float(a[1])))
+        s_z = max(0.01, abs(d[2]), abs(float(a[2])))
+        parts = [np.full(n, s) for n, s in zip(self.shape.sizes, (1.0, s_th, s_z), strict=True)]
+        return np.concatenate([*parts, [self.boundary.tof_ref]])
+
+    # ------------------------------------------------------------------ the graph
+    def parameters(self) -> np.ndarray:
+        """Numeric parameters of the cached graph: departure state, arrival body, turns,
+        scale, a_ref and a_max (1 when unconstrained)."""
+        bm = self.boundary
+        return np.concatenate([bm.departure, bm.target, [bm.turns], self.scale,
+                               [self.a_ref, self.a_max if self.a_max is not None else 1.0]])
+
+    def _build(self) -> None:
+        key = (self.shape.method, self.shape.orders, self.shape.nodes.size, self.options.limit_nodes,
+               self.boundary.kind, tuple(sorted(self.options.ipopt.items())), self.options.tol,
+               self.options.max_iter)
+        if key not in _GRAPHS:
+            _GRAPHS[key] = _Graph(self.shape, self.boundary.kind, self.weights, self.options)
+        self.graph = _GRAPHS[key]
+        self.a_ref = 1.0
+        self._p = self.parameters()
+        a0 = self._accel_norm(self.x_paper)
+        self.a_ref = self.a_max if self.a_max is not None else max(float(np.max(a0)), 1e-6)
+        self._p = self.parameters()
+        self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None)
+
+    def _accel_norm(self, x) -> np.ndarray:
+        ar, ath, az = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self._p)[:3])
+        return np.sqrt(ar**2 + ath**2 + az**2)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, x) -> dict:
+        """Evaluate a decision vector with the NLP's own graph: thrust acceleration at the nodes
+        (m/s^2), delta-V (m/s), time of flight (days), peak ratio to the limit, and whether the
+        shape is physical (r > 0 and finite everywhere on the nodes)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_x,):
+            raise ValueError(f"x: expected {self.n_x} entries [X_r, X_theta, X_z, T], got shape {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("x: contains NaN or infinite entries")
+        ar, ath, az, r, dv = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self._p))
+        a = np.sqrt(ar**2 + ath**2 + az**2) * ACC_U
+        physical = bool(np.all(r > 0.0) and np.all(np.isfinite(a)) and x[-1] > 0)
+        peak = float(np.max(a)) if physical else math.inf
+        ratio = None if self.transfer.max_accel is None else peak / self.transfer.max_accel
+        return {"accel": a, "delta_v": float(dv[0]) * VU if physical else math.inf,
+                "tof_days": x[-1] * TU / 86400.0, "peak_accel": peak, "max_accel_ratio": ratio,
+                "physical": physical}
+
+    def dense_peak(self, x, points: int = DENSE_POINTS) -> float:
+        """Peak |a| (m/s^2) on ``points`` evenly spaced scaled times."""
+        tau = np.linspace(0.0, 1.0, points)
+        T = float(x[-1])
+        st = self.shape.states(self.boundary.tau_conditions(T), x[:-1], tau)
+        a = np.sqrt(sum(c**2 for c in thrust_acceleration(st, T, NUMPY)))
+        return float(np.max(a)) * ACC_U
+
+    # ------------------------------------------------------------------ solving
+    def _bounds(self, T_fixed: float | None):
+        lo, hi = self.transfer.tof_bounds
+        if T_fixed is not None:
+            lo = hi = T_fixed
+        n, m = self.n_x, self.shape.nodes.size
+        lbx = np.full(n + 6 + m, -np.inf)
+        ubx = np.full_like(lbx, np.inf)
+        lbx[n - 1], ubx[n - 1] = lo / self.scale[-1], hi / self.scale[-1]
+        lbx[n + 6:] = 0.0
+        if self.a_max is not None:
+            ubx[n + 6:] = 1.0
+        return lbx, ubx
+
+    def _run(self, x0: np.ndarray, T_fixed: float | None):
+        lbx, ubx = self._bounds(T_fixed)
+        xs0 = np.clip(x0 / self.scale, lbx[: self.n_x], ubx[: self.n_x])
+        x0 = xs0 * self.scale
+        sig0 = self._accel_norm(x0) / self.a_ref
+        if self.a_max is not None:
+            sig0 = np.clip(sig0, 0.0, 1.0)
+        arr0 = [float(v) for v in self.boundary.arrival_state(x0[-1])]
+        w0 = np.concatenate([xs0, arr0, sig0])
+        t0 = time.perf_counter()
+        try:
+            sol = self.graph.solver(x0=w0, p=self._p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
+            stats = self.graph.solver.stats()
+        except RuntimeError as exc:  # CasADi raises on NaN in evaluation, among others
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            return None, {"return_status": f"evaluation error: {first}", "iter_count": 0}, time.perf_counter() - t0
+        x = np.asarray(sol["x"]).ravel()[: self.n_x] * self.scale
+        return x, stats, time.perf_counter() - t0
+
+    def solve(self, x0=None) -> ShapingResult:
+        """Solve from ``x0`` (decision vector, canonical units) or from the papers' guess.
+
+        The first start is ``x0`` or the papers' guess, with T free when the transfer allows it.
+        When that start does not converge to a point within the limit, or (time free) ends with T
+        on a bound, the cubic guess is redone at the times of ``SolverOptions.fallback_starts``
+        (fractions of the time-of-flight range) and each is solved with T free; the best
+        converged feasible point wins. ``SolverOptions.tof_starts`` adds such starts always.
+        Everything is deterministic: the same problem gives the same answer run after run.
+        """
+        if x0 is not None:
+            x0 = np.asarray(x0, dtype=float)
+            if x0.shape != (self.n_x,):
+                raise ValueError(f"x0: expected {self.n_x} entries [X_r, X_theta, X_z, T], got shape {x0.shape}")
+            if not np.all(np.isfinite(x0)):
+                raise ValueError("x0: contains NaN or infinite entries")
+        runs = []
+        totals = {"time": 0.0, "iter": 0, "eval": 0}
+        free = self.transfer.tof_free
+        lo, hi = self.transfer.tof_bounds
+
+        def run(guess):
+            xf, stats, dt = self._run(guess, None if free else guess[-1])
+            totals["time"] += dt
+            totals["iter"] += int(stats.get("iter_count", 0))
+            totals["eval"] += int(stats.get("n_call_nlp_f", 0))
+            if xf is not None:
+                runs.append((xf, stats))
+            return xf, stats
+
+        xf, stats = run(self.x_paper if x0 is None else x0)
+        good = xf is not None and self._score(xf)[0] and stats.get("return_status") in _CONVERGED
+        on_bound = free and xf is not None and min(xf[-1] - lo, hi - xf[-1]) < 1e-3 * (hi - lo)
+        fractions = list(self.options.tof_starts)
+        if free and (not good or on_bound):
+            fractions += [f for f in self.options.fallback_starts if f not in fractions]
+        for f in fractions:
+            run(self.cubic_guess(lo + f * (hi - lo)))
+        return self._result(runs, totals["time"], totals["iter"], totals["eval"], free)
+
+    def _score(self, x) -> tuple[bool, float]:
+        ev = self.evaluate(x)
+        ok = ev["physical"] and (ev["max_accel_ratio"] is None or ev["max_accel_ratio"] <= 1.0 + LIMIT_TOL)
+        return ok, ev["delta_v"] if ok else ev["peak_accel"]
+
+    def _result(self, runs, solve_time, nit, nfev, free) -> ShapingResult:
+        if not runs:
+            return ShapingResult(x=self.x_paper.copy(), success=False, status=4,
+                                 message=f"{STATUS[4]}: no start produced a point", fun=math.inf, nit=nit,
+                                 nfev=nfev, maxcv=math.inf, delta_v=math.inf,
+                                 tof=self.x_paper[-1] * TU, n_rev=self.boundary.n_rev, max_accel_ratio=None,
+                                 max_accel_ratio_dense=None, peak_accel=math.inf, peak_accel_dense=math.inf,
+                                 solve_time=solve_time, setup_time=self.setup_time, problem=self,
+                                 ipopt_status="none")
+        # Prefer points within the limit, then converged ones, then the lowest delta-V.
+        scored = []
+        for i, (x, stats) in enumerate(runs):
+            ok, val = self._score(x)
+            converged = stats.get("return_status") in _CONVERGED
+            scored.append((not ok, not converged, val, i, x, stats))
+        scored.sort(key=lambda s: s[:4])
+        x, stats = scored[0][4], scored[0][5]
+        ev = self.evaluate(x)
+        ipopt_status = str(stats.get("return_status", ""))
+        ratio = ev["max_accel_ratio"]
+        dense_peak = self.dense_peak(x) if ev["physical"] else math.inf
+        dense_ratio = None if ratio is None else dense_peak / self.transfer.max_accel
+        limit_ok = ratio is None or ratio <= 1.0 + LIMIT_TOL
+        if not ev["physical"]:
+            status, msg = 5, STATUS[5]
+        elif not limit_ok:
+            status = 2
+            msg = (f"{STATUS[2]}: the best point found still needs {ratio:.3f} x a_max "
+                   f"({ev['peak_accel']:.3e} m/s^2 against {self.transfer.max_accel:.3e}); "
+                   "raise the limit, lengthen the time of flight or change N_rev")
+        elif ipopt_status in ("Solve_Succeeded",):
+            status, msg = 0, STATUS[0]
+        elif ipopt_status in ("Solved_To_Acceptable_Level",):
+            status, msg = 1, STATUS[1]
+        elif ipopt_status == "Maximum_Iterations_Exceeded":
+            status, msg = 3, f"{STATUS[3]} ({self.options.max_iter} iterations); the point meets the limit"
+        else:
+            status, msg = 4, f"{STATUS[4]}: IPOPT says {ipopt_status}"
+        T = float(x[-1])
+        n_used = self.boundary.n_rev_at(T)
+        if n_used != self.boundary.n_rev:
+            msg += f" (note: {n_used} revolutions flown at this T; {self.boundary.n_rev} were set)"
+        maxcv = 0.0 if ratio is None else max(0.0, ev["peak_accel"] - self.transfer.max_accel)
+        return ShapingResult(
+            x=x, success=status in (0, 1), status=status, message=msg, fun=ev["delta_v"] / VU,
+            nit=nit, nfev=nfev, maxcv=maxcv, delta_v=ev["delta_v"], tof=T * TU, n_rev=n_used,
+            max_accel_ratio=ratio, max_accel_ratio_dense=dense_ratio, peak_accel=ev["peak_accel"],
+            peak_accel_dense=dense_peak, solve_time=solve_time, setup_time=self.setup_time,
+            problem=self, ipopt_status=ipopt_status,
+        )
+
+
+_GRAPHS: dict = {}
+_CUBIC = build_shape("bezier", (3, 3, 3), 3)
+_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+class _Graph:
+    """The CasADi graph and IPOPT solver of one shape model and arrival kind, built once per
+    process and shared by every problem of that shape (the problem enters as parameters).
+
+    NLP variables ``[xs, y, sigma]``: scaled decision vector, the arrival cylindrical state as
+    auxiliary variables (tied to the ephemeris by six equalities, so the Kepler solve in T stays
+    out of the per-node expressions and the Hessian stays small) and the slacks.
+    """
+
+    def __init__(self, shape: ShapeModel, kind: str, weights: np.ndarray, options: SolverOptions) -> None:
+        n_x, m = shape.n_free + 1, shape.nodes.size
+        n_q = 12 if kind == "orbit" else 6
+        xs = ca.SX.sym("xs", n_x)
+        y = ca.SX.sym("y", 6)
+        sig = ca.SX.sym("sigma", m)
+        P = ca.SX.sym("p", 6 + n_q + 1 + n_x + 2)
+        dep, q = P[:6], P[6:6 + n_q]
+        turns = P[6 + n_q]
+        scale = P[7 + n_q:7 + n_q + n_x]
+        a_ref, a_max = P[-2], P[-1]
+        x = xs * scale
+        T = x[-1]
+        arrival = arrival_cylindrical(kind, q, turns, T, CASADI)
+
+        def accel(arr, model):
+            cond = tuple((dep[k], arr[k], T * dep[k + 3], T * arr[k + 3]) for k in range(3))
+            st = model.states(cond, x[:-1], ops=CASADI)
+            return st, thrust_acceleration(st, T, CASADI)
+
+        w = ca.DM(weights)
+        st, (ar, ath, az) = accel(arrival, shape)
+        self.eval_fn = ca.Function("shaping_eval", [xs, P], [ar, ath, az, st.r,
+                                   T * ca.dot(w, ca.sqrt(ar * ar + ath * ath + az * az))])
+        _, (ar, ath, az) = accel([y[k] for k in range(6)], shape)
+        a2 = ar * ar + ath * ath + az * az
+        s = sig * a_ref
+        g = [y - ca.vertcat(*arrival), (a2 - s * s) / a_ref**2]
+        if options.limit_nodes:
+            dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0])
+            _, (dr, dth, dz) = accel([y[k] for k in range(6)], dense)
+            g.append((dr * dr + dth * dth + dz * dz) / a_max**2 - 1.0)
+        self.sizes = [int(gi.shape[0]) for gi in g]
+        nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": T * ca.dot(w, s), "g": ca.vertcat(*g)}
+        opts = {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
+            "ipopt.mu_strategy": "adaptive",
+        }
+        opts.update({f"ipopt.{k}": v for k, v in options.ipopt.items()})
+        self.nlp = nlp
+        self.solver = ca.nlpsol("shaping", "ipopt", nlp, opts)
+
+    def constraint_bounds(self, limited: bool) -> tuple[np.ndarray, np.ndarray]:
+        n = sum(self.sizes)
+        lbg = np.full(n, -np.inf)
+        ubg = np.zeros(n)
+        lbg[:6] = 0.0
+        if len(self.sizes) == 3 and not limited:
+            ubg[-self.sizes[2]:] = np.inf
+        return lbg, ubg

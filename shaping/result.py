@@ -1,0 +1,114 @@
+"""The result of a shaping solve, shaped like :class:`scipy.optimize.OptimizeResult`."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import OptimizeResult
+
+from .backend import NUMPY
+from .boundary import cylindrical_to_cartesian, cylindrical_vector_to_cartesian
+from .constants import ACC_U, AU, DAY, TU, VU
+from .dynamics import thrust_acceleration
+
+#: Status codes and their texts (one table; messages add numbers to these).
+STATUS = {
+    0: "converged: thrust limit met at the nodes",
+    1: "converged to an acceptable point (looser tolerance): thrust limit met at the nodes",
+    2: "infeasible: the thrust-acceleration limit cannot be met",
+    3: "iteration limit reached before convergence",
+    4: "solver failed",
+    5: "invalid shape: the trajectory leaves the physical domain (r <= 0 or non-finite values)",
+}
+
+
+class ShapingResult(OptimizeResult):
+    """Outcome of :meth:`shaping.nlp.ShapingProblem.solve`.
+
+    Attributes (besides ``x, success, status, message, fun, nit, nfev, maxcv``)
+    ----------
+    delta_v : float
+        Delta-V in m/s (quadrature of |a| on the nodes).
+    tof : float
+        Time of flight in s.
+    n_rev : int
+        Whole revolutions actually flown.
+    max_accel_ratio, max_accel_ratio_dense : float or None
+        Peak |a| over the limit on the nodes and on a dense grid (None when unconstrained).
+    peak_accel, peak_accel_dense : float
+        Peak |a| in m/s^2 on the nodes and on the dense grid.
+    solve_time, setup_time : float
+        Wall-clock seconds in IPOPT (all starts) and in building the problem.
+
+    ``x`` is the decision vector ``[X_r, X_theta, X_z, T]`` in canonical units (the layout of
+    :class:`shaping.nlp.ShapingProblem`). The sampling methods take times in seconds from
+    departure, anywhere in [0, tof].
+    """
+
+    def _states(self, t):
+        problem = self.problem
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        T = float(self.x[-1])
+        tau = np.clip(t / (T * TU), 0.0, 1.0)
+        cond = problem.boundary.tau_conditions(T)
+        return problem.shape.states(cond, self.x[:-1], tau), T
+
+    def cylindrical(self, t) -> np.ndarray:
+        """``[r, theta, z, r_dot, theta_dot, z_dot]`` at times ``t`` (m, rad, m/s, rad/s)."""
+        st, T = self._states(t)
+        return np.column_stack([st.r * AU, st.th, st.z * AU, st.r1 / T * VU, st.th1 / (T * TU),
+                                st.z1 / T * VU])
+
+    def state(self, t) -> np.ndarray:
+        """Cartesian ``[x, y, z, vx, vy, vz]`` at times ``t`` (m, m/s), ecliptic J2000."""
+        st, T = self._states(t)
+        pos, vel = cylindrical_to_cartesian(st.r, st.th, st.z, st.r1 / T, st.th1 / T, st.z1 / T)
+        return np.column_stack([*(p * AU for p in pos), *(v * VU for v in vel)])
+
+    def position(self, t) -> np.ndarray:
+        """Cartesian position (m) at times ``t``."""
+        return self.state(t)[:, :3]
+
+    def velocity(self, t) -> np.ndarray:
+        """Cartesian velocity (m/s) at times ``t``."""
+        return self.state(t)[:, 3:]
+
+    def thrust_cylindrical(self, t) -> np.ndarray:
+        """Thrust acceleration ``[a_r, a_theta, a_z]`` (m/s^2) at times ``t``."""
+        st, T = self._states(t)
+        return np.column_stack(thrust_acceleration(st, T, NUMPY)) * ACC_U
+
+    def thrust(self, t) -> np.ndarray:
+        """Cartesian thrust acceleration (m/s^2) at times ``t``."""
+        st, T = self._states(t)
+        a = thrust_acceleration(st, T, NUMPY)
+        return np.column_stack(cylindrical_vector_to_cartesian(st.th, *a)) * ACC_U
+
+    @property
+    def tof_days(self) -> float:
+        return self.tof / DAY
+
+    def summary(self) -> dict:
+        """A JSON-ready dict of the scalar outcome (the keys of ``shaping solve --json``)."""
+        tr = self.problem.transfer
+        return {
+            "method": self.problem.shape.method,
+            "success": bool(self.success),
+            "status": int(self.status),
+            "message": self.message,
+            "delta_v_km_s": self.delta_v / 1e3,
+            "tof_days": self.tof_days,
+            "n_rev": int(self.n_rev),
+            "accel_limit_m_s2": tr.max_accel,
+            "peak_accel_m_s2": self.peak_accel,
+            "peak_accel_dense_m_s2": self.peak_accel_dense,
+            "max_accel_ratio": self.max_accel_ratio,
+            "max_accel_ratio_dense": self.max_accel_ratio_dense,
+            "iterations": int(self.nit),
+            "evaluations": int(self.nfev),
+            "solve_time_s": self.solve_time,
+            "setup_time_s": self.setup_time,
+            "departure_jd": tr.departure_jd,
+            "orders": list(self.problem.shape.orders),
+            "nodes": int(self.problem.shape.nodes.size),
+            "x": [float(v) for v in self.x],
+        }

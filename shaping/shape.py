@@ -1,0 +1,200 @@
+"""The shape model: one linear basis per cylindrical coordinate with the boundary conditions
+eliminated, evaluated as constant matrices at a node set.
+
+Every family (Bezier, Fourier) is linear in its coefficients, ``q(tau) = Phi(tau) c``. The four
+conditions ``b = [q(0), q(1), q'(0), q'(1)]`` are ``C c = b`` with ``C`` the basis rows at the
+ends; splitting ``c`` into four fixed and the remaining free coefficients gives
+
+    q(tau) = G(tau) b + H(tau) X,   G = Phi_fix C_fix^-1,   H = Phi_free - G C_free,
+
+and the same for q' and q'' with the derivative bases. G and H depend on the node set only, not
+on the time of flight or the boundary values, so they are computed once (this holds for the
+Fourier series as well: its time-free case needs no matrix update either). The NLP, the
+result sampling, the environment and the refinement all evaluate shapes through this module.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .backend import NUMPY, Ops
+
+COORDS = ("r", "theta", "z")
+
+
+class ShapeFamily(ABC):
+    """A linear basis for one coordinate with four coefficients fixed by the boundary conditions."""
+
+    method: str
+    min_order: int
+
+    def __init__(self, order: int) -> None:
+        if isinstance(order, bool) or not isinstance(order, int | np.integer) or order < self.min_order:
+            raise ValueError(f"order: {self.method} needs an integer order >= {self.min_order}, got {order!r}")
+        self.order = int(order)
+        rows = np.vstack([self.basis([0.0, 1.0], 0), self.basis([0.0, 1.0], 1)])
+        free = [j for j in range(self.n_coef) if j not in self.fixed]
+        self.free = tuple(free)
+        cfix = rows[:, list(self.fixed)]
+        self._cfix_inv = np.linalg.inv(cfix)
+        self._cfree = rows[:, free]
+
+    @property
+    @abstractmethod
+    def n_coef(self) -> int:
+        """Number of coefficients of the full basis."""
+
+    @property
+    @abstractmethod
+    def fixed(self) -> tuple[int, int, int, int]:
+        """Indices of the coefficients the boundary conditions fix."""
+
+    @abstractmethod
+    def basis(self, tau, deriv: int = 0) -> np.ndarray:
+        """Full basis (or its tau-derivative of order ``deriv``) at ``tau``: (len(tau), n_coef)."""
+
+    @property
+    def n_free(self) -> int:
+        return self.n_coef - 4
+
+    def reduced(self, tau, deriv: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """``(G, H)`` so that ``q^(deriv)(tau) = G b + H X``."""
+        phi = self.basis(tau, deriv)
+        G = phi[:, list(self.fixed)] @ self._cfix_inv
+        H = phi[:, list(self.free)] - G @ self._cfree
+        return G, H
+
+    def coefficients(self, b, X) -> np.ndarray:
+        """Full coefficient vector from the boundary values ``b`` and free coefficients ``X``."""
+        X = np.asarray(X, dtype=float)
+        c = np.empty(self.n_coef)
+        c[list(self.free)] = X
+        c[list(self.fixed)] = self._cfix_inv @ (np.asarray(b, dtype=float) - self._cfree @ X)
+        return c
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.order})"
+
+
+@dataclass
+class _Block:
+    G: tuple[np.ndarray, np.ndarray, np.ndarray]
+    H: tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class ShapedStates:
+    """Values and first and second tau-derivatives of r, theta, z."""
+
+    r: object
+    r1: object
+    r2: object
+    th: object
+    th1: object
+    th2: object
+    z: object
+    z1: object
+    z2: object
+
+
+class ShapeModel:
+    """Three shape families (r, theta, z) and their reduced matrices at a node set.
+
+    The free-coefficient vector is ``X = [X_r, X_theta, X_z]`` in the order of each family's
+    free coefficients (Bezier: P_2 .. P_{n-2}; Fourier: a_0, a_3, b_3, ..., a_n, b_n).
+
+    Parameters
+    ----------
+    families
+        The families for r, theta and z.
+    nodes
+        Scaled times at which the matrices are stored.
+    """
+
+    def __init__(self, families: tuple[ShapeFamily, ShapeFamily, ShapeFamily], nodes) -> None:
+        if len(families) != 3:
+            raise ValueError("shape: need one family for each of r, theta, z")
+        self.families = tuple(families)
+        self.nodes = np.asarray(nodes, dtype=float)
+        self.sizes = tuple(f.n_free for f in self.families)
+        self.n_free = int(sum(self.sizes))
+        self._slices = []
+        start = 0
+        for n in self.sizes:
+            self._slices.append(slice(start, start + n))
+            start += n
+        self._blocks = self._matrices(self.nodes)
+
+    @property
+    def method(self) -> str:
+        return self.families[0].method
+
+    @property
+    def orders(self) -> tuple[int, int, int]:
+        return tuple(f.order for f in self.families)
+
+    def _matrices(self, tau) -> list[_Block]:
+        blocks = []
+        for f in self.families:
+            gh = [f.reduced(tau, d) for d in range(3)]
+            blocks.append(_Block(tuple(g for g, _ in gh), tuple(h for _, h in gh)))
+        return blocks
+
+    def split(self, X):
+        """``(X_r, X_theta, X_z)`` views of a free-coefficient vector."""
+        return tuple(X[s] for s in self._slices)
+
+    def states(self, conditions, X, tau=None, ops: Ops = NUMPY) -> ShapedStates:
+        """Shaped states at the stored nodes (``tau=None``) or at any scaled times.
+
+        ``conditions`` is the output of :meth:`shaping.boundary.BoundaryModel.tau_conditions`.
+        With ``ops=CASADI`` the result is a CasADi expression of symbolic conditions and X.
+        """
+        blocks = self._blocks if tau is None else self._matrices(np.atleast_1d(np.asarray(tau, float)))
+        out = []
+        for blk, b, Xc in zip(blocks, conditions, self.split(X), strict=True):
+            if ops.symbolic:
+                bvec = ca.vertcat(*b)
+                vals = [ca.mtimes(ca.DM(G), bvec) + (ca.mtimes(ca.DM(H), Xc) if H.shape[1] else 0)
+                        for G, H in zip(blk.G, blk.H, strict=True)]
+            else:
+                bvec = np.array([np.asarray(v, dtype=float) for v in b])
+                Xc = np.asarray(Xc, dtype=float)
+                vals = [G @ bvec + H @ Xc for G, H in zip(blk.G, blk.H, strict=True)]
+            out.extend(vals)
+        return ShapedStates(*out)
+
+    def fit(self, tau, samples, conditions) -> np.ndarray:
+        """Least-squares free coefficients reproducing ``samples = (r, theta, z)`` at ``tau`` while
+        meeting the boundary conditions exactly (the boundary-forced fit of Taheri 2014, eq. (4.19)).
+        A coordinate whose samples are ``None`` gets zero free coefficients."""
+        X = []
+        tau = np.asarray(tau, dtype=float)
+        for f, q, b in zip(self.families, samples, conditions, strict=True):
+            if f.n_free == 0:
+                continue
+            if q is None:
+                X.append(np.zeros(f.n_free))
+                continue
+            G, H = f.reduced(tau, 0)
+            rhs = np.asarray(q, dtype=float) - G @ np.asarray(b, dtype=float)
+            X.append(np.linalg.lstsq(H, rhs, rcond=None)[0])
+        return np.concatenate(X) if X else np.zeros(0)
+
+    def __repr__(self) -> str:
+        return f"ShapeModel({self.method}, orders={self.orders}, nodes={self.nodes.size})"
+
+
+def make_family(method: str, order: int) -> ShapeFamily:
+    """A shape family by method name (``"bezier"`` or ``"fourier"``)."""
+    from .bezier import Bezier
+    from .fourier import Fourier
+
+    families = {"bezier": Bezier, "fourier": Fourier}
+    if method not in families:
+        raise ValueError(f"method: unknown shape method {method!r}; choose from {', '.join(families)}")
+    return families[method](order)

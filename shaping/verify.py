@@ -1,0 +1,50 @@
+"""Verification: integrate the Cartesian two-body equations with the shaped thrust applied at
+arbitrary times and compare the arrival with the target's state."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .constants import MU_SUN
+from .result import ShapingResult
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Arrival errors of the integrated trajectory against the target."""
+
+    position_error_km: float
+    velocity_error_m_s: float
+    final_state: np.ndarray
+    target_state: np.ndarray
+    nfev: int
+
+    def as_dict(self) -> dict:
+        return {"position_error_km": self.position_error_km, "velocity_error_m_s": self.velocity_error_m_s}
+
+
+def verify(result: ShapingResult, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
+    """Propagate from the departure body's state with DOP853 and the thrust acceleration of
+    ``result`` evaluated at each integrator time (not only at the nodes).
+
+    The shape satisfies the equations of motion identically (inverse dynamics), so the errors
+    measure the boundary conditions and the integration, not the discretisation.
+    """
+    tr = result.problem.transfer
+    y0 = tr.departure.state_si(tr.departure_jd)
+    tof = float(result.tof)
+
+    def rhs(t, y):
+        r = y[:3]
+        acc = -MU_SUN * r / np.linalg.norm(r) ** 3 + result.thrust(t)[0]
+        return np.concatenate([y[3:], acc])
+
+    sol = solve_ivp(rhs, (0.0, tof), y0, method="DOP853", rtol=rtol,
+                    atol=np.array([atol_km * 1e3] * 3 + [atol_km * 1e-3] * 3))
+    final = sol.y[:, -1]
+    target = tr.arrival.state_si(tr.departure_jd + tof / 86400.0)
+    return Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
+                        float(np.linalg.norm(final[3:] - target[3:])), final, target, int(sol.nfev))
