@@ -1,0 +1,185 @@
+"""The shaping NLP: derivatives, the Earth-Mars reproduction, limits and failures."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, get_body, verify
+from shaping.constants import ACC_U, AU, DAY, TU, VU
+from shaping.dynamics import thrust_acceleration
+from tests.conftest import (
+    FAN_EM_BEZIER_DV_KM_S,
+    FAN_EM_BEZIER_TOF_DAYS,
+    LIMIT_RATIO_TOL,
+    REPRODUCE_REL,
+    VERIFY_POS_KM,
+    VERIFY_VEL_M_S,
+)
+
+JD_FAN_EM = 2461102.0  # Fan et al. 2020, Earth to Mars
+
+
+def em_transfer(**kw) -> Transfer:
+    args = dict(departure=get_body("earth"), arrival=get_body("mars"), departure_jd=JD_FAN_EM,
+                tof_days=(500.0, 1500.0), n_rev=1, max_accel=1.5e-4, name="em")
+    args.update(kw)
+    return Transfer(**args)
+
+
+def test_nlp_derivatives_match_finite_differences():
+    p = ShapingProblem(em_transfer(), build_shape("bezier", (6, 6, 5), 20), SolverOptions(n_app=100))
+    nlp = p.graph.nlp
+    f = ca.Function("f", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+    J = ca.Function("J", [nlp["x"], nlp["p"]], [ca.gradient(nlp["f"], nlp["x"]), ca.jacobian(nlp["g"], nlp["x"])])
+    rng = np.random.default_rng(3)
+    w = np.concatenate([p.x_paper / p.scale, [float(v) for v in p.boundary.arrival_state(p.x_paper[-1])],
+                        rng.uniform(0.2, 1.0, p.shape.nodes.size)])
+    w[: p.n_x] *= 1 + 0.01 * rng.normal(size=p.n_x)
+    gf, Jg = (np.array(v) for v in J(w, p._p))
+    h = 1e-7
+    for k in range(w.size):
+        e = np.zeros_like(w)
+        e[k] = h
+        fp, gp = (np.array(v).ravel() for v in f(w + e, p._p))
+        fm, gm = (np.array(v).ravel() for v in f(w - e, p._p))
+        assert (fp - fm)[0] / (2 * h) == pytest.approx(gf[k, 0], rel=1e-5, abs=1e-8)
+        np.testing.assert_allclose((gp - gm) / (2 * h), Jg[:, k], rtol=1e-5, atol=1e-6)
+
+
+def test_evaluate_matches_independent_numpy_dynamics():
+    p = ShapingProblem(em_transfer(), build_shape("fourier", (4, 4, 3), 30), SolverOptions(n_app=100))
+    x = p.x_paper
+    ev = p.evaluate(x)
+    st = p.shape.states(p.boundary.tau_conditions(x[-1]), x[:-1])
+    a = np.sqrt(sum(c**2 for c in thrust_acceleration(st, x[-1]))) * ACC_U
+    np.testing.assert_allclose(ev["accel"], a, rtol=1e-10)
+    assert ev["delta_v"] == pytest.approx(x[-1] * TU * (p.weights @ a), rel=1e-10)
+
+
+def test_earth_mars_bezier_reproduces_fan_table_1(earth_mars_result):
+    r = earth_mars_result
+    assert r.success, r.message
+    dv = r.delta_v / 1e3
+    # Fan et al. 2020, Table 1: 5.705 km/s; at or below it, or within 1%
+    assert dv <= FAN_EM_BEZIER_DV_KM_S * (1 + REPRODUCE_REL)
+    assert r.tof_days == pytest.approx(FAN_EM_BEZIER_TOF_DAYS, rel=0.02)
+    assert r.max_accel_ratio <= 1 + LIMIT_RATIO_TOL
+    assert r.max_accel_ratio_dense >= r.max_accel_ratio - 1e-12
+    v = verify(r)
+    assert v.position_error_km < VERIFY_POS_KM
+    assert v.velocity_error_m_s < VERIFY_VEL_M_S
+
+
+def test_result_sampling_is_consistent(earth_mars_result):
+    r = earth_mars_result
+    tr = r.problem.transfer
+    s0, s1 = r.state([0.0, r.tof])
+    np.testing.assert_allclose(s0, tr.departure.state_si(tr.departure_jd), rtol=1e-9, atol=1.0)
+    np.testing.assert_allclose(s1, tr.arrival.state_si(tr.departure_jd + r.tof / DAY), rtol=1e-9, atol=1.0)
+    t = np.linspace(0.1, 0.9, 7) * r.tof
+    h = 10.0
+    fd = (r.position(t + h) - r.position(t - h)) / (2 * h)
+    np.testing.assert_allclose(r.velocity(t), fd, rtol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(r.thrust(t), axis=1), np.linalg.norm(r.thrust_cylindrical(t), axis=1),
+                               rtol=1e-12)
+    cyl = r.cylindrical(t)
+    np.testing.assert_allclose(np.hypot(*r.position(t)[:, :2].T), cyl[:, 0], rtol=1e-12)
+    assert r.summary()["delta_v_km_s"] == pytest.approx(r.delta_v / 1e3)
+
+
+def test_same_answer_run_after_run(earth_mars):
+    a = earth_mars.problem("bezier").solve()
+    b = earth_mars.problem("bezier").solve()
+    np.testing.assert_array_equal(a.x, b.x)
+    assert a.nit == b.nit
+
+
+def test_fixed_time_cubic_analytic_case():
+    # Orders 3/3/3: no free coefficient, the transfer is the cubic of eqs. (18)-(19).
+    tr = em_transfer(tof_days=(900.0, 900.0), max_accel=None)
+    p = ShapingProblem(tr, build_shape("bezier", (3, 3, 3), 60), SolverOptions(n_app=200))
+    assert p.n_x == 1
+    r = p.solve()
+    assert r.success, r.message
+    assert r.tof_days == pytest.approx(900.0)
+    # delta-V by a dense quadrature of the analytic cubic's thrust
+    tau = np.linspace(0.0, 1.0, 20001)
+    st = p.shape.states(p.boundary.tau_conditions(r.x[-1]), r.x[:-1], tau)
+    a = np.sqrt(sum(c**2 for c in thrust_acceleration(st, r.x[-1])))
+    dense_dv = np.trapezoid(a, tau) * r.x[-1] * VU
+    assert r.delta_v == pytest.approx(dense_dv, rel=1e-3)
+    assert r.max_accel_ratio is None
+
+
+def test_unconstrained_is_below_constrained(earth_mars_result):
+    p = ShapingProblem(em_transfer(max_accel=None), build_shape("bezier", (12, 12, 8), 90))
+    r = p.solve()
+    assert r.success, r.message
+    assert r.delta_v <= earth_mars_result.delta_v + 1e-6
+
+
+def test_limit_on_dense_nodes_closes_the_gap():
+    shape = build_shape("bezier", (8, 8, 6), 30)
+    plain = ShapingProblem(em_transfer(), shape, SolverOptions(n_app=100)).solve()
+    dense = ShapingProblem(em_transfer(), shape, SolverOptions(n_app=100, limit_nodes=150)).solve()
+    assert plain.success and dense.success, (plain.message, dense.message)
+    assert dense.max_accel_ratio_dense < plain.max_accel_ratio_dense
+    assert dense.max_accel_ratio_dense <= 1 + 1e-3
+    assert dense.delta_v >= plain.delta_v - 1e-6  # a tighter constraint cannot lower delta-V
+
+
+def test_infeasible_limit_returns_unsuccessful_result():
+    p = ShapingProblem(em_transfer(max_accel=1e-6, tof_days=(500.0, 600.0)), build_shape("bezier", (8, 8, 6), 40),
+                       SolverOptions(n_app=100, max_iter=300))
+    r = p.solve()
+    assert not r.success
+    assert r.status == 2
+    assert "a_max" in r.message and "x a_max" in r.message
+
+
+def test_user_x0_is_used(earth_mars_result):
+    p = earth_mars_result.problem
+    r = p.solve(x0=earth_mars_result.x)
+    assert r.success
+    assert r.nit < earth_mars_result.nit
+    assert r.delta_v == pytest.approx(earth_mars_result.delta_v, rel=1e-8)
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3), np.full(25, np.nan)])
+def test_bad_x0_names_the_field(earth_mars_result, bad):
+    with pytest.raises(ValueError, match="x0"):
+        earth_mars_result.problem.solve(x0=bad)
+
+
+def test_transfer_validation_names_fields():
+    with pytest.raises(ValueError, match="max_accel_m_s2"):
+        em_transfer(max_accel=-1e-4)
+    with pytest.raises(ValueError, match="tof_days: bounds are inverted"):
+        em_transfer(tof_days=(900.0, 800.0))
+    with pytest.raises(ValueError, match="tof_days: must be finite"):
+        em_transfer(tof_days=(math.nan, 800.0))
+    with pytest.raises(ValueError, match="departure_jd"):
+        em_transfer(departure_jd=math.nan)
+    with pytest.raises(ValueError, match="n_rev"):
+        em_transfer(n_rev=-1)
+
+
+def test_auto_n_rev_by_eq_5():
+    p = ShapingProblem(em_transfer(n_rev="auto"), build_shape("bezier", (5, 5, 4), 20), SolverOptions(n_app=50))
+    # Earth-Mars at ~860 days sweeps a bit under two turns: one whole revolution.
+    assert p.boundary.n_rev == 1
+    assert p.boundary.n_rev_at(p.boundary.tof_ref) == 1
+
+
+def test_fixed_state_target():
+    s = get_body("mars").state_si(JD_FAN_EM + 900.0)
+    from shaping import FixedState
+
+    tr = em_transfer(arrival=FixedState.from_si("mars@900d", s), tof_days=(900.0, 900.0))
+    r = ShapingProblem(tr, build_shape("bezier", (8, 8, 6), 60)).solve()
+    assert r.success, r.message
+    np.testing.assert_allclose(r.state(r.tof)[0, :3] / AU, s[:3] / AU, atol=1e-9)
