@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+from scipy.integrate import simpson
 
 from .backend import CASADI, NUMPY
 from .boundary import BoundaryModel, Transfer, arrival_cylindrical
@@ -22,6 +23,14 @@ from .shape import ShapeModel, make_family
 
 #: Dense grid (points) on which the limit is checked after a solve.
 DENSE_POINTS = 2001
+
+#: Smallest radius (DU) the shape may take at a node.
+R_MIN = 0.1
+
+#: Largest relative gap between the node-quadrature and the dense-grid delta-V for a shape to
+#: count as resolved by its nodes (too few nodes let the coefficients zero the thrust at the
+#: nodes and do anything in between).
+RESOLUTION_TOL = 0.02
 
 #: Relative tolerance on |a| / a_max counted as meeting the limit.
 LIMIT_TOL = 1e-6
@@ -143,6 +152,8 @@ class ShapingProblem:
         s_th = max(1.0, abs(d[1]), abs(float(a[1])))
         s_z = max(0.01, abs(d[2]), abs(float(a[2])))
         parts = [np.full(n, s) for n, s in zip(self.shape.sizes, (1.0, s_th, s_z), strict=True)]
+        floors = np.array([1.0, 1.0, 0.01, 0.01, 0.1, 0.01])
+        self.y_scale = np.maximum(np.abs(np.array([float(v) for v in a])), floors)
         return np.concatenate([*parts, [self.boundary.tof_ref]])
 
     # ------------------------------------------------------------------ the graph
@@ -150,7 +161,7 @@ class ShapingProblem:
         """Numeric parameters of the cached graph: departure state, arrival body, turns,
         scale, a_ref and a_max (1 when unconstrained)."""
         bm = self.boundary
-        return np.concatenate([bm.departure, bm.target, [bm.turns], self.scale,
+        return np.concatenate([bm.departure, bm.target, [bm.turns], self.scale, self.y_scale,
                                [self.a_ref, self.a_max if self.a_max is not None else 1.0]])
 
     def _build(self) -> None:
@@ -190,13 +201,14 @@ class ShapingProblem:
                 "tof_days": x[-1] * TU / 86400.0, "peak_accel": peak, "max_accel_ratio": ratio,
                 "physical": physical}
 
-    def dense_peak(self, x, points: int = DENSE_POINTS) -> float:
-        """Peak |a| (m/s^2) on ``points`` evenly spaced scaled times."""
+    def dense_check(self, x, points: int = DENSE_POINTS) -> tuple[float, float]:
+        """Peak |a| (m/s^2) and delta-V (m/s, Simpson's rule) on ``points`` evenly spaced scaled
+        times: what the nodes do not see."""
         tau = np.linspace(0.0, 1.0, points)
         T = float(x[-1])
         st = self.shape.states(self.boundary.tau_conditions(T), x[:-1], tau)
         a = np.sqrt(sum(c**2 for c in thrust_acceleration(st, T, NUMPY)))
-        return float(np.max(a)) * ACC_U
+        return float(np.max(a)) * ACC_U, float(simpson(a, x=tau)) * T * VU
 
     # ------------------------------------------------------------------ solving
     def _bounds(self, T_fixed: float | None):
@@ -219,7 +231,7 @@ class ShapingProblem:
         sig0 = self._accel_norm(x0) / self.a_ref
         if self.a_max is not None:
             sig0 = np.clip(sig0, 0.0, 1.0)
-        arr0 = [float(v) for v in self.boundary.arrival_state(x0[-1])]
+        arr0 = np.array([float(v) for v in self.boundary.arrival_state(x0[-1])]) / self.y_scale
         w0 = np.concatenate([xs0, arr0, sig0])
         t0 = time.perf_counter()
         try:
@@ -283,6 +295,7 @@ class ShapingProblem:
                                  nfev=nfev, maxcv=math.inf, delta_v=math.inf,
                                  tof=self.x_paper[-1] * TU, n_rev=self.boundary.n_rev, max_accel_ratio=None,
                                  max_accel_ratio_dense=None, peak_accel=math.inf, peak_accel_dense=math.inf,
+                                 delta_v_dense=math.inf,
                                  solve_time=solve_time, setup_time=self.setup_time, problem=self,
                                  ipopt_status="none")
         # Prefer points within the limit, then converged ones, then the lowest delta-V.
@@ -296,11 +309,16 @@ class ShapingProblem:
         ev = self.evaluate(x)
         ipopt_status = str(stats.get("return_status", ""))
         ratio = ev["max_accel_ratio"]
-        dense_peak = self.dense_peak(x) if ev["physical"] else math.inf
+        dense_peak, dense_dv = self.dense_check(x) if ev["physical"] else (math.inf, math.inf)
         dense_ratio = None if ratio is None else dense_peak / self.transfer.max_accel
         limit_ok = ratio is None or ratio <= 1.0 + LIMIT_TOL
+        resolved = math.isfinite(dense_dv) and abs(dense_dv - ev["delta_v"]) <= RESOLUTION_TOL * max(dense_dv, 1.0)
         if not ev["physical"]:
             status, msg = 5, STATUS[5]
+        elif not resolved:
+            status = 6
+            msg = (f"{STATUS[6]}: delta-V is {ev['delta_v'] / 1e3:.4f} km/s on the nodes but "
+                   f"{dense_dv / 1e3:.4f} km/s on a dense grid; use more nodes or lower orders")
         elif not limit_ok:
             status = 2
             msg = (f"{STATUS[2]}: the best point found still needs {ratio:.3f} x a_max "
@@ -323,6 +341,7 @@ class ShapingProblem:
             x=x, success=status in (0, 1), status=status, message=msg, fun=ev["delta_v"] / VU,
             nit=nit, nfev=nfev, maxcv=maxcv, delta_v=ev["delta_v"], tof=T * TU, n_rev=n_used,
             max_accel_ratio=ratio, max_accel_ratio_dense=dense_ratio, peak_accel=ev["peak_accel"],
+            delta_v_dense=dense_dv,
             peak_accel_dense=dense_peak, solve_time=solve_time, setup_time=self.setup_time,
             problem=self, ipopt_status=ipopt_status,
         )
@@ -348,12 +367,14 @@ class _Graph:
         xs = ca.SX.sym("xs", n_x)
         y = ca.SX.sym("y", 6)
         sig = ca.SX.sym("sigma", m)
-        P = ca.SX.sym("p", 6 + n_q + 1 + n_x + 2)
+        P = ca.SX.sym("p", 6 + n_q + 1 + n_x + 6 + 2)
         dep, q = P[:6], P[6:6 + n_q]
         turns = P[6 + n_q]
         scale = P[7 + n_q:7 + n_q + n_x]
+        y_scale = P[7 + n_q + n_x:13 + n_q + n_x]
         a_ref, a_max = P[-2], P[-1]
         x = xs * scale
+        y_phys = y * y_scale
         T = x[-1]
         arrival = arrival_cylindrical(kind, q, turns, T, CASADI)
 
@@ -366,13 +387,15 @@ class _Graph:
         st, (ar, ath, az) = accel(arrival, shape)
         self.eval_fn = ca.Function("shaping_eval", [xs, P], [ar, ath, az, st.r,
                                    T * ca.dot(w, ca.sqrt(ar * ar + ath * ath + az * az))])
-        _, (ar, ath, az) = accel([y[k] for k in range(6)], shape)
+        sty, (ar, ath, az) = accel([y_phys[k] for k in range(6)], shape)
         a2 = ar * ar + ath * ath + az * az
         s = sig * a_ref
-        g = [y - ca.vertcat(*arrival), (a2 - s * s) / a_ref**2]
+        # r >= R_MIN at the nodes: linear in (xs, y), so free in the Hessian; it keeps IPOPT's
+        # trial points out of the singular r <= 0 region of the inverse dynamics.
+        g = [y - ca.vertcat(*arrival) / y_scale, (a2 - s * s) / a_ref**2, sty.r]
         if options.limit_nodes:
             dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0])
-            _, (dr, dth, dz) = accel([y[k] for k in range(6)], dense)
+            _, (dr, dth, dz) = accel([y_phys[k] for k in range(6)], dense)
             g.append((dr * dr + dth * dth + dz * dz) / a_max**2 - 1.0)
         self.sizes = [int(gi.shape[0]) for gi in g]
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": T * ca.dot(w, s), "g": ca.vertcat(*g)}
@@ -390,6 +413,9 @@ class _Graph:
         lbg = np.full(n, -np.inf)
         ubg = np.zeros(n)
         lbg[:6] = 0.0
-        if len(self.sizes) == 3 and not limited:
-            ubg[-self.sizes[2]:] = np.inf
+        m = self.sizes[1]
+        lbg[6 + m:6 + 2 * m] = R_MIN
+        ubg[6 + m:6 + 2 * m] = np.inf
+        if len(self.sizes) == 4 and not limited:
+            ubg[-self.sizes[3]:] = np.inf
         return lbg, ubg

@@ -18,6 +18,7 @@ STATUS = {
     3: "iteration limit reached before convergence",
     4: "solver failed",
     5: "invalid shape: the trajectory leaves the physical domain (r <= 0 or non-finite values)",
+    6: "under-resolved: the nodes do not resolve the shape",
 }
 
 
@@ -28,6 +29,8 @@ class ShapingResult(OptimizeResult):
     ----------
     delta_v : float
         Delta-V in m/s (quadrature of |a| on the nodes).
+    delta_v_dense : float
+        Delta-V in m/s by Simpson's rule on a dense grid (a check of the nodes' resolution).
     tof : float
         Time of flight in s.
     n_rev : int
@@ -96,6 +99,7 @@ class ShapingResult(OptimizeResult):
             "status": int(self.status),
             "message": self.message,
             "delta_v_km_s": self.delta_v / 1e3,
+            "delta_v_dense_km_s": self.delta_v_dense / 1e3,
             "tof_days": self.tof_days,
             "n_rev": int(self.n_rev),
             "accel_limit_m_s2": tr.max_accel,

@@ -36,7 +36,8 @@ def test_nlp_derivatives_match_finite_differences():
     f = ca.Function("f", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     J = ca.Function("J", [nlp["x"], nlp["p"]], [ca.gradient(nlp["f"], nlp["x"]), ca.jacobian(nlp["g"], nlp["x"])])
     rng = np.random.default_rng(3)
-    w = np.concatenate([p.x_paper / p.scale, [float(v) for v in p.boundary.arrival_state(p.x_paper[-1])],
+    w = np.concatenate([p.x_paper / p.scale,
+                        np.array([float(v) for v in p.boundary.arrival_state(p.x_paper[-1])]) / p.y_scale,
                         rng.uniform(0.2, 1.0, p.shape.nodes.size)])
     w[: p.n_x] *= 1 + 0.01 * rng.normal(size=p.n_x)
     gf, Jg = (np.array(v) for v in J(w, p._p))
