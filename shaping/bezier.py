@@ -27,6 +27,7 @@ class Bezier(ShapeFamily):
     """Bezier curve of a given order (>= 3) for one coordinate."""
 
     method = "bezier"
+    hull_bounded = True
     min_order = 3
 
     @property

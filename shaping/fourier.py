@@ -18,6 +18,7 @@ class Fourier(ShapeFamily):
     """Finite Fourier series with ``order`` terms (>= 2) for one coordinate."""
 
     method = "fourier"
+    hull_bounded = False
     min_order = 2
 
     @property

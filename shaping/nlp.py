@@ -390,14 +390,22 @@ class _Graph:
         sty, (ar, ath, az) = accel([y_phys[k] for k in range(6)], shape)
         a2 = ar * ar + ath * ath + az * az
         s = sig * a_ref
-        # r >= R_MIN at the nodes: linear in (xs, y), so free in the Hessian; it keeps IPOPT's
-        # trial points out of the singular r <= 0 region of the inverse dynamics.
-        g = [y - ca.vertcat(*arrival) / y_scale, (a2 - s * s) / a_ref**2, sty.r]
+        # r >= R_MIN at the nodes keeps IPOPT's trial points out of the singular r <= 0 region of
+        # the inverse dynamics; the rows are linear in (xs, y), so nothing enters the Hessian.
+        # A Bezier radius stays within the range of its control points, which IPOPT keeps far
+        # from zero in every case we have, and the rows (or bounds) perturb its barrier path at a
+        # cost of 30-200 % more iterations (docs/conventions.md), so hull-bounded families skip it;
+        # a non-physical end point is still caught (status 5) and triggers the fallback starts.
+        g = [y - ca.vertcat(*arrival) / y_scale, (a2 - s * s) / a_ref**2]
+        if not shape.families[0].hull_bounded:
+            g.append(sty.r)
         if options.limit_nodes:
             dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0])
             _, (dr, dth, dz) = accel([y_phys[k] for k in range(6)], dense)
             g.append((dr * dr + dth * dth + dz * dz) / a_max**2 - 1.0)
         self.sizes = [int(gi.shape[0]) for gi in g]
+        self.guard_rows = not shape.families[0].hull_bounded
+        self.dense_rows = bool(options.limit_nodes)
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": T * ca.dot(w, s), "g": ca.vertcat(*g)}
         opts = {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -414,8 +422,9 @@ class _Graph:
         ubg = np.zeros(n)
         lbg[:6] = 0.0
         m = self.sizes[1]
-        lbg[6 + m:6 + 2 * m] = R_MIN
-        ubg[6 + m:6 + 2 * m] = np.inf
-        if len(self.sizes) == 4 and not limited:
-            ubg[-self.sizes[3]:] = np.inf
+        if self.guard_rows:
+            lbg[6 + m:6 + 2 * m] = R_MIN
+            ubg[6 + m:6 + 2 * m] = np.inf
+        if self.dense_rows and not limited:
+            ubg[-self.sizes[-1]:] = np.inf
         return lbg, ubg

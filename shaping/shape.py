@@ -31,6 +31,9 @@ class ShapeFamily(ABC):
 
     method: str
     min_order: int
+    hull_bounded: bool
+    """Whether the curve lies within the range of its coefficients (Bezier: convex hull of the
+    control points), so bounds on the coefficients bound the curve."""
 
     def __init__(self, order: int) -> None:
         if isinstance(order, bool) or not isinstance(order, int | np.integer) or order < self.min_order:
