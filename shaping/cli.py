@@ -1,5 +1,9 @@
 """The ``shaping`` command.
 
+``shaping refine [SCENARIO|CONFIG.toml] [--from bezier|fourier|naive] [--problem min-dv|min-fuel]
+[--nodes N] [--segments K] [--json] [--out DIR]`` refines by the Gauss pseudospectral method
+(``shaping solve --refine`` does the same from the solve's method).
+
 ``shaping solve [SCENARIO|CONFIG.toml] [--method bezier|fourier] [--out DIR] [--json]``
 solves a scenario (default: the built-in Earth-Mars case of Fan et al. 2020), prints a table
 (or one JSON object with ``--json``) and writes ``result.json`` and two PNG plots into ``--out``
@@ -94,6 +98,9 @@ def _table(p: dict) -> str:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
+    if args.refine:
+        args.source = args.method or load_scenario(args.scenario).method
+        return cmd_refine(args)
     payload, result = solve_payload(args.scenario, args.method)
     out = Path(args.out) if args.out else Path("out") / payload["scenario"]
     files = []
@@ -108,6 +115,77 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(json.dumps(payload, allow_nan=False))
     else:
         print(_table(payload))
+        print("wrote " + ", ".join(str(f) for f in files))
+    return 0 if payload["success"] else 1
+
+
+def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: int | None,
+                   segments: int | None) -> tuple[dict, object, object]:
+    """Shape (unless ``source`` is naive), refine by the GPM, verify; return the payload, the
+    refined result and the shaped one (None for naive)."""
+    from .verify import verify
+
+    scenario = load_scenario(scenario_name)
+    gpm = scenario.gpm_problem(problem, nodes, segments)
+    payload: dict = {}
+    shaped = None
+    if source == "naive":
+        guess = gpm.naive_guess()
+    else:
+        payload["guess"], shaped = solve_payload(scenario_name, source)
+        if not shaped.success:
+            raise ValueError(f"from: the {source} shaping solve failed ({shaped.message}); try --from naive")
+        guess = gpm.guess_from_shaping(shaped)
+    refined = gpm.solve(guess)
+    payload.update(refined.summary())
+    payload["scenario"] = scenario.name
+    payload["from"] = source
+    ok = math.isfinite(refined.delta_v) and refined.success
+    payload["verify"] = (verify(refined).as_dict() if ok else {"position_error_km": None, "velocity_error_m_s": None})
+    ref = scenario.reference.get("gpm" if gpm.options.problem == "min-dv" else "gpops") or scenario.reference.get("gpm")
+    if ref:
+        payload["reference"] = ref
+    return _clean(payload), refined, shaped
+
+
+def _refine_table(p: dict) -> str:
+    def fmt(v, spec):
+        return "n/a" if v is None else format(v, spec)
+
+    g = p.get("guess")
+    rows = [("", "shaped" if g else "", "refined (GPM)")]
+    rows.append(("method / problem", g["method"] if g else "naive guess", p["problem"]))
+    rows.append(("success", str(g["success"]) if g else "", f"{p['success']} ({p['message']})"))
+    rows.append(("delta-V [km/s]", fmt(g and g["delta_v_km_s"], ".4f"), fmt(p["delta_v_km_s"], ".4f")))
+    rows.append(("TOF [days]", fmt(g and g["tof_days"], ".2f"), fmt(p["tof_days"], ".2f")))
+    rows.append(("final mass [kg]", "", fmt(p["final_mass_kg"], ".2f")))
+    rows.append(("iterations", str(g["iterations"]) if g else "", str(p["iterations"])))
+    rows.append(("solve time [s]", fmt(g and g["solve_time_s"], ".3f"), fmt(p["solve_time_s"], ".3f")))
+    pv = p["verify"]
+    rows.append(("verification", fmt(g and g["verify"]["position_error_km"], ".2e") + " km" if g else "",
+                 f"{fmt(pv['position_error_km'], '.2e')} km, {fmt(pv['velocity_error_m_s'], '.2e')} m/s"))
+    if "reference" in p:
+        ref = p["reference"]
+        rows.append(("paper", "", f"{ref.get('delta_v_km_s')} km/s, {ref.get('tof_days')} d ({ref.get('source', '')})"))
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    return "\n".join(f"{a:<{w0}}  {b:<{w1}}  {c}" for a, b, c in rows)
+
+
+def cmd_refine(args: argparse.Namespace) -> int:
+    source = getattr(args, "source", None) or args.method or load_scenario(args.scenario).method
+    payload, refined, shaped = refine_payload(args.scenario, source, args.problem, args.nodes, args.segments)
+    out = Path(args.out) if args.out else Path("out") / payload["scenario"]
+    _write_json(out / "refine.json", payload)
+    files = [out / "refine.json"]
+    if not args.no_plots and math.isfinite(refined.delta_v):
+        from .plots import plot_refined
+
+        files.append(plot_refined(refined, shaped, out / "refined.png"))
+    if args.json:
+        print(json.dumps(payload, allow_nan=False))
+    else:
+        print(_refine_table(payload))
         print("wrote " + ", ".join(str(f) for f in files))
     return 0 if payload["success"] else 1
 
@@ -129,10 +207,27 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--out", help="output folder (default: out/<scenario>/)")
     ps.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ps.add_argument("--no-plots", action="store_true", help="write result.json only")
+    ps.add_argument("--refine", action="store_true", help="refine the shaped trajectory by the GPM (as `refine`)")
+    _refine_args(ps)
     ps.set_defaults(func=cmd_solve)
+    pr = sub.add_parser("refine", help="refine a scenario by the Gauss pseudospectral method")
+    pr.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
+    pr.add_argument("--from", dest="source", choices=(*METHODS, "naive"),
+                    help="warm start: a shaping method or the naive guess (default: the scenario's method)")
+    pr.add_argument("--out", help="output folder (default: out/<scenario>/)")
+    pr.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    pr.add_argument("--no-plots", action="store_true", help="write refine.json only")
+    pr.set_defaults(func=cmd_refine, method=None)
+    _refine_args(pr)
     pl = sub.add_parser("list", help="list the built-in scenarios")
     pl.set_defaults(func=cmd_list)
     return parser
+
+
+def _refine_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--problem", choices=("min-dv", "min-fuel"), help="GPM problem (default: the scenario's)")
+    p.add_argument("--nodes", type=int, help="LG points per segment (default: the scenario's)")
+    p.add_argument("--segments", type=int, help="mesh segments (default: the scenario's)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -39,9 +39,12 @@ from .boundary import Transfer
 from .ephemeris import Body, FixedState, KeplerianBody, get_body
 from .epochs import iso_to_jd, mjd2000_to_jd
 from .nlp import ShapingProblem, SolverOptions, build_shape
+from .refine import PROBLEMS, GPMProblem, RefineOptions, Spacecraft
 
 METHODS = ("bezier", "fourier")
-_TOP_KEYS = {"name", "description", "transfer", "shape", "reference"}
+_TOP_KEYS = {"name", "description", "transfer", "shape", "reference", "spacecraft", "refine"}
+_SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
+_REFINE_KEYS = {"nodes", "segments", "problem"}
 _TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000",
                   "tof_days", "n_rev", "max_accel_m_s2"}
 _SHAPE_KEYS = {"method", "order", "nodes", "n_app", "limit_nodes", *METHODS}
@@ -76,6 +79,8 @@ class Scenario:
     description: str = ""
     reference: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    spacecraft: Spacecraft | None = None
+    refine: RefineOptions = field(default_factory=RefineOptions)
 
     def shape_config(self, method: str | None = None) -> ShapeConfig:
         method = method or self.method
@@ -91,6 +96,14 @@ class Scenario:
         shape = build_shape(sc.method, sc.orders, sc.nodes)
         opts = options or SolverOptions(n_app=sc.n_app, limit_nodes=sc.limit_nodes)
         return ShapingProblem(self.transfer, shape, opts)
+
+    def gpm_problem(self, problem: str | None = None, nodes: int | None = None,
+                    segments: int | None = None) -> GPMProblem:
+        """The :class:`shaping.refine.GPMProblem` of this scenario (its ``[refine]`` settings,
+        overridden by the arguments)."""
+        changes = {k: v for k, v in (("problem", problem), ("nodes", nodes), ("segments", segments)) if v is not None}
+        opts = replace(self.refine, **changes)
+        return GPMProblem(self.transfer, opts, self.spacecraft)
 
     def with_transfer(self, **changes) -> Scenario:
         """A copy with fields of the transfer replaced (validated again)."""
@@ -295,4 +308,24 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     ref = data.get("reference", {})
     if not isinstance(ref, dict):
         raise ConfigError("reference: expected a table")
-    return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source)
+    spacecraft = None
+    if "spacecraft" in data:
+        sp = data["spacecraft"]
+        if not isinstance(sp, dict):
+            raise ConfigError("spacecraft: expected a table")
+        _unknown(sp, _SPACECRAFT_KEYS, "spacecraft")
+        for k in ("mass_kg", "isp_s"):
+            if k not in sp:
+                raise ConfigError(f"spacecraft.{k}: missing")
+        vals = {k: _number(sp[k], f"spacecraft.{k}", positive=True) for k in _SPACECRAFT_KEYS if k in sp}
+        spacecraft = Spacecraft(vals["mass_kg"], vals["isp_s"], vals.get("max_thrust_n"))
+    rf = data.get("refine", {})
+    if not isinstance(rf, dict):
+        raise ConfigError("refine: expected a table")
+    _unknown(rf, _REFINE_KEYS, "refine")
+    problem = rf.get("problem", "min-dv")
+    if problem not in PROBLEMS:
+        raise ConfigError(f"refine.problem: unknown problem {problem!r}; choose from {', '.join(PROBLEMS)}")
+    refine = RefineOptions(nodes=_int(rf.get("nodes", 10), "refine.nodes", 4),
+                           segments=_int(rf.get("segments", 8), "refine.segments", 1), problem=problem)
+    return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source, spacecraft, refine)

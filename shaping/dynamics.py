@@ -23,3 +23,12 @@ def thrust_acceleration(st: ShapedStates, T, ops: Ops = NUMPY, mu: float = 1.0):
     a_th = (st.r * st.th2 + 2.0 * st.r1 * st.th1) * inv_t2
     a_z = st.z2 * inv_t2 + grav * st.z
     return a_r, a_th, a_z
+
+
+def two_body_rhs(pos, vel, accel, ops: Ops = NUMPY, mu: float = 1.0):
+    """Cartesian two-body equations with an applied acceleration: returns ``(r_dot, v_dot)``
+    as 3-tuples. Used by the verification and by the optimal-control refinement."""
+    x, y, z = pos
+    r2 = x * x + y * y + z * z
+    k = -mu / (r2 * ops.sqrt(r2))
+    return tuple(vel), (k * x + accel[0], k * y + accel[1], k * z + accel[2])

@@ -103,3 +103,43 @@ def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Pat
     _save(fig, path)
     plt.close(fig)
     return path
+
+
+def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
+    """Overlay of the shaped and the refined (GPM) trajectories and thrust-acceleration
+    magnitudes (like Figures 2-4 and 10-12 of Fan et al. 2020). ``shaped`` may be None."""
+    plt = _pyplot()
+    tr = refined.transfer
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 5.2))
+    arr = _orbit(tr.arrival, refined.departure_jd, refined.tof / DAY)
+    dep = _orbit(tr.departure, refined.departure_jd, refined.tof / DAY)
+    ax1.plot(dep[:, 0], dep[:, 1], color="tab:blue", lw=0.8, label=f"{tr.departure.name} orbit")
+    ax1.plot(arr[:, 0], arr[:, 1], color="tab:red", lw=0.8, label=f"{tr.arrival.name} orbit")
+    series = [("GPM", refined, "tab:red", 1.6)] + ([("shaped", shaped, "k", 1.0)] if shaped is not None else [])
+    for label, res, color, lw in series:
+        t = np.linspace(0.0, res.tof, 1500)
+        xyz = res.state(t)[:, :3] / AU
+        ax1.plot(xyz[:, 0], xyz[:, 1], color=color, lw=lw, ls="-" if label == "GPM" else "--", label=label)
+        a = np.linalg.norm(res.thrust(t), axis=1) * 1e4
+        ax2.plot(t / DAY, a, color=color, lw=lw, ls="-" if label == "GPM" else "--", label=label)
+    tn = refined.control_times()
+    ax2.plot(tn / DAY, np.linalg.norm(refined.thrust(tn), axis=1) * 1e4, ".", color="tab:red", ms=3,
+             label="GPM nodes (between them: Lagrange interpolant)")
+    if tr.max_accel is not None and refined.problem.options.problem == "min-dv":
+        ax2.axhline(tr.max_accel * 1e4, color="tab:gray", ls=":", lw=1.0, label="a_max")
+    ax1.set_aspect("equal")
+    ax1.set_xlabel("x [AU]")
+    ax1.set_ylabel("y [AU]")
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    ax2.set_xlabel("time from departure [days]")
+    ax2.set_ylabel("|thrust acceleration| [1e-4 m/s^2]")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
+    fig.suptitle(title or f"{tr.name}: GPM ({refined.problem.options.problem}) dV = {refined.delta_v / 1e3:.3f} km/s, "
+                 f"TOF = {refined.tof_days:.1f} d")
+    fig.tight_layout()
+    path = Path(path)
+    _save(fig, path)
+    plt.close(fig)
+    return path

@@ -90,6 +90,14 @@ class ShapingResult(OptimizeResult):
     def tof_days(self) -> float:
         return self.tof / DAY
 
+    @property
+    def transfer(self):
+        return self.problem.transfer
+
+    @property
+    def departure_jd(self) -> float:
+        return self.problem.transfer.departure_jd
+
     def summary(self) -> dict:
         """A JSON-ready dict of the scalar outcome (the keys of ``shaping solve --json``)."""
         tr = self.problem.transfer

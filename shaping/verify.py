@@ -9,7 +9,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .constants import MU_SUN
-from .result import ShapingResult
+from .dynamics import two_body_rhs
 
 
 @dataclass(frozen=True)
@@ -26,25 +26,28 @@ class Verification:
         return {"position_error_km": self.position_error_km, "velocity_error_m_s": self.velocity_error_m_s}
 
 
-def verify(result: ShapingResult, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
+def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     """Propagate from the departure body's state with DOP853 and the thrust acceleration of
     ``result`` evaluated at each integrator time (not only at the nodes).
 
-    The shape satisfies the equations of motion identically (inverse dynamics), so the errors
-    measure the boundary conditions and the integration, not the discretisation.
+    ``result`` is a :class:`shaping.result.ShapingResult` or a
+    :class:`shaping.refine.RefineResult`: anything with ``transfer``, ``departure_jd``, ``tof``
+    and ``thrust(t)`` (Cartesian acceleration, m/s^2). A shape satisfies the equations of motion
+    identically (inverse dynamics), so its errors measure the boundary conditions and the
+    integration; a refined trajectory's errors also measure its collocation.
     """
-    tr = result.problem.transfer
-    y0 = tr.departure.state_si(tr.departure_jd)
+    tr = result.transfer
+    jd0 = result.departure_jd
+    y0 = tr.departure.state_si(jd0)
     tof = float(result.tof)
 
     def rhs(t, y):
-        r = y[:3]
-        acc = -MU_SUN * r / np.linalg.norm(r) ** 3 + result.thrust(t)[0]
-        return np.concatenate([y[3:], acc])
+        rd, vd = two_body_rhs(y[:3], y[3:], result.thrust(t)[0], mu=MU_SUN)
+        return np.concatenate([rd, vd])
 
     sol = solve_ivp(rhs, (0.0, tof), y0, method="DOP853", rtol=rtol,
                     atol=np.array([atol_km * 1e3] * 3 + [atol_km * 1e-3] * 3))
     final = sol.y[:, -1]
-    target = tr.arrival.state_si(tr.departure_jd + tof / 86400.0)
+    target = tr.arrival.state_si(jd0 + tof / 86400.0)
     return Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
                         float(np.linalg.norm(final[3:] - target[3:])), final, target, int(sol.nfev))

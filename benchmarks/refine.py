@@ -1,0 +1,105 @@
+"""GPM refinement benchmark: per case, the Gauss pseudospectral solution warm-started from the
+Bezier shape, the Fourier shape and the naive guess, beside the papers' GPM / GPOPS rows.
+
+    python benchmarks/refine.py        # prints the table, rewrites its section of docs/benchmarks.md
+
+For the min-fuel cases F_max is max a(t) m(t) of the scenario's own shaping solution (Taheri
+2014 section 4.4); the naive start uses the same F_max so the three starts solve one problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _report import markdown_table, median, update_section  # noqa: E402
+
+from shaping import load_scenario, verify  # noqa: E402
+
+CASES = [
+    # (label, scenario, transfer changes, reference key)
+    ("Fan T1 GPM (min-dv)", "earth-mars", {}, "gpm"),
+    ("Fan T2 GPM (min-dv), N_rev 3", "earth-dionysus", {}, "gpm"),
+    ("Fan T2 GPM (min-dv), N_rev 4", "earth-dionysus", {"n_rev": 4}, "gpm"),
+    ("Taheri T4.2 GPOPS (min-fuel)", "earth-mars-ffs", {}, "gpops"),
+    ("Taheri T4.3 GPOPS (min-fuel)", "earth-1989ml", {}, "gpops"),
+    ("Taheri T4.4 GPOPS (min-fuel)", "earth-tempel1", {}, "gpops"),
+    ("Taheri T4.5 GPOPS (min-fuel)", "earth-dionysus-ffs", {}, "gpops"),
+]
+
+
+def run(label, name, changes, refkey, repeats):
+    sc = load_scenario(name)
+    if changes:
+        sc = sc.with_transfer(**changes)
+    rows = []
+    shaped = {m: sc.problem(m).solve() for m in ("bezier", "fourier") if m in sc.shapes}
+    base = sc.gpm_problem()
+    fmax = None
+    if base.options.problem == "min-fuel":
+        own = shaped[sc.method]
+        fmax = base._limit(base.guess_from_shaping(own)) * base.thrust_unit
+    sc = replace(sc, spacecraft=replace(sc.spacecraft, max_thrust_n=fmax)) if fmax else sc
+    for source in (*shaped, "naive"):
+        gpm = sc.gpm_problem()
+        if source != "naive" and not shaped[source].success:
+            rows.append((source, None, [], None))
+            continue
+        guess = gpm.naive_guess() if source == "naive" else gpm.guess_from_shaping(shaped[source])
+        results = [gpm.solve({**guess, "X": list(guess["X"]), "U": list(guess["U"])}) for _ in range(repeats)]
+        r = results[0]
+        v = verify(r) if r.success else None
+        rows.append((source, r, [o.solve_time for o in results], v))
+    return sc, rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--only")
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    table = []
+    for label, name, changes, refkey in CASES:
+        if args.only and args.only not in label:
+            continue
+        sc, rows = run(label, name, changes, refkey, args.repeats)
+        ref = sc.reference.get(refkey, {})
+        by = {src: r for src, r, _, _ in rows}
+        for src, r, times, v in rows:
+            if r is None:
+                table.append([label, src, "shaping failed"] + [""] * 9)
+                continue
+            pdv = ref.get("delta_v_km_s")
+            dv = r.delta_v / 1e3
+            diff = "" if pdv is None or not math.isfinite(dv) else f"{100 * (dv / pdv - 1):+.2f}%"
+            fewer = ""
+            if src != "naive" and by.get("naive") is not None:
+                nv = by["naive"]
+                fewer = "yes" if (r.success and (not nv.success or r.nit < nv.nit)) else "no"
+            table.append([
+                label, src, f"{dv:.4f}", f"{pdv}" if pdv else "n/a", diff, f"{r.tof_days:.2f}",
+                "n/a" if r.final_mass is None else f"{r.final_mass:.1f}", str(r.nit), f"{median(times):.2f}",
+                "yes" if r.success else f"no ({r.message[:30]})",
+                "n/a" if v is None else f"{v.position_error_km:.1e} km, {v.velocity_error_m_s:.1e} m/s", fewer])
+            print(" | ".join(table[-1]), flush=True)
+    headers = ["case", "warm start", "dV [km/s]", "paper dV", "diff", "TOF [d]", "m_f [kg]", "iter",
+               "median time [s]", "success", "verification", "beats naive"]
+    body = ("## GPM refinement: Fan et al. 2020 GPM rows, Taheri 2014 GPOPS rows\n\n"
+            f"`python benchmarks/refine.py` (median of {args.repeats} solves per start, one core; Fan et al. "
+            "report 1116 s (Earth-Mars) and 1674 s (Earth-Dionysus) for their GPM). Nodes and segments are "
+            "each scenario's `[refine]` table (80 and 120 LG points in all). `beats naive`: the shaping start "
+            "converges in fewer iterations than the naive one, or the naive one fails.\n\n"
+            + markdown_table(headers, table))
+    if not args.no_write:
+        print(f"wrote {update_section('refine', body)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

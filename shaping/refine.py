@@ -1,0 +1,495 @@
+"""Optimal-control refinement by the Gauss pseudospectral method (GPM), warm-started from a
+shaping result, a user guess or a naive guess.
+
+Transcription (Benson 2005; Rao et al. 2010, GPOPS): the time of flight is split into
+``segments`` equal phases; on each, the Cartesian state is a Lagrange polynomial through the
+phase start and the N Legendre-Gauss (LG) points, the dynamics are collocated at the LG points
+and the phase end follows by Gauss quadrature. Phases are joined by continuity; the first starts
+at the departure body's state, the last ends at the target's state at t0 + T (the target's
+ephemeris is the same CasADi kernel as the shaping NLP's, so it is differentiable in T and in a
+free departure date).
+
+Problems
+--------
+``min-dv``
+    Minimise the integral of |u| subject to |u| <= a_max (Fan et al. 2020's GPM), in the exact
+    smooth slack form |u_k|^2 <= s_k^2, 0 <= s_k <= a_max, minimise sum w_k s_k.
+``min-fuel``
+    Thrust-limited minimum fuel (Taheri 2014's GPOPS runs): state (r, v, m), control the thrust
+    vector F, m' = -s / (Isp g0) with |F| <= s <= F_max; maximise the final mass.
+
+Everything is canonical inside: DU, TU, masses in units of the initial mass, thrust in units of
+m0 * DU / TU^2.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import cumulative_trapezoid
+from scipy.optimize import OptimizeResult
+from scipy.special import roots_legendre
+
+from .backend import CASADI, NUMPY
+from .boundary import BoundaryModel, Transfer, cylindrical_to_cartesian
+from .constants import ACC_U, AU, DAY, G0, TU, VU
+from .dynamics import two_body_rhs
+
+PROBLEMS = ("min-dv", "min-fuel")
+
+#: Smoothing of |u| in the slack constraint sqrt(|u|^2 + eps^2) <= s (units of the control
+#: bound): a convex, smooth form of the cone |u| <= s, which IPOPT handles far better than the
+#: equivalent but nonconvex |u|^2 - s^2 <= 0. It biases delta-V by at most eps * a_max * T.
+EPS = 1e-3
+
+#: Status codes and texts of a refinement.
+STATUS = {
+    0: "converged",
+    1: "converged to an acceptable point (looser tolerance)",
+    2: "infeasible: no trajectory meets the limits and the boundary conditions",
+    3: "iteration limit reached before convergence",
+    4: "solver failed",
+}
+
+
+@dataclass(frozen=True)
+class Spacecraft:
+    """Mass, specific impulse and (optionally) maximum thrust for the min-fuel problem.
+
+    ``max_thrust_n = None`` takes F_max = max over the shaped trajectory of a(t) m(t), as
+    Taheri (2014) section 4.4 does.
+    """
+
+    mass_kg: float
+    isp_s: float
+    max_thrust_n: float | None = None
+
+    def __post_init__(self) -> None:
+        for key in ("mass_kg", "isp_s"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"spacecraft.{key}: must be a finite number > 0, got {v!r}")
+        v = self.max_thrust_n
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+                              or v <= 0):
+            raise ValueError(f"spacecraft.max_thrust_n: must be a finite number > 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    """GPM settings.
+
+    Parameters
+    ----------
+    nodes
+        LG points per segment (>= 4).
+    segments
+        Number of equal-length phases (mesh segments).
+    problem
+        ``"min-dv"`` or ``"min-fuel"``.
+    departure_window_days
+        ``(lo, hi)`` offsets in days of a free departure date around the transfer's, or None.
+    tol, max_iter
+        IPOPT tolerance and iteration limit.
+    """
+
+    nodes: int = 80
+    segments: int = 1
+    problem: str = "min-dv"
+    departure_window_days: tuple[float, float] | None = None
+    tol: float = 1e-8
+    max_iter: int = 3000
+
+    def __post_init__(self) -> None:
+        if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or self.nodes < 4:
+            raise ValueError(f"nodes: the GPM needs an integer >= 4 LG points, got {self.nodes!r}")
+        if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
+            raise ValueError(f"segments: need an integer >= 1, got {self.segments!r}")
+        if self.problem not in PROBLEMS:
+            raise ValueError(f"problem: unknown problem {self.problem!r}; choose from {', '.join(PROBLEMS)}")
+        w = self.departure_window_days
+        if w is not None and (len(w) != 2 or not all(math.isfinite(float(v)) for v in w) or w[0] > w[1]):
+            raise ValueError(f"departure_window_days: expected (lo, hi) with lo <= hi, got {w!r}")
+
+
+def lagrange_weights(points: np.ndarray) -> np.ndarray:
+    """Barycentric weights of a set of interpolation points."""
+    diff = points[:, None] - points[None, :]
+    np.fill_diagonal(diff, 1.0)
+    return 1.0 / np.prod(diff, axis=1)
+
+
+def differentiation_matrix(points: np.ndarray) -> np.ndarray:
+    """D with D[i, j] = l_j'(points[i]) for the Lagrange basis of ``points``."""
+    c = lagrange_weights(points)
+    diff = points[:, None] - points[None, :]
+    np.fill_diagonal(diff, 1.0)
+    D = (c[None, :] / c[:, None]) / diff
+    np.fill_diagonal(D, 0.0)
+    np.fill_diagonal(D, -D.sum(axis=1))
+    return D
+
+
+def lagrange_interpolate(points: np.ndarray, values: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Values of the Lagrange interpolant through ``(points, values)`` (rows) at ``x``."""
+    c = lagrange_weights(points)
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    d = x[:, None] - points[None, :]
+    exact = np.isclose(d, 0.0, atol=1e-14)
+    d[exact] = 1.0
+    k = c[None, :] / d
+    out = (k @ values) / k.sum(axis=1)[:, None]
+    rows, cols = np.nonzero(exact)
+    out[rows] = values[cols]
+    return out
+
+
+@dataclass(frozen=True)
+class _Mesh:
+    """LG points of one segment on [-1, 1], with the start point -1 prepended for the state."""
+
+    tau: np.ndarray
+    w: np.ndarray
+    D: np.ndarray  # (N, N + 1) on the points [-1, tau]
+    state_points: np.ndarray
+
+    @classmethod
+    def build(cls, n: int) -> _Mesh:
+        tau, w = roots_legendre(n)
+        pts = np.concatenate([[-1.0], tau])
+        return cls(tau, w, differentiation_matrix(pts)[1:], pts)
+
+
+class RefineResult(OptimizeResult):
+    """Outcome of :meth:`GPMProblem.solve`, in the style of :class:`shaping.ShapingResult`.
+
+    Attributes: ``success, status, message, nit, fun, delta_v`` (m/s; min-fuel: the rocket
+    equation's), ``tof`` (s), ``final_mass`` (kg, None for min-dv), ``max_thrust`` (N, min-fuel),
+    ``max_accel_ratio`` (min-dv), ``solve_time``, ``departure_jd``. Sampling methods take times
+    in seconds from departure and use the Lagrange interpolants of each segment.
+    """
+
+    def _segment(self, t):
+        t = np.atleast_1d(np.asarray(t, dtype=float)) / TU
+        h = self.T / self.problem.options.segments
+        k = np.clip((t // h).astype(int), 0, self.problem.options.segments - 1)
+        tau = 2.0 * (t - k * h) / h - 1.0
+        return k, tau
+
+    def _interp(self, t, which: str) -> np.ndarray:
+        k, tau = self._segment(t)
+        mesh = self.problem.mesh
+        out = np.empty((k.size, self.X[0].shape[1] if which == "x" else 3))
+        for seg in np.unique(k):
+            sel = k == seg
+            if which == "x":
+                out[sel] = lagrange_interpolate(mesh.state_points, self.X[seg], tau[sel])
+            else:
+                out[sel] = lagrange_interpolate(mesh.tau, self.U[seg], tau[sel])
+        return out
+
+    def state(self, t) -> np.ndarray:
+        """Cartesian ``[x, y, z, vx, vy, vz]`` (m, m/s) at times ``t``."""
+        x = self._interp(t, "x")
+        return np.column_stack([x[:, :3] * AU, x[:, 3:6] * VU])
+
+    def mass(self, t) -> np.ndarray | None:
+        """Mass (kg) at times ``t`` (min-fuel only)."""
+        if self.problem.options.problem != "min-fuel":
+            return None
+        return self._interp(t, "x")[:, 6] * self.problem.spacecraft.mass_kg
+
+    def control(self, t) -> np.ndarray:
+        """The control at times ``t``: acceleration (m/s^2) for min-dv, thrust (N) for min-fuel."""
+        u = self._interp(t, "u")
+        if self.problem.options.problem == "min-fuel":
+            return u * self.problem.thrust_unit
+        return u * ACC_U
+
+    def thrust(self, t) -> np.ndarray:
+        """Cartesian thrust acceleration (m/s^2) at times ``t``."""
+        u = self._interp(t, "u")
+        if self.problem.options.problem == "min-fuel":
+            m = self._interp(t, "x")[:, 6:7]
+            return u / m * ACC_U
+        return u * ACC_U
+
+    def control_times(self) -> np.ndarray:
+        """Times (s) of the LG collocation points, where the control is a decision variable."""
+        return self.problem.node_times(self.T)[:, 1:].ravel() * TU
+
+    @property
+    def transfer(self) -> Transfer:
+        return self.problem.transfer
+
+    @property
+    def tof_days(self) -> float:
+        return self.tof / DAY
+
+    def summary(self) -> dict:
+        return {
+            "success": bool(self.success), "status": int(self.status), "message": self.message,
+            "problem": self.problem.options.problem, "delta_v_km_s": self.delta_v / 1e3,
+            "tof_days": self.tof_days, "final_mass_kg": self.final_mass,
+            "max_thrust_n": self.max_thrust, "max_accel_ratio": self.max_accel_ratio,
+            "iterations": int(self.nit), "solve_time_s": self.solve_time, "setup_time_s": self.setup_time,
+            "departure_jd": self.departure_jd, "nodes": self.problem.options.nodes,
+            "segments": self.problem.options.segments, "warm_start": self.guess_kind,
+        }
+
+
+class GPMProblem:
+    """A Gauss pseudospectral transcription of a transfer.
+
+    NLP variables (canonical, scaled as noted): per segment the states at the start and the N LG
+    points (ns = 6 or 7 per point), the controls (3 per LG point, in units of ``u_ref``), the
+    slacks (1 per LG point, units of ``u_ref``); then T (units of ``T_ref``) and, with a
+    departure window, the departure offset (TU).
+
+    Parameters
+    ----------
+    transfer
+        The transfer (its time-of-flight bounds bound T; its limit is the min-dv limit).
+    options
+        :class:`RefineOptions`.
+    spacecraft
+        Required for ``min-fuel``.
+    """
+
+    def __init__(self, transfer: Transfer, options: RefineOptions | None = None,
+                 spacecraft: Spacecraft | None = None) -> None:
+        t0 = time.perf_counter()
+        self.transfer = transfer
+        self.options = options or RefineOptions()
+        self.spacecraft = spacecraft
+        if self.options.problem == "min-fuel" and spacecraft is None:
+            raise ValueError("spacecraft: the min-fuel problem needs a [spacecraft] table (mass_kg, isp_s)")
+        self.mesh = _Mesh.build(self.options.nodes)
+        self.ns = 7 if self.options.problem == "min-fuel" else 6
+        self.boundary = BoundaryModel(transfer)
+        self.T_ref = self.boundary.tof_ref
+        if spacecraft is not None:
+            self.thrust_unit = spacecraft.mass_kg * ACC_U  # N per canonical thrust unit
+            self.c = spacecraft.isp_s * G0 / VU
+        self.setup_time = time.perf_counter() - t0
+        self._graph = None
+        self._u_ref = None
+        self.eps = EPS
+
+    # ------------------------------------------------------------------ guesses
+    def node_times(self, T: float) -> np.ndarray:
+        """Times (TU) of every state point, segment by segment: shape (segments, N + 1)."""
+        K = self.options.segments
+        h = T / K
+        return np.array([k * h + (self.mesh.state_points + 1.0) * h / 2.0 for k in range(K)])
+
+    def guess_from_shaping(self, result) -> dict:
+        """States, controls and T interpolated from a shaping result onto the nodes; the mass
+        from integrating m' = -m |a| / (Isp g0) along the shaped acceleration."""
+        T = float(result.tof) / TU
+        times = self.node_times(T)
+        ctrl_t = times[:, 1:]
+        X = [np.column_stack([result.state(tk * TU)[:, :3] / AU, result.state(tk * TU)[:, 3:] / VU])
+             for tk in times]
+        A = [result.thrust(tk * TU) / ACC_U for tk in ctrl_t]
+        if self.ns == 7:
+            fine = np.linspace(0.0, T, 4001)
+            amag = np.linalg.norm(result.thrust(fine * TU), axis=1) / ACC_U
+            m = np.exp(-cumulative_trapezoid(amag, fine, initial=0.0) / self.c)
+            X = [np.column_stack([x, np.interp(tk, fine, m)]) for x, tk in zip(X, times, strict=True)]
+            U = [a * np.interp(tk, fine, m)[:, None] for a, tk in zip(A, ctrl_t, strict=True)]
+        else:
+            U = A
+        return {"T": T, "X": X, "U": U, "kind": "shaping"}
+
+    def naive_guess(self) -> dict:
+        """Straight interpolation of the boundary states in cylindrical coordinates (r, theta with
+        the revolutions of the transfer, z and their rates), zero control, T at its reference."""
+        T = self.T_ref
+        dep = np.array(self.boundary.departure)
+        arr = np.array([float(v) for v in self.boundary.arrival_state(T)])
+        X = []
+        for tk in self.node_times(T):
+            f = (tk / T)[:, None]
+            cyl = dep[None, :] * (1 - f) + arr[None, :] * f
+            pos, vel = cylindrical_to_cartesian(*cyl.T)
+            x = np.column_stack([*pos, *vel])
+            if self.ns == 7:
+                x = np.column_stack([x, np.ones(len(tk))])
+            X.append(x)
+        U = [np.zeros((self.options.nodes, 3)) for _ in range(self.options.segments)]
+        return {"T": T, "X": X, "U": U, "kind": "naive"}
+
+    # ------------------------------------------------------------------ the NLP
+    def _limit(self, guess: dict) -> float:
+        """The control bound in canonical units: a_max (min-dv) or F_max (min-fuel)."""
+        if self.options.problem == "min-dv":
+            if self.transfer.max_accel is None:
+                return math.inf
+            return self.transfer.max_accel_canonical
+        if self.spacecraft.max_thrust_n is not None:
+            return self.spacecraft.max_thrust_n / self.thrust_unit
+        if guess["kind"] == "naive":
+            raise ValueError("spacecraft.max_thrust_n: needed when the min-fuel refinement starts from the naive "
+                             "guess (otherwise F_max = max a(t) m(t) of the shaped trajectory)")
+        return max(float(np.max(np.linalg.norm(u, axis=1))) for u in guess["U"])
+
+    def _build(self, u_ref: float) -> None:
+        N, K, ns = self.options.nodes, self.options.segments, self.ns
+        mesh = self.mesh
+        Xv = [ca.SX.sym(f"X{k}", N + 1, ns) for k in range(K)]
+        Uv = [ca.SX.sym(f"U{k}", N, 3) for k in range(K)]
+        Sv = [ca.SX.sym(f"S{k}", N) for k in range(K)]
+        Ts = ca.SX.sym("Ts")
+        dts = ca.SX.sym("dt0")
+        T = Ts * self.T_ref
+        jd0 = self.transfer.departure_jd + dts * (TU / DAY)
+        dep_pos, dep_vel = self.transfer.departure.state(jd0, CASADI)
+        arr_pos, arr_vel = self.transfer.arrival.state(jd0 + T * (TU / DAY), CASADI)
+        h = T / K
+        D = ca.DM(mesh.D)
+        w = ca.DM(mesh.w)
+        g, lbg, ubg = [], [], []
+
+        def eq(expr):
+            g.append(ca.vec(expr))
+            n = g[-1].shape[0]
+            lbg.append(np.zeros(n))
+            ubg.append(np.zeros(n))
+
+        eq(Xv[0][0, :6].T - ca.vertcat(*dep_pos, *dep_vel))
+        if ns == 7:
+            eq(Xv[0][0, 6] - 1.0)
+        obj = 0
+        for k in range(K):
+            X, U, S = Xv[k], Uv[k] * u_ref, Sv[k] * u_ref
+            pos = [X[1:, i] for i in range(3)]
+            vel = [X[1:, 3 + i] for i in range(3)]
+            if ns == 7:
+                m = X[1:, 6]
+                acc = [U[:, i] / m for i in range(3)]
+            else:
+                acc = [U[:, i] for i in range(3)]
+            rd, vd = two_body_rhs(pos, vel, acc, CASADI)
+            F = ca.horzcat(*rd, *vd, *([-S / self.c] if ns == 7 else []))
+            eq(ca.mtimes(D, X) - h / 2 * F)
+            end = X[0, :] + h / 2 * ca.mtimes(w.T, F)
+            if k + 1 < K:
+                eq(Xv[k + 1][0, :] - end)
+            else:
+                eq(end[:6].T - ca.vertcat(*arr_pos, *arr_vel))
+                final_mass = end[6] if ns == 7 else None
+            g.append(ca.sqrt(ca.sum2(Uv[k] * Uv[k]) + self.eps**2) - Sv[k])
+            lbg.append(np.full(N, -np.inf))
+            ubg.append(np.zeros(N))
+            obj = obj + h / 2 * ca.dot(w, S)
+        f = -final_mass if ns == 7 else obj
+        wvars = ca.vertcat(*[ca.vec(X) for X in Xv], *[ca.vec(U) for U in Uv], *Sv, Ts, dts)
+        self._graph = {
+            "solver": ca.nlpsol("gpm", "ipopt", {"x": wvars, "f": f, "g": ca.vertcat(*g)}, {
+                "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.tol": self.options.tol, "ipopt.max_iter": self.options.max_iter,
+                "ipopt.mu_strategy": "adaptive"}),
+            "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg),
+            "obj": ca.Function("obj", [wvars], [obj]),
+        }
+        self._u_ref = u_ref
+
+    def _pack(self, guess: dict, u_ref: float, limit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        N, K = self.options.nodes, self.options.segments
+        Xs = [np.asarray(x, float).reshape(N + 1, self.ns) for x in guess["X"]]
+        Us = [np.asarray(u, float).reshape(N, 3) / u_ref for u in guess["U"]]
+        Ss = [np.linalg.norm(u, axis=1) for u in Us]
+        if math.isfinite(limit):
+            Ss = [np.minimum(s, limit / u_ref) for s in Ss]
+        w0 = np.concatenate([*(x.ravel(order="F") for x in Xs), *(u.ravel(order="F") for u in Us), *Ss,
+                             [guess["T"] / self.T_ref, 0.0]])
+        n = w0.size
+        lbx, ubx = np.full(n, -np.inf), np.full(n, np.inf)
+        off = K * (N + 1) * self.ns + K * N * 3
+        lbx[off:off + K * N] = 0.0
+        if math.isfinite(limit):
+            ubx[off:off + K * N] = limit / u_ref
+        lo, hi = self.transfer.tof_bounds
+        lbx[-2], ubx[-2] = lo / self.T_ref, hi / self.T_ref
+        win = self.options.departure_window_days
+        lbx[-1], ubx[-1] = (0.0, 0.0) if win is None else (win[0] * DAY / TU, win[1] * DAY / TU)
+        if self.ns == 7:  # the mass stays positive
+            for k in range(K):
+                start = k * (N + 1) * self.ns + 6 * (N + 1)
+                lbx[start:start + N + 1] = 1e-3
+        return w0, lbx, ubx
+
+    def solve(self, guess: dict) -> RefineResult:
+        """Solve from a guess (:meth:`guess_from_shaping`, :meth:`naive_guess`, or a dict with
+        ``T`` (TU), ``X`` (per segment, (N + 1, ns) canonical states) and ``U`` (per segment,
+        (N, 3) canonical controls))."""
+        t_start = time.perf_counter()
+        for key in ("T", "X", "U"):
+            if key not in guess:
+                raise ValueError(f"guess: missing {key!r}")
+        if len(guess["X"]) != self.options.segments or len(guess["U"]) != self.options.segments:
+            raise ValueError(f"guess: expected {self.options.segments} segments of X and U")
+        guess.setdefault("kind", "user")
+        limit = self._limit(guess)
+        u_ref = limit if math.isfinite(limit) else max(1e-3, max(float(np.max(np.abs(u))) for u in guess["U"]))
+        if self._graph is None or self._u_ref != u_ref:
+            self._build(u_ref)
+        self.u_limit = limit
+        w0, lbx, ubx = self._pack(guess, u_ref, limit)
+        setup = time.perf_counter() - t_start + self.setup_time
+        t0 = time.perf_counter()
+        try:
+            sol = self._graph["solver"](x0=w0, lbx=lbx, ubx=ubx, lbg=self._graph["lbg"], ubg=self._graph["ubg"])
+            stats = self._graph["solver"].stats()
+            wopt = np.asarray(sol["x"]).ravel()
+            err = None
+        except RuntimeError as exc:
+            stats, wopt, err = {"return_status": "evaluation error", "iter_count": 0}, w0, str(exc).splitlines()[0]
+        dt = time.perf_counter() - t0
+        return self._result(wopt, stats, dt, setup, guess["kind"], err)
+
+    def _result(self, w, stats, solve_time, setup, kind, err) -> RefineResult:
+        N, K, ns = self.options.nodes, self.options.segments, self.ns
+        off = 0
+        X, U = [], []
+        for _ in range(K):
+            X.append(w[off:off + (N + 1) * ns].reshape(N + 1, ns, order="F"))
+            off += (N + 1) * ns
+        for _ in range(K):
+            U.append(w[off:off + N * 3].reshape(N, 3, order="F") * self._u_ref)
+            off += N * 3
+        T = float(w[-2]) * self.T_ref
+        jd0 = self.transfer.departure_jd + float(w[-1]) * TU / DAY
+        st = str(stats.get("return_status", ""))
+        status = {"Solve_Succeeded": 0, "Solved_To_Acceptable_Level": 1, "Infeasible_Problem_Detected": 2,
+                  "Maximum_Iterations_Exceeded": 3}.get(st, 4)
+        msg = STATUS[status] + ("" if status in (0, 1) else f" (IPOPT: {st}{'; ' + err if err else ''})")
+        umag = np.concatenate([np.linalg.norm(u, axis=1) for u in U])
+        if ns == 7:
+            mf = float(self._end_state(X[-1], U[-1], T)[6])
+            final_mass = mf * self.spacecraft.mass_kg
+            dv = self.c * VU * math.log(1.0 / mf) if mf > 0 else math.inf
+            ratio, fmax = None, float(np.max(umag)) * self.thrust_unit
+        else:
+            final_mass, fmax = None, None
+            dv = float(sum(T / K / 2 * self.mesh.w @ np.linalg.norm(u, axis=1) for u in U)) * VU
+            ratio = None if not math.isfinite(self.u_limit) else float(np.max(umag)) / self.u_limit
+        res = RefineResult(success=status in (0, 1), status=status, message=msg, nit=int(stats.get("iter_count", 0)),
+                           fun=dv / VU, x=w, delta_v=dv, tof=T * TU, final_mass=final_mass, max_thrust=fmax,
+                           max_accel_ratio=ratio, solve_time=solve_time, setup_time=setup, departure_jd=jd0,
+                           X=X, U=U, T=T, problem=self, guess_kind=kind)
+        return res
+
+    def _end_state(self, X, U, T):
+        """Gauss-quadrature end state of the last segment (numpy)."""
+        h = T / self.options.segments
+        pos, vel = X[1:, :3].T, X[1:, 3:6].T
+        acc = U.T / X[1:, 6] if self.ns == 7 else U.T
+        rd, vd = two_body_rhs(tuple(pos), tuple(vel), tuple(acc), NUMPY)
+        F = np.column_stack([*rd, *vd, *([-np.linalg.norm(U, axis=1) / self.c] if self.ns == 7 else [])])
+        return X[0] + h / 2 * self.mesh.w @ F

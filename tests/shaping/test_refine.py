@@ -1,0 +1,116 @@
+"""Gauss pseudospectral refinement (issue 3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.special import roots_legendre
+
+from shaping import FixedState, KeplerianBody, Transfer, get_body, load_scenario, verify
+from shaping.constants import AU, DAY, TU
+from shaping.refine import GPMProblem, RefineOptions, Spacecraft, differentiation_matrix, lagrange_interpolate
+
+# Fan et al. 2020, Table 1 (GPM row): 5.674 km/s at 889.11 days; "within 0.5% counts" (issue 3)
+FAN_EM_GPM_DV_KM_S = 5.674
+
+
+@pytest.mark.parametrize("n", [4, 10, 20])
+def test_collocation_is_exact_for_polynomials(n):
+    tau, w = roots_legendre(n)
+    pts = np.concatenate([[-1.0], tau])
+    D = differentiation_matrix(pts)[1:]
+    rng = np.random.default_rng(n)
+    c = rng.normal(size=n + 1)  # x(tau) of degree n: its derivative is collocated exactly
+    x = np.polynomial.polynomial.polyval(pts, c)
+    dx = np.polynomial.polynomial.polyval(tau, np.polynomial.polynomial.polyder(c))
+    np.testing.assert_allclose(D @ x, dx, atol=1e-9 * np.max(np.abs(dx)))
+    # Gauss quadrature gives the end value exactly for x' of degree <= 2n - 1
+    assert x[0] + w @ dx == pytest.approx(np.polynomial.polynomial.polyval(1.0, c), abs=1e-10)
+    xs = np.linspace(-1, 1, 7)
+    np.testing.assert_allclose(lagrange_interpolate(pts, x[:, None], xs)[:, 0],
+                               np.polynomial.polynomial.polyval(xs, c), atol=1e-9)
+
+
+def test_coast_arc_matches_kepler_propagation():
+    body = KeplerianBody.from_elements("orbit", 1.3, 0.2, 5.0, 40.0, 60.0, 10.0, 2460000.0)
+    T_days = 300.0
+    target = FixedState.from_si("there", body.state_si(2460000.0 + T_days))
+    tr = Transfer(body, target, 2460000.0, (T_days, T_days), n_rev=0, max_accel=1e-4)
+    g = GPMProblem(tr, RefineOptions(nodes=12, segments=4))
+    T = T_days * DAY / TU
+    # start from the coast itself, perturbed: the transcription must come back to it
+    X = [np.column_stack([body.state_si(2460000.0 + tk * TU / DAY)[:, :3] / AU,
+                          body.state_si(2460000.0 + tk * TU / DAY)[:, 3:] / (AU / TU)]) * 1.001
+         for tk in g.node_times(T)]
+    r = g.solve({"T": T, "X": X, "U": [np.full((12, 3), 1e-4)] * 4})
+    assert r.success, r.message
+    assert r.delta_v < 0.05  # m/s: a coast, up to the smoothing of |u|
+    t = g.node_times(r.T).ravel() * TU
+    np.testing.assert_allclose(r.state(t)[:, :3] / AU, body.state_si(2460000.0 + t / DAY)[:, :3] / AU, atol=1e-8)
+
+
+@pytest.fixture(scope="module")
+def em_refined():
+    sc = load_scenario("earth-mars")
+    shaped = sc.problem("bezier").solve()
+    gpm = sc.gpm_problem()
+    return shaped, gpm, gpm.solve(gpm.guess_from_shaping(shaped))
+
+
+def test_earth_mars_min_dv_reproduces_fan_gpm(em_refined):
+    shaped, gpm, r = em_refined
+    assert r.success, r.message
+    assert r.delta_v / 1e3 <= FAN_EM_GPM_DV_KM_S * 1.005
+    assert r.delta_v < shaped.delta_v
+    assert r.max_accel_ratio <= 1 + 1e-6
+    assert 850 < r.tof_days < 950  # Fan et al.: 889.11 days
+    # bang-bang-like: most of the time at the limit or coasting
+    a = np.linalg.norm(r.control(r.control_times()), axis=1) / gpm.transfer.max_accel
+    assert np.mean((a > 0.95) | (a < 0.05)) > 0.8
+    v = verify(r)
+    assert v.position_error_km < 1e4 and v.velocity_error_m_s < 1.0
+
+
+def test_shaping_warm_start_beats_naive(em_refined):
+    _, gpm, r = em_refined
+    naive = gpm.solve(gpm.naive_guess())
+    assert not naive.success or naive.nit > r.nit
+
+
+def test_min_fuel_mass_and_thrust_limit():
+    sc = load_scenario("earth-mars")
+    shaped = sc.problem("bezier").solve()
+    gpm = sc.gpm_problem(problem="min-fuel")
+    r = gpm.solve(gpm.guess_from_shaping(shaped))
+    assert r.success, r.message
+    m0 = sc.spacecraft.mass_kg
+    assert 0 < r.final_mass < m0
+    assert r.delta_v == pytest.approx(sc.spacecraft.isp_s * 9.80665 * math.log(m0 / r.final_mass), rel=1e-12)
+    fmax = np.max(np.linalg.norm(r.control(r.control_times()), axis=1))
+    assert fmax <= r.max_thrust * (1 + 1e-6)
+    assert r.delta_v < shaped.delta_v
+
+
+def test_bad_input_names_the_field():
+    tr = load_scenario("earth-mars").transfer
+    with pytest.raises(ValueError, match="spacecraft"):
+        GPMProblem(tr, RefineOptions(problem="min-fuel"))
+    with pytest.raises(ValueError, match="nodes"):
+        RefineOptions(nodes=3)
+    with pytest.raises(ValueError, match="problem"):
+        RefineOptions(problem="max-fun")
+    with pytest.raises(ValueError, match="spacecraft.isp_s"):
+        Spacecraft(1000.0, -5.0)
+    g = GPMProblem(tr, RefineOptions(problem="min-fuel"), Spacecraft(1000.0, 3000.0))
+    with pytest.raises(ValueError, match="spacecraft.max_thrust_n"):
+        g.solve(g.naive_guess())
+
+
+def test_infeasible_refinement_is_reported():
+    tr = Transfer(get_body("earth"), get_body("mars"), 2461102.0, (300.0, 300.0), n_rev=0, max_accel=1e-6)
+    g = GPMProblem(tr, RefineOptions(nodes=8, segments=4, max_iter=300))
+    r = g.solve(g.naive_guess())
+    assert not r.success
+    assert "IPOPT" in r.message
