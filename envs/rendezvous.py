@@ -1,0 +1,206 @@
+"""The shaping rendezvous environment: one step chooses the whole shape.
+
+The problem, its observation and the action-to-decision-vector map live in
+:class:`ShapedTask`, which :mod:`agents.warmstart` reuses so that a trained policy produces
+an ``x0`` for exactly the decision vector of :class:`shaping.ShapingProblem`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
+from shaping.constants import TU
+
+from .tasks import TaskDistribution
+
+OBS_DIM = 29
+#: Free-coefficient offsets are ``OFFSET_SCALE * action * problem.scale`` (the NLP's own scale).
+OFFSET_SCALE = 0.1
+#: Largest revolution offset from eq. (5) the action can choose.
+MAX_REV_OFFSET = 1
+
+
+class ShapedTask:
+    """A transfer with its shaping problems for the N_rev candidates of the action.
+
+    Parameters
+    ----------
+    transfer
+        The problem (``n_rev = "auto"`` is resolved by eq. (5) of Fan et al.).
+    method, orders, nodes, n_app
+        The shape model (fixed per environment, so the action dimension is fixed).
+    """
+
+    def __init__(self, transfer: Transfer, method: str, orders, nodes: int, n_app: int) -> None:
+        self.transfer = transfer
+        self.shape = build_shape(method, tuple(orders), nodes)
+        self.options = SolverOptions(n_app=n_app)
+        base = ShapingProblem(transfer, self.shape, self.options)
+        self.base = base
+        self.n_rev0 = base.boundary.n_rev
+        self._problems = {self.n_rev0: base}
+
+    @property
+    def action_dim(self) -> int:
+        return self.shape.n_free + 2
+
+    def problem(self, n_rev: int) -> ShapingProblem:
+        if n_rev not in self._problems:
+            self._problems[n_rev] = ShapingProblem(replace(self.transfer, n_rev=n_rev), self.shape, self.options)
+        return self._problems[n_rev]
+
+    def observation(self) -> np.ndarray:
+        """Normalised problem features (see the environment's table)."""
+        bm = self.base.boundary
+        d = bm.departure
+        a = [float(v) for v in bm.arrival_state(bm.tof_ref)]
+        lin = self.transfer.arrival.linear_elements(self.transfer.departure_jd)
+        el = np.zeros(9) if lin is None else np.array([
+            lin[0] / 2.5, lin[2], lin[4] / 0.25, math.cos(lin[6]), math.sin(lin[6]), math.cos(lin[8]),
+            math.sin(lin[8]), math.cos(lin[10]), math.sin(lin[10])])
+        lo, hi = self.transfer.tof_days
+        amax = self.transfer.max_accel or 1e-3
+        feats = [d[0], math.cos(d[1]), math.sin(d[1]), 10 * d[2], 10 * d[3], d[4], 10 * d[5],
+                 a[0], math.cos(a[1]), math.sin(a[1]), 10 * a[2], 10 * a[3], a[4], 10 * a[5],
+                 (a[1] - d[1]) / (2 * math.pi) / 10, self.n_rev0 / 10, *el, math.log10(amax / 1e-4),
+                 lo / 1000, hi / 1000, bm.tof_ref * TU / 86400 / 1000]
+        return np.clip(np.nan_to_num(np.asarray(feats, dtype=np.float32)), -10, 10)
+
+    def decode(self, action) -> tuple[ShapingProblem, np.ndarray]:
+        """The problem (chosen N_rev) and decision vector ``x = [X, T]`` of an action in [-1, 1]."""
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        n_rev = max(0, self.n_rev0 + int(np.rint(a[-1] * (MAX_REV_OFFSET + 0.49))))
+        p = self.problem(n_rev)
+        lo, hi = self.transfer.tof_bounds
+        T = lo + (a[-2] + 1.0) / 2.0 * (hi - lo)
+        x = p.x_paper.copy()
+        x[:-1] += OFFSET_SCALE * a[:-2] * p.scale[:-1]
+        x[-1] = T
+        return p, x
+
+    def encode(self, problem: ShapingProblem, x: np.ndarray) -> np.ndarray:
+        """The action that decodes to ``(problem, x)`` (clipped to [-1, 1]): the inverse of
+        :meth:`decode`, used to turn NLP optima into behaviour-cloning targets."""
+        lo, hi = self.transfer.tof_bounds
+        a = np.empty(self.action_dim)
+        a[:-2] = (x[:-1] - problem.x_paper[:-1]) / (OFFSET_SCALE * problem.scale[:-1])
+        a[-2] = 0.0 if hi == lo else 2.0 * (x[-1] - lo) / (hi - lo) - 1.0
+        a[-1] = (problem.boundary.n_rev - self.n_rev0) / (MAX_REV_OFFSET + 0.49)
+        return np.clip(a, -1.0, 1.0)
+
+
+class ShapingRendezvousEnv(gym.Env):
+    """Choose a shaped low-thrust rendezvous in one step.
+
+    ## Description
+    Each episode is one transfer problem drawn from a task distribution
+    (:class:`envs.tasks.TaskDistribution`). The single action sets the free shape coefficients
+    (as offsets from the papers' cubic initial guess), the time of flight and the revolution
+    count; the shape is evaluated with the shaping NLP's own graph
+    (:meth:`shaping.ShapingProblem.evaluate`) and the episode ends.
+
+    ## Observation Space
+    ``Box(-10, 10, (29,), float32)``:
+
+    | index | feature | unit / scaling |
+    |---|---|---|
+    | 0-6 | departure r, cos theta, sin theta, z, r_dot, theta_dot, z_dot | AU; -; -; 10 AU; 10 AU/TU; rad/TU; 10 AU/TU |
+    | 7-13 | arrival state at the reference TOF, same layout | same |
+    | 14 | (theta_f - theta_i) / (2 pi) / 10 at the reference TOF | revolutions / 10 |
+    | 15 | N_rev by eq. (5) / 10 | - |
+    | 16-24 | target a / 2.5 AU, e, i / 0.25 rad, cos/sin of raan, argp, M at departure | zeros for a fixed point |
+    | 25 | log10(a_max / 1e-4 m/s^2) | - |
+    | 26-28 | TOF min, max, reference (T_APP) | 1000 days |
+
+    (TU = 58.13 days, the canonical time unit.)
+
+    ## Action Space
+    ``Box(-1, 1, (n_free + 2,), float32)``: ``n_free`` offsets of the free coefficients,
+    ``x = x_paper + 0.1 * a * scale`` with ``scale`` the NLP's variable scale (1 AU for r, the
+    arrival azimuth for theta, the larger |z| boundary value for z); the time of flight
+    ``T = T_min + (a + 1) / 2 (T_max - T_min)``; the revolution offset ``round(1.49 a)`` in
+    {-1, 0, 1} added to eq. (5)'s count (never below 0).
+
+    ## Reward
+    ``-min(dV / dv_scale, 10) - penalty * max(0, max|a| / a_max - 1)`` with the peak taken at the
+    nodes (``dv_scale`` = 10 km/s, ``penalty`` = 1 by default); a non-physical shape (r <= 0 or
+    non-finite at a node) gets ``-invalid_reward`` (20). The reward lies in [-20, 0] up to the
+    violation term, which is capped at 10.
+
+    ## Starting State
+    A problem drawn from the task distribution with the environment's generator.
+
+    ## Episode End
+    After one step (``terminated = True``).
+
+    ## Arguments
+    ``method`` (``"bezier"`` or ``"fourier"``), ``orders`` (r, theta, z), ``nodes``, ``n_app``,
+    ``task`` (a :class:`TaskDistribution` or a dict of its fields), ``dv_scale_km_s``,
+    ``penalty``, ``invalid_reward``.
+
+    ## Version History
+    * v0: first version.
+
+    >>> import gymnasium as gym, envs
+    >>> env = gym.make("shaping/BezierRendezvous-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape
+    (29,)
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, method: str = "bezier", orders=None, nodes: int = 90, n_app: int = 300,
+                 task: TaskDistribution | dict | None = None, dv_scale_km_s: float = 10.0,
+                 penalty: float = 1.0, invalid_reward: float = 20.0) -> None:
+        super().__init__()
+        if orders is None:
+            orders = (12, 12, 8) if method == "bezier" else (6, 6, 4)
+        if dv_scale_km_s <= 0 or penalty < 0 or invalid_reward <= 0:
+            raise ValueError("dv_scale_km_s and invalid_reward must be > 0 and penalty >= 0")
+        self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
+        self.task_distribution = TaskDistribution.from_dict(task)
+        self.dv_scale = dv_scale_km_s * 1e3
+        self.penalty = penalty
+        self.invalid_reward = invalid_reward
+        n_free = build_shape(method, self.orders, self.nodes).n_free
+        self.observation_space = spaces.Box(-10.0, 10.0, (OBS_DIM,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (n_free + 2,), np.float32)
+        self.task: ShapedTask | None = None
+
+    def new_task(self, transfer: Transfer) -> ShapedTask:
+        return ShapedTask(transfer, self.method, self.orders, self.nodes, self.n_app)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        transfer = (options or {}).get("transfer") or self.task_distribution.sample(self.np_random)
+        self.task = self.new_task(transfer)
+        return self.task.observation(), {"n_rev_eq5": self.task.n_rev0}
+
+    def step(self, action):
+        if self.task is None:
+            raise RuntimeError("step: call reset() first")
+        action = np.asarray(action, dtype=float)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action: expected shape {self.action_space.shape}, got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError("action: contains NaN or infinite entries")
+        problem, x = self.task.decode(action)
+        ev = problem.evaluate(x)
+        ratio = ev["max_accel_ratio"]
+        if not ev["physical"]:
+            reward, feasible = -self.invalid_reward, False
+        else:
+            violation = 0.0 if ratio is None else max(0.0, ratio - 1.0)
+            reward = -min(ev["delta_v"] / self.dv_scale, 10.0) - self.penalty * min(violation, 10.0)
+            feasible = violation <= 1e-6
+        info = {"delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else math.inf,
+                "max_accel_ratio": ratio, "feasible": feasible, "tof_days": float(ev["tof_days"]),
+                "n_rev": problem.boundary.n_rev, "x": x}
+        return self.task.observation(), float(reward), True, False, info

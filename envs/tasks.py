@@ -1,0 +1,103 @@
+"""Task distributions: where a rendezvous problem comes from at each ``reset``.
+
+``kind``:
+
+* ``"scenario"``: always the transfer of a built-in scenario (or a TOML path).
+* ``"window"``: Earth to a built-in body, the departure date uniform in a window.
+* ``"sampled"`` (default): Earth to a target with sampled elements (a, e, i uniform in ranges, the
+  angles uniform), a_max log-uniform, departure uniform in a window, the time of flight free
+  within ``tof_factor`` times T_APP (eq. (17) of Fan et al.), N_rev by eq. (5).
+
+The default ranges (a in [0.7, 2.5] AU, e <= 0.3, i <= 15 deg, a_max in [5e-5, 3.2e-4] m/s^2,
+departures 2020-2040) contain the built-in ``earth-mars`` and ``earth-1989ml`` cases; the upper
+a_max bound is 3.2e-4 rather than 3e-4 so that 1989ML's 3.1e-4 lies inside.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from shaping import KeplerianBody, Transfer, get_body, load_scenario
+from shaping.boundary import hohmann_tof_estimate
+from shaping.constants import ACC_U, DAY, TU
+from shaping.epochs import iso_to_jd
+
+KINDS = ("scenario", "window", "sampled")
+
+
+@dataclass(frozen=True)
+class TaskDistribution:
+    """Where problems come from (see the module docstring); validated at construction."""
+
+    kind: str = "sampled"
+    scenario: str = "earth-mars"
+    target: str = "mars"
+    departure_window: tuple[str, str] = ("2020-01-01", "2040-01-01")
+    a_au: tuple[float, float] = (0.7, 2.5)
+    e: tuple[float, float] = (0.0, 0.3)
+    i_deg: tuple[float, float] = (0.0, 15.0)
+    max_accel: tuple[float, float] = (5e-5, 3.2e-4)
+    tof_factor: tuple[float, float] = (0.8, 1.6)
+    tof_days: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"task.kind: unknown kind {self.kind!r}; choose from {', '.join(KINDS)}")
+        for key in ("a_au", "e", "i_deg", "max_accel", "tof_factor"):
+            lo, hi = getattr(self, key)
+            if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+                raise ValueError(f"task.{key}: expected finite (lo, hi) with lo <= hi, got {(lo, hi)!r}")
+        if self.a_au[0] <= 0 or self.max_accel[0] <= 0 or self.tof_factor[0] <= 0:
+            raise ValueError("task: a_au, max_accel and tof_factor must be positive")
+        if not 0 <= self.e[0] <= self.e[1] < 1:
+            raise ValueError(f"task.e: need 0 <= e < 1, got {self.e!r}")
+        lo, hi = (iso_to_jd(d) for d in self.departure_window)
+        if lo > hi:
+            raise ValueError(f"task.departure_window: inverted {self.departure_window!r}")
+        if self.kind == "scenario":
+            load_scenario(self.scenario)
+        if self.kind == "window":
+            get_body(self.target)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> TaskDistribution:
+        if d is None:
+            return cls()
+        if isinstance(d, TaskDistribution):
+            return d
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"task.{sorted(unknown)[0]}: unknown key")
+        d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return cls(**d)
+
+    def sample(self, rng: np.random.Generator) -> Transfer:
+        """One transfer problem."""
+        if self.kind == "scenario":
+            return load_scenario(self.scenario).transfer
+        jd_lo, jd_hi = (iso_to_jd(d) for d in self.departure_window)
+        jd0 = float(rng.uniform(jd_lo, jd_hi))
+        earth = get_body("earth")
+        if self.kind == "window":
+            target = get_body(self.target)
+            amax = float(np.exp(rng.uniform(*np.log(self.max_accel))))
+        else:
+            a = float(rng.uniform(*self.a_au))
+            target = KeplerianBody.from_elements(
+                "sampled", a, float(rng.uniform(*self.e)), float(rng.uniform(*self.i_deg)),
+                float(rng.uniform(0, 360)), float(rng.uniform(0, 360)), float(rng.uniform(0, 360)), jd0)
+            amax = float(np.exp(rng.uniform(*np.log(self.max_accel))))
+        if self.tof_days is not None:
+            tof = self.tof_days
+        else:
+            r2 = target.semi_major_axis or 1.5
+            t_app = hohmann_tof_estimate(1.0, r2, amax / ACC_U) * TU / DAY
+            t_app = max(t_app, 150.0)
+            tof = (self.tof_factor[0] * t_app, self.tof_factor[1] * t_app)
+        return Transfer(earth, target, jd0, tof, "auto", amax, name=f"earth-{target.name}")
+
+    def with_changes(self, **kw) -> TaskDistribution:
+        return replace(self, **kw)
