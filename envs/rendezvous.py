@@ -20,8 +20,11 @@ from shaping.constants import TU
 from .tasks import TaskDistribution
 
 OBS_DIM = 29
-#: Free-coefficient offsets are ``OFFSET_SCALE * action * problem.scale`` (the NLP's own scale).
-OFFSET_SCALE = 0.1
+#: Largest offsets of the free coefficients from the papers' guess, per coordinate block:
+#: r in AU, theta as a fraction of the NLP's theta scale (the arrival azimuth), z in AU. Measured
+#: NLP optima of the default distribution need Bezier control-point offsets up to about 5 AU,
+#: 17 rad and 2 AU (high-order control polygons stray far from their curve).
+OFFSET_R_AU, OFFSET_THETA_FRACTION, OFFSET_Z_AU = 4.0, 0.5, 2.0
 #: Largest revolution offset from eq. (5) the action can choose.
 MAX_REV_OFFSET = 1
 
@@ -35,12 +38,16 @@ class ShapedTask:
         The problem (``n_rev = "auto"`` is resolved by eq. (5) of Fan et al.).
     method, orders, nodes, n_app
         The shape model (fixed per environment, so the action dimension is fixed).
+    max_iter, fallback
+        IPOPT iteration limit of the task's NLP solves, and whether they try the fallback starts.
     """
 
-    def __init__(self, transfer: Transfer, method: str, orders, nodes: int, n_app: int) -> None:
+    def __init__(self, transfer: Transfer, method: str, orders, nodes: int, n_app: int,
+                 max_iter: int = 3000, fallback: bool = True) -> None:
         self.transfer = transfer
         self.shape = build_shape(method, tuple(orders), nodes)
-        self.options = SolverOptions(n_app=n_app)
+        self.options = SolverOptions(n_app=n_app, max_iter=max_iter,
+                                     **({} if fallback else {"fallback_starts": ()}))
         base = ShapingProblem(transfer, self.shape, self.options)
         self.base = base
         self.n_rev0 = base.boundary.n_rev
@@ -49,6 +56,13 @@ class ShapedTask:
     @property
     def action_dim(self) -> int:
         return self.shape.n_free + 2
+
+    def offset_scale(self, problem: ShapingProblem) -> np.ndarray:
+        """Offset of each free coefficient at action +1 (canonical units)."""
+        nr, nth, nz = problem.shape.sizes
+        th_scale = problem.scale[nr] if nth else 1.0
+        return np.concatenate([np.full(nr, OFFSET_R_AU), np.full(nth, OFFSET_THETA_FRACTION * th_scale),
+                               np.full(nz, OFFSET_Z_AU)])
 
     def problem(self, n_rev: int) -> ShapingProblem:
         if n_rev not in self._problems:
@@ -80,7 +94,7 @@ class ShapedTask:
         lo, hi = self.transfer.tof_bounds
         T = lo + (a[-2] + 1.0) / 2.0 * (hi - lo)
         x = p.x_paper.copy()
-        x[:-1] += OFFSET_SCALE * a[:-2] * p.scale[:-1]
+        x[:-1] += a[:-2] * self.offset_scale(p)
         x[-1] = T
         return p, x
 
@@ -89,7 +103,7 @@ class ShapedTask:
         :meth:`decode`, used to turn NLP optima into behaviour-cloning targets."""
         lo, hi = self.transfer.tof_bounds
         a = np.empty(self.action_dim)
-        a[:-2] = (x[:-1] - problem.x_paper[:-1]) / (OFFSET_SCALE * problem.scale[:-1])
+        a[:-2] = (x[:-1] - problem.x_paper[:-1]) / self.offset_scale(problem)
         a[-2] = 0.0 if hi == lo else 2.0 * (x[-1] - lo) / (hi - lo) - 1.0
         a[-1] = (problem.boundary.n_rev - self.n_rev0) / (MAX_REV_OFFSET + 0.49)
         return np.clip(a, -1.0, 1.0)
@@ -121,9 +135,9 @@ class ShapingRendezvousEnv(gym.Env):
     (TU = 58.13 days, the canonical time unit.)
 
     ## Action Space
-    ``Box(-1, 1, (n_free + 2,), float32)``: ``n_free`` offsets of the free coefficients,
-    ``x = x_paper + 0.1 * a * scale`` with ``scale`` the NLP's variable scale (1 AU for r, the
-    arrival azimuth for theta, the larger |z| boundary value for z); the time of flight
+    ``Box(-1, 1, (n_free + 2,), float32)``: ``n_free`` offsets of the free coefficients from the
+    papers' cubic guess, ``x = x_paper + a * s`` with ``s`` = 4 AU for r, half the arrival
+    azimuth (rad) for theta and 2 AU for z (the ranges NLP optima need); the time of flight
     ``T = T_min + (a + 1) / 2 (T_max - T_min)``; the revolution offset ``round(1.49 a)`` in
     {-1, 0, 1} added to eq. (5)'s count (never below 0).
 

@@ -1,0 +1,170 @@
+"""The ``shaping-rl`` command.
+
+``shaping-rl train CONFIG.yaml [--out DIR] [--resume CHECKPOINT.zip]``
+    pretrain by behaviour cloning on NLP optima (if configured) and train with SB3.
+``shaping-rl evaluate [MODEL] [--n 200] [--out FILE.json]``
+    on held-out problems: the prior alone, the NLP from the prior and from the papers' guess.
+``shaping-rl solve SCENARIO [--model MODEL] [--json]``
+    the output of ``shaping solve --json`` plus ``warm_start``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def _evaluate(prior, n: int, seed0: int, progress: bool = True) -> dict:
+    from tqdm import tqdm
+
+    from envs import TaskDistribution
+
+    dist = TaskDistribution.from_dict(prior.meta.get("env_kwargs", {}).get("task"))
+    rows = []
+    for k in tqdm(range(n), desc="held-out problems", disable=not progress):
+        rng = np.random.default_rng(seed0 + k)
+        transfer = dist.sample(rng)
+        out = prior.solve(transfer)
+        w, b, ev = out["warm"], out["baseline"], out["prior"]
+        rows.append({
+            "seed": seed0 + k, "prior_delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else None,
+            "prior_feasible": bool(ev["physical"] and (ev["max_accel_ratio"] or 0) <= 1 + 1e-6),
+            "prior_max_accel_ratio": ev["max_accel_ratio"] if ev["physical"] else None,
+            "warm_success": bool(w.success), "warm_iterations": int(w.nit), "warm_time_s": w.solve_time,
+            "warm_delta_v_km_s": w.delta_v / 1e3 if w.success else None,
+            "base_success": bool(b.success), "base_iterations": int(b.nit), "base_time_s": b.solve_time,
+            "base_delta_v_km_s": b.delta_v / 1e3 if b.success else None,
+        })
+    return summarise(rows)
+
+
+def summarise(rows: list[dict]) -> dict:
+    def med(key, cond=None):
+        vals = [r[key] for r in rows if r[key] is not None and (cond is None or cond(r))]
+        return float(np.median(vals)) if vals else None
+
+    both = lambda r: r["warm_success"] and r["base_success"]  # noqa: E731
+    it_w, it_b = med("warm_iterations", both), med("base_iterations", both)
+    dv_gap = [r["warm_delta_v_km_s"] - r["base_delta_v_km_s"] for r in rows if both(r)]
+    return {
+        "n": len(rows),
+        "prior_feasible_rate": float(np.mean([r["prior_feasible"] for r in rows])) if rows else None,
+        "prior_median_delta_v_km_s": med("prior_delta_v_km_s"),
+        "warm_success_rate": float(np.mean([r["warm_success"] for r in rows])) if rows else None,
+        "base_success_rate": float(np.mean([r["base_success"] for r in rows])) if rows else None,
+        "warm_median_iterations": it_w, "base_median_iterations": it_b,
+        "iteration_ratio": (it_b / it_w) if it_w else None,
+        "warm_median_time_s": med("warm_time_s", both), "base_median_time_s": med("base_time_s", both),
+        "median_delta_v_gap_km_s": float(np.median(dv_gap)) if dv_gap else None,
+        "rows": rows,
+    }
+
+
+def table(s: dict) -> str:
+    def f(v, spec=".3f"):
+        return "n/a" if v is None else format(v, spec)
+
+    lines = [
+        f"held-out problems        {s['n']}",
+        f"prior alone              feasible {f(s['prior_feasible_rate'], '.1%')}, median dV {f(s['prior_median_delta_v_km_s'])} km/s",
+        f"NLP from the prior       success {f(s['warm_success_rate'], '.1%')}, median iterations {f(s['warm_median_iterations'], '.0f')}, median time {f(s['warm_median_time_s'])} s",
+        f"NLP from papers' guess   success {f(s['base_success_rate'], '.1%')}, median iterations {f(s['base_median_iterations'], '.0f')}, median time {f(s['base_median_time_s'])} s",
+        f"iteration ratio          {f(s['iteration_ratio'], '.2f')} x fewer (median over problems both solve)",
+        f"final dV, warm - base    median {f(s['median_delta_v_gap_km_s'], '+.4f')} km/s",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_train(args) -> int:
+    from .train import TrainConfig, train
+
+    cfg = TrainConfig.load(args.config)
+    out = Path(args.out) if args.out else Path("out") / "rl" / Path(args.config).stem
+    path = train(cfg, out, Path(args.resume) if args.resume else None, progress=not args.no_progress)
+    print(f"saved {path}")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from .train import HELD_OUT_SEED0
+    from .warmstart import LearnedPrior
+
+    prior = LearnedPrior(args.model)
+    s = _evaluate(prior, args.n, HELD_OUT_SEED0 + args.offset, progress=not args.no_progress)
+    print(table(s))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(s, indent=1, allow_nan=False))
+        print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_solve(args) -> int:
+    from shaping.cli import _clean
+    from shaping.config import load_scenario
+    from shaping.epochs import jd_to_iso
+    from shaping.verify import verify
+
+    from .warmstart import LearnedPrior
+
+    scenario = load_scenario(args.scenario)
+    prior = LearnedPrior(args.model)
+    out = prior.solve(scenario.transfer)
+    r, b, ev = out["warm"], out["baseline"], out["prior"]
+    payload = r.summary()
+    payload["scenario"] = scenario.name
+    payload["departure_date"] = jd_to_iso(scenario.transfer.departure_jd)
+    payload["verify"] = verify(r).as_dict() if math.isfinite(r.delta_v) else {"position_error_km": None,
+                                                                             "velocity_error_m_s": None}
+    payload["warm_start"] = {
+        "prior_delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else None,
+        "prior_feasible": bool(ev["physical"] and (ev["max_accel_ratio"] or 0) <= 1 + 1e-6),
+        "baseline_iterations": int(b.nit), "iterations": int(r.nit), "model": str(prior.path),
+    }
+    payload = _clean(payload)
+    if args.json:
+        print(json.dumps(payload, allow_nan=False))
+    else:
+        w = payload["warm_start"]
+        print(f"{scenario.name}: dV {payload['delta_v_km_s']:.4f} km/s, TOF {payload['tof_days']:.2f} d, "
+              f"success {payload['success']}; iterations {w['iterations']} from the prior, "
+              f"{w['baseline_iterations']} from the papers' guess")
+    return 0 if payload["success"] else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="shaping-rl", description="RL priors for the shaping NLP")
+    sub = ap.add_subparsers(dest="command", required=True)
+    pt = sub.add_parser("train", help="train a prior from a YAML configuration")
+    pt.add_argument("config")
+    pt.add_argument("--out")
+    pt.add_argument("--resume", help="a checkpoint .zip to continue from")
+    pt.add_argument("--no-progress", action="store_true")
+    pt.set_defaults(func=cmd_train)
+    pe = sub.add_parser("evaluate", help="evaluate a prior on held-out problems")
+    pe.add_argument("model", nargs="?", help="model .zip (default: the shipped prior)")
+    pe.add_argument("--n", type=int, default=200)
+    pe.add_argument("--offset", type=int, default=0, help="first held-out seed offset")
+    pe.add_argument("--out", help="write the JSON summary here")
+    pe.add_argument("--no-progress", action="store_true")
+    pe.set_defaults(func=cmd_evaluate)
+    ps = sub.add_parser("solve", help="solve a scenario warm-started from a prior")
+    ps.add_argument("scenario")
+    ps.add_argument("--model")
+    ps.add_argument("--json", action="store_true")
+    ps.set_defaults(func=cmd_solve)
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        print(f"shaping-rl: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""The learned warm start: a trained policy's action decoded into an ``x0`` for the shaping NLP."""
+
+from __future__ import annotations
+
+import json
+import time
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from envs import ShapedTask
+from shaping import Transfer
+
+#: The prior shipped with the package (Bezier 12/12/8 on 90 nodes, the default distribution).
+SHIPPED = "bezier"
+
+
+def shipped_prior_path() -> Path:
+    return Path(str(resources.files("agents") / "data" / f"prior_{SHIPPED}.zip"))
+
+
+class LearnedPrior:
+    """Load an SB3 model (``model.zip`` with its ``prior.json`` beside it, or the shipped prior)
+    and produce warm starts.
+
+    :param model_path: the ``.zip`` saved by ``shaping-rl train``; None for the shipped prior.
+    """
+
+    def __init__(self, model_path: str | Path | None = None) -> None:
+        from stable_baselines3 import PPO, SAC, TD3
+
+        path = Path(model_path) if model_path is not None else shipped_prior_path()
+        if not path.exists():
+            raise ValueError(f"model: no such file {str(path)!r}")
+        meta_path = path.with_name(path.stem + ".json") if path.stem.startswith("prior_") else path.with_name("prior.json")
+        if not meta_path.exists():
+            raise ValueError(f"model: {meta_path.name} (the environment description) missing beside {path.name}")
+        self.meta = json.loads(meta_path.read_text())
+        algo = {"sac": SAC, "td3": TD3, "ppo": PPO}[self.meta["algo"]]
+        self.model = algo.load(path, device="cpu")
+        self.vecnormalize = None
+        if self.meta.get("normalize"):
+            import pickle
+
+            with open(path.with_name("vecnormalize.pkl"), "rb") as fh:
+                self.vecnormalize = pickle.load(fh)
+        self.path = path
+
+    def task(self, transfer: Transfer) -> ShapedTask:
+        m = self.meta
+        return ShapedTask(transfer, m["method"], m["orders"], m["nodes"], m["n_app"])
+
+    def action(self, task: ShapedTask) -> np.ndarray:
+        obs = task.observation()
+        if self.vecnormalize is not None:
+            obs = self.vecnormalize.normalize_obs(obs)
+        act, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(act, dtype=float)
+
+    def x0(self, transfer: Transfer):
+        """``(task, problem, x0)``: the problem (with the revolution count the prior chose) and
+        its warm-start decision vector."""
+        task = self.task(transfer)
+        problem, x0 = task.decode(self.action(task))
+        return task, problem, x0
+
+    def solve(self, transfer: Transfer, baseline: bool = True) -> dict:
+        """Solve from the prior and (optionally) from the papers' guess; return both results and
+        the prior's own evaluation."""
+        t0 = time.perf_counter()
+        task, problem, x0 = self.x0(transfer)
+        prior_time = time.perf_counter() - t0
+        ev = problem.evaluate(x0)
+        warm = problem.solve(x0=x0)
+        out = {"task": task, "problem": problem, "x0": x0, "prior": ev, "prior_time": prior_time, "warm": warm}
+        if baseline:
+            out["baseline"] = task.base.solve()
+        return out
