@@ -69,11 +69,17 @@ def table(s: dict) -> str:
     def f(v, spec=".3f"):
         return "n/a" if v is None else format(v, spec)
 
+    prior = f"feasible {f(s['prior_feasible_rate'], '.1%')}, median dV {f(s['prior_median_delta_v_km_s'])} km/s"
+
+    def nlp(k):
+        return (f"success {f(s[k + '_success_rate'], '.1%')}, median iterations "
+                f"{f(s[k + '_median_iterations'], '.0f')}, median time {f(s[k + '_median_time_s'])} s")
+
     lines = [
         f"held-out problems        {s['n']}",
-        f"prior alone              feasible {f(s['prior_feasible_rate'], '.1%')}, median dV {f(s['prior_median_delta_v_km_s'])} km/s",
-        f"NLP from the prior       success {f(s['warm_success_rate'], '.1%')}, median iterations {f(s['warm_median_iterations'], '.0f')}, median time {f(s['warm_median_time_s'])} s",
-        f"NLP from papers' guess   success {f(s['base_success_rate'], '.1%')}, median iterations {f(s['base_median_iterations'], '.0f')}, median time {f(s['base_median_time_s'])} s",
+        f"prior alone              {prior}",
+        f"NLP from the prior       {nlp('warm')}",
+        f"NLP from papers' guess   {nlp('base')}",
         f"iteration ratio          {f(s['iteration_ratio'], '.2f')} x fewer (median over problems both solve)",
         f"final dV, warm - base    median {f(s['median_delta_v_gap_km_s'], '+.4f')} km/s",
     ]

@@ -33,7 +33,8 @@ class LearnedPrior:
         path = Path(model_path) if model_path is not None else shipped_prior_path()
         if not path.exists():
             raise ValueError(f"model: no such file {str(path)!r}")
-        meta_path = path.with_name(path.stem + ".json") if path.stem.startswith("prior_") else path.with_name("prior.json")
+        shipped = path.stem.startswith("prior_")
+        meta_path = path.with_name(path.stem + ".json") if shipped else path.with_name("prior.json")
         if not meta_path.exists():
             raise ValueError(f"model: {meta_path.name} (the environment description) missing beside {path.name}")
         self.meta = json.loads(meta_path.read_text())

@@ -124,7 +124,7 @@ class ShapingRendezvousEnv(gym.Env):
 
     | index | feature | unit / scaling |
     |---|---|---|
-    | 0-6 | departure r, cos theta, sin theta, z, r_dot, theta_dot, z_dot | AU; -; -; 10 AU; 10 AU/TU; rad/TU; 10 AU/TU |
+    | 0-6 | departure r, cos, sin theta, z, r_dot, theta_dot, z_dot | AU; -; -; 10 AU; 10 AU/TU; rad/TU; 10 AU/TU |
     | 7-13 | arrival state at the reference TOF, same layout | same |
     | 14 | (theta_f - theta_i) / (2 pi) / 10 at the reference TOF | revolutions / 10 |
     | 15 | N_rev by eq. (5) / 10 | - |
