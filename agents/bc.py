@@ -80,7 +80,7 @@ def behaviour_clone(model, data: dict, epochs: int = 200, batch_size: int = 128,
             opt.zero_grad()
             loss.backward()
             opt.step()
-            total += float(loss) * len(idx)
+            total += loss.item() * len(idx)
         losses.append(total / len(obs))
     if type(model).__name__ == "TD3":
         model.actor_target.load_state_dict(model.actor.state_dict())

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 
-def _evaluate(prior, n: int, seed0: int, progress: bool = True) -> dict:
+def _evaluate(prior, n: int, seed0: int, progress: bool = True, guard: bool = True) -> dict:
     from tqdm import tqdm
 
     from envs import TaskDistribution
@@ -29,7 +29,7 @@ def _evaluate(prior, n: int, seed0: int, progress: bool = True) -> dict:
     for k in tqdm(range(n), desc="held-out problems", disable=not progress):
         rng = np.random.default_rng(seed0 + k)
         transfer = dist.sample(rng)
-        out = prior.solve(transfer)
+        out = prior.solve(transfer, guard=guard)
         w, b, ev = out["warm"], out["baseline"], out["prior"]
         rows.append({
             "seed": seed0 + k, "prior_delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else None,
@@ -39,6 +39,7 @@ def _evaluate(prior, n: int, seed0: int, progress: bool = True) -> dict:
             "warm_delta_v_km_s": w.delta_v / 1e3 if w.success else None,
             "base_success": bool(b.success), "base_iterations": int(b.nit), "base_time_s": b.solve_time,
             "base_delta_v_km_s": b.delta_v / 1e3 if b.success else None,
+            "used_prior": bool(out["used_prior"]),
         })
     return summarise(rows)
 
@@ -54,6 +55,7 @@ def summarise(rows: list[dict]) -> dict:
     return {
         "n": len(rows),
         "prior_feasible_rate": float(np.mean([r["prior_feasible"] for r in rows])) if rows else None,
+        "prior_used_rate": float(np.mean([r.get("used_prior", True) for r in rows])) if rows else None,
         "prior_median_delta_v_km_s": med("prior_delta_v_km_s"),
         "warm_success_rate": float(np.mean([r["warm_success"] for r in rows])) if rows else None,
         "base_success_rate": float(np.mean([r["base_success"] for r in rows])) if rows else None,
@@ -100,7 +102,7 @@ def cmd_evaluate(args) -> int:
     from .train import HELD_OUT_SEED0
     from .warmstart import LearnedPrior
 
-    prior = LearnedPrior(args.model)
+    prior = LearnedPrior(args.model, max_iter=args.max_iter, fallback=not args.no_fallback)
     s = _evaluate(prior, args.n, HELD_OUT_SEED0 + args.offset, progress=not args.no_progress)
     print(table(s))
     if args.out:
@@ -131,6 +133,7 @@ def cmd_solve(args) -> int:
         "prior_delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else None,
         "prior_feasible": bool(ev["physical"] and (ev["max_accel_ratio"] or 0) <= 1 + 1e-6),
         "baseline_iterations": int(b.nit), "iterations": int(r.nit), "model": str(prior.path),
+        "used_prior": bool(out["used_prior"]),
     }
     payload = _clean(payload)
     if args.json:
@@ -158,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     pe.add_argument("--offset", type=int, default=0, help="first held-out seed offset")
     pe.add_argument("--out", help="write the JSON summary here")
     pe.add_argument("--no-progress", action="store_true")
+    pe.add_argument("--max-iter", type=int, default=500, help="IPOPT iteration limit of both starts")
+    pe.add_argument("--no-fallback", action="store_true", help="no fallback starts for either start")
     pe.set_defaults(func=cmd_evaluate)
     ps = sub.add_parser("solve", help="solve a scenario warm-started from a prior")
     ps.add_argument("scenario")

@@ -11,10 +11,10 @@ ids so that each has its own fixed action dimension and spec):
 
 import gymnasium
 
-from .rendezvous import ShapedTask, ShapingRendezvousEnv
+from .rendezvous import ShapedTask, ShapingRendezvousEnv, reward
 from .tasks import TaskDistribution
 
-__all__ = ["ShapedTask", "ShapingRendezvousEnv", "TaskDistribution", "ENV_IDS"]
+__all__ = ["ShapedTask", "ShapingRendezvousEnv", "TaskDistribution", "ENV_IDS", "reward"]
 
 ENV_IDS = ("shaping/BezierRendezvous-v0", "shaping/FourierRendezvous-v0")
 

@@ -20,13 +20,33 @@ from shaping.constants import TU
 from .tasks import TaskDistribution
 
 OBS_DIM = 29
-#: Largest offsets of the free coefficients from the papers' guess, per coordinate block:
-#: r in AU, theta as a fraction of the NLP's theta scale (the arrival azimuth), z in AU. Measured
-#: NLP optima of the default distribution need Bezier control-point offsets up to about 5 AU,
-#: 17 rad and 2 AU (high-order control polygons stray far from their curve).
-OFFSET_R_AU, OFFSET_THETA_FRACTION, OFFSET_Z_AU = 4.0, 0.5, 2.0
+#: The action moves the shape, not its coefficients: per coordinate, the deviations from the
+#: papers' cubic guess at ``n_free`` interior points (Chebyshev-spaced in tau), at most these at
+#: action +-1 (AU, rad, AU; what NLP optima of the default distribution need). Bezier control
+#: points of high order stray meters-of-AU from their curve, a poor thing for a network to predict;
+#: curve values are smooth in the problem features, and the map is linear and invertible.
+DEVIATION_SCALE = (0.75, 3.0, 0.5)
+
+
+def deviation_points(n: int) -> np.ndarray:
+    """``n`` interior Chebyshev-spaced scaled times."""
+    j = np.arange(1, n + 1)
+    return (1.0 - np.cos(np.pi * j / (n + 1))) / 2.0
+
+
 #: Largest revolution offset from eq. (5) the action can choose.
 MAX_REV_OFFSET = 1
+
+
+def reward(ev: dict, dv_scale: float = 1e4, penalty: float = 1.0, invalid_reward: float = 20.0) -> tuple[float, bool]:
+    """The environment's reward and feasibility of an evaluation (``ShapingProblem.evaluate``):
+    ``-min(dV / dv_scale, 10) - penalty * min(max(0, ratio - 1), 10)``, ``-invalid_reward`` for a
+    non-physical shape."""
+    if not ev["physical"]:
+        return -invalid_reward, False
+    ratio = ev["max_accel_ratio"]
+    violation = 0.0 if ratio is None else max(0.0, ratio - 1.0)
+    return -min(ev["delta_v"] / dv_scale, 10.0) - penalty * min(violation, 10.0), violation <= 1e-6
 
 
 class ShapedTask:
@@ -57,12 +77,20 @@ class ShapedTask:
     def action_dim(self) -> int:
         return self.shape.n_free + 2
 
-    def offset_scale(self, problem: ShapingProblem) -> np.ndarray:
-        """Offset of each free coefficient at action +1 (canonical units)."""
-        nr, nth, nz = problem.shape.sizes
-        th_scale = problem.scale[nr] if nth else 1.0
-        return np.concatenate([np.full(nr, OFFSET_R_AU), np.full(nth, OFFSET_THETA_FRACTION * th_scale),
-                               np.full(nz, OFFSET_Z_AU)])
+    def _maps(self):
+        """Per coordinate: H at the deviation points (shape values per free coefficient) and
+        its inverse; constant per shape model."""
+        if not hasattr(self, "_hinv"):
+            self._h, self._hinv = [], []
+            for fam, scale in zip(self.shape.families, DEVIATION_SCALE, strict=True):
+                if fam.n_free == 0:
+                    self._h.append(np.zeros((0, 0)))
+                    self._hinv.append(np.zeros((0, 0)))
+                    continue
+                _, H = fam.reduced(deviation_points(fam.n_free), 0)
+                self._h.append(H / scale)
+                self._hinv.append(np.linalg.inv(H) * scale)
+        return self._h, self._hinv
 
     def problem(self, n_rev: int) -> ShapingProblem:
         if n_rev not in self._problems:
@@ -94,7 +122,9 @@ class ShapedTask:
         lo, hi = self.transfer.tof_bounds
         T = lo + (a[-2] + 1.0) / 2.0 * (hi - lo)
         x = p.x_paper.copy()
-        x[:-1] += a[:-2] * self.offset_scale(p)
+        _, hinv = self._maps()
+        dev = np.split(a[:-2], np.cumsum(self.shape.sizes)[:-1])
+        x[:-1] += np.concatenate([hi @ d for hi, d in zip(hinv, dev, strict=True)])
         x[-1] = T
         return p, x
 
@@ -103,7 +133,9 @@ class ShapedTask:
         :meth:`decode`, used to turn NLP optima into behaviour-cloning targets."""
         lo, hi = self.transfer.tof_bounds
         a = np.empty(self.action_dim)
-        a[:-2] = (x[:-1] - problem.x_paper[:-1]) / self.offset_scale(problem)
+        h, _ = self._maps()
+        dx = problem.shape.split(x[:-1] - problem.x_paper[:-1])
+        a[:-2] = np.concatenate([hk @ d for hk, d in zip(h, dx, strict=True)])
         a[-2] = 0.0 if hi == lo else 2.0 * (x[-1] - lo) / (hi - lo) - 1.0
         a[-1] = (problem.boundary.n_rev - self.n_rev0) / (MAX_REV_OFFSET + 0.49)
         return np.clip(a, -1.0, 1.0)
@@ -135,9 +167,11 @@ class ShapingRendezvousEnv(gym.Env):
     (TU = 58.13 days, the canonical time unit.)
 
     ## Action Space
-    ``Box(-1, 1, (n_free + 2,), float32)``: ``n_free`` offsets of the free coefficients from the
-    papers' cubic guess, ``x = x_paper + a * s`` with ``s`` = 4 AU for r, half the arrival
-    azimuth (rad) for theta and 2 AU for z (the ranges NLP optima need); the time of flight
+    ``Box(-1, 1, (n_free + 2,), float32)``: for each coordinate q with n_q free coefficients, the
+    deviations of the shape from the papers' cubic guess at n_q interior Chebyshev-spaced scaled
+    times, ``a * s`` with ``s`` = 0.75 AU (r), 3 rad (theta), 0.5 AU (z); the free coefficients
+    follow linearly (``x = x_paper + H^-1 (a s)``, H the shape's values at those points); the
+    time of flight
     ``T = T_min + (a + 1) / 2 (T_max - T_min)``; the revolution offset ``round(1.49 a)`` in
     {-1, 0, 1} added to eq. (5)'s count (never below 0).
 
@@ -208,13 +242,8 @@ class ShapingRendezvousEnv(gym.Env):
         problem, x = self.task.decode(action)
         ev = problem.evaluate(x)
         ratio = ev["max_accel_ratio"]
-        if not ev["physical"]:
-            reward, feasible = -self.invalid_reward, False
-        else:
-            violation = 0.0 if ratio is None else max(0.0, ratio - 1.0)
-            reward = -min(ev["delta_v"] / self.dv_scale, 10.0) - self.penalty * min(violation, 10.0)
-            feasible = violation <= 1e-6
+        r, feasible = reward(ev, self.dv_scale, self.penalty, self.invalid_reward)
         info = {"delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else math.inf,
                 "max_accel_ratio": ratio, "feasible": feasible, "tof_days": float(ev["tof_days"]),
                 "n_rev": problem.boundary.n_rev, "x": x}
-        return self.task.observation(), float(reward), True, False, info
+        return self.task.observation(), float(r), True, False, info

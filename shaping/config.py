@@ -17,6 +17,12 @@ time with errors that name the key.
     nodes = 90
     n_app = 300                          # points of the cubic initial-guess fit
     limit_nodes = 400                    # optional: also enforce the limit on this many points
+    [refine]                             # optional: the GPM of `shaping refine`
+    nodes = 10                           # LG points per segment
+    segments = 8
+    problem = "min-dv"                   # or "min-fuel" (needs [spacecraft])
+    departure_window_days = [-30, 30]    # optional: free departure date around departure_jd
+    [spacecraft]                         # optional: mass_kg, isp_s, max_thrust_n
     [shape.fourier]                      # per-method overrides of order / nodes / n_app
     order = {r = 6, theta = 6, z = 4}
 
@@ -44,7 +50,7 @@ from .refine import PROBLEMS, GPMProblem, RefineOptions, Spacecraft
 METHODS = ("bezier", "fourier")
 _TOP_KEYS = {"name", "description", "transfer", "shape", "reference", "spacecraft", "refine"}
 _SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
-_REFINE_KEYS = {"nodes", "segments", "problem"}
+_REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days"}
 _TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000",
                   "tof_days", "n_rev", "max_accel_m_s2"}
 _SHAPE_KEYS = {"method", "order", "nodes", "n_app", "limit_nodes", *METHODS}
@@ -326,6 +332,14 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     problem = rf.get("problem", "min-dv")
     if problem not in PROBLEMS:
         raise ConfigError(f"refine.problem: unknown problem {problem!r}; choose from {', '.join(PROBLEMS)}")
+    window = rf.get("departure_window_days")
+    if window is not None:
+        if not isinstance(window, list) or len(window) != 2:
+            raise ConfigError(f"refine.departure_window_days: expected [lo, hi] in days, got {window!r}")
+        window = tuple(_number(v, "refine.departure_window_days") for v in window)
+        if window[0] > window[1]:
+            raise ConfigError(f"refine.departure_window_days: bounds are inverted {list(window)!r}")
     refine = RefineOptions(nodes=_int(rf.get("nodes", 10), "refine.nodes", 4),
-                           segments=_int(rf.get("segments", 8), "refine.segments", 1), problem=problem)
+                           segments=_int(rf.get("segments", 8), "refine.segments", 1), problem=problem,
+                           departure_window_days=window)
     return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source, spacecraft, refine)

@@ -14,5 +14,5 @@ normalize: false
 eval_freq: 500
 n_eval_episodes: 20
 checkpoint_freq: 1000
-pretrain: {samples: 400, epochs: 400, batch_size: 64, learning_rate: 1.0e-3}
+pretrain: {samples: 600, epochs: 400, batch_size: 64, learning_rate: 1.0e-3}
 hyperparams: {learning_starts: 100, buffer_size: 20000}

@@ -74,7 +74,7 @@ def test_train_from_config_writes_model_and_metadata(tmp_path):
     from shaping import load_scenario
 
     prior = LearnedPrior(path)
-    task, problem, x0 = prior.x0(load_scenario("earth-mars").transfer)
+    task, problem, x0, _ = prior.x0(load_scenario("earth-mars").transfer)
     assert x0.shape == (problem.n_x,)
 
 
@@ -87,3 +87,24 @@ def test_config_errors_name_the_key(tmp_path):
         TrainConfig(algo="dqn")
     with pytest.raises(ValueError, match="env_id"):
         TrainConfig(env_id="nope-v0")
+
+
+def test_shipped_prior_solves_a_scenario(capsys):
+    from agents.cli import main
+    from agents.warmstart import shipped_prior_path
+
+    assert shipped_prior_path().exists()
+    assert shipped_prior_path().stat().st_size < 5_000_000
+    code = main(["solve", "earth-mars", "--json"])
+    payload = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert set(payload["warm_start"]) >= {"prior_delta_v_km_s", "prior_feasible", "baseline_iterations", "iterations"}
+    assert payload["success"] and payload["delta_v_km_s"] < 5.705 * 1.01
+    assert {"method", "delta_v_km_s", "tof_days", "verify"} <= set(payload)
+
+
+def test_bad_model_path_is_a_clear_error(capsys, tmp_path):
+    from agents.cli import main
+
+    assert main(["solve", "earth-mars", "--model", str(tmp_path / "missing.zip")]) == 2
+    assert "model: no such file" in capsys.readouterr().err

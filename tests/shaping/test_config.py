@@ -65,6 +65,10 @@ def test_base_config_parses():
         ('arrival = "mars"', "arrival = {elements = {a_au = 1.5, e = 1.3, i_deg = 1, raan_deg = 0, argp_deg = 0, "
          "M_deg = 0, epoch_jd = 2451545.0}}", r"transfer\.arrival\.elements\.e: must satisfy"),
         ('arrival = "mars"', "arrival = {state = [1, 2, 3]}", r"transfer\.arrival\.state: expected"),
+        ("nodes = 30", "nodes = 30\n[refine]\nsegments = 0", r"refine\.segments: expected an integer >= 1"),
+        ("nodes = 30", "nodes = 30\n[refine]\ndeparture_window_days = [10, -10]", r"refine\.departure_window_days"),
+        ("nodes = 30", "nodes = 30\n[spacecraft]\nmass_kg = -1\nisp_s = 3000", r"spacecraft\.mass_kg: must be > 0"),
+        ("nodes = 30", "nodes = 30\n[spacecraft]\nisp_s = 3000", r"spacecraft\.mass_kg: missing"),
     ],
 )
 def test_bad_input_names_the_key(old, new, match):

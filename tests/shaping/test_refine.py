@@ -114,3 +114,18 @@ def test_infeasible_refinement_is_reported():
     r = g.solve(g.naive_guess())
     assert not r.success
     assert "IPOPT" in r.message
+
+
+def test_free_departure_date_within_a_window():
+    from dataclasses import replace
+
+    sc = load_scenario("earth-mars")
+    shaped = sc.problem("bezier").solve()
+    sc = replace(sc, refine=replace(sc.refine, departure_window_days=(-20.0, 20.0)))
+    gpm = sc.gpm_problem()
+    r = gpm.solve(gpm.guess_from_shaping(shaped))
+    assert r.success, r.message
+    assert abs(r.departure_jd - sc.transfer.departure_jd) <= 20.0 + 1e-6
+    assert r.delta_v / 1e3 <= FAN_EM_GPM_DV_KM_S * 1.005
+    v = verify(r)  # integrates from the departure state at the optimised date
+    assert v.position_error_km < 1e4

@@ -1,0 +1,45 @@
+"""How the GPM's verification errors fall as the mesh grows (Earth-Mars, min-dV, from Bezier).
+
+    python benchmarks/refine_convergence.py     # rewrites its section of docs/benchmarks.md
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _report import markdown_table, update_section  # noqa: E402
+
+from shaping import load_scenario, verify  # noqa: E402
+
+MESHES = [(4, 10), (8, 10), (16, 10), (32, 10), (8, 20)]
+
+
+def main(argv=None) -> int:
+    sc = load_scenario(sys.argv[1] if len(sys.argv) > 1 else "earth-mars")
+    shaped = sc.problem("bezier").solve()
+    rows = []
+    for segments, nodes in MESHES:
+        gpm = sc.gpm_problem(segments=segments, nodes=nodes)
+        r = gpm.solve(gpm.guess_from_shaping(shaped))
+        v = verify(r) if r.success else None
+        rows.append([f"{segments} x {nodes}", str(segments * nodes), f"{r.delta_v / 1e3:.4f}", f"{r.tof_days:.2f}",
+                     str(r.nit), f"{r.solve_time:.2f}", "n/a" if v is None else f"{v.position_error_km:.2e}",
+                     "n/a" if v is None else f"{v.velocity_error_m_s:.2e}", "yes" if r.success else "no"])
+        print(rows[-1], flush=True)
+    body = (f"## GPM mesh convergence ({sc.name}, min-dV, from the Bezier shape)\n\n"
+            "`python benchmarks/refine_convergence.py`: arrival errors of the forward integration of the "
+            "Lagrange-interpolated control (DOP853) against the target. The control is bang-bang and its "
+            "polynomial interpolant rings at the switches, so the errors do not fall spectrally: more LG "
+            "points per segment help most (8 x 20 against 8 x 10), more segments of the same degree help "
+            "until a switch falls badly inside one. The objective is flat in T, so TOF moves by days.\n\n"
+            + markdown_table(["segments x LG nodes", "total nodes", "dV [km/s]", "TOF [d]", "iter", "time [s]",
+                              "position error [km]", "velocity error [m/s]", "success"], rows))
+    update_section(f"refine-convergence-{sc.name}", body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
