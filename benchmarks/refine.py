@@ -26,6 +26,7 @@ CASES = [
     ("Fan T1 GPM (min-dv)", "earth-mars", {}, "gpm"),
     ("Fan T2 GPM (min-dv), N_rev 3", "earth-dionysus", {}, "gpm"),
     ("Fan T2 GPM (min-dv), N_rev 4", "earth-dionysus", {"n_rev": 4}, "gpm"),
+    ("Fan T2 GPM (min-dv), N_rev 5", "earth-dionysus", {"n_rev": 5}, "gpm"),
     ("Taheri T4.2 GPOPS (min-fuel)", "earth-mars-ffs", {}, "gpops"),
     ("Taheri T4.3 GPOPS (min-fuel)", "earth-1989ml", {}, "gpops"),
     ("Taheri T4.4 GPOPS (min-fuel)", "earth-tempel1", {}, "gpops"),
@@ -76,15 +77,17 @@ def main(argv=None) -> int:
                 table.append([label, src, "shaping failed"] + [""] * 9)
                 continue
             pdv = ref.get("delta_v_km_s")
-            dv = r.delta_v / 1e3
+            dv = r.delta_v / 1e3 if r.success else math.nan  # a failed run's last iterate means nothing
             diff = "" if pdv is None or not math.isfinite(dv) else f"{100 * (dv / pdv - 1):+.2f}%"
             fewer = ""
             if src != "naive" and by.get("naive") is not None:
                 nv = by["naive"]
                 fewer = "yes" if (r.success and (not nv.success or r.nit < nv.nit)) else "no"
             table.append([
-                label, src, f"{dv:.4f}", f"{pdv}" if pdv else "n/a", diff, f"{r.tof_days:.2f}",
-                "n/a" if r.final_mass is None else f"{r.final_mass:.1f}", str(r.nit), f"{median(times):.2f}",
+                label, src, f"{dv:.4f}" if r.success else "n/a", f"{pdv}" if pdv else "n/a", diff,
+                f"{r.tof_days:.2f}" if r.success else "n/a",
+                "n/a" if r.final_mass is None or not r.success else f"{r.final_mass:.1f}", str(r.nit),
+                f"{median(times):.2f}",
                 "yes" if r.success else f"no ({r.message[:30]})",
                 "n/a" if v is None else f"{v.position_error_km:.1e} km, {v.velocity_error_m_s:.1e} m/s", fewer])
             print(" | ".join(table[-1]), flush=True)

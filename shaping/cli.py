@@ -111,10 +111,15 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
         files.append(plot_trajectory(result, out / "trajectory.png"))
         files.append(plot_thrust(result, out / "thrust.png"))
+    return _emit(args, payload, _table, files)
+
+
+def _emit(args: argparse.Namespace, payload: dict, table, files) -> int:
+    """Print the JSON object or the table and the written files; exit 0 on success."""
     if args.json:
         print(json.dumps(payload, allow_nan=False))
     else:
-        print(_table(payload))
+        print(table(payload))
         print("wrote " + ", ".join(str(f) for f in files))
     return 0 if payload["success"] else 1
 
@@ -182,12 +187,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
         from .plots import plot_refined
 
         files.append(plot_refined(refined, shaped, out / "refined.png"))
-    if args.json:
-        print(json.dumps(payload, allow_nan=False))
-    else:
-        print(_refine_table(payload))
-        print("wrote " + ", ".join(str(f) for f in files))
-    return 0 if payload["success"] else 1
+    return _emit(args, payload, _refine_table, files)
 
 
 def cmd_list(args: argparse.Namespace) -> int:

@@ -152,6 +152,23 @@ def _unknown(table: dict, allowed: set, where: str) -> None:
         raise ConfigError(f"{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
 
 
+def _subtable(data: dict, key: str, allowed: set, required: bool) -> dict:
+    """``data[key]`` checked to be a table with only ``allowed`` keys (``{}`` if absent and optional)."""
+    if key not in data and not required:
+        return {}
+    table = data.get(key)
+    if not isinstance(table, dict):
+        raise ConfigError(f"{key}: missing [{key}] table" if table is None else f"{key}: expected a table")
+    _unknown(table, allowed, key)
+    return table
+
+
+def _choice(value, choices, key: str, what: str) -> str:
+    if value not in choices:
+        raise ConfigError(f"{key}: unknown {what} {value!r}; choose from {', '.join(choices)}")
+    return value
+
+
 def _number(value, key: str, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(f"{key}: expected a finite number, got {value!r}")
@@ -250,10 +267,7 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     name = data.get("name", default_name)
     if not isinstance(name, str):
         raise ConfigError(f"name: expected a string, got {name!r}")
-    tr = data.get("transfer")
-    if not isinstance(tr, dict):
-        raise ConfigError("transfer: missing [transfer] table")
-    _unknown(tr, _TRANSFER_KEYS, "transfer")
+    tr = _subtable(data, "transfer", _TRANSFER_KEYS, required=True)
     for k in ("departure", "arrival", "tof_days"):
         if k not in tr:
             raise ConfigError(f"transfer.{k}: missing")
@@ -280,13 +294,8 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     except ValueError as exc:
         raise ConfigError(f"transfer.{exc}") from exc
 
-    sh = data.get("shape")
-    if not isinstance(sh, dict):
-        raise ConfigError("shape: missing [shape] table")
-    _unknown(sh, _SHAPE_KEYS, "shape")
-    method = sh.get("method", "bezier")
-    if method not in METHODS:
-        raise ConfigError(f"shape.method: unknown shape method {method!r}; choose from {', '.join(METHODS)}")
+    sh = _subtable(data, "shape", _SHAPE_KEYS, required=True)
+    method = _choice(sh.get("method", "bezier"), METHODS, "shape.method", "shape method")
     shapes = {}
     for m in METHODS:
         sub = sh.get(m, {})
@@ -316,22 +325,14 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         raise ConfigError("reference: expected a table")
     spacecraft = None
     if "spacecraft" in data:
-        sp = data["spacecraft"]
-        if not isinstance(sp, dict):
-            raise ConfigError("spacecraft: expected a table")
-        _unknown(sp, _SPACECRAFT_KEYS, "spacecraft")
+        sp = _subtable(data, "spacecraft", _SPACECRAFT_KEYS, required=True)
         for k in ("mass_kg", "isp_s"):
             if k not in sp:
                 raise ConfigError(f"spacecraft.{k}: missing")
         vals = {k: _number(sp[k], f"spacecraft.{k}", positive=True) for k in _SPACECRAFT_KEYS if k in sp}
         spacecraft = Spacecraft(vals["mass_kg"], vals["isp_s"], vals.get("max_thrust_n"))
-    rf = data.get("refine", {})
-    if not isinstance(rf, dict):
-        raise ConfigError("refine: expected a table")
-    _unknown(rf, _REFINE_KEYS, "refine")
-    problem = rf.get("problem", "min-dv")
-    if problem not in PROBLEMS:
-        raise ConfigError(f"refine.problem: unknown problem {problem!r}; choose from {', '.join(PROBLEMS)}")
+    rf = _subtable(data, "refine", _REFINE_KEYS, required=False)
+    problem = _choice(rf.get("problem", "min-dv"), PROBLEMS, "refine.problem", "problem")
     window = rf.get("departure_window_days")
     if window is not None:
         if not isinstance(window, list) or len(window) != 2:

@@ -34,6 +34,14 @@ def _save(fig, path: Path) -> None:
             os.remove(tmp)
 
 
+def _finish(plt, fig, path) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
 def _orbit(body, jd0: float, days: float, n: int = 600) -> np.ndarray:
     period = 365.25 * (body.semi_major_axis or 1.0) ** 1.5
     span = max(days, period)
@@ -70,11 +78,7 @@ def plot_trajectory(result: ShapingResult, path: str | Path, title: str = "") ->
     ax2.set_title("ecliptic plane")
     fig.suptitle(title or f"{tr.name}: {result.problem.shape.method}, dV = {result.delta_v / 1e3:.3f} km/s, "
                  f"TOF = {result.tof_days:.1f} d, N_rev = {result.n_rev}")
-    fig.tight_layout()
-    path = Path(path)
-    _save(fig, path)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, path)
 
 
 def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Path:
@@ -98,11 +102,7 @@ def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Pat
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
     ax.set_title(title or f"{result.problem.transfer.name}: {result.problem.shape.method} thrust profile")
-    fig.tight_layout()
-    path = Path(path)
-    _save(fig, path)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, path)
 
 
 def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
@@ -138,8 +138,4 @@ def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
     ax2.legend(fontsize=8)
     fig.suptitle(title or f"{tr.name}: GPM ({refined.problem.options.problem}) dV = {refined.delta_v / 1e3:.3f} km/s, "
                  f"TOF = {refined.tof_days:.1f} d")
-    fig.tight_layout()
-    path = Path(path)
-    _save(fig, path)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, path)
