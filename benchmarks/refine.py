@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import markdown_table, median, update_section  # noqa: E402
 
-from shaping import load_scenario, verify  # noqa: E402
+from shaping import load_scenario  # noqa: E402
 
 CASES = [
     # (label, scenario, transfer changes, reference key)
@@ -54,7 +54,7 @@ def run(label, name, changes, refkey, repeats):
         guess = gpm.naive_guess() if source == "naive" else gpm.guess_from_shaping(shaped[source])
         results = [gpm.solve({**guess, "X": list(guess["X"]), "U": list(guess["U"])}) for _ in range(repeats)]
         r = results[0]
-        v = verify(r) if r.success else None
+        v = r.get("verification")  # computed by the solve for every converged transcription
         rows.append((source, r, [o.solve_time for o in results], v))
     return sc, rows
 

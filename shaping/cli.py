@@ -146,7 +146,8 @@ def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: 
     payload["scenario"] = scenario.name
     payload["from"] = source
     ok = math.isfinite(refined.delta_v) and refined.success
-    payload["verify"] = (verify(refined).as_dict() if ok else {"position_error_km": None, "velocity_error_m_s": None})
+    v = refined.get("verification") or (verify(refined) if ok else None)
+    payload["verify"] = v.as_dict() if v is not None else {"position_error_km": None, "velocity_error_m_s": None}
     ref = scenario.reference.get("gpm" if gpm.options.problem == "min-dv" else "gpops") or scenario.reference.get("gpm")
     if ref:
         payload["reference"] = ref

@@ -53,7 +53,12 @@ STATUS = {
     2: "infeasible: no trajectory meets the limits and the boundary conditions",
     3: "iteration limit reached before convergence",
     4: "solver failed",
+    5: "under-resolved: the mesh does not resolve the trajectory",
 }
+
+#: Largest arrival position error (AU) of the forward integration of the interpolated control
+#: for a converged transcription to count as a trajectory (1e-3 AU = 1.5e5 km).
+VERIFY_TOL_AU = 1e-3
 
 
 @dataclass(frozen=True)
@@ -451,7 +456,17 @@ class GPMProblem:
         except RuntimeError as exc:
             stats, wopt, err = {"return_status": "evaluation error", "iter_count": 0}, w0, str(exc).splitlines()[0]
         dt = time.perf_counter() - t0
-        return self._result(wopt, stats, dt, setup, guess["kind"], err)
+        res = self._result(wopt, stats, dt, setup, guess["kind"], err)
+        if res.success:
+            from .verify import verify
+
+            v = verify(res)
+            res["verification"] = v
+            if v.position_error_km > VERIFY_TOL_AU * AU / 1e3:
+                res["success"], res["status"] = False, 5
+                res["message"] = (f"{STATUS[5]}: the forward integration of the interpolated control misses the "
+                                  f"target by {v.position_error_km:.3g} km; use more LG points per segment")
+        return res
 
     def _result(self, w, stats, solve_time, setup, kind, err) -> RefineResult:
         N, K, ns = self.options.nodes, self.options.segments, self.ns
