@@ -68,7 +68,10 @@ class LearnedPrior:
         instead when it scores better under the environment's reward (one shape evaluation,
         about 0.2 ms): the prior then never starts the NLP from a worse point than the papers."""
         task = self.task(transfer)
-        problem, x0 = task.decode(self.action(task))
+        return self._choose(task, *task.decode(self.action(task)), guard)
+
+    @staticmethod
+    def _choose(task: ShapedTask, problem, x0, guard: bool):
         if guard:
             mine = reward(problem.evaluate(x0))[0]
             paper = reward(task.base.evaluate(task.base.x_paper))[0]
@@ -80,9 +83,10 @@ class LearnedPrior:
         """Solve from the prior and (optionally) from the papers' guess; return both results and
         the prior's own evaluation (of its raw action, guarded or not)."""
         t0 = time.perf_counter()
-        task, problem, x0, used = self.x0(transfer, guard)
-        prior_time = time.perf_counter() - t0
+        task = self.task(transfer)
         raw_problem, raw_x0 = task.decode(self.action(task))
+        task, problem, x0, used = self._choose(task, raw_problem, raw_x0, guard)
+        prior_time = time.perf_counter() - t0
         ev = raw_problem.evaluate(raw_x0)
         warm = problem.solve(x0=x0)
         out = {"task": task, "problem": problem, "x0": x0, "prior": ev, "prior_time": prior_time, "warm": warm,
