@@ -123,7 +123,7 @@ class ShapingProblem:
         self.n_x = shape.n_free + 1
         self.a_max = transfer.max_accel_canonical
         self.x_paper = self.paper_initial_guess()
-        self.scale = self._scales()
+        self.scale, self.y_scale = self._scales()
         self._build()
         self.setup_time = time.perf_counter() - t_start
 
@@ -146,15 +146,16 @@ class ShapingProblem:
             samples[2] = None
         return np.concatenate([self.shape.fit(tau_app, samples, cond), [T]])
 
-    def _scales(self) -> np.ndarray:
+    def _scales(self) -> tuple[np.ndarray, np.ndarray]:
+        """Variable scales of the decision vector and of the auxiliary arrival state."""
         d = self.boundary.departure
         a = self.boundary.arrival_state(self.boundary.tof_ref)
         s_th = max(1.0, abs(d[1]), abs(float(a[1])))
         s_z = max(0.01, abs(d[2]), abs(float(a[2])))
         parts = [np.full(n, s) for n, s in zip(self.shape.sizes, (1.0, s_th, s_z), strict=True)]
         floors = np.array([1.0, 1.0, 0.01, 0.01, 0.1, 0.01])
-        self.y_scale = np.maximum(np.abs(np.array([float(v) for v in a])), floors)
-        return np.concatenate([*parts, [self.boundary.tof_ref]])
+        y_scale = np.maximum(np.abs(np.array([float(v) for v in a])), floors)
+        return np.concatenate([*parts, [self.boundary.tof_ref]]), y_scale
 
     # ------------------------------------------------------------------ the graph
     def parameters(self) -> np.ndarray:
@@ -171,10 +172,14 @@ class ShapingProblem:
         if key not in _GRAPHS:
             _GRAPHS[key] = _Graph(self.shape, self.boundary.kind, self.weights, self.options)
         self.graph = _GRAPHS[key]
-        self.a_ref = 1.0
-        self._p = self.parameters()
-        a0 = self._accel_norm(self.x_paper)
-        self.a_ref = self.a_max if self.a_max is not None else max(float(np.max(a0)), 1e-6)
+        # Slack scale: a_max, or (unconstrained) the initial guess's peak |a| on the nodes.
+        if self.a_max is not None:
+            self.a_ref = self.a_max
+        else:
+            T = float(self.x_paper[-1])
+            st = self.shape.states(self.boundary.tau_conditions(T), self.x_paper[:-1])
+            a0 = np.sqrt(sum(c**2 for c in thrust_acceleration(st, T, NUMPY)))
+            self.a_ref = max(float(np.max(a0)), 1e-6)
         self._p = self.parameters()
         self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None)
 
