@@ -222,6 +222,21 @@ class BoundaryModel:
         n = (th_i + 0.5 * (th_dot_i + float(arr[4])) * T - th_f) / TWO_PI
         return max(0, int(round(n)))
 
+    def revolution_classes(self) -> list[int]:
+        """Plausible revolution classes, nearest to eq. (5)'s first: eq. (5)'s value at
+        ``tof_ref`` and its neighbours, widened to every class the time-of-flight bounds allow
+        when the azimuth advances at a rate between the two ends' (their own angular rates and
+        their circular mean motions r^-1.5), and one class beyond that range each way."""
+        n5 = self.auto_n_rev(self.tof_ref)
+        lo, hi = self.transfer.tof_bounds
+        arr = [float(v) for v in self.arrival_state(self.tof_ref)]
+        rates = [abs(self.departure[4]), abs(arr[4]), self.departure[0] ** -1.5, arr[0] ** -1.5]
+        # one class beyond the mean motions each way: a spiral may dip inside or outside both orbits
+        k_lo = math.floor(min(rates) * lo / TWO_PI) - 1
+        k_hi = math.floor(max(rates) * hi / TWO_PI) + 1
+        classes = range(max(0, min(k_lo, n5 - 1)), max(k_hi, n5 + 1) + 1)
+        return sorted(classes, key=lambda k: (abs(k - n5), -k))
+
     def n_rev_at(self, T: float) -> int:
         """Whole revolutions flown with the fixed unwrapping when the time of flight is T."""
         theta_f = float(self.arrival_state(T)[1])

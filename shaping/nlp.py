@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -15,7 +15,7 @@ from scipy.integrate import simpson
 
 from .backend import CASADI, NUMPY
 from .boundary import BoundaryModel, Transfer, arrival_cylindrical
-from .constants import ACC_U, TU, VU
+from .constants import ACC_U, DAY, TU, VU
 from .dynamics import thrust_acceleration
 from .nodes import lgl_nodes
 from .result import STATUS, ShapingResult
@@ -34,6 +34,11 @@ RESOLUTION_TOL = 0.02
 
 #: Relative tolerance on |a| / a_max counted as meeting the limit.
 LIMIT_TOL = 1e-6
+
+#: Peak |a| / a_max of the papers' guess above which a solve checks, by one solve with the
+#: limit removed, whether the limit can be met at all before its first start (below it, the
+#: check runs only when the first start fails; :meth:`ShapingProblem.solve`).
+PRECHECK_RATIO = 1000.0
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,13 @@ class SolverOptions:
         Fractions tried only when the first start fails or ends on a time-of-flight bound.
     tol, max_iter
         IPOPT tolerance and iteration limit.
+    radius_floor
+        Keep r >= this radius (DU) at the nodes, for every family (``None``: only the
+        ``R_MIN`` guard of families whose curve can leave its coefficients' range). The relaxed
+        route of the refinement pipeline uses it to keep an unconstrained shape physical.
+    limit_check
+        Whether a solve may prove the limit out of reach by a solve without it
+        (:meth:`ShapingProblem.solve`).
     """
 
     n_app: int = 300
@@ -63,6 +75,8 @@ class SolverOptions:
     tol: float = 1e-9
     max_iter: int = 3000
     ipopt: dict = field(default_factory=dict)
+    radius_floor: float | None = None
+    limit_check: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_app, int) or self.n_app < 4:
@@ -72,6 +86,10 @@ class SolverOptions:
         for f in (*self.tof_starts, *self.fallback_starts):
             if not (isinstance(f, int | float) and 0.0 <= f <= 1.0):
                 raise ValueError(f"tof_starts: fractions must lie in [0, 1], got {f!r}")
+        rf = self.radius_floor
+        if rf is not None and (isinstance(rf, bool) or not isinstance(rf, int | float) or not math.isfinite(rf)
+                               or rf <= 0):
+            raise ValueError(f"radius_floor: must be a finite number > 0 (DU), got {rf!r}")
 
 
 def build_shape(method: str, orders, nodes: int) -> ShapeModel:
@@ -105,9 +123,13 @@ class ShapingProblem:
         The shape model; its nodes are the discretisation (quadrature with Lobatto weights).
     options
         :class:`SolverOptions`.
+    tof_ref
+        Reference time of flight (TU) of the boundary model (the papers' guess and the
+        revolution class are taken there); default :meth:`Transfer.tof_estimate`.
     """
 
-    def __init__(self, transfer: Transfer, shape: ShapeModel, options: SolverOptions | None = None) -> None:
+    def __init__(self, transfer: Transfer, shape: ShapeModel, options: SolverOptions | None = None,
+                 tof_ref: float | None = None) -> None:
         t_start = time.perf_counter()
         self.transfer = transfer
         self.shape = shape
@@ -119,7 +141,7 @@ class ShapingProblem:
         if self.options.n_app <= m:
             raise ValueError(f"n_app: must exceed the number of nodes ({m}), got {self.options.n_app}")
         self.weights = w
-        self.boundary = BoundaryModel(transfer)
+        self.boundary = BoundaryModel(transfer, tof_ref)
         self.n_x = shape.n_free + 1
         self.a_max = transfer.max_accel_canonical
         self.x_paper = self.paper_initial_guess()
@@ -168,7 +190,7 @@ class ShapingProblem:
     def _build(self) -> None:
         key = (self.shape.method, self.shape.orders, self.shape.nodes.size, self.options.limit_nodes,
                self.boundary.kind, tuple(sorted(self.options.ipopt.items())), self.options.tol,
-               self.options.max_iter)
+               self.options.max_iter, self.options.radius_floor is not None)
         if key not in _GRAPHS:
             _GRAPHS[key] = _Graph(self.shape, self.boundary.kind, self.weights, self.options)
         self.graph = _GRAPHS[key]
@@ -181,7 +203,8 @@ class ShapingProblem:
             a0 = np.sqrt(sum(c**2 for c in thrust_acceleration(st, T, NUMPY)))
             self.a_ref = max(float(np.max(a0)), 1e-6)
         self._p = self.parameters()
-        self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None)
+        self.r_floor = max(R_MIN, self.options.radius_floor or 0.0)
+        self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None, self.r_floor)
 
     def _accel_norm(self, x) -> np.ndarray:
         ar, ath, az = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self._p)[:3])
@@ -216,7 +239,7 @@ class ShapingProblem:
         return float(np.max(a)) * ACC_U, float(simpson(a, x=tau)) * T * VU
 
     # ------------------------------------------------------------------ solving
-    def _bounds(self, T_fixed: float | None):
+    def _bounds(self, T_fixed: float | None, limited: bool = True):
         lo, hi = self.transfer.tof_bounds
         if T_fixed is not None:
             lo = hi = T_fixed
@@ -225,22 +248,26 @@ class ShapingProblem:
         ubx = np.full_like(lbx, np.inf)
         lbx[n - 1], ubx[n - 1] = lo / self.scale[-1], hi / self.scale[-1]
         lbx[n + 6:] = 0.0
-        if self.a_max is not None:
+        if self.a_max is not None and limited:
             ubx[n + 6:] = 1.0
         return lbx, ubx
 
-    def _run(self, x0: np.ndarray, T_fixed: float | None):
-        lbx, ubx = self._bounds(T_fixed)
+    def _run(self, x0: np.ndarray, T_fixed: float | None, limited: bool = True):
+        """One IPOPT start; ``limited=False`` drops the thrust limit (same graph, other bounds)."""
+        limited = limited and self.a_max is not None
+        lbx, ubx = self._bounds(T_fixed, limited)
+        lbg, ubg = (self._lbg, self._ubg) if limited or self.a_max is None else \
+            self.graph.constraint_bounds(False, self.r_floor)
         xs0 = np.clip(x0 / self.scale, lbx[: self.n_x], ubx[: self.n_x])
         x0 = xs0 * self.scale
         sig0 = self._accel_norm(x0) / self.a_ref
-        if self.a_max is not None:
+        if limited:
             sig0 = np.clip(sig0, 0.0, 1.0)
         arr0 = np.array([float(v) for v in self.boundary.arrival_state(x0[-1])]) / self.y_scale
         w0 = np.concatenate([xs0, arr0, sig0])
         t0 = time.perf_counter()
         try:
-            sol = self.graph.solver(x0=w0, p=self._p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
+            sol = self.graph.solver(x0=w0, p=self._p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             stats = self.graph.solver.stats()
         except RuntimeError as exc:  # CasADi raises on NaN in evaluation, among others
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -252,6 +279,10 @@ class ShapingProblem:
         """Solve from ``x0`` (decision vector, canonical units) or from the papers' guess.
 
         The first start is ``x0`` or the papers' guess, with T free when the transfer allows it.
+        With a limit, a solve without it first shows whether the limit can be met at all (the
+        integral of |a| is at most a_max T_max): before the first start when the papers' guess
+        needs more than ``PRECHECK_RATIO`` x a_max, otherwise when the first start fails; an
+        unreachable limit returns at once, unsuccessful, with the multiple of a_max needed.
         When that start does not converge to a point within the limit, or (time free) ends with T
         on a bound, the cubic guess is redone at the times of ``SolverOptions.fallback_starts``
         (fractions of the time-of-flight range) and each is solved with T free; the best
@@ -278,8 +309,20 @@ class ShapingProblem:
                 runs.append((xf, stats))
             return xf, stats
 
+        checked = not self.options.limit_check
+        if not checked and x0 is None and self.a_max is not None:
+            ratio0 = self.evaluate(self.x_paper)["max_accel_ratio"]
+            if ratio0 is None or not ratio0 <= PRECHECK_RATIO:
+                checked = True
+                verdict = self._limit_check(totals)
+                if verdict is not None:
+                    return verdict
         xf, stats = run(self.x_paper if x0 is None else x0)
         good = xf is not None and self._score(xf)[0] and stats.get("return_status") in _CONVERGED
+        if not good and not checked and self.a_max is not None:
+            verdict = self._limit_check(totals)
+            if verdict is not None:
+                return verdict
         on_bound = free and xf is not None and min(xf[-1] - lo, hi - xf[-1]) < 1e-3 * (hi - lo)
         fractions = list(self.options.tof_starts)
         if free and (not good or on_bound):
@@ -287,6 +330,49 @@ class ShapingProblem:
         for f in fractions:
             run(self.cubic_guess(lo + f * (hi - lo)))
         return self._result(runs, totals["time"], totals["iter"], totals["eval"], free)
+
+    def _limit_check(self, totals: dict) -> ShapingResult | None:
+        """One solve with the limit removed; an unsuccessful result when its delta-V already
+        exceeds what the limit can give over the longest allowed flight (the integral of |a|
+        is at most a_max T_max), else None.
+
+        The bound holds for the shape family at the unconstrained solve's (local) optimum:
+        every shape meeting the limit needs at least that delta-V, and can give at most
+        a_max T_max."""
+        free = self.transfer.tof_free
+        relaxed = self.relaxed()
+        xf, stats, dt = relaxed._run(relaxed.x_paper, None if free else relaxed.x_paper[-1])
+        totals["time"] += dt
+        totals["iter"] += int(stats.get("iter_count", 0))
+        totals["eval"] += int(stats.get("n_call_nlp_f", 0))
+        if xf is None or stats.get("return_status") not in _CONVERGED:
+            return None
+        ev = relaxed.evaluate(xf)
+        if not ev["physical"]:
+            return None
+        T_max = self.transfer.tof_days[1] * DAY
+        capacity = self.transfer.max_accel * T_max
+        need = ev["delta_v"] / capacity
+        if need <= 1.0 + LIMIT_TOL:
+            return None
+        ev = self.evaluate(xf)
+        res = self._result([(xf, stats)], totals["time"], totals["iter"], totals["eval"], free)
+        res["status"], res["success"] = 2, False
+        res["message"] = (f"{STATUS[2]}: with the limit removed the best shape needs delta-V "
+                          f"{ev['delta_v'] / 1e3:.4g} km/s, but a_max x T_max gives at most {capacity / 1e3:.4g} "
+                          f"km/s: the limit must be at least {need:.3g} x a_max (that shape peaks at "
+                          f"{ev['max_accel_ratio']:.3g} x a_max); raise the limit or lengthen the time of flight")
+        res["limit_multiple_needed"] = need
+        return res
+
+    def relaxed(self, radius_floor: float | None = None) -> ShapingProblem:
+        """The same transfer and shape with the thrust limit removed (and, optionally, r kept
+        above ``radius_floor`` DU at the nodes): the relaxed problem of the limit check and of
+        the refinement pipeline's relaxed route. Same revolution class; the cached graph is
+        shared unless a floor is asked for."""
+        transfer = replace(self.transfer, max_accel=None, n_rev=self.boundary.n_rev)
+        return ShapingProblem(transfer, self.shape, replace(self.options, radius_floor=radius_floor),
+                              tof_ref=self.boundary.tof_ref)
 
     def _score(self, x) -> tuple[bool, float]:
         ev = self.evaluate(x)
@@ -402,14 +488,14 @@ class _Graph:
         # cost of 30-200 % more iterations (docs/conventions.md), so hull-bounded families skip it;
         # a non-physical end point is still caught (status 5) and triggers the fallback starts.
         g = [y - ca.vertcat(*arrival) / y_scale, (a2 - s * s) / a_ref**2]
-        if not shape.families[0].hull_bounded:
+        self.guard_rows = not shape.families[0].hull_bounded or options.radius_floor is not None
+        if self.guard_rows:
             g.append(sty.r)
         if options.limit_nodes:
             dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0])
             _, (dr, dth, dz) = accel([y_phys[k] for k in range(6)], dense)
             g.append((dr * dr + dth * dth + dz * dz) / a_max**2 - 1.0)
         self.sizes = [int(gi.shape[0]) for gi in g]
-        self.guard_rows = not shape.families[0].hull_bounded
         self.dense_rows = bool(options.limit_nodes)
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": T * ca.dot(w, s), "g": ca.vertcat(*g)}
         opts = {
@@ -421,14 +507,14 @@ class _Graph:
         self.nlp = nlp
         self.solver = ca.nlpsol("shaping", "ipopt", nlp, opts)
 
-    def constraint_bounds(self, limited: bool) -> tuple[np.ndarray, np.ndarray]:
+    def constraint_bounds(self, limited: bool, r_floor: float = R_MIN) -> tuple[np.ndarray, np.ndarray]:
         n = sum(self.sizes)
         lbg = np.full(n, -np.inf)
         ubg = np.zeros(n)
         lbg[:6] = 0.0
         m = self.sizes[1]
         if self.guard_rows:
-            lbg[6 + m:6 + 2 * m] = R_MIN
+            lbg[6 + m:6 + 2 * m] = r_floor
             ubg[6 + m:6 + 2 * m] = np.inf
         if self.dense_rows and not limited:
             ubg[-self.sizes[-1]:] = np.inf

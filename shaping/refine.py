@@ -219,9 +219,10 @@ class RefineResult(OptimizeResult):
 
     def _segment(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float)) / TU
-        h = self.T / self.problem.options.segments
-        k = np.clip((t // h).astype(int), 0, self.problem.options.segments - 1)
-        tau = 2.0 * (t - k * h) / h - 1.0
+        b = self.problem.breaks * self.T
+        k = np.clip(np.searchsorted(b, t, side="right") - 1, 0, self.problem.K - 1)
+        h = b[k + 1] - b[k]
+        tau = 2.0 * (t - b[k]) / h - 1.0
         return k, tau
 
     def _interp(self, t, which: str) -> np.ndarray:
@@ -267,12 +268,16 @@ class RefineResult(OptimizeResult):
         min-fuel."""
         return self._cartesian(t, self.control_cylindrical(t))
 
-    def thrust(self, t) -> np.ndarray:
-        """Cartesian thrust acceleration (m/s^2) at times ``t``."""
+    def thrust_cylindrical(self, t) -> np.ndarray:
+        """Thrust acceleration ``[a_r, a_theta, a_z]`` (m/s^2) at times ``t``."""
         u = self._interp(t, "u")
         if self.problem.options.problem == "min-fuel":
             u = u / self._interp(t, "x")[:, 6:7]
-        return self._cartesian(t, u * ACC_U)
+        return u * ACC_U
+
+    def thrust(self, t) -> np.ndarray:
+        """Cartesian thrust acceleration (m/s^2) at times ``t``."""
+        return self._cartesian(t, self.thrust_cylindrical(t))
 
     def control_times(self) -> np.ndarray:
         """Times (s) of the LG collocation points, where the control is a decision variable."""
@@ -294,7 +299,8 @@ class RefineResult(OptimizeResult):
             "max_thrust_n": self.max_thrust, "max_accel_ratio": self.max_accel_ratio, "n_rev": self.n_rev,
             "iterations": int(self.nit), "solve_time_s": self.solve_time, "setup_time_s": self.setup_time,
             "departure_jd": self.departure_jd, "nodes": self.problem.options.nodes,
-            "segments": self.problem.options.segments, "bound": self.problem.options.bound,
+            "segments": self.problem.K, "bound": self.problem.options.bound,
+            "mesh_breaks": [float(b) for b in self.problem.breaks],
             "warm_start": self.guess_kind,
         }
 
@@ -323,11 +329,19 @@ class GPMProblem:
     R_MIN = 0.1
 
     def __init__(self, transfer: Transfer, options: RefineOptions | None = None,
-                 spacecraft: Spacecraft | None = None) -> None:
+                 spacecraft: Spacecraft | None = None, breaks=None) -> None:
         t0 = time.perf_counter()
         self.transfer = transfer
         self.options = options or RefineOptions()
         self.spacecraft = spacecraft
+        if breaks is None:
+            breaks = np.linspace(0.0, 1.0, self.options.segments + 1)
+        breaks = np.asarray(breaks, dtype=float)
+        if (breaks.ndim != 1 or breaks.size < 2 or not np.all(np.isfinite(breaks)) or breaks[0] != 0.0
+                or breaks[-1] != 1.0 or np.any(np.diff(breaks) <= 0.0)):
+            raise ValueError(f"breaks: expected increasing fractions of the time of flight from 0 to 1, got {breaks!r}")
+        self.breaks = breaks
+        self.K = breaks.size - 1
         if self.options.problem == "min-fuel" and spacecraft is None:
             raise ValueError("spacecraft: the min-fuel problem needs a [spacecraft] table (mass_kg, isp_s)")
         self.mesh = _Mesh.build(self.options.nodes)
@@ -345,26 +359,33 @@ class GPMProblem:
     # ------------------------------------------------------------------ guesses
     def node_times(self, T: float) -> np.ndarray:
         """Times (TU) of every state point, segment by segment: shape (segments, N + 1)."""
-        K = self.options.segments
-        h = T / K
-        return np.array([k * h + (self.mesh.state_points + 1.0) * h / 2.0 for k in range(K)])
+        b = self.breaks * T
+        return np.array([b[k] + (self.mesh.state_points + 1.0) * (b[k + 1] - b[k]) / 2.0 for k in range(self.K)])
 
-    def guess_from_shaping(self, result) -> dict:
-        """States, controls and T of a shaping result at the nodes; the mass from integrating
-        m' = -m |a| / (Isp g0) along the shaped acceleration."""
+    def guess_from_shaping(self, result, kind: str = "shaping") -> dict:
+        """States, controls and T of a trajectory at this mesh's points: a shaping result, or a
+        refinement (another mesh, problem or limit; anything with ``tof``, ``cylindrical(t)``
+        and ``thrust_cylindrical(t)``). The mass (min-fuel) is the result's own where it has
+        one, otherwise from integrating m' = -m |a| / (Isp g0) along its acceleration."""
         T = float(result.tof) / TU
         times = self.node_times(T)
         X = [result.cylindrical(tk * TU) / _CYL_SI for tk in times]
         A = [result.thrust_cylindrical(tk * TU) / ACC_U for tk in times[:, 1:]]
         if self.ns == 7:
-            fine = np.linspace(0.0, T, 4001)
-            amag = np.linalg.norm(result.thrust_cylindrical(fine * TU), axis=1) / ACC_U
-            m = np.exp(-cumulative_trapezoid(amag, fine, initial=0.0) / self.c)
-            X = [np.column_stack([x, np.interp(tk, fine, m)]) for x, tk in zip(X, times, strict=True)]
-            U = [a * np.interp(tk[1:], fine, m)[:, None] for a, tk in zip(A, times, strict=True)]
+            own = getattr(result, "mass", None)
+            if callable(own) and own(0.0) is not None:
+                m0 = self.spacecraft.mass_kg
+                mass = [own(tk * TU) / m0 for tk in times]
+            else:
+                fine = np.linspace(0.0, T, 4001)
+                amag = np.linalg.norm(result.thrust_cylindrical(fine * TU), axis=1) / ACC_U
+                m = np.exp(-cumulative_trapezoid(amag, fine, initial=0.0) / self.c)
+                mass = [np.interp(tk, fine, m) for tk in times]
+            X = [np.column_stack([x, mk]) for x, mk in zip(X, mass, strict=True)]
+            U = [a * mk[1:, None] for a, mk in zip(A, mass, strict=True)]
         else:
             U = A
-        return {"T": T, "X": X, "U": U, "kind": "shaping"}
+        return {"T": T, "X": X, "U": U, "kind": kind}
 
     def guess_from_cartesian(self, T: float, state, control=None, kind: str = "user") -> dict:
         """A guess from functions of time: ``state(t)`` gives Cartesian ``[x, y, z, vx, vy, vz]``
@@ -381,16 +402,16 @@ class GPMProblem:
         cyl = np.column_stack([r, th, z, rd, thd, zd])
         if self.ns == 7:
             cyl = np.column_stack([cyl, np.ones(len(flat))])
-        X = list(cyl.reshape(self.options.segments, self.options.nodes + 1, self.ns))
+        X = list(cyl.reshape(self.K, self.options.nodes + 1, self.ns))
         ctrl = times[:, 1:].ravel()
         if control is None:
-            U = [np.zeros((self.options.nodes, 3)) for _ in range(self.options.segments)]
+            U = [np.zeros((self.options.nodes, 3)) for _ in range(self.K)]
         else:
             c = np.asarray(control(ctrl * TU), dtype=float)
             unit = self.thrust_unit if self.ns == 7 else ACC_U
             ang = th.reshape(times.shape)[:, 1:].ravel()
             loc = np.column_stack(cylindrical_vector_to_cartesian(-ang, *c.T)) / unit  # rotation by -theta
-            U = list(loc.reshape(self.options.segments, self.options.nodes, 3))
+            U = list(loc.reshape(self.K, self.options.nodes, 3))
         return {"T": float(T), "X": X, "U": U, "kind": kind}
 
     def naive_guess(self) -> dict:
@@ -406,7 +427,7 @@ class GPMProblem:
             if self.ns == 7:
                 x = np.column_stack([x, np.ones(len(tk))])
             X.append(x)
-        U = [np.zeros((self.options.nodes, 3)) for _ in range(self.options.segments)]
+        U = [np.zeros((self.options.nodes, 3)) for _ in range(self.K)]
         return {"T": T, "X": X, "U": U, "kind": "naive"}
 
     # ------------------------------------------------------------------ the NLP
@@ -439,7 +460,7 @@ class GPMProblem:
         return cyl
 
     def _build(self, u_ref: float) -> None:
-        N, K, ns = self.options.nodes, self.options.segments, self.ns
+        N, K, ns = self.options.nodes, self.K, self.ns
         mesh = self.mesh
         Xv = [ca.SX.sym(f"X{k}", N + 1, ns) for k in range(K)]
         Uv = [ca.SX.sym(f"U{k}", N, 3) for k in range(K)]
@@ -450,10 +471,10 @@ class GPMProblem:
         T = Ts * self.T_ref
         dep = self._departure(dts)
         arr = arrival_cylindrical(self.boundary.kind, self.boundary.target, turns, T + dts, CASADI)
-        h = T / K
         D = ca.DM(mesh.D)
         w = ca.DM(mesh.w)
         g, lbg, ubg = [], [], []
+        comp_rows = []
 
         def eq(expr):
             g.append(ca.vec(expr))
@@ -466,6 +487,7 @@ class GPMProblem:
             eq(Xv[0][0, 6] - 1.0)
         obj = 0
         for k in range(K):
+            h = T * float(self.breaks[k + 1] - self.breaks[k])
             X, U, S = Xv[k], Uv[k] * u_ref, Sv[k] * u_ref
             DX = ca.mtimes(D, X)
             q, qd, qdd = X[1:, 0:3], X[1:, 3:6], DX[:, 3:6] * (2.0 / h)
@@ -488,6 +510,7 @@ class GPMProblem:
                 g.append(ca.vec(ca.horzcat(*cylindrical_vector_to_cartesian(q[:, 1], *(Uv[k][:, i] for i in range(3)),
                                                                              CASADI))))
                 bound = 1.0 if math.isfinite(self.u_limit) else np.inf  # units of u_ref = the limit
+                comp_rows.append((sum(gi.shape[0] for gi in g[:-1]), 3 * N))
                 lbg.append(np.full(3 * N, -bound))
                 ubg.append(np.full(3 * N, bound))
             obj = obj + h / 2 * ca.dot(w, S)
@@ -498,12 +521,12 @@ class GPMProblem:
                 "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": self.options.tol, "ipopt.max_iter": self.options.max_iter,
                 "ipopt.mu_strategy": "adaptive"}),
-            "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg),
+            "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg), "component_rows": comp_rows,
         }
         self._u_ref = u_ref
 
     def _pack(self, guess: dict, u_ref: float, limit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        N, K, ns = self.options.nodes, self.options.segments, self.ns
+        N, K, ns = self.options.nodes, self.K, self.ns
         Xs = [np.asarray(x, float).reshape(N + 1, ns) for x in guess["X"]]
         Us = [np.asarray(u, float).reshape(N, 3) / u_ref for u in guess["U"]]
         Ss = [np.sqrt(np.sum(u * u, axis=1) + self.eps**2) for u in Us]
@@ -538,38 +561,52 @@ class GPMProblem:
         base = float(arrival_cylindrical(self.boundary.kind, self.boundary.target, 0.0, guess["T"])[1])
         return TWO_PI * round((th_end - base) / TWO_PI)
 
-    def solve(self, guess: dict) -> RefineResult:
+    def solve(self, guess: dict, limit_scale: float = 1.0, fix_tof_first: bool | None = None,
+              check: bool = True) -> RefineResult:
         """Solve from a guess (:meth:`guess_from_shaping`, :meth:`naive_guess`,
         :meth:`guess_from_cartesian`, or a dict with ``T`` (TU), ``X`` (per segment, (N + 1, ns)
         canonical cylindrical states, theta unwrapped) and ``U`` (per segment, (N, 3) canonical
         radial / transverse / axial controls)). The refinement flies the guess's revolution
-        class."""
+        class.
+
+        ``limit_scale`` multiplies the control bound (a homotopy step: the scaling, the graph
+        and the reported ratio stay those of the real limit); ``fix_tof_first`` overrides
+        :attr:`RefineOptions.fixed_tof_first`; ``check=False`` skips the forward-integration
+        verification (intermediate homotopy and mesh steps)."""
+        if not (isinstance(limit_scale, int | float) and math.isfinite(limit_scale) and limit_scale > 0):
+            raise ValueError(f"limit_scale: must be a finite number > 0, got {limit_scale!r}")
         t_start = time.perf_counter()
         for key in ("T", "X", "U"):
             if key not in guess:
                 raise ValueError(f"guess: missing {key!r}")
-        if len(guess["X"]) != self.options.segments or len(guess["U"]) != self.options.segments:
-            raise ValueError(f"guess: expected {self.options.segments} segments of X and U")
+        if len(guess["X"]) != self.K or len(guess["U"]) != self.K:
+            raise ValueError(f"guess: expected {self.K} segments of X and U")
         guess.setdefault("kind", "user")
         limit = self._limit(guess)
         u_ref = limit if math.isfinite(limit) else max(1e-3, max(float(np.max(np.abs(u))) for u in guess["U"]))
         self.u_limit = limit  # read by _build (component rows) and _result
         if self._graph is None or self._u_ref != u_ref:
             self._build(u_ref)
-        w0, lbx, ubx = self._pack(guess, u_ref, limit)
+        w0, lbx, ubx = self._pack(guess, u_ref, limit * limit_scale)
+        lbg, ubg = self._graph["lbg"], self._graph["ubg"]
+        if limit_scale != 1.0 and self._graph["component_rows"]:
+            lbg, ubg = lbg.copy(), ubg.copy()
+            for start, n in self._graph["component_rows"]:
+                lbg[start:start + n] *= limit_scale
+                ubg[start:start + n] *= limit_scale
         turns = self.turns_of(guess)
         setup = time.perf_counter() - t_start + self.setup_time
         t0 = time.perf_counter()
         stages = [(w0, lbx, ubx)]
-        if self.options.fixed_tof_first and lbx[-2] < ubx[-2]:
+        fix_first = self.options.fixed_tof_first if fix_tof_first is None else fix_tof_first
+        if fix_first and lbx[-2] < ubx[-2]:
             fixed = (lbx.copy(), ubx.copy())
             fixed[0][-2] = fixed[1][-2] = w0[-2]
             stages.insert(0, (w0, *fixed))
         nit, err = 0, None
         for k, (x0, lo, hi) in enumerate(stages):
             try:
-                sol = self._graph["solver"](x0=x0, p=turns, lbx=lo, ubx=hi, lbg=self._graph["lbg"],
-                                            ubg=self._graph["ubg"])
+                sol = self._graph["solver"](x0=x0, p=turns, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
                 stats = self._graph["solver"].stats()
                 wopt, err = np.asarray(sol["x"]).ravel(), None
             except RuntimeError as exc:
@@ -581,7 +618,7 @@ class GPMProblem:
         stats = {**stats, "iter_count": nit}
         dt = time.perf_counter() - t0
         res = self._result(wopt, stats, dt, setup, guess["kind"], err)
-        if res.success:
+        if res.success and check:
             from .verify import verify
 
             v = verify(res)
@@ -593,7 +630,7 @@ class GPMProblem:
         return res
 
     def _result(self, w, stats, solve_time, setup, kind, err) -> RefineResult:
-        N, K, ns = self.options.nodes, self.options.segments, self.ns
+        N, K, ns = self.options.nodes, self.K, self.ns
         off = 0
         X, U = [], []
         for _ in range(K):
@@ -617,7 +654,8 @@ class GPMProblem:
             ratio, fmax = None, float(np.max(umag)) * self.thrust_unit
         else:
             final_mass, fmax = None, None
-            dv = float(sum(T / K / 2 * self.mesh.w @ np.linalg.norm(u, axis=1) for u in U)) * VU
+            dv = float(sum(T * (b1 - b0) / 2 * self.mesh.w @ np.linalg.norm(u, axis=1)
+                           for u, b0, b1 in zip(U, self.breaks[:-1], self.breaks[1:], strict=True))) * VU
             peak = umag
             if self.options.bound == "components":
                 peak = np.abs(np.concatenate([np.column_stack(cylindrical_vector_to_cartesian(x[1:, 1], *u.T))

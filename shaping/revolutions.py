@@ -1,0 +1,116 @@
+"""Revolution search: solve every plausible revolution class of a transfer and keep the best.
+
+A shaped transfer flies a fixed revolution class (the 2 pi K added to the target's azimuth,
+:class:`shaping.boundary.BoundaryModel`). Eq. (5) of Fan et al. (2020) gives one estimate of
+it; the best class can be a neighbour (a state-to-state transfer tried by hand picked one
+revolution too many), and a time-free transfer may allow several. :func:`search` solves the
+classes of :meth:`BoundaryModel.revolution_classes` in two passes: a screen (one start capped at
+``SCREEN_ITER`` iterations per class, nearest to eq. (5) first, walking outward in each
+direction until two classes in a row are dominated: failed, or worse than the best so far),
+then the full solve (all starts) of the best screened class and of any within ``RUNNER_UP``
+of it. It returns the best feasible full solve with every class tried in
+``n_rev_candidates`` (``screen_only`` marks the classes that only had the screen).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from .boundary import BoundaryModel, Transfer
+from .nlp import ShapingProblem, SolverOptions
+from .result import ShapingResult
+from .shape import ShapeModel
+
+#: Consecutive dominated classes after which the walk stops in a direction.
+PATIENCE = 2
+
+#: IPOPT iterations of a screening solve (one start, no fallback starts, no limit check).
+SCREEN_ITER = 250
+
+#: Screened classes within this fraction of the best screened delta-V get the full solve too.
+RUNNER_UP = 0.02
+
+
+def candidate(n_rev: int, result: ShapingResult) -> dict:
+    """The JSON row of one class tried: outcome, delta-V (or why it failed)."""
+    ok = bool(result.success)
+    return {"n_rev": int(n_rev), "n_rev_flown": int(result.n_rev), "success": ok, "status": int(result.status),
+            "delta_v_km_s": result.delta_v / 1e3 if ok else None,
+            "tof_days": result.tof_days if ok else None, "iterations": int(result.nit),
+            "solve_time_s": result.solve_time, "message": result.message}
+
+
+def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None = None,
+           classes: list[int] | None = None) -> ShapingResult:
+    """Solve the plausible revolution classes of ``transfer`` (its ``n_rev`` is ignored) and
+    return the best feasible result, or the best failure when none is feasible.
+
+    The result carries ``n_rev_candidates`` (one :func:`candidate` row per class tried, in
+    class order) and ``class_results`` (class -> :class:`ShapingResult`, for the refinement
+    pipeline). ``classes`` overrides the plausible set (tried in the order given, no early
+    stop).
+    """
+    options = options or SolverOptions()
+    base = BoundaryModel(replace(transfer, n_rev="auto"))
+    order = list(classes) if classes is not None else base.revolution_classes()
+    if not order:
+        raise ValueError("n_rev: no revolution class to try")
+    screen_opts = replace(options, max_iter=min(SCREEN_ITER, options.max_iter), fallback_starts=(),
+                          tof_starts=(), limit_check=False)
+    screened: dict[int, ShapingResult] = {}
+    results: dict[int, ShapingResult] = {}
+
+    def screen(k: int) -> ShapingResult:
+        if k not in screened:
+            screened[k] = ShapingProblem(replace(transfer, n_rev=k), shape, screen_opts).solve()
+        return screened[k]
+
+    def full(k: int) -> ShapingResult:
+        if k not in results:
+            results[k] = ShapingProblem(replace(transfer, n_rev=k), shape, options).solve()
+        return results[k]
+
+    def value(r: ShapingResult) -> float:
+        return r.delta_v if r.success else math.inf
+
+    # 1. screen: one capped start per class, walking outward from eq. (5)'s class
+    if classes is not None:
+        for k in order:
+            screen(k)
+    else:
+        start = order[0]
+        screen(start)
+        for step in (+1, -1):
+            misses, k = 0, start + step
+            while misses < PATIENCE and k in order:
+                best = min(value(r) for r in screened.values())
+                prev = screened.get(k - step)
+                r = screen(k)
+                worse = not r.success or value(r) > best or (prev is not None and value(r) > value(prev))
+                misses = misses + 1 if worse else 0
+                k += step
+    # 2. full solves (all starts) for the best screened classes; none feasible: every class
+    ranked = sorted((k for k in screened if screened[k].success), key=lambda k: (value(screened[k]), k))
+    if ranked:
+        top = value(screened[ranked[0]])
+        for k in ranked:
+            if value(screened[k]) <= top * (1.0 + RUNNER_UP):
+                full(k)
+    if not any(r.success for r in results.values()):
+        for k in [k for k in order if k in screened]:
+            if full(k).success:
+                break
+    feasible = [k for k, r in results.items() if r.success]
+    if feasible:
+        k_best = min(feasible, key=lambda k: (results[k].delta_v, k))
+    else:  # the failure closest to the limit, for its message
+        k_best = min(results, key=lambda k: (results[k].max_accel_ratio or math.inf, k))
+    best = results[k_best]
+    tried = {**screened, **results}
+    best["n_rev_candidates"] = [{**candidate(k, tried[k]), "screen_only": k not in results} for k in sorted(tried)]
+    best["class_results"] = dict(sorted(results.items()))
+    best["n_rev_class"] = k_best
+    if not feasible:
+        best["message"] = f"{best.message} (no revolution class of {sorted(results)} is feasible)"
+    return best
