@@ -132,6 +132,10 @@ class RefineOptions:
     fixed_tof_first
         With T free, first solve with T held at the guess's, then free T from that solution
         (iterations are summed). Freeing T at once let IPOPT run T to its bound on finer meshes.
+    mesh_tol_km, mesh_rounds, max_segments
+        Adaptive mesh of :func:`shaping.pipeline.refine`: split segments until the forward
+        integration meets the target within ``mesh_tol_km``, in at most ``mesh_rounds`` rounds
+        and ``max_segments`` segments (``nodes`` x ``segments`` is the starting mesh).
     """
 
     nodes: int = 80
@@ -142,6 +146,9 @@ class RefineOptions:
     max_iter: int = 3000
     bound: str = "magnitude"
     fixed_tof_first: bool = True
+    mesh_tol_km: float = 5.0
+    mesh_rounds: int = 6
+    max_segments: int = 96
 
     def __post_init__(self) -> None:
         if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or self.nodes < 4:
@@ -152,6 +159,13 @@ class RefineOptions:
             raise ValueError(f"problem: unknown problem {self.problem!r}; choose from {', '.join(PROBLEMS)}")
         if self.bound not in BOUNDS:
             raise ValueError(f"bound: unknown control bound {self.bound!r}; choose from {', '.join(BOUNDS)}")
+        if not (isinstance(self.mesh_tol_km, int | float) and math.isfinite(self.mesh_tol_km)
+                and self.mesh_tol_km > 0):
+            raise ValueError(f"mesh_tol_km: must be a finite number > 0, got {self.mesh_tol_km!r}")
+        for key in ("mesh_rounds", "max_segments"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if key == "mesh_rounds" else 1):
+                raise ValueError(f"{key}: expected a whole number >= {0 if key == 'mesh_rounds' else 1}, got {v!r}")
         w = self.departure_window_days
         if w is not None and (len(w) != 2 or not all(math.isfinite(float(v)) for v in w) or w[0] > w[1]):
             raise ValueError(f"departure_window_days: expected (lo, hi) with lo <= hi, got {w!r}")
@@ -619,15 +633,26 @@ class GPMProblem:
         dt = time.perf_counter() - t0
         res = self._result(wopt, stats, dt, setup, guess["kind"], err)
         if res.success and check:
-            from .verify import verify
-
-            v = verify(res)
-            res["verification"] = v
-            if v.position_error_km > VERIFY_TOL_AU * AU / 1e3:
-                res["success"], res["status"] = False, 5
-                res["message"] = (f"{STATUS[5]}: the forward integration of the interpolated control misses the "
-                                  f"target by {v.position_error_km:.3g} km; use more LG points per segment")
+            self.check(res)
         return res
+
+    @staticmethod
+    def check(res: RefineResult) -> RefineResult:
+        """Verify a converged result by forward integration (``res.verification``); one that
+        misses the target by more than ``VERIFY_TOL_AU`` becomes unsuccessful (status 5)."""
+        from .verify import verify
+
+        v = verify(res)
+        res["verification"] = v
+        if v.position_error_km > VERIFY_TOL_AU * AU / 1e3:
+            res["success"], res["status"] = False, 5
+            res["message"] = (f"{STATUS[5]}: the forward integration of the interpolated control misses the "
+                              f"target by {v.position_error_km:.3g} km; use more LG points per segment")
+        return res
+
+    def with_breaks(self, breaks) -> GPMProblem:
+        """The same problem on another mesh (segment edges as fractions of the time of flight)."""
+        return GPMProblem(self.transfer, self.options, self.spacecraft, breaks=breaks)
 
     def _result(self, w, stats, solve_time, setup, kind, err) -> RefineResult:
         N, K, ns = self.options.nodes, self.K, self.ns

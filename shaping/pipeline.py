@@ -1,0 +1,238 @@
+"""The refinement pipeline: from a scenario to a verified Gauss-pseudospectral optimum, for any
+transfer a user brings.
+
+:func:`refine` chains what a single :meth:`shaping.refine.GPMProblem.solve` cannot do alone:
+
+1. **Shape** the transfer (``--from bezier|fourier``): one revolution class, or with
+   ``n_rev = "auto"`` the revolution search of :mod:`shaping.revolutions`.
+2. **A usable start, always.** A shape that meets the limit is the guess (route ``shape``).
+   When the thrust-limited shape is infeasible or leaves the physical domain, the shape is
+   solved again with the limit removed and r kept above ``RELAXED_FLOOR`` x the smaller
+   boundary radius (route ``relaxed shape``); the GPM then enforces the real limit. Only when
+   that fails too does the naive guess take over (route ``naive``).
+3. **Homotopies where a direct attempt fails**: on the limit (solve with the bound at the
+   guess's peak control, then ``HOMOTOPY_STEPS`` geometric steps down to the real one, each
+   warm-started from the last; route ``+ limit homotopy``) and, for min-fuel, on the objective
+   (min-dV with a_max = F_max / m0, which the min-fuel problem can always fly, then min-fuel
+   from it; route ``+ min-dV homotopy``).
+4. **Revolution classes** (``n_rev = "auto"``): the best shaped class is refined first, then
+   its neighbours while the refined objective keeps improving in that direction (the shape's
+   ranking of classes does not predict the optimum's: Earth-Dionysus shapes best in 3
+   revolutions, its GPM optimum flies 5).
+5. **Adaptive mesh** (h-refinement in the spirit of GPOPS-II): the best result is verified by
+   forward integration; while it misses the target by more than ``mesh_tol_km``, each
+   segment's own error is estimated by integrating it alone from its collocated start
+   (:func:`shaping.verify.segment_errors`), the segments within ``SPLIT_FRACTION`` of the worst
+   are halved, and the problem is solved again warm from the last solution. The scenario's
+   mesh is the starting mesh; the final one is in the result (``mesh_breaks``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from .config import Scenario
+from .refine import GPMProblem, RefineResult
+from .result import ShapingResult
+from .revolutions import search
+from .verify import segment_errors
+
+#: Radius floor of the relaxed shape, as a fraction of the smaller boundary radius.
+RELAXED_FLOOR = 0.5
+
+#: Limit-homotopy solves from the guess's peak control down to the real limit (the last is the
+#: real limit).
+HOMOTOPY_STEPS = 4
+
+#: Farthest class from the best shaped one that the refined walk tries.
+MAX_CLASS_STEPS = 4
+
+#: Segments whose own error is at least this fraction of the worst segment's are split.
+SPLIT_FRACTION = 0.25
+
+
+def shape(scenario: Scenario, method: str | None = None) -> ShapingResult:
+    """The scenario's shaping solve: the revolution search when ``n_rev = "auto"``."""
+    problem = scenario.problem(method)
+    if scenario.transfer.n_rev == "auto":
+        return search(scenario.transfer, problem.shape, problem.options)
+    return problem.solve()
+
+
+def _as_guess(result: RefineResult) -> dict:
+    return {"T": result.T, "X": list(result.X), "U": list(result.U), "kind": result.guess_kind}
+
+
+def _start(gpm: GPMProblem, shaped: ShapingResult | None) -> tuple[dict, list[str], ShapingResult | None]:
+    """The GPM guess for one revolution class, the route taken and the shape it came from."""
+    if shaped is None:
+        return gpm.naive_guess(), ["naive"], None
+    if shaped.success:
+        return gpm.guess_from_shaping(shaped), ["shape"], shaped
+    bm = shaped.problem.boundary
+    floor = RELAXED_FLOOR * min(bm.departure[0], float(bm.arrival_state(bm.tof_ref)[0]))
+    relaxed = shaped.problem.relaxed(radius_floor=floor).solve()
+    if relaxed.success:
+        return gpm.guess_from_shaping(relaxed, kind="relaxed shape"), ["relaxed shape"], relaxed
+    return gpm.naive_guess(), ["naive (shape and relaxed shape failed)"], None
+
+
+def _min_dv_twin(gpm: GPMProblem, guess: dict) -> GPMProblem:
+    """The min-dV problem with a_max = F_max / m0 on the same mesh (the objective homotopy)."""
+    fmax = gpm.spacecraft.max_thrust_n
+    if fmax is None:
+        fmax = gpm.peak_control(guess) * gpm.thrust_unit
+    transfer = replace(gpm.transfer, max_accel=fmax / gpm.spacecraft.mass_kg)
+    return GPMProblem(transfer, replace(gpm.options, problem="min-dv"), gpm.spacecraft, breaks=gpm.breaks)
+
+
+def solve_with_homotopy(gpm: GPMProblem, guess: dict, route: list[str],
+                        source: ShapingResult | None = None) -> RefineResult:
+    """Solve directly; where that fails, by the limit homotopy, then (min-fuel) the objective
+    homotopy. ``route`` gains what was used; the result is not verified yet."""
+    result = gpm.solve(guess, check=False)
+    if result.success:
+        return result
+    limit = gpm._limit(guess)
+    peak = gpm.peak_control(guess)
+    if math.isfinite(limit) and peak > limit * (1.0 + 1e-6):
+        ratio = peak / limit
+        current, ok = guess, True
+        for i in range(1, HOMOTOPY_STEPS):
+            step = gpm.solve(current, limit_scale=ratio ** (1.0 - i / HOMOTOPY_STEPS), check=False)
+            if not step.success:
+                ok = False
+                break
+            current = _as_guess(step)
+        if ok:
+            final = gpm.solve(current, check=False)
+            if final.success:
+                route.append("limit homotopy")
+                return final
+    if gpm.options.problem == "min-fuel":
+        twin = _min_dv_twin(gpm, guess)
+        twin_guess = twin.guess_from_shaping(source, kind=guess["kind"]) if source is not None else twin.naive_guess()
+        twin_route: list[str] = []
+        mdv = solve_with_homotopy(twin, twin_guess, twin_route)
+        if mdv.success:
+            final = gpm.solve(gpm.guess_from_shaping(mdv, kind=guess["kind"]), check=False)
+            if final.success:
+                route.extend([*twin_route, "min-dV homotopy"])
+                return final
+    return result
+
+
+def _mesh_row(result: RefineResult) -> dict:
+    v = result.get("verification")
+    return {"segments": int(result.problem.K), "nodes": int(result.problem.options.nodes),
+            "success": bool(result.success), "iterations": int(result.nit),
+            "position_error_km": None if v is None else v.position_error_km}
+
+
+def split_breaks(breaks: np.ndarray, errors: np.ndarray, fraction: float = SPLIT_FRACTION) -> np.ndarray:
+    """Halve every segment whose error is at least ``fraction`` of the largest."""
+    worst = float(np.max(errors))
+    out = [breaks[0]]
+    for k in range(errors.size):
+        if worst > 0 and errors[k] >= fraction * worst:
+            out.append(0.5 * (breaks[k] + breaks[k + 1]))
+        out.append(breaks[k + 1])
+    return np.asarray(out)
+
+
+def adapt_mesh(result: RefineResult) -> RefineResult:
+    """Verify ``result`` and refine its mesh until the forward integration meets the target
+    within ``mesh_tol_km`` (see the module docstring); return the best verified result with
+    ``mesh_history`` (one row per mesh solved)."""
+    opts = result.problem.options
+    GPMProblem.check(result)
+    history = [_mesh_row(result)]
+    best = current = result
+    for _ in range(opts.mesh_rounds):
+        if current.get("verification") is None or current.verification.position_error_km <= opts.mesh_tol_km:
+            break
+        breaks = split_breaks(current.problem.breaks, segment_errors(current))
+        if breaks.size - 1 > opts.max_segments:
+            break
+        finer = current.problem.with_breaks(breaks)
+        nxt = finer.solve(finer.guess_from_shaping(current, kind=current.guess_kind), fix_tof_first=False,
+                          check=False)
+        if nxt.status not in (0, 1):
+            history.append(_mesh_row(nxt))
+            break
+        GPMProblem.check(nxt)
+        history.append(_mesh_row(nxt))
+        current = nxt
+        if nxt.verification.position_error_km < best.verification.position_error_km:
+            best = nxt
+    for key in ("route", "shaped"):
+        if key in result:
+            best[key] = result[key]
+    best["mesh_history"] = history
+    return best
+
+
+def _objective(result: RefineResult) -> float:
+    return result.delta_v if result.status in (0, 1, 5) and math.isfinite(result.delta_v) else math.inf
+
+
+def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
+    """Refine ``scenario`` by the GPM from ``source`` (``"bezier"``, ``"fourier"`` or
+    ``"naive"``; default the scenario's shape method), with its ``[refine]`` settings.
+
+    Returns the verified :class:`shaping.refine.RefineResult` with ``route`` (how the start was
+    made, e.g. ``"relaxed shape + limit homotopy"``), ``shaped`` (the shaping result behind the
+    start, or None), ``n_rev_candidates`` (the shaping search's classes, with
+    ``n_rev = "auto"``), ``refine_candidates`` (one row per class refined) and
+    ``mesh_history``.
+    """
+    source = source or scenario.method
+    auto = scenario.transfer.n_rev == "auto"
+    shaped_all = None if source == "naive" else shape(scenario, source)
+    by_class: dict[int, ShapingResult | None] = {}
+    if shaped_all is not None and "class_results" in shaped_all:
+        by_class.update(shaped_all.class_results)
+        first = int(shaped_all.n_rev_class)
+    elif shaped_all is not None:
+        first = int(shaped_all.problem.boundary.n_rev)
+        by_class[first] = shaped_all
+    else:
+        first = int(scenario.gpm_problem().boundary.n_rev)
+    attempts: dict[int, RefineResult] = {}
+
+    def attempt(k: int) -> RefineResult:
+        if k in attempts:
+            return attempts[k]
+        sc = scenario.with_transfer(n_rev=k) if auto else scenario
+        gpm = sc.gpm_problem()
+        shaped = None
+        if source != "naive":
+            shaped = by_class.get(k)
+            if shaped is None:
+                shaped = by_class[k] = sc.problem(source).solve()
+        guess, route, used = _start(gpm, shaped)
+        result = solve_with_homotopy(gpm, guess, route, used)
+        result["route"] = " + ".join(route)
+        result["shaped"] = used if used is not None else shaped
+        attempts[k] = result
+        return result
+
+    attempt(first)
+    if auto:  # walk to the neighbouring classes while the refined objective improves
+        for step in (+1, -1):
+            k = first + step
+            while 0 <= k and abs(k - first) <= MAX_CLASS_STEPS and _objective(attempt(k)) < _objective(attempts[k - step]):
+                k += step
+    best_k = min(attempts, key=lambda k: (_objective(attempts[k]), k))
+    best = adapt_mesh(attempts[best_k]) if attempts[best_k].status in (0, 1, 5) else attempts[best_k]
+    best["refine_candidates"] = [
+        {"n_rev": k, "success": bool(r.status in (0, 1)), "delta_v_km_s": _objective(r) / 1e3
+         if math.isfinite(_objective(r)) else None, "final_mass_kg": r.final_mass, "iterations": int(r.nit),
+         "route": r.route, "message": r.message}
+        for k, r in sorted(attempts.items())]
+    if shaped_all is not None and "n_rev_candidates" in shaped_all:
+        best["n_rev_candidates"] = shaped_all.n_rev_candidates
+    return best
