@@ -23,17 +23,21 @@ from _report import markdown_table, median, update_section  # noqa: E402
 
 from shaping import load_scenario  # noqa: E402
 
+#: The fixed single-solve mesh of the Dionysus rows (the scenario itself leaves the mesh to the
+#: adaptive refinement of `shaping refine`).
+DIONYSUS_MESH = {"nodes": 10, "segments": 24}
+
 CASES = [
     # (label, scenario, transfer changes, refine changes, reference key)
     ("Fan T1 GPM (min-dv)", "earth-mars", {}, {}, "gpm"),
     ("Fan T1 GPM (min-dv), component bounds", "earth-mars", {}, {"bound": "components"}, "gpm"),
-    ("Fan T2 GPM (min-dv), N_rev 3", "earth-dionysus", {}, {}, "gpm"),
-    ("Fan T2 GPM (min-dv), N_rev 4", "earth-dionysus", {"n_rev": 4}, {}, "gpm"),
-    ("Fan T2 GPM (min-dv), N_rev 5", "earth-dionysus", {"n_rev": 5}, {}, "gpm"),
-    ("Fan T2 GPM (min-dv), N_rev 4, component bounds", "earth-dionysus", {"n_rev": 4}, {"bound": "components"},
-     "gpm"),
-    ("Fan T2 GPM (min-dv), N_rev 5, component bounds", "earth-dionysus", {"n_rev": 5}, {"bound": "components"},
-     "gpm"),
+    ("Fan T2 GPM (min-dv), N_rev 3", "earth-dionysus", {"n_rev": 3}, DIONYSUS_MESH, "gpm"),
+    ("Fan T2 GPM (min-dv), N_rev 4", "earth-dionysus", {"n_rev": 4}, DIONYSUS_MESH, "gpm"),
+    ("Fan T2 GPM (min-dv), N_rev 5", "earth-dionysus", {"n_rev": 5}, DIONYSUS_MESH, "gpm"),
+    ("Fan T2 GPM (min-dv), N_rev 4, component bounds", "earth-dionysus", {"n_rev": 4},
+     {**DIONYSUS_MESH, "bound": "components"}, "gpm"),
+    ("Fan T2 GPM (min-dv), N_rev 5, component bounds", "earth-dionysus", {"n_rev": 5},
+     {**DIONYSUS_MESH, "bound": "components"}, "gpm"),
     ("Taheri T4.2 GPOPS (min-fuel)", "earth-mars-ffs", {}, {}, "gpops"),
     ("Taheri T4.3 GPOPS (min-fuel)", "earth-1989ml", {}, {}, "gpops"),
     ("Taheri T4.4 GPOPS (min-fuel)", "earth-tempel1", {}, {}, "gpops"),

@@ -38,9 +38,9 @@ class Case:
 CASES = [
     Case("Fan T1 Bezier", "earth-mars", "bezier"),
     Case("Fan T1 FFS", "earth-mars", "fourier"),
-    Case("Fan T2 Bezier, N_rev 3", "earth-dionysus", "bezier", note="reading that reproduces Table 2"),
+    Case("Fan T2 Bezier, N_rev 3", "earth-dionysus", "bezier", {"n_rev": 3}, "reading that reproduces Table 2"),
     Case("Fan T2 Bezier, N_rev 4", "earth-dionysus", "bezier", {"n_rev": 4}, "the paper's literal 5 (eq. (5) count)"),
-    Case("Fan T2 FFS, N_rev 3", "earth-dionysus", "fourier"),
+    Case("Fan T2 FFS, N_rev 3", "earth-dionysus", "fourier", {"n_rev": 3}),
     Case("Fan T2 FFS, N_rev 4", "earth-dionysus", "fourier", {"n_rev": 4}, "the paper's literal 5"),
     Case("Taheri T4.2 3D-FFS", "earth-mars-ffs", "fourier"),
     Case("Taheri T4.3 3D-FFS", "earth-1989ml", "fourier"),

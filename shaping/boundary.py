@@ -225,12 +225,18 @@ class BoundaryModel:
     def revolution_classes(self) -> list[int]:
         """Plausible revolution classes, nearest to eq. (5)'s first: eq. (5)'s value at
         ``tof_ref`` and its neighbours, widened to every class the time-of-flight bounds allow
-        when the azimuth advances at a rate between the two ends' (their own angular rates and
-        their circular mean motions r^-1.5), and one class beyond that range each way."""
+        when the azimuth advances at a rate between the two ends' (their own angular rates, their
+        circular mean motions r^-1.5 and the mean motions a^-1.5 of their osculating orbits),
+        and one class beyond that range each way."""
         n5 = self.auto_n_rev(self.tof_ref)
         lo, hi = self.transfer.tof_bounds
         arr = [float(v) for v in self.arrival_state(self.tof_ref)]
         rates = [abs(self.departure[4]), abs(arr[4]), self.departure[0] ** -1.5, arr[0] ** -1.5]
+        for st in (self.departure, arr):  # the osculating orbits' mean motions (vis-viva)
+            s = math.hypot(st[0], st[2])
+            v2 = st[3] ** 2 + (st[0] * st[4]) ** 2 + st[5] ** 2
+            if 2.0 / s - v2 > 0.0:
+                rates.append((2.0 / s - v2) ** 1.5)
         # one class beyond the mean motions each way: a spiral may dip inside or outside both orbits
         k_lo = math.floor(min(rates) * lo / TWO_PI) - 1
         k_hi = math.floor(max(rates) * hi / TWO_PI) + 1

@@ -51,23 +51,34 @@ def _clean(value):
     return value
 
 
-def _load(scenario_name: str, n_rev: int | None):
+def parse_n_rev(text) -> int | str:
+    """``--n-rev``: a whole number >= 0 or ``auto``; anything else names the option."""
+    if isinstance(text, int) and not isinstance(text, bool):
+        value = text
+    elif isinstance(text, str) and text.strip().lower() == "auto":
+        return "auto"
+    else:
+        try:
+            value = int(str(text).strip())
+        except ValueError:
+            raise ValueError(f"n-rev: expected a whole number >= 0 or 'auto', got {text!r}") from None
+    if value < 0:
+        raise ValueError(f"n-rev: expected a whole number >= 0 or 'auto', got {text!r}")
+    return value
+
+
+def _load(scenario_name: str, n_rev: int | str | None):
     """A scenario, with its revolutions replaced when ``n_rev`` is given (``--n-rev``)."""
     scenario = load_scenario(scenario_name)
     if n_rev is None:
         return scenario
-    if n_rev < 0:
-        raise ValueError(f"n-rev: expected an integer >= 0, got {n_rev}")
-    return scenario.with_transfer(n_rev=n_rev)
+    return scenario.with_transfer(n_rev=parse_n_rev(n_rev))
 
 
-def solve_payload(scenario_name: str, method: str | None, n_rev: int | None = None) -> tuple[dict, object]:
-    """Solve a scenario and verify it; return the JSON payload and the result."""
+def _shaping_payload(scenario, result) -> dict:
+    """The JSON payload of a shaping result (verified when it has a finite delta-V)."""
     from .verify import verify
 
-    scenario = _load(scenario_name, n_rev)
-    problem = scenario.problem(method)
-    result = problem.solve()
     payload = result.summary()
     payload["scenario"] = scenario.name
     payload["departure_date"] = jd_to_iso(scenario.transfer.departure_jd)
@@ -75,10 +86,20 @@ def solve_payload(scenario_name: str, method: str | None, n_rev: int | None = No
         payload["verify"] = verify(result).as_dict()
     else:
         payload["verify"] = {"position_error_km": None, "velocity_error_m_s": None}
-    ref = scenario.reference.get(problem.shape.method)
+    ref = scenario.reference.get(result.problem.shape.method)
     if ref:
         payload["reference"] = ref
-    return _clean(payload), result
+    return _clean(payload)
+
+
+def solve_payload(scenario_name: str, method: str | None, n_rev: int | str | None = None) -> tuple[dict, object]:
+    """Solve a scenario (the revolution search with ``n_rev = "auto"``) and verify it; return
+    the JSON payload and the result."""
+    from .pipeline import shape
+
+    scenario = _load(scenario_name, n_rev)
+    result = shape(scenario, method)
+    return _shaping_payload(scenario, result), result
 
 
 def _table(p: dict) -> str:
@@ -101,6 +122,9 @@ def _table(p: dict) -> str:
         ("verification", f"{fmt(p['verify']['position_error_km'], '.3e')} km, "
                          f"{fmt(p['verify']['velocity_error_m_s'], '.3e')} m/s at arrival"),
     ]
+    if p.get("n_rev_candidates"):
+        rows.append(("classes tried", ", ".join(f"{c['n_rev']}: " + (f"{c['delta_v_km_s']:.4f} km/s" if c["success"]
+                                                                    else "failed") for c in p["n_rev_candidates"])))
     if "reference" in p:
         ref = p["reference"]
         rows.append(("paper", f"{ref.get('delta_v_km_s')} km/s, {ref.get('tof_days')} days ({ref.get('source', '')})"))
@@ -137,30 +161,32 @@ def _emit(args: argparse.Namespace, payload: dict, table, files) -> int:
 
 def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: int | None,
                    segments: int | None, bound: str | None = None,
-                   n_rev: int | None = None) -> tuple[dict, object, object]:
-    """Shape (unless ``source`` is naive), refine by the GPM, verify; return the payload, the
-    refined result and the shaped one (None for naive)."""
-    from .verify import verify
+                   n_rev: int | str | None = None) -> tuple[dict, object, object]:
+    """Shape (unless ``source`` is naive), refine by the GPM pipeline
+    (:func:`shaping.pipeline.refine`: relaxed route, homotopies, revolution classes, adaptive
+    mesh), verify; return the payload, the refined result and the shape behind its start
+    (None for naive)."""
+    from dataclasses import replace
+
+    from .pipeline import refine
 
     scenario = _load(scenario_name, n_rev)
-    gpm = scenario.gpm_problem(problem, nodes, segments, bound)
+    changes = {k: v for k, v in (("problem", problem), ("nodes", nodes), ("segments", segments),
+                                 ("bound", bound)) if v is not None}
+    if changes:
+        scenario = replace(scenario, refine=replace(scenario.refine, **changes))
+    refined = refine(scenario, source)
+    shaped = refined.get("shaped")
     payload: dict = {}
-    shaped = None
-    if source == "naive":
-        guess = gpm.naive_guess()
-    else:
-        payload["guess"], shaped = solve_payload(scenario_name, source, n_rev)
-        if not shaped.success:
-            raise ValueError(f"from: the {source} shaping solve failed ({shaped.message}); try --from naive")
-        guess = gpm.guess_from_shaping(shaped)
-    refined = gpm.solve(guess)
+    if shaped is not None:
+        payload["guess"] = _shaping_payload(scenario, shaped)
     payload.update(refined.summary())
     payload["scenario"] = scenario.name
     payload["from"] = source
-    ok = math.isfinite(refined.delta_v) and refined.success
-    v = refined.get("verification") or (verify(refined) if ok else None)
+    v = refined.get("verification")
     payload["verify"] = v.as_dict() if v is not None else {"position_error_km": None, "velocity_error_m_s": None}
-    ref = scenario.reference.get("gpm" if gpm.options.problem == "min-dv" else "gpops") or scenario.reference.get("gpm")
+    ref = (scenario.reference.get("gpm" if scenario.refine.problem == "min-dv" else "gpops")
+           or scenario.reference.get("gpm") or scenario.reference.get("indirect"))
     if ref:
         payload["reference"] = ref
     return _clean(payload), refined, shaped
@@ -182,9 +208,14 @@ def _refine_table(p: dict) -> str:
     pv = p["verify"]
     rows.append(("verification", fmt(g and g["verify"]["position_error_km"], ".2e") + " km" if g else "",
                  f"{fmt(pv['position_error_km'], '.2e')} km, {fmt(pv['velocity_error_m_s'], '.2e')} m/s"))
+    rows.append(("route", "", p.get("route", "")))
+    rows.append(("mesh", "", f"{p['segments']} segments x {p['nodes']} LG points"))
+    if p.get("refine_candidates"):
+        rows.append(("classes refined", "", ", ".join(
+            f"{c['n_rev']}: {fmt(c['delta_v_km_s'], '.4f')} km/s" for c in p["refine_candidates"])))
     if "reference" in p:
         ref = p["reference"]
-        rows.append(("paper", "", f"{ref.get('delta_v_km_s')} km/s, {ref.get('tof_days')} d ({ref.get('source', '')})"))
+        rows.append(("paper", "", ", ".join(f"{k} {v}" for k, v in ref.items())))
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     return "\n".join(f"{a:<{w0}}  {b:<{w1}}  {c}" for a, b, c in rows)
@@ -207,7 +238,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
 def cmd_list(args: argparse.Namespace) -> int:
     for name in builtin_scenarios():
         sc = load_scenario(name)
-        print(f"{name:20s} {sc.description}")
+        print(f"{name:24s} {sc.description}")
     return 0
 
 
@@ -218,7 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
                     help="a built-in scenario name or a path to a .toml file")
     ps.add_argument("--method", choices=METHODS, help="shape method (default: the scenario's)")
-    ps.add_argument("--n-rev", type=int, help="whole revolutions of the transfer (default: the scenario's)")
+    ps.add_argument("--n-rev", help="whole revolutions of the transfer, or 'auto' for the revolution search "
+                                    "(default: the scenario's)")
     ps.add_argument("--out", help="output folder (default: out/<scenario>/)")
     ps.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ps.add_argument("--no-plots", action="store_true", help="write result.json only")
@@ -229,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
     pr.add_argument("--from", dest="source", choices=(*METHODS, "naive"),
                     help="warm start: a shaping method or the naive guess (default: the scenario's method)")
-    pr.add_argument("--n-rev", type=int, help="whole revolutions of the transfer (default: the scenario's)")
+    pr.add_argument("--n-rev", help="whole revolutions of the transfer, or 'auto' (default: the scenario's)")
     pr.add_argument("--out", help="output folder (default: out/<scenario>/)")
     pr.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     pr.add_argument("--no-plots", action="store_true", help="write refine.json only")

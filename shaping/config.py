@@ -18,11 +18,12 @@ time with errors that name the key.
     n_app = 300                          # points of the cubic initial-guess fit
     limit_nodes = 400                    # optional: also enforce the limit on this many points
     [refine]                             # optional: the GPM of `shaping refine`
-    nodes = 10                           # LG points per segment
-    segments = 8
+    nodes = 10                           # LG points per segment of the starting mesh
+    segments = 8                         # omitted: 4 per revolution plus one, at least 8
     problem = "min-dv"                   # or "min-fuel" (needs [spacecraft])
     departure_window_days = [-30, 30]    # optional: free departure date around departure_jd
     bound = "magnitude"                  # or "components": each inertial component <= the limit
+    mesh_tol_km = 5.0                    # adaptive mesh: arrival error to reach (rounds, max_segments)
     [spacecraft]                         # optional: mass_kg, isp_s, max_thrust_n
     [shape.fourier]                      # per-method overrides of order / nodes / n_app
     order = {r = 6, theta = 6, z = 4}
@@ -51,7 +52,8 @@ from .refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
 METHODS = ("bezier", "fourier")
 _TOP_KEYS = {"name", "description", "transfer", "shape", "reference", "spacecraft", "refine"}
 _SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
-_REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days", "bound"}
+_REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days", "bound", "mesh_tol_km", "mesh_rounds",
+                "max_segments"}
 _TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000",
                   "tof_days", "n_rev", "max_accel_m_s2"}
 _SHAPE_KEYS = {"method", "order", "nodes", "n_app", "limit_nodes", *METHODS}
@@ -344,6 +346,11 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         if window[0] > window[1]:
             raise ConfigError(f"refine.departure_window_days: bounds are inverted {list(window)!r}")
     refine = RefineOptions(nodes=_int(rf.get("nodes", 10), "refine.nodes", 4),
-                           segments=_int(rf.get("segments", 8), "refine.segments", 1), problem=problem,
-                           departure_window_days=window, bound=bound)
+                           segments=_int(rf["segments"], "refine.segments", 1) if "segments" in rf else None,
+                           problem=problem,
+                           departure_window_days=window, bound=bound,
+                           **({"mesh_tol_km": _number(rf["mesh_tol_km"], "refine.mesh_tol_km", positive=True)}
+                              if "mesh_tol_km" in rf else {}),
+                           **{k: _int(rf[k], f"refine.{k}", 0 if k == "mesh_rounds" else 1)
+                              for k in ("mesh_rounds", "max_segments") if k in rf})
     return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source, spacecraft, refine)

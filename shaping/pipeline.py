@@ -148,7 +148,8 @@ def adapt_mesh(result: RefineResult) -> RefineResult:
     within ``mesh_tol_km`` (see the module docstring); return the best verified result with
     ``mesh_history`` (one row per mesh solved)."""
     opts = result.problem.options
-    GPMProblem.check(result)
+    if "verification" not in result:
+        GPMProblem.check(result)
     history = [_mesh_row(result)]
     best = current = result
     for _ in range(opts.mesh_rounds):
@@ -176,7 +177,9 @@ def adapt_mesh(result: RefineResult) -> RefineResult:
 
 
 def _objective(result: RefineResult) -> float:
-    return result.delta_v if result.status in (0, 1, 5) and math.isfinite(result.delta_v) else math.inf
+    """Delta-V of a converged and verified refinement (min-fuel: the rocket equation's, so lower
+    is a heavier final mass), infinite otherwise."""
+    return result.delta_v if result.status in (0, 1) and math.isfinite(result.delta_v) else math.inf
 
 
 def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
@@ -217,6 +220,10 @@ def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
         result = solve_with_homotopy(gpm, guess, route, used)
         result["route"] = " + ".join(route)
         result["shaped"] = used if used is not None else shaped
+        if result.status in (0, 1):
+            GPMProblem.check(result)
+            if result.status == 5:  # a class is judged on a mesh that resolves it
+                result = adapt_mesh(result)
         attempts[k] = result
         return result
 
@@ -227,7 +234,9 @@ def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
             while 0 <= k and abs(k - first) <= MAX_CLASS_STEPS and _objective(attempt(k)) < _objective(attempts[k - step]):
                 k += step
     best_k = min(attempts, key=lambda k: (_objective(attempts[k]), k))
-    best = adapt_mesh(attempts[best_k]) if attempts[best_k].status in (0, 1, 5) else attempts[best_k]
+    best = attempts[best_k]
+    if best.status in (0, 1, 5) and "mesh_history" not in best:
+        best = adapt_mesh(best)
     best["refine_candidates"] = [
         {"n_rev": k, "success": bool(r.status in (0, 1)), "delta_v_km_s": _objective(r) / 1e3
          if math.isfinite(_objective(r)) else None, "final_mass_kg": r.final_mass, "iterations": int(r.nit),

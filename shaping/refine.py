@@ -79,6 +79,11 @@ STATUS = {
     5: "under-resolved: the mesh does not resolve the trajectory",
 }
 
+#: Starting mesh when none is given: segments per revolution (plus one) of the transfer's class,
+#: and the fewest segments.
+SEGMENTS_PER_REV = 4
+MIN_SEGMENTS = 8
+
 #: SI units of one canonical cylindrical state (r, theta, z, r_dot, theta_dot, z_dot).
 _CYL_SI = np.array([AU, 1.0, AU, VU, 1.0 / TU, VU])
 
@@ -119,7 +124,9 @@ class RefineOptions:
     nodes
         LG points per segment (>= 4).
     segments
-        Number of equal-length phases (mesh segments).
+        Number of equal-length phases (mesh segments) of the starting mesh; ``None``:
+        ``SEGMENTS_PER_REV`` per revolution of the transfer's class plus one, at least
+        ``MIN_SEGMENTS`` (a bang-bang control switches a few times per revolution).
     problem
         ``"min-dv"`` or ``"min-fuel"``.
     departure_window_days
@@ -138,8 +145,8 @@ class RefineOptions:
         and ``max_segments`` segments (``nodes`` x ``segments`` is the starting mesh).
     """
 
-    nodes: int = 80
-    segments: int = 1
+    nodes: int = 10
+    segments: int | None = None
     problem: str = "min-dv"
     departure_window_days: tuple[float, float] | None = None
     tol: float = 1e-8
@@ -153,7 +160,8 @@ class RefineOptions:
     def __post_init__(self) -> None:
         if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or self.nodes < 4:
             raise ValueError(f"nodes: the GPM needs an integer >= 4 LG points, got {self.nodes!r}")
-        if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
+        if self.segments is not None and (isinstance(self.segments, bool) or not isinstance(self.segments, int)
+                                          or self.segments < 1):
             raise ValueError(f"segments: need an integer >= 1, got {self.segments!r}")
         if self.problem not in PROBLEMS:
             raise ValueError(f"problem: unknown problem {self.problem!r}; choose from {', '.join(PROBLEMS)}")
@@ -233,7 +241,7 @@ class RefineResult(OptimizeResult):
 
     def _segment(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float)) / TU
-        b = self.problem.breaks * self.T
+        b = np.asarray(self.problem.edges(self.T))
         k = np.clip(np.searchsorted(b, t, side="right") - 1, 0, self.problem.K - 1)
         h = b[k + 1] - b[k]
         tau = 2.0 * (t - b[k]) / h - 1.0
@@ -316,6 +324,7 @@ class RefineResult(OptimizeResult):
             "segments": self.problem.K, "bound": self.problem.options.bound,
             "mesh_breaks": [float(b) for b in self.problem.breaks],
             "warm_start": self.guess_kind,
+            **{k: self[k] for k in ("route", "refine_candidates", "n_rev_candidates", "mesh_history") if k in self},
         }
 
 
@@ -348,19 +357,25 @@ class GPMProblem:
         self.transfer = transfer
         self.options = options or RefineOptions()
         self.spacecraft = spacecraft
+        self.boundary = BoundaryModel(transfer)
         if breaks is None:
-            breaks = np.linspace(0.0, 1.0, self.options.segments + 1)
+            K = self.options.segments
+            if K is None:
+                K = max(MIN_SEGMENTS, SEGMENTS_PER_REV * (self.boundary.n_rev + 1))
+            breaks = np.linspace(0.0, 1.0, K + 1)
         breaks = np.asarray(breaks, dtype=float)
         if (breaks.ndim != 1 or breaks.size < 2 or not np.all(np.isfinite(breaks)) or breaks[0] != 0.0
                 or breaks[-1] != 1.0 or np.any(np.diff(breaks) <= 0.0)):
             raise ValueError(f"breaks: expected increasing fractions of the time of flight from 0 to 1, got {breaks!r}")
         self.breaks = breaks
         self.K = breaks.size - 1
+        #: Equal segments: lengths computed as T / K (bit-for-bit the transcription before meshes
+        #: could be non-uniform, so benchmark iterations stay the same).
+        self.uniform = bool(np.allclose(np.diff(breaks), 1.0 / self.K, rtol=0.0, atol=1e-15))
         if self.options.problem == "min-fuel" and spacecraft is None:
             raise ValueError("spacecraft: the min-fuel problem needs a [spacecraft] table (mass_kg, isp_s)")
         self.mesh = _Mesh.build(self.options.nodes)
         self.ns = 7 if self.options.problem == "min-fuel" else 6
-        self.boundary = BoundaryModel(transfer)
         self.T_ref = self.boundary.tof_ref
         if spacecraft is not None:
             self.thrust_unit = spacecraft.mass_kg * ACC_U  # N per canonical thrust unit
@@ -373,8 +388,18 @@ class GPMProblem:
     # ------------------------------------------------------------------ guesses
     def node_times(self, T: float) -> np.ndarray:
         """Times (TU) of every state point, segment by segment: shape (segments, N + 1)."""
-        b = self.breaks * T
+        if self.uniform:
+            h = T / self.K
+            return np.array([k * h + (self.mesh.state_points + 1.0) * h / 2.0 for k in range(self.K)])
+        b = self.edges(T)
         return np.array([b[k] + (self.mesh.state_points + 1.0) * (b[k + 1] - b[k]) / 2.0 for k in range(self.K)])
+
+    def edges(self, T):
+        """Segment edges in time (the units of T): ``K + 1`` values from 0 to T."""
+        if self.uniform:
+            h = T / self.K
+            return [k * h for k in range(self.K + 1)]
+        return [T * float(b) for b in self.breaks]
 
     def guess_from_shaping(self, result, kind: str = "shaping") -> dict:
         """States, controls and T of a trajectory at this mesh's points: a shaping result, or a
@@ -500,8 +525,10 @@ class GPMProblem:
         if ns == 7:
             eq(Xv[0][0, 6] - 1.0)
         obj = 0
+        edges = self.edges(T)
+        h_uniform = T / K  # one expression for every segment of a uniform mesh
         for k in range(K):
-            h = T * float(self.breaks[k + 1] - self.breaks[k])
+            h = h_uniform if self.uniform else edges[k + 1] - edges[k]
             X, U, S = Xv[k], Uv[k] * u_ref, Sv[k] * u_ref
             DX = ca.mtimes(D, X)
             q, qd, qdd = X[1:, 0:3], X[1:, 3:6], DX[:, 3:6] * (2.0 / h)
@@ -679,8 +706,9 @@ class GPMProblem:
             ratio, fmax = None, float(np.max(umag)) * self.thrust_unit
         else:
             final_mass, fmax = None, None
-            dv = float(sum(T * (b1 - b0) / 2 * self.mesh.w @ np.linalg.norm(u, axis=1)
-                           for u, b0, b1 in zip(U, self.breaks[:-1], self.breaks[1:], strict=True))) * VU
+            edges = self.edges(T)
+            dv = float(sum((edges[k + 1] - edges[k]) / 2 * self.mesh.w @ np.linalg.norm(u, axis=1)
+                           for k, u in enumerate(U))) * VU
             peak = umag
             if self.options.bound == "components":
                 peak = np.abs(np.concatenate([np.column_stack(cylindrical_vector_to_cartesian(x[1:, 1], *u.T))

@@ -123,4 +123,5 @@ class ShapingResult(OptimizeResult):
             "orders": list(self.problem.shape.orders),
             "nodes": int(self.problem.shape.nodes.size),
             "x": [float(v) for v in self.x],
+            **({"n_rev_candidates": self["n_rev_candidates"]} if "n_rev_candidates" in self else {}),
         }

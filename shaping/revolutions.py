@@ -8,7 +8,7 @@ classes of :meth:`BoundaryModel.revolution_classes` in two passes: a screen (one
 ``SCREEN_ITER`` iterations per class, nearest to eq. (5) first, walking outward in each
 direction until two classes in a row are dominated: failed, or worse than the best so far),
 then the full solve (all starts) of the best screened class and of any within ``RUNNER_UP``
-of it. It returns the best feasible full solve with every class tried in
+of it (none feasible in the screen: of eq. (5)'s class and of the one closest to the limit). It returns the best feasible full solve with every class tried in
 ``n_rev_candidates`` (``screen_only`` marks the classes that only had the screen).
 """
 
@@ -97,8 +97,9 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
         for k in ranked:
             if value(screened[k]) <= top * (1.0 + RUNNER_UP):
                 full(k)
-    if not any(r.success for r in results.values()):
-        for k in [k for k in order if k in screened]:
+    if not any(r.success for r in results.values()):  # eq. (5)'s class, then the one closest to the limit
+        closest = min(screened, key=lambda k: (screened[k].max_accel_ratio or math.inf, k))
+        for k in dict.fromkeys([order[0], closest]):
             if full(k).success:
                 break
     feasible = [k for k, r in results.items() if r.success]
@@ -109,7 +110,7 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     best = results[k_best]
     tried = {**screened, **results}
     best["n_rev_candidates"] = [{**candidate(k, tried[k]), "screen_only": k not in results} for k in sorted(tried)]
-    best["class_results"] = dict(sorted(results.items()))
+    best["class_results"] = dict(sorted(tried.items()))
     best["n_rev_class"] = k_best
     if not feasible:
         best["message"] = f"{best.message} (no revolution class of {sorted(results)} is feasible)"

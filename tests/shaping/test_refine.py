@@ -167,7 +167,7 @@ def test_earth_dionysus_min_dv_reaches_fan_gpm():
     Bezier shape of the 5-revolution class (our N_rev = whole revolutions; docs/conventions.md)."""
     sc = load_scenario("earth-dionysus").with_transfer(n_rev=5)
     shaped = sc.problem("bezier").solve()
-    gpm = sc.gpm_problem()
+    gpm = sc.gpm_problem(segments=24)  # the fixed mesh of benchmarks/refine.py
     r = gpm.solve(gpm.guess_from_shaping(shaped))
     assert r.success, r.message
     assert r.delta_v / 1e3 <= FAN_ED_GPM_DV_KM_S * 1.01

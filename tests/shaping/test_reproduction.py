@@ -15,12 +15,12 @@ from shaping import load_scenario
 # (scenario, method, transfer changes, relative tolerance above the published delta-V)
 FAST = [
     ("earth-mars", "bezier", {}, 0.01),        # Fan et al. 2020, Table 1: within 1%
-    ("earth-dionysus", "bezier", {}, 0.03),    # Fan et al. 2020, Table 2: within 3%
+    ("earth-dionysus", "bezier", {"n_rev": 3}, 0.03),    # Fan et al. 2020, Table 2: within 3%
     ("earth-mars", "fourier", {}, 0.02),       # Fan et al. 2020, Table 1 FFS row: within 2%
     ("earth-mars-ffs", "fourier", {}, 0.02),   # Taheri 2014, Table 4.2
 ]
 SLOW = [
-    ("earth-dionysus", "fourier", {}, 0.02),   # Fan et al. 2020, Table 2 FFS row
+    ("earth-dionysus", "fourier", {"n_rev": 3}, 0.02),   # Fan et al. 2020, Table 2 FFS row
     ("earth-1989ml", "fourier", {}, 0.02),     # Taheri 2014, Table 4.3
     ("earth-tempel1", "fourier", {}, 0.02),    # Taheri 2014, Table 4.4
     # Taheri 2014, Table 4.5 read with its own T_a,max column (2.5e-4): see docs/conventions.md
@@ -56,7 +56,7 @@ def test_dionysus_both_readings_of_the_revolution_count():
     # 3 whole revolutions (our convention) reproduce the table; the literal 5 in the eq. (5)
     # count is our 4 and costs about 16.76 km/s (docs/conventions.md).
     sc = load_scenario("earth-dionysus")
-    r3 = sc.problem("bezier").solve()
+    r3 = sc.with_transfer(n_rev=3).problem("bezier").solve()
     r4 = sc.with_transfer(n_rev=4).problem("bezier").solve()
     assert r3.success and r4.success
     assert r3.n_rev == 3 and r4.n_rev == 4
