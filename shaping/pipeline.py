@@ -47,6 +47,12 @@ RELAXED_FLOOR = 0.5
 #: real limit).
 HOMOTOPY_STEPS = 4
 
+#: A shaping that shows the limit short by more than this factor (with the limit removed, its
+#: delta-V over a_max T_max) ends the refinement before any GPM solve: a general trajectory
+#: can beat the shape family, but not by that much (a min-fuel burn's rocket-equation delta-V
+#: at F_max exceeds a_max T_max by a factor 1.4 on the Jiang cases).
+UNREACHABLE = 2.0
+
 #: Farthest class from the best shaped one that the refined walk tries.
 MAX_CLASS_STEPS = 4
 
@@ -195,6 +201,10 @@ def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
     source = source or scenario.method
     auto = scenario.transfer.n_rev == "auto"
     shaped_all = None if source == "naive" else shape(scenario, source)
+    need = None if shaped_all is None else shaped_all.get("limit_multiple_needed")
+    if need is not None and need > UNREACHABLE:
+        gpm = scenario.gpm_problem()
+        return gpm.unsolved(gpm.naive_guess(), f"the shaping shows the limit out of reach ({shaped_all.message})")
     by_class: dict[int, ShapingResult | None] = {}
     if shaped_all is not None and "class_results" in shaped_all:
         by_class.update(shaped_all.class_results)

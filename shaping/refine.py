@@ -677,6 +677,19 @@ class GPMProblem:
                               f"target by {v.position_error_km:.3g} km; use more LG points per segment")
         return res
 
+    def unsolved(self, guess: dict, message: str, status: int = 2) -> RefineResult:
+        """An unsuccessful result that says why, at ``guess``, without running IPOPT (the
+        pipeline's answer to a limit shown out of reach before any GPM solve)."""
+        limit = self._limit(guess)
+        self.u_limit = limit
+        self._u_ref = limit if math.isfinite(limit) else 1.0
+        self._graph = None
+        w0, _, _ = self._pack(guess, self._u_ref, limit)
+        res = self._result(w0, {"return_status": "not solved", "iter_count": 0}, 0.0, self.setup_time,
+                           guess.get("kind", "user"), None)
+        res["success"], res["status"], res["message"] = False, status, f"{STATUS[status]}: {message}"
+        return res
+
     def with_breaks(self, breaks) -> GPMProblem:
         """The same problem on another mesh (segment edges as fractions of the time of flight)."""
         return GPMProblem(self.transfer, self.options, self.spacecraft, breaks=breaks)

@@ -192,3 +192,11 @@ def test_gpm_problem_rejects_bad_breaks():
     for breaks in ([0.0, 0.5], [0.0, 0.6, 0.4, 1.0], [0.1, 1.0]):
         with pytest.raises(ValueError, match="breaks"):
             GPMProblem(tr, breaks=breaks)
+
+
+def test_refine_stops_at_once_when_the_shaping_shows_the_limit_out_of_reach():
+    sc = load_scenario("earth-mars").with_transfer(max_accel=1e-6)
+    r = refine(sc)
+    assert not r.success and r.status == 2 and r.nit == 0
+    assert "out of reach" in r.message and "x a_max" in r.message
+    assert r.summary()["success"] is False
