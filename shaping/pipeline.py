@@ -241,7 +241,9 @@ def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
     if auto:  # walk to the neighbouring classes while the refined objective improves
         for step in (+1, -1):
             k = first + step
-            while 0 <= k and abs(k - first) <= MAX_CLASS_STEPS and _objective(attempt(k)) < _objective(attempts[k - step]):
+            while 0 <= k and abs(k - first) <= MAX_CLASS_STEPS:
+                if not _objective(attempt(k)) < _objective(attempts[k - step]):
+                    break
                 k += step
     best_k = min(attempts, key=lambda k: (_objective(attempts[k]), k))
     best = attempts[best_k]

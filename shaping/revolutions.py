@@ -4,12 +4,13 @@ A shaped transfer flies a fixed revolution class (the 2 pi K added to the target
 :class:`shaping.boundary.BoundaryModel`). Eq. (5) of Fan et al. (2020) gives one estimate of
 it; the best class can be a neighbour (a state-to-state transfer tried by hand picked one
 revolution too many), and a time-free transfer may allow several. :func:`search` solves the
-classes of :meth:`BoundaryModel.revolution_classes` in two passes: a screen (one start capped at
-``SCREEN_ITER`` iterations per class, nearest to eq. (5) first, walking outward in each
+classes of :meth:`BoundaryModel.revolution_classes` in two passes: a screen (one start capped
+at ``SCREEN_ITER`` iterations per class, nearest to eq. (5) first, walking outward in each
 direction until two classes in a row are dominated: failed, or worse than the best so far),
-then the full solve (all starts) of the best screened class and of any within ``RUNNER_UP``
-of it (none feasible in the screen: of eq. (5)'s class and of the one closest to the limit). It returns the best feasible full solve with every class tried in
-``n_rev_candidates`` (``screen_only`` marks the classes that only had the screen).
+then the full solve (all starts) of the best screened class and of any within ``RUNNER_UP`` of
+it (none feasible in the screen: of eq. (5)'s class and of the one closest to the limit). It
+returns the best feasible full solve with every class tried in ``n_rev_candidates``
+(``screen_only`` marks the classes that only had the screen).
 """
 
 from __future__ import annotations
