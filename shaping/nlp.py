@@ -323,13 +323,21 @@ class ShapingProblem:
             verdict = self._limit_check(totals)
             if verdict is not None:
                 return verdict
-        on_bound = free and xf is not None and min(xf[-1] - lo, hi - xf[-1]) < 1e-3 * (hi - lo)
+        on_bound = xf is not None and self.on_tof_bound(xf)
         fractions = list(self.options.tof_starts)
         if free and (not good or on_bound):
             fractions += [f for f in self.options.fallback_starts if f not in fractions]
         for f in fractions:
             run(self.cubic_guess(lo + f * (hi - lo)))
         return self._result(runs, totals["time"], totals["iter"], totals["eval"], free)
+
+    def on_tof_bound(self, x) -> bool:
+        """Whether a free time of flight ended on (within 0.1 % of the range of) a bound: the
+        case in which :meth:`solve` tries its fallback starts."""
+        if not self.transfer.tof_free:
+            return False
+        lo, hi = self.transfer.tof_bounds
+        return min(x[-1] - lo, hi - x[-1]) < 1e-3 * (hi - lo)
 
     def _limit_check(self, totals: dict) -> ShapingResult | None:
         """One solve with the limit removed; an unsuccessful result when its delta-V already

@@ -68,8 +68,15 @@ def shape(scenario: Scenario, method: str | None = None) -> ShapingResult:
     return problem.solve()
 
 
-def _as_guess(result: RefineResult) -> dict:
-    return {"T": result.T, "X": list(result.X), "U": list(result.U), "kind": result.guess_kind}
+def as_guess(result: RefineResult, bound: float | None = None) -> dict:
+    """A refinement as the guess of the next solve on the same mesh; with ``bound`` (canonical
+    control units) each control is scaled into |u| <= bound, so the next homotopy step starts
+    inside its tighter limit (from the looser step's bang-bang optimum IPOPT stalled:
+    Earth-Mars 1.5 x a_max -> a_max, 3000 iterations)."""
+    U = list(result.U)
+    if bound is not None:
+        U = [u * np.minimum(1.0, bound / np.maximum(np.linalg.norm(u, axis=1), 1e-300))[:, None] for u in U]
+    return {"T": result.T, "X": list(result.X), "U": U, "kind": result.guess_kind}
 
 
 def _start(gpm: GPMProblem, shaped: ShapingResult | None) -> tuple[dict, list[str], ShapingResult | None]:
@@ -107,14 +114,17 @@ def solve_with_homotopy(gpm: GPMProblem, guess: dict, route: list[str],
     if math.isfinite(limit) and peak > limit * (1.0 + 1e-6):
         ratio = peak / limit
         current, ok = guess, True
-        for i in range(1, HOMOTOPY_STEPS):
-            step = gpm.solve(current, limit_scale=ratio ** (1.0 - i / HOMOTOPY_STEPS), check=False)
+        scales = [ratio ** (1.0 - i / HOMOTOPY_STEPS) for i in range(1, HOMOTOPY_STEPS + 1)]
+        # T free at once after the first step: held at a looser step's (shorter) optimum, the
+        # tighter problem has no solution
+        for i, (scale, following) in enumerate(zip(scales[:-1], scales[1:], strict=True)):
+            step = gpm.solve(current, limit_scale=scale, check=False, fix_tof_first=None if i == 0 else False)
             if not step.success:
                 ok = False
                 break
-            current = _as_guess(step)
+            current = as_guess(step, bound=following * limit)
         if ok:
-            final = gpm.solve(current, check=False)
+            final = gpm.solve(current, check=False, fix_tof_first=False)
             if final.success:
                 route.append("limit homotopy")
                 return final

@@ -69,7 +69,12 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
 
     def full(k: int) -> ShapingResult:
         if k not in results:
-            results[k] = ShapingProblem(replace(transfer, n_rev=k), shape, options).solve()
+            r = screened.get(k)
+            # a screen that converged within the limit with T off its bounds is what the full
+            # solve's first start would return, and it would try no fallback start: reuse it
+            settled = (r is not None and r.status in (0, 1) and not r.problem.on_tof_bound(r.x)
+                       and not options.tof_starts and r.nit < screen_opts.max_iter)
+            results[k] = r if settled else ShapingProblem(replace(transfer, n_rev=k), shape, options).solve()
         return results[k]
 
     def value(r: ShapingResult) -> float:

@@ -12,7 +12,7 @@ import pytest
 
 from shaping import BoundaryModel, ConfigError, ShapingProblem, builtin_scenarios, load_scenario, parse_scenario
 from shaping.cli import main
-from shaping.pipeline import _start, adapt_mesh, refine, split_breaks
+from shaping.pipeline import _start, adapt_mesh, as_guess, refine, split_breaks
 from shaping.refine import GPMProblem
 from shaping.revolutions import search
 from shaping.verify import segment_errors
@@ -200,3 +200,20 @@ def test_refine_stops_at_once_when_the_shaping_shows_the_limit_out_of_reach():
     assert not r.success and r.status == 2 and r.nit == 0
     assert "out of reach" in r.message and "x a_max" in r.message
     assert r.summary()["success"] is False
+
+
+def test_limit_homotopy_step_loosens_the_bound_but_reports_the_real_limit():
+    sc = load_scenario("earth-mars")
+    shaped = sc.problem("bezier").solve()
+    gpm = sc.gpm_problem()
+    guess = gpm.guess_from_shaping(shaped)
+    loose = gpm.solve(guess, limit_scale=1.5, check=False)
+    assert loose.success
+    assert 1.0 + 1e-3 < loose.max_accel_ratio <= 1.5 * (1 + 1e-6)  # ratio against the real limit
+    # controls scaled into the real limit, T free at once (held at the looser optimum's shorter T, the
+    # tighter problem has no solution)
+    tight = gpm.solve(as_guess(loose, bound=gpm._limit(guess)), fix_tof_first=False)
+    assert tight.success and tight.max_accel_ratio <= 1 + 1e-6
+    assert tight.delta_v > loose.delta_v
+    with pytest.raises(ValueError, match="limit_scale"):
+        gpm.solve(guess, limit_scale=-1.0)
