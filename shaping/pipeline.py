@@ -12,7 +12,8 @@ transfer a user brings.
    that fails too does the naive guess take over (route ``naive``).
 3. **Homotopies where a direct attempt fails**: on the limit (solve with the bound at the
    guess's peak control, then ``HOMOTOPY_STEPS`` geometric steps down to the real one, each
-   warm-started from the last; route ``+ limit homotopy``) and, for min-fuel, on the objective
+   warm-started from the last with its controls scaled into the next bound and T free at once;
+   route ``+ limit homotopy``) and, for min-fuel, on the objective
    (min-dV with a_max = F_max / m0, which the min-fuel problem can always fly, then min-fuel
    from it; route ``+ min-dV homotopy``).
 4. **Revolution classes** (``n_rev = "auto"``): the best shaped class is refined first, then
