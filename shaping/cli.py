@@ -8,7 +8,9 @@ solve's method).
 ``shaping solve [SCENARIO|CONFIG.toml] [--method bezier|fourier] [--n-rev N] [--out DIR] [--json]``
 solves a scenario (default: the built-in Earth-Mars case of Fan et al. 2020), prints a table
 (or one JSON object with ``--json``) and writes ``result.json`` and two PNG plots into ``--out``
-(default ``out/<scenario>/``). ``shaping list`` shows the built-in scenarios.
+(default ``out/<scenario>/``). With ``--json`` the plots are written only when ``--plots`` asks
+for them (a JSON caller is a script that waits for the object; plots cost about a second).
+``shaping list`` shows the built-in scenarios.
 """
 
 from __future__ import annotations
@@ -141,12 +143,20 @@ def cmd_solve(args: argparse.Namespace) -> int:
     files = []
     _write_json(out / "result.json", payload)
     files.append(out / "result.json")
-    if not args.no_plots and math.isfinite(result.delta_v):
+    if _want_plots(args) and math.isfinite(result.delta_v):
         from .plots import plot_thrust, plot_trajectory
 
         files.append(plot_trajectory(result, out / "trajectory.png"))
         files.append(plot_thrust(result, out / "thrust.png"))
     return _emit(args, payload, _table, files)
+
+
+def _want_plots(args: argparse.Namespace) -> bool:
+    """Plots are written for the table output unless ``--no-plots``; JSON mode stays lean (one
+    object on stdout, the JSON file) unless ``--plots`` asks for them."""
+    if args.no_plots:
+        return False
+    return args.plots or not args.json
 
 
 def _emit(args: argparse.Namespace, payload: dict, table, files) -> int:
@@ -228,7 +238,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("out") / payload["scenario"]
     _write_json(out / "refine.json", payload)
     files = [out / "refine.json"]
-    if not args.no_plots and math.isfinite(refined.delta_v):
+    if _want_plots(args) and math.isfinite(refined.delta_v):
         from .plots import plot_refined
 
         files.append(plot_refined(refined, shaped, out / "refined.png"))
@@ -254,6 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--out", help="output folder (default: out/<scenario>/)")
     ps.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ps.add_argument("--no-plots", action="store_true", help="write result.json only")
+    ps.add_argument("--plots", action="store_true", help="write the plots with --json too")
     ps.add_argument("--refine", action="store_true", help="refine the shaped trajectory by the GPM (as `refine`)")
     _refine_args(ps)
     ps.set_defaults(func=cmd_solve)
@@ -265,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--out", help="output folder (default: out/<scenario>/)")
     pr.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     pr.add_argument("--no-plots", action="store_true", help="write refine.json only")
+    pr.add_argument("--plots", action="store_true", help="write the plot with --json too")
     pr.set_defaults(func=cmd_refine, method=None)
     _refine_args(pr)
     pl = sub.add_parser("list", help="list the built-in scenarios")

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import simpson
 
 from .backend import CASADI, NUMPY
 from .boundary import BoundaryModel, Transfer, arrival_cylindrical
@@ -232,6 +231,8 @@ class ShapingProblem:
     def dense_check(self, x, points: int = DENSE_POINTS) -> tuple[float, float]:
         """Peak |a| (m/s^2) and delta-V (m/s, Simpson's rule) on ``points`` evenly spaced scaled
         times: what the nodes do not see."""
+        from scipy.integrate import simpson
+
         tau = np.linspace(0.0, 1.0, points)
         T = float(x[-1])
         st = self.shape.states(self.boundary.tau_conditions(T), x[:-1], tau)

@@ -38,7 +38,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import OptimizeResult
 from scipy.special import roots_legendre
 
@@ -416,6 +415,8 @@ class GPMProblem:
                 m0 = self.spacecraft.mass_kg
                 mass = [own(tk * TU) / m0 for tk in times]
             else:
+                from scipy.integrate import cumulative_trapezoid
+
                 fine = np.linspace(0.0, T, 4001)
                 amag = np.linalg.norm(result.thrust_cylindrical(fine * TU), axis=1) / ACC_U
                 m = np.exp(-cumulative_trapezoid(amag, fine, initial=0.0) / self.c)

@@ -1,15 +1,107 @@
 """Verification: integrate the Cartesian two-body equations with the shaped thrust applied at
-arbitrary times and compare the arrival with the target's state."""
+arbitrary times and compare the arrival with the target's state.
+
+The right-hand side does not sample the result per call (a shape evaluation or a Lagrange
+interpolation per integrator stage cost 0.7-2.7 s per verification): :class:`PiecewiseThrust`
+fits the result's Cartesian thrust acceleration once, on each piece where it is smooth (the
+whole flight for a shape, each mesh segment for a GPM result), by a Chebyshev series whose
+degree doubles until its tail is at rounding level, and the integrator evaluates that series.
+"""
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from numpy.polynomial import chebyshev
 
 from .constants import MU_SUN
 from .dynamics import two_body_rhs
+
+#: Interpolation degrees tried per piece (Chebyshev points of the second kind nest, so each
+#: doubling reuses the previous samples), and the relative error at the next level's new points
+#: below which a piece counts as resolved.
+CHEB_DEGREES = (16, 32, 64, 128, 256, 512)
+CHEB_TOL = 1e-12
+
+
+class PiecewiseThrust:
+    """A result's Cartesian thrust acceleration (m/s^2) as polynomial interpolants on pieces.
+
+    On each piece the thrust is sampled at Chebyshev points of the second kind, the degree
+    doubling until the interpolant reproduces the samples of the next level to ``CHEB_TOL``
+    (relative to the piece's largest value); a call evaluates the barycentric formula (one
+    vectorised numpy expression, no Python loop over the degree).
+
+    Parameters
+    ----------
+    thrust
+        ``thrust(t)`` for an array of times (s), rows of 3 components.
+    edges
+        Piece boundaries in s, increasing from 0 to the time of flight; a time on an edge belongs
+        to the piece that starts there (as the GPM's segment lookup).
+    """
+
+    def __init__(self, thrust, edges) -> None:
+        self.edges = [float(e) for e in edges]
+        self.pieces = []
+        self.max_error = 0.0
+        for a, b in zip(self.edges[:-1], self.edges[1:], strict=True):
+            def f(x, a=a, b=b):
+                # the ends a hair inside: on an edge the result's own lookup answers with the next piece
+                x = np.clip(x, -1.0 + 1e-13, 1.0 - 1e-13)
+                return np.asarray(thrust(a + (x + 1.0) * (b - a) / 2.0), dtype=float)
+
+            x = chebyshev.chebpts2(CHEB_DEGREES[0] + 1)
+            y = f(x)
+            for deg in CHEB_DEGREES[1:]:
+                x2 = chebyshev.chebpts2(deg + 1)
+                new = x2[1::2]  # the points the finer level adds
+                y2 = np.empty((deg + 1, y.shape[1]))
+                y2[0::2], y2[1::2] = y, f(new)
+                err = float(np.max(np.abs(_barycentric(x, y, new) - y2[1::2]))) / max(float(np.max(np.abs(y2))),
+                                                                                     1e-300)
+                x, y = x2, y2
+                if err < CHEB_TOL:
+                    break
+            self.max_error = max(self.max_error, err)
+            w = np.ones(x.size)
+            w[1::2] = -1.0
+            w[[0, -1]] *= 0.5
+            self.pieces.append((x, y, w))
+
+    def __call__(self, t: float) -> np.ndarray:
+        k = min(max(bisect.bisect_right(self.edges, t) - 1, 0), len(self.pieces) - 1)
+        a, b = self.edges[k], self.edges[k + 1]
+        x, y, w = self.pieces[k]
+        d = (2.0 * (t - a) / (b - a) - 1.0) - x
+        hit = np.flatnonzero(d == 0.0)
+        if hit.size:
+            return y[hit[0]]
+        q = w / d
+        return (q @ y) / q.sum()
+
+
+def _barycentric(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The interpolant through ``(x, y)`` (Chebyshev points of the second kind) at ``at`` (none
+    of them a node)."""
+    w = np.ones(x.size)
+    w[1::2] = -1.0
+    w[[0, -1]] *= 0.5
+    q = w[None, :] / (at[:, None] - x[None, :])
+    return (q @ y) / q.sum(axis=1)[:, None]
+
+
+def thrust_pieces(result) -> list[float]:
+    """Where a result's thrust is smooth: [0, tof] for a shape, the segment edges (s) of a GPM
+    result."""
+    problem = result.problem
+    if hasattr(problem, "edges"):
+        from .constants import TU
+
+        return [float(e) * TU for e in problem.edges(float(result.T))]
+    return [0.0, float(result.tof)]
 
 
 @dataclass(frozen=True)
@@ -36,13 +128,16 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     identically (inverse dynamics), so its errors measure the boundary conditions and the
     integration; a refined trajectory's errors also measure its collocation.
     """
+    from scipy.integrate import solve_ivp
+
     tr = result.transfer
     jd0 = result.departure_jd
     y0 = tr.departure.state_si(jd0)
     tof = float(result.tof)
+    accel = PiecewiseThrust(result.thrust, thrust_pieces(result))
 
     def rhs(t, y):
-        rd, vd = two_body_rhs(y[:3], y[3:], result.thrust(t)[0], mu=MU_SUN)
+        rd, vd = two_body_rhs(y[:3], y[3:], accel(t), mu=MU_SUN)
         return np.concatenate([rd, vd])
 
     sol = solve_ivp(rhs, (0.0, tof), y0, method="DOP853", rtol=rtol,
@@ -58,6 +153,8 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
     integrating the segment alone, from its collocated start state with the interpolated
     control, against its collocated end (the next segment's start; for the last, the target):
     where the mesh fails to resolve the trajectory (the error estimate of the adaptive mesh)."""
+    from scipy.integrate import solve_ivp
+
     from .boundary import cylindrical_to_cartesian
     from .constants import AU, TU, VU
 
@@ -70,8 +167,10 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
         starts.append(np.array([*(p * AU for p in pos), *(v * VU for v in vel)], dtype=float))
     ends = starts[1:] + [result.transfer.arrival.state_si(result.departure_jd + T * TU / 86400.0)]
 
+    accel = PiecewiseThrust(result.thrust, edges)
+
     def rhs(t, y):
-        rd, vd = two_body_rhs(y[:3], y[3:], result.thrust(t)[0], mu=MU_SUN)
+        rd, vd = two_body_rhs(y[:3], y[3:], accel(t), mu=MU_SUN)
         return np.concatenate([rd, vd])
 
     errors = np.empty(problem.K)

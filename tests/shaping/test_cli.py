@@ -12,7 +12,7 @@ REQUIRED = {"method", "success", "message", "delta_v_km_s", "tof_days", "n_rev",
 
 
 def test_solve_json_default_scenario(tmp_path, capsys):
-    code = main(["solve", "--json", "--out", str(tmp_path)])
+    code = main(["solve", "--json", "--plots", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     payload = json.loads(out)
     assert code == 0
@@ -48,7 +48,7 @@ REFINED = {"success", "message", "delta_v_km_s", "tof_days", "final_mass_kg", "i
 
 
 def test_refine_json_has_guess_and_refined_keys(tmp_path, capsys):
-    code = main(["refine", "earth-mars", "--bound", "components", "--json", "--out", str(tmp_path)])
+    code = main(["refine", "earth-mars", "--bound", "components", "--json", "--plots", "--out", str(tmp_path)])
     payload = json.loads(capsys.readouterr().out)
     assert code == 0
     assert REFINED <= set(payload) and REQUIRED <= set(payload["guess"])
@@ -68,3 +68,10 @@ def test_n_rev_option_replaces_the_scenarios(tmp_path, capsys):
     assert main(["refine", "earth-mars", "--n-rev", "-1", "--out", str(tmp_path / "o")]) == 2
     assert "n-rev" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_json_mode_writes_no_plots_unless_asked(tmp_path, capsys):
+    assert main(["solve", "--json", "--out", str(tmp_path)]) == 0
+    assert json.loads(capsys.readouterr().out)["success"]
+    assert (tmp_path / "result.json").exists()
+    assert not list(tmp_path.glob("*.png"))

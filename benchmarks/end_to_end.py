@@ -1,0 +1,102 @@
+"""End-to-end timing: what a user waits for. Whole-process medians of `shaping solve earth-mars
+--json` and `shaping refine earth-mars --json`, and in-process medians of a first solve (graph
+build included), a second solve of a new transfer on the same shape model (cached graph) and
+the verification; writes the `end-to-end` section of docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _report import markdown_table, median, update_section  # noqa: E402
+
+
+def whole_process(args: list[str], repeats: int) -> tuple[float, list[float], dict]:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    times, payload = [], {}
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "shaping.cli", *args], capture_output=True, text=True, env=env,
+                              check=False)
+        times.append(time.perf_counter() - t0)
+        payload = json.loads(proc.stdout.strip().splitlines()[-1])
+    return median(times), times, payload
+
+
+def in_process(repeats: int) -> dict:
+    """Fresh interpreter: import, first solve with the build, then second solves and verifications."""
+    code = f"""
+import json, time
+from dataclasses import replace
+t0 = time.perf_counter()
+from shaping import ShapingProblem, load_scenario, verify
+t_import = time.perf_counter() - t0
+sc = load_scenario("earth-mars")
+t0 = time.perf_counter(); first = sc.problem("bezier").solve(); t_first = time.perf_counter() - t0
+second, verif, errs = [], [], None
+for k in range({repeats}):
+    tr = replace(sc.transfer, departure_jd=sc.transfer.departure_jd + 5.0 * (k + 1))
+    t0 = time.perf_counter()
+    r = ShapingProblem(tr, first.problem.shape, first.problem.options).solve()
+    second.append([time.perf_counter() - t0, r.setup_time, r.solve_time, r.nit, bool(r.success)])
+    t0 = time.perf_counter(); v = verify(first); verif.append(time.perf_counter() - t0)
+    errs = [v.position_error_km, v.velocity_error_m_s]
+print(json.dumps({{"import": t_import, "first": t_first, "first_setup": first.setup_time,
+                  "first_solve": first.solve_time, "first_nit": first.nit, "second": second, "verify": verif,
+                  "errors": errs, "delta_v": first.delta_v}}))
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    out = Path("out") / "end-to-end"
+    rows = []
+    for label, cmd in (("`shaping solve earth-mars --json`", ["solve", "earth-mars", "--json", "--out", str(out)]),
+                       ("`shaping refine earth-mars --json`", ["refine", "earth-mars", "--json", "--out", str(out)])):
+        med, times, payload = whole_process(cmd, args.repeats)
+        rows.append([label, f"{med:.2f}", " / ".join(f"{t:.2f}" for t in times),
+                     f"{payload['delta_v_km_s']:.4f} km/s, {payload['iterations']} iterations"])
+        print(" | ".join(rows[-1]), flush=True)
+    ip = in_process(args.repeats)
+    sec = ip["second"]
+    rows.append(["in-process: `import shaping`", f"{ip['import']:.2f}", "", ""])
+    rows.append(["in-process: first Earth-Mars Bezier solve (graph build included)", f"{ip['first']:.3f}", "",
+                 f"setup {ip['first_setup']:.3f} s, IPOPT {ip['first_solve']:.3f} s, {ip['first_nit']} iterations"])
+    rows.append(["in-process: second solve, new transfer (departure +5k days), cached graph",
+                 f"{median([s[0] for s in sec]):.3f}", " / ".join(f"{s[0]:.3f}" for s in sec),
+                 f"setup {median([s[1] for s in sec]):.3f} s, IPOPT {median([s[2] for s in sec]):.3f} s, "
+                 f"{int(median([s[3] for s in sec]))} iterations, {sum(s[4] for s in sec)}/{len(sec)} succeed"])
+    rows.append(["in-process: verification of the Earth-Mars shape", f"{median(ip['verify']):.3f}",
+                 " / ".join(f"{t:.3f}" for t in ip["verify"]),
+                 f"arrival error {ip['errors'][0]:.2e} km, {ip['errors'][1]:.2e} m/s"])
+    for r in rows[-4:]:
+        print(" | ".join(r), flush=True)
+    body = ("## End to end: what a user waits for\n\n"
+            f"`python benchmarks/end_to_end.py` (median of {args.repeats}, one core, `OMP_NUM_THREADS=1`). Whole "
+            "process: interpreter start, imports, scenario, graph build, solve, verification, JSON (no plots: "
+            "JSON mode writes them only with `--plots`). In-process rows run in one fresh interpreter. A pykep "
+            "column is not included here (its point-to-point problems fix the arrival state, while Earth-Mars "
+            "is time free against Mars's ephemeris; the literature section compares pykep on fixed-point "
+            "problems).\n\n"
+            + markdown_table(["what", "median [s]", "runs [s]", "result"], rows))
+    if not args.no_write:
+        print(f"wrote {update_section('end-to-end', body)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
