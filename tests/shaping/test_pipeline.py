@@ -217,3 +217,23 @@ def test_limit_homotopy_step_loosens_the_bound_but_reports_the_real_limit():
     assert tight.delta_v > loose.delta_v
     with pytest.raises(ValueError, match="limit_scale"):
         gpm.solve(guess, limit_scale=-1.0)
+
+
+def test_objective_homotopy_min_dv_twin_seeds_min_fuel():
+    # Taheri 2014 Table 4.2 (GPOPS): 5.7077 km/s with T_max 0.15 N on 1000 kg; the min-dV twin
+    # flies a_max = F_max / m0 = 1.5e-4 m/s^2, which the min-fuel spacecraft can always meet.
+    from shaping.pipeline import _min_dv_twin
+
+    sc = load_scenario("earth-mars-ffs")
+    shaped = sc.problem("fourier").solve()
+    gpm = sc.gpm_problem()
+    guess = gpm.guess_from_shaping(shaped)
+    twin = _min_dv_twin(gpm, guess)
+    assert twin.options.problem == "min-dv" and twin.transfer.max_accel == pytest.approx(0.15 / 1000.0)
+    np.testing.assert_array_equal(twin.breaks, gpm.breaks)
+    mdv = twin.solve(twin.guess_from_shaping(shaped), check=False)
+    assert mdv.success
+    r = gpm.solve(gpm.guess_from_shaping(mdv, kind="shaping"))
+    assert r.success, r.message
+    assert r.delta_v / 1e3 == pytest.approx(5.7077, rel=0.02)
+    assert r.delta_v <= mdv.delta_v * (1 + 1e-3)  # the mass drops, so the same thrust buys more
