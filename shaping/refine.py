@@ -153,7 +153,7 @@ class RefineOptions:
     bound: str = "magnitude"
     fixed_tof_first: bool = True
     mesh_tol_km: float = 5.0
-    mesh_rounds: int = 6
+    mesh_rounds: int = 10
     max_segments: int = 96
 
     def __post_init__(self) -> None:
