@@ -120,7 +120,8 @@ class Verification:
 
 def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     """Propagate from the departure body's state with DOP853 and the thrust acceleration of
-    ``result`` evaluated at each integrator time (not only at the nodes).
+    ``result`` evaluated at each integrator time (not only at the nodes), restarting the
+    integrator at each edge of :func:`thrust_pieces` (where a GPM control may jump).
 
     ``result`` is a :class:`shaping.result.ShapingResult` or a
     :class:`shaping.refine.RefineResult`: anything with ``transfer``, ``departure_jd``, ``tof``
@@ -140,12 +141,18 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
         rd, vd = two_body_rhs(y[:3], y[3:], accel(t), mu=MU_SUN)
         return np.concatenate([rd, vd])
 
-    sol = solve_ivp(rhs, (0.0, tof), y0, method="DOP853", rtol=rtol,
-                    atol=np.array([atol_km * 1e3] * 3 + [atol_km * 1e-3] * 3))
-    final = sol.y[:, -1]
+    # piece by piece: the thrust of a GPM result jumps at segment edges, and an adaptive
+    # integrator stepping across a jump measures its own step placement (Earth-Mars, components
+    # bound, naive start: 7.2 km restarted at the edges, 7-20 km in one pass depending on
+    # rounding in the thrust)
+    final, nfev = np.asarray(y0, dtype=float), 0
+    atol = np.array([atol_km * 1e3] * 3 + [atol_km * 1e-3] * 3)
+    for a, b in zip(accel.edges[:-1], accel.edges[1:], strict=True):
+        sol = solve_ivp(rhs, (a, b), final, method="DOP853", rtol=rtol, atol=atol)
+        final, nfev = sol.y[:, -1], nfev + int(sol.nfev)
     target = tr.arrival.state_si(jd0 + tof / 86400.0)
     return Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
-                        float(np.linalg.norm(final[3:] - target[3:])), final, target, int(sol.nfev))
+                        float(np.linalg.norm(final[3:] - target[3:])), final, target, nfev)
 
 
 def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
