@@ -46,10 +46,11 @@ def main(argv=None) -> int:
     body = (f"## GPM mesh convergence ({sc.name}{tag}, min-dV, from the Bezier shape)\n\n"
             f"`{cmd}`: arrival errors of the forward integration of the "
             "Lagrange-interpolated control (DOP853) against the target; `success` needs IPOPT's convergence and "
-            "an error below 1.5e5 km (status 5, under-resolved, otherwise). The control is bang-bang and its "
-            "polynomial interpolant rings at the switches, so the errors do not fall spectrally and not "
-            "monotonically: a switch that falls badly inside a segment costs accuracy. The objective is flat "
-            "in T, so the TOF moves with the mesh.\n\n"
+            "an error below 1.5e5 km (status 5, under-resolved, otherwise). The integration restarts at each "
+            "segment edge (the control jumps there). The control is bang-bang and its polynomial interpolant "
+            "rings at the switches, so the errors fall with the number of segments but not spectrally with the "
+            "points per segment: a switch that falls badly inside a segment costs accuracy. The objective is "
+            "flat in T, so the TOF moves with the mesh.\n\n"
             + markdown_table(["segments x LG nodes", "total nodes", "dV [km/s]", "TOF [d]", "iter", "time [s]",
                               "position error [km]", "velocity error [m/s]", "success"], rows))
     update_section(f"refine-convergence-{sc.name}" + ("" if args.n_rev is None else f"-nrev{args.n_rev}"), body)
