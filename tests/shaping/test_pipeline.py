@@ -237,3 +237,12 @@ def test_objective_homotopy_min_dv_twin_seeds_min_fuel():
     assert r.success, r.message
     assert r.delta_v / 1e3 == pytest.approx(5.7077, rel=0.02)
     assert r.delta_v <= mdv.delta_v * (1 + 1e-3)  # the mass drops, so the same thrust buys more
+
+
+@pytest.mark.parametrize(("key", "value"), [("mesh_tol_km", -1.0), ("mesh_tol_km", "fine"), ("max_segments", 0),
+                                            ("mesh_rounds", -2), ("segments", 0)])
+def test_bad_mesh_settings_name_the_field(key, value):
+    data = {"transfer": {"departure": "earth", "arrival": "mars", "departure_jd": 2461102.0, "tof_days": 900},
+            "shape": {"order": {"r": 5, "theta": 5, "z": 4}}, "refine": {key: value}}
+    with pytest.raises(ConfigError, match=rf"refine\.{key}"):
+        parse_scenario(data)
