@@ -66,10 +66,7 @@ class PiecewiseThrust:
                 if err < CHEB_TOL:
                     break
             self.max_error = max(self.max_error, err)
-            w = np.ones(x.size)
-            w[1::2] = -1.0
-            w[[0, -1]] *= 0.5
-            self.pieces.append((x, y, w))
+            self.pieces.append((x, y, _weights(x.size)))
 
     def __call__(self, t: float) -> np.ndarray:
         k = min(max(bisect.bisect_right(self.edges, t) - 1, 0), len(self.pieces) - 1)
@@ -83,13 +80,18 @@ class PiecewiseThrust:
         return (q @ y) / q.sum()
 
 
+def _weights(n: int) -> np.ndarray:
+    """Barycentric weights of ``n`` Chebyshev points of the second kind: (-1)^j, halved at the ends."""
+    w = np.ones(n)
+    w[1::2] = -1.0
+    w[[0, -1]] *= 0.5
+    return w
+
+
 def _barycentric(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
     """The interpolant through ``(x, y)`` (Chebyshev points of the second kind) at ``at`` (none
     of them a node)."""
-    w = np.ones(x.size)
-    w[1::2] = -1.0
-    w[[0, -1]] *= 0.5
-    q = w[None, :] / (at[:, None] - x[None, :])
+    q = _weights(x.size)[None, :] / (at[:, None] - x[None, :])
     return (q @ y) / q.sum(axis=1)[:, None]
 
 
