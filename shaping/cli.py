@@ -176,15 +176,9 @@ def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: 
     (:func:`shaping.pipeline.refine`: relaxed route, homotopies, revolution classes, adaptive
     mesh), verify; return the payload, the refined result and the shape behind its start
     (None for naive)."""
-    from dataclasses import replace
-
     from .pipeline import refine
 
-    scenario = _load(scenario_name, n_rev)
-    changes = {k: v for k, v in (("problem", problem), ("nodes", nodes), ("segments", segments),
-                                 ("bound", bound)) if v is not None}
-    if changes:
-        scenario = replace(scenario, refine=replace(scenario.refine, **changes))
+    scenario = _load(scenario_name, n_rev).with_refine(problem=problem, nodes=nodes, segments=segments, bound=bound)
     refined = refine(scenario, source)
     shaped = refined.get("shaped")
     payload: dict = {}

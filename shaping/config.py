@@ -110,10 +110,13 @@ class Scenario:
                     segments: int | None = None, bound: str | None = None) -> GPMProblem:
         """The :class:`shaping.refine.GPMProblem` of this scenario (its ``[refine]`` settings,
         overridden by the arguments)."""
-        changes = {k: v for k, v in (("problem", problem), ("nodes", nodes), ("segments", segments),
-                                     ("bound", bound)) if v is not None}
-        opts = replace(self.refine, **changes)
-        return GPMProblem(self.transfer, opts, self.spacecraft)
+        sc = self.with_refine(problem=problem, nodes=nodes, segments=segments, bound=bound)
+        return GPMProblem(sc.transfer, sc.refine, sc.spacecraft)
+
+    def with_refine(self, **changes) -> Scenario:
+        """A copy with ``[refine]`` settings replaced (``None`` values keep the scenario's)."""
+        changes = {k: v for k, v in changes.items() if v is not None}
+        return replace(self, refine=replace(self.refine, **changes)) if changes else self
 
     def with_transfer(self, **changes) -> Scenario:
         """A copy with fields of the transfer replaced (validated again)."""

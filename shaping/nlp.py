@@ -240,7 +240,7 @@ class ShapingProblem:
         return float(np.max(a)) * ACC_U, float(simpson(a, x=tau)) * T * VU
 
     # ------------------------------------------------------------------ solving
-    def _bounds(self, T_fixed: float | None, limited: bool = True):
+    def _bounds(self, T_fixed: float | None):
         lo, hi = self.transfer.tof_bounds
         if T_fixed is not None:
             lo = hi = T_fixed
@@ -249,20 +249,17 @@ class ShapingProblem:
         ubx = np.full_like(lbx, np.inf)
         lbx[n - 1], ubx[n - 1] = lo / self.scale[-1], hi / self.scale[-1]
         lbx[n + 6:] = 0.0
-        if self.a_max is not None and limited:
+        if self.a_max is not None:
             ubx[n + 6:] = 1.0
         return lbx, ubx
 
-    def _run(self, x0: np.ndarray, T_fixed: float | None, limited: bool = True):
-        """One IPOPT start; ``limited=False`` drops the thrust limit (same graph, other bounds)."""
-        limited = limited and self.a_max is not None
-        lbx, ubx = self._bounds(T_fixed, limited)
-        lbg, ubg = (self._lbg, self._ubg) if limited or self.a_max is None else \
-            self.graph.constraint_bounds(False, self.r_floor)
+    def _run(self, x0: np.ndarray, T_fixed: float | None):
+        lbx, ubx = self._bounds(T_fixed)
+        lbg, ubg = self._lbg, self._ubg
         xs0 = np.clip(x0 / self.scale, lbx[: self.n_x], ubx[: self.n_x])
         x0 = xs0 * self.scale
         sig0 = self._accel_norm(x0) / self.a_ref
-        if limited:
+        if self.a_max is not None:
             sig0 = np.clip(sig0, 0.0, 1.0)
         arr0 = np.array([float(v) for v in self.boundary.arrival_state(x0[-1])]) / self.y_scale
         w0 = np.concatenate([xs0, arr0, sig0])
