@@ -239,6 +239,35 @@ def cmd_refine(args: argparse.Namespace) -> int:
     return _emit(args, payload, _refine_table, files)
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from . import sweep
+
+    if args.summary:
+        print(sweep.summary(args.summary, top=args.top))
+        return 0
+    if not args.config:
+        raise ConfigError("sweep: give a sweep file or a built-in sweep name "
+                          f"({', '.join(sweep.builtin_sweeps())}), or --summary DIR")
+    if args.refine < 0:
+        raise ConfigError(f"--refine: expected a whole number >= 0, got {args.refine}")
+    if args.workers is not None and args.workers < 0:
+        raise ConfigError(f"--workers: expected a whole number >= 0, got {args.workers}")
+    cfg = sweep.load_sweep(args.config)
+    try:
+        out = sweep.run(cfg, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                        progress=not args.no_progress, plots=not args.no_plots)
+    except sweep.SweepStoreError as exc:
+        print(f"shaping: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    if args.refine:
+        sweep.refine_best(out, cfg, args.refine)
+    print(sweep.summary(out, top=args.top))
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     for name in builtin_scenarios():
         sc = load_scenario(name)
@@ -273,6 +302,22 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--plots", action="store_true", help="write the plot with --json too")
     pr.set_defaults(func=cmd_refine, method=None)
     _refine_args(pr)
+    pw = sub.add_parser("sweep", help="screen a grid of departure dates, flight times, revolutions and targets "
+                                      "(Dask, Parquet results that resume)")
+    pw.add_argument("config", nargs="?", help="a sweep file (.toml) or a built-in sweep name")
+    pw.add_argument("--out", help="output folder (default: out/sweeps/<name>/)")
+    grp = pw.add_mutually_exclusive_group()
+    grp.add_argument("--workers", type=int, help="worker processes of the local Dask cluster (default: the number "
+                                                 "of cores; 0: solve in this process)")
+    grp.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://host:port)")
+    pw.add_argument("--resume", action="store_true", help="continue the sweep stored in --out")
+    pw.add_argument("--refine", type=int, metavar="K", default=0,
+                    help="refine the best K points per target by the GPM pipeline afterwards (refined.json)")
+    pw.add_argument("--summary", metavar="DIR", help="print the best points per target of a stored sweep")
+    pw.add_argument("--top", type=int, default=3, help="points per target in the summary (default 3)")
+    pw.add_argument("--no-plots", action="store_true", help="write no PNGs")
+    pw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    pw.set_defaults(func=cmd_sweep)
     pl = sub.add_parser("list", help="list the built-in scenarios")
     pl.set_defaults(func=cmd_list)
     return parser

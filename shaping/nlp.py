@@ -20,6 +20,9 @@ from .nodes import lgl_nodes
 from .result import STATUS, ShapingResult
 from .shape import ShapeModel, make_family
 
+#: CasADi expression kinds the NLP graph can be built in (:class:`SolverOptions`).
+GRAPH_KINDS = ("sx", "mx")
+
 #: Dense grid (points) on which the limit is checked after a solve.
 DENSE_POINTS = 2001
 
@@ -65,6 +68,13 @@ class SolverOptions:
     limit_check
         Whether a solve may prove the limit out of reach by a solve without it
         (:meth:`ShapingProblem.solve`).
+    graph
+        ``"sx"`` (default): the NLP in CasADi's scalar expressions, its derivatives built
+        symbolically (about 0.5 s for Earth-Mars, once per shape model and process); ``"mx"``:
+        the same NLP as matrix operations, built in about 0.05 s and about 1.3x faster per IPOPT
+        iteration. The two give the same derivatives up to rounding, which is enough to move
+        IPOPT's path on the rounding-sensitive cases (docs/conventions.md, "What a user waits
+        for"): the benchmark tables are the SX graph's; the sweeps use MX.
     """
 
     n_app: int = 300
@@ -76,8 +86,11 @@ class SolverOptions:
     ipopt: dict = field(default_factory=dict)
     radius_floor: float | None = None
     limit_check: bool = True
+    graph: str = "sx"
 
     def __post_init__(self) -> None:
+        if self.graph not in GRAPH_KINDS:
+            raise ValueError(f"graph: expected one of {', '.join(GRAPH_KINDS)}, got {self.graph!r}")
         if not isinstance(self.n_app, int) or self.n_app < 4:
             raise ValueError(f"n_app: need an integer >= 4, got {self.n_app!r}")
         if self.limit_nodes is not None and (not isinstance(self.limit_nodes, int) or self.limit_nodes < 3):
@@ -189,7 +202,7 @@ class ShapingProblem:
     def _build(self) -> None:
         key = (self.shape.method, self.shape.orders, self.shape.nodes.size, self.options.limit_nodes,
                self.boundary.kind, tuple(sorted(self.options.ipopt.items())), self.options.tol,
-               self.options.max_iter, self.options.radius_floor is not None)
+               self.options.max_iter, self.options.radius_floor is not None, self.options.graph)
         if key not in _GRAPHS:
             _GRAPHS[key] = _Graph(self.shape, self.boundary.kind, self.weights, self.options)
         self.graph = _GRAPHS[key]
@@ -456,35 +469,29 @@ class _Graph:
     NLP variables ``[xs, y, sigma]``: scaled decision vector, the arrival cylindrical state as
     auxiliary variables (tied to the ephemeris by six equalities, so the Kepler solve in T stays
     out of the per-node expressions and the Hessian stays small) and the slacks.
+
+    With ``options.graph == "mx"`` the NLP is an MX graph: the per-node states are matrix
+    products (basis matrices times coefficients) and the inverse dynamics elementwise vector
+    operations, so the graph has a few hundred nodes whatever the node count and ``nlpsol``
+    builds it in about 0.05 s; in SX (the default) the Hessian of the Lagrangian alone has
+    472,000 scalar nodes for Earth-Mars and takes 0.5 s to build (docs/conventions.md, "What a
+    user waits for"). :attr:`eval_fn`, called per evaluation by the problems and the
+    environments, is an SX function either way (CasADi's scalar virtual machine evaluates it
+    fastest), so evaluations do not depend on the choice.
     """
 
     def __init__(self, shape: ShapeModel, kind: str, weights: np.ndarray, options: SolverOptions) -> None:
-        n_x, m = shape.n_free + 1, shape.nodes.size
+        self.kind = kind
         n_q = 12 if kind == "orbit" else 6
-        xs = ca.SX.sym("xs", n_x)
-        y = ca.SX.sym("y", 6)
-        sig = ca.SX.sym("sigma", m)
-        P = ca.SX.sym("p", 6 + n_q + 1 + n_x + 6 + 2)
-        dep, q = P[:6], P[6:6 + n_q]
-        turns = P[6 + n_q]
-        scale = P[7 + n_q:7 + n_q + n_x]
-        y_scale = P[7 + n_q + n_x:13 + n_q + n_x]
+        eval_ex = _expressions(ca.SX, shape, kind, weights, n_q)
+        xs, P = eval_ex["xs"], eval_ex["P"]
+        ar, ath, az = eval_ex["accel"]
+        self.eval_fn = ca.Function("shaping_eval", [xs, P], [ar, ath, az, eval_ex["r"], eval_ex["delta_v"]])
+
+        ex = eval_ex if options.graph == "sx" else _expressions(ca.MX, shape, kind, weights, n_q)
+        xs, y, sig, P = ex["xs"], ex["y"], ex["sig"], ex["P"]
         a_ref, a_max = P[-2], P[-1]
-        x = xs * scale
-        y_phys = y * y_scale
-        T = x[-1]
-        arrival = arrival_cylindrical(kind, q, turns, T, CASADI)
-
-        def accel(arr, model):
-            cond = tuple((dep[k], arr[k], T * dep[k + 3], T * arr[k + 3]) for k in range(3))
-            st = model.states(cond, x[:-1], ops=CASADI)
-            return st, thrust_acceleration(st, T, CASADI)
-
-        w = ca.DM(weights)
-        st, (ar, ath, az) = accel(arrival, shape)
-        self.eval_fn = ca.Function("shaping_eval", [xs, P], [ar, ath, az, st.r,
-                                   T * ca.dot(w, ca.sqrt(ar * ar + ath * ath + az * az))])
-        sty, (ar, ath, az) = accel([y_phys[k] for k in range(6)], shape)
+        ar, ath, az = ex["accel_y"]
         a2 = ar * ar + ath * ath + az * az
         s = sig * a_ref
         # r >= R_MIN at the nodes keeps IPOPT's trial points out of the singular r <= 0 region of
@@ -493,17 +500,17 @@ class _Graph:
         # from zero in every case we have, and the rows (or bounds) perturb its barrier path at a
         # cost of 30-200 % more iterations (docs/conventions.md), so hull-bounded families skip it;
         # a non-physical end point is still caught (status 5) and triggers the fallback starts.
-        g = [y - ca.vertcat(*arrival) / y_scale, (a2 - s * s) / a_ref**2]
+        g = [y - ca.vertcat(*ex["arrival"]) / ex["y_scale"], (a2 - s * s) / a_ref**2]
         self.guard_rows = not shape.families[0].hull_bounded or options.radius_floor is not None
         if self.guard_rows:
-            g.append(sty.r)
+            g.append(ex["r_y"])
         if options.limit_nodes:
             dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0])
-            _, (dr, dth, dz) = accel([y_phys[k] for k in range(6)], dense)
+            _, (dr, dth, dz) = ex["accel_at"](dense)
             g.append((dr * dr + dth * dth + dz * dz) / a_max**2 - 1.0)
         self.sizes = [int(gi.shape[0]) for gi in g]
         self.dense_rows = bool(options.limit_nodes)
-        nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": T * ca.dot(w, s), "g": ca.vertcat(*g)}
+        nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": ex["T"] * ca.dot(ca.DM(weights), s), "g": ca.vertcat(*g)}
         opts = {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
@@ -525,3 +532,34 @@ class _Graph:
         if self.dense_rows and not limited:
             ubg[-self.sizes[-1]:] = np.inf
         return lbg, ubg
+
+
+def _expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: int) -> dict:
+    """The shaping NLP's symbols and expressions in ``sym`` (``ca.SX`` or ``ca.MX``): one
+    definition for the evaluation function and the solver's graph."""
+    n_x, m = shape.n_free + 1, shape.nodes.size
+    xs = sym.sym("xs", n_x)
+    y = sym.sym("y", 6)
+    sig = sym.sym("sigma", m)
+    P = sym.sym("p", 6 + n_q + 1 + n_x + 6 + 2)
+    dep, q = P[:6], P[6:6 + n_q]
+    turns = P[6 + n_q]
+    scale = P[7 + n_q:7 + n_q + n_x]
+    y_scale = P[7 + n_q + n_x:13 + n_q + n_x]
+    x = xs * scale
+    y_phys = y * y_scale
+    T = x[-1]
+    arrival = arrival_cylindrical(kind, q, turns, T, CASADI)
+
+    def accel(arr, model):
+        cond = tuple((dep[k], arr[k], T * dep[k + 3], T * arr[k + 3]) for k in range(3))
+        st = model.states(cond, x[:-1], ops=CASADI)
+        return st, thrust_acceleration(st, T, CASADI)
+
+    st, acc = accel(arrival, shape)
+    ar, ath, az = acc
+    sty, acc_y = accel([y_phys[k] for k in range(6)], shape)
+    return {"xs": xs, "y": y, "sig": sig, "P": P, "T": T, "y_scale": y_scale, "arrival": arrival,
+            "accel": acc, "r": st.r, "delta_v": T * ca.dot(ca.DM(weights), ca.sqrt(ar * ar + ath * ath + az * az)),
+            "accel_y": acc_y, "r_y": sty.r,
+            "accel_at": lambda model: accel([y_phys[k] for k in range(6)], model)}

@@ -1,0 +1,145 @@
+"""Sweep throughput and the launch-window check: `shaping.sweep.run` on one Earth-Mars grid,
+one solve per point (no batching, no continuation, no screen) against the default runner
+(batched tasks, continuation along the TOF axis, the iteration screen) on 1 and 2 Dask workers;
+then a Fourier sub-window around the earth-mars-ffs scenario (Taheri 2014, Table 4.2) whose best
+point is compared with the scenario solved at the same date and TOF. Writes the `sweep` section
+of docs/benchmarks.md.
+
+Times are whole `run()` calls (cluster start-up, graph builds and every point, failed ones
+included), medians of --repeats runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _report import markdown_table, median, update_section  # noqa: E402
+
+from shaping import load_scenario, sweep  # noqa: E402
+
+GRID = """
+name = "bench-earth-mars"
+scenario = "earth-mars-ffs"
+[sweep]
+departure = {start = "2027-06-01", stop = "2028-10-01", step_days = 50}
+tof_days = {start = 600, stop = 1300, step = 100}
+n_rev = [1, 2]
+methods = ["bezier"]
+"""
+
+# The earth-mars-window grid (2015-01-01 + k x 50 days, TOF by 50 days) around the scenario's
+# 2028-02-22 / 950 days, the dissertation's N_rev 1-4, the scenario's own Fourier shape.
+WINDOW = """
+name = "bench-earth-mars-window"
+scenario = "earth-mars-ffs"
+[sweep]
+departure = {start = "2027-09-25", stop = "2028-07-21", step_days = 50}
+tof_days = {start = 800, stop = 1100, step = 50}
+n_rev = [1, 2, 3, 4]
+methods = ["fourier"]
+"""
+
+ARMS = [
+    ("one solve per point (papers' guess, no screen, 1 point per task)",
+     {"points_per_task": 1, "continuation": False, "screen_iter": 0}, 1),
+    ("batched, continuation, no screen", {"screen_iter": 0}, 1),
+    ("batched, continuation, screen (default)", {}, 1),
+    ("batched, continuation, screen (default)", {}, 2),
+]
+
+
+def config(text: str, **changes) -> sweep.SweepConfig:
+    data = tomllib.loads(text)
+    data["sweep"].update(changes)
+    return sweep.parse_sweep(data, source="benchmark")
+
+
+def timed_run(cfg: sweep.SweepConfig, workers: int) -> tuple[float, object]:
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        out = sweep.run(cfg, Path(d) / "s", workers=workers, progress=False, plots=False)
+        wall = time.perf_counter() - t0
+        return wall, sweep.load(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+
+    rows, base_rate, one_worker = [], None, None
+    for label, changes, workers in ARMS:
+        cfg = config(GRID, **changes)
+        walls, df = [], None
+        for _ in range(args.repeats):
+            wall, df = timed_run(cfg, workers)
+            walls.append(wall)
+        rate = cfg.n_points / median(walls)
+        base_rate = base_rate or rate
+        if workers == 1 and not changes:
+            one_worker = rate
+        scale = f"{rate / one_worker:.2f}x" if workers > 1 and one_worker else ""
+        rows.append([label, str(workers), str(cfg.n_points), f"{median(walls):.1f}",
+                     " / ".join(f"{w:.1f}" for w in walls), f"{rate:.1f}", f"{rate / workers:.1f}",
+                     f"{rate / base_rate:.2f}x", scale, f"{int(df['success'].sum())}",
+                     f"{df.loc[df['success'], 'delta_v_km_s'].min():.4f}"])
+        print(" | ".join(rows[-1]), flush=True)
+
+    # the window check (Fig. 4.1 structure: best point vs the scenario at the same date and TOF)
+    cfg = config(WINDOW)
+    wall, df = timed_run(cfg, 2)
+    b = sweep.best(df).iloc[0]
+    sc = load_scenario("earth-mars-ffs")
+    sc = sc.with_transfer(departure_jd=float(b["departure_jd"]), tof_days=(b["tof_days"], b["tof_days"]),
+                          n_rev=int(b["n_rev_set"]))
+    ref = sc.problem("fourier").solve()
+    diff = b["delta_v_km_s"] / (ref.delta_v / 1e3) - 1.0
+    scen = load_scenario("earth-mars-ffs")
+    at_scenario = df[(abs(df["departure_jd"] - scen.transfer.departure_jd) < 1e-6)
+                     & (df["tof_min_days"] == scen.transfer.tof_days[0]) & df["success"]]
+    window_rows = [[f"{cfg.n_points} points ({len(cfg.departures_jd)} dates x {len(cfg.tofs_days)} TOFs x N_rev 1-4)",
+                    f"{wall:.1f}", f"{int(df['success'].sum())}",
+                    f"{b['delta_v_km_s']:.4f} ({b['departure_date']}, {b['tof_days']:.0f} d, N_rev {int(b['n_rev'])})",
+                    f"{ref.delta_v / 1e3:.4f}", f"{100 * diff:+.2f}%",
+                    f"{at_scenario['delta_v_km_s'].min():.4f}" if len(at_scenario) else "n/a"]]
+    print(window_rows[0], flush=True)
+
+    body = "\n".join([
+        "## Sweeps: throughput and the Earth-Mars launch window",
+        "",
+        "`python benchmarks/sweep_throughput.py` (median of "
+        f"{args.repeats} runs of `shaping.sweep.run` on the same grid: an Earth-Mars window of the earth-mars-ffs "
+        "scenario with its Bezier shape (12/12/8, 40 nodes, a_max 1.5e-4 m/s^2), departures 2027-06-01 to "
+        "2028-10-01 every 50 days x TOF 600-1300 days every 100 x N_rev 1-2; wall time of the whole call: "
+        "Dask cluster start-up, graph builds, every point including the infeasible ones). `screen`: each start "
+        "runs 60 IPOPT iterations and goes on only within 2 x a_max (`screen_iter`, `screen_ratio`; "
+        "docs/conventions.md, \"Screening at scale\").",
+        "",
+        markdown_table(["runner", "workers", "points", "median wall [s]", "runs [s]", "points/s", "points/s per worker",
+                        "vs one solve per point", "vs 1 worker", "feasible", "best dV [km/s]"], rows),
+        "",
+        "The launch-window check (Taheri 2014 Fig. 4.1 structure): a sub-window of `configs/sweeps/earth-mars-window."
+        "toml` (its 50-day grid, N_rev 1-4, the scenario's Fourier shape) on 2 workers; its best point against the "
+        "earth-mars-ffs scenario solved at the same date, TOF and N_rev by `shaping solve` settings, and the sweep's "
+        "value at the scenario's own point (2028-02-22, 950 days; Table 4.2: 5.7294 km/s).",
+        "",
+        markdown_table(["grid", "wall [s]", "feasible", "best point of the window [km/s]",
+                        "scenario at that point [km/s]", "diff", "sweep at 2028-02-22 / 950 d [km/s]"], window_rows),
+    ])
+    if not args.no_write:
+        update_section("sweep", body)
+    print(body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

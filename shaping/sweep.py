@@ -1,0 +1,882 @@
+"""Launch-window and target screening: many shaping solves over a grid, on Dask, into Parquet.
+
+A sweep file is TOML: a base scenario (its shape settings, spacecraft and departure body) and a
+``[sweep]`` table with the grid.
+
+.. code-block:: toml
+
+    name = "earth-mars-window"
+    scenario = "earth-mars-ffs"          # built-in name, or a path relative to this file
+    [sweep]
+    departure = {start = "2015-01-01", stop = "2030-01-01", step_days = 50}   # or a list of dates
+    tof_days = {start = 500, stop = 2000, step = 50}  # or a list; omitted: the scenario's tof_days
+    n_rev = [1, 2, 3, 4]                 # or "auto" (the revolution search per point)
+    targets = ["mars"]                   # bodies (names or tables); omitted: the scenario's arrival
+    catalogue = "../catalogues/neas-sbdb.csv"   # or a JPL SBDB CSV export (one body per row)
+    methods = ["fourier"]                # omitted: the scenario's method
+    max_accel_m_s2 = [1.5e-4]            # omitted: the scenario's limit
+    max_iter = 300                       # IPOPT iterations per start
+    points_per_task = 64                 # grid points per Dask task (whole time-of-flight columns)
+    continuation = true                  # warm-start each point from its solved TOF neighbour
+    screen_iter = 60                     # first iterations of a start; 0: every start runs to max_iter
+    screen_ratio = 2.0                   # ... after which it goes on only if within this x a_max
+
+Every grid point (target x method x limit x n_rev x departure x TOF) is one shaping solve with the
+time of flight fixed (or free over the scenario's range when ``tof_days`` is omitted and the
+scenario's is a range). A task solves whole columns along the TOF axis in increasing order, each
+point warm-started from its solved neighbour (continuation: the previous point's coefficients
+with the new T), falling back to the papers' guess when that start fails; one CasADi graph per
+shape model and worker process serves every point. Points stream into a Parquet dataset, one
+file per task written atomically (``part-NNNNNN.parquet``), so a kill loses only the tasks in
+flight and ``resume`` skips the tasks already stored; the grid is deterministic, so a resumed
+sweep equals an uninterrupted one.
+
+Public API: :func:`load_sweep`, :func:`run`, :func:`load`, :func:`best`, :func:`plot`,
+:func:`read_catalogue`.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import re
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .config import ConfigError, Scenario, _number, load_scenario, parse_body
+from .constants import DAY, TU
+from .ephemeris import Body, KeplerianBody
+from .epochs import iso_to_jd, jd_to_iso
+
+_SWEEP_TOP = {"name", "description", "scenario", "sweep"}
+_SWEEP_KEYS = {"departure", "tof_days", "n_rev", "targets", "catalogue", "methods", "max_accel_m_s2", "max_iter",
+               "points_per_task", "continuation", "screen_iter", "screen_ratio"}
+MANIFEST = "sweep.json"
+_PART = re.compile(r"^part-(\d{6})\.parquet$")
+_TMP = re.compile(r"^\..+\.\d+\.tmp(\.png)?$")  # our own unfinished writes
+
+#: Largest grid a sweep file may define (a guard against a mistyped step).
+MAX_POINTS = 5_000_000
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """A validated sweep: the base scenario and the grid axes (see the module docstring)."""
+
+    name: str
+    scenario: Scenario
+    departures_jd: tuple[float, ...]
+    tofs_days: tuple[tuple[float, float], ...]
+    n_revs: tuple[int | str, ...]
+    targets: tuple[Body, ...]
+    methods: tuple[str, ...]
+    limits: tuple[float | None, ...]
+    max_iter: int = 300
+    points_per_task: int = 64
+    continuation: bool = True
+    screen_iter: int = 60
+    screen_ratio: float = 2.0
+    description: str = ""
+    source: str = ""
+    catalogue: str | None = field(default=None)
+
+    @property
+    def n_points(self) -> int:
+        return (len(self.targets) * len(self.methods) * len(self.limits) * len(self.n_revs)
+                * len(self.departures_jd) * len(self.tofs_days))
+
+    def fingerprint(self) -> str:
+        """A hash of everything that defines the grid and its solves (not of comments or file
+        names): a resumed sweep must match the stored one."""
+        sc = self.scenario
+        desc = {
+            "departure": sc.transfer.departure.name,
+            "departure_elements": _body_key(sc.transfer.departure),
+            "targets": [[b.name, _body_key(b)] for b in self.targets],
+            "methods": {m: [list(sc.shape_config(m).orders), sc.shape_config(m).nodes, sc.shape_config(m).n_app,
+                            sc.shape_config(m).limit_nodes] for m in self.methods},
+            "limits": list(self.limits), "n_revs": list(self.n_revs),
+            "departures_jd": list(self.departures_jd), "tofs_days": [list(t) for t in self.tofs_days],
+            "max_iter": self.max_iter, "points_per_task": self.points_per_task, "continuation": self.continuation,
+            "screen": [self.screen_iter, self.screen_ratio],
+        }
+        return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _body_key(body: Body) -> list:
+    els = body.linear_elements(2451545.0)
+    return [] if els is None else [round(float(v), 14) for v in els]
+
+
+# ---------------------------------------------------------------------------- configuration
+def _axis(value, key: str, *, dates: bool) -> list[float]:
+    """A grid axis: a list of values or ``{start, stop, step[_days]}`` (``stop`` included when
+    the steps land on it)."""
+    def one(v, where):
+        if dates:
+            if isinstance(v, str):
+                try:
+                    return iso_to_jd(v)
+                except ValueError as exc:
+                    raise ConfigError(f"{where}: {exc}") from exc
+            return _number(v, where)  # a JD
+        return _number(v, where, positive=True)
+
+    if isinstance(value, list):
+        if not value:
+            raise ConfigError(f"{key}: the list is empty")
+        vals = [one(v, f"{key}[{i}]") for i, v in enumerate(value)]
+    elif isinstance(value, dict):
+        step_key = "step_days" if dates else "step"
+        allowed = {"start", "stop", step_key}
+        unknown = sorted(set(value) - allowed)
+        if unknown:
+            raise ConfigError(f"{key}.{unknown[0]}: unknown key; expected {', '.join(sorted(allowed))}")
+        for k in sorted(allowed):
+            if k not in value:
+                raise ConfigError(f"{key}.{k}: missing")
+        lo, hi = one(value["start"], f"{key}.start"), one(value["stop"], f"{key}.stop")
+        step = _number(value[step_key], f"{key}.{step_key}", positive=True)
+        if hi < lo:
+            raise ConfigError(f"{key}: the range is inverted (start after stop)")
+        n = int(math.floor((hi - lo) / step + 1e-9)) + 1
+        if n > MAX_POINTS:
+            raise ConfigError(f"{key}.{step_key}: {n} values; the step is too small")
+        vals = [lo + k * step for k in range(n)]
+    else:
+        raise ConfigError(f"{key}: expected a list or a table {{start, stop, step}}, got {value!r}")
+    if len(set(vals)) != len(vals):
+        raise ConfigError(f"{key}: values repeat")
+    return sorted(vals)
+
+
+def builtin_sweeps() -> list[str]:
+    """Names of the sweep files shipped with the package (``shaping/sweeps``)."""
+    files = resources.files("shaping") / "sweeps"
+    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def load_sweep(name_or_path: str | Path) -> SweepConfig:
+    """Read and validate a sweep file, by path or by built-in name (errors name the key, or
+    the catalogue row)."""
+    text = str(name_or_path)
+    path = Path(text)
+    if not (text.endswith(".toml") or path.exists()):
+        if text not in builtin_sweeps():
+            raise ConfigError(f"sweep: unknown sweep {text!r}; built-in sweeps are {', '.join(builtin_sweeps())} "
+                              "(or give a .toml path)")
+        path = Path(str(resources.files("shaping") / "sweeps" / f"{text}.toml"))
+    if not path.is_file():
+        raise ConfigError(f"sweep: no such file {text!r}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
+    return parse_sweep(data, source=str(path), base_dir=path.parent)
+
+
+def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> SweepConfig:
+    """Validate a parsed sweep document (see the module docstring)."""
+    base_dir = base_dir or Path.cwd()
+    unknown = sorted(set(data) - _SWEEP_TOP)
+    if unknown:
+        raise ConfigError(f"{unknown[0]}: unknown key; expected {', '.join(sorted(_SWEEP_TOP))}")
+    if "scenario" not in data:
+        raise ConfigError("scenario: missing (a built-in scenario name or a path)")
+    ref = data["scenario"]
+    if not isinstance(ref, str):
+        raise ConfigError(f"scenario: expected a name or a path, got {ref!r}")
+    candidate = base_dir / ref
+    try:
+        scenario = load_scenario(candidate if candidate.suffix == ".toml" and candidate.is_file() else ref)
+    except ConfigError as exc:
+        raise ConfigError(f"scenario: {exc}") from exc
+    sw = data.get("sweep")
+    if not isinstance(sw, dict):
+        raise ConfigError("sweep: missing (a table with the grid)")
+    unknown = sorted(set(sw) - _SWEEP_KEYS)
+    if unknown:
+        raise ConfigError(f"sweep.{unknown[0]}: unknown key; expected {', '.join(sorted(_SWEEP_KEYS))}")
+    tr = scenario.transfer
+    deps = _axis(sw["departure"], "sweep.departure", dates=True) if "departure" in sw else [tr.departure_jd]
+    if "tof_days" in sw:
+        tofs = [(t, t) for t in _axis(sw["tof_days"], "sweep.tof_days", dates=False)]
+    else:
+        tofs = [tuple(tr.tof_days)]
+    n_rev = sw.get("n_rev", [tr.n_rev])
+    if n_rev == "auto":
+        n_revs = ["auto"]
+    else:
+        if not isinstance(n_rev, list) or not n_rev:
+            raise ConfigError(f"sweep.n_rev: expected a non-empty list of whole numbers or 'auto', got {n_rev!r}")
+        n_revs = []
+        for i, k in enumerate(n_rev):
+            if k != "auto" and (isinstance(k, bool) or not isinstance(k, int) or k < 0):
+                raise ConfigError(f"sweep.n_rev[{i}]: expected a whole number >= 0 or 'auto', got {k!r}")
+            n_revs.append(k)
+        if len(set(n_revs)) != len(n_revs):
+            raise ConfigError("sweep.n_rev: values repeat")
+    if "targets" in sw and "catalogue" in sw:
+        raise ConfigError("sweep.catalogue: give targets or a catalogue, not both")
+    catalogue = None
+    if "catalogue" in sw:
+        if not isinstance(sw["catalogue"], str):
+            raise ConfigError(f"sweep.catalogue: expected a path, got {sw['catalogue']!r}")
+        catalogue = str((base_dir / sw["catalogue"]).resolve())
+        targets = read_catalogue(catalogue)
+    elif "targets" in sw:
+        if not isinstance(sw["targets"], list) or not sw["targets"]:
+            raise ConfigError(f"sweep.targets: expected a non-empty list of bodies, got {sw['targets']!r}")
+        targets = [parse_body(b, f"sweep.targets[{i}]") for i, b in enumerate(sw["targets"])]
+    else:
+        targets = [tr.arrival]
+    names = [b.name for b in targets]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise ConfigError(f"sweep.targets: {dup!r} appears twice")
+    methods = sw.get("methods", [scenario.method])
+    if not isinstance(methods, list) or not methods:
+        raise ConfigError(f"sweep.methods: expected a non-empty list, got {methods!r}")
+    for i, m in enumerate(methods):
+        try:
+            scenario.shape_config(m)
+        except ConfigError as exc:
+            raise ConfigError(f"sweep.methods[{i}]: {exc}") from exc
+    lim = sw.get("max_accel_m_s2", [tr.max_accel])
+    if not isinstance(lim, list) or not lim:
+        raise ConfigError(f"sweep.max_accel_m_s2: expected a non-empty list, got {lim!r}")
+    limits = [None if v is None else _number(v, f"sweep.max_accel_m_s2[{i}]", positive=True)
+              for i, v in enumerate(lim)]
+    max_iter = sw.get("max_iter", 300)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+        raise ConfigError(f"sweep.max_iter: expected a whole number >= 1, got {max_iter!r}")
+    ppt = sw.get("points_per_task", 64)
+    if isinstance(ppt, bool) or not isinstance(ppt, int) or ppt < 1:
+        raise ConfigError(f"sweep.points_per_task: expected a whole number >= 1, got {ppt!r}")
+    cont = sw.get("continuation", True)
+    if not isinstance(cont, bool):
+        raise ConfigError(f"sweep.continuation: expected true or false, got {cont!r}")
+    screen_iter = sw.get("screen_iter", 60)
+    if isinstance(screen_iter, bool) or not isinstance(screen_iter, int) or screen_iter < 0:
+        raise ConfigError(f"sweep.screen_iter: expected a whole number >= 0, got {screen_iter!r}")
+    screen_ratio = _number(sw.get("screen_ratio", 2.0), "sweep.screen_ratio", positive=True)
+    if screen_ratio < 1.0:
+        raise ConfigError(f"sweep.screen_ratio: must be >= 1 (a multiple of a_max), got {screen_ratio}")
+    cfg = SweepConfig(str(data.get("name", Path(source).stem or "sweep")), scenario, tuple(deps), tuple(tofs),
+                      tuple(n_revs), tuple(targets), tuple(methods), tuple(limits), max_iter, ppt, cont,
+                      min(screen_iter, max_iter), screen_ratio, str(data.get("description", "")), source, catalogue)
+    if cfg.n_points > MAX_POINTS:
+        raise ConfigError(f"sweep: {cfg.n_points} points exceed {MAX_POINTS}; coarsen the grid")
+    # every (target, TOF) must make a valid transfer: fail here, not in a worker
+    for b in targets:
+        try:
+            replace(tr, arrival=b, tof_days=tofs[0])
+        except ValueError as exc:
+            raise ConfigError(f"sweep.targets ({b.name}): {exc}") from exc
+    return cfg
+
+
+_CAT_NAME = ("full_name", "name", "pdes")
+_CAT_FIELDS = {"a": "a [au]", "e": "e", "i": "i [deg]", "om": "om (RAAN) [deg]", "w": "w (argp) [deg]",
+               "ma": "ma (mean anomaly) [deg]"}
+
+
+def read_catalogue(path: str | Path) -> list[KeplerianBody]:
+    """Bodies from a small-body catalogue in the column layout of the JPL Small-Body Database
+    CSV export: a header row, then one body per row with ``full_name`` (or ``name`` / ``pdes``),
+    ``a`` (au), ``e``, ``i``, ``om`` (RAAN), ``w`` (argument of perihelion), ``ma`` (mean
+    anomaly; degrees, ecliptic J2000) and ``epoch`` (JD, TDB) or ``epoch_mjd``; other columns are
+    ignored. A malformed row raises :class:`ConfigError` naming the row and the column."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"sweep.catalogue: no such file {str(path)!r}")
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        header = reader.fieldnames or []
+        missing = [c for c in _CAT_FIELDS if c not in header]
+        if not any(c in header for c in _CAT_NAME):
+            missing.insert(0, "full_name")
+        if "epoch" not in header and "epoch_mjd" not in header:
+            missing.append("epoch")
+        if missing:
+            raise ConfigError(f"{path.name}: header lacks the column {missing[0]!r} (JPL SBDB CSV layout: "
+                              f"full_name, a, e, i, om, w, ma, epoch)")
+        bodies, seen = [], set()
+        for row_no, row in enumerate(reader, start=2):
+            where = f"{path.name} row {row_no}"
+            name = next((row[c].strip() for c in _CAT_NAME if c in row and row[c] and row[c].strip()), "")
+            if not name:
+                raise ConfigError(f"{where}: no name (full_name)")
+            where += f" ({name})"
+            vals = {}
+            for col, label in _CAT_FIELDS.items():
+                text = (row.get(col) or "").strip()
+                try:
+                    vals[col] = float(text)
+                except ValueError:
+                    raise ConfigError(f"{where}: column {col} ({label}) is not a number: {text!r}") from None
+                if not math.isfinite(vals[col]):
+                    raise ConfigError(f"{where}: column {col} ({label}) is not finite")
+            if row.get("epoch", "").strip():
+                epoch_col, offset = "epoch", 0.0
+            else:
+                epoch_col, offset = "epoch_mjd", 2400000.5
+            try:
+                epoch = float(row.get(epoch_col, "")) + offset
+            except ValueError:
+                raise ConfigError(f"{where}: column {epoch_col} is not a number: {row.get(epoch_col)!r}") from None
+            try:
+                body = KeplerianBody.from_elements(name, vals["a"], vals["e"], vals["i"], vals["om"], vals["w"],
+                                                   vals["ma"], epoch)
+            except ValueError as exc:
+                raise ConfigError(f"{where}: {exc}") from exc
+            if name in seen:
+                raise ConfigError(f"{where}: the name appears twice")
+            seen.add(name)
+            bodies.append(body)
+    if not bodies:
+        raise ConfigError(f"{path.name}: no bodies")
+    return bodies
+
+
+# ---------------------------------------------------------------------------- the grid
+@dataclass(frozen=True)
+class Column:
+    """One column of the grid: every TOF of one (target, method, limit, n_rev, departure)."""
+
+    first_id: int
+    target: int
+    method: str
+    limit: float | None
+    n_rev: int | str
+    departure_jd: float
+
+
+def columns(cfg: SweepConfig) -> list[Column]:
+    """The grid's columns in point order (point id = first_id + TOF index)."""
+    out, k, n_t = [], 0, len(cfg.tofs_days)
+    for ti in range(len(cfg.targets)):
+        for m in cfg.methods:
+            for lim in cfg.limits:
+                for nr in cfg.n_revs:
+                    for jd in cfg.departures_jd:
+                        out.append(Column(k, ti, m, lim, nr, jd))
+                        k += n_t
+    return out
+
+
+def tasks(cfg: SweepConfig) -> list[list[Column]]:
+    """Columns grouped into tasks of about ``points_per_task`` points (whole columns, in order:
+    deterministic, so a resumed sweep rebuilds the same tasks)."""
+    per = max(1, cfg.points_per_task // len(cfg.tofs_days))
+    cols = columns(cfg)
+    return [cols[i:i + per] for i in range(0, len(cols), per)]
+
+
+def _options(cfg: SweepConfig, method: str, max_iter: int):
+    from .nlp import SolverOptions
+
+    sc = cfg.scenario.shape_config(method)
+    # a grid point has its time of flight fixed; the limit check (a second solve without the
+    # limit) is left out: a failing point still says how far over the limit it ended
+    return SolverOptions(n_app=sc.n_app, limit_nodes=sc.limit_nodes, max_iter=max_iter, limit_check=False,
+                         graph="mx")
+
+
+def solve_point(transfer, shape, options, starts, cfg: SweepConfig):
+    """Solve one grid point from its starts in order (``None``: the papers' guess) and return
+    ``(result, start label, iterations)``.
+
+    Each start first runs ``screen_iter`` IPOPT iterations; one that has not converged goes on
+    (from where it stopped, up to ``max_iter`` in all) only if its point is physical and within
+    ``screen_ratio`` x a_max. Most of a launch-window grid cannot be flown in its revolution
+    class at all (the peak thrust of those points ends tens of times over the limit), and a
+    full solve of each costs ``max_iter`` iterations; converged points need a median of 40
+    (docs/conventions.md, "Screening at scale")."""
+    from .nlp import ShapingProblem
+
+    screen = cfg.screen_iter if 0 < cfg.screen_iter < options.max_iter else 0
+    screener = ShapingProblem(transfer, shape, replace(options, max_iter=screen) if screen else options)
+    best, label, iters = None, "paper", 0
+    for name, x0 in starts:
+        r = screener.solve(x0)
+        iters += r.nit
+        if screen and not r.success and r.ipopt_status == "Maximum_Iterations_Exceeded" and math.isfinite(r.delta_v):
+            ratio = r.max_accel_ratio
+            if ratio is None or ratio <= cfg.screen_ratio:
+                rest = ShapingProblem(transfer, shape, replace(options, max_iter=options.max_iter - screen),
+                                      tof_ref=screener.boundary.tof_ref)
+                r2 = rest.solve(r.x)
+                iters += r2.nit
+                r = r2 if r2.success or not r.success else r
+        if best is None or _better(r, best):
+            best, label = r, name
+        if best.success:
+            break
+    return best, label, iters
+
+
+def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
+    """Solve the points of one task (runs on a worker): the rows to store."""
+    from .nlp import build_shape
+    from .revolutions import search
+
+    rows = []
+    for col in task:
+        sc = cfg.scenario.shape_config(col.method)
+        shape = build_shape(col.method, sc.orders, sc.nodes)
+        opts = _options(cfg, col.method, cfg.max_iter)
+        target = cfg.targets[col.target]
+        prev = None
+        for i, tof in enumerate(cfg.tofs_days):
+            t0 = time.perf_counter()
+            tr = replace(cfg.scenario.transfer, arrival=target, departure_jd=col.departure_jd, tof_days=tof,
+                         n_rev=col.n_rev, max_accel=col.limit)
+            if col.n_rev == "auto":
+                res, start = search(tr, shape, opts), "revolution search"
+                iters = sum(c["iterations"] for c in res.get("n_rev_candidates", []))
+            else:
+                starts = []
+                if prev is not None and tof[0] == tof[1] and cfg.continuation:
+                    x0 = prev.copy()
+                    x0[-1] = tof[0] * DAY / TU
+                    starts.append(("neighbour", x0))
+                starts.append(("paper", None))
+                res, start, iters = solve_point(tr, shape, opts, starts, cfg)
+                prev = res.x if res.success else None
+            rows.append(_row(cfg, col, col.first_id + i, tof, res, start, iters, time.perf_counter() - t0))
+    return rows
+
+
+def _better(a, b) -> bool:
+    if a.success != b.success:
+        return bool(a.success)
+    if a.success:
+        return a.delta_v < b.delta_v
+    ra, rb = a.max_accel_ratio or math.inf, b.max_accel_ratio or math.inf
+    return ra < rb
+
+
+def _finite(v) -> float | None:
+    return float(v) if v is not None and math.isfinite(v) else None
+
+
+def _row(cfg, col, pid, tof, res, start, iters, wall) -> dict:
+    ok = bool(res.success)
+    return {
+        "point_id": pid, "target": cfg.targets[col.target].name, "method": col.method,
+        "max_accel_m_s2": col.limit, "n_rev_set": None if col.n_rev == "auto" else int(col.n_rev),
+        "departure_jd": col.departure_jd, "departure_date": jd_to_iso(col.departure_jd)[:10],
+        "tof_min_days": float(tof[0]), "tof_max_days": float(tof[1]),
+        "success": ok, "status": int(res.status), "message": str(res.message),
+        "delta_v_km_s": _finite(res.delta_v / 1e3) if ok else None,
+        "tof_days": float(res.tof / DAY), "n_rev": int(res.n_rev),
+        "max_accel_ratio": _finite(res.max_accel_ratio), "max_accel_ratio_dense": _finite(res.max_accel_ratio_dense),
+        "iterations": int(iters), "solve_time_s": float(res.solve_time), "wall_time_s": float(wall), "start": start,
+        "x": [float(v) for v in res.x],
+    }
+
+
+def _schema():
+    import pyarrow as pa
+
+    return pa.schema([
+        ("point_id", pa.int64()), ("target", pa.string()), ("method", pa.string()),
+        ("max_accel_m_s2", pa.float64()), ("n_rev_set", pa.int32()), ("departure_jd", pa.float64()),
+        ("departure_date", pa.string()), ("tof_min_days", pa.float64()), ("tof_max_days", pa.float64()),
+        ("success", pa.bool_()), ("status", pa.int32()), ("message", pa.string()), ("delta_v_km_s", pa.float64()),
+        ("tof_days", pa.float64()), ("n_rev", pa.int32()), ("max_accel_ratio", pa.float64()),
+        ("max_accel_ratio_dense", pa.float64()), ("iterations", pa.int32()), ("solve_time_s", pa.float64()),
+        ("wall_time_s", pa.float64()), ("start", pa.string()), ("x", pa.list_(pa.float64())),
+    ])
+
+
+# ---------------------------------------------------------------------------- storage
+class SweepStoreError(RuntimeError):
+    """The output folder holds something a sweep must not touch (reported, never overwritten)."""
+
+
+class _Store:
+    """The Parquet dataset of one sweep: ``sweep.json`` (the manifest) and one part per task."""
+
+    def __init__(self, out: Path, cfg: SweepConfig, resume: bool) -> None:
+        self.out = out
+        self.cfg = cfg
+        manifest = out / MANIFEST
+        if out.exists() and not out.is_dir():
+            raise SweepStoreError(f"{out}: exists and is not a folder")
+        entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+        if entries and not manifest.is_file():
+            raise SweepStoreError(f"{out}: holds files that are not a sweep's ({', '.join(entries[:3])}); "
+                                  "choose another --out")
+        if manifest.is_file():
+            try:
+                meta = json.loads(manifest.read_text())
+                stored = meta["fingerprint"]
+            except (ValueError, KeyError, TypeError) as exc:
+                raise SweepStoreError(f"{manifest}: not a sweep manifest ({exc}); choose another --out") from exc
+            if stored != cfg.fingerprint():
+                raise SweepStoreError(f"{out}: holds the results of another sweep ({meta.get('name')!r}, a different "
+                                      "grid or settings); choose another --out")
+            if not resume:
+                raise SweepStoreError(f"{out}: already holds this sweep's results; pass --resume to continue it, "
+                                      "or choose another --out")
+        foreign = [n for n in entries if n != MANIFEST and not _PART.match(n) and not _TMP.match(n)
+                   and n not in _OUTPUTS]
+        if foreign:
+            raise SweepStoreError(f"{out}: holds files that are not this sweep's ({', '.join(foreign[:3])}); "
+                                  "move them away or choose another --out")
+        out.mkdir(parents=True, exist_ok=True)
+        for n in entries:  # our own unfinished writes (a kill during a write)
+            if _TMP.match(n):
+                (out / n).unlink()
+        self.done = self._check_parts()
+        if not manifest.is_file():
+            _atomic_write_text(manifest, json.dumps({
+                "name": cfg.name, "fingerprint": cfg.fingerprint(), "source": cfg.source, "points": cfg.n_points,
+                "tasks": len(tasks(cfg)), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            }, indent=1))
+
+    def _check_parts(self) -> set[int]:
+        import pyarrow.parquet as pq
+
+        done = set()
+        schema = _schema()
+        n_tasks = len(tasks(self.cfg))
+        for p in sorted(self.out.glob("part-*.parquet")):
+            m = _PART.match(p.name)
+            if not m:
+                continue
+            k = int(m.group(1))
+            try:
+                got = pq.read_schema(p)
+            except Exception as exc:  # pyarrow raises several types for a damaged file
+                raise SweepStoreError(f"{p}: not a readable Parquet file ({exc}); move it away to re-run its "
+                                      "points") from exc
+            if k >= n_tasks or not got.equals(schema):
+                raise SweepStoreError(f"{p}: not a part of this sweep (task {k} of {n_tasks}, or another "
+                                      "layout); move it away")
+            done.add(k)
+        return done
+
+    def write(self, k: int, rows: list[dict]) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pylist(rows, schema=_schema())
+        final = self.out / f"part-{k:06d}.parquet"
+        tmp = self.out / f".part-{k:06d}.parquet.{os.getpid()}.tmp"
+        pq.write_table(table, tmp)
+        os.replace(tmp, final)
+
+
+_OUTPUTS = {"contour.png", "porkchop.png", "targets.png", "refined.json"}
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+# ---------------------------------------------------------------------------- running
+def default_out(cfg: SweepConfig) -> Path:
+    return Path("out") / "sweeps" / cfg.name
+
+
+def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=None, workers: int | None = None,
+        scheduler: str | None = None, resume: bool = False, progress: bool = True, plots: bool = True) -> Path:
+    """Run a sweep into ``out`` (default ``out/sweeps/NAME``) and return that folder.
+
+    Parameters
+    ----------
+    cfg
+        A :class:`SweepConfig` or the path of a sweep file.
+    client
+        A ``dask.distributed.Client`` to use (then ``workers`` / ``scheduler`` are ignored).
+    workers
+        Worker processes of the local cluster (default: the number of cores); ``0`` solves in this
+        process without Dask.
+    scheduler
+        Address of an existing Dask scheduler (``tcp://host:port``).
+    resume
+        Continue a sweep stored in ``out`` (its finished tasks are skipped); without it an
+        existing sweep in ``out`` is an error, never overwritten.
+    """
+    if not isinstance(cfg, SweepConfig):
+        cfg = load_sweep(cfg)
+    out = Path(out) if out is not None else default_out(cfg)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ValueError(f"workers: expected a whole number >= 0, got {workers!r}")
+    store = _Store(out, cfg, resume)
+    all_tasks = tasks(cfg)
+    todo = [k for k in range(len(all_tasks)) if k not in store.done]
+    n_done_before = sum(len(all_tasks[k]) for k in store.done) * len(cfg.tofs_days)
+    try:
+        if not todo:
+            pass
+        elif client is None and workers == 0:
+            bar = _progress(cfg.n_points, n_done_before, progress)
+            try:
+                for k in todo:
+                    rows = solve_task(cfg, all_tasks[k])
+                    store.write(k, rows)
+                    store.done.add(k)
+                    bar.update(rows)
+            finally:
+                bar.close()
+        else:
+            _run_dask(cfg, all_tasks, todo, store, lambda: _progress(cfg.n_points, n_done_before, progress),
+                      client, workers, scheduler)
+    except KeyboardInterrupt:
+        print(f"interrupted: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
+              "run again with --resume to continue", file=sys.stderr)
+        raise
+    if plots:
+        plot(out)
+    return out
+
+
+def _run_dask(cfg, all_tasks, todo, store, make_bar, client, workers, scheduler) -> None:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    own = client is None
+    cluster = None
+    if own:
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            n = workers or os.cpu_count() or 1
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   env={"OMP_NUM_THREADS": "1"})
+            client = Client(cluster)
+        print(f"dask: {len(client.scheduler_info()['workers'])} workers, dashboard {client.dashboard_link}",
+              file=sys.stderr)
+    bar = make_bar()
+    try:
+        cfg_f = client.scatter(cfg, broadcast=True)
+        futures = {client.submit(solve_task, cfg_f, all_tasks[k], key=f"sweep-{cfg.fingerprint()}-{k}", pure=False):
+                   k for k in todo}
+        for fut in as_completed(futures):
+            k = futures[fut]
+            rows = fut.result()
+            store.write(k, rows)
+            store.done.add(k)
+            bar.update(rows)
+    finally:
+        bar.close()
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+class _progress:
+    """Points done, feasible so far, points per second and ETA (tqdm on stderr)."""
+
+    def __init__(self, total: int, done: int, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.feasible = 0
+        self.bar = tqdm(total=total, initial=done, unit="pt", disable=not enabled, file=sys.stderr,
+                        dynamic_ncols=True, desc="sweep")
+
+    def update(self, rows: list[dict]) -> None:
+        self.feasible += sum(1 for r in rows if r["success"])
+        self.bar.update(len(rows))
+        self.bar.set_postfix(feasible=self.feasible, refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+# ---------------------------------------------------------------------------- reading back
+def load(out: str | Path):
+    """The stored points of a sweep folder as a pandas DataFrame, one row per point, ordered by
+    ``point_id`` (raises :class:`SweepStoreError` on a damaged part)."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    out = Path(out)
+    if not (out / MANIFEST).is_file():
+        raise SweepStoreError(f"{out}: not a sweep folder (no {MANIFEST})")
+    parts = sorted(p for p in out.glob("part-*.parquet") if _PART.match(p.name))
+    if not parts:
+        return pd.DataFrame({f.name: pd.Series(dtype=object) for f in _schema()})
+    tables = []
+    for p in parts:
+        try:
+            tables.append(pq.read_table(p, schema=_schema()))
+        except Exception as exc:
+            raise SweepStoreError(f"{p}: not a readable Parquet file ({exc})") from exc
+    import pyarrow as pa
+
+    df = pa.concat_tables(tables).to_pandas()
+    return df.sort_values("point_id", kind="stable").reset_index(drop=True)
+
+
+def best(df, per: str = "target", top: int = 1):
+    """The ``top`` feasible points of lowest delta-V per value of ``per``."""
+    ok = df[df["success"]].sort_values(["delta_v_km_s", "point_id"])
+    return ok.groupby(per, sort=False).head(top).sort_values([per, "delta_v_km_s"]).reset_index(drop=True)
+
+
+def summary(out: str | Path, top: int = 3) -> str:
+    """A text table of the best points per target of a stored sweep."""
+    df = load(out)
+    meta = json.loads((Path(out) / MANIFEST).read_text())
+    lines = [f"{meta.get('name')}: {len(df)} of {meta.get('points')} points stored, "
+             f"{int(df['success'].sum()) if len(df) else 0} feasible"]
+    b = best(df, top=top) if len(df) else df
+    head = f"{'target':28s} {'dV [km/s]':>9s}  {'departure':10s} {'TOF [d]':>8s} {'N_rev':>5s} {'method':8s} start"
+    lines += [head]
+    for _, r in b.iterrows():
+        lines.append(f"{r['target'][:28]:28s} {r['delta_v_km_s']:9.4f}  {r['departure_date']:10s} "
+                     f"{r['tof_days']:8.1f} {int(r['n_rev']):5d} {r['method']:8s} {r['start']}")
+    if len(df):
+        failed = df[~df["success"]]
+        if len(failed):
+            lines.append(f"infeasible or failed: {len(failed)} (status counts "
+                         + ", ".join(f"{k}: {v}" for k, v in failed["status"].value_counts().sort_index().items())
+                         + ")")
+    return "\n".join(lines)
+
+
+def refine_best(out: str | Path, cfg: SweepConfig, k: int = 1, progress: bool = True) -> Path:
+    """Refine the ``k`` best feasible points per target of a stored sweep by the GPM pipeline
+    (:func:`shaping.pipeline.refine`, from the point's shape method and revolution class) and
+    write ``refined.json`` (one entry per point: the shape's and the refined delta-V, final
+    mass, route, arrival error, message)."""
+    from .pipeline import refine
+
+    out = Path(out)
+    picks = best(load(out), top=k)
+    rows = []
+    for r in picks.itertuples():
+        target = next(b for b in cfg.targets if b.name == r.target)
+        sc = cfg.scenario.with_transfer(arrival=target, departure_jd=float(r.departure_jd),
+                                        tof_days=(float(r.tof_min_days), float(r.tof_max_days)), n_rev=int(r.n_rev),
+                                        max_accel=None if math.isnan(r.max_accel_m_s2) else float(r.max_accel_m_s2))
+        res = refine(sc, r.method)
+        v = res.get("verification")
+        rows.append({"point_id": int(r.point_id), "target": r.target, "departure_date": r.departure_date,
+                     "tof_days": float(r.tof_days), "n_rev": int(r.n_rev), "shape_delta_v_km_s": float(r.delta_v_km_s),
+                     "problem": res.problem.options.problem, "success": bool(res.success),
+                     "delta_v_km_s": _finite(res.delta_v / 1e3), "final_mass_kg": _finite(res.final_mass),
+                     "route": res.get("route"), "message": str(res.message),
+                     "arrival_error_km": None if v is None else _finite(v.position_error_km)})
+        if progress:
+            print(f"refined {r.target} {r.departure_date} {r.tof_days:.0f} d: "
+                  f"{rows[-1]['delta_v_km_s'] or float('nan'):.4f} km/s ({res.message})", file=sys.stderr)
+    path = out / "refined.json"
+    _atomic_write_text(path, json.dumps(rows, indent=1))
+    return path
+
+
+# ---------------------------------------------------------------------------- plots
+def plot(out: str | Path) -> list[Path]:
+    """Write the sweep's pictures into ``out``: the delta-V contour over departure date x TOF
+    (best class per point, infeasible points marked; Taheri 2014 Figs. 4.1 / 4.6), the best
+    class per point (a porkchop coloured by revolution count with delta-V contour lines), and
+    for several targets a bar chart of the best transfer per target."""
+    df = load(out)
+    out = Path(out)
+    files: list[Path] = []
+    if not len(df):
+        return files
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.dates as mdates
+    import matplotlib.pyplot as plt
+
+    first = df["target"].iloc[0]
+    sub = df[(df["target"] == first) & (df["method"] == df["method"].iloc[0])]
+    sub = sub[sub["max_accel_m_s2"].isna() if sub["max_accel_m_s2"].isna().all()
+              else sub["max_accel_m_s2"] == sub["max_accel_m_s2"].iloc[0]]
+    dates = np.sort(sub["departure_jd"].unique())
+    tofs = np.sort(sub["tof_min_days"].unique())
+    if len(dates) > 1 and len(tofs) > 1:
+        dv = np.full((len(tofs), len(dates)), np.nan)
+        cls = np.full_like(dv, np.nan)
+        tried = np.zeros(dv.shape, bool)
+        di = {v: i for i, v in enumerate(dates)}
+        ti = {v: i for i, v in enumerate(tofs)}
+        for r in sub.itertuples():
+            i, j = ti[r.tof_min_days], di[r.departure_jd]
+            tried[i, j] = True
+            if r.success and (np.isnan(dv[i, j]) or r.delta_v_km_s < dv[i, j]):
+                dv[i, j], cls[i, j] = r.delta_v_km_s, r.n_rev
+        x = [mdates.date2num(np.datetime64(jd_to_iso(float(d))[:19])) for d in dates]
+        X, Y = np.meshgrid(x, tofs)
+        bad = tried & np.isnan(dv)
+        title = f"{first}: {sub['method'].iloc[0]}, " + (
+            "unconstrained" if sub["max_accel_m_s2"].isna().all() else f"a_max {sub['max_accel_m_s2'].iloc[0]:.3g} m/s^2")
+        for name, kind in (("contour.png", "dv"), ("porkchop.png", "class")):
+            fig, ax = plt.subplots(figsize=(10, 5.5))
+            if kind == "dv":
+                finite = dv[np.isfinite(dv)]
+                if finite.size:
+                    levels = np.linspace(finite.min(), np.percentile(finite, 95), 21)
+                    cs = ax.contourf(X, Y, np.ma.masked_invalid(dv), levels=levels, extend="max", cmap="viridis")
+                    fig.colorbar(cs, ax=ax, label="delta-V [km/s] (best revolution class)")
+                ax.set_title(f"delta-V contour, {title}")
+            else:
+                classes = np.unique(cls[np.isfinite(cls)]).astype(int)
+                if classes.size:
+                    cmap = plt.get_cmap("tab10", max(classes.size, 1))
+                    idx = np.full_like(cls, np.nan)
+                    for n, c in enumerate(classes):
+                        idx[cls == c] = n
+                    pm = ax.pcolormesh(X, Y, np.ma.masked_invalid(idx), cmap=cmap, vmin=-0.5,
+                                       vmax=classes.size - 0.5, shading="nearest")
+                    cb = fig.colorbar(pm, ax=ax, ticks=range(classes.size), label="best N_rev")
+                    cb.ax.set_yticklabels([str(c) for c in classes])
+                    finite = dv[np.isfinite(dv)]
+                    if finite.size > 3:
+                        cl = ax.contour(X, Y, np.ma.masked_invalid(dv), levels=np.linspace(
+                            finite.min(), np.percentile(finite, 90), 8), colors="k", linewidths=0.6)
+                        ax.clabel(cl, fmt="%.1f", fontsize=7)
+                ax.set_title(f"porkchop: best revolution class and delta-V [km/s], {title}")
+            if bad.any():
+                ax.plot(X[bad], Y[bad], "x", color="red", ms=3, mew=0.7, label="infeasible / failed")
+                ax.legend(loc="upper right", fontsize=8)
+            loc = mdates.AutoDateLocator()
+            ax.xaxis.set_major_locator(loc)
+            ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(loc))
+            ax.set_xlabel("departure date")
+            ax.set_ylabel("time of flight [days]")
+            fig.tight_layout()
+            files.append(_save(fig, out / name))
+            plt.close(fig)
+    if df["target"].nunique() > 1:
+        b = best(df).sort_values("delta_v_km_s").head(40)
+        if len(b):
+            fig, ax = plt.subplots(figsize=(9, max(3.0, 0.28 * len(b) + 1)))
+            ax.barh(range(len(b)), b["delta_v_km_s"], color="tab:blue")
+            ax.set_yticks(range(len(b)), [f"{t} ({d}, {tof:.0f} d)" for t, d, tof in
+                                          zip(b["target"], b["departure_date"], b["tof_days"], strict=True)],
+                          fontsize=7)
+            ax.invert_yaxis()
+            ax.set_xlabel("best delta-V [km/s]")
+            ax.set_title(f"best transfer per target ({len(b)} of {df['target'].nunique()} targets shown)")
+            fig.tight_layout()
+            files.append(_save(fig, out / "targets.png"))
+            plt.close(fig)
+    return files
+
+
+def _save(fig, path: Path) -> Path:
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    os.replace(tmp, path)
+    return path

@@ -1,0 +1,243 @@
+"""`shaping sweep`: grid validation, the catalogue reader, Parquet storage that resumes and
+survives a kill, the Dask path, plots and the command."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shaping import sweep
+from shaping.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+CATALOGUE = ROOT / "shaping" / "catalogues" / "neas-sbdb.csv"
+
+# A small Earth-Mars grid around the earth-mars-ffs scenario's date, Bezier (fast, converges);
+# one column (3 TOFs) per task so a kill lands between tasks.
+SMALL = """
+name = "small"
+scenario = "earth-mars-ffs"
+[sweep]
+departure = {start = "2028-01-03", stop = "2028-04-02", step_days = 30}
+tof_days = [850, 900, 950]
+n_rev = [1]
+methods = ["bezier"]
+points_per_task = 3
+max_iter = 200
+"""
+
+TIMING = ["solve_time_s", "wall_time_s"]
+
+
+def write(tmp_path: Path, text: str, name: str = "sw.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def comparable(df):
+    return df.drop(columns=TIMING).reset_index(drop=True)
+
+
+# ---------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("edit, field", [
+    (("tof_days = [850, 900, 950]", "tof_days = []"), "sweep.tof_days"),
+    (('step_days = 30}', 'step_days = -30}'), "sweep.departure.step_days"),
+    (('stop = "2028-04-02"', 'stop = "2027-04-02"'), "sweep.departure"),
+    (('n_rev = [1]', 'n_rev = [1, -2]'), "sweep.n_rev[1]"),
+    (('methods = ["bezier"]', 'methods = ["spline"]'), "sweep.methods[0]"),
+    (('n_rev = [1]', 'n_rev = [1]\ntargets = ["vulcan"]'), "sweep.targets[0]"),
+    (('n_rev = [1]', 'n_rev = [1]\nmax_accel_m_s2 = [-1e-4]'), "sweep.max_accel_m_s2[0]"),
+    (('max_iter = 200', 'max_iter = 200\nstride = 2'), "sweep.stride"),
+    (('scenario = "earth-mars-ffs"', 'scenario = "nowhere"'), "scenario"),
+    (('tof_days = [850, 900, 950]', 'tof_days = [850, 850]'), "sweep.tof_days"),
+])
+def test_bad_sweep_files_name_the_field(tmp_path, edit, field):
+    text = SMALL.replace(*edit)
+    assert text != SMALL
+    with pytest.raises(ConfigError) as exc:
+        sweep.load_sweep(write(tmp_path, text))
+    assert str(exc.value).startswith(field), str(exc.value)
+
+
+def test_grid_counts_and_tasks():
+    cfg = sweep.parse_sweep(__import__("tomllib").loads(SMALL))
+    assert cfg.n_points == 4 * 3
+    assert [len(t) for t in sweep.tasks(cfg)] == [1, 1, 1, 1]
+    ids = [c.first_id for t in sweep.tasks(cfg) for c in t]
+    assert ids == [0, 3, 6, 9]
+
+
+def test_catalogue_reads_the_sbdb_layout():
+    bodies = sweep.read_catalogue(CATALOGUE)
+    assert len(bodies) == 60
+    eros = bodies[0]
+    # JPL SBDB, 433 Eros, orbit JPL 658 at JD 2459000.5 (the row of the shipped file)
+    assert eros.name == "433 Eros (A898 PA)"
+    assert eros.a == pytest.approx(1.458045729081040, rel=1e-14)
+    assert eros.e == pytest.approx(0.2229512647434280, rel=1e-14)
+    assert np.degrees(eros.inc) == pytest.approx(10.83054121829920, rel=1e-12)
+    assert eros.epoch_jd == 2459000.5
+
+
+@pytest.mark.parametrize("row_edit, message", [
+    (lambda cols: cols.__setitem__(33, "abc"), "row 3 (719 Albert (A911 TB)): column a"),
+    (lambda cols: cols.__setitem__(32, "1.5"), "row 3 (719 Albert (A911 TB)): elements.e"),
+    (lambda cols: cols.__setitem__(slice(2, 5), ["", "", ""]), "row 3: no name"),
+])
+def test_malformed_catalogue_rows_are_named(tmp_path, row_edit, message):
+    import csv
+
+    rows = list(csv.reader(CATALOGUE.open()))[:4]
+    row_edit(rows[2])
+    bad = tmp_path / "bad.csv"
+    with bad.open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    with pytest.raises(ConfigError) as exc:
+        sweep.read_catalogue(bad)
+    assert message in str(exc.value), str(exc.value)
+
+
+def test_catalogue_without_an_element_column(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("full_name,a,e,i,om,w,epoch\nx,1.2,0.1,1,2,3,2459000.5\n")
+    with pytest.raises(ConfigError, match="'ma'"):
+        sweep.read_catalogue(bad)
+
+
+# ---------------------------------------------------------------------------- storage
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    """The small grid solved uninterrupted in this process."""
+    d = tmp_path_factory.mktemp("sweep")
+    cfg = sweep.load_sweep(write(d, SMALL))
+    out = sweep.run(cfg, d / "ref", workers=0, progress=False, plots=True)
+    return cfg, out, sweep.load(out)
+
+
+def test_every_point_stored_once_with_a_reason(reference_run):
+    cfg, out, df = reference_run
+    assert list(df["point_id"]) == list(range(cfg.n_points))
+    assert df["success"].sum() >= 8  # near the scenario's date: most points are feasible
+    ok = df[df["success"]]
+    assert (ok["max_accel_ratio"] <= 1 + 1e-6).all()
+    assert ok["delta_v_km_s"].between(5.5, 6.5).all()
+    assert set(df["start"]) <= {"neighbour", "paper"}
+    assert (df.loc[~df["success"], "message"].str.len() > 0).all()
+    assert {"contour.png", "porkchop.png"} <= {p.name for p in out.iterdir()}
+
+
+def test_continuation_starts_from_the_neighbour(reference_run):
+    _, _, df = reference_run
+    second = df[df["tof_min_days"] > 850]
+    assert (second["start"] == "neighbour").any()
+
+
+def test_refuses_to_overwrite_and_resumes(reference_run, tmp_path):
+    cfg, out, df = reference_run
+    with pytest.raises(sweep.SweepStoreError, match="--resume"):
+        sweep.run(cfg, out, workers=0, progress=False)
+    # resume of a finished sweep solves nothing and changes nothing
+    t0 = time.perf_counter()
+    sweep.run(cfg, out, workers=0, progress=False, resume=True, plots=False)
+    assert time.perf_counter() - t0 < 5.0
+    assert comparable(sweep.load(out)).equals(comparable(df))
+
+
+def test_foreign_and_corrupt_files_are_reported(reference_run, tmp_path):
+    cfg, _, _ = reference_run
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    with pytest.raises(sweep.SweepStoreError, match="notes.txt"):
+        sweep.run(cfg, foreign, workers=0, progress=False)
+    assert (foreign / "notes.txt").read_text() == "mine"
+
+    d = tmp_path / "corrupt"
+    sweep.run(cfg, d, workers=0, progress=False, plots=False)
+    part = d / "part-000001.parquet"
+    part.write_bytes(b"not parquet")
+    with pytest.raises(sweep.SweepStoreError, match="part-000001.parquet"):
+        sweep.run(cfg, d, workers=0, progress=False, resume=True)
+    assert part.read_bytes() == b"not parquet"
+
+    other = sweep.load_sweep(write(tmp_path, SMALL.replace("max_iter = 200", "max_iter = 100"), "other.toml"))
+    d2 = tmp_path / "other"
+    sweep.run(cfg, d2, workers=0, progress=False, plots=False)
+    with pytest.raises(sweep.SweepStoreError, match="another sweep"):
+        sweep.run(other, d2, workers=0, progress=False, resume=True)
+
+
+def test_kill_and_resume_equals_an_uninterrupted_run(reference_run, tmp_path):
+    cfg, _, df = reference_run
+    out = tmp_path / "killed"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "shaping.cli", "sweep", cfg.source, "--out", str(out),
+                             "--workers", "0", "--no-plots", "--no-progress"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(out.glob("part-*.parquet")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    stored = len(list(out.glob("part-*.parquet")))
+    assert 1 <= stored < len(sweep.tasks(cfg)), "the kill must land mid-way"
+    sweep.run(cfg, out, workers=0, progress=False, resume=True, plots=False)
+    resumed = sweep.load(out)
+    assert list(resumed["point_id"]) == list(range(cfg.n_points))
+    assert comparable(resumed).equals(comparable(df))
+
+
+def test_dask_local_cluster_gives_the_same_points(reference_run, tmp_path):
+    cfg, _, df = reference_run
+    out = sweep.run(cfg, tmp_path / "dask", workers=2, progress=False, plots=False)
+    assert comparable(sweep.load(out)).equals(comparable(df))
+
+
+def test_summary_command_prints_the_best_point(reference_run, capsys):
+    from shaping.cli import main
+
+    _, out, df = reference_run
+    assert main(["sweep", "--summary", str(out), "--top", "1"]) == 0
+    text = capsys.readouterr().out
+    best = df[df["success"]].sort_values("delta_v_km_s").iloc[0]
+    assert f"{best['delta_v_km_s']:.4f}" in text
+    assert "12 of 12 points stored" in text
+
+
+def test_builtin_sweeps_load():
+    names = sweep.builtin_sweeps()
+    assert {"earth-mars-window", "earth-1989ml-window", "nea-catalogue"} <= set(names)
+    em = sweep.load_sweep("earth-mars-window")
+    jd = sweep.iso_to_jd("2028-02-22")
+    assert jd in em.departures_jd and (950.0, 950.0) in em.tofs_days  # the scenario's point is on the grid
+    cat = sweep.load_sweep(ROOT / "configs" / "sweeps" / "nea-catalogue.toml")
+    assert len(cat.targets) == 60 and cat.n_revs == ("auto",)
+
+
+def test_catalogue_sweep_screens_targets(tmp_path):
+    text = f"""
+name = "few"
+scenario = "earth-mars"
+[sweep]
+catalogue = "{CATALOGUE}"
+departure = ["2028-01-01"]
+tof_days = [600]
+n_rev = [1]
+max_accel_m_s2 = [3e-4]
+"""
+    cfg = sweep.load_sweep(write(tmp_path, text))
+    small = sweep.SweepConfig(**{**cfg.__dict__, "targets": cfg.targets[:3]})
+    out = sweep.run(small, tmp_path / "cat", workers=0, progress=False, plots=True)
+    df = sweep.load(out)
+    assert list(df["target"]) == [b.name for b in cfg.targets[:3]]
+    assert (out / "targets.png").is_file() == bool(df["success"].any())
+    assert json.loads((out / "sweep.json").read_text())["points"] == 3
