@@ -625,7 +625,7 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
         if not todo:
             pass
         elif client is None and workers == 0:
-            bar = _progress(cfg.n_points, n_done_before, progress)
+            bar = _Progress(cfg.n_points, n_done_before, progress)
             try:
                 for k in todo:
                     rows = solve_task(cfg, all_tasks[k])
@@ -635,7 +635,7 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
             finally:
                 bar.close()
         else:
-            _run_dask(cfg, all_tasks, todo, store, lambda: _progress(cfg.n_points, n_done_before, progress),
+            _run_dask(cfg, all_tasks, todo, store, lambda: _Progress(cfg.n_points, n_done_before, progress),
                       client, workers, scheduler)
     except KeyboardInterrupt:
         print(f"interrupted: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
@@ -680,7 +680,7 @@ def _run_dask(cfg, all_tasks, todo, store, make_bar, client, workers, scheduler)
                 cluster.close()
 
 
-class _progress:
+class _Progress:
     """Points done, feasible so far, points per second and ETA (tqdm on stderr)."""
 
     def __init__(self, total: int, done: int, enabled: bool) -> None:
@@ -819,8 +819,9 @@ def plot(out: str | Path) -> list[Path]:
         x = [mdates.date2num(np.datetime64(jd_to_iso(float(d))[:19])) for d in dates]
         X, Y = np.meshgrid(x, tofs)
         bad = tried & np.isnan(dv)
+        lim = sub["max_accel_m_s2"]
         title = f"{first}: {sub['method'].iloc[0]}, " + (
-            "unconstrained" if sub["max_accel_m_s2"].isna().all() else f"a_max {sub['max_accel_m_s2'].iloc[0]:.3g} m/s^2")
+            "unconstrained" if lim.isna().all() else f"a_max {lim.iloc[0]:.3g} m/s^2")
         for name, kind in (("contour.png", "dv"), ("porkchop.png", "class")):
             fig, ax = plt.subplots(figsize=(10, 5.5))
             if kind == "dv":
