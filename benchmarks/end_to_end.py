@@ -31,16 +31,18 @@ def whole_process(args: list[str], repeats: int) -> tuple[float, list[float], di
     return median(times), times, payload
 
 
-def in_process(repeats: int) -> dict:
+def in_process(repeats: int, graph: str = "sx") -> dict:
     """Fresh interpreter: import, first solve with the build, then second solves and verifications."""
     code = f"""
 import json, time
 from dataclasses import replace
 t0 = time.perf_counter()
-from shaping import ShapingProblem, load_scenario, verify
+from shaping import ShapingProblem, SolverOptions, load_scenario, verify
 t_import = time.perf_counter() - t0
 sc = load_scenario("earth-mars")
-t0 = time.perf_counter(); first = sc.problem("bezier").solve(); t_first = time.perf_counter() - t0
+cfg = sc.shape_config("bezier")
+opts = SolverOptions(n_app=cfg.n_app, limit_nodes=cfg.limit_nodes, graph="{graph}")
+t0 = time.perf_counter(); first = sc.problem("bezier", opts).solve(); t_first = time.perf_counter() - t0
 second, verif, errs = [], [], None
 for k in range({repeats}):
     tr = replace(sc.transfer, departure_jd=sc.transfer.departure_jd + 5.0 * (k + 1))
@@ -83,7 +85,16 @@ def main(argv=None) -> int:
     rows.append(["in-process: verification of the Earth-Mars shape", f"{median(ip['verify']):.3f}",
                  " / ".join(f"{t:.3f}" for t in ip["verify"]),
                  f"arrival error {ip['errors'][0]:.2e} km, {ip['errors'][1]:.2e} m/s"])
-    for r in rows[-4:]:
+    mx = in_process(args.repeats, graph="mx")
+    sec = mx["second"]
+    rows.append(["in-process, `SolverOptions(graph=\"mx\")`: first solve (graph build included)", f"{mx['first']:.3f}",
+                 "", f"setup {mx['first_setup']:.3f} s, IPOPT {mx['first_solve']:.3f} s, {mx['first_nit']} iterations, "
+                 f"{mx['delta_v'] / 1e3:.4f} km/s"])
+    rows.append(["in-process, `graph=\"mx\"`: second solve, new transfer, cached graph",
+                 f"{median([s[0] for s in sec]):.3f}", " / ".join(f"{s[0]:.3f}" for s in sec),
+                 f"setup {median([s[1] for s in sec]):.3f} s, IPOPT {median([s[2] for s in sec]):.3f} s, "
+                 f"{int(median([s[3] for s in sec]))} iterations, {sum(s[4] for s in sec)}/{len(sec)} succeed"])
+    for r in rows[-6:]:
         print(" | ".join(r), flush=True)
     body = ("## End to end: what a user waits for\n\n"
             f"`python benchmarks/end_to_end.py` (median of {args.repeats}, one core, `OMP_NUM_THREADS=1`). Whole "
@@ -91,7 +102,8 @@ def main(argv=None) -> int:
             "JSON mode writes them only with `--plots`). In-process rows run in one fresh interpreter. A pykep "
             "column is not included here (its point-to-point problems fix the arrival state, while Earth-Mars "
             "is time free against Mars's ephemeris; the literature section compares pykep on fixed-point "
-            "problems).\n\n"
+            "problems). The MX rows build the same NLP as CasADi matrix operations (the graph the sweeps use; "
+            "not the default: docs/conventions.md, \"What a user waits for\").\n\n"
             + markdown_table(["what", "median [s]", "runs [s]", "result"], rows))
     if not args.no_write:
         print(f"wrote {update_section('end-to-end', body)}")

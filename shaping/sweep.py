@@ -16,7 +16,8 @@ A sweep file is TOML: a base scenario (its shape settings, spacecraft and depart
     methods = ["fourier"]                # omitted: the scenario's method
     max_accel_m_s2 = [1.5e-4]            # omitted: the scenario's limit
     max_iter = 300                       # IPOPT iterations per start
-    points_per_task = 64                 # grid points per Dask task (whole time-of-flight columns)
+    points_per_task = 64                 # grid points per Dask task (whole TOF columns; default: the
+                                         # smaller of 64 and 1/32 of the grid, so small grids spread)
     continuation = true                  # warm-start each point from its solved TOF neighbour
     screen_iter = 60                     # first iterations of a start; 0: every start runs to max_iter
     screen_ratio = 2.0                   # ... after which it goes on only if within this x a_max
@@ -81,7 +82,7 @@ class SweepConfig:
     methods: tuple[str, ...]
     limits: tuple[float | None, ...]
     max_iter: int = 300
-    points_per_task: int = 64
+    points_per_task: int | None = None
     continuation: bool = True
     screen_iter: int = 60
     screen_ratio: float = 2.0
@@ -259,8 +260,8 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
     max_iter = sw.get("max_iter", 300)
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise ConfigError(f"sweep.max_iter: expected a whole number >= 1, got {max_iter!r}")
-    ppt = sw.get("points_per_task", 64)
-    if isinstance(ppt, bool) or not isinstance(ppt, int) or ppt < 1:
+    ppt = sw.get("points_per_task")
+    if ppt is not None and (isinstance(ppt, bool) or not isinstance(ppt, int) or ppt < 1):
         raise ConfigError(f"sweep.points_per_task: expected a whole number >= 1, got {ppt!r}")
     cont = sw.get("continuation", True)
     if not isinstance(cont, bool):
@@ -377,7 +378,8 @@ def columns(cfg: SweepConfig) -> list[Column]:
 def tasks(cfg: SweepConfig) -> list[list[Column]]:
     """Columns grouped into tasks of about ``points_per_task`` points (whole columns, in order:
     deterministic, so a resumed sweep rebuilds the same tasks)."""
-    per = max(1, cfg.points_per_task // len(cfg.tofs_days))
+    ppt = cfg.points_per_task or max(1, min(64, cfg.n_points // 32))
+    per = max(1, ppt // len(cfg.tofs_days))
     cols = columns(cfg)
     return [cols[i:i + per] for i in range(0, len(cols), per)]
 
