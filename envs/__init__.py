@@ -7,18 +7,21 @@ ids so that each has its own fixed action dimension and spec):
 * ``shaping/FourierRendezvous-v0``: Fourier 6/6/4 on 90 nodes, 23 actions + 2.
 
 ``gymnasium.make("envs:shaping/BezierRendezvous-v0")`` imports this package itself.
+``gymnasium.make_vec(ID, num_envs=N, vectorization_mode="vector_entry_point")`` returns the
+natively batched :class:`envs.vector.BatchedRendezvousEnv` (numpy, same problems and reward).
 """
 
 import gymnasium
 
 from .rendezvous import ShapedTask, ShapingRendezvousEnv, reward
 from .tasks import TaskDistribution
+from .vector import BatchedRendezvousEnv
 
-__all__ = ["ShapedTask", "ShapingRendezvousEnv", "TaskDistribution", "ENV_IDS", "reward"]
+__all__ = ["BatchedRendezvousEnv", "ShapedTask", "ShapingRendezvousEnv", "TaskDistribution", "ENV_IDS", "reward"]
 
 ENV_IDS = ("shaping/BezierRendezvous-v0", "shaping/FourierRendezvous-v0")
 
 for _id, _method in zip(ENV_IDS, ("bezier", "fourier"), strict=True):
     if _id not in gymnasium.registry:
         gymnasium.register(id=_id, entry_point="envs.rendezvous:ShapingRendezvousEnv",
-                           kwargs={"method": _method})
+                           vector_entry_point="envs.vector:BatchedRendezvousEnv", kwargs={"method": _method})

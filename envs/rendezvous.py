@@ -34,6 +34,19 @@ def deviation_points(n: int) -> np.ndarray:
     return (1.0 - np.cos(np.pi * j / (n + 1))) / 2.0
 
 
+def deviation_maps(shape) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per coordinate of ``shape``: H at the deviation points (shape values per free
+    coefficient, over the deviation scale) and its inverse; constant per shape model."""
+    maps = []
+    for fam, scale in zip(shape.families, DEVIATION_SCALE, strict=True):
+        if fam.n_free == 0:
+            maps.append((np.zeros((0, 0)), np.zeros((0, 0))))
+            continue
+        _, H = fam.reduced(deviation_points(fam.n_free), 0)
+        maps.append((H / scale, np.linalg.inv(H) * scale))
+    return maps
+
+
 #: Largest revolution offset from eq. (5) the action can choose.
 MAX_REV_OFFSET = 1
 
@@ -81,15 +94,8 @@ class ShapedTask:
         """Per coordinate: H at the deviation points (shape values per free coefficient) and
         its inverse; constant per shape model."""
         if not hasattr(self, "_hinv"):
-            self._h, self._hinv = [], []
-            for fam, scale in zip(self.shape.families, DEVIATION_SCALE, strict=True):
-                if fam.n_free == 0:
-                    self._h.append(np.zeros((0, 0)))
-                    self._hinv.append(np.zeros((0, 0)))
-                    continue
-                _, H = fam.reduced(deviation_points(fam.n_free), 0)
-                self._h.append(H / scale)
-                self._hinv.append(np.linalg.inv(H) * scale)
+            maps = deviation_maps(self.shape)
+            self._h, self._hinv = [h for h, _ in maps], [hinv for _, hinv in maps]
         return self._h, self._hinv
 
     def problem(self, n_rev: int) -> ShapingProblem:
@@ -148,8 +154,9 @@ class ShapingRendezvousEnv(gym.Env):
     Each episode is one transfer problem drawn from a task distribution
     (:class:`envs.tasks.TaskDistribution`). The single action sets the free shape coefficients
     (as offsets from the papers' cubic initial guess), the time of flight and the revolution
-    count; the shape is evaluated with the shaping NLP's own graph
-    (:meth:`shaping.ShapingProblem.evaluate`) and the episode ends.
+    count; the shape is evaluated by the batched kernel of the shape model
+    (:mod:`shaping.batch`, the NLP's own inverse dynamics on numpy arrays; equal to
+    :meth:`shaping.ShapingProblem.evaluate` to 1e-10) and the episode ends.
 
     ## Observation Space
     ``Box(-10, 10, (29,), float32)``:
@@ -193,7 +200,9 @@ class ShapingRendezvousEnv(gym.Env):
     ``penalty``, ``invalid_reward``.
 
     ## Version History
-    * v0: first version.
+    * v0: first version. Since the batched kernel, sampled and window problems are drawn in
+      pools with the environment's generator: a seed gives a different problem than before
+      (same distribution, observation, action and reward).
 
     >>> import gymnasium as gym, envs
     >>> env = gym.make("shaping/BezierRendezvous-v0")
@@ -217,33 +226,88 @@ class ShapingRendezvousEnv(gym.Env):
         self.dv_scale = dv_scale_km_s * 1e3
         self.penalty = penalty
         self.invalid_reward = invalid_reward
-        n_free = build_shape(method, self.orders, self.nodes).n_free
+        from .vector import Engine
+
+        self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
+                             penalty, invalid_reward)
+        n_free = self.engine.shape.n_free
         self.observation_space = spaces.Box(-10.0, 10.0, (OBS_DIM,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (n_free + 2,), np.float32)
-        self.task: ShapedTask | None = None
+        self.transfer: Transfer | None = None
+        self._task: ShapedTask | None = None
+        self._batch = None
 
     def new_task(self, transfer: Transfer) -> ShapedTask:
         return ShapedTask(transfer, self.method, self.orders, self.nodes, self.n_app)
 
+    #: Problems drawn per batch from the task distribution (the pool doubles from 1 after each
+    #: seeded reset up to this, so a reset with a seed costs one draw).
+    POOL = 256
+
+    def _next_problem(self, seeded: bool) -> dict:
+        """The next problem of the pool, drawn from the task distribution in batches with the
+        environment's generator (deterministic in the seed and the episode count)."""
+        if seeded or not hasattr(self, "_pool"):
+            self._pool_size, self._pool, self._pool_next = 1, None, 0
+        if self._pool is None or self._pool_next >= len(self._pool["jd0"]):
+            self._pool = self.engine.sample(self.np_random, self._pool_size)
+            self._pool_obs = self.engine.observe(self._pool)
+            self._pool_next = 0
+            self._pool_size = min(2 * self._pool_size, self.POOL)
+        i = self._pool_next
+        self._pool_next += 1
+        self._pool_index = i
+        return self.engine.take(self._pool, slice(i, i + 1))
+
+    @property
+    def task(self) -> ShapedTask | None:
+        """The episode's problem with its shaping NLPs (:class:`ShapedTask`), built on first use:
+        the environment itself evaluates shapes with the batched kernel (:class:`envs.vector.Engine`)."""
+        if self.transfer is None and self._batch is not None:
+            self.transfer = self.engine.transfer(self._pool, self._pool_index)
+        if self._task is None and self.transfer is not None:
+            self._task = self.new_task(self.transfer)
+        return self._task
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        transfer = (options or {}).get("transfer") or self.task_distribution.sample(self.np_random)
-        self.task = self.new_task(transfer)
-        return self.task.observation(), {"n_rev_eq5": self.task.n_rev0}
+        self._task = None
+        given = (options or {}).get("transfer")
+        if given is None and self.task_distribution.kind in ("sampled", "window"):
+            self._batch, self.transfer = self._next_problem(seeded=seed is not None), None
+            self._obs = self._pool_obs[self._pool_next - 1].copy()
+            return self._obs.copy(), {"n_rev_eq5": int(self._batch["boundary"].n_rev[0])}
+        self.transfer = given or self.task_distribution.sample(self.np_random)
+        self._batch = self.engine.from_transfers([self.transfer])
+        if self._batch is None:  # a target off any orbit (a fixed point): the NLP's own path
+            self._obs = self.task.observation()
+            return self._obs.copy(), {"n_rev_eq5": self.task.n_rev0}
+        self._obs = self.engine.observe(self._batch)[0]
+        return self._obs.copy(), {"n_rev_eq5": int(self._batch["boundary"].n_rev[0])}
 
     def step(self, action):
-        if self.task is None:
+        if self.transfer is None and self._batch is None:
             raise RuntimeError("step: call reset() first")
         action = np.asarray(action, dtype=float)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action: expected shape {self.action_space.shape}, got {action.shape}")
         if not np.all(np.isfinite(action)):
             raise ValueError("action: contains NaN or infinite entries")
-        problem, x = self.task.decode(action)
-        ev = problem.evaluate(x)
-        ratio = ev["max_accel_ratio"]
-        r, feasible = reward(ev, self.dv_scale, self.penalty, self.invalid_reward)
-        info = {"delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else math.inf,
-                "max_accel_ratio": ratio, "feasible": feasible, "tof_days": float(ev["tof_days"]),
-                "n_rev": problem.boundary.n_rev, "x": x}
-        return self.task.observation(), float(r), True, False, info
+        if self._batch is None:
+            problem, x = self.task.decode(action)
+            ev = problem.evaluate(x)
+            ratio = ev["max_accel_ratio"]
+            r, feasible = reward(ev, self.dv_scale, self.penalty, self.invalid_reward)
+            info = {"delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else math.inf,
+                    "max_accel_ratio": ratio, "feasible": feasible, "tof_days": float(ev["tof_days"]),
+                    "n_rev": problem.boundary.n_rev, "x": x}
+            return self._obs.copy(), float(r), True, False, info
+        ev = self.engine.evaluate(action[None, :], self._batch)
+        rew, feasible = self.engine.rewards(ev)
+        phys = bool(ev["physical"][0])
+        x = np.concatenate([ev["X"][0], [ev["tof_days"][0] * 86400.0 / TU]])
+        info = {"delta_v_km_s": float(ev["delta_v"][0]) / 1e3 if phys else math.inf,
+                "max_accel_ratio": float(ev["max_accel_ratio"][0]) if phys else math.inf,
+                "feasible": bool(feasible[0]), "tof_days": float(ev["tof_days"][0]), "n_rev": int(ev["n_rev"][0]),
+                "x": x}
+        return self._obs.copy(), float(rew[0]), True, False, info

@@ -7,6 +7,7 @@ expression graph the NLP differentiates.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +30,10 @@ class Ops:
 
 
 NUMPY = Ops("numpy", np.sin, np.cos, np.sqrt, np.arctan2, np.floor, np.sign, False)
+#: Python floats through the ``math`` module: a tenth of numpy's per-call cost on one value
+#: (the one-problem environment's boundary conditions); not used by the NLP's own evaluations.
+MATH = Ops("math", math.sin, math.cos, math.sqrt, math.atan2, math.floor, lambda v: math.copysign(1.0, v) if v else 0.0,
+           False)
 CASADI = Ops("casadi", ca.sin, ca.cos, ca.sqrt, ca.atan2, ca.floor, ca.sign, True)
 
 

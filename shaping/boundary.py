@@ -53,9 +53,9 @@ def hohmann_tof_estimate(r1: float, r2: float, max_accel: float) -> float:
 
     Canonical units (r in DU, a_max in DU/TU^2); returns TU.
     """
-    dv = abs(math.sqrt(1.0 / r2) * (math.sqrt(2.0 * r1 / (r1 + r2)) * (1.0 - r2 / r1)
-                                    + math.sqrt(r2 / r1) - 1.0))
-    return 2.0 * dv / max_accel
+    dv = np.abs(np.sqrt(1.0 / r2) * (np.sqrt(2.0 * r1 / (r1 + r2)) * (1.0 - r2 / r1)
+                                     + np.sqrt(r2 / r1) - 1.0))
+    return 2.0 * dv / max_accel  # elementwise: arrays of radii and limits give arrays
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,13 @@ def eccentric_anomaly(M, e, ops: Ops = NUMPY, *, tol: float = 1e-14, max_iter: i
         for _ in range(SYMBOLIC_NEWTON_STEPS):
             E = E - (E - e * ops.sin(E) - Mr) / (1.0 - e * ops.cos(E))
         return E + (M - Mr)
+    if ops.name == "math":  # one value, Python floats
+        for _ in range(max_iter):
+            dE = (E - e * math.sin(E) - Mr) / (1.0 - e * math.cos(E))
+            E -= dE
+            if abs(dE) < tol:
+                return E + (M - Mr)
+        raise RuntimeError("Kepler's equation did not converge")  # pragma: no cover
     Mr = np.asarray(Mr, dtype=float)
     e = np.asarray(e, dtype=float)
     E = np.asarray(E, dtype=float)

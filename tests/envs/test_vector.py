@@ -1,0 +1,105 @@
+"""The batched environment and the batched kernel behind both environments: the same numbers
+as the NLP's CasADi evaluation, seeded determinism, the vector API."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import envs
+from envs.vector import BatchedRendezvousEnv
+
+#: Relative agreement of the numpy kernel with ShapingProblem.evaluate (CasADi graph).
+MATCH_RTOL = 1e-10
+
+
+@pytest.mark.parametrize("env_id", envs.ENV_IDS)
+def test_make_vec_returns_the_batched_env(env_id):
+    venv = gym.make_vec(env_id, num_envs=5, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.unwrapped, BatchedRendezvousEnv)
+    obs, info = venv.reset(seed=3)
+    assert obs.shape == (5, envs.rendezvous.OBS_DIM) and obs.dtype == np.float32
+    assert venv.observation_space.contains(obs)
+    obs2, rew, term, trunc, info = venv.step(venv.action_space.sample())
+    assert rew.shape == (5,) and term.all() and not trunc.any()
+    assert np.array_equal(info["final_obs"], obs)
+    assert venv.observation_space.contains(obs2)
+
+
+@pytest.mark.parametrize("method", ["bezier", "fourier"])
+def test_batched_kernel_matches_the_casadi_evaluation(method):
+    venv = BatchedRendezvousEnv(num_envs=12, method=method, nodes=40)
+    venv.reset(seed=11)
+    rng = np.random.default_rng(5)
+    actions = np.vstack([np.zeros((2, venv.single_action_space.shape[0])),
+                         rng.uniform(-0.3, 0.3, (10, venv.single_action_space.shape[0]))])
+    ev = venv.engine.evaluate(actions, venv._batch)
+    obs = venv._obs
+    compared = 0
+    for i in range(venv.num_envs):
+        tr = venv.engine.transfer(venv._batch, i)
+        task = envs.ShapedTask(tr, method, venv.orders, venv.nodes, venv.n_app)
+        np.testing.assert_allclose(obs[i], task.observation(), rtol=1e-5, atol=1e-5)
+        problem, x = task.decode(actions[i])
+        ref = problem.evaluate(x)
+        assert bool(ev["physical"][i]) == ref["physical"]
+        assert ev["n_rev"][i] == problem.boundary.n_rev
+        np.testing.assert_allclose(ev["X"][i], x[:-1], rtol=MATCH_RTOL, atol=1e-12)
+        if ref["physical"]:
+            compared += 1
+            assert ev["delta_v"][i] == pytest.approx(ref["delta_v"], rel=MATCH_RTOL)
+            assert ev["max_accel_ratio"][i] == pytest.approx(ref["max_accel_ratio"], rel=MATCH_RTOL)
+    assert compared >= 3
+
+
+def test_single_env_rewards_match_the_nlp_path():
+    env = gym.make("shaping/BezierRendezvous-v0").unwrapped
+    rng = np.random.default_rng(0)
+    for k in range(6):
+        obs, _ = env.reset(seed=100 + k)
+        a = rng.uniform(-0.2, 0.2, env.action_space.shape)
+        _, r, _, _, info = env.step(a)
+        task = env.task  # the NLP's problem of the same episode
+        np.testing.assert_allclose(obs, task.observation(), rtol=1e-5, atol=1e-5)
+        problem, x = task.decode(a)
+        ev = problem.evaluate(x)
+        ref, _ = envs.reward(ev, env.dv_scale, env.penalty, env.invalid_reward)
+        assert r == pytest.approx(ref, rel=1e-9, abs=1e-12)
+        np.testing.assert_allclose(info["x"], x, rtol=1e-10, atol=1e-12)
+
+
+def test_batched_env_is_seeded_and_deterministic():
+    a = BatchedRendezvousEnv(num_envs=8)
+    b = BatchedRendezvousEnv(num_envs=8)
+    oa, _ = a.reset(seed=42)
+    ob, _ = b.reset(seed=42)
+    assert np.array_equal(oa, ob)
+    act = np.random.default_rng(1).uniform(-1, 1, a.action_space.shape)
+    ra = a.step(act)
+    rb = b.step(act)
+    assert np.array_equal(ra[0], rb[0]) and np.array_equal(ra[1], rb[1])
+    oc, _ = a.reset(seed=43)
+    assert not np.array_equal(oc, oa)
+
+
+def test_batched_env_rejects_bad_input():
+    with pytest.raises(ValueError, match="num_envs"):
+        BatchedRendezvousEnv(num_envs=0)
+    with pytest.raises(ValueError, match="task.kind"):
+        BatchedRendezvousEnv(num_envs=2, task={"kind": "scenario"})
+    venv = BatchedRendezvousEnv(num_envs=2)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros(venv.action_space.shape))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        venv.step(np.full(venv.action_space.shape, np.nan))
+    with pytest.raises(ValueError, match="action"):
+        venv.step(np.zeros((3, 2)))
+
+
+def test_window_tasks_sample_the_named_body():
+    venv = BatchedRendezvousEnv(num_envs=4, task={"kind": "window", "target": "mars"})
+    obs, _ = venv.reset(seed=0)
+    # Mars's semi-major axis (1.5237 AU, JPL approximate elements) in the observation (a / 2.5)
+    assert obs[:, 16] == pytest.approx(1.52371034 / 2.5, rel=1e-4)
