@@ -18,8 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from shaping.status import within_limit
 
-def _evaluate(prior, n: int, seed0: int, progress: bool = True, guard: bool = True) -> dict:
+
+def evaluate_prior(prior, n: int, seed0: int, progress: bool = True, guard: bool = True) -> dict:
+    """Held-out comparison of ``prior`` (warm start, guarded unless ``guard=False``) against the
+    papers' guess on ``n`` problems of its task distribution drawn with seeds from ``seed0``: the
+    summary of :func:`summarise`."""
     from tqdm import tqdm
 
     from envs import TaskDistribution
@@ -33,7 +38,7 @@ def _evaluate(prior, n: int, seed0: int, progress: bool = True, guard: bool = Tr
         w, b, ev = out["warm"], out["baseline"], out["prior"]
         rows.append({
             "seed": seed0 + k, "prior_delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else None,
-            "prior_feasible": bool(ev["physical"] and (ev["max_accel_ratio"] or 0) <= 1 + 1e-6),
+            "prior_feasible": bool(ev["physical"] and within_limit(ev["max_accel_ratio"])),
             "prior_max_accel_ratio": ev["max_accel_ratio"] if ev["physical"] else None,
             "warm_success": bool(w.success), "warm_iterations": int(w.nit), "warm_time_s": w.solve_time,
             "warm_delta_v_km_s": w.delta_v / 1e3 if w.success else None,
@@ -103,7 +108,7 @@ def cmd_evaluate(args) -> int:
     from .warmstart import LearnedPrior
 
     prior = LearnedPrior(args.model, max_iter=args.max_iter, fallback=not args.no_fallback)
-    s = _evaluate(prior, args.n, HELD_OUT_SEED0 + args.offset, progress=not args.no_progress)
+    s = evaluate_prior(prior, args.n, HELD_OUT_SEED0 + args.offset, progress=not args.no_progress)
     print(table(s))
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -113,9 +118,9 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_solve(args) -> int:
-    from shaping.cli import _clean
     from shaping.config import load_scenario
     from shaping.epochs import jd_to_iso
+    from shaping.io import clean_json
     from shaping.verify import verify
 
     from .warmstart import LearnedPrior
@@ -131,11 +136,11 @@ def cmd_solve(args) -> int:
                                                                              "velocity_error_m_s": None}
     payload["warm_start"] = {
         "prior_delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else None,
-        "prior_feasible": bool(ev["physical"] and (ev["max_accel_ratio"] or 0) <= 1 + 1e-6),
+        "prior_feasible": bool(ev["physical"] and within_limit(ev["max_accel_ratio"])),
         "baseline_iterations": int(b.nit), "iterations": int(r.nit), "model": str(prior.path),
         "used_prior": bool(out["used_prior"]),
     }
-    payload = _clean(payload)
+    payload = clean_json(payload)
     if args.json:
         print(json.dumps(payload, allow_nan=False))
     else:

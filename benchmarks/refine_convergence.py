@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     body = (f"## GPM mesh convergence ({sc.name}{tag}, min-dV, from the Bezier shape)\n\n"
             f"`{cmd}`: arrival errors of the forward integration of the "
             "Lagrange-interpolated control (DOP853) against the target; `success` needs IPOPT's convergence and "
-            "an error below 1.5e5 km (status 5, under-resolved, otherwise). The integration restarts at each "
+            "an error below 1.5e5 km (status 6, under-resolved, otherwise). The integration restarts at each "
             "segment edge (the control jumps there). The control is bang-bang and its polynomial interpolant "
             "rings at the switches, so the errors fall with the number of segments but not spectrally with the "
             "points per segment: a switch that falls badly inside a segment costs accuracy. The objective is "

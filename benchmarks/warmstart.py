@@ -15,7 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import markdown_table, update_section  # noqa: E402
 
-from agents.cli import _evaluate  # noqa: E402
+from agents.cli import evaluate_prior  # noqa: E402
 from agents.train import HELD_OUT_SEED0  # noqa: E402
 from agents.warmstart import LearnedPrior  # noqa: E402
 
@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     prior = LearnedPrior(args.model, max_iter=args.max_iter, fallback=args.fallback)
-    s = _evaluate(prior, args.n, HELD_OUT_SEED0, guard=not args.no_guard)
+    s = evaluate_prior(prior, args.n, HELD_OUT_SEED0, guard=not args.no_guard)
 
     def f(v, spec=".3f"):
         return "n/a" if v is None else format(v, spec)

@@ -16,6 +16,7 @@ from gymnasium import spaces
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
 from shaping.constants import TU
+from shaping.status import within_limit
 
 from .tasks import TaskDistribution
 
@@ -59,7 +60,7 @@ def reward(ev: dict, dv_scale: float = 1e4, penalty: float = 1.0, invalid_reward
         return -invalid_reward, False
     ratio = ev["max_accel_ratio"]
     violation = 0.0 if ratio is None else max(0.0, ratio - 1.0)
-    return -min(ev["delta_v"] / dv_scale, 10.0) - penalty * min(violation, 10.0), violation <= 1e-6
+    return -min(ev["delta_v"] / dv_scale, 10.0) - penalty * min(violation, 10.0), within_limit(ratio)
 
 
 class ShapedTask:

@@ -28,6 +28,7 @@ from shaping.batch import BatchBoundary, BatchShape, departure_states, orbit_par
 from shaping.boundary import arrival_parameters, cartesian_to_cylindrical
 from shaping.constants import ACC_U, DAY, JD_J2000, TU, VU
 from shaping.epochs import iso_to_jd
+from shaping.status import LIMIT_TOL
 
 from .rendezvous import MAX_REV_OFFSET, OBS_DIM, deviation_maps
 from .tasks import TaskDistribution
@@ -177,7 +178,7 @@ class Engine:
             violation = np.maximum(0.0, ev["max_accel_ratio"] - 1.0)
             r = -np.minimum(ev["delta_v"] / self.dv_scale, 10.0) - self.penalty * np.minimum(violation, 10.0)
         r = np.where(phys, r, -self.invalid_reward)
-        return r, phys & (violation <= 1e-6)
+        return r, phys & (violation <= LIMIT_TOL)
 
 
 class BatchedRendezvousEnv(VectorEnv):

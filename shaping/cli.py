@@ -18,39 +18,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from .config import METHODS, ConfigError, builtin_scenarios, load_scenario
 from .epochs import jd_to_iso
+from .io import clean_json, write_json
 
 DEFAULT_SCENARIO = "earth-mars"
-
-
-def _write_json(path: Path, payload: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".json", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(payload, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
-def _clean(value):
-    """JSON-safe copy: non-finite floats become None."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
 
 
 def parse_n_rev(text) -> int | str:
@@ -91,7 +66,7 @@ def _shaping_payload(scenario, result) -> dict:
     ref = scenario.reference.get(result.problem.shape.method)
     if ref:
         payload["reference"] = ref
-    return _clean(payload)
+    return clean_json(payload)
 
 
 def solve_payload(scenario_name: str, method: str | None, n_rev: int | str | None = None) -> tuple[dict, object]:
@@ -141,7 +116,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     payload, result = solve_payload(args.scenario, args.method, args.n_rev)
     out = Path(args.out) if args.out else Path("out") / payload["scenario"]
     files = []
-    _write_json(out / "result.json", payload)
+    write_json(out / "result.json", payload)
     files.append(out / "result.json")
     if _want_plots(args) and math.isfinite(result.delta_v):
         from .plots import plot_thrust, plot_trajectory
@@ -193,7 +168,7 @@ def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: 
            or scenario.reference.get("gpm") or scenario.reference.get("indirect"))
     if ref:
         payload["reference"] = ref
-    return _clean(payload), refined, shaped
+    return clean_json(payload), refined, shaped
 
 
 def _refine_table(p: dict) -> str:
@@ -230,7 +205,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     payload, refined, shaped = refine_payload(args.scenario, source, args.problem, args.nodes, args.segments,
                                                args.bound, args.n_rev)
     out = Path(args.out) if args.out else Path("out") / payload["scenario"]
-    _write_json(out / "refine.json", payload)
+    write_json(out / "refine.json", payload)
     files = [out / "refine.json"]
     if _want_plots(args) and math.isfinite(refined.delta_v):
         from .plots import plot_refined

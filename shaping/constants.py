@@ -35,3 +35,7 @@ VU = DU / TU
 
 ACC_U = DU / TU**2
 """Canonical acceleration unit in m/s^2."""
+
+#: Smallest heliocentric radius (AU) a shape node or a GPM state point may take: a solver guard
+#: that keeps IPOPT's trial points off the singular r = 0 axis of the cylindrical equations.
+R_MIN = 0.1

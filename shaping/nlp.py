@@ -14,11 +14,14 @@ import numpy as np
 
 from .backend import CASADI, NUMPY
 from .boundary import BoundaryModel, Transfer, arrival_cylindrical
-from .constants import ACC_U, DAY, TU, VU
+from .constants import ACC_U, DAY, R_MIN, TU, VU
 from .dynamics import thrust_acceleration
 from .nodes import lgl_nodes
-from .result import STATUS, ShapingResult
+from .result import ShapingResult
 from .shape import ShapeModel, make_family
+from .status import IPOPT_CONVERGED as _CONVERGED
+from .status import LIMIT_TOL, ipopt_options, within_limit
+from .status import TEXT as STATUS
 
 #: CasADi expression kinds the NLP graph can be built in (:class:`SolverOptions`).
 GRAPH_KINDS = ("sx", "mx")
@@ -26,16 +29,11 @@ GRAPH_KINDS = ("sx", "mx")
 #: Dense grid (points) on which the limit is checked after a solve.
 DENSE_POINTS = 2001
 
-#: Smallest radius (DU) the shape may take at a node.
-R_MIN = 0.1
 
 #: Largest relative gap between the node-quadrature and the dense-grid delta-V for a shape to
 #: count as resolved by its nodes (too few nodes let the coefficients zero the thrust at the
 #: nodes and do anything in between).
 RESOLUTION_TOL = 0.02
-
-#: Relative tolerance on |a| / a_max counted as meeting the limit.
-LIMIT_TOL = 1e-6
 
 #: Peak |a| / a_max of the papers' guess above which a solve checks, by one solve with the
 #: limit removed, whether the limit can be met at all before its first start (below it, the
@@ -377,7 +375,7 @@ class ShapingProblem:
         ev = self.evaluate(xf)
         res = self._result([(xf, stats)], totals["time"], totals["iter"], totals["eval"], free)
         res["status"], res["success"] = 2, False
-        res["message"] = (f"{STATUS[2]}: with the limit removed the best shape needs delta-V "
+        res["message"] = (f"{STATUS[2]}: {_NO_LIMIT}: with the limit removed the best shape needs delta-V "
                           f"{ev['delta_v'] / 1e3:.4g} km/s, but a_max x T_max gives at most {capacity / 1e3:.4g} "
                           f"km/s: the limit must be at least {need:.3g} x a_max (that shape peaks at "
                           f"{ev['max_accel_ratio']:.3g} x a_max); raise the limit or lengthen the time of flight")
@@ -395,7 +393,7 @@ class ShapingProblem:
 
     def _score(self, x) -> tuple[bool, float]:
         ev = self.evaluate(x)
-        ok = ev["physical"] and (ev["max_accel_ratio"] is None or ev["max_accel_ratio"] <= 1.0 + LIMIT_TOL)
+        ok = ev["physical"] and within_limit(ev["max_accel_ratio"])
         return ok, ev["delta_v"] if ok else ev["peak_accel"]
 
     def _result(self, runs, solve_time, nit, nfev, free) -> ShapingResult:
@@ -421,23 +419,23 @@ class ShapingProblem:
         ratio = ev["max_accel_ratio"]
         dense_peak, dense_dv = self.dense_check(x) if ev["physical"] else (math.inf, math.inf)
         dense_ratio = None if ratio is None else dense_peak / self.transfer.max_accel
-        limit_ok = ratio is None or ratio <= 1.0 + LIMIT_TOL
+        limit_ok = within_limit(ratio)
         resolved = math.isfinite(dense_dv) and abs(dense_dv - ev["delta_v"]) <= RESOLUTION_TOL * max(dense_dv, 1.0)
         if not ev["physical"]:
             status, msg = 5, STATUS[5]
         elif not resolved:
             status = 6
-            msg = (f"{STATUS[6]}: delta-V is {ev['delta_v'] / 1e3:.4f} km/s on the nodes but "
-                   f"{dense_dv / 1e3:.4f} km/s on a dense grid; use more nodes or lower orders")
+            msg = (f"{STATUS[6]}: the nodes do not resolve the shape: delta-V is {ev['delta_v'] / 1e3:.4f} km/s "
+                   f"on the nodes but {dense_dv / 1e3:.4f} km/s on a dense grid; use more nodes or lower orders")
         elif not limit_ok:
             status = 2
-            msg = (f"{STATUS[2]}: the best point found still needs {ratio:.3f} x a_max "
+            msg = (f"{STATUS[2]}: {_NO_LIMIT}: the best point found still needs {ratio:.3f} x a_max "
                    f"({ev['peak_accel']:.3e} m/s^2 against {self.transfer.max_accel:.3e}); "
                    "raise the limit, lengthen the time of flight or change N_rev")
         elif ipopt_status in ("Solve_Succeeded",):
-            status, msg = 0, STATUS[0]
+            status, msg = 0, f"{STATUS[0]}: {_LIMIT_MET}"
         elif ipopt_status in ("Solved_To_Acceptable_Level",):
-            status, msg = 1, STATUS[1]
+            status, msg = 1, f"{STATUS[1]}: {_LIMIT_MET}"
         elif ipopt_status == "Maximum_Iterations_Exceeded":
             status, msg = 3, f"{STATUS[3]} ({self.options.max_iter} iterations); the point meets the limit"
         else:
@@ -458,8 +456,9 @@ class ShapingProblem:
 
 
 _GRAPHS: dict = {}
+_NO_LIMIT = "the thrust-acceleration limit cannot be met"
+_LIMIT_MET = "thrust limit met at the nodes"
 _CUBIC = build_shape("bezier", (3, 3, 3), 3)
-_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 class _Graph:
@@ -511,14 +510,8 @@ class _Graph:
         self.sizes = [int(gi.shape[0]) for gi in g]
         self.dense_rows = bool(options.limit_nodes)
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": ex["T"] * ca.dot(ca.DM(weights), s), "g": ca.vertcat(*g)}
-        opts = {
-            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
-            "ipopt.mu_strategy": "adaptive",
-        }
-        opts.update({f"ipopt.{k}": v for k, v in options.ipopt.items()})
         self.nlp = nlp
-        self.solver = ca.nlpsol("shaping", "ipopt", nlp, opts)
+        self.solver = ca.nlpsol("shaping", "ipopt", nlp, ipopt_options(options.tol, options.max_iter, options.ipopt))
 
     def constraint_bounds(self, limited: bool, r_floor: float = R_MIN) -> tuple[np.ndarray, np.ndarray]:
         n = sum(self.sizes)

@@ -39,6 +39,7 @@ from .config import Scenario
 from .refine import GPMProblem, RefineResult
 from .result import ShapingResult
 from .revolutions import search
+from .status import Status
 from .verify import segment_errors
 
 #: Radius floor of the relaxed shape, as a fraction of the smaller boundary radius.
@@ -243,7 +244,7 @@ def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
         result["shaped"] = used if used is not None else shaped
         if result.status in (0, 1):
             GPMProblem.check(result)
-            if result.status == 5:  # a class is judged on a mesh that resolves it
+            if result.status == Status.UNDER_RESOLVED:  # a class is judged on a mesh that resolves it
                 result = adapt_mesh(result)
         attempts[k] = result
         return result
@@ -258,7 +259,7 @@ def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
                 k += step
     best_k = min(attempts, key=lambda k: (_objective(attempts[k]), k))
     best = attempts[best_k]
-    if best.status in (0, 1, 5) and "mesh_history" not in best:
+    if best.status in (0, 1, Status.UNDER_RESOLVED) and "mesh_history" not in best:
         best = adapt_mesh(best)
     best["refine_candidates"] = [
         {"n_rev": k, "success": bool(r.status in (0, 1)), "delta_v_km_s": _objective(r) / 1e3

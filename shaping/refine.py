@@ -50,10 +50,12 @@ from .boundary import (
     cylindrical_to_cartesian,
     cylindrical_vector_to_cartesian,
 )
-from .constants import ACC_U, AU, DAY, G0, TU, VU
+from .constants import ACC_U, AU, DAY, G0, R_MIN, TU, VU
 from .dynamics import thrust_acceleration
 from .kepler import TWO_PI, wrap_pi
 from .shape import ShapedStates
+from .status import TEXT as STATUS
+from .status import Status, converged, from_ipopt, ipopt_options
 
 PROBLEMS = ("min-dv", "min-fuel")
 
@@ -68,15 +70,7 @@ BOUNDS = ("magnitude", "components")
 #: equivalent but nonconvex |u|^2 - s^2 <= 0. It biases delta-V by at most eps * a_max * T.
 EPS = 1e-3
 
-#: Status codes and texts of a refinement.
-STATUS = {
-    0: "converged",
-    1: "converged to an acceptable point (looser tolerance)",
-    2: "infeasible: no trajectory meets the limits and the boundary conditions",
-    3: "iteration limit reached before convergence",
-    4: "solver failed",
-    5: "under-resolved: the mesh does not resolve the trajectory",
-}
+_INFEASIBLE = "no trajectory meets the limits and the boundary conditions"
 
 #: Starting mesh when none is given: segments per revolution (plus one) of the transfer's class,
 #: and the fewest segments.
@@ -348,7 +342,7 @@ class GPMProblem:
     """
 
     #: Lower bound (AU) on the radius of every state point: keeps the iterates off the z axis.
-    R_MIN = 0.1
+    R_MIN = R_MIN
 
     def __init__(self, transfer: Transfer, options: RefineOptions | None = None,
                  spacecraft: Spacecraft | None = None, breaks=None) -> None:
@@ -559,10 +553,8 @@ class GPMProblem:
         f = -final_mass if ns == 7 else obj
         wvars = ca.vertcat(*[ca.vec(X) for X in Xv], *[ca.vec(U) for U in Uv], *Sv, Ts, dts)
         self._graph = {
-            "solver": ca.nlpsol("gpm", "ipopt", {"x": wvars, "p": turns, "f": f, "g": ca.vertcat(*g)}, {
-                "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.tol": self.options.tol, "ipopt.max_iter": self.options.max_iter,
-                "ipopt.mu_strategy": "adaptive"}),
+            "solver": ca.nlpsol("gpm", "ipopt", {"x": wvars, "p": turns, "f": f, "g": ca.vertcat(*g)},
+                                ipopt_options(self.options.tol, self.options.max_iter)),
             "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg), "component_rows": comp_rows,
         }
         self._u_ref = u_ref
@@ -655,7 +647,7 @@ class GPMProblem:
                 stats, wopt, err = {"return_status": "evaluation error", "iter_count": 0}, x0, str(exc).splitlines()[0]
             nit += int(stats.get("iter_count", 0))
             if k + 1 < len(stages):
-                if stats.get("return_status") in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+                if converged(stats):
                     stages[k + 1] = (wopt, *stages[k + 1][1:])
         stats = {**stats, "iter_count": nit}
         dt = time.perf_counter() - t0
@@ -667,18 +659,20 @@ class GPMProblem:
     @staticmethod
     def check(res: RefineResult) -> RefineResult:
         """Verify a converged result by forward integration (``res.verification``); one that
-        misses the target by more than ``VERIFY_TOL_AU`` becomes unsuccessful (status 5)."""
+        misses the target by more than ``VERIFY_TOL_AU`` becomes unsuccessful
+        (``Status.UNDER_RESOLVED``)."""
         from .verify import verify
 
         v = verify(res)
         res["verification"] = v
         if v.position_error_km > VERIFY_TOL_AU * AU / 1e3:
-            res["success"], res["status"] = False, 5
-            res["message"] = (f"{STATUS[5]}: the forward integration of the interpolated control misses the "
-                              f"target by {v.position_error_km:.3g} km; use more LG points per segment")
+            res["success"], res["status"] = False, Status.UNDER_RESOLVED
+            res["message"] = (f"{STATUS[Status.UNDER_RESOLVED]}: the mesh does not resolve the trajectory: the "
+                              f"forward integration of the interpolated control misses the target by "
+                              f"{v.position_error_km:.3g} km; use more LG points per segment")
         return res
 
-    def unsolved(self, guess: dict, message: str, status: int = 2) -> RefineResult:
+    def unsolved(self, guess: dict, message: str, status: int = Status.INFEASIBLE) -> RefineResult:
         """An unsuccessful result that says why, at ``guess``, without running IPOPT (the
         pipeline's answer to a limit shown out of reach before any GPM solve)."""
         limit = self._limit(guess)
@@ -688,7 +682,8 @@ class GPMProblem:
         w0, _, _ = self._pack(guess, self._u_ref, limit)
         res = self._result(w0, {"return_status": "not solved", "iter_count": 0}, 0.0, self.setup_time,
                            guess.get("kind", "user"), None)
-        res["success"], res["status"], res["message"] = False, status, f"{STATUS[status]}: {message}"
+        detail = f"{_INFEASIBLE}: " if status == Status.INFEASIBLE else ""
+        res["success"], res["status"], res["message"] = False, status, f"{STATUS[status]}: {detail}{message}"
         return res
 
     def with_breaks(self, breaks) -> GPMProblem:
@@ -708,9 +703,9 @@ class GPMProblem:
         T = float(w[-2]) * self.T_ref
         jd0 = self.transfer.departure_jd + float(w[-1]) * TU / DAY
         st = str(stats.get("return_status", ""))
-        status = {"Solve_Succeeded": 0, "Solved_To_Acceptable_Level": 1, "Infeasible_Problem_Detected": 2,
-                  "Maximum_Iterations_Exceeded": 3}.get(st, 4)
-        msg = STATUS[status] + ("" if status in (0, 1) else f" (IPOPT: {st}{'; ' + err if err else ''})")
+        status = from_ipopt(st)
+        msg = STATUS[status] + (": " + _INFEASIBLE if status == Status.INFEASIBLE else "")
+        msg += "" if status in (0, 1) else f" (IPOPT: {st}{'; ' + err if err else ''})"
         umag = np.concatenate([np.linalg.norm(u, axis=1) for u in U])
         end = self._end_state(X[-1])
         if ns == 7:

@@ -9,17 +9,7 @@ from .backend import NUMPY
 from .boundary import cylindrical_to_cartesian, cylindrical_vector_to_cartesian
 from .constants import ACC_U, AU, DAY, TU, VU
 from .dynamics import thrust_acceleration
-
-#: Status codes and their texts (one table; messages add numbers to these).
-STATUS = {
-    0: "converged: thrust limit met at the nodes",
-    1: "converged to an acceptable point (looser tolerance): thrust limit met at the nodes",
-    2: "infeasible: the thrust-acceleration limit cannot be met",
-    3: "iteration limit reached before convergence",
-    4: "solver failed",
-    5: "invalid shape: the trajectory leaves the physical domain (r <= 0 or non-finite values)",
-    6: "under-resolved: the nodes do not resolve the shape",
-}
+from .status import TEXT as STATUS  # noqa: F401  (the one table of outcomes, re-exported)
 
 
 class ShapingResult(OptimizeResult):

@@ -57,13 +57,14 @@ from .config import ConfigError, Scenario, _number, load_scenario, parse_body
 from .constants import DAY, TU
 from .ephemeris import Body, KeplerianBody
 from .epochs import iso_to_jd, jd_to_iso
+from .io import atomic_path, write_text
 
 _SWEEP_TOP = {"name", "description", "scenario", "sweep"}
 _SWEEP_KEYS = {"departure", "tof_days", "n_rev", "targets", "catalogue", "methods", "max_accel_m_s2", "max_iter",
                "points_per_task", "continuation", "screen_iter", "screen_ratio"}
 MANIFEST = "sweep.json"
 _PART = re.compile(r"^part-(\d{6})\.parquet$")
-_TMP = re.compile(r"^\..+\.\d+\.tmp(\.png)?$")  # our own unfinished writes
+_TMP = re.compile(r"^\..+\.tmp(\.[a-z]+)?$")  # our own unfinished writes (shaping.io and the parts)
 
 #: Largest grid a sweep file may define (a guard against a mistyped step).
 MAX_POINTS = 5_000_000
@@ -543,7 +544,7 @@ class _Store:
                 (out / n).unlink()
         self.done = self._check_parts()
         if not manifest.is_file():
-            _atomic_write_text(manifest, json.dumps({
+            write_text(manifest, json.dumps({
                 "name": cfg.name, "fingerprint": cfg.fingerprint(), "source": cfg.source, "points": cfg.n_points,
                 "tasks": len(tasks(cfg)), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             }, indent=1))
@@ -584,10 +585,6 @@ class _Store:
 _OUTPUTS = {"contour.png", "porkchop.png", "targets.png", "refined.json"}
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 # ---------------------------------------------------------------------------- running
@@ -780,7 +777,7 @@ def refine_best(out: str | Path, cfg: SweepConfig, k: int = 1, progress: bool = 
             print(f"refined {r.target} {r.departure_date} {r.tof_days:.0f} d: "
                   f"{rows[-1]['delta_v_km_s'] or float('nan'):.4f} km/s ({res.message})", file=sys.stderr)
     path = out / "refined.json"
-    _atomic_write_text(path, json.dumps(rows, indent=1))
+    write_text(path, json.dumps(rows, indent=1))
     return path
 
 
@@ -879,7 +876,6 @@ def plot(out: str | Path) -> list[Path]:
 
 
 def _save(fig, path: Path) -> Path:
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     return path

@@ -1,0 +1,66 @@
+"""One table of outcomes for every solve (shaping NLP, GPM refinement, sweeps), the IPOPT
+options both NLPs start from, and the limit test they share.
+
+A result's ``status`` is a :class:`Status` (an ``int``, so JSON keeps the number); its
+``message`` starts with :data:`TEXT` of that code and adds the numbers of the case.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class Status(IntEnum):
+    """Outcome codes; one meaning per code everywhere."""
+
+    CONVERGED = 0
+    ACCEPTABLE = 1
+    INFEASIBLE = 2
+    ITERATION_LIMIT = 3
+    SOLVER_FAILED = 4
+    INVALID_SHAPE = 5
+    UNDER_RESOLVED = 6
+
+
+#: The text each message starts with.
+TEXT: dict[int, str] = {
+    Status.CONVERGED: "converged",
+    Status.ACCEPTABLE: "converged to an acceptable point (looser tolerance)",
+    Status.INFEASIBLE: "infeasible",
+    Status.ITERATION_LIMIT: "iteration limit reached before convergence",
+    Status.SOLVER_FAILED: "solver failed",
+    Status.INVALID_SHAPE: "invalid shape: the trajectory leaves the physical domain (r <= 0 or non-finite values)",
+    Status.UNDER_RESOLVED: "under-resolved",
+}
+
+#: IPOPT return statuses that count as converged.
+IPOPT_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+#: Relative tolerance on |a| / a_max counted as meeting the limit.
+LIMIT_TOL = 1e-6
+
+
+def from_ipopt(return_status: str) -> Status:
+    """The code of an IPOPT return status (anything unlisted: solver failed)."""
+    return {"Solve_Succeeded": Status.CONVERGED, "Solved_To_Acceptable_Level": Status.ACCEPTABLE,
+            "Infeasible_Problem_Detected": Status.INFEASIBLE,
+            "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT}.get(str(return_status), Status.SOLVER_FAILED)
+
+
+def converged(stats: dict) -> bool:
+    """Whether IPOPT's statistics report convergence."""
+    return stats.get("return_status") in IPOPT_CONVERGED
+
+
+def within_limit(ratio: float | None) -> bool:
+    """Whether a peak |a| / a_max meets the limit (``None``: no limit)."""
+    return ratio is None or ratio <= 1.0 + LIMIT_TOL
+
+
+def ipopt_options(tol: float, max_iter: int, extra: dict | None = None) -> dict:
+    """CasADi ``nlpsol`` options of both NLPs: silent IPOPT, adaptive barrier, ``extra``
+    IPOPT options (without the ``ipopt.`` prefix) last."""
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
+            "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive"}
+    opts.update({f"ipopt.{k}": v for k, v in (extra or {}).items()})
+    return opts
