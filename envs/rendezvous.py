@@ -16,6 +16,7 @@ from gymnasium import spaces
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
 from shaping.constants import TU
+from shaping.families import family_spec
 from shaping.status import within_limit
 
 from .tasks import TaskDistribution
@@ -219,7 +220,7 @@ class ShapingRendezvousEnv(gym.Env):
                  penalty: float = 1.0, invalid_reward: float = 20.0) -> None:
         super().__init__()
         if orders is None:
-            orders = (12, 12, 8) if method == "bezier" else (6, 6, 4)
+            orders = family_spec(method).default_orders
         if dv_scale_km_s <= 0 or penalty < 0 or invalid_reward <= 0:
             raise ValueError("dv_scale_km_s and invalid_reward must be > 0 and penalty >= 0")
         self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)

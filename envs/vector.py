@@ -28,6 +28,7 @@ from shaping.batch import BatchBoundary, BatchShape, departure_states, orbit_par
 from shaping.boundary import arrival_parameters, cartesian_to_cylindrical
 from shaping.constants import ACC_U, DAY, JD_J2000, TU, VU
 from shaping.epochs import iso_to_jd
+from shaping.families import family_spec
 from shaping.status import LIMIT_TOL
 
 from .rendezvous import MAX_REV_OFFSET, OBS_DIM, deviation_maps
@@ -197,7 +198,7 @@ class BatchedRendezvousEnv(VectorEnv):
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs: expected a whole number >= 1, got {num_envs!r}")
         if orders is None:
-            orders = (12, 12, 8) if method == "bezier" else (6, 6, 4)
+            orders = family_spec(method).default_orders
         self.task_distribution = TaskDistribution.from_dict(task)
         if self.task_distribution.kind not in ("sampled", "window"):
             raise ValueError(f"task.kind: the batched environment samples 'sampled' or 'window' tasks, "

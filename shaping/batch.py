@@ -21,6 +21,7 @@ from .backend import MATH, NUMPY
 from .boundary import arrival_cylindrical, cartesian_to_cylindrical, hohmann_tof_estimate
 from .dynamics import thrust_acceleration
 from .ephemeris import propagate_linear
+from .families import family_spec
 from .kepler import TWO_PI
 from .nodes import lgl_nodes
 from .shape import ShapedStates, ShapeModel
@@ -62,8 +63,9 @@ class BatchShape:
         cubic = _CUBIC.families[0]
         C = cubic.basis(tau_app) @ np.column_stack([cubic.coefficients(e, []) for e in np.eye(4)])
         self._A = []
+        fitted = family_spec(shape.method).guess_fitted
         for q, fam in enumerate(shape.families):
-            if fam.n_free == 0 or (q == 2 and shape.method == "fourier"):
+            if fam.n_free == 0 or not fitted[q]:
                 self._A.append(np.zeros((fam.n_free, 4)))
                 continue
             G, H = fam.reduced(tau_app, 0)

@@ -24,6 +24,7 @@ from pathlib import Path
 from .config import METHODS, ConfigError, builtin_scenarios, load_scenario
 from .epochs import jd_to_iso
 from .io import clean_json, write_json
+from .refine import BOUNDS, PROBLEMS
 
 DEFAULT_SCENARIO = "earth-mars"
 
@@ -299,10 +300,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _refine_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--problem", choices=("min-dv", "min-fuel"), help="GPM problem (default: the scenario's)")
+    p.add_argument("--problem", choices=PROBLEMS, help="GPM problem (default: the scenario's)")
     p.add_argument("--nodes", type=int, help="LG points per segment (default: the scenario's)")
     p.add_argument("--segments", type=int, help="mesh segments (default: the scenario's)")
-    p.add_argument("--bound", choices=("magnitude", "components"),
+    p.add_argument("--bound", choices=BOUNDS,
                    help="control limit on |u| or on each inertial component (default: the scenario's)")
 
 

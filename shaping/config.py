@@ -46,10 +46,10 @@ from typing import Any
 from .boundary import Transfer
 from .ephemeris import Body, FixedState, KeplerianBody, get_body
 from .epochs import iso_to_jd, mjd2000_to_jd
+from .families import FAMILIES, METHODS
 from .nlp import ShapingProblem, SolverOptions, build_shape
 from .refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
 
-METHODS = ("bezier", "fourier")
 _TOP_KEYS = {"name", "description", "transfer", "shape", "reference", "spacecraft", "refine"}
 _SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
 _REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days", "bound", "mesh_tol_km", "mesh_rounds",
@@ -315,7 +315,7 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
             continue
         where = f"shape.{m}" if m in sh else "shape"
         orders = _orders(merged["order"], f"{where}.order")
-        fam_min = 3 if m == "bezier" else 2
+        fam_min = FAMILIES[m].min_order
         for c, o in zip(("r", "theta", "z"), orders, strict=True):
             if o < fam_min:
                 raise ConfigError(f"{where}.order.{c}: {m} needs an order >= {fam_min}, got {o}")

@@ -16,9 +16,10 @@ from .backend import CASADI, NUMPY
 from .boundary import BoundaryModel, Transfer, arrival_cylindrical
 from .constants import ACC_U, DAY, R_MIN, TU, VU
 from .dynamics import thrust_acceleration
+from .families import family_spec, make_family
 from .nodes import lgl_nodes
 from .result import ShapingResult
-from .shape import ShapeModel, make_family
+from .shape import ShapeModel
 from .status import IPOPT_CONVERGED as _CONVERGED
 from .status import LIMIT_TOL, ipopt_options, within_limit
 from .status import TEXT as STATUS
@@ -174,8 +175,8 @@ class ShapingProblem:
         tau_app = lgl_nodes(self.options.n_app)[0]
         cubic = _CUBIC.families[0]
         samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
-        if self.shape.method == "fourier":
-            samples[2] = None
+        fitted = family_spec(self.shape.method).guess_fitted
+        samples = [q if fit else None for q, fit in zip(samples, fitted, strict=True)]
         return np.concatenate([self.shape.fit(tau_app, samples, cond), [T]])
 
     def _scales(self) -> tuple[np.ndarray, np.ndarray]:

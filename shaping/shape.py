@@ -190,14 +190,3 @@ class ShapeModel:
 
     def __repr__(self) -> str:
         return f"ShapeModel({self.method}, orders={self.orders}, nodes={self.nodes.size})"
-
-
-def make_family(method: str, order: int) -> ShapeFamily:
-    """A shape family by method name (``"bezier"`` or ``"fourier"``)."""
-    from .bezier import Bezier
-    from .fourier import Fourier
-
-    families = {"bezier": Bezier, "fourier": Fourier}
-    if method not in families:
-        raise ValueError(f"method: unknown shape method {method!r}; choose from {', '.join(families)}")
-    return families[method](order)

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from shaping.bezier import Bezier
+from shaping.families import make_family
 from shaping.fourier import Fourier
 from shaping.nodes import lgl_nodes
-from shaping.shape import ShapeModel, make_family
+from shaping.shape import ShapeModel
 
 FAMILIES = [Bezier(n) for n in (3, 4, 8, 12, 18)] + [Fourier(n) for n in (2, 3, 6, 9)]
 rng = np.random.default_rng(11)
