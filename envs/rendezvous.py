@@ -290,11 +290,9 @@ class ShapingRendezvousEnv(gym.Env):
     def step(self, action):
         if self.transfer is None and self._batch is None:
             raise RuntimeError("step: call reset() first")
-        action = np.asarray(action, dtype=float)
-        if action.shape != self.action_space.shape:
-            raise ValueError(f"action: expected shape {self.action_space.shape}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ValueError("action: contains NaN or infinite entries")
+        from .vector import checked_action
+
+        action = checked_action(action, self.action_space)
         if self._batch is None:
             problem, x = self.task.decode(action)
             ev = problem.evaluate(x)

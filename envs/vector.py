@@ -37,6 +37,16 @@ from .tasks import TaskDistribution
 _DEG = math.pi / 180.0
 
 
+def checked_action(action, space) -> np.ndarray:
+    """``action`` as a float array of ``space``'s shape, finite (a ``ValueError`` otherwise)."""
+    action = np.asarray(action, dtype=float)
+    if action.shape != space.shape:
+        raise ValueError(f"action: expected shape {space.shape}, got {action.shape}")
+    if not np.all(np.isfinite(action)):
+        raise ValueError("action: contains NaN or infinite entries")
+    return action
+
+
 class Engine:
     """The numerics both environments share: one shape model prepared for batches
     (:class:`shaping.batch.BatchShape`), the action maps and the reward, over problems held as
@@ -226,11 +236,7 @@ class BatchedRendezvousEnv(VectorEnv):
     def step(self, actions):
         if self._batch is None:
             raise RuntimeError("step: call reset() first")
-        actions = np.asarray(actions, dtype=float)
-        if actions.shape != self.action_space.shape:
-            raise ValueError(f"action: expected shape {self.action_space.shape}, got {actions.shape}")
-        if not np.all(np.isfinite(actions)):
-            raise ValueError("action: contains NaN or infinite entries")
+        actions = checked_action(actions, self.action_space)
         ev = self.engine.evaluate(actions, self._batch)
         rew, feasible = self.engine.rewards(ev)
         final_obs = self._obs
