@@ -19,9 +19,11 @@ from .vector import BatchedRendezvousEnv
 
 __all__ = ["BatchedRendezvousEnv", "ShapedTask", "ShapingRendezvousEnv", "TaskDistribution", "ENV_IDS", "reward"]
 
-ENV_IDS = ("shaping/BezierRendezvous-v0", "shaping/FourierRendezvous-v0")
+ENV_IDS = ("shaping/BezierRendezvous-v0", "shaping/FourierRendezvous-v0",
+           "shaping/BezierRendezvous-v1", "shaping/FourierRendezvous-v1")
 
-for _id, _method in zip(ENV_IDS, ("bezier", "fourier"), strict=True):
+for _id in ENV_IDS:
     if _id not in gymnasium.registry:
         gymnasium.register(id=_id, entry_point="envs.rendezvous:ShapingRendezvousEnv",
-                           vector_entry_point="envs.vector:BatchedRendezvousEnv", kwargs={"method": _method})
+                           vector_entry_point="envs.vector:BatchedRendezvousEnv",
+                           kwargs={"method": "bezier" if "Bezier" in _id else "fourier", "version": int(_id[-1])})

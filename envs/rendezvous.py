@@ -8,16 +8,16 @@ an ``x0`` for exactly the decision vector of :class:`shaping.ShapingProblem`.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
-from shaping.constants import TU
+from shaping.constants import R_MIN, TU
 from shaping.families import family_spec
-from shaping.status import within_limit
+from shaping.status import LIMIT_TOL, within_limit
 
 from .tasks import TaskDistribution
 
@@ -36,16 +36,48 @@ def deviation_points(n: int) -> np.ndarray:
     return (1.0 - np.cos(np.pi * j / (n + 1))) / 2.0
 
 
+@dataclass(frozen=True)
+class ActionMap:
+    """How an action component in [-1, 1] becomes a deviation of the shape at a deviation point:
+    ``scale_q * g(a)`` per coordinate q, with ``g(a) = a`` (``sharpness = 0``, version 0) or
+    ``g(a) = sinh(k a) / sinh(k)`` (``k = sharpness``): odd, monotone, ``g(+-1) = +-1``, small
+    near zero, so random actions stay near the papers' guess while the box still reaches far."""
+
+    scale: tuple[float, float, float]
+    sharpness: float = 0.0
+
+    def deviation(self, a: np.ndarray, q: int) -> np.ndarray:
+        k = self.sharpness
+        g = a if k == 0.0 else np.sinh(k * a) / math.sinh(k)
+        return self.scale[q] * g
+
+    def action(self, dev: np.ndarray, q: int) -> np.ndarray:
+        """The inverse of :meth:`deviation`."""
+        y = np.asarray(dev) / self.scale[q]
+        k = self.sharpness
+        return y if k == 0.0 else np.arcsinh(y * math.sinh(k)) / k
+
+
+#: Version 0: linear, ``DEVIATION_SCALE`` at +-1.
+ACTION_V0 = ActionMap(DEVIATION_SCALE)
+#: Version 1: reaches ``ACTION_V1.scale`` at +-1 (AU, rad, AU: above the largest deviation of
+#: 137 NLP optima of the default distribution, where version 0 covers 75 %; benchmarks/action_coverage.py),
+#: sinh-shaped with k = 8 so that uniformly random actions stay physical in 55 % of episodes
+#: (version 0: none; docs/rl.md).
+ACTION_V1 = ActionMap((1.6, 9.5, 1.2), sharpness=8.0)
+ACTION_MAPS = {0: ACTION_V0, 1: ACTION_V1}
+
+
 def deviation_maps(shape) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per coordinate of ``shape``: H at the deviation points (shape values per free
-    coefficient, over the deviation scale) and its inverse; constant per shape model."""
+    coefficient) and its inverse; constant per shape model."""
     maps = []
-    for fam, scale in zip(shape.families, DEVIATION_SCALE, strict=True):
+    for fam in shape.families:
         if fam.n_free == 0:
             maps.append((np.zeros((0, 0)), np.zeros((0, 0))))
             continue
         _, H = fam.reduced(deviation_points(fam.n_free), 0)
-        maps.append((H / scale, np.linalg.inv(H) * scale))
+        maps.append((H, np.linalg.inv(H)))
     return maps
 
 
@@ -53,15 +85,55 @@ def deviation_maps(shape) -> list[tuple[np.ndarray, np.ndarray]]:
 MAX_REV_OFFSET = 1
 
 
-def reward(ev: dict, dv_scale: float = 1e4, penalty: float = 1.0, invalid_reward: float = 20.0) -> tuple[float, bool]:
-    """The environment's reward and feasibility of an evaluation (``ShapingProblem.evaluate``):
-    ``-min(dV / dv_scale, 10) - penalty * min(max(0, ratio - 1), 10)``, ``-invalid_reward`` for a
-    non-physical shape."""
-    if not ev["physical"]:
-        return -invalid_reward, False
+#: Version 1 reward: the delta-V unit of its logarithm (km/s).
+V1_DV_REF_KM_S = 1.0
+
+
+def reward(ev: dict, dv_scale: float = 1e4, penalty: float = 1.0, invalid_reward: float = 20.0, version: int = 0,
+           weights: np.ndarray | None = None) -> tuple[float, bool]:
+    """The environment's reward and feasibility of an evaluation (``ShapingProblem.evaluate``,
+    one problem; :func:`rewards` for the formulas)."""
     ratio = ev["max_accel_ratio"]
-    violation = 0.0 if ratio is None else max(0.0, ratio - 1.0)
-    return -min(ev["delta_v"] / dv_scale, 10.0) - penalty * min(violation, 10.0), within_limit(ratio)
+    r, ok = rewards({"delta_v": np.array([ev["delta_v"]]), "physical": np.array([ev["physical"]]),
+                     "max_accel_ratio": np.array([np.inf if ratio is None and not ev["physical"] else
+                                                  (1.0 if ratio is None else ratio)]),
+                     "r": np.atleast_2d(ev["r"]),
+                     "nonfinite": np.array([1.0 - np.mean(np.isfinite(ev["accel"]))])},
+                    dv_scale, penalty, invalid_reward, version, weights)
+    return float(r[0]), bool(ok[0]) and within_limit(ratio)
+
+
+def rewards(ev: dict, dv_scale: float, penalty: float, invalid_reward: float, version: int = 0,
+            weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rewards and feasibility of a batch of evaluations.
+
+    Version 0: ``-min(dV / dv_scale, 10) - penalty * min(max(0, ratio - 1), 10)``, and
+    ``-invalid_reward`` for a non-physical shape (r <= 0 or non-finite at a node).
+    Version 1: ``-L`` with ``L = ln(1 + dV / 1 km/s) + penalty * ln(1 + max(0, ratio - 1))`` up
+    to L = 15, then ``-15 - 5 tanh((L - 15) / 5)`` (strictly decreasing, above -20), for a shape
+    with r >= R_MIN (0.1 AU) and a finite thrust at every node, else
+    ``-invalid_reward - 10 m / (1 + m)``, ``m = d + f``, with ``d`` the node-quadrature mean of
+    ``max(0, R_MIN - r) / R_MIN`` over the flight (how far below R_MIN, for how much of it) and
+    ``f`` the fraction of nodes where r or the thrust is not finite: continuous in the action and
+    strictly decreasing in the measure, so no plateau.
+    """
+    ratio = ev["max_accel_ratio"]
+    with np.errstate(all="ignore"):
+        violation = np.maximum(0.0, ratio - 1.0)
+        feasible = ev["physical"] & (violation <= LIMIT_TOL)
+        if version == 0:
+            r = -np.minimum(ev["delta_v"] / dv_scale, 10.0) - penalty * np.minimum(violation, 10.0)
+            return np.where(ev["physical"], r, -invalid_reward), feasible
+        radii = np.asarray(ev["r"], dtype=float)
+        finite = np.isfinite(radii)
+        below = np.where(finite, np.maximum(0.0, R_MIN - radii) / R_MIN, 0.0)
+        w = np.full(radii.shape[1], 1.0 / radii.shape[1]) if weights is None else weights
+        m = below @ w + np.maximum(1.0 - finite.mean(axis=1), ev.get("nonfinite", 0.0))
+        ok = ev["physical"] & np.all(finite & (radii >= R_MIN), axis=1)
+        L = np.log1p(ev["delta_v"] / (V1_DV_REF_KM_S * 1e3)) + penalty * np.log1p(violation)
+        r = np.where(L <= 15.0, -L, -15.0 - 5.0 * np.tanh((L - 15.0) / 5.0))
+        r = np.where(np.isfinite(r), r, -20.0)
+        return np.where(ok, r, -invalid_reward - 10.0 * m / (1.0 + m)), feasible & ok
 
 
 class ShapedTask:
@@ -78,7 +150,8 @@ class ShapedTask:
     """
 
     def __init__(self, transfer: Transfer, method: str, orders, nodes: int, n_app: int,
-                 max_iter: int = 3000, fallback: bool = True) -> None:
+                 max_iter: int = 3000, fallback: bool = True, version: int = 0) -> None:
+        self.action_map = ACTION_MAPS[version]
         self.transfer = transfer
         self.shape = build_shape(method, tuple(orders), nodes)
         self.options = SolverOptions(n_app=n_app, max_iter=max_iter,
@@ -131,8 +204,9 @@ class ShapedTask:
         T = lo + (a[-2] + 1.0) / 2.0 * (hi - lo)
         x = p.x_paper.copy()
         _, hinv = self._maps()
-        dev = np.split(a[:-2], np.cumsum(self.shape.sizes)[:-1])
-        x[:-1] += np.concatenate([hi @ d for hi, d in zip(hinv, dev, strict=True)])
+        acts = np.split(a[:-2], np.cumsum(self.shape.sizes)[:-1])
+        x[:-1] += np.concatenate([hi @ self.action_map.deviation(d, q) for q, (hi, d) in
+                                  enumerate(zip(hinv, acts, strict=True))])
         x[-1] = T
         return p, x
 
@@ -143,7 +217,8 @@ class ShapedTask:
         a = np.empty(self.action_dim)
         h, _ = self._maps()
         dx = problem.shape.split(x[:-1] - problem.x_paper[:-1])
-        a[:-2] = np.concatenate([hk @ d for hk, d in zip(h, dx, strict=True)])
+        a[:-2] = np.concatenate([self.action_map.action(hk @ d, q)
+                                 for q, (hk, d) in enumerate(zip(h, dx, strict=True))])
         a[-2] = 0.0 if hi == lo else 2.0 * (x[-1] - lo) / (hi - lo) - 1.0
         a[-1] = (problem.boundary.n_rev - self.n_rev0) / (MAX_REV_OFFSET + 0.49)
         return np.clip(a, -1.0, 1.0)
@@ -178,17 +253,23 @@ class ShapingRendezvousEnv(gym.Env):
     ## Action Space
     ``Box(-1, 1, (n_free + 2,), float32)``: for each coordinate q with n_q free coefficients, the
     deviations of the shape from the papers' cubic guess at n_q interior Chebyshev-spaced scaled
-    times, ``a * s`` with ``s`` = 0.75 AU (r), 3 rad (theta), 0.5 AU (z); the free coefficients
+    times, ``s g(a)`` (:class:`ActionMap`): v0 ``g(a) = a`` with ``s`` = 0.75 AU (r), 3 rad
+    (theta), 0.5 AU (z); v1 ``g(a) = sinh(8 a) / sinh(8)`` with ``s`` = 1.6 AU, 9.5 rad, 1.2 AU
+    (the box holds the NLP optima of the default distribution); the free coefficients
     follow linearly (``x = x_paper + H^-1 (a s)``, H the shape's values at those points); the
     time of flight
     ``T = T_min + (a + 1) / 2 (T_max - T_min)``; the revolution offset ``round(1.49 a)`` in
     {-1, 0, 1} added to eq. (5)'s count (never below 0).
 
     ## Reward
-    ``-min(dV / dv_scale, 10) - penalty * max(0, max|a| / a_max - 1)`` with the peak taken at the
-    nodes (``dv_scale`` = 10 km/s, ``penalty`` = 1 by default); a non-physical shape (r <= 0 or
-    non-finite at a node) gets ``-invalid_reward`` (20). The reward lies in [-20, 0] up to the
-    violation term, which is capped at 10.
+    v0: ``-min(dV / dv_scale, 10) - penalty * min(max(0, max|a| / a_max - 1), 10)`` with the peak
+    taken at the nodes (``dv_scale`` = 10 km/s, ``penalty`` = 1 by default); a non-physical shape
+    (r <= 0 or non-finite at a node) gets ``-invalid_reward`` (20). Reward in [-20, 0].
+    v1: ``-L``, ``L = ln(1 + dV / 1 km/s) + penalty ln(1 + max(0, ratio - 1))``, squashed smoothly
+    above L = 15 to stay above -20; a shape with r < R_MIN (0.1 AU) or a non-finite value at a node
+    gets ``-invalid_reward - 10 m / (1 + m)`` with m how far below R_MIN for how much of the flight
+    (node-quadrature mean of ``(R_MIN - r) / R_MIN``) plus the non-finite fraction: a gradient on
+    both sides (:func:`rewards`). Reward in (-30, 0].
 
     ## Starting State
     A problem drawn from the task distribution with the environment's generator.
@@ -198,10 +279,12 @@ class ShapingRendezvousEnv(gym.Env):
 
     ## Arguments
     ``method`` (``"bezier"`` or ``"fourier"``), ``orders`` (r, theta, z), ``nodes``, ``n_app``,
-    ``task`` (a :class:`TaskDistribution` or a dict of its fields), ``dv_scale_km_s``,
-    ``penalty``, ``invalid_reward``.
+    ``task`` (a :class:`TaskDistribution` or a dict of its fields), ``dv_scale_km_s`` (v0),
+    ``penalty``, ``invalid_reward``, ``version`` (0 or 1; the ids fix it).
 
     ## Version History
+    * v1: the reward with a gradient and the sinh action map (issue 11); v0 kept for the shipped
+      prior. Same observation, problems and action dimension.
     * v0: first version. Since the batched kernel, sampled and window problems are drawn in
       pools with the environment's generator: a seed gives a different problem than before
       (same distribution, observation, action and reward).
@@ -217,8 +300,11 @@ class ShapingRendezvousEnv(gym.Env):
 
     def __init__(self, method: str = "bezier", orders=None, nodes: int = 90, n_app: int = 300,
                  task: TaskDistribution | dict | None = None, dv_scale_km_s: float = 10.0,
-                 penalty: float = 1.0, invalid_reward: float = 20.0) -> None:
+                 penalty: float = 1.0, invalid_reward: float = 20.0, version: int = 0) -> None:
         super().__init__()
+        if version not in ACTION_MAPS:
+            raise ValueError(f"version: expected one of {sorted(ACTION_MAPS)}, got {version!r}")
+        self.version = version
         if orders is None:
             orders = family_spec(method).default_orders
         if dv_scale_km_s <= 0 or penalty < 0 or invalid_reward <= 0:
@@ -231,7 +317,7 @@ class ShapingRendezvousEnv(gym.Env):
         from .vector import Engine
 
         self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
-                             penalty, invalid_reward)
+                             penalty, invalid_reward, version)
         n_free = self.engine.shape.n_free
         self.observation_space = spaces.Box(-10.0, 10.0, (OBS_DIM,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (n_free + 2,), np.float32)
@@ -240,7 +326,7 @@ class ShapingRendezvousEnv(gym.Env):
         self._batch = None
 
     def new_task(self, transfer: Transfer) -> ShapedTask:
-        return ShapedTask(transfer, self.method, self.orders, self.nodes, self.n_app)
+        return ShapedTask(transfer, self.method, self.orders, self.nodes, self.n_app, version=self.version)
 
     #: Problems drawn per batch from the task distribution (the pool doubles from 1 after each
     #: seeded reset up to this, so a reset with a seed costs one draw).
@@ -297,7 +383,8 @@ class ShapingRendezvousEnv(gym.Env):
             problem, x = self.task.decode(action)
             ev = problem.evaluate(x)
             ratio = ev["max_accel_ratio"]
-            r, feasible = reward(ev, self.dv_scale, self.penalty, self.invalid_reward)
+            r, feasible = reward(ev, self.dv_scale, self.penalty, self.invalid_reward, self.version,
+                                 problem.weights)
             info = {"delta_v_km_s": ev["delta_v"] / 1e3 if ev["physical"] else math.inf,
                     "max_accel_ratio": ratio, "feasible": feasible, "tof_days": float(ev["tof_days"]),
                     "n_rev": problem.boundary.n_rev, "x": x}

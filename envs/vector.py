@@ -29,9 +29,8 @@ from shaping.boundary import arrival_parameters, cartesian_to_cylindrical
 from shaping.constants import ACC_U, DAY, JD_J2000, TU, VU
 from shaping.epochs import iso_to_jd
 from shaping.families import family_spec
-from shaping.status import LIMIT_TOL
 
-from .rendezvous import MAX_REV_OFFSET, OBS_DIM, deviation_maps
+from .rendezvous import ACTION_MAPS, MAX_REV_OFFSET, OBS_DIM, deviation_maps, rewards
 from .tasks import TaskDistribution
 
 _DEG = math.pi / 180.0
@@ -53,12 +52,14 @@ class Engine:
     arrays (from the task distribution, :meth:`sample`, or from transfers, :meth:`from_transfers`)."""
 
     def __init__(self, method: str, orders, nodes: int, n_app: int, task: TaskDistribution,
-                 dv_scale_km_s: float, penalty: float, invalid_reward: float) -> None:
+                 dv_scale_km_s: float, penalty: float, invalid_reward: float, version: int = 0) -> None:
         if dv_scale_km_s <= 0 or penalty < 0 or invalid_reward <= 0:
             raise ValueError("dv_scale_km_s and invalid_reward must be > 0 and penalty >= 0")
         self.shape = build_shape(method, tuple(orders), int(nodes))
         self.kernel = BatchShape(self.shape, int(n_app))
         self._hinv = [hinv for _, hinv in deviation_maps(self.shape)]
+        self.version = version
+        self.action_map = ACTION_MAPS[version]
         self.dv_scale, self.penalty, self.invalid_reward = dv_scale_km_s * 1e3, penalty, invalid_reward
         self.task_distribution = task
         earth = get_body("earth")
@@ -156,7 +157,8 @@ class Engine:
         T = lo + (a[:, -2] + 1.0) / 2.0 * (hi - lo)
         X = self.paper_guess(b, n_rev)
         devs = self.kernel.split(a[:, :-2])
-        X = X + np.concatenate([d @ hinv.T for hinv, d in zip(self._hinv, devs, strict=True)], axis=1)
+        X = X + np.concatenate([self.action_map.deviation(d, q) @ hinv.T
+                                for q, (hinv, d) in enumerate(zip(self._hinv, devs, strict=True))], axis=1)
         return n_rev, X, T
 
     def paper_guess(self, b: dict, n_rev: np.ndarray) -> np.ndarray:
@@ -180,16 +182,12 @@ class Engine:
         phys = ev["physical"]
         ratio = np.where(phys, peak / b["amax"], np.inf)
         return {"delta_v": np.where(phys, ev["delta_v"] * VU, np.inf), "max_accel_ratio": ratio, "physical": phys,
-                "tof_days": T * TU / DAY, "n_rev": n_rev, "X": X}
+                "tof_days": T * TU / DAY, "n_rev": n_rev, "X": X, "r": ev["r"],
+                "nonfinite": 1.0 - np.mean(np.isfinite(ev["accel"]), axis=1)}
 
     def rewards(self, ev: dict) -> tuple[np.ndarray, np.ndarray]:
-        """Rewards and feasibility (:func:`envs.rendezvous.reward`, batched)."""
-        phys = ev["physical"]
-        with np.errstate(all="ignore"):
-            violation = np.maximum(0.0, ev["max_accel_ratio"] - 1.0)
-            r = -np.minimum(ev["delta_v"] / self.dv_scale, 10.0) - self.penalty * np.minimum(violation, 10.0)
-        r = np.where(phys, r, -self.invalid_reward)
-        return r, phys & (violation <= LIMIT_TOL)
+        """Rewards and feasibility (:func:`envs.rendezvous.rewards`)."""
+        return rewards(ev, self.dv_scale, self.penalty, self.invalid_reward, self.version, self.kernel.weights)
 
 
 class BatchedRendezvousEnv(VectorEnv):
@@ -204,7 +202,7 @@ class BatchedRendezvousEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, method: str = "bezier", orders=None, nodes: int = 90, n_app: int = 300,
                  task: TaskDistribution | dict | None = None, dv_scale_km_s: float = 10.0, penalty: float = 1.0,
-                 invalid_reward: float = 20.0) -> None:
+                 invalid_reward: float = 20.0, version: int = 0) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs: expected a whole number >= 1, got {num_envs!r}")
         if orders is None:
@@ -215,8 +213,10 @@ class BatchedRendezvousEnv(VectorEnv):
                              f"got {self.task_distribution.kind!r}")
         self.num_envs = num_envs
         self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
+        if version not in ACTION_MAPS:
+            raise ValueError(f"version: expected one of {sorted(ACTION_MAPS)}, got {version!r}")
         self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
-                             penalty, invalid_reward)
+                             penalty, invalid_reward, version)
         self.shape = self.engine.shape
         self.single_observation_space = spaces.Box(-10.0, 10.0, (OBS_DIM,), np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.shape.n_free + 2,), np.float32)

@@ -224,8 +224,9 @@ class ShapingProblem:
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, x) -> dict:
         """Evaluate a decision vector with the NLP's own graph: thrust acceleration at the nodes
-        (m/s^2), delta-V (m/s), time of flight (days), peak ratio to the limit, and whether the
-        shape is physical (r > 0 and finite everywhere on the nodes)."""
+        (m/s^2), delta-V (m/s), time of flight (days), peak ratio to the limit, whether the
+        shape is physical (r > 0 and finite everywhere on the nodes) and the radii at the nodes
+        (``r``, DU)."""
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n_x,):
             raise ValueError(f"x: expected {self.n_x} entries [X_r, X_theta, X_z, T], got shape {x.shape}")
@@ -238,7 +239,7 @@ class ShapingProblem:
         ratio = None if self.transfer.max_accel is None else peak / self.transfer.max_accel
         return {"accel": a, "delta_v": float(dv[0]) * VU if physical else math.inf,
                 "tof_days": x[-1] * TU / 86400.0, "peak_accel": peak, "max_accel_ratio": ratio,
-                "physical": physical}
+                "physical": physical, "r": r}
 
     def dense_check(self, x, points: int = DENSE_POINTS) -> tuple[float, float]:
         """Peak |a| (m/s^2) and delta-V (m/s, Simpson's rule) on ``points`` evenly spaced scaled

@@ -103,3 +103,46 @@ def test_window_tasks_sample_the_named_body():
     obs, _ = venv.reset(seed=0)
     # Mars's semi-major axis (1.5237 AU, JPL approximate elements) in the observation (a / 2.5)
     assert obs[:, 16] == pytest.approx(1.52371034 / 2.5, rel=1e-4)
+
+
+# ---------------------------------------------------------------------------- version 1
+def test_v1_random_actions_are_mostly_physical_and_the_penalty_has_a_gradient():
+    venv = BatchedRendezvousEnv(num_envs=2048, version=1)
+    venv.reset(seed=7)
+    acts = np.random.default_rng(7).uniform(-1, 1, venv.action_space.shape)
+    ev = venv.engine.evaluate(acts, venv._batch)
+    rew, _ = venv.engine.rewards(ev)
+    floor = rew <= -venv.engine.invalid_reward
+    assert floor.mean() < 0.5  # issue 11: fewer than 50 % of random actions non-physical (measured 45 %)
+    assert len(np.unique(np.round(rew[floor], 9))) > 0.9 * floor.sum()  # the penalty varies with the action
+    # and moving an action further into the non-physical region lowers the reward
+    i = int(np.flatnonzero(floor)[0])
+    worse = acts[i:i + 1].copy()
+    worse[0, :-2] = np.clip(worse[0, :-2] * 1.5, -1, 1)
+    b1 = venv.engine.take(venv._batch, slice(i, i + 1))
+    r_worse = venv.engine.rewards(venv.engine.evaluate(worse, b1))[0][0]
+    assert r_worse != rew[i]
+
+
+def test_v1_physical_reward_is_the_log_of_delta_v():
+    env = gym.make("shaping/BezierRendezvous-v1", task={"kind": "scenario", "scenario": "earth-mars"}).unwrapped
+    env.reset(seed=0)
+    task = env.task
+    r = task.base.solve()  # the Earth-Mars optimum (Fan et al. 2020 Table 1 case), within the limit
+    a = task.encode(task.base, r.x)
+    _, x = task.decode(a)
+    np.testing.assert_allclose(x, r.x, rtol=1e-9)  # the sinh map inverts
+    _, reward, _, _, info = env.step(a)
+    assert info["feasible"]
+    assert reward == pytest.approx(-np.log1p(r.delta_v / 1e3), rel=1e-9)
+
+
+@pytest.mark.parametrize("version", [0, 1])
+def test_decode_encode_round_trip_per_version(version):
+    from shaping import load_scenario
+
+    task = envs.ShapedTask(load_scenario("earth-mars").transfer, "bezier", (6, 6, 5), 20, 100, version=version)
+    a = np.random.default_rng(1).uniform(-0.9, 0.9, task.action_dim)
+    a[-1] = 0.0
+    p, x = task.decode(a)
+    np.testing.assert_allclose(task.encode(p, x), a, atol=1e-10)
