@@ -55,7 +55,9 @@ def main(argv=None) -> int:
             task = ShapedTask(transfer, "bezier", (12, 12, 8), 90, 300, version=version)
             a = task.encode(task.base, x)
             _, x_back = task.decode(a)
-            inside += bool(np.allclose(x_back, x, rtol=1e-8, atol=1e-10))  # clipping would move it
+            lo, hi = transfer.tof_bounds  # an optimum on a TOF bound lies up to IPOPT's tolerance outside it
+            inside += bool(np.allclose(x_back[:-1], x[:-1], rtol=1e-8, atol=1e-10)
+                           and abs(x_back[-1] - x[-1]) <= 1e-6 * (hi - lo))  # clipping would move it
         venv = envs.BatchedRendezvousEnv(num_envs=4096, version=version)
         venv.reset(seed=0)
         ev = venv.engine.evaluate(venv.action_space.sample(), venv._batch)
@@ -71,7 +73,8 @@ def main(argv=None) -> int:
             f"`python benchmarks/action_coverage.py` (NLP optima of {args.problems} problems of the default task "
             f"distribution, seeds {args.seed0}+, Bezier 12/12/8 on 90 nodes, papers' guess, 500 iterations: "
             f"{len(optima)} solved; random actions: 4096 uniform actions on 4096 problems of the batched env). "
-            "An optimum is inside the box when its action decodes back to it (no component clipped). `at the floor`: "
+            "An optimum is inside the box when its action decodes back to it (no component clipped; T to 1e-6 of its "
+            "range, as an optimum on a TOF bound sits up to IPOPT's tolerance outside it). `at the floor`: "
             "episodes whose reward is the non-physical value or below (version 0: exactly -20 for a non-physical "
             "shape, and physical shapes saturate there too; version 1: -20 minus the continuous depth measure).\n\n"
             + markdown_table(["version", "NLP optima inside the box", "random actions at the floor",
