@@ -61,8 +61,9 @@ class ActionMap:
 #: Version 0: linear, ``DEVIATION_SCALE`` at +-1.
 ACTION_V0 = ActionMap(DEVIATION_SCALE)
 #: Version 1: reaches ``ACTION_V1.scale`` at +-1 (AU, rad, AU: above the largest deviation of
-#: 137 NLP optima of the default distribution, where version 0 covers 75 %; benchmarks/action_coverage.py),
-#: sinh-shaped with k = 8 so that uniformly random actions stay physical in 55 % of episodes
+#: the 141 NLP optima of 300 problems of the default distribution, where version 0 holds 81 %;
+#: benchmarks/action_coverage.py),
+#: sinh-shaped with k = 8 so that uniformly random actions stay physical in 63 % of episodes
 #: (version 0: none; docs/rl.md).
 ACTION_V1 = ActionMap((1.6, 9.5, 1.2), sharpness=8.0)
 ACTION_MAPS = {0: ACTION_V0, 1: ACTION_V1}

@@ -113,7 +113,7 @@ def test_v1_random_actions_are_mostly_physical_and_the_penalty_has_a_gradient():
     ev = venv.engine.evaluate(acts, venv._batch)
     rew, _ = venv.engine.rewards(ev)
     floor = rew <= -venv.engine.invalid_reward
-    assert floor.mean() < 0.5  # issue 11: fewer than 50 % of random actions non-physical (measured 45 %)
+    assert floor.mean() < 0.5  # issue 11: fewer than 50 % of random actions non-physical
     assert len(np.unique(np.round(rew[floor], 9))) > 0.9 * floor.sum()  # the penalty varies with the action
     # and moving an action further into the non-physical region lowers the reward
     i = int(np.flatnonzero(floor)[0])
