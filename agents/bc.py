@@ -16,25 +16,34 @@ import torch as th
 from envs import ShapingRendezvousEnv
 
 
-def collect_optima(env: ShapingRendezvousEnv, seeds, progress: bool = True, max_iter: int = 500) -> dict:
+def collect_optima(env: ShapingRendezvousEnv, seeds, progress: bool = True, max_iter: int = 500,
+                   workers: int = 0, out: str | Path | None = None) -> dict:
     """Observations and expert actions of the NLP optima of the problems of ``seeds`` (only
-    successful solves count; ``max_iter`` bounds the time spent on hard problems)."""
-    from tqdm import tqdm
-
+    successful solves count; ``max_iter`` bounds the time spent on hard problems). The solves run
+    on the sweep runner (:func:`shaping.sweep.solve_transfers`): ``workers`` Dask processes (0:
+    in this process), and with ``out`` a Parquet folder that a second call resumes."""
     from envs import ShapedTask
+    from shaping import SolverOptions
+    from shaping.sweep import solve_transfers
 
-    obs, act, dv = [], [], []
-    for seed in tqdm(list(seeds), desc="NLP optima", disable=not progress):
+    obs, transfers = [], []
+    for seed in seeds:
         o, _ = env.reset(seed=int(seed))
-        task = ShapedTask(env.task.transfer, env.method, env.orders, env.nodes, env.n_app, max_iter=max_iter,
-                          fallback=False)
-        r = task.base.solve()
-        if not r.success:
-            continue
         obs.append(o)
-        act.append(task.encode(task.base, r.x))
-        dv.append(r.delta_v)
-    return {"obs": np.asarray(obs, np.float32), "act": np.asarray(act, np.float32), "delta_v": np.asarray(dv)}
+        transfers.append(env.task.transfer)
+    options = SolverOptions(n_app=env.n_app, max_iter=max_iter, fallback_starts=())
+    df = solve_transfers(transfers, env.method, env.orders, env.nodes, options, out=out, workers=workers,
+                         progress=progress)
+    keep, act, dv = [], [], []
+    for row in df.itertuples():
+        if not row.success:
+            continue
+        task = ShapedTask(transfers[row.point_id], env.method, env.orders, env.nodes, env.n_app, max_iter=max_iter,
+                          fallback=False, version=env.version)
+        keep.append(obs[row.point_id])
+        act.append(task.encode(task.base, np.asarray(row.x, dtype=float)))
+        dv.append(row.delta_v_km_s * 1e3)
+    return {"obs": np.asarray(keep, np.float32), "act": np.asarray(act, np.float32), "delta_v": np.asarray(dv)}
 
 
 def save_dataset(data: dict, path: Path) -> None:

@@ -33,7 +33,8 @@ flight and ``resume`` skips the tasks already stored; the grid is deterministic,
 sweep equals an uninterrupted one.
 
 Public API: :func:`load_sweep`, :func:`run`, :func:`load`, :func:`best`, :func:`plot`,
-:func:`read_catalogue`.
+:func:`read_catalogue`, and :func:`solve_transfers` for a list of problems that is not a grid
+(the agents' behaviour-cloning data).
 """
 
 from __future__ import annotations
@@ -511,9 +512,10 @@ class SweepStoreError(RuntimeError):
 class _Store:
     """The Parquet dataset of one sweep: ``sweep.json`` (the manifest) and one part per task."""
 
-    def __init__(self, out: Path, cfg: SweepConfig, resume: bool) -> None:
+    def __init__(self, out: Path, name: str, fingerprint: str, n_points: int, n_tasks: int, resume: bool,
+                 source: str = "") -> None:
         self.out = out
-        self.cfg = cfg
+        self.n_tasks = n_tasks
         manifest = out / MANIFEST
         if out.exists() and not out.is_dir():
             raise SweepStoreError(f"{out}: exists and is not a folder")
@@ -527,7 +529,7 @@ class _Store:
                 stored = meta["fingerprint"]
             except (ValueError, KeyError, TypeError) as exc:
                 raise SweepStoreError(f"{manifest}: not a sweep manifest ({exc}); choose another --out") from exc
-            if stored != cfg.fingerprint():
+            if stored != fingerprint:
                 raise SweepStoreError(f"{out}: holds the results of another sweep ({meta.get('name')!r}, a different "
                                       "grid or settings); choose another --out")
             if not resume:
@@ -545,8 +547,8 @@ class _Store:
         self.done = self._check_parts()
         if not manifest.is_file():
             write_text(manifest, json.dumps({
-                "name": cfg.name, "fingerprint": cfg.fingerprint(), "source": cfg.source, "points": cfg.n_points,
-                "tasks": len(tasks(cfg)), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                "name": name, "fingerprint": fingerprint, "source": source, "points": n_points,
+                "tasks": n_tasks, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             }, indent=1))
 
     def _check_parts(self) -> set[int]:
@@ -554,7 +556,7 @@ class _Store:
 
         done = set()
         schema = _schema()
-        n_tasks = len(tasks(self.cfg))
+        n_tasks = self.n_tasks
         for p in sorted(self.out.glob("part-*.parquet")):
             m = _PART.match(p.name)
             if not m:
@@ -616,8 +618,8 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     out = Path(out) if out is not None else default_out(cfg)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers: expected a whole number >= 0, got {workers!r}")
-    store = _Store(out, cfg, resume)
     all_tasks = tasks(cfg)
+    store = _Store(out, cfg.name, cfg.fingerprint(), cfg.n_points, len(all_tasks), resume, cfg.source)
     todo = [k for k in range(len(all_tasks)) if k not in store.done]
     n_done_before = sum(len(all_tasks[k]) for k in store.done) * len(cfg.tofs_days)
     try:
@@ -634,8 +636,9 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
             finally:
                 bar.close()
         else:
-            _run_dask(cfg, all_tasks, todo, store, lambda: _Progress(cfg.n_points, n_done_before, progress),
-                      client, workers, scheduler)
+            _run_dask(solve_task, cfg, all_tasks, todo, store,
+                      lambda: _Progress(cfg.n_points, n_done_before, progress), client, workers, scheduler,
+                      cfg.fingerprint())
     except KeyboardInterrupt:
         print(f"interrupted: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
               "run again with --resume to continue", file=sys.stderr)
@@ -645,7 +648,9 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     return out
 
 
-def _run_dask(cfg, all_tasks, todo, store, make_bar, client, workers, scheduler) -> None:
+def _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key: str) -> None:
+    """Run ``fn(payload, task)`` for the tasks ``todo`` on Dask and store each task's rows as it
+    completes."""
     from dask.distributed import Client, LocalCluster, as_completed
 
     own = client is None
@@ -662,9 +667,8 @@ def _run_dask(cfg, all_tasks, todo, store, make_bar, client, workers, scheduler)
               file=sys.stderr)
     bar = make_bar()
     try:
-        cfg_f = client.scatter(cfg, broadcast=True)
-        futures = {client.submit(solve_task, cfg_f, all_tasks[k], key=f"sweep-{cfg.fingerprint()}-{k}", pure=False):
-                   k for k in todo}
+        payload_f = client.scatter(payload, broadcast=True)
+        futures = {client.submit(fn, payload_f, all_tasks[k], key=f"sweep-{key}-{k}", pure=False): k for k in todo}
         for fut in as_completed(futures):
             k = futures[fut]
             rows = fut.result()
@@ -677,6 +681,93 @@ def _run_dask(cfg, all_tasks, todo, store, make_bar, client, workers, scheduler)
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+@dataclass(frozen=True)
+class TransferBatch:
+    """A list of transfers to solve with one shape model and options (:func:`solve_transfers`)."""
+
+    transfers: tuple
+    method: str
+    orders: tuple[int, int, int]
+    nodes: int
+    options: object  # shaping.nlp.SolverOptions
+
+    def fingerprint(self) -> str:
+        desc = [self.method, list(self.orders), self.nodes, repr(self.options)]
+        for tr in self.transfers:
+            desc.append([tr.departure.name, _body_key(tr.departure), tr.arrival.name, _body_key(tr.arrival),
+                         tr.departure_jd, list(tr.tof_days), tr.n_rev, tr.max_accel])
+        return hashlib.sha256(json.dumps(desc, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
+    from .nlp import ShapingProblem, build_shape
+
+    shape = build_shape(batch.method, batch.orders, batch.nodes)
+    rows = []
+    for i in ids:
+        tr = batch.transfers[i]
+        t0 = time.perf_counter()
+        res = ShapingProblem(tr, shape, batch.options).solve()
+        ok = bool(res.success)
+        rows.append({
+            "point_id": i, "target": tr.arrival.name, "method": batch.method, "max_accel_m_s2": tr.max_accel,
+            "n_rev_set": None if tr.n_rev == "auto" else int(tr.n_rev), "departure_jd": tr.departure_jd,
+            "departure_date": jd_to_iso(tr.departure_jd)[:10], "tof_min_days": float(tr.tof_days[0]),
+            "tof_max_days": float(tr.tof_days[1]), "success": ok, "status": int(res.status),
+            "message": str(res.message), "delta_v_km_s": _finite(res.delta_v / 1e3) if ok else None,
+            "tof_days": float(res.tof / DAY), "n_rev": int(res.n_rev), "max_accel_ratio": _finite(res.max_accel_ratio),
+            "max_accel_ratio_dense": _finite(res.max_accel_ratio_dense), "iterations": int(res.nit),
+            "solve_time_s": float(res.solve_time), "wall_time_s": time.perf_counter() - t0, "start": "paper",
+            "x": [float(v) for v in res.x]})
+    return rows
+
+
+def solve_transfers(transfers, method: str, orders, nodes: int, options=None, out: str | Path | None = None,
+                    client=None, workers: int | None = 0, scheduler: str | None = None, resume: bool = False,
+                    points_per_task: int = 16, progress: bool = True):
+    """Solve a list of transfers (one shaping solve each, from the papers' guess) with the sweep
+    runner: Dask when ``workers`` is not 0 or a ``client``/``scheduler`` is given, rows in the
+    sweep's Parquet layout in ``out`` (resumable, as :func:`run`) or, without ``out``, only
+    returned. Returns the DataFrame of the rows, in the order of ``transfers``. The agents'
+    behaviour-cloning data and any list of problems that is not a grid use it."""
+    import tempfile
+
+    from .nlp import SolverOptions
+
+    batch = TransferBatch(tuple(transfers), method, tuple(orders), int(nodes), options or SolverOptions())
+    if not batch.transfers:
+        raise ValueError("transfers: the list is empty")
+    ids = list(range(len(batch.transfers)))
+    all_tasks = [ids[i:i + points_per_task] for i in range(0, len(ids), points_per_task)]
+    tmp = None
+    if out is None:
+        tmp = tempfile.TemporaryDirectory()
+        out = Path(tmp.name) / "transfers"
+    out = Path(out)
+    try:
+        store = _Store(out, "transfers", batch.fingerprint(), len(ids), len(all_tasks), resume)
+        todo = [k for k in range(len(all_tasks)) if k not in store.done]
+        done_before = sum(len(all_tasks[k]) for k in store.done)
+        if client is None and scheduler is None and workers == 0:
+            bar = _Progress(len(ids), done_before, progress)
+            try:
+                for k in todo:
+                    rows = _solve_transfers_task(batch, all_tasks[k])
+                    store.write(k, rows)
+                    store.done.add(k)
+                    bar.update(rows)
+            finally:
+                bar.close()
+        elif todo:
+            _run_dask(_solve_transfers_task, batch, all_tasks, todo, store,
+                      lambda: _Progress(len(ids), done_before, progress), client, workers, scheduler,
+                      batch.fingerprint())
+        return load(out)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
 
 
 class _Progress:

@@ -241,3 +241,29 @@ max_accel_m_s2 = [3e-4]
     assert list(df["target"]) == [b.name for b in cfg.targets[:3]]
     assert (out / "targets.png").is_file() == bool(df["success"].any())
     assert json.loads((out / "sweep.json").read_text())["points"] == 3
+
+
+def test_solve_transfers_runs_a_list_on_the_runner(tmp_path):
+    from dataclasses import replace
+
+    from shaping import ShapingProblem, SolverOptions, build_shape, load_scenario
+
+    base = load_scenario("earth-mars").transfer
+    transfers = [replace(base, departure_jd=base.departure_jd + d) for d in (0.0, 10.0, 20.0)]
+    opts = SolverOptions(n_app=100, max_iter=300, fallback_starts=())
+    df = sweep.solve_transfers(transfers, "bezier", (6, 6, 5), 30, opts, out=tmp_path / "t", progress=False,
+                               points_per_task=2)
+    direct = [ShapingProblem(t, build_shape("bezier", (6, 6, 5), 30), opts).solve() for t in transfers]
+    assert list(df["point_id"]) == [0, 1, 2]
+    for row, r in zip(df.itertuples(), direct, strict=True):
+        assert row.success == r.success and row.iterations == r.nit
+        np.testing.assert_allclose(row.x, r.x, rtol=1e-12)
+    # stored: a second call resumes and solves nothing; another list in that folder is refused
+    again = sweep.solve_transfers(transfers, "bezier", (6, 6, 5), 30, opts, out=tmp_path / "t", progress=False,
+                                  points_per_task=2, resume=True)
+    assert comparable(again).equals(comparable(df))
+    with pytest.raises(sweep.SweepStoreError, match="another sweep"):
+        sweep.solve_transfers(transfers[:2], "bezier", (6, 6, 5), 30, opts, out=tmp_path / "t", progress=False,
+                              resume=True)
+    with pytest.raises(ValueError, match="transfers"):
+        sweep.solve_transfers([], "bezier", (6, 6, 5), 30)
