@@ -457,7 +457,8 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
                 starts.append(("paper", None))
                 res, start, iters = solve_point(tr, shape, opts, starts, cfg)
                 prev = res.x if res.success else None
-            rows.append(_row(cfg, col, col.first_id + i, tof, res, start, iters, time.perf_counter() - t0))
+            rows.append(_row(col.first_id + i, target.name, col.method, col.limit, col.n_rev, col.departure_jd, tof,
+                             res, start, iters, time.perf_counter() - t0))
     return rows
 
 
@@ -474,13 +475,14 @@ def _finite(v) -> float | None:
     return float(v) if v is not None and math.isfinite(v) else None
 
 
-def _row(cfg, col, pid, tof, res, start, iters, wall) -> dict:
+def _row(pid: int, target: str, method: str, limit, n_rev, jd: float, tof, res, start: str, iters: int,
+         wall: float) -> dict:
+    """One stored point: its inputs, the outcome and the decision vector (the Parquet schema)."""
     ok = bool(res.success)
     return {
-        "point_id": pid, "target": cfg.targets[col.target].name, "method": col.method,
-        "max_accel_m_s2": col.limit, "n_rev_set": None if col.n_rev == "auto" else int(col.n_rev),
-        "departure_jd": col.departure_jd, "departure_date": jd_to_iso(col.departure_jd)[:10],
-        "tof_min_days": float(tof[0]), "tof_max_days": float(tof[1]),
+        "point_id": pid, "target": target, "method": method, "max_accel_m_s2": limit,
+        "n_rev_set": None if n_rev == "auto" else int(n_rev), "departure_jd": jd,
+        "departure_date": jd_to_iso(jd)[:10], "tof_min_days": float(tof[0]), "tof_max_days": float(tof[1]),
         "success": ok, "status": int(res.status), "message": str(res.message),
         "delta_v_km_s": _finite(res.delta_v / 1e3) if ok else None,
         "tof_days": float(res.tof / DAY), "n_rev": int(res.n_rev),
@@ -620,25 +622,10 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
         raise ValueError(f"workers: expected a whole number >= 0, got {workers!r}")
     all_tasks = tasks(cfg)
     store = _Store(out, cfg.name, cfg.fingerprint(), cfg.n_points, len(all_tasks), resume, cfg.source)
-    todo = [k for k in range(len(all_tasks)) if k not in store.done]
-    n_done_before = sum(len(all_tasks[k]) for k in store.done) * len(cfg.tofs_days)
+    done_before = sum(len(all_tasks[k]) for k in store.done) * len(cfg.tofs_days)
     try:
-        if not todo:
-            pass
-        elif client is None and workers == 0:
-            bar = _Progress(cfg.n_points, n_done_before, progress)
-            try:
-                for k in todo:
-                    rows = solve_task(cfg, all_tasks[k])
-                    store.write(k, rows)
-                    store.done.add(k)
-                    bar.update(rows)
-            finally:
-                bar.close()
-        else:
-            _run_dask(solve_task, cfg, all_tasks, todo, store,
-                      lambda: _Progress(cfg.n_points, n_done_before, progress), client, workers, scheduler,
-                      cfg.fingerprint())
+        _execute(solve_task, cfg, all_tasks, store, cfg.n_points, done_before, progress, client, workers, scheduler,
+                 cfg.fingerprint())
     except KeyboardInterrupt:
         print(f"interrupted: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
               "run again with --resume to continue", file=sys.stderr)
@@ -646,6 +633,29 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     if plots:
         plot(out)
     return out
+
+
+def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, client, workers, scheduler,
+             key: str) -> None:
+    """Run ``fn(payload, task)`` for every task not yet in ``store`` (in this process when
+    ``workers == 0`` and no client or scheduler is given, else on Dask) and store each task's rows
+    as it completes, with the progress bar."""
+    todo = [k for k in range(len(all_tasks)) if k not in store.done]
+    if not todo:
+        return
+    make_bar = lambda: _Progress(n_points, done_before, progress)  # noqa: E731
+    if client is None and scheduler is None and workers == 0:
+        bar = make_bar()
+        try:
+            for k in todo:
+                rows = fn(payload, all_tasks[k])
+                store.write(k, rows)
+                store.done.add(k)
+                bar.update(rows)
+        finally:
+            bar.close()
+        return
+    _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key)
 
 
 def _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key: str) -> None:
@@ -710,17 +720,8 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
         tr = batch.transfers[i]
         t0 = time.perf_counter()
         res = ShapingProblem(tr, shape, batch.options).solve()
-        ok = bool(res.success)
-        rows.append({
-            "point_id": i, "target": tr.arrival.name, "method": batch.method, "max_accel_m_s2": tr.max_accel,
-            "n_rev_set": None if tr.n_rev == "auto" else int(tr.n_rev), "departure_jd": tr.departure_jd,
-            "departure_date": jd_to_iso(tr.departure_jd)[:10], "tof_min_days": float(tr.tof_days[0]),
-            "tof_max_days": float(tr.tof_days[1]), "success": ok, "status": int(res.status),
-            "message": str(res.message), "delta_v_km_s": _finite(res.delta_v / 1e3) if ok else None,
-            "tof_days": float(res.tof / DAY), "n_rev": int(res.n_rev), "max_accel_ratio": _finite(res.max_accel_ratio),
-            "max_accel_ratio_dense": _finite(res.max_accel_ratio_dense), "iterations": int(res.nit),
-            "solve_time_s": float(res.solve_time), "wall_time_s": time.perf_counter() - t0, "start": "paper",
-            "x": [float(v) for v in res.x]})
+        rows.append(_row(i, tr.arrival.name, batch.method, tr.max_accel, tr.n_rev, tr.departure_jd, tr.tof_days, res,
+                         "paper", res.nit, time.perf_counter() - t0))
     return rows
 
 
@@ -748,22 +749,9 @@ def solve_transfers(transfers, method: str, orders, nodes: int, options=None, ou
     out = Path(out)
     try:
         store = _Store(out, "transfers", batch.fingerprint(), len(ids), len(all_tasks), resume)
-        todo = [k for k in range(len(all_tasks)) if k not in store.done]
         done_before = sum(len(all_tasks[k]) for k in store.done)
-        if client is None and scheduler is None and workers == 0:
-            bar = _Progress(len(ids), done_before, progress)
-            try:
-                for k in todo:
-                    rows = _solve_transfers_task(batch, all_tasks[k])
-                    store.write(k, rows)
-                    store.done.add(k)
-                    bar.update(rows)
-            finally:
-                bar.close()
-        elif todo:
-            _run_dask(_solve_transfers_task, batch, all_tasks, todo, store,
-                      lambda: _Progress(len(ids), done_before, progress), client, workers, scheduler,
-                      batch.fingerprint())
+        _execute(_solve_transfers_task, batch, all_tasks, store, len(ids), done_before, progress, client, workers,
+                 scheduler, batch.fingerprint())
         return load(out)
     finally:
         if tmp is not None:
