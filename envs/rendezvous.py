@@ -303,13 +303,9 @@ class ShapingRendezvousEnv(gym.Env):
                  task: TaskDistribution | dict | None = None, dv_scale_km_s: float = 10.0,
                  penalty: float = 1.0, invalid_reward: float = 20.0, version: int = 0) -> None:
         super().__init__()
-        if version not in ACTION_MAPS:
-            raise ValueError(f"version: expected one of {sorted(ACTION_MAPS)}, got {version!r}")
         self.version = version
         if orders is None:
             orders = family_spec(method).default_orders
-        if dv_scale_km_s <= 0 or penalty < 0 or invalid_reward <= 0:
-            raise ValueError("dv_scale_km_s and invalid_reward must be > 0 and penalty >= 0")
         self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
         self.task_distribution = TaskDistribution.from_dict(task)
         self.dv_scale = dv_scale_km_s * 1e3

@@ -55,6 +55,8 @@ class Engine:
                  dv_scale_km_s: float, penalty: float, invalid_reward: float, version: int = 0) -> None:
         if dv_scale_km_s <= 0 or penalty < 0 or invalid_reward <= 0:
             raise ValueError("dv_scale_km_s and invalid_reward must be > 0 and penalty >= 0")
+        if version not in ACTION_MAPS:
+            raise ValueError(f"version: expected one of {sorted(ACTION_MAPS)}, got {version!r}")
         self.shape = build_shape(method, tuple(orders), int(nodes))
         self.kernel = BatchShape(self.shape, int(n_app))
         self._hinv = [hinv for _, hinv in deviation_maps(self.shape)]
@@ -213,8 +215,6 @@ class BatchedRendezvousEnv(VectorEnv):
                              f"got {self.task_distribution.kind!r}")
         self.num_envs = num_envs
         self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
-        if version not in ACTION_MAPS:
-            raise ValueError(f"version: expected one of {sorted(ACTION_MAPS)}, got {version!r}")
         self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
                              penalty, invalid_reward, version)
         self.shape = self.engine.shape
