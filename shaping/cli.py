@@ -218,6 +218,16 @@ def cmd_refine(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from . import sweep
 
+    try:
+        return _sweep(args, sweep)
+    except (sweep.SweepStoreError, sweep.MissingExtraError) as exc:
+        print(f"shaping: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+def _sweep(args: argparse.Namespace, sweep) -> int:
     if args.summary:
         print(sweep.summary(args.summary, top=args.top))
         return 0
@@ -229,14 +239,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers: expected a whole number >= 0, got {args.workers}")
     cfg = sweep.load_sweep(args.config)
-    try:
-        out = sweep.run(cfg, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                        progress=not args.no_progress, plots=not args.no_plots)
-    except sweep.SweepStoreError as exc:
-        print(f"shaping: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    out = sweep.run(cfg, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                    progress=not args.no_progress, plots=not args.no_plots)
     if args.refine:
         sweep.refine_best(out, cfg, args.refine)
     print(sweep.summary(out, top=args.top))

@@ -592,6 +592,21 @@ _OUTPUTS = {"contour.png", "porkchop.png", "targets.png", "refined.json"}
 
 
 # ---------------------------------------------------------------------------- running
+class MissingExtraError(ImportError):
+    """A sweep needs the ``sweep`` extra (Dask, pyarrow, pandas, tqdm)."""
+
+
+def require_extra(dask: bool = False) -> None:
+    """Raise :class:`MissingExtraError` with the install command when a package of the extra is missing."""
+    import importlib.util
+
+    names = ["pyarrow", "pandas", "tqdm"] + (["distributed"] if dask else [])
+    missing = [n for n in names if importlib.util.find_spec(n) is None]
+    if missing:
+        raise MissingExtraError(f"sweep: needs {', '.join(missing)}; install them with "
+                           "pip install 'lowthrust-shaping[sweep]' (or pip install -e \".[sweep]\")")
+
+
 def default_out(cfg: SweepConfig) -> Path:
     return Path("out") / "sweeps" / cfg.name
 
@@ -617,6 +632,7 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     """
     if not isinstance(cfg, SweepConfig):
         cfg = load_sweep(cfg)
+    require_extra(dask=client is not None or scheduler is not None or workers != 0)
     out = Path(out) if out is not None else default_out(cfg)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers: expected a whole number >= 0, got {workers!r}")
@@ -737,6 +753,7 @@ def solve_transfers(transfers, method: str, orders, nodes: int, options=None, ou
 
     from .nlp import SolverOptions
 
+    require_extra(dask=client is not None or scheduler is not None or workers != 0)
     batch = TransferBatch(tuple(transfers), method, tuple(orders), int(nodes), options or SolverOptions())
     if not batch.transfers:
         raise ValueError("transfers: the list is empty")
@@ -781,6 +798,7 @@ class _Progress:
 def load(out: str | Path):
     """The stored points of a sweep folder as a pandas DataFrame, one row per point, ordered by
     ``point_id`` (raises :class:`SweepStoreError` on a damaged part)."""
+    require_extra()
     import pandas as pd
     import pyarrow.parquet as pq
 
