@@ -267,3 +267,15 @@ def test_solve_transfers_runs_a_list_on_the_runner(tmp_path):
                               resume=True)
     with pytest.raises(ValueError, match="transfers"):
         sweep.solve_transfers([], "bezier", (6, 6, 5), 30)
+
+
+def test_missing_extra_is_a_clear_error(monkeypatch, capsys):
+    import importlib.util
+
+    from shaping.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pyarrow" else real(name, *a))
+    assert main(["sweep", "earth-mars-window", "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "pyarrow" in err and "lowthrust-shaping[sweep]" in err
