@@ -1,0 +1,87 @@
+"""How solvable the environments' default task distribution is: held-out problems (seeds from
+10^9) solved by the revolution search (`shaping.revolutions.search`, Bezier 12/12/8 on 90 nodes,
+500 iterations per start), with the distribution's time-of-flight window (0.8-1.6 x T_APP of
+eq. (17) of Fan et al., which ignores the plane change) and, as an experiment, the same window
+with T_APP from the Edelbaum delta-V including the inclination. Writes the `task-feasibility`
+section of docs/benchmarks.md.
+
+    python benchmarks/task_feasibility.py [--n 100] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import replace
+from multiprocessing import Pool
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _report import markdown_table, update_section  # noqa: E402
+
+HELD_OUT = 10**9
+WINDOWS = ("T_APP (Hohmann, eq. (17))", "T_APP from Edelbaum with the plane change")
+
+
+def edelbaum_delta_v(r1: float, r2: float, di: float) -> float:
+    """Edelbaum's delta-V between circular orbits of radii r1, r2 (canonical) with a plane change di (rad)."""
+    v1, v2 = r1 ** -0.5, r2 ** -0.5
+    return math.sqrt(v1 * v1 + v2 * v2 - 2.0 * v1 * v2 * math.cos(math.pi / 2.0 * di))
+
+
+def job(args):
+    from envs import TaskDistribution
+    from shaping import SolverOptions, build_shape
+    from shaping.constants import ACC_U, DAY, TU, VU
+    from shaping.revolutions import search
+
+    k, window = args
+    tr = TaskDistribution().sample(np.random.default_rng(HELD_OUT + k))
+    if window == 1:
+        t = max(2.0 * edelbaum_delta_v(1.0, tr.arrival.a, tr.arrival.inc) / (tr.max_accel / ACC_U) * TU / DAY, 150.0)
+        tr = replace(tr, tof_days=(0.8 * t, 1.6 * t))
+    budget = tr.max_accel * tr.tof_days[1] * DAY / 1e3  # km/s that a_max x T_max can give
+    need = edelbaum_delta_v(1.0, tr.arrival.a, tr.arrival.inc) * VU / 1e3  # km/s
+    t0 = time.perf_counter()
+    r = search(tr, build_shape("bezier", (12, 12, 8), 90), SolverOptions(n_app=300, max_iter=500))
+    return window, bool(r.success), time.perf_counter() - t0, need > budget
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    with Pool(args.workers) as pool:
+        res = pool.map(job, [(k, w) for w in range(len(WINDOWS)) for k in range(args.n)])
+    rows = []
+    for w, label in enumerate(WINDOWS):
+        rr = [r for r in res if r[0] == w]
+        ok = sum(r[1] for r in rr)
+        rows.append([label, f"{ok}/{len(rr)} ({100 * ok / len(rr):.0f} %)", f"{sum(r[3] for r in rr)}",
+                     f"{np.median([r[2] for r in rr]):.1f}"])
+        print(rows[-1], flush=True)
+    body = ("## Task distribution: how many problems are solvable\n\n"
+            f"`python benchmarks/task_feasibility.py --n {args.n}` (the default task distribution of the environments, "
+            f"held-out seeds {HELD_OUT}+, each problem solved by the revolution search: Bezier 12/12/8 on 90 nodes, "
+            "500 iterations per start, fallback starts; `over budget`: problems whose Edelbaum delta-V with the "
+            "plane change exceeds a_max x TOF_max, unsolvable by any method). The multistart oracle of issue 11 is "
+            "not built; the search is the best single solver here.\n\n"
+            + markdown_table(["TOF window", "solved by the revolution search", "over budget", "median time [s]"],
+                             rows))
+    if not args.no_write:
+        print(f"wrote {update_section('task-feasibility', body)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
