@@ -647,7 +647,11 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
               "run again with --resume to continue", file=sys.stderr)
         raise
     if plots:
-        plot(out)
+        try:
+            plot(out)
+        except Exception as exc:  # a picture must not cost the stored results
+            print(f"sweep: the plots failed ({type(exc).__name__}: {exc}); the results are stored in {out}",
+                  file=sys.stderr)
     return out
 
 
@@ -922,10 +926,13 @@ def plot(out: str | Path) -> list[Path]:
             fig, ax = plt.subplots(figsize=(10, 5.5))
             if kind == "dv":
                 finite = dv[np.isfinite(dv)]
-                if finite.size:
-                    levels = np.linspace(finite.min(), np.percentile(finite, 95), 21)
-                    cs = ax.contourf(X, Y, np.ma.masked_invalid(dv), levels=levels, extend="max", cmap="viridis")
+                if finite.size >= 3:
+                    cs = ax.contourf(X, Y, np.ma.masked_invalid(dv), levels=_levels(finite, 95, 21), extend="max",
+                                     cmap="viridis")
                     fig.colorbar(cs, ax=ax, label="delta-V [km/s] (best revolution class)")
+                elif finite.size:  # too few feasible points for a contour: mark them
+                    sc = ax.scatter(X[np.isfinite(dv)], Y[np.isfinite(dv)], c=finite, cmap="viridis")
+                    fig.colorbar(sc, ax=ax, label="delta-V [km/s] (best revolution class)")
                 ax.set_title(f"delta-V contour, {title}")
             else:
                 classes = np.unique(cls[np.isfinite(cls)]).astype(int)
@@ -939,9 +946,9 @@ def plot(out: str | Path) -> list[Path]:
                     cb = fig.colorbar(pm, ax=ax, ticks=range(classes.size), label="best N_rev")
                     cb.ax.set_yticklabels([str(c) for c in classes])
                     finite = dv[np.isfinite(dv)]
-                    if finite.size > 3:
-                        cl = ax.contour(X, Y, np.ma.masked_invalid(dv), levels=np.linspace(
-                            finite.min(), np.percentile(finite, 90), 8), colors="k", linewidths=0.6)
+                    if finite.size > 3 and np.ptp(finite) > 0:
+                        cl = ax.contour(X, Y, np.ma.masked_invalid(dv), levels=_levels(finite, 90, 8), colors="k",
+                                        linewidths=0.6)
                         ax.clabel(cl, fmt="%.1f", fontsize=7)
                 ax.set_title(f"porkchop: best revolution class and delta-V [km/s], {title}")
             if bad.any():
@@ -970,6 +977,15 @@ def plot(out: str | Path) -> list[Path]:
             files.append(_save(fig, out / "targets.png"))
             plt.close(fig)
     return files
+
+
+def _levels(values: np.ndarray, upper_percentile: float, n: int) -> np.ndarray:
+    """Increasing contour levels from the smallest value to a percentile (a small span when the
+    values are all equal)."""
+    lo, hi = float(np.min(values)), float(np.percentile(values, upper_percentile))
+    if not hi > lo:
+        hi = lo + max(1e-3, 1e-3 * abs(lo))
+    return np.linspace(lo, hi, n)
 
 
 def _save(fig, path: Path) -> Path:

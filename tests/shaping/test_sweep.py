@@ -279,3 +279,20 @@ def test_missing_extra_is_a_clear_error(monkeypatch, capsys):
     assert main(["sweep", "earth-mars-window", "--workers", "0"]) == 2
     err = capsys.readouterr().err
     assert "pyarrow" in err and "lowthrust-shaping[sweep]" in err
+
+
+def test_plots_with_one_feasible_point(tmp_path):
+    """A grid with a single feasible point still draws (a mark instead of a contour)."""
+    store = sweep._Store(tmp_path / "one", "one", "f" * 16, 4, 1, resume=False)
+    rows = []
+    for pid, (jd, tof) in enumerate([(2461000.5, 500.0), (2461000.5, 700.0), (2461050.5, 500.0), (2461050.5, 700.0)]):
+        ok = pid == 3
+        rows.append({"point_id": pid, "target": "eros", "method": "bezier", "max_accel_m_s2": 2e-4, "n_rev_set": 1,
+                     "departure_jd": jd, "departure_date": sweep.jd_to_iso(jd)[:10], "tof_min_days": tof,
+                     "tof_max_days": tof, "success": ok, "status": 0 if ok else 2, "message": "m",
+                     "delta_v_km_s": 10.3 if ok else None, "tof_days": tof, "n_rev": 1, "max_accel_ratio": 1.0,
+                     "max_accel_ratio_dense": 1.0, "iterations": 50, "solve_time_s": 0.1, "wall_time_s": 0.1,
+                     "start": "paper", "x": [0.0, 1.0]})
+    store.write(0, rows)
+    files = sweep.plot(tmp_path / "one")
+    assert {f.name for f in files} == {"contour.png", "porkchop.png"}
