@@ -131,6 +131,7 @@ class ShapeModel:
             self._slices.append(slice(start, start + n))
             start += n
         self._blocks = self._matrices(self.nodes)
+        self._grids: dict[bytes, list[_Block]] = {}  # matrices at other time grids, by their bytes
 
     @property
     def method(self) -> str:
@@ -147,6 +148,20 @@ class ShapeModel:
             blocks.append(_Block(tuple(g for g, _ in gh), tuple(h for _, h in gh)))
         return blocks
 
+    #: Other time grids whose matrices are kept (the dense check's grid, the plots' samples).
+    GRID_CACHE = 4
+
+    def _grid(self, tau: np.ndarray) -> list[_Block]:
+        """The matrices at ``tau``, computed once per grid (a solve's dense check and a result's
+        sampling reuse the same grids)."""
+        key = tau.tobytes()
+        blocks = self._grids.get(key)
+        if blocks is None:
+            if len(self._grids) >= self.GRID_CACHE:
+                self._grids.pop(next(iter(self._grids)))
+            blocks = self._grids[key] = self._matrices(tau)
+        return blocks
+
     def split(self, X):
         """``(X_r, X_theta, X_z)`` views of a free-coefficient vector."""
         return tuple(X[s] for s in self._slices)
@@ -157,7 +172,7 @@ class ShapeModel:
         ``conditions`` is the output of :meth:`shaping.boundary.BoundaryModel.tau_conditions`.
         With ``ops=CASADI`` the result is a CasADi expression of symbolic conditions and X.
         """
-        blocks = self._blocks if tau is None else self._matrices(np.atleast_1d(np.asarray(tau, float)))
+        blocks = self._blocks if tau is None else self._grid(np.atleast_1d(np.asarray(tau, float)))
         out = []
         for blk, b, Xc in zip(blocks, conditions, self.split(X), strict=True):
             if ops.symbolic:
