@@ -308,9 +308,6 @@ class ShapingRendezvousEnv(gym.Env):
             orders = family_spec(method).default_orders
         self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
         self.task_distribution = TaskDistribution.from_dict(task)
-        self.dv_scale = dv_scale_km_s * 1e3
-        self.penalty = penalty
-        self.invalid_reward = invalid_reward
         from .vector import Engine
 
         self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
@@ -321,6 +318,19 @@ class ShapingRendezvousEnv(gym.Env):
         self.transfer: Transfer | None = None
         self._task: ShapedTask | None = None
         self._batch = None
+
+    @property
+    def dv_scale(self) -> float:
+        """The v0 reward's delta-V scale (m/s), kept by the engine."""
+        return self.engine.dv_scale
+
+    @property
+    def penalty(self) -> float:
+        return self.engine.penalty
+
+    @property
+    def invalid_reward(self) -> float:
+        return self.engine.invalid_reward
 
     def new_task(self, transfer: Transfer) -> ShapedTask:
         return ShapedTask(transfer, self.method, self.orders, self.nodes, self.n_app, version=self.version)

@@ -435,10 +435,13 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
     from .revolutions import search
 
     rows = []
+    models: dict[str, tuple] = {}  # per method: the shape model and options, built once per task
     for col in task:
-        sc = cfg.scenario.shape_config(col.method)
-        shape = build_shape(col.method, sc.orders, sc.nodes)
-        opts = _options(cfg, col.method, cfg.max_iter)
+        if col.method not in models:
+            sc = cfg.scenario.shape_config(col.method)
+            models[col.method] = (build_shape(col.method, sc.orders, sc.nodes),
+                                  _options(cfg, col.method, cfg.max_iter))
+        shape, opts = models[col.method]
         target = cfg.targets[col.target]
         prev = None
         for i, tof in enumerate(cfg.tofs_days):
