@@ -2,8 +2,15 @@
 
 ``shaping-rl train CONFIG.yaml [--out DIR] [--resume CHECKPOINT.zip]``
     pretrain by behaviour cloning on NLP optima (if configured) and train with SB3.
-``shaping-rl evaluate [MODEL] [--n 200] [--out FILE.json]``
-    on held-out problems: the prior alone, the NLP from the prior and from the papers' guess.
+``shaping-rl train-basin [--n 800] [--workers N] [--labels DIR] [--out PRIOR.pt]``
+    label training problems with the multistart oracle (sweep runner, resumable) and train the
+    basin-choosing prior (:mod:`agents.basin`).
+``shaping-rl evaluate [MODEL.pt] [--n 300] [--seed-offset S] [--workers N] [--cache DIR] [--json]``
+    the honest arms on held-out problems: papers' start, with fallback starts, the revolution
+    search, the prior's top-1 and top-3 starts, the oracle.
+``shaping-rl evaluate-warm [MODEL.zip] [--n 200] [--out FILE.json]``
+    the SB3 warm start on held-out problems: the prior alone, the NLP from the prior and from
+    the papers' guess.
 ``shaping-rl solve SCENARIO [--model MODEL] [--json]``
     the output of ``shaping solve --json`` plus ``warm_start``.
 """
@@ -29,7 +36,8 @@ def evaluate_prior(prior, n: int, seed0: int, progress: bool = True, guard: bool
 
     from envs import TaskDistribution
 
-    dist = TaskDistribution.from_dict(prior.meta.get("env_kwargs", {}).get("task"))
+    version = int(str(prior.meta.get("env_id", "v0"))[-1])
+    dist = TaskDistribution.from_dict(prior.meta.get("env_kwargs", {}).get("task"), version)
     rows = []
     for k in tqdm(range(n), desc="held-out problems", disable=not progress):
         rng = np.random.default_rng(seed0 + k)
@@ -103,7 +111,7 @@ def cmd_train(args) -> int:
     return 0
 
 
-def cmd_evaluate(args) -> int:
+def cmd_evaluate_warm(args) -> int:
     from .train import HELD_OUT_SEED0
     from .warmstart import LearnedPrior
 
@@ -114,6 +122,55 @@ def cmd_evaluate(args) -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(s, indent=1, allow_nan=False))
         print(f"wrote {args.out}")
+    return 0
+
+
+def arms_table(s: dict) -> str:
+    """The arms of :func:`agents.basin.evaluate_arms` as a text table."""
+    def f(v, spec):
+        return "n/a" if v is None else format(v, spec)
+
+    lines = [f"held-out problems {s['n']} (seeds {s['seed0']}+), oracle-solvable {s['solvable_rate']:.1%}, "
+             f"solvable AUC of the prior {f(s['solvable_auc'], '.3f')}",
+             f"{'arm':<16}{'success':>9}{'of solvable':>13}{'solves':>8}{'iterations':>12}{'wall/problem':>14}"
+             f"{'dV gap':>10}"]
+    for name, a in s["arms"].items():
+        lines.append(f"{name:<16}{a['success_rate']:>9.1%}{f(a['success_rate_oracle_solvable'], '.1%'):>13}"
+                     f"{a['mean_solves']:>8.2f}{a['total_iterations']:>12d}{a['wall_time_s']:>13.2f}s"
+                     f"{f(a['median_dv_gap_km_s'], '+.4f'):>10}")
+    return "\n".join(lines)
+
+
+def cmd_evaluate(args) -> int:
+    from shaping.io import clean_json, write_json
+
+    from .basin import BasinPrior, evaluate_arms
+    from .train import HELD_OUT_SEED0
+
+    if args.n < 1:
+        raise ValueError(f"--n: need at least one problem, got {args.n}")
+    prior = BasinPrior.load(args.model)
+    s = clean_json(evaluate_arms(prior, args.n, HELD_OUT_SEED0 + args.seed_offset, workers=args.workers,
+                                 progress=not args.no_progress and not args.json, cache=args.cache))
+    if args.out:
+        write_json(args.out, s)
+    print(json.dumps(s, allow_nan=False) if args.json else arms_table(s))
+    return 0
+
+
+def cmd_train_basin(args) -> int:
+    from .basin import TRAIN_SEED0, fit, label_arrays, observations, oracle_rows, sample_transfers, shipped_basin_path
+
+    if args.n < 10:
+        raise ValueError(f"--n: need at least 10 training problems, got {args.n}")
+    transfers = sample_transfers(args.n, TRAIN_SEED0)
+    df = oracle_rows(transfers, args.labels, workers=args.workers, progress=not args.no_progress,
+                     resume=args.labels is not None)
+    lab = label_arrays(df, args.n)
+    prior = fit(observations(transfers), lab, meta={"train_seed0": TRAIN_SEED0,
+                                                    "train_solvable_rate": float(lab["solvable"].mean())})
+    path = prior.save(args.out or shipped_basin_path())
+    print(f"trained on {args.n} problems ({lab['solvable'].mean():.1%} solvable by the oracle); saved {path}")
     return 0
 
 
@@ -160,7 +217,24 @@ def main(argv: list[str] | None = None) -> int:
     pt.add_argument("--resume", help="a checkpoint .zip to continue from")
     pt.add_argument("--no-progress", action="store_true")
     pt.set_defaults(func=cmd_train)
-    pe = sub.add_parser("evaluate", help="evaluate a prior on held-out problems")
+    pb = sub.add_parser("train-basin", help="label problems with the multistart oracle and train the basin prior")
+    pb.add_argument("--n", type=int, default=800, help="training problems (seeds from 0)")
+    pb.add_argument("--workers", type=int, default=0, help="Dask worker processes (0: in this process)")
+    pb.add_argument("--labels", help="keep the oracle's rows in this folder (resumable)")
+    pb.add_argument("--out", help="the prior file (default: the shipped one)")
+    pb.add_argument("--no-progress", action="store_true")
+    pb.set_defaults(func=cmd_train_basin)
+    pa = sub.add_parser("evaluate", help="every arm on held-out problems (basin prior vs baselines and the oracle)")
+    pa.add_argument("model", nargs="?", help="basin prior .pt (default: the shipped one)")
+    pa.add_argument("--n", type=int, default=300)
+    pa.add_argument("--seed-offset", type=int, default=0, help="first held-out seed offset")
+    pa.add_argument("--workers", type=int, default=0, help="Dask worker processes (0: in this process)")
+    pa.add_argument("--cache", help="keep every arm's rows in this folder (resumable)")
+    pa.add_argument("--json", action="store_true", help="print the JSON object only")
+    pa.add_argument("--out", help="also write the JSON here")
+    pa.add_argument("--no-progress", action="store_true")
+    pa.set_defaults(func=cmd_evaluate)
+    pe = sub.add_parser("evaluate-warm", help="evaluate an SB3 warm-start prior on held-out problems")
     pe.add_argument("model", nargs="?", help="model .zip (default: the shipped prior)")
     pe.add_argument("--n", type=int, default=200)
     pe.add_argument("--offset", type=int, default=0, help="first held-out seed offset")
@@ -168,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     pe.add_argument("--no-progress", action="store_true")
     pe.add_argument("--max-iter", type=int, default=500, help="IPOPT iteration limit of both starts")
     pe.add_argument("--no-fallback", action="store_true", help="no fallback starts for either start")
-    pe.set_defaults(func=cmd_evaluate)
+    pe.set_defaults(func=cmd_evaluate_warm)
     ps = sub.add_parser("solve", help="solve a scenario warm-started from a prior")
     ps.add_argument("scenario")
     ps.add_argument("--model")

@@ -11,7 +11,6 @@ section of docs/benchmarks.md.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time
@@ -31,20 +30,15 @@ HELD_OUT = 10**9
 WINDOWS = ("T_APP (Hohmann, eq. (17))", "T_APP from Edelbaum with the plane change")
 
 
-def edelbaum_delta_v(r1: float, r2: float, di: float) -> float:
-    """Edelbaum's delta-V between circular orbits of radii r1, r2 (canonical) with a plane change di (rad)."""
-    v1, v2 = r1 ** -0.5, r2 ** -0.5
-    return math.sqrt(v1 * v1 + v2 * v2 - 2.0 * v1 * v2 * math.cos(math.pi / 2.0 * di))
-
-
 def job(args):
     from envs import TaskDistribution
     from shaping import SolverOptions, build_shape
+    from shaping.boundary import edelbaum_delta_v
     from shaping.constants import ACC_U, DAY, TU, VU
     from shaping.revolutions import search
 
     k, window = args
-    tr = TaskDistribution().sample(np.random.default_rng(HELD_OUT + k))
+    tr = TaskDistribution.from_dict(None, 0).sample(np.random.default_rng(HELD_OUT + k))
     if window == 1:
         t = max(2.0 * edelbaum_delta_v(1.0, tr.arrival.a, tr.arrival.inc) / (tr.max_accel / ACC_U) * TU / DAY, 150.0)
         tr = replace(tr, tof_days=(0.8 * t, 1.6 * t))

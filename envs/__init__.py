@@ -20,7 +20,8 @@ from .vector import BatchedRendezvousEnv
 __all__ = ["BatchedRendezvousEnv", "ShapedTask", "ShapingRendezvousEnv", "TaskDistribution", "ENV_IDS", "reward"]
 
 ENV_IDS = ("shaping/BezierRendezvous-v0", "shaping/FourierRendezvous-v0",
-           "shaping/BezierRendezvous-v1", "shaping/FourierRendezvous-v1")
+           "shaping/BezierRendezvous-v1", "shaping/FourierRendezvous-v1",
+           "shaping/BezierRendezvous-v2", "shaping/FourierRendezvous-v2")
 
 for _id in ENV_IDS:
     if _id not in gymnasium.registry:

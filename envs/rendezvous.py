@@ -19,9 +19,11 @@ from shaping.constants import R_MIN, TU
 from shaping.families import family_spec
 from shaping.status import LIMIT_TOL, within_limit
 
-from .tasks import TaskDistribution
+from .tasks import TaskDistribution, budget_ratio
 
-OBS_DIM = 29
+#: Observation size per environment version (version 2 adds the feasibility feature).
+OBS_DIMS = {0: 29, 1: 29, 2: 30}
+OBS_DIM = OBS_DIMS[0]
 #: The action moves the shape, not its coefficients: per coordinate, the deviations from the
 #: papers' cubic guess at ``n_free`` interior points (Chebyshev-spaced in tau), at most these at
 #: action +-1 (AU, rad, AU; what NLP optima of the default distribution need). Bezier control
@@ -66,7 +68,7 @@ ACTION_V0 = ActionMap(DEVIATION_SCALE)
 #: sinh-shaped with k = 8 so that uniformly random actions stay physical in 63 % of episodes
 #: (version 0: none; docs/rl.md).
 ACTION_V1 = ActionMap((1.6, 9.5, 1.2), sharpness=8.0)
-ACTION_MAPS = {0: ACTION_V0, 1: ACTION_V1}
+ACTION_MAPS = {0: ACTION_V0, 1: ACTION_V1, 2: ACTION_V1}
 
 
 def deviation_maps(shape) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -153,6 +155,7 @@ class ShapedTask:
     def __init__(self, transfer: Transfer, method: str, orders, nodes: int, n_app: int,
                  max_iter: int = 3000, fallback: bool = True, version: int = 0) -> None:
         self.action_map = ACTION_MAPS[version]
+        self.version = version
         self.transfer = transfer
         self.shape = build_shape(method, tuple(orders), nodes)
         self.options = SolverOptions(n_app=n_app, max_iter=max_iter,
@@ -194,6 +197,9 @@ class ShapedTask:
                  a[0], math.cos(a[1]), math.sin(a[1]), 10 * a[2], 10 * a[3], a[4], 10 * a[5],
                  (a[1] - d[1]) / (2 * math.pi) / 10, self.n_rev0 / 10, *el, math.log10(amax / 1e-4),
                  lo / 1000, hi / 1000, bm.tof_ref * TU / 86400 / 1000]
+        if self.version >= 2:
+            a_au, inc = (1.5, 0.0) if lin is None else (lin[0], lin[4])
+            feats.append(math.log10(float(budget_ratio(a_au, inc, amax, hi))))
         return np.clip(np.nan_to_num(np.asarray(feats, dtype=np.float32)), -10, 10)
 
     def decode(self, action) -> tuple[ShapingProblem, np.ndarray]:
@@ -237,7 +243,7 @@ class ShapingRendezvousEnv(gym.Env):
     :meth:`shaping.ShapingProblem.evaluate` to 1e-10) and the episode ends.
 
     ## Observation Space
-    ``Box(-10, 10, (29,), float32)``:
+    ``Box(-10, 10, (29,), float32)`` (v2: 30):
 
     | index | feature | unit / scaling |
     |---|---|---|
@@ -248,6 +254,7 @@ class ShapingRendezvousEnv(gym.Env):
     | 16-24 | target a / 2.5 AU, e, i / 0.25 rad, cos/sin of raan, argp, M at departure | zeros for a fixed point |
     | 25 | log10(a_max / 1e-4 m/s^2) | - |
     | 26-28 | TOF min, max, reference (T_APP) | 1000 days |
+    | 29 (v2) | log10(Edelbaum's dV with the plane change / (a_max T_max)) | - (above 0: out of reach) |
 
     (TU = 58.13 days, the canonical time unit.)
 
@@ -284,6 +291,10 @@ class ShapingRendezvousEnv(gym.Env):
     ``penalty``, ``invalid_reward``, ``version`` (0 or 1; the ids fix it).
 
     ## Version History
+    * v2: the time-of-flight window from Edelbaum's delta-V with the plane change instead of
+      eq. (17)'s Hohmann estimate (``TaskDistribution.tof_model``; the share of problems the
+      multistart oracle solves is in docs/rl.md) and the feasibility feature (index 29). Reward
+      and action map of v1.
     * v1: the reward with a gradient and the sinh action map (issue 11); v0 kept for the shipped
       prior. Same observation, problems and action dimension.
     * v0: first version. Since the batched kernel, sampled and window problems are drawn in
@@ -307,13 +318,13 @@ class ShapingRendezvousEnv(gym.Env):
         if orders is None:
             orders = family_spec(method).default_orders
         self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
-        self.task_distribution = TaskDistribution.from_dict(task)
+        self.task_distribution = TaskDistribution.from_dict(task, version)
         from .vector import Engine
 
         self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
                              penalty, invalid_reward, version)
         n_free = self.engine.shape.n_free
-        self.observation_space = spaces.Box(-10.0, 10.0, (OBS_DIM,), np.float32)
+        self.observation_space = spaces.Box(-10.0, 10.0, (OBS_DIMS[version],), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (n_free + 2,), np.float32)
         self.transfer: Transfer | None = None
         self._task: ShapedTask | None = None

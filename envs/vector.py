@@ -30,8 +30,8 @@ from shaping.constants import ACC_U, DAY, JD_J2000, TU, VU
 from shaping.epochs import iso_to_jd
 from shaping.families import family_spec
 
-from .rendezvous import ACTION_MAPS, MAX_REV_OFFSET, OBS_DIM, deviation_maps, rewards
-from .tasks import TaskDistribution
+from .rendezvous import ACTION_MAPS, MAX_REV_OFFSET, OBS_DIMS, deviation_maps, rewards
+from .tasks import TaskDistribution, budget_ratio, tof_reference_days
 
 _DEG = math.pi / 180.0
 
@@ -89,8 +89,8 @@ class Engine:
         if td.tof_days is not None:
             bounds = np.tile(np.asarray(td.tof_days, float) * DAY / TU, (n, 1))
         else:
-            t_app = np.maximum(tof_reference(1.0, a, amax / ACC_U, np.tile([0.0, np.inf], (n, 1))) * TU / DAY, 150.0)
-            bounds = np.column_stack([td.tof_factor[0] * t_app, td.tof_factor[1] * t_app]) * DAY / TU
+            t_ref = tof_reference_days(td.tof_model, a, target[:, 4], amax)
+            bounds = np.column_stack([td.tof_factor[0] * t_ref, td.tof_factor[1] * t_ref]) * DAY / TU
         tref = tof_reference(self._earth_a, a, amax / ACC_U, bounds)
         return {"jd0": jd0, "amax": amax, "target": target, "boundary": BatchBoundary(dep, target, bounds, tref)}
 
@@ -147,6 +147,8 @@ class Engine:
                 q[:, 0] / 2.5, q[:, 2], q[:, 4] / 0.25, np.cos(q[:, 6]), np.sin(q[:, 6]), np.cos(q[:, 8]),
                 np.sin(q[:, 8]), np.cos(q[:, 10]), np.sin(q[:, 10]), np.log10(b["amax"] / 1e-4),
                 lo * TU / DAY / 1000, hi * TU / DAY / 1000, bm.tof_ref * TU / 86400 / 1000]
+        if self.version >= 2:
+            cols.append(np.log10(budget_ratio(q[:, 0], q[:, 4], b["amax"], hi * TU / DAY)))
         obs = np.column_stack(cols).astype(np.float32)
         return np.clip(np.nan_to_num(obs), -10, 10)
 
@@ -209,7 +211,7 @@ class BatchedRendezvousEnv(VectorEnv):
             raise ValueError(f"num_envs: expected a whole number >= 1, got {num_envs!r}")
         if orders is None:
             orders = family_spec(method).default_orders
-        self.task_distribution = TaskDistribution.from_dict(task)
+        self.task_distribution = TaskDistribution.from_dict(task, version)
         if self.task_distribution.kind not in ("sampled", "window"):
             raise ValueError(f"task.kind: the batched environment samples 'sampled' or 'window' tasks, "
                              f"got {self.task_distribution.kind!r}")
@@ -218,7 +220,7 @@ class BatchedRendezvousEnv(VectorEnv):
         self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
                              penalty, invalid_reward, version)
         self.shape = self.engine.shape
-        self.single_observation_space = spaces.Box(-10.0, 10.0, (OBS_DIM,), np.float32)
+        self.single_observation_space = spaces.Box(-10.0, 10.0, (OBS_DIMS[version],), np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.shape.n_free + 2,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)

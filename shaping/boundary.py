@@ -58,6 +58,15 @@ def hohmann_tof_estimate(r1: float, r2: float, max_accel: float) -> float:
     return 2.0 * dv / max_accel  # elementwise: arrays of radii and limits give arrays
 
 
+def edelbaum_delta_v(r1, r2, di):
+    """Edelbaum's low-thrust delta-V between circular orbits of radii ``r1`` and ``r2``
+    (canonical) with a plane change ``di`` (rad), elementwise:
+    ``sqrt(v1^2 + v2^2 - 2 v1 v2 cos(pi/2 di))``. Eq. (17)'s Hohmann delta-V ignores the plane
+    change; this estimate keeps it (for a 15 deg change at Mars about 2.5 km/s more)."""
+    v1, v2 = np.power(r1, -0.5), np.power(r2, -0.5)
+    return np.sqrt(v1 * v1 + v2 * v2 - 2.0 * v1 * v2 * np.cos(0.5 * np.pi * np.asarray(di, float)))
+
+
 @dataclass(frozen=True)
 class Transfer:
     """A rendezvous transfer problem (physical units at this boundary).

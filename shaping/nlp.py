@@ -21,7 +21,7 @@ from .nodes import lgl_nodes
 from .result import ShapingResult
 from .shape import ShapeModel
 from .status import IPOPT_CONVERGED as _CONVERGED
-from .status import LIMIT_TOL, ipopt_options, within_limit
+from .status import LIMIT_TOL, check_setup, ipopt_options, within_limit
 from .status import TEXT as STATUS
 
 #: CasADi expression kinds the NLP graph can be built in (:class:`SolverOptions`).
@@ -280,6 +280,7 @@ class ShapingProblem:
         try:
             sol = self.graph.solver(x0=w0, p=self._p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             stats = self.graph.solver.stats()
+            check_setup(stats, self.options.ipopt)
         except RuntimeError as exc:  # CasADi raises on NaN in evaluation, among others
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             return None, {"return_status": f"evaluation error: {first}", "iter_count": 0}, time.perf_counter() - t0
@@ -307,12 +308,13 @@ class ShapingProblem:
             if not np.all(np.isfinite(x0)):
                 raise ValueError("x0: contains NaN or infinite entries")
         runs = []
-        totals = {"time": 0.0, "iter": 0, "eval": 0}
+        totals = {"time": 0.0, "iter": 0, "eval": 0, "solves": 0}
         free = self.transfer.tof_free
         lo, hi = self.transfer.tof_bounds
 
         def run(guess):
             xf, stats, dt = self._run(guess, None if free else guess[-1])
+            totals["solves"] += 1
             totals["time"] += dt
             totals["iter"] += int(stats.get("iter_count", 0))
             totals["eval"] += int(stats.get("n_call_nlp_f", 0))
@@ -327,12 +329,14 @@ class ShapingProblem:
                 checked = True
                 verdict = self._limit_check(totals)
                 if verdict is not None:
+                    verdict["n_solves"] = totals["solves"]
                     return verdict
         xf, stats = run(self.x_paper if x0 is None else x0)
         good = xf is not None and self._score(xf)[0] and stats.get("return_status") in _CONVERGED
         if not good and not checked and self.a_max is not None:
             verdict = self._limit_check(totals)
             if verdict is not None:
+                verdict["n_solves"] = totals["solves"]
                 return verdict
         on_bound = xf is not None and self.on_tof_bound(xf)
         fractions = list(self.options.tof_starts)
@@ -340,7 +344,9 @@ class ShapingProblem:
             fractions += [f for f in self.options.fallback_starts if f not in fractions]
         for f in fractions:
             run(self.cubic_guess(lo + f * (hi - lo)))
-        return self._result(runs, totals["time"], totals["iter"], totals["eval"], free)
+        res = self._result(runs, totals["time"], totals["iter"], totals["eval"], free)
+        res["n_solves"] = totals["solves"]  # IPOPT runs, the limit check's included
+        return res
 
     def on_tof_bound(self, x) -> bool:
         """Whether a free time of flight ended on (within 0.1 % of the range of) a bound: the
@@ -361,6 +367,7 @@ class ShapingProblem:
         free = self.transfer.tof_free
         relaxed = self.relaxed()
         xf, stats, dt = relaxed._run(relaxed.x_paper, None if free else relaxed.x_paper[-1])
+        totals["solves"] += 1
         totals["time"] += dt
         totals["iter"] += int(stats.get("iter_count", 0))
         totals["eval"] += int(stats.get("n_call_nlp_f", 0))

@@ -114,6 +114,10 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     else:  # the failure closest to the limit, for its message
         k_best = min(results, key=lambda k: (results[k].max_accel_ratio or math.inf, k))
     best = results[k_best]
+    # the work done: every screen, and every full solve that was not a reused screen
+    work = [*screened.values(), *(r for k, r in results.items() if r is not screened.get(k))]
+    best["n_solves"] = sum(int(r.get("n_solves", 1)) for r in work)
+    best["search_iterations"] = sum(int(r.nit) for r in work)
     tried = {**screened, **results}
     best["n_rev_candidates"] = [{**candidate(k, tried[k]), "screen_only": k not in results} for k in sorted(tried)]
     best["class_results"] = dict(sorted(tried.items()))

@@ -52,6 +52,15 @@ def converged(stats: dict) -> bool:
     return stats.get("return_status") in IPOPT_CONVERGED
 
 
+def check_setup(stats: dict, ipopt: dict | None) -> None:
+    """Raise ``ValueError`` naming the user's IPOPT options when IPOPT rejected one of them
+    (``Invalid_Option``: for example a linear solver this IPOPT build does not have); a bad
+    option is an input error, not an unsolved problem (its statistics are garbage)."""
+    if stats.get("return_status") == "Invalid_Option":
+        raise ValueError(f"ipopt: IPOPT rejected an option of {dict(ipopt or {})!r} (Invalid_Option; CasADi's "
+                         "IPOPT has the MUMPS linear solver, not HSL's ma27/ma57)")
+
+
 def within_limit(ratio: float | None) -> bool:
     """Whether a peak |a| / a_max meets the limit (``None``: no limit)."""
     return ratio is None or ratio <= 1.0 + LIMIT_TOL

@@ -396,36 +396,38 @@ def _options(cfg: SweepConfig, method: str, max_iter: int):
                          graph="mx")
 
 
-def solve_point(transfer, shape, options, starts, cfg: SweepConfig):
+def solve_point(transfer, shape, options, starts, screen_iter: int = 60, screen_ratio: float = 2.0):
     """Solve one grid point from its starts in order (``None``: the papers' guess) and return
     ``(result, start label, iterations)``.
 
     Each start first runs ``screen_iter`` IPOPT iterations; one that has not converged goes on
     (from where it stopped, up to ``max_iter`` in all) only if its point is physical and within
-    ``screen_ratio`` x a_max. Most of a launch-window grid cannot be flown in its revolution
-    class at all (the peak thrust of those points ends tens of times over the limit), and a
-    full solve of each costs ``max_iter`` iterations; converged points need a median of 40
+    ``screen_ratio`` x a_max (``screen_iter = 0``: no screen). Most of a launch-window grid
+    cannot be flown in its revolution class at all (the peak thrust of those points ends tens of
+    times over the limit), and a full solve of each costs ``max_iter`` iterations; converged points need a median of 40
     (docs/conventions.md, "Screening at scale")."""
     from .nlp import ShapingProblem
 
-    screen = cfg.screen_iter if 0 < cfg.screen_iter < options.max_iter else 0
+    screen = screen_iter if 0 < screen_iter < options.max_iter else 0
     screener = ShapingProblem(transfer, shape, replace(options, max_iter=screen) if screen else options)
-    best, label, iters = None, "paper", 0
+    best, label, iters, solves = None, "paper", 0, 0
     for name, x0 in starts:
         r = screener.solve(x0)
         iters += r.nit
+        solves += r["n_solves"]
         if screen and not r.success and r.ipopt_status == "Maximum_Iterations_Exceeded" and math.isfinite(r.delta_v):
             ratio = r.max_accel_ratio
-            if ratio is None or ratio <= cfg.screen_ratio:
+            if ratio is None or ratio <= screen_ratio:
                 rest = ShapingProblem(transfer, shape, replace(options, max_iter=options.max_iter - screen),
                                       tof_ref=screener.boundary.tof_ref)
                 r2 = rest.solve(r.x)
-                iters += r2.nit
+                iters += r2.nit  # the continuation of the same start: not another solve
                 r = r2 if r2.success or not r.success else r
         if best is None or _better(r, best):
             best, label = r, name
         if best.success:
             break
+    best["n_solves"] = solves
     return best, label, iters
 
 
@@ -450,7 +452,7 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
                          n_rev=col.n_rev, max_accel=col.limit)
             if col.n_rev == "auto":
                 res, start = search(tr, shape, opts), "revolution search"
-                iters = sum(c["iterations"] for c in res.get("n_rev_candidates", []))
+                iters = res["search_iterations"]
             else:
                 starts = []
                 if prev is not None and tof[0] == tof[1] and cfg.continuation:
@@ -458,7 +460,7 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
                     x0[-1] = tof[0] * DAY / TU
                     starts.append(("neighbour", x0))
                 starts.append(("paper", None))
-                res, start, iters = solve_point(tr, shape, opts, starts, cfg)
+                res, start, iters = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)
                 prev = res.x if res.success else None
             rows.append(_row(col.first_id + i, target.name, col.method, col.limit, col.n_rev, col.departure_jd, tof,
                              res, start, iters, time.perf_counter() - t0))
@@ -491,7 +493,7 @@ def _row(pid: int, target: str, method: str, limit, n_rev, jd: float, tof, res, 
         "tof_days": float(res.tof / DAY), "n_rev": int(res.n_rev),
         "max_accel_ratio": _finite(res.max_accel_ratio), "max_accel_ratio_dense": _finite(res.max_accel_ratio_dense),
         "iterations": int(iters), "solve_time_s": float(res.solve_time), "wall_time_s": float(wall), "start": start,
-        "x": [float(v) for v in res.x],
+        "x": [float(v) for v in res.x], "solves": int(res.get("n_solves", 1)),
     }
 
 
@@ -506,6 +508,7 @@ def _schema():
         ("tof_days", pa.float64()), ("n_rev", pa.int32()), ("max_accel_ratio", pa.float64()),
         ("max_accel_ratio_dense", pa.float64()), ("iterations", pa.int32()), ("solve_time_s", pa.float64()),
         ("wall_time_s", pa.float64()), ("start", pa.string()), ("x", pa.list_(pa.float64())),
+        ("solves", pa.int32()),
     ])
 
 
@@ -725,9 +728,18 @@ class TransferBatch:
     orders: tuple[int, int, int]
     nodes: int
     options: object  # shaping.nlp.SolverOptions
+    starts: tuple = ()  # shaping.multistart.Start per row of a transfer; () = one solve (papers' guess)
+    solver: str = "solve"  # without starts: "solve" (ShapingProblem.solve) or "search" (the revolution search)
+    screen: tuple[int, float] = (60, 2.0)  # (screen_iter, screen_ratio) of the starts
+
+    @property
+    def rows_per_transfer(self) -> int:
+        return max(1, len(self.starts))
 
     def fingerprint(self) -> str:
-        desc = [self.method, list(self.orders), self.nodes, repr(self.options)]
+        desc = [self.method, list(self.orders), self.nodes, repr(self.options), self.solver,
+                [repr(s) for s in self.starts],
+                list(self.screen) if self.starts else None]
         for tr in self.transfers:
             desc.append([tr.departure.name, _body_key(tr.departure), tr.arrival.name, _body_key(tr.arrival),
                          tr.departure_jd, list(tr.tof_days), tr.n_rev, tr.max_accel])
@@ -741,40 +753,77 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
     rows = []
     for i in ids:
         tr = batch.transfers[i]
-        t0 = time.perf_counter()
-        res = ShapingProblem(tr, shape, batch.options).solve()
-        rows.append(_row(i, tr.arrival.name, batch.method, tr.max_accel, tr.n_rev, tr.departure_jd, tr.tof_days, res,
-                         "paper", res.nit, time.perf_counter() - t0))
+        if not batch.starts:
+            t0 = time.perf_counter()
+            if batch.solver == "search":
+                from .revolutions import search
+
+                res = search(tr, shape, batch.options)
+                iters = res["search_iterations"]
+            else:
+                res = ShapingProblem(tr, shape, batch.options).solve()
+                iters = res.nit
+            rows.append(_row(i, tr.arrival.name, batch.method, tr.max_accel, tr.n_rev, tr.departure_jd, tr.tof_days,
+                             res, batch.solver if batch.solver == "search" else "paper", iters,
+                             time.perf_counter() - t0))
+            continue
+        from .multistart import eq5_n_rev, solve_start
+
+        n0 = eq5_n_rev(tr)
+        done: dict = {}  # (class, TOF fraction) -> row: a class clipped at 0 repeats a start, solved once
+        for j, start in enumerate(batch.starts):
+            key = (max(0, n0 + start.offset), start.tof)
+            if key in done:  # the same solve: its row (and its cost) under this start's id and label
+                rows.append({**done[key], "point_id": i * len(batch.starts) + j, "start": start.label})
+                continue
+            t0 = time.perf_counter()
+            res, n_rev, iters = solve_start(tr, shape, batch.options, start, *batch.screen)
+            rows.append(_row(i * len(batch.starts) + j, tr.arrival.name, batch.method, tr.max_accel, n_rev,
+                             tr.departure_jd, tr.tof_days, res, start.label, iters, time.perf_counter() - t0))
+            done[key] = rows[-1]
     return rows
 
 
 def solve_transfers(transfers, method: str, orders, nodes: int, options=None, out: str | Path | None = None,
                     client=None, workers: int | None = 0, scheduler: str | None = None, resume: bool = False,
-                    points_per_task: int = 16, progress: bool = True):
-    """Solve a list of transfers (one shaping solve each, from the papers' guess) with the sweep
-    runner: Dask when ``workers`` is not 0 or a ``client``/``scheduler`` is given, rows in the
-    sweep's Parquet layout in ``out`` (resumable, as :func:`run`) or, without ``out``, only
-    returned. Returns the DataFrame of the rows, in the order of ``transfers``. The agents'
-    behaviour-cloning data and any list of problems that is not a grid use it."""
+                    points_per_task: int = 16, progress: bool = True, starts=(), screen=(60, 2.0),
+                    solver: str = "solve"):
+    """Solve a list of transfers with the sweep runner: Dask when ``workers`` is not 0 or a
+    ``client``/``scheduler`` is given, rows in the sweep's Parquet layout in ``out`` (resumable,
+    as :func:`run`) or, without ``out``, only returned. Returns the DataFrame of the rows, in
+    the order of ``transfers``.
+
+    Without ``starts`` each transfer is one solve from the papers' guess (``ShapingProblem.solve``
+    with ``options``; the agents' behaviour-cloning data), or with ``solver="search"`` the
+    revolution search (:func:`shaping.revolutions.search`). With ``starts`` (a sequence of
+    :class:`shaping.multistart.Start`) each transfer gives one row per start, ``point_id =
+    transfer index x len(starts) + start index``, solved by
+    :func:`shaping.multistart.solve_start` with the iteration ``screen`` (the multistart oracle
+    and its labels)."""
     import tempfile
 
     from .nlp import SolverOptions
 
     require_extra(dask=client is not None or scheduler is not None or workers != 0)
-    batch = TransferBatch(tuple(transfers), method, tuple(orders), int(nodes), options or SolverOptions())
+    batch = TransferBatch(tuple(transfers), method, tuple(orders), int(nodes), options or SolverOptions(),
+                          tuple(starts), solver, (int(screen[0]), float(screen[1])))
+    if solver not in ("solve", "search"):
+        raise ValueError(f"solver: 'solve' or 'search', got {solver!r}")
     if not batch.transfers:
         raise ValueError("transfers: the list is empty")
     ids = list(range(len(batch.transfers)))
-    all_tasks = [ids[i:i + points_per_task] for i in range(0, len(ids), points_per_task)]
+    per = max(1, points_per_task // batch.rows_per_transfer)
+    all_tasks = [ids[i:i + per] for i in range(0, len(ids), per)]
     tmp = None
     if out is None:
         tmp = tempfile.TemporaryDirectory()
         out = Path(tmp.name) / "transfers"
     out = Path(out)
     try:
-        store = _Store(out, "transfers", batch.fingerprint(), len(ids), len(all_tasks), resume)
-        done_before = sum(len(all_tasks[k]) for k in store.done)
-        _execute(_solve_transfers_task, batch, all_tasks, store, len(ids), done_before, progress, client, workers,
+        n_rows, k_rows = len(ids) * batch.rows_per_transfer, batch.rows_per_transfer
+        store = _Store(out, "transfers", batch.fingerprint(), n_rows, len(all_tasks), resume)
+        done_before = sum(len(all_tasks[k]) * k_rows for k in store.done)
+        _execute(_solve_transfers_task, batch, all_tasks, store, n_rows, done_before, progress, client, workers,
                  scheduler, batch.fingerprint())
         return load(out)
     finally:

@@ -19,7 +19,7 @@ def test_make_vec_returns_the_batched_env(env_id):
     venv = gym.make_vec(env_id, num_envs=5, vectorization_mode="vector_entry_point")
     assert isinstance(venv.unwrapped, BatchedRendezvousEnv)
     obs, info = venv.reset(seed=3)
-    assert obs.shape == (5, envs.rendezvous.OBS_DIM) and obs.dtype == np.float32
+    assert obs.shape == (5, envs.rendezvous.OBS_DIMS[int(env_id[-1])]) and obs.dtype == np.float32
     assert venv.observation_space.contains(obs)
     obs2, rew, term, trunc, info = venv.step(venv.action_space.sample())
     assert rew.shape == (5,) and term.all() and not trunc.any()
@@ -146,3 +146,33 @@ def test_decode_encode_round_trip_per_version(version):
     a[-1] = 0.0
     p, x = task.decode(a)
     np.testing.assert_allclose(task.encode(p, x), a, atol=1e-10)
+
+
+def test_v2_window_and_feasibility_feature():
+    """v2: the TOF window from Edelbaum's delta-V with the plane change (v0/v1 keep eq. (17)'s
+    Hohmann window), the log budget ratio as feature 29, equal in the single and batched envs."""
+    from envs.tasks import TaskDistribution, budget_ratio, tof_reference_days
+    from shaping.boundary import edelbaum_delta_v
+
+    # Edelbaum: coplanar, the difference of circular speeds; at one radius, 2 v sin(pi/4 di) (pi/2
+    # x the impulsive cost for small di)
+    assert edelbaum_delta_v(1.0, 1.0, np.pi / 2) == pytest.approx(2.0 * np.sin(np.pi**2 / 8.0))
+    assert edelbaum_delta_v(1.0, 1.52, 0.0) == pytest.approx(1.0 - 1.52 ** -0.5)
+    assert TaskDistribution.from_dict(None, 0).tof_model == "hohmann"
+    assert TaskDistribution.from_dict({"e": [0.0, 0.1]}, 1).tof_model == "hohmann"
+    assert TaskDistribution.from_dict(None, 2).tof_model == "edelbaum"
+    with pytest.raises(ValueError, match="task.tof_model"):
+        TaskDistribution(tof_model="lambert")
+    # the plane change lengthens the window
+    assert tof_reference_days("edelbaum", 1.5, 0.2, 1e-4) > tof_reference_days("hohmann", 1.5, 0.2, 1e-4)
+    env = gym.make("shaping/BezierRendezvous-v2").unwrapped
+    for k in range(4):
+        obs, _ = env.reset(seed=200 + k)
+        tr = env.task.transfer
+        np.testing.assert_allclose(obs, env.task.observation(), rtol=1e-5, atol=1e-5)
+        lin = tr.arrival.linear_elements(tr.departure_jd)
+        ratio = budget_ratio(lin[0], lin[4], tr.max_accel, tr.tof_days[1])
+        assert obs[29] == pytest.approx(np.log10(ratio), rel=1e-5)
+        lo, hi = tr.tof_days
+        t_ref = tof_reference_days("edelbaum", lin[0], lin[4], tr.max_accel)
+        assert lo == pytest.approx(0.8 * t_ref) and hi == pytest.approx(1.6 * t_ref)

@@ -186,3 +186,17 @@ def test_fixed_state_target():
     r = ShapingProblem(tr, build_shape("bezier", (8, 8, 6), 60)).solve()
     assert r.success, r.message
     np.testing.assert_allclose(r.state(r.tof)[0, :3] / AU, s[:3] / AU, atol=1e-9)
+
+
+def test_an_option_ipopt_rejects_is_an_input_error():
+    """IPOPT answers Invalid_Option for a linear solver its CasADi build lacks (HSL's ma27), with
+    garbage statistics: a ValueError naming the options, not an 'infeasible' result."""
+    from dataclasses import replace
+
+    from shaping import load_scenario
+    from shaping.nlp import ShapingProblem
+
+    p = load_scenario("earth-mars").problem("bezier")
+    bad = ShapingProblem(p.transfer, p.shape, replace(p.options, ipopt={"linear_solver": "ma27"}))
+    with pytest.raises(ValueError, match="ipopt: IPOPT rejected an option"):
+        bad.solve()

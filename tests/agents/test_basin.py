@@ -1,0 +1,115 @@
+"""The basin-choosing prior and the honest arms (issue 11, parts 5-6): the multistart runner's
+rows, the prior's fit / save / load, the arms' accounting, SB3 on the batched env."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from agents import basin
+from agents.cli import main as rl_main
+from shaping import load_scenario
+from shaping.multistart import ORACLE_STARTS, Start, eq5_n_rev
+from shaping.nlp import SolverOptions
+from shaping.sweep import solve_transfers
+
+
+def test_oracle_starts_are_the_papers_then_offsets_by_tof_bins():
+    labels = [s.label for s in ORACLE_STARTS]
+    assert labels[0] == "paper" and len(labels) == 16 == len(set(labels))
+    assert labels[1:6] == ["-1@0.1", "-1@0.3", "-1@0.5", "-1@0.7", "-1@0.9"]
+    with pytest.raises(ValueError, match="start.tof"):
+        Start(0, 1.5)
+
+
+def test_multistart_rows_through_the_sweep_runner():
+    """One row per start in start order; a class clipped at 0 repeats its solve's row (the
+    earth-mars scenario flown in 150-250 days has eq. (5) class 0, so offset -1 is offset 0)."""
+    tr = replace(load_scenario("earth-mars").transfer, tof_days=(150.0, 250.0))
+    assert eq5_n_rev(tr) == 0
+    starts = (Start(0, None), Start(-1, 0.5), Start(0, 0.5))
+    df = solve_transfers([tr], "bezier", (8, 8, 6), 24, SolverOptions(n_app=80, max_iter=200, graph="mx"),
+                         workers=0, progress=False, starts=starts)
+    assert list(df["point_id"]) == [0, 1, 2] and list(df["start"]) == ["paper", "-1@0.5", "+0@0.5"]
+    a, b = df.iloc[1], df.iloc[2]
+    assert a["n_rev"] == b["n_rev"] == 0 and a["iterations"] == b["iterations"]
+    assert a["delta_v_km_s"] == b["delta_v_km_s"] or (math.isnan(a["delta_v_km_s"]) and math.isnan(b["delta_v_km_s"]))
+    assert (df["solves"] == 1).all()
+
+
+def _labels(n, seed=0):
+    k = len(ORACLE_STARTS)
+    rng = np.random.default_rng(seed)
+    ok = rng.uniform(size=(n, k)) < 0.5
+    dv = np.where(ok, rng.uniform(5, 10, (n, k)), np.inf)
+    best = dv.min(axis=1)
+    return {"success": ok, "delta_v": dv, "iterations": np.full((n, k), 10.0), "wall": np.full((n, k), 0.1),
+            "good": ok & (dv <= best[:, None] * 1.01), "solvable": ok.any(axis=1), "best_dv": best}
+
+
+def test_prior_fits_saves_and_loads(tmp_path):
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(40, 30)).astype(np.float32)
+    lab = _labels(40)
+    prior = basin.fit(obs, lab, hidden=16, steps=200)
+    p = prior.predict(obs)
+    assert p["success"].shape == (40, 16) and p["solvable"].shape == (40,)
+    assert np.all((p["score"] >= 0) & (p["score"] <= 1.1))
+    path = prior.save(tmp_path / "b.pt")
+    again = basin.BasinPrior.load(path)
+    np.testing.assert_array_equal(again.ranking(obs), prior.ranking(obs))
+    assert again.meta["hidden"] == 16 and again.meta["starts"][0] == "paper"
+
+
+def test_bad_prior_file_is_a_clear_error(tmp_path, capsys):
+    bad = tmp_path / "x.pt"
+    bad.write_text("not a model")
+    assert rl_main(["evaluate", str(bad), "--n", "1"]) == 2
+    assert "model:" in capsys.readouterr().err
+    assert rl_main(["evaluate", str(tmp_path / "missing.pt")]) == 2
+    assert rl_main(["evaluate", "--n", "0"]) == 2
+
+
+def test_arms_account_every_start_they_run():
+    import pandas as pd
+
+    n, k = 3, len(ORACLE_STARTS)
+    lab = _labels(n, seed=3)
+    lab["success"][2] = False  # problem 2: nothing solves it
+    lab["delta_v"][2] = np.inf
+    lab["solvable"] = lab["success"].any(axis=1)
+    lab["best_dv"] = lab["delta_v"].min(axis=1)
+    df = pd.DataFrame({"transfer": np.repeat(np.arange(n), k), "n_rev": np.tile(np.arange(k), n),
+                       "iterations": 10, "wall_time_s": 0.1, "delta_v_km_s": 1.0})
+    rows = {key: [{"success": False, "delta_v_km_s": None, "iterations": 50, "wall_time_s": 1.0, "solves": 3}] * n
+            for key in ("fallback", "search")}
+    order = np.tile(np.arange(k), (n, 1))
+    arms = basin.arms_summary(n, lab, rows, df, order, prior_time=0.0)
+    assert set(arms) == set(basin.ARMS)
+    assert arms["oracle"]["mean_solves"] == k and arms["oracle"]["success_rate"] == pytest.approx(2 / 3)
+    assert arms["oracle"]["success_rate_oracle_solvable"] == 1.0
+    assert arms["papers_fallback"]["mean_solves"] == 3 and arms["papers_fallback"]["success_rate"] == 0.0
+    # top-3 stops at the first feasible start of the order: never more than 3 solves
+    assert 1 <= arms["prior_top3"]["mean_solves"] <= 3
+    assert arms["prior_top1"]["mean_solves"] == 1 and arms["prior_top1"]["total_iterations"] == 10 * n
+    json.dumps(arms, allow_nan=False)
+
+
+def test_sb3_learns_on_the_batched_env():
+    from stable_baselines3 import PPO
+
+    from agents.vec import BatchedVecEnv
+
+    env = BatchedVecEnv(16, seed=0, version=2, orders=(6, 6, 5), nodes=30, n_app=100)
+    model = PPO("MlpPolicy", env, n_steps=4, batch_size=32, n_epochs=1, seed=0, policy_kwargs={"net_arch": [8]})
+    model.learn(128)
+    assert model.num_timesteps >= 128
+    obs = env.reset()
+    assert obs.shape == (16, 30)
+    act = model.predict(obs, deterministic=True)[0]
+    obs2, rew, done, infos = env.step(act)
+    assert done.all() and rew.shape == (16,) and "terminal_observation" in infos[0]
