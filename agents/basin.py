@@ -111,7 +111,8 @@ class BasinPrior:
 
     def predict(self, obs: np.ndarray) -> dict:
         """Per problem: ``success`` and ``good`` probabilities per start, ``solvable``, and
-        ``score`` (the ranking: P(good) + 0.1 P(success))."""
+        ``score`` (the ranking: ``P(success) (1 + P(good)) / 2``; docs/rl.md has the validation
+        that chose it)."""
         import torch
 
         x = torch.as_tensor((np.atleast_2d(obs) - self.mean) / self.std, dtype=torch.float32)
@@ -119,7 +120,7 @@ class BasinPrior:
             out = torch.sigmoid(self.net(x)).numpy().astype(float)
         k = len(ORACLE_STARTS)
         p_ok, p_good, p_solv = out[:, :k], out[:, k:2 * k], out[:, 2 * k]
-        return {"success": p_ok, "good": p_good, "solvable": p_solv, "score": p_good + 0.1 * p_ok}
+        return {"success": p_ok, "good": p_good, "solvable": p_solv, "score": p_ok * (0.5 + 0.5 * p_good)}
 
     def ranking(self, obs: np.ndarray) -> np.ndarray:
         """Start indices per problem, best first."""
@@ -162,8 +163,8 @@ def _network(n_in: int, hidden: int):
                                torch.nn.Tanh(), torch.nn.Linear(hidden, 2 * k + 1))
 
 
-def fit(obs: np.ndarray, labels: dict, hidden: int = 64, steps: int = 3000, lr: float = 3e-3,
-        weight_decay: float = 1e-4, seed: int = 0, meta: dict | None = None) -> BasinPrior:
+def fit(obs: np.ndarray, labels: dict, hidden: int = 32, steps: int = 2000, lr: float = 3e-3,
+        weight_decay: float = 1e-3, seed: int = 0, meta: dict | None = None) -> BasinPrior:
     """Train the prior on observations and :func:`label_arrays` labels (full batch, Adam)."""
     import torch
 

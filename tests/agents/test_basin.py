@@ -58,7 +58,7 @@ def test_prior_fits_saves_and_loads(tmp_path):
     prior = basin.fit(obs, lab, hidden=16, steps=200)
     p = prior.predict(obs)
     assert p["success"].shape == (40, 16) and p["solvable"].shape == (40,)
-    assert np.all((p["score"] >= 0) & (p["score"] <= 1.1))
+    assert np.all((p["score"] >= 0) & (p["score"] <= 1.0))
     path = prior.save(tmp_path / "b.pt")
     again = basin.BasinPrior.load(path)
     np.testing.assert_array_equal(again.ranking(obs), prior.ranking(obs))
