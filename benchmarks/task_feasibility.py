@@ -32,18 +32,20 @@ WINDOWS = ("T_APP (Hohmann, eq. (17))", "T_APP from Edelbaum with the plane chan
 
 def job(args):
     from envs import TaskDistribution
+    from envs.tasks import tof_reference_days
     from shaping import SolverOptions, build_shape
     from shaping.boundary import edelbaum_delta_v
-    from shaping.constants import ACC_U, DAY, TU, VU
+    from shaping.constants import DAY
+    from shaping.models import HELIOCENTRIC as _U
     from shaping.revolutions import search
 
     k, window = args
     tr = TaskDistribution.from_dict(None, 0).sample(np.random.default_rng(HELD_OUT + k))
     if window == 1:
-        t = max(2.0 * edelbaum_delta_v(1.0, tr.arrival.a, tr.arrival.inc) / (tr.max_accel / ACC_U) * TU / DAY, 150.0)
+        t = float(tof_reference_days("edelbaum", tr.arrival.a, tr.arrival.inc, tr.max_accel))
         tr = replace(tr, tof_days=(0.8 * t, 1.6 * t))
     budget = tr.max_accel * tr.tof_days[1] * DAY / 1e3  # km/s that a_max x T_max can give
-    need = edelbaum_delta_v(1.0, tr.arrival.a, tr.arrival.inc) * VU / 1e3  # km/s
+    need = edelbaum_delta_v(1.0, tr.arrival.a, tr.arrival.inc) * _U.V / 1e3  # km/s
     t0 = time.perf_counter()
     r = search(tr, build_shape("bezier", (12, 12, 8), 90), SolverOptions(n_app=300, max_iter=500))
     return window, bool(r.success), time.perf_counter() - t0, need > budget

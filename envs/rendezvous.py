@@ -15,8 +15,9 @@ import numpy as np
 from gymnasium import spaces
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
-from shaping.constants import R_MIN, TU
+from shaping.constants import R_MIN
 from shaping.families import family_spec
+from shaping.models import HELIOCENTRIC as _U
 from shaping.status import LIMIT_TOL, within_limit
 
 from .tasks import TaskDistribution, budget_ratio
@@ -196,7 +197,7 @@ class ShapedTask:
         feats = [d[0], math.cos(d[1]), math.sin(d[1]), 10 * d[2], 10 * d[3], d[4], 10 * d[5],
                  a[0], math.cos(a[1]), math.sin(a[1]), 10 * a[2], 10 * a[3], a[4], 10 * a[5],
                  (a[1] - d[1]) / (2 * math.pi) / 10, self.n_rev0 / 10, *el, math.log10(amax / 1e-4),
-                 lo / 1000, hi / 1000, bm.tof_ref * TU / 86400 / 1000]
+                 lo / 1000, hi / 1000, bm.tof_ref * _U.TIME / 86400 / 1000]
         if self.version >= 2:
             a_au, inc = (1.5, 0.0) if lin is None else (lin[0], lin[4])
             feats.append(math.log10(float(budget_ratio(a_au, inc, amax, hi))))
@@ -410,7 +411,7 @@ class ShapingRendezvousEnv(gym.Env):
         ev = self.engine.evaluate(action[None, :], self._batch)
         rew, feasible = self.engine.rewards(ev)
         phys = bool(ev["physical"][0])
-        x = np.concatenate([ev["X"][0], [ev["tof_days"][0] * 86400.0 / TU]])
+        x = np.concatenate([ev["X"][0], [ev["tof_days"][0] * 86400.0 / _U.TIME]])
         info = {"delta_v_km_s": float(ev["delta_v"][0]) / 1e3 if phys else math.inf,
                 "max_accel_ratio": float(ev["max_accel_ratio"][0]) if phys else math.inf,
                 "feasible": bool(feasible[0]), "tof_days": float(ev["tof_days"][0]), "n_rev": int(ev["n_rev"][0]),

@@ -31,8 +31,9 @@ import numpy as np
 
 from shaping import KeplerianBody, Transfer, get_body, load_scenario
 from shaping.boundary import edelbaum_delta_v, hohmann_tof_estimate
-from shaping.constants import ACC_U, DAY, TU, VU
+from shaping.constants import DAY
 from shaping.epochs import iso_to_jd
+from shaping.models import HELIOCENTRIC as _U
 
 KINDS = ("scenario", "window", "sampled")
 TOF_MODELS = ("edelbaum", "hohmann")
@@ -47,12 +48,12 @@ MIN_TOF_REF_DAYS = 150.0
 def tof_reference_days(model: str, a_au, inc_rad, amax_m_s2) -> np.ndarray:
     """The reference time of flight (days) of sampled problems, elementwise: twice the
     ``model``'s delta-V from 1 AU over a_max, at least :data:`MIN_TOF_REF_DAYS`."""
-    amax = np.asarray(amax_m_s2, float) / ACC_U
+    amax = np.asarray(amax_m_s2, float) / _U.A
     if model == "hohmann":
         t = hohmann_tof_estimate(1.0, np.asarray(a_au, float), amax)
     else:
         t = 2.0 * edelbaum_delta_v(1.0, np.asarray(a_au, float), inc_rad) / amax
-    return np.maximum(t * TU / DAY, MIN_TOF_REF_DAYS)
+    return np.maximum(t * _U.TIME / DAY, MIN_TOF_REF_DAYS)
 
 
 def budget_ratio(a_au, inc_rad, amax_m_s2, tof_max_days) -> np.ndarray:
@@ -60,7 +61,7 @@ def budget_ratio(a_au, inc_rad, amax_m_s2, tof_max_days) -> np.ndarray:
     can give in the longest time of flight, ``dV_E / (a_max T_max)``, elementwise. Above 1 no
     trajectory of the class exists (Edelbaum's is the minimum between circular orbits); the
     observation holds its log10."""
-    dv = edelbaum_delta_v(1.0, np.asarray(a_au, float), inc_rad) * VU
+    dv = edelbaum_delta_v(1.0, np.asarray(a_au, float), inc_rad) * _U.V
     return dv / (np.asarray(amax_m_s2, float) * np.asarray(tof_max_days, float) * DAY)
 
 

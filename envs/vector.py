@@ -26,9 +26,10 @@ from gymnasium.vector.utils import batch_space
 from shaping import KeplerianBody, Transfer, build_shape, get_body
 from shaping.batch import BatchBoundary, BatchShape, departure_states, orbit_parameters, tof_reference
 from shaping.boundary import arrival_parameters, cartesian_to_cylindrical
-from shaping.constants import ACC_U, DAY, JD_J2000, TU, VU
+from shaping.constants import DAY, JD_J2000
 from shaping.epochs import iso_to_jd
 from shaping.families import family_spec
+from shaping.models import HELIOCENTRIC as _U
 
 from .rendezvous import ACTION_MAPS, MAX_REV_OFFSET, OBS_DIMS, deviation_maps, rewards
 from .tasks import TaskDistribution, budget_ratio, tof_reference_days
@@ -85,13 +86,13 @@ class Engine:
         else:
             a = np.full(n, self._target.semi_major_axis)
             target = np.array([self._target.linear_elements(float(j)) for j in jd0])
-        dep = departure_states(self._earth, (jd0 - JD_J2000) * (DAY / TU))
+        dep = departure_states(self._earth, (jd0 - JD_J2000) * (DAY / _U.TIME))
         if td.tof_days is not None:
-            bounds = np.tile(np.asarray(td.tof_days, float) * DAY / TU, (n, 1))
+            bounds = np.tile(np.asarray(td.tof_days, float) * DAY / _U.TIME, (n, 1))
         else:
             t_ref = tof_reference_days(td.tof_model, a, target[:, 4], amax)
-            bounds = np.column_stack([td.tof_factor[0] * t_ref, td.tof_factor[1] * t_ref]) * DAY / TU
-        tref = tof_reference(self._earth_a, a, amax / ACC_U, bounds)
+            bounds = np.column_stack([td.tof_factor[0] * t_ref, td.tof_factor[1] * t_ref]) * DAY / _U.TIME
+        tref = tof_reference(self._earth_a, a, amax / _U.A, bounds)
         return {"jd0": jd0, "amax": amax, "target": target, "boundary": BatchBoundary(dep, target, bounds, tref)}
 
     @staticmethod
@@ -108,7 +109,7 @@ class Engine:
         else:
             target = KeplerianBody("sampled", float(q[0]), float(q[2]), float(q[4]), float(q[6]), float(q[8]),
                                    float(q[10]), float(b["jd0"][i]))
-        lo, hi = (float(v) * TU / DAY for v in b["boundary"].tof_bounds[i])
+        lo, hi = (float(v) * _U.TIME / DAY for v in b["boundary"].tof_bounds[i])
         if td.tof_days is not None:
             lo, hi = td.tof_days
         return Transfer(get_body("earth"), target, float(b["jd0"][i]), (lo, hi), "auto", float(b["amax"][i]),
@@ -146,9 +147,9 @@ class Engine:
                 (a[:, 1] - d[:, 1]) / (2 * math.pi) / 10, bm.n_rev / 10,
                 q[:, 0] / 2.5, q[:, 2], q[:, 4] / 0.25, np.cos(q[:, 6]), np.sin(q[:, 6]), np.cos(q[:, 8]),
                 np.sin(q[:, 8]), np.cos(q[:, 10]), np.sin(q[:, 10]), np.log10(b["amax"] / 1e-4),
-                lo * TU / DAY / 1000, hi * TU / DAY / 1000, bm.tof_ref * TU / 86400 / 1000]
+                lo * _U.TIME / DAY / 1000, hi * _U.TIME / DAY / 1000, bm.tof_ref * _U.TIME / 86400 / 1000]
         if self.version >= 2:
-            cols.append(np.log10(budget_ratio(q[:, 0], q[:, 4], b["amax"], hi * TU / DAY)))
+            cols.append(np.log10(budget_ratio(q[:, 0], q[:, 4], b["amax"], hi * _U.TIME / DAY)))
         obs = np.column_stack(cols).astype(np.float32)
         return np.clip(np.nan_to_num(obs), -10, 10)
 
@@ -182,11 +183,11 @@ class Engine:
         n_rev, X, T = self.decode(actions, b)
         ev = self.kernel.evaluate(b["boundary"].conditions(T, n_rev), X, T)
         with np.errstate(all="ignore"):
-            peak = np.max(ev["accel"], axis=1) * ACC_U
+            peak = np.max(ev["accel"], axis=1) * _U.A
         phys = ev["physical"]
         ratio = np.where(phys, peak / b["amax"], np.inf)
-        return {"delta_v": np.where(phys, ev["delta_v"] * VU, np.inf), "max_accel_ratio": ratio, "physical": phys,
-                "tof_days": T * TU / DAY, "n_rev": n_rev, "X": X, "r": ev["r"],
+        return {"delta_v": np.where(phys, ev["delta_v"] * _U.V, np.inf), "max_accel_ratio": ratio, "physical": phys,
+                "tof_days": T * _U.TIME / DAY, "n_rev": n_rev, "X": X, "r": ev["r"],
                 "nonfinite": 1.0 - np.mean(np.isfinite(ev["accel"]), axis=1)}
 
     def rewards(self, ev: dict) -> tuple[np.ndarray, np.ndarray]:

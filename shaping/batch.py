@@ -7,7 +7,7 @@ second. :class:`BatchShape` holds what depends only on the shape model (the basi
 guess as a fixed linear map of the boundary conditions); :class:`BatchBoundary` holds the
 boundary conditions of a batch of transfers from Earth-like departures to orbiting targets,
 as arrays. Both evaluate the same kernels as the NLP (``ShapeModel`` blocks,
-:func:`shaping.dynamics.thrust_acceleration`, :func:`shaping.boundary.arrival_cylindrical`),
+the 3D two-body model's ``control`` (:data:`shaping.models.TWO_BODY`), :func:`shaping.boundary.arrival_cylindrical`),
 with numpy arrays in place of CasADi symbols: no second copy of the dynamics.
 
 Every array has the batch as its first axis; canonical units (DU, rad, TU).
@@ -19,10 +19,10 @@ import numpy as np
 
 from .backend import MATH, NUMPY
 from .boundary import arrival_cylindrical, cartesian_to_cylindrical, hohmann_tof_estimate
-from .dynamics import thrust_acceleration
 from .ephemeris import propagate_linear
 from .families import family_spec
 from .kepler import TWO_PI
+from .models import TWO_BODY
 from .nodes import lgl_nodes
 from .shape import ShapedStates, ShapeModel
 
@@ -63,9 +63,9 @@ class BatchShape:
         cubic = _CUBIC.families[0]
         C = cubic.basis(tau_app) @ np.column_stack([cubic.coefficients(e, []) for e in np.eye(4)])
         self._A = []
-        fitted = family_spec(shape.method).guess_fitted
-        for q, fam in enumerate(shape.families):
-            if fam.n_free == 0 or not fitted[q]:
+        spec = family_spec(shape.method)
+        for fam, coord in zip(shape.families, shape.coordinates, strict=True):
+            if fam.n_free == 0 or not spec.fitted(coord):
                 self._A.append(np.zeros((fam.n_free, 4)))
                 continue
             G, H = fam.reduced(tau_app, 0)
@@ -86,7 +86,7 @@ class BatchShape:
         for q, Xq in enumerate(self.split(X)):
             v = np.concatenate([cond[:, q, :], Xq], axis=1) @ self._M[q]
             out.extend(v[:, d * m:(d + 1) * m] for d in range(3))
-        return ShapedStates(*out)
+        return ShapedStates(self.shape.coordinates, out)
 
     def evaluate(self, cond: np.ndarray, X: np.ndarray, T: np.ndarray) -> dict:
         """Thrust acceleration at the nodes ``(B, m)`` per component, |a| ``(B, m)``, delta-V
@@ -95,7 +95,7 @@ class BatchShape:
         st = self.states(cond, X)
         Tc = np.asarray(T, dtype=float)[:, None]
         with np.errstate(all="ignore"):
-            ar, ath, az = thrust_acceleration(st, Tc, NUMPY)
+            ar, ath, az = TWO_BODY.control(st, Tc, NUMPY)
             a = np.sqrt(ar * ar + ath * ath + az * az)
             dv = Tc[:, 0] * (a @ self.weights)
         physical = np.all(st.r > 0.0, axis=1) & np.all(np.isfinite(a), axis=1) & (Tc[:, 0] > 0)

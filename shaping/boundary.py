@@ -21,9 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backend import NUMPY, Ops
-from .constants import ACC_U, DAY, TU
+from .constants import DAY
 from .ephemeris import Body, propagate_linear
 from .kepler import TWO_PI, wrap_pi
+from .models import TWO_BODY, Dynamics
 
 
 def cartesian_to_cylindrical(pos, vel, ops: Ops = NUMPY):
@@ -85,6 +86,9 @@ class Transfer:
         Thrust-acceleration limit in m/s^2, or ``None`` for the unconstrained problem.
     name
         A label for reports.
+    dynamics
+        The model of motion (:mod:`shaping.models`; default heliocentric two-body in r, theta,
+        z). Its unit system is the problem's; the bodies must give states in it.
     """
 
     departure: Body
@@ -94,12 +98,19 @@ class Transfer:
     n_rev: int | str = "auto"
     max_accel: float | None = None
     name: str = "transfer"
+    dynamics: Dynamics = TWO_BODY
 
     def __post_init__(self) -> None:
+        if not isinstance(self.dynamics, Dynamics):
+            raise ValueError(f"dynamics: expected a model of shaping.models, got {self.dynamics!r}")
         if not isinstance(self.departure, Body):
             raise ValueError(f"departure: expected a Body, got {self.departure!r}")
         if not isinstance(self.arrival, Body):
             raise ValueError(f"arrival: expected a Body, got {self.arrival!r}")
+        for key in ("departure", "arrival"):
+            if getattr(self, key).units != self.dynamics.units:
+                raise ValueError(f"{key}: its states are in {getattr(self, key).units.name}, the model "
+                                 f"{self.dynamics.name!r} works in {self.dynamics.units.name}")
         if not _finite(self.departure_jd):
             raise ValueError(f"departure_jd: must be a finite number, got {self.departure_jd!r}")
         try:
@@ -125,13 +136,19 @@ class Transfer:
         return self.tof_days[1] > self.tof_days[0]
 
     @property
+    def units(self):
+        """The problem's unit system (:class:`shaping.models.Units`, the model's)."""
+        return self.dynamics.units
+
+    @property
     def tof_bounds(self) -> tuple[float, float]:
-        """Time-of-flight bounds in TU."""
-        return self.tof_days[0] * DAY / TU, self.tof_days[1] * DAY / TU
+        """Time-of-flight bounds in canonical time."""
+        t = self.units.TIME
+        return self.tof_days[0] * DAY / t, self.tof_days[1] * DAY / t
 
     @property
     def max_accel_canonical(self) -> float | None:
-        return None if self.max_accel is None else self.max_accel / ACC_U
+        return None if self.max_accel is None else self.max_accel / self.units.A
 
     def tof_estimate(self) -> float:
         """The reference time of flight in TU: T_APP of eq. (17) clipped to the bounds when the
@@ -177,6 +194,13 @@ def arrival_cylindrical(kind: str, q, turns, T, ops: Ops = NUMPY):
         return r, L + wrap_pi(th - L, ops) + turns, z, r_dot, th_dot, z_dot
     r, th, z, r_dot, th_dot, z_dot = (q[k] for k in range(6))
     return r + 0.0 * T, th + turns + 0.0 * T, z + 0.0 * T, r_dot, th_dot, z_dot
+
+
+def conditions(dynamics: Dynamics, departure, arrival, T) -> tuple:
+    """The boundary conditions ``(q(0), q(1), T q_dot(0), T q_dot(1))`` of each coordinate the
+    model shapes, from cylindrical departure and arrival states ``(r, theta, z, r_dot,
+    theta_dot, z_dot)`` (numbers or symbols)."""
+    return tuple((departure[k], arrival[k], T * departure[k + 3], T * arrival[k + 3]) for k in dynamics.state_index)
 
 
 class BoundaryModel:
@@ -258,9 +282,8 @@ class BoundaryModel:
         return int(math.floor((theta_f - self.departure[1]) / TWO_PI))
 
     def tau_conditions(self, T, ops: Ops = NUMPY, arrival=None):
-        """For r, theta, z the four conditions ``[q(0), q(1), q'(0), q'(1)]`` in scaled time
-        (eq. (4): q' = T dq/dt). ``arrival`` overrides the arrival state (the NLP passes its
-        auxiliary variables here)."""
-        ri, thi, zi, rdi, thdi, zdi = self.departure
-        rf, thf, zf, rdf, thdf, zdf = self.arrival_state(T, ops) if arrival is None else arrival
-        return ((ri, rf, T * rdi, T * rdf), (thi, thf, T * thdi, T * thdf), (zi, zf, T * zdi, T * zdf))
+        """For each shaped coordinate of the model (r, theta, z for the 3D one) the four
+        conditions ``[q(0), q(1), q'(0), q'(1)]`` in scaled time (eq. (4): q' = T dq/dt).
+        ``arrival`` overrides the arrival state (the NLP passes its auxiliary variables here)."""
+        return conditions(self.transfer.dynamics, self.departure,
+                          self.arrival_state(T, ops) if arrival is None else arrival, T)

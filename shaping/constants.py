@@ -1,12 +1,9 @@
-"""Physical constants and the canonical unit system used inside the solvers.
-
-Canonical units: 1 DU = 1 astronomical unit, the Sun's gravitational parameter is 1,
-so 1 TU = sqrt(AU**3 / mu_sun) (about 58.13 days, a year is 2*pi TU).
+"""Physical constants. The canonical unit systems live with the models of motion
+(:class:`shaping.models.Units`; the heliocentric one, 1 AU and the Sun's mu = 1, is
+:data:`shaping.models.HELIOCENTRIC`) and each problem carries its own (``transfer.units``).
 """
 
 from __future__ import annotations
-
-import math
 
 AU = 1.495978707e11
 """Astronomical unit in m (IAU 2012)."""
@@ -25,16 +22,6 @@ MJD_OFFSET = 2400000.5
 
 G0 = 9.80665
 """Standard gravity in m/s^2."""
-
-DU = AU
-TU = math.sqrt(AU**3 / MU_SUN)
-"""Canonical time unit in s."""
-
-VU = DU / TU
-"""Canonical velocity unit in m/s."""
-
-ACC_U = DU / TU**2
-"""Canonical acceleration unit in m/s^2."""
 
 #: Smallest heliocentric radius (AU) a shape node or a GPM state point may take: a solver guard
 #: that keeps IPOPT's trial points off the singular r = 0 axis of the cylindrical equations.

@@ -23,8 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backend import NUMPY, Ops
-from .constants import AU, DAY, JD_J2000, MJD_OFFSET, TU, VU
+from .constants import DAY, JD_J2000, MJD_OFFSET
 from .kepler import elements_to_state, state_to_elements
+from .models.base import HELIOCENTRIC
+
+#: The unit system of every body here: heliocentric, 1 AU and the Sun's mu = 1.
+UNITS = HELIOCENTRIC
 
 DEG = math.pi / 180.0
 
@@ -75,7 +79,7 @@ TAHERI_TABLE_4_1: dict[str, tuple[float, float, float, float, float, float, floa
 
 
 def _tu_since(jd, epoch_jd: float):
-    return (jd - epoch_jd) * (DAY / TU)
+    return (jd - epoch_jd) * (DAY / UNITS.TIME)
 
 
 #: Number of parameters of :func:`propagate_linear`.
@@ -96,12 +100,13 @@ def propagate_linear(p, dt, ops: Ops = NUMPY):
 
 
 class Body(ABC):
-    """A body with a heliocentric ecliptic J2000 trajectory (canonical units inside).
+    """A body with a heliocentric ecliptic J2000 trajectory (canonical units inside: ``units``).
 
     ``jd`` may be a float, a numpy array or a CasADi expression.
     """
 
     name: str
+    units = UNITS
 
     @abstractmethod
     def linear_elements(self, jd0: float) -> np.ndarray | None:
@@ -130,7 +135,7 @@ class Body(ABC):
         """State ``[x, y, z, vx, vy, vz]`` in m and m/s (shape (6,) or (len(jd), 6))."""
         pos, vel = self.state(np.asarray(jd, dtype=float))
         out = np.stack([np.broadcast_to(c, np.shape(jd)) for c in (*pos, *vel)], axis=-1)
-        return out * np.array([AU] * 3 + [VU] * 3)
+        return out * np.array([UNITS.L] * 3 + [UNITS.V] * 3)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r})"
@@ -150,7 +155,7 @@ class JPLPlanet(Body):
         base, rate = (np.asarray(v, dtype=float) for v in JPL_TABLE1[self.name])
         cy = (jd0 - JD_J2000) / 36525.0
         v = base + rate * cy
-        per_tu = rate / (36525.0 * DAY / TU)
+        per_tu = rate / (36525.0 * DAY / UNITS.TIME)
         a, e, inc, L, varpi, node = v
         da, de, dinc, dL, dvarpi, dnode = per_tu
         return np.array([a, da, e, de, inc * DEG, dinc * DEG, node * DEG, dnode * DEG,
@@ -205,7 +210,7 @@ class KeplerianBody(Body):
         if s.shape != (6,) or not np.all(np.isfinite(s)):
             raise ValueError(f"state: expected 6 finite numbers [x, y, z, vx, vy, vz], got {state_si!r}")
         try:
-            a, e, inc, raan, argp, M = state_to_elements(s[:3] / AU, s[3:] / VU)
+            a, e, inc, raan, argp, M = state_to_elements(s[:3] / UNITS.L, s[3:] / UNITS.V)
         except ValueError as exc:
             raise ValueError(f"state: {exc}") from exc
         return cls(name, a, e, inc, raan, argp, M, epoch_jd)
@@ -241,7 +246,7 @@ class FixedState(Body):
             raise ValueError(f"state: expected 6 finite numbers [x, y, z, vx, vy, vz], got {state_si!r}")
         if np.hypot(s[0], s[1]) <= 0.0:
             raise ValueError("state: the position must be off the z axis (cylindrical r > 0)")
-        return cls(name, tuple(s[:3] / AU), tuple(s[3:] / VU))
+        return cls(name, tuple(s[:3] / UNITS.L), tuple(s[3:] / UNITS.V))
 
     def linear_elements(self, jd0: float) -> None:
         return None

@@ -27,6 +27,10 @@ class FamilySpec:
     default_orders: tuple[int, int, int]
     guess_fitted: tuple[bool, bool, bool] = (True, True, True)
 
+    def fitted(self, coordinate: str) -> bool:
+        """Whether the papers' cubic guess is fitted to ``coordinate`` (r, theta, z; others: yes)."""
+        return dict(zip(("r", "theta", "z"), self.guess_fitted, strict=True)).get(coordinate, True)
+
 
 FAMILIES: dict[str, FamilySpec] = {
     "bezier": FamilySpec("bezier", Bezier, 3, (12, 12, 8)),

@@ -8,14 +8,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import reduce
 
 import casadi as ca
 import numpy as np
 
 from .backend import CASADI, NUMPY
-from .boundary import BoundaryModel, Transfer, arrival_cylindrical
-from .constants import ACC_U, DAY, R_MIN, TU, VU
-from .dynamics import thrust_acceleration
+from .boundary import BoundaryModel, Transfer, arrival_cylindrical, conditions
+from .constants import DAY, R_MIN
 from .families import family_spec, make_family
 from .nodes import lgl_nodes
 from .result import ShapingResult
@@ -105,7 +105,7 @@ class SolverOptions:
 
 def build_shape(method: str, orders, nodes: int) -> ShapeModel:
     """A :class:`ShapeModel` of ``method`` with ``orders = (n_r, n_theta, n_z)`` at ``nodes``
-    Lobatto points."""
+    Lobatto points (two orders: the planar model's r and theta)."""
     if not isinstance(nodes, int) or isinstance(nodes, bool) or nodes < 3:
         raise ValueError(f"nodes: need an integer >= 3, got {nodes!r}")
     fams = tuple(make_family(method, o) for o in orders)
@@ -145,6 +145,10 @@ class ShapingProblem:
         self.transfer = transfer
         self.shape = shape
         self.options = options or SolverOptions()
+        self.dynamics, self.units = transfer.dynamics, transfer.units
+        if shape.coordinates != self.dynamics.coordinates:
+            raise ValueError(f"shape: the model {self.dynamics.name!r} shapes {self.dynamics.coordinates}, the shape "
+                             f"model has {shape.coordinates}")
         m = shape.nodes.size
         tau, w = lgl_nodes(m)
         if not np.allclose(tau, shape.nodes):
@@ -175,8 +179,8 @@ class ShapingProblem:
         tau_app = lgl_nodes(self.options.n_app)[0]
         cubic = _CUBIC.families[0]
         samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
-        fitted = family_spec(self.shape.method).guess_fitted
-        samples = [q if fit else None for q, fit in zip(samples, fitted, strict=True)]
+        spec = family_spec(self.shape.method)
+        samples = [q if spec.fitted(c) else None for q, c in zip(samples, self.shape.coordinates, strict=True)]
         return np.concatenate([self.shape.fit(tau_app, samples, cond), [T]])
 
     def _scales(self) -> tuple[np.ndarray, np.ndarray]:
@@ -185,7 +189,8 @@ class ShapingProblem:
         a = self.boundary.arrival_state(self.boundary.tof_ref)
         s_th = max(1.0, abs(d[1]), abs(float(a[1])))
         s_z = max(0.01, abs(d[2]), abs(float(a[2])))
-        parts = [np.full(n, s) for n, s in zip(self.shape.sizes, (1.0, s_th, s_z), strict=True)]
+        by_name = {"r": 1.0, "theta": s_th, "z": s_z}
+        parts = [np.full(n, by_name.get(q, 1.0)) for n, q in zip(self.shape.sizes, self.shape.coordinates, strict=True)]
         floors = np.array([1.0, 1.0, 0.01, 0.01, 0.1, 0.01])
         y_scale = np.maximum(np.abs(np.array([float(v) for v in a])), floors)
         return np.concatenate([*parts, [self.boundary.tof_ref]]), y_scale
@@ -201,9 +206,9 @@ class ShapingProblem:
     def _build(self) -> None:
         key = (self.shape.method, self.shape.orders, self.shape.nodes.size, self.options.limit_nodes,
                self.boundary.kind, tuple(sorted(self.options.ipopt.items())), self.options.tol,
-               self.options.max_iter, self.options.radius_floor is not None, self.options.graph)
+               self.options.max_iter, self.options.radius_floor is not None, self.options.graph, self.dynamics)
         if key not in _GRAPHS:
-            _GRAPHS[key] = _Graph(self.shape, self.boundary.kind, self.weights, self.options)
+            _GRAPHS[key] = _Graph(self.shape, self.boundary.kind, self.weights, self.options, self.dynamics)
         self.graph = _GRAPHS[key]
         # Slack scale: a_max, or (unconstrained) the initial guess's peak |a| on the nodes.
         if self.a_max is not None:
@@ -211,15 +216,15 @@ class ShapingProblem:
         else:
             T = float(self.x_paper[-1])
             st = self.shape.states(self.boundary.tau_conditions(T), self.x_paper[:-1])
-            a0 = np.sqrt(sum(c**2 for c in thrust_acceleration(st, T, NUMPY)))
+            a0 = np.sqrt(sum(c**2 for c in self.dynamics.control(st, T, NUMPY)))
             self.a_ref = max(float(np.max(a0)), 1e-6)
         self._p = self.parameters()
         self.r_floor = max(R_MIN, self.options.radius_floor or 0.0)
         self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None, self.r_floor)
 
     def _accel_norm(self, x) -> np.ndarray:
-        ar, ath, az = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self._p)[:3])
-        return np.sqrt(ar**2 + ath**2 + az**2)
+        n = len(self.dynamics.controls)
+        return np.sqrt(sum(np.asarray(v).ravel() ** 2 for v in self.graph.eval_fn(x / self.scale, self._p)[:n]))
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, x) -> dict:
@@ -232,13 +237,14 @@ class ShapingProblem:
             raise ValueError(f"x: expected {self.n_x} entries [X_r, X_theta, X_z, T], got shape {x.shape}")
         if not np.all(np.isfinite(x)):
             raise ValueError("x: contains NaN or infinite entries")
-        ar, ath, az, r, dv = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self._p))
-        a = np.sqrt(ar**2 + ath**2 + az**2) * ACC_U
+        *acc, r, dv = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self._p))
+        u = self.units
+        a = np.sqrt(sum(c**2 for c in acc)) * u.A
         physical = bool(np.all(r > 0.0) and np.all(np.isfinite(a)) and x[-1] > 0)
         peak = float(np.max(a)) if physical else math.inf
         ratio = None if self.transfer.max_accel is None else peak / self.transfer.max_accel
-        return {"accel": a, "delta_v": float(dv[0]) * VU if physical else math.inf,
-                "tof_days": x[-1] * TU / 86400.0, "peak_accel": peak, "max_accel_ratio": ratio,
+        return {"accel": a, "delta_v": float(dv[0]) * u.V if physical else math.inf,
+                "tof_days": x[-1] * u.TIME / 86400.0, "peak_accel": peak, "max_accel_ratio": ratio,
                 "physical": physical, "r": r}
 
     def dense_check(self, x, points: int = DENSE_POINTS) -> tuple[float, float]:
@@ -249,8 +255,8 @@ class ShapingProblem:
         tau = np.linspace(0.0, 1.0, points)
         T = float(x[-1])
         st = self.shape.states(self.boundary.tau_conditions(T), x[:-1], tau)
-        a = np.sqrt(sum(c**2 for c in thrust_acceleration(st, T, NUMPY)))
-        return float(np.max(a)) * ACC_U, float(simpson(a, x=tau)) * T * VU
+        a = np.sqrt(sum(c**2 for c in self.dynamics.control(st, T, NUMPY)))
+        return float(np.max(a)) * self.units.A, float(simpson(a, x=tau)) * T * self.units.V
 
     # ------------------------------------------------------------------ solving
     def _bounds(self, T_fixed: float | None):
@@ -410,7 +416,8 @@ class ShapingProblem:
             return ShapingResult(x=self.x_paper.copy(), success=False, status=4,
                                  message=f"{STATUS[4]}: no start produced a point", fun=math.inf, nit=nit,
                                  nfev=nfev, maxcv=math.inf, delta_v=math.inf,
-                                 tof=self.x_paper[-1] * TU, n_rev=self.boundary.n_rev, max_accel_ratio=None,
+                                 tof=self.x_paper[-1] * self.units.TIME, n_rev=self.boundary.n_rev,
+                                 max_accel_ratio=None,
                                  max_accel_ratio_dense=None, peak_accel=math.inf, peak_accel_dense=math.inf,
                                  delta_v_dense=math.inf,
                                  solve_time=solve_time, setup_time=self.setup_time, problem=self,
@@ -455,8 +462,8 @@ class ShapingProblem:
             msg += f" (note: {n_used} revolutions flown at this T; {self.boundary.n_rev} were set)"
         maxcv = 0.0 if ratio is None else max(0.0, ev["peak_accel"] - self.transfer.max_accel)
         return ShapingResult(
-            x=x, success=status in (0, 1), status=status, message=msg, fun=ev["delta_v"] / VU,
-            nit=nit, nfev=nfev, maxcv=maxcv, delta_v=ev["delta_v"], tof=T * TU, n_rev=n_used,
+            x=x, success=status in (0, 1), status=status, message=msg, fun=ev["delta_v"] / self.units.V,
+            nit=nit, nfev=nfev, maxcv=maxcv, delta_v=ev["delta_v"], tof=T * self.units.TIME, n_rev=n_used,
             max_accel_ratio=ratio, max_accel_ratio_dense=dense_ratio, peak_accel=ev["peak_accel"],
             delta_v_dense=dense_dv,
             peak_accel_dense=dense_peak, solve_time=solve_time, setup_time=self.setup_time,
@@ -488,19 +495,18 @@ class _Graph:
     fastest), so evaluations do not depend on the choice.
     """
 
-    def __init__(self, shape: ShapeModel, kind: str, weights: np.ndarray, options: SolverOptions) -> None:
+    def __init__(self, shape: ShapeModel, kind: str, weights: np.ndarray, options: SolverOptions,
+                 dynamics) -> None:
         self.kind = kind
         n_q = 12 if kind == "orbit" else 6
-        eval_ex = _expressions(ca.SX, shape, kind, weights, n_q)
+        eval_ex = _expressions(ca.SX, shape, kind, weights, n_q, dynamics)
         xs, P = eval_ex["xs"], eval_ex["P"]
-        ar, ath, az = eval_ex["accel"]
-        self.eval_fn = ca.Function("shaping_eval", [xs, P], [ar, ath, az, eval_ex["r"], eval_ex["delta_v"]])
+        self.eval_fn = ca.Function("shaping_eval", [xs, P], [*eval_ex["accel"], eval_ex["r"], eval_ex["delta_v"]])
 
-        ex = eval_ex if options.graph == "sx" else _expressions(ca.MX, shape, kind, weights, n_q)
+        ex = eval_ex if options.graph == "sx" else _expressions(ca.MX, shape, kind, weights, n_q, dynamics)
         xs, y, sig, P = ex["xs"], ex["y"], ex["sig"], ex["P"]
         a_ref, a_max = P[-2], P[-1]
-        ar, ath, az = ex["accel_y"]
-        a2 = ar * ar + ath * ath + az * az
+        a2 = _squares(ex["accel_y"])
         s = sig * a_ref
         # r >= R_MIN at the nodes keeps IPOPT's trial points out of the singular r <= 0 region of
         # the inverse dynamics; the rows are linear in (xs, y), so nothing enters the Hessian.
@@ -513,9 +519,9 @@ class _Graph:
         if self.guard_rows:
             g.append(ex["r_y"])
         if options.limit_nodes:
-            dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0])
-            _, (dr, dth, dz) = ex["accel_at"](dense)
-            g.append((dr * dr + dth * dth + dz * dz) / a_max**2 - 1.0)
+            dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0], shape.coordinates)
+            _, acc_dense = ex["accel_at"](dense)
+            g.append(_squares(acc_dense) / a_max**2 - 1.0)
         self.sizes = [int(gi.shape[0]) for gi in g]
         self.dense_rows = bool(options.limit_nodes)
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": ex["T"] * ca.dot(ca.DM(weights), s), "g": ca.vertcat(*g)}
@@ -536,7 +542,12 @@ class _Graph:
         return lbg, ubg
 
 
-def _expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: int) -> dict:
+def _squares(components):
+    """``c_1 * c_1 + c_2 * c_2 + ...`` left to right (the order the graphs were built with)."""
+    return reduce(lambda s, c: s + c * c, components[1:], components[0] * components[0])
+
+
+def _expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: int, dynamics) -> dict:
     """The shaping NLP's symbols and expressions in ``sym`` (``ca.SX`` or ``ca.MX``): one
     definition for the evaluation function and the solver's graph."""
     n_x, m = shape.n_free + 1, shape.nodes.size
@@ -554,14 +565,12 @@ def _expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: in
     arrival = arrival_cylindrical(kind, q, turns, T, CASADI)
 
     def accel(arr, model):
-        cond = tuple((dep[k], arr[k], T * dep[k + 3], T * arr[k + 3]) for k in range(3))
-        st = model.states(cond, x[:-1], ops=CASADI)
-        return st, thrust_acceleration(st, T, CASADI)
+        st = model.states(conditions(dynamics, dep, arr, T), x[:-1], ops=CASADI)
+        return st, dynamics.control(st, T, CASADI)
 
     st, acc = accel(arrival, shape)
-    ar, ath, az = acc
     sty, acc_y = accel([y_phys[k] for k in range(6)], shape)
     return {"xs": xs, "y": y, "sig": sig, "P": P, "T": T, "y_scale": y_scale, "arrival": arrival,
-            "accel": acc, "r": st.r, "delta_v": T * ca.dot(ca.DM(weights), ca.sqrt(ar * ar + ath * ath + az * az)),
-            "accel_y": acc_y, "r_y": sty.r,
+            "accel": acc, "r": dynamics.radius(st), "delta_v": T * ca.dot(ca.DM(weights), ca.sqrt(_squares(acc))),
+            "accel_y": acc_y, "r_y": dynamics.radius(sty),
             "accel_at": lambda model: accel([y_phys[k] for k in range(6)], model)}

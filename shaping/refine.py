@@ -10,7 +10,7 @@ as the shaping NLP's: differentiable in T and in a free departure date).
 
 The state is the shaping's own: cylindrical ``(r, theta, z, r_dot, theta_dot, z_dot[, m])`` with
 theta unwrapped, the control the thrust in the radial / transverse / axial frame, and the
-dynamics the shaping's inverse dynamics (:func:`shaping.dynamics.thrust_acceleration`) written
+dynamics the shaping's inverse dynamics (the model's ``control``, :mod:`shaping.models`) written
 as collocation residuals ``h/2 (a_required(q, q_dot, q_ddot) - u) = 0`` with q_ddot = (2/h) D V.
 The arrival azimuth is the target's continuous azimuth plus the 2 pi K of the revolution class
 (taken from the warm start), so the optimiser cannot shed or add revolutions: in Cartesian
@@ -50,8 +50,7 @@ from .boundary import (
     cylindrical_to_cartesian,
     cylindrical_vector_to_cartesian,
 )
-from .constants import ACC_U, AU, DAY, G0, R_MIN, TU, VU
-from .dynamics import thrust_acceleration
+from .constants import DAY, G0, R_MIN
 from .kepler import TWO_PI, wrap_pi
 from .shape import ShapedStates
 from .status import TEXT as STATUS
@@ -78,7 +77,9 @@ SEGMENTS_PER_REV = 4
 MIN_SEGMENTS = 8
 
 #: SI units of one canonical cylindrical state (r, theta, z, r_dot, theta_dot, z_dot).
-_CYL_SI = np.array([AU, 1.0, AU, VU, 1.0 / TU, VU])
+def _cyl_si(u) -> np.ndarray:
+    """SI per canonical unit of the cylindrical state (r, theta, z, r_dot, theta_dot, z_dot)."""
+    return np.array([u.L, 1.0, u.L, u.V, 1.0 / u.TIME, u.V])
 
 #: Largest arrival position error (AU) of the forward integration of the interpolated control
 #: for a converged transcription to count as a trajectory (1e-3 AU = 1.5e5 km).
@@ -233,7 +234,7 @@ class RefineResult(OptimizeResult):
     """
 
     def _segment(self, t):
-        t = np.atleast_1d(np.asarray(t, dtype=float)) / TU
+        t = np.atleast_1d(np.asarray(t, dtype=float)) / self.problem.units.TIME
         b = np.asarray(self.problem.edges(self.T))
         k = np.clip(np.searchsorted(b, t, side="right") - 1, 0, self.problem.K - 1)
         h = b[k + 1] - b[k]
@@ -254,13 +255,13 @@ class RefineResult(OptimizeResult):
 
     def cylindrical(self, t) -> np.ndarray:
         """``[r, theta, z, r_dot, theta_dot, z_dot]`` at times ``t`` (m, rad, m/s, rad/s)."""
-        return self._interp(t, "x")[:, :6] * _CYL_SI
+        return self._interp(t, "x")[:, :6] * _cyl_si(self.problem.units)
 
     def state(self, t) -> np.ndarray:
         """Cartesian ``[x, y, z, vx, vy, vz]`` (m, m/s) at times ``t``."""
         x = self._interp(t, "x")
         pos, vel = cylindrical_to_cartesian(*x[:, :6].T)
-        return np.column_stack([*(p * AU for p in pos), *(v * VU for v in vel)])
+        return np.column_stack([*(p * self.problem.units.L for p in pos), *(v * self.problem.units.V for v in vel)])
 
     def mass(self, t) -> np.ndarray | None:
         """Mass (kg) at times ``t`` (min-fuel only)."""
@@ -276,7 +277,7 @@ class RefineResult(OptimizeResult):
         """The control ``[radial, transverse, axial]`` at times ``t``: acceleration (m/s^2) for
         min-dv, thrust (N) for min-fuel."""
         u = self._interp(t, "u")
-        return u * (self.problem.thrust_unit if self.problem.options.problem == "min-fuel" else ACC_U)
+        return u * (self.problem.thrust_unit if self.problem.options.problem == "min-fuel" else self.problem.units.A)
 
     def control(self, t) -> np.ndarray:
         """The Cartesian control at times ``t``: acceleration (m/s^2) for min-dv, thrust (N) for
@@ -288,7 +289,7 @@ class RefineResult(OptimizeResult):
         u = self._interp(t, "u")
         if self.problem.options.problem == "min-fuel":
             u = u / self._interp(t, "x")[:, 6:7]
-        return u * ACC_U
+        return u * self.problem.units.A
 
     def thrust(self, t) -> np.ndarray:
         """Cartesian thrust acceleration (m/s^2) at times ``t``."""
@@ -296,7 +297,7 @@ class RefineResult(OptimizeResult):
 
     def control_times(self) -> np.ndarray:
         """Times (s) of the LG collocation points, where the control is a decision variable."""
-        return self.problem.node_times(self.T)[:, 1:].ravel() * TU
+        return self.problem.node_times(self.T)[:, 1:].ravel() * self.problem.units.TIME
 
     @property
     def transfer(self) -> Transfer:
@@ -347,7 +348,11 @@ class GPMProblem:
     def __init__(self, transfer: Transfer, options: RefineOptions | None = None,
                  spacecraft: Spacecraft | None = None, breaks=None) -> None:
         t0 = time.perf_counter()
+        if transfer.dynamics.coordinates != ("r", "theta", "z"):
+            raise ValueError(f"dynamics: the GPM refines 3D cylindrical models (r, theta, z), not "
+                             f"{transfer.dynamics.name!r} {transfer.dynamics.coordinates}")
         self.transfer = transfer
+        self.dynamics, self.units = transfer.dynamics, transfer.units
         self.options = options or RefineOptions()
         self.spacecraft = spacecraft
         self.boundary = BoundaryModel(transfer)
@@ -371,8 +376,8 @@ class GPMProblem:
         self.ns = 7 if self.options.problem == "min-fuel" else 6
         self.T_ref = self.boundary.tof_ref
         if spacecraft is not None:
-            self.thrust_unit = spacecraft.mass_kg * ACC_U  # N per canonical thrust unit
-            self.c = spacecraft.isp_s * G0 / VU
+            self.thrust_unit = spacecraft.mass_kg * self.units.A  # N per canonical thrust unit
+            self.c = spacecraft.isp_s * G0 / self.units.V
         self.setup_time = time.perf_counter() - t0
         self._graph = None
         self._u_ref = None
@@ -399,20 +404,20 @@ class GPMProblem:
         refinement (another mesh, problem or limit; anything with ``tof``, ``cylindrical(t)``
         and ``thrust_cylindrical(t)``). The mass (min-fuel) is the result's own where it has
         one, otherwise from integrating m' = -m |a| / (Isp g0) along its acceleration."""
-        T = float(result.tof) / TU
+        T = float(result.tof) / self.units.TIME
         times = self.node_times(T)
-        X = [result.cylindrical(tk * TU) / _CYL_SI for tk in times]
-        A = [result.thrust_cylindrical(tk * TU) / ACC_U for tk in times[:, 1:]]
+        X = [result.cylindrical(tk * self.units.TIME) / _cyl_si(self.units) for tk in times]
+        A = [result.thrust_cylindrical(tk * self.units.TIME) / self.units.A for tk in times[:, 1:]]
         if self.ns == 7:
             own = getattr(result, "mass", None)
             if callable(own) and own(0.0) is not None:
                 m0 = self.spacecraft.mass_kg
-                mass = [own(tk * TU) / m0 for tk in times]
+                mass = [own(tk * self.units.TIME) / m0 for tk in times]
             else:
                 from scipy.integrate import cumulative_trapezoid
 
                 fine = np.linspace(0.0, T, 4001)
-                amag = np.linalg.norm(result.thrust_cylindrical(fine * TU), axis=1) / ACC_U
+                amag = np.linalg.norm(result.thrust_cylindrical(fine * self.units.TIME), axis=1) / self.units.A
                 m = np.exp(-cumulative_trapezoid(amag, fine, initial=0.0) / self.c)
                 mass = [np.interp(tk, fine, m) for tk in times]
             X = [np.column_stack([x, mk]) for x, mk in zip(X, mass, strict=True)]
@@ -427,10 +432,11 @@ class GPMProblem:
         control (m/s^2 for min-dv, N for min-fuel). The azimuth is unwrapped from the departure's.
         The mass guess (min-fuel) is constant."""
         times = self.node_times(T)
-        flat = times.ravel() * TU
+        flat = times.ravel() * self.units.TIME
         y = np.asarray(state(flat), dtype=float)
-        r, th, z, rd, thd, zd = cartesian_to_cylindrical((y[:, 0] / AU, y[:, 1] / AU, y[:, 2] / AU),
-                                                          (y[:, 3] / VU, y[:, 4] / VU, y[:, 5] / VU))
+        u = self.units
+        r, th, z, rd, thd, zd = cartesian_to_cylindrical((y[:, 0] / u.L, y[:, 1] / u.L, y[:, 2] / u.L),
+                                                          (y[:, 3] / u.V, y[:, 4] / u.V, y[:, 5] / u.V))
         th = np.unwrap(th)
         th = th + TWO_PI * np.round((self.boundary.departure[1] - th[0]) / TWO_PI)
         cyl = np.column_stack([r, th, z, rd, thd, zd])
@@ -441,8 +447,8 @@ class GPMProblem:
         if control is None:
             U = [np.zeros((self.options.nodes, 3)) for _ in range(self.K)]
         else:
-            c = np.asarray(control(ctrl * TU), dtype=float)
-            unit = self.thrust_unit if self.ns == 7 else ACC_U
+            c = np.asarray(control(ctrl * self.units.TIME), dtype=float)
+            unit = self.thrust_unit if self.ns == 7 else self.units.A
             ang = th.reshape(times.shape)[:, 1:].ravel()
             loc = np.column_stack(cylindrical_vector_to_cartesian(-ang, *c.T)) / unit  # rotation by -theta
             U = list(loc.reshape(self.K, self.options.nodes, 3))
@@ -487,7 +493,7 @@ class GPMProblem:
     def _departure(self, dts):
         """Cylindrical departure state (CasADi) at the departure offset ``dts`` (TU), theta kept
         continuous with the fixed-date departure azimuth."""
-        jd = self.transfer.departure_jd + dts * (TU / DAY)
+        jd = self.transfer.departure_jd + dts * (self.units.TIME / DAY)
         cyl = list(cartesian_to_cylindrical(*self.transfer.departure.state(jd, CASADI), CASADI))
         th0 = self.boundary.departure[1]
         cyl[1] = th0 + wrap_pi(cyl[1] - th0, CASADI)
@@ -528,8 +534,9 @@ class GPMProblem:
             DX = ca.mtimes(D, X)
             q, qd, qdd = X[1:, 0:3], X[1:, 3:6], DX[:, 3:6] * (2.0 / h)
             eq(DX[:, 0:3] - h / 2 * qd)
-            st = ShapedStates(q[:, 0], qd[:, 0], qdd[:, 0], q[:, 1], qd[:, 1], qdd[:, 1], q[:, 2], qd[:, 2], qdd[:, 2])
-            need = ca.horzcat(*thrust_acceleration(st, 1.0, CASADI))
+            st = ShapedStates(self.dynamics.coordinates, [q[:, 0], qd[:, 0], qdd[:, 0], q[:, 1], qd[:, 1], qdd[:, 1],
+                                                          q[:, 2], qd[:, 2], qdd[:, 2]])
+            need = ca.horzcat(*self.dynamics.control(st, 1.0, CASADI))
             eq(h / 2 * (need - (U / ca.repmat(X[1:, 6], 1, 3) if ns == 7 else U)))
             if ns == 7:
                 eq(DX[:, 6] + h / 2 * S / self.c)
@@ -585,7 +592,8 @@ class GPMProblem:
         lo, hi = self.transfer.tof_bounds
         lbx[-2], ubx[-2] = lo / self.T_ref, hi / self.T_ref
         win = self.options.departure_window_days
-        lbx[-1], ubx[-1] = (0.0, 0.0) if win is None else (win[0] * DAY / TU, win[1] * DAY / TU)
+        t_unit = self.units.TIME
+        lbx[-1], ubx[-1] = (0.0, 0.0) if win is None else (win[0] * DAY / t_unit, win[1] * DAY / t_unit)
         return w0, lbx, ubx
 
     def turns_of(self, guess: dict) -> float:
@@ -665,7 +673,7 @@ class GPMProblem:
 
         v = verify(res)
         res["verification"] = v
-        if v.position_error_km > VERIFY_TOL_AU * AU / 1e3:
+        if v.position_error_km > VERIFY_TOL_AU * res.transfer.units.L / 1e3:
             res["success"], res["status"] = False, Status.UNDER_RESOLVED
             res["message"] = (f"{STATUS[Status.UNDER_RESOLVED]}: the mesh does not resolve the trajectory: the "
                               f"forward integration of the interpolated control misses the target by "
@@ -701,7 +709,7 @@ class GPMProblem:
             U.append(w[off:off + N * 3].reshape(N, 3, order="F") * self._u_ref)
             off += N * 3
         T = float(w[-2]) * self.T_ref
-        jd0 = self.transfer.departure_jd + float(w[-1]) * TU / DAY
+        jd0 = self.transfer.departure_jd + float(w[-1]) * self.units.TIME / DAY
         st = str(stats.get("return_status", ""))
         status = from_ipopt(st)
         msg = STATUS[status] + (": " + _INFEASIBLE if status == Status.INFEASIBLE else "")
@@ -711,13 +719,13 @@ class GPMProblem:
         if ns == 7:
             mf = float(end[6])
             final_mass = mf * self.spacecraft.mass_kg
-            dv = self.c * VU * math.log(1.0 / mf) if mf > 0 else math.inf
+            dv = self.c * self.units.V * math.log(1.0 / mf) if mf > 0 else math.inf
             ratio, fmax = None, float(np.max(umag)) * self.thrust_unit
         else:
             final_mass, fmax = None, None
             edges = self.edges(T)
             dv = float(sum((edges[k + 1] - edges[k]) / 2 * self.mesh.w @ np.linalg.norm(u, axis=1)
-                           for k, u in enumerate(U))) * VU
+                           for k, u in enumerate(U))) * self.units.V
             peak = umag
             if self.options.bound == "components":
                 peak = np.abs(np.concatenate([np.column_stack(cylindrical_vector_to_cartesian(x[1:, 1], *u.T))
@@ -725,7 +733,8 @@ class GPMProblem:
             ratio = None if not math.isfinite(self.u_limit) else float(np.max(peak)) / self.u_limit
         n_rev = int(math.floor((float(end[1]) - float(X[0][0, 1])) / TWO_PI))
         return RefineResult(success=status in (0, 1), status=status, message=msg, nit=int(stats.get("iter_count", 0)),
-                            fun=dv / VU, x=w, delta_v=dv, tof=T * TU, final_mass=final_mass, max_thrust=fmax,
+                            fun=dv / self.units.V, x=w, delta_v=dv, tof=T * self.units.TIME, final_mass=final_mass,
+                            max_thrust=fmax,
                             max_accel_ratio=ratio, n_rev=n_rev, solve_time=solve_time, setup_time=setup,
                             departure_jd=jd0, X=X, U=U, T=T, problem=self, guess_kind=kind)
 

@@ -6,9 +6,8 @@ import numpy as np
 from scipy.optimize import OptimizeResult
 
 from .backend import NUMPY
-from .boundary import cylindrical_to_cartesian, cylindrical_vector_to_cartesian
-from .constants import ACC_U, AU, DAY, TU, VU
-from .dynamics import thrust_acceleration
+from .boundary import cylindrical_to_cartesian
+from .constants import DAY
 from .status import TEXT as STATUS  # noqa: F401  (the one table of outcomes, re-exported)
 
 
@@ -41,21 +40,30 @@ class ShapingResult(OptimizeResult):
         problem = self.problem
         t = np.atleast_1d(np.asarray(t, dtype=float))
         T = float(self.x[-1])
-        tau = np.clip(t / (T * TU), 0.0, 1.0)
+        tau = np.clip(t / (T * problem.units.TIME), 0.0, 1.0)
         cond = problem.boundary.tau_conditions(T)
         return problem.shape.states(cond, self.x[:-1], tau), T
+
+    def _z(self, st):
+        """z and its tau-derivative (zeros for a planar model)."""
+        if hasattr(st, "z"):
+            return st.z, st.z1
+        return 0.0 * st.r, 0.0 * st.r
 
     def cylindrical(self, t) -> np.ndarray:
         """``[r, theta, z, r_dot, theta_dot, z_dot]`` at times ``t`` (m, rad, m/s, rad/s)."""
         st, T = self._states(t)
-        return np.column_stack([st.r * AU, st.th, st.z * AU, st.r1 / T * VU, st.th1 / (T * TU),
-                                st.z1 / T * VU])
+        u = self.problem.units
+        z, z1 = self._z(st)
+        return np.column_stack([st.r * u.L, st.th, z * u.L, st.r1 / T * u.V, st.th1 / (T * u.TIME), z1 / T * u.V])
 
     def state(self, t) -> np.ndarray:
         """Cartesian ``[x, y, z, vx, vy, vz]`` at times ``t`` (m, m/s), ecliptic J2000."""
         st, T = self._states(t)
-        pos, vel = cylindrical_to_cartesian(st.r, st.th, st.z, st.r1 / T, st.th1 / T, st.z1 / T)
-        return np.column_stack([*(p * AU for p in pos), *(v * VU for v in vel)])
+        u = self.problem.units
+        z, z1 = self._z(st)
+        pos, vel = cylindrical_to_cartesian(st.r, st.th, z, st.r1 / T, st.th1 / T, z1 / T)
+        return np.column_stack([*(p * u.L for p in pos), *(v * u.V for v in vel)])
 
     def position(self, t) -> np.ndarray:
         """Cartesian position (m) at times ``t``."""
@@ -66,15 +74,17 @@ class ShapingResult(OptimizeResult):
         return self.state(t)[:, 3:]
 
     def thrust_cylindrical(self, t) -> np.ndarray:
-        """Thrust acceleration ``[a_r, a_theta, a_z]`` (m/s^2) at times ``t``."""
+        """Thrust acceleration in the model's components (``[a_r, a_theta, a_z]``, m/s^2) at
+        times ``t``."""
         st, T = self._states(t)
-        return np.column_stack(thrust_acceleration(st, T, NUMPY)) * ACC_U
+        return np.column_stack(self.problem.dynamics.control(st, T, NUMPY)) * self.problem.units.A
 
     def thrust(self, t) -> np.ndarray:
         """Cartesian thrust acceleration (m/s^2) at times ``t``."""
         st, T = self._states(t)
-        a = thrust_acceleration(st, T, NUMPY)
-        return np.column_stack(cylindrical_vector_to_cartesian(st.th, *a)) * ACC_U
+        dyn = self.problem.dynamics
+        a = dyn.control(st, T, NUMPY)
+        return np.column_stack(dyn.control_cartesian(st, a, NUMPY)) * self.problem.units.A
 
     @property
     def tof_days(self) -> float:

@@ -89,26 +89,41 @@ class _Block:
     H: tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
-@dataclass(frozen=True)
 class ShapedStates:
-    """Values and first and second tau-derivatives of r, theta, z."""
+    """Values and first and second tau-derivatives of the shaped coordinates.
 
-    r: object
-    r1: object
-    r2: object
-    th: object
-    th1: object
-    th2: object
-    z: object
-    z1: object
-    z2: object
+    Attributes per coordinate, by its short name (``r``, ``th`` for theta, ``z``; any other
+    coordinate by its own name): ``r, r1, r2, th, th1, th2, z, z1, z2`` for the 3D model, no z
+    for a planar one. ``coordinates`` names them in order; :meth:`of` reads them back.
+    """
+
+    SHORT = {"theta": "th"}
+
+    def __init__(self, coordinates: tuple[str, ...], values) -> None:
+        values = list(values)
+        if len(values) != 3 * len(coordinates):
+            raise ValueError(f"states: need value, first and second derivative of {coordinates}, got {len(values)}")
+        self.coordinates = tuple(coordinates)
+        for k, name in enumerate(self.coordinates):
+            short = self.SHORT.get(name, name)
+            q, d1, d2 = values[3 * k:3 * k + 3]
+            setattr(self, short, q)
+            setattr(self, short + "1", d1)
+            setattr(self, short + "2", d2)
+
+    def of(self, name: str, deriv: int = 0):
+        """Coordinate ``name``'s value (``deriv`` 0) or tau-derivative (1, 2)."""
+        short = self.SHORT.get(name, name)
+        return getattr(self, short if deriv == 0 else f"{short}{deriv}")
 
 
 class ShapeModel:
-    """Three shape families (r, theta, z) and their reduced matrices at a node set.
+    """One shape family per shaped coordinate (r, theta, z for the 3D model; the model's
+    ``coordinates``) and their reduced matrices at a node set.
 
-    The free-coefficient vector is ``X = [X_r, X_theta, X_z]`` in the order of each family's
-    free coefficients (Bezier: P_2 .. P_{n-2}; Fourier: a_0, a_3, b_3, ..., a_n, b_n).
+    The free-coefficient vector is ``X = [X_r, X_theta, X_z]`` (one block per coordinate) in the
+    order of each family's free coefficients (Bezier: P_2 .. P_{n-2}; Fourier: a_0, a_3, b_3,
+    ..., a_n, b_n).
 
     Parameters
     ----------
@@ -118,9 +133,11 @@ class ShapeModel:
         Scaled times at which the matrices are stored.
     """
 
-    def __init__(self, families: tuple[ShapeFamily, ShapeFamily, ShapeFamily], nodes) -> None:
-        if len(families) != 3:
-            raise ValueError("shape: need one family for each of r, theta, z")
+    def __init__(self, families: tuple[ShapeFamily, ...], nodes, coordinates: tuple[str, ...] | None = None) -> None:
+        coordinates = tuple(coordinates) if coordinates is not None else COORDS[:len(families)]
+        if len(families) != len(coordinates) or not families:
+            raise ValueError(f"shape: need one family for each of {', '.join(coordinates)}, got {len(families)}")
+        self.coordinates = coordinates
         self.families = tuple(families)
         self.nodes = np.asarray(nodes, dtype=float)
         self.sizes = tuple(f.n_free for f in self.families)
@@ -138,7 +155,7 @@ class ShapeModel:
         return self.families[0].method
 
     @property
-    def orders(self) -> tuple[int, int, int]:
+    def orders(self) -> tuple[int, ...]:
         return tuple(f.order for f in self.families)
 
     def _matrices(self, tau) -> list[_Block]:
@@ -163,7 +180,7 @@ class ShapeModel:
         return blocks
 
     def split(self, X):
-        """``(X_r, X_theta, X_z)`` views of a free-coefficient vector."""
+        """Per coordinate views ``(X_r, X_theta, X_z)`` of a free-coefficient vector."""
         return tuple(X[s] for s in self._slices)
 
     def states(self, conditions, X, tau=None, ops: Ops = NUMPY) -> ShapedStates:
@@ -184,7 +201,7 @@ class ShapeModel:
                 Xc = np.asarray(Xc, dtype=float)
                 vals = [G @ bvec + H @ Xc for G, H in zip(blk.G, blk.H, strict=True)]
             out.extend(vals)
-        return ShapedStates(*out)
+        return ShapedStates(self.coordinates, out)
 
     def fit(self, tau, samples, conditions) -> np.ndarray:
         """Least-squares free coefficients reproducing ``samples = (r, theta, z)`` at ``tau`` while

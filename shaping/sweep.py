@@ -55,7 +55,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import ConfigError, Scenario, _number, load_scenario, parse_body
-from .constants import DAY, TU
+from .constants import DAY
 from .ephemeris import Body, KeplerianBody
 from .epochs import iso_to_jd, jd_to_iso
 from .io import atomic_path, write_text
@@ -457,7 +457,7 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
                 starts = []
                 if prev is not None and tof[0] == tof[1] and cfg.continuation:
                     x0 = prev.copy()
-                    x0[-1] = tof[0] * DAY / TU
+                    x0[-1] = tof[0] * DAY / tr.units.TIME
                     starts.append(("neighbour", x0))
                 starts.append(("paper", None))
                 res, start, iters = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)

@@ -16,9 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import chebyshev
 
-from .constants import MU_SUN
-from .dynamics import two_body_rhs
-
 #: Interpolation degrees tried per piece (Chebyshev points of the second kind nest, so each
 #: doubling reuses the previous samples), and the relative error at the next level's new points
 #: below which a piece counts as resolved.
@@ -95,14 +92,22 @@ def _barycentric(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
     return (q @ y) / q.sum(axis=1)[:, None]
 
 
+def _rhs(dynamics, accel, mu: float):
+    """The integrator's right-hand side: the model's forward equations in SI with the fitted
+    thrust ``accel(t)``."""
+    def rhs(t, y):
+        rd, vd = dynamics.rhs(y[:3], y[3:], accel(t), mu=mu)
+        return np.concatenate([rd, vd])
+
+    return rhs
+
+
 def thrust_pieces(result) -> list[float]:
     """Where a result's thrust is smooth: [0, tof] for a shape, the segment edges (s) of a GPM
     result."""
     problem = result.problem
     if hasattr(problem, "edges"):
-        from .constants import TU
-
-        return [float(e) * TU for e in problem.edges(float(result.T))]
+        return [float(e) * result.transfer.units.TIME for e in problem.edges(float(result.T))]
     return [0.0, float(result.tof)]
 
 
@@ -134,14 +139,12 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     from scipy.integrate import solve_ivp
 
     tr = result.transfer
+    dyn = tr.dynamics
     jd0 = result.departure_jd
-    y0 = tr.departure.state_si(jd0)
+    y0 = dyn.project(tr.departure.state_si(jd0))
     tof = float(result.tof)
     accel = PiecewiseThrust(result.thrust, thrust_pieces(result))
-
-    def rhs(t, y):
-        rd, vd = two_body_rhs(y[:3], y[3:], accel(t), mu=MU_SUN)
-        return np.concatenate([rd, vd])
+    rhs = _rhs(dyn, accel, tr.units.mu)
 
     # piece by piece: the thrust of a GPM result jumps at segment edges, and an adaptive
     # integrator stepping across a jump measures its own step placement (Earth-Mars, components
@@ -152,7 +155,7 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     for a, b in zip(accel.edges[:-1], accel.edges[1:], strict=True):
         sol = solve_ivp(rhs, (a, b), final, method="DOP853", rtol=rtol, atol=atol)
         final, nfev = sol.y[:, -1], nfev + int(sol.nfev)
-    target = tr.arrival.state_si(jd0 + tof / 86400.0)
+    target = dyn.project(tr.arrival.state_si(jd0 + tof / 86400.0))
     return Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
                         float(np.linalg.norm(final[3:] - target[3:])), final, target, nfev)
 
@@ -165,22 +168,19 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
     from scipy.integrate import solve_ivp
 
     from .boundary import cylindrical_to_cartesian
-    from .constants import AU, TU, VU
 
     problem = result.problem
+    u = result.transfer.units
     T = float(result.T)
-    edges = problem.breaks * T * TU
+    edges = problem.breaks * T * u.TIME
     starts = []
     for X in result.X:
         pos, vel = cylindrical_to_cartesian(*X[0, :6])
-        starts.append(np.array([*(p * AU for p in pos), *(v * VU for v in vel)], dtype=float))
-    ends = starts[1:] + [result.transfer.arrival.state_si(result.departure_jd + T * TU / 86400.0)]
+        starts.append(np.array([*(p * u.L for p in pos), *(v * u.V for v in vel)], dtype=float))
+    ends = starts[1:] + [result.transfer.arrival.state_si(result.departure_jd + T * u.TIME / 86400.0)]
 
     accel = PiecewiseThrust(result.thrust, edges)
-
-    def rhs(t, y):
-        rd, vd = two_body_rhs(y[:3], y[3:], accel(t), mu=MU_SUN)
-        return np.concatenate([rd, vd])
+    rhs = _rhs(result.transfer.dynamics, accel, u.mu)
 
     errors = np.empty(problem.K)
     for k in range(problem.K):

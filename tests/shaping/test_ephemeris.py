@@ -10,10 +10,11 @@ import pytest
 
 from shaping import FixedState, KeplerianBody, get_body
 from shaping.backend import CASADI
-from shaping.constants import AU, DAY, MU_SUN, TU
+from shaping.constants import AU, DAY, MU_SUN
 from shaping.ephemeris import JPL_TABLE1, TAHERI_TABLE_4_1, builtin_bodies
 from shaping.epochs import iso_to_jd, jd_to_iso, jd_to_mjd2000, mjd2000_to_jd
 from shaping.kepler import eccentric_anomaly, elements_to_state, state_to_elements
+from shaping.models import HELIOCENTRIC as _U
 
 rng = np.random.default_rng(7)
 
@@ -119,7 +120,7 @@ def test_earth_at_j2000():
 def test_ephemeris_derivative_in_time_matches_finite_differences():
     body = get_body("dionysus")
     T = ca.SX.sym("T")
-    pos, vel = body.state(2458925.5 + T * TU / DAY, CASADI)
+    pos, vel = body.state(2458925.5 + T * _U.TIME / DAY, CASADI)
     f = ca.Function("f", [T], [ca.vertcat(*pos, *vel)])
     J = ca.Function("J", [T], [ca.jacobian(ca.vertcat(*pos, *vel), T)])
     for t in (3.0, 20.0, 55.0):

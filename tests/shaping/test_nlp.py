@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, get_body, verify
-from shaping.constants import ACC_U, AU, DAY, TU, VU
-from shaping.dynamics import thrust_acceleration
+from shaping.constants import AU, DAY
+from shaping.models import HELIOCENTRIC as _U
+from shaping.models import TWO_BODY
 from tests.conftest import (
     FAN_EM_BEZIER_DV_KM_S,
     FAN_EM_BEZIER_TOF_DAYS,
@@ -56,9 +57,9 @@ def test_evaluate_matches_independent_numpy_dynamics():
     x = p.x_paper
     ev = p.evaluate(x)
     st = p.shape.states(p.boundary.tau_conditions(x[-1]), x[:-1])
-    a = np.sqrt(sum(c**2 for c in thrust_acceleration(st, x[-1]))) * ACC_U
+    a = np.sqrt(sum(c**2 for c in TWO_BODY.control(st, x[-1]))) * _U.A
     np.testing.assert_allclose(ev["accel"], a, rtol=1e-10)
-    assert ev["delta_v"] == pytest.approx(x[-1] * TU * (p.weights @ a), rel=1e-10)
+    assert ev["delta_v"] == pytest.approx(x[-1] * _U.TIME * (p.weights @ a), rel=1e-10)
 
 
 def test_earth_mars_bezier_reproduces_fan_table_1(earth_mars_result):
@@ -110,8 +111,8 @@ def test_fixed_time_cubic_analytic_case():
     # delta-V by a dense quadrature of the analytic cubic's thrust
     tau = np.linspace(0.0, 1.0, 20001)
     st = p.shape.states(p.boundary.tau_conditions(r.x[-1]), r.x[:-1], tau)
-    a = np.sqrt(sum(c**2 for c in thrust_acceleration(st, r.x[-1])))
-    dense_dv = np.trapezoid(a, tau) * r.x[-1] * VU
+    a = np.sqrt(sum(c**2 for c in TWO_BODY.control(st, r.x[-1])))
+    dense_dv = np.trapezoid(a, tau) * r.x[-1] * _U.V
     assert r.delta_v == pytest.approx(dense_dv, rel=1e-3)
     assert r.max_accel_ratio is None
 

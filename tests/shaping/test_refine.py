@@ -9,7 +9,8 @@ import pytest
 from scipy.special import roots_legendre
 
 from shaping import FixedState, KeplerianBody, Transfer, get_body, load_scenario, verify
-from shaping.constants import AU, DAY, TU
+from shaping.constants import AU, DAY
+from shaping.models import HELIOCENTRIC as _U
 from shaping.refine import GPMProblem, RefineOptions, Spacecraft, differentiation_matrix, lagrange_interpolate
 
 # Fan et al. 2020, Table 1 (GPM row): 5.674 km/s at 889.11 days; "within 0.5% counts" (issue 3)
@@ -41,14 +42,14 @@ def test_coast_arc_matches_kepler_propagation():
     target = FixedState.from_si("there", body.state_si(2460000.0 + T_days))
     tr = Transfer(body, target, 2460000.0, (T_days, T_days), n_rev=0, max_accel=1e-4)
     g = GPMProblem(tr, RefineOptions(nodes=12, segments=4))
-    T = T_days * DAY / TU
+    T = T_days * DAY / _U.TIME
     # start from the coast itself, perturbed: the transcription must come back to it
     guess = g.guess_from_cartesian(T, lambda t: body.state_si(2460000.0 + t / DAY) * 1.001,
                                    lambda t: np.full((len(t), 3), 1e-6))
     r = g.solve(guess)
     assert r.success, r.message
     assert r.delta_v < 0.05  # m/s: a coast, up to the smoothing of |u|
-    t = g.node_times(r.T).ravel() * TU
+    t = g.node_times(r.T).ravel() * _U.TIME
     np.testing.assert_allclose(r.state(t)[:, :3] / AU, body.state_si(2460000.0 + t / DAY)[:, :3] / AU, atol=1e-8)
 
 

@@ -1,0 +1,33 @@
+"""Models of motion behind the shape NLP, the verification and the optimal-control refinement.
+
+A model (:class:`Dynamics`) says which coordinates are shaped, how a shaped trajectory maps to
+the control it needs (the inverse dynamics), which equations integrate it forward (for the
+verification and the GPM), and in which unit system its canonical quantities live
+(:class:`Units`, carried by each problem as pykep's TOPS problems carry L, TIME and V). The NLP
+and the result ask ``transfer.dynamics`` for all of it, so a new model plugs in here without an
+edit to the NLP.
+
+* :data:`TWO_BODY` (``"two-body"``): heliocentric two-body motion in cylindrical coordinates
+  (r, theta, z), the thrust free in direction: eq. (1) of Fan et al. (2020), eqs. (4.1)-(4.3) of
+  Taheri (2014). The default.
+* :data:`TWO_BODY_PLANAR` (``"two-body-planar"``): the same motion in the ecliptic plane, z
+  removed (not z = 0): shaped coordinates (r, theta), control (a_r, a_theta).
+"""
+
+from .base import HELIOCENTRIC, Dynamics, Units
+from .twobody import TWO_BODY, TWO_BODY_PLANAR, TwoBody, TwoBodyPlanar
+
+#: Models by name (``[transfer] dynamics = NAME`` in scenario files).
+MODELS: dict[str, Dynamics] = {TWO_BODY.name: TWO_BODY, TWO_BODY_PLANAR.name: TWO_BODY_PLANAR}
+
+
+def get_model(name: str) -> Dynamics:
+    """The model registered as ``name`` (a ``ValueError`` naming the choices otherwise)."""
+    try:
+        return MODELS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"dynamics: unknown model {name!r}; choose from {', '.join(MODELS)}") from None
+
+
+__all__ = ["Dynamics", "HELIOCENTRIC", "MODELS", "TWO_BODY", "TWO_BODY_PLANAR", "TwoBody", "TwoBodyPlanar",
+           "Units", "get_model"]

@@ -1,0 +1,78 @@
+"""The dynamics interface and the unit system a problem carries."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+from ..constants import AU, MU_SUN
+
+
+@dataclass(frozen=True)
+class Units:
+    """A canonical unit system: length ``L`` (m) and time ``TIME`` (s) with the central body's
+    gravitational parameter ``mu`` (m^3/s^2) equal to 1 (``TIME = sqrt(L^3 / mu)``)."""
+
+    name: str
+    L: float
+    TIME: float
+    mu: float
+
+    @classmethod
+    def canonical(cls, name: str, mu: float, length: float) -> Units:
+        """The units in which a body of gravitational parameter ``mu`` (m^3/s^2) has mu = 1 at
+        the length unit ``length`` (m)."""
+        if not (mu > 0 and length > 0 and math.isfinite(mu) and math.isfinite(length)):
+            raise ValueError(f"units: mu and the length unit must be finite and > 0, got {mu!r}, {length!r}")
+        return cls(name, float(length), math.sqrt(length**3 / mu), float(mu))
+
+    @property
+    def V(self) -> float:
+        """Velocity unit (m/s)."""
+        return self.L / self.TIME
+
+    @property
+    def A(self) -> float:
+        """Acceleration unit (m/s^2)."""
+        return self.L / self.TIME**2
+
+
+
+#: 1 AU and the Sun's mu = 1: 1 TIME = 58.13 days, a year is 2 pi.
+HELIOCENTRIC = Units.canonical("heliocentric (AU, TU = year / 2 pi)", MU_SUN, AU)
+
+
+@runtime_checkable
+class Dynamics(Protocol):
+    """A model of motion for shaping.
+
+    ``coordinates`` are the shaped coordinates (one shape family each, in this order) and
+    ``state_index`` their positions in the cylindrical state ``(r, theta, z)`` the boundary
+    conditions and ephemerides give; ``controls`` names the components :meth:`control`
+    returns. All quantities are canonical in ``units``.
+    """
+
+    name: str
+    coordinates: tuple[str, ...]
+    state_index: tuple[int, ...]
+    controls: tuple[str, ...]
+    units: Units
+
+    def control(self, st, T, ops):
+        """The control components a shaped trajectory needs (inverse dynamics): ``st`` holds
+        the shaped coordinates and their first and second derivatives in scaled time tau,
+        ``T`` the time of flight (canonical); any backend (numpy or CasADi, ``ops``)."""
+
+    def control_cartesian(self, st, controls, ops):
+        """The control as Cartesian (x, y, z) components at the shaped points."""
+
+    def rhs(self, pos, vel, accel, ops, mu: float = 1.0):
+        """Forward equations ``(r_dot, v_dot)`` of Cartesian position and velocity with the
+        applied acceleration ``accel`` (the verification, the GPM's residual)."""
+
+    def radius(self, st):
+        """The distance to the central body at the shaped points (path constraint r >= R_MIN)."""
+
+    def project(self, state):
+        """A Cartesian state ``[x, y, z, vx, vy, vz]`` (the bodies') as the model sees it."""
