@@ -67,7 +67,7 @@ def run(label, name, changes, refine_changes, refkey, repeats):
             rows.append((source, None, [], None))
             continue
         guess = gpm.naive_guess() if source == "naive" else gpm.guess_from_shaping(shaped[source])
-        results = [gpm.solve({**guess, "X": list(guess["X"]), "U": list(guess["U"])}) for _ in range(repeats)]
+        results = [gpm.solve(guess) for _ in range(repeats)]  # a Guess is immutable: one object serves every run
         r = results[0]
         v = r.get("verification")  # computed by the solve for every converged transcription
         rows.append((source, r, [o.solve_time for o in results], v))

@@ -339,8 +339,12 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         vals = {k: _number(sp[k], f"spacecraft.{k}", positive=True) for k in _SPACECRAFT_KEYS if k in sp}
         spacecraft = Spacecraft(vals["mass_kg"], vals["isp_s"], vals.get("max_thrust_n"))
     rf = _subtable(data, "refine", _REFINE_KEYS, required=False)
-    problem = _choice(rf.get("problem", "min-dv"), PROBLEMS, "refine.problem", "problem")
-    bound = _choice(rf.get("bound", "magnitude"), BOUNDS, "refine.bound", "control bound")
+    # only the keys given: every default is RefineOptions' own
+    opts: dict = {}
+    if "problem" in rf:
+        opts["problem"] = _choice(rf["problem"], PROBLEMS, "refine.problem", "problem")
+    if "bound" in rf:
+        opts["bound"] = _choice(rf["bound"], BOUNDS, "refine.bound", "control bound")
     window = rf.get("departure_window_days")
     if window is not None:
         if not isinstance(window, list) or len(window) != 2:
@@ -348,12 +352,11 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         window = tuple(_number(v, "refine.departure_window_days") for v in window)
         if window[0] > window[1]:
             raise ConfigError(f"refine.departure_window_days: bounds are inverted {list(window)!r}")
-    refine = RefineOptions(nodes=_int(rf.get("nodes", 10), "refine.nodes", 4),
-                           segments=_int(rf["segments"], "refine.segments", 1) if "segments" in rf else None,
-                           problem=problem,
-                           departure_window_days=window, bound=bound,
-                           **({"mesh_tol_km": _number(rf["mesh_tol_km"], "refine.mesh_tol_km", positive=True)}
-                              if "mesh_tol_km" in rf else {}),
-                           **{k: _int(rf[k], f"refine.{k}", 0 if k == "mesh_rounds" else 1)
-                              for k in ("mesh_rounds", "max_segments") if k in rf})
+        opts["departure_window_days"] = window
+    if "mesh_tol_km" in rf:
+        opts["mesh_tol_km"] = _number(rf["mesh_tol_km"], "refine.mesh_tol_km", positive=True)
+    for k, lo in (("nodes", 4), ("segments", 1), ("mesh_rounds", 0), ("max_segments", 1)):
+        if k in rf:
+            opts[k] = _int(rf[k], f"refine.{k}", lo)
+    refine = RefineOptions(**opts)
     return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source, spacecraft, refine)

@@ -36,7 +36,7 @@ from dataclasses import replace
 import numpy as np
 
 from .config import Scenario
-from .refine import GPMProblem, RefineResult
+from .refine import GPMProblem, Guess, RefineResult
 from .result import ShapingResult
 from .revolutions import search
 from .status import Status
@@ -70,7 +70,7 @@ def shape(scenario: Scenario, method: str | None = None) -> ShapingResult:
     return problem.solve()
 
 
-def as_guess(result: RefineResult, bound: float | None = None) -> dict:
+def as_guess(result: RefineResult, bound: float | None = None) -> Guess:
     """A refinement as the guess of the next solve on the same mesh; with ``bound`` (canonical
     control units) each control is scaled into |u| <= bound, so the next homotopy step starts
     inside its tighter limit (from the looser step's bang-bang optimum IPOPT stalled:
@@ -78,10 +78,10 @@ def as_guess(result: RefineResult, bound: float | None = None) -> dict:
     U = list(result.U)
     if bound is not None:
         U = [u * np.minimum(1.0, bound / np.maximum(np.linalg.norm(u, axis=1), 1e-300))[:, None] for u in U]
-    return {"T": result.T, "X": list(result.X), "U": U, "kind": result.guess_kind}
+    return Guess(result.T, tuple(result.X), tuple(U), result.guess_kind)
 
 
-def _start(gpm: GPMProblem, shaped: ShapingResult | None) -> tuple[dict, list[str], ShapingResult | None]:
+def _start(gpm: GPMProblem, shaped: ShapingResult | None) -> tuple[Guess, list[str], ShapingResult | None]:
     """The GPM guess for one revolution class, the route taken and the shape it came from."""
     if shaped is None:
         return gpm.naive_guess(), ["naive"], None
@@ -95,7 +95,7 @@ def _start(gpm: GPMProblem, shaped: ShapingResult | None) -> tuple[dict, list[st
     return gpm.naive_guess(), ["naive (shape and relaxed shape failed)"], None
 
 
-def _min_dv_twin(gpm: GPMProblem, guess: dict) -> GPMProblem:
+def _min_dv_twin(gpm: GPMProblem, guess: Guess) -> GPMProblem:
     """The min-dV problem with a_max = F_max / m0 on the same mesh (the objective homotopy)."""
     fmax = gpm.spacecraft.max_thrust_n
     if fmax is None:
@@ -104,7 +104,7 @@ def _min_dv_twin(gpm: GPMProblem, guess: dict) -> GPMProblem:
     return GPMProblem(transfer, replace(gpm.options, problem="min-dv"), gpm.spacecraft, breaks=gpm.breaks)
 
 
-def solve_with_homotopy(gpm: GPMProblem, guess: dict, route: list[str],
+def solve_with_homotopy(gpm: GPMProblem, guess: Guess, route: list[str],
                         source: ShapingResult | None = None) -> RefineResult:
     """Solve directly; where that fails, by the limit homotopy, then (min-fuel) the objective
     homotopy. ``route`` gains what was used; the result is not verified yet."""
@@ -132,11 +132,11 @@ def solve_with_homotopy(gpm: GPMProblem, guess: dict, route: list[str],
                 return final
     if gpm.options.problem == "min-fuel":
         twin = _min_dv_twin(gpm, guess)
-        twin_guess = twin.guess_from_shaping(source, kind=guess["kind"]) if source is not None else twin.naive_guess()
+        twin_guess = twin.guess_from_shaping(source, kind=guess.kind) if source is not None else twin.naive_guess()
         twin_route: list[str] = []
         mdv = solve_with_homotopy(twin, twin_guess, twin_route)
         if mdv.success:
-            final = gpm.solve(gpm.guess_from_shaping(mdv, kind=guess["kind"]), check=False)
+            final = gpm.solve(gpm.guess_from_shaping(mdv, kind=guess.kind), check=False)
             if final.success:
                 route.extend([*twin_route, "min-dV homotopy"])
                 return final

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -203,6 +203,35 @@ def lagrange_interpolate(points: np.ndarray, values: np.ndarray, x: np.ndarray) 
     rows, cols = np.nonzero(exact)
     out[rows] = values[cols]
     return out
+
+
+@dataclass(frozen=True)
+class Guess:
+    """A starting point of the GPM: the time of flight ``T`` (canonical), per segment the states
+    ``X`` ((N + 1, ns) cylindrical, theta unwrapped; a seventh column of mass in min-fuel) and the
+    controls ``U`` ((N, 3) radial / transverse / axial, canonical), and where it came from
+    (``kind``: "shaping", "naive", "user", a pipeline route...)."""
+
+    T: float
+    X: tuple
+    U: tuple
+    kind: str = "user"
+
+    @classmethod
+    def of(cls, guess) -> Guess:
+        """A :class:`Guess` from a Guess or a mapping with ``T``, ``X``, ``U`` (and ``kind``)."""
+        if isinstance(guess, Guess):
+            return guess
+        try:
+            for key in ("T", "X", "U"):
+                if key not in guess:
+                    raise ValueError(f"guess: missing {key!r}")
+        except TypeError:
+            raise ValueError(f"guess: expected a Guess or a mapping with T, X, U, got {type(guess).__name__}") from None
+        return cls(float(guess["T"]), tuple(guess["X"]), tuple(guess["U"]), str(guess.get("kind", "user")))
+
+    def with_kind(self, kind: str) -> Guess:
+        return replace(self, kind=kind)
 
 
 @dataclass(frozen=True)
@@ -399,7 +428,7 @@ class GPMProblem:
             return [k * h for k in range(self.K + 1)]
         return [T * float(b) for b in self.breaks]
 
-    def guess_from_shaping(self, result, kind: str = "shaping") -> dict:
+    def guess_from_shaping(self, result, kind: str = "shaping") -> Guess:
         """States, controls and T of a trajectory at this mesh's points: a shaping result, or a
         refinement (another mesh, problem or limit; anything with ``tof``, ``cylindrical(t)``
         and ``thrust_cylindrical(t)``). The mass (min-fuel) is the result's own where it has
@@ -424,9 +453,9 @@ class GPMProblem:
             U = [a * mk[1:, None] for a, mk in zip(A, mass, strict=True)]
         else:
             U = A
-        return {"T": T, "X": X, "U": U, "kind": kind}
+        return Guess(T, tuple(X), tuple(U), kind)
 
-    def guess_from_cartesian(self, T: float, state, control=None, kind: str = "user") -> dict:
+    def guess_from_cartesian(self, T: float, state, control=None, kind: str = "user") -> Guess:
         """A guess from functions of time: ``state(t)`` gives Cartesian ``[x, y, z, vx, vy, vz]``
         (m, m/s) at times t (s) as rows; ``control(t)`` (optional, zero by default) the Cartesian
         control (m/s^2 for min-dv, N for min-fuel). The azimuth is unwrapped from the departure's.
@@ -452,9 +481,9 @@ class GPMProblem:
             ang = th.reshape(times.shape)[:, 1:].ravel()
             loc = np.column_stack(cylindrical_vector_to_cartesian(-ang, *c.T)) / unit  # rotation by -theta
             U = list(loc.reshape(self.K, self.options.nodes, 3))
-        return {"T": float(T), "X": X, "U": U, "kind": kind}
+        return Guess(float(T), tuple(X), tuple(U), kind)
 
-    def naive_guess(self) -> dict:
+    def naive_guess(self) -> Guess:
         """Straight interpolation of the boundary states in cylindrical coordinates (r, theta with
         the revolutions of the transfer, z and their rates), zero control, T at its reference."""
         T = self.T_ref
@@ -468,10 +497,10 @@ class GPMProblem:
                 x = np.column_stack([x, np.ones(len(tk))])
             X.append(x)
         U = [np.zeros((self.options.nodes, 3)) for _ in range(self.K)]
-        return {"T": T, "X": X, "U": U, "kind": "naive"}
+        return Guess(T, tuple(X), tuple(U), "naive")
 
     # ------------------------------------------------------------------ the NLP
-    def _limit(self, guess: dict) -> float:
+    def _limit(self, guess: Guess) -> float:
         """The control bound in canonical units: a_max (min-dv) or F_max (min-fuel)."""
         if self.options.problem == "min-dv":
             if self.transfer.max_accel is None:
@@ -479,16 +508,16 @@ class GPMProblem:
             return self.transfer.max_accel_canonical
         if self.spacecraft.max_thrust_n is not None:
             return self.spacecraft.max_thrust_n / self.thrust_unit
-        if guess["kind"] == "naive":
+        if guess.kind == "naive":
             raise ValueError("spacecraft.max_thrust_n: needed when the min-fuel refinement starts from the naive "
                              "guess (otherwise F_max = max a(t) m(t) of the shaped trajectory)")
         return self.peak_control(guess)
 
     @staticmethod
-    def peak_control(guess: dict) -> float:
+    def peak_control(guess) -> float:
         """Largest |u| of a guess at the collocation points (canonical; for a shaping guess in
         min-fuel: max a(t) m(t), Taheri 2014 section 4.4)."""
-        return max(float(np.max(np.linalg.norm(u, axis=1))) for u in guess["U"])
+        return max(float(np.max(np.linalg.norm(u, axis=1))) for u in Guess.of(guess).U)
 
     def _departure(self, dts):
         """Cylindrical departure state (CasADi) at the departure offset ``dts`` (TU), theta kept
@@ -566,15 +595,15 @@ class GPMProblem:
         }
         self._u_ref = u_ref
 
-    def _pack(self, guess: dict, u_ref: float, limit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _pack(self, guess: Guess, u_ref: float, limit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         N, K, ns = self.options.nodes, self.K, self.ns
-        Xs = [np.asarray(x, float).reshape(N + 1, ns) for x in guess["X"]]
-        Us = [np.asarray(u, float).reshape(N, 3) / u_ref for u in guess["U"]]
+        Xs = [np.asarray(x, float).reshape(N + 1, ns) for x in guess.X]
+        Us = [np.asarray(u, float).reshape(N, 3) / u_ref for u in guess.U]
         Ss = [np.sqrt(np.sum(u * u, axis=1) + self.eps**2) for u in Us]
         if math.isfinite(limit):
             Ss = [np.minimum(s, limit / u_ref) for s in Ss]
         w0 = np.concatenate([*(x.ravel(order="F") for x in Xs), *(u.ravel(order="F") for u in Us), *Ss,
-                             [guess["T"] / self.T_ref, 0.0]])
+                             [guess.T / self.T_ref, 0.0]])
         n = w0.size
         lbx, ubx = np.full(n, -np.inf), np.full(n, np.inf)
         for k in range(K):  # radius off the axis; mass positive
@@ -596,20 +625,19 @@ class GPMProblem:
         lbx[-1], ubx[-1] = (0.0, 0.0) if win is None else (win[0] * DAY / t_unit, win[1] * DAY / t_unit)
         return w0, lbx, ubx
 
-    def turns_of(self, guess: dict) -> float:
+    def turns_of(self, guess) -> float:
         """The 2 pi K of the revolution class a guess flies: its final azimuth against the
         target's continuous azimuth at the guess's T."""
-        th_end = float(self._end_state(guess["X"][-1])[1])
-        base = float(arrival_cylindrical(self.boundary.kind, self.boundary.target, 0.0, guess["T"])[1])
+        X, T = (guess.X, guess.T) if isinstance(guess, Guess) else (guess["X"], guess["T"])
+        th_end = float(self._end_state(X[-1])[1])
+        base = float(arrival_cylindrical(self.boundary.kind, self.boundary.target, 0.0, T)[1])
         return TWO_PI * round((th_end - base) / TWO_PI)
 
-    def solve(self, guess: dict, limit_scale: float = 1.0, fix_tof_first: bool | None = None,
+    def solve(self, guess, limit_scale: float = 1.0, fix_tof_first: bool | None = None,
               check: bool = True) -> RefineResult:
         """Solve from a guess (:meth:`guess_from_shaping`, :meth:`naive_guess`,
-        :meth:`guess_from_cartesian`, or a dict with ``T`` (TU), ``X`` (per segment, (N + 1, ns)
-        canonical cylindrical states, theta unwrapped) and ``U`` (per segment, (N, 3) canonical
-        radial / transverse / axial controls)). The refinement flies the guess's revolution
-        class.
+        :meth:`guess_from_cartesian`: a :class:`Guess`, or a mapping with its fields). The
+        refinement flies the guess's revolution class.
 
         ``limit_scale`` multiplies the control bound (a homotopy step: the scaling, the graph
         and the reported ratio stay those of the real limit); ``fix_tof_first`` overrides
@@ -618,14 +646,11 @@ class GPMProblem:
         if not (isinstance(limit_scale, int | float) and math.isfinite(limit_scale) and limit_scale > 0):
             raise ValueError(f"limit_scale: must be a finite number > 0, got {limit_scale!r}")
         t_start = time.perf_counter()
-        for key in ("T", "X", "U"):
-            if key not in guess:
-                raise ValueError(f"guess: missing {key!r}")
-        if len(guess["X"]) != self.K or len(guess["U"]) != self.K:
+        guess = Guess.of(guess)
+        if len(guess.X) != self.K or len(guess.U) != self.K:
             raise ValueError(f"guess: expected {self.K} segments of X and U")
-        guess.setdefault("kind", "user")
         limit = self._limit(guess)
-        u_ref = limit if math.isfinite(limit) else max(1e-3, max(float(np.max(np.abs(u))) for u in guess["U"]))
+        u_ref = limit if math.isfinite(limit) else max(1e-3, max(float(np.max(np.abs(u))) for u in guess.U))
         self.u_limit = limit  # read by _build (component rows) and _result
         if self._graph is None or self._u_ref != u_ref:
             self._build(u_ref)
@@ -659,7 +684,7 @@ class GPMProblem:
                     stages[k + 1] = (wopt, *stages[k + 1][1:])
         stats = {**stats, "iter_count": nit}
         dt = time.perf_counter() - t0
-        res = self._result(wopt, stats, dt, setup, guess["kind"], err)
+        res = self._result(wopt, stats, dt, setup, guess.kind, err)
         if res.success and check:
             self.check(res)
         return res
@@ -680,16 +705,17 @@ class GPMProblem:
                               f"{v.position_error_km:.3g} km; use more LG points per segment")
         return res
 
-    def unsolved(self, guess: dict, message: str, status: int = Status.INFEASIBLE) -> RefineResult:
+    def unsolved(self, guess, message: str, status: int = Status.INFEASIBLE) -> RefineResult:
         """An unsuccessful result that says why, at ``guess``, without running IPOPT (the
         pipeline's answer to a limit shown out of reach before any GPM solve)."""
+        guess = Guess.of(guess)
         limit = self._limit(guess)
         self.u_limit = limit
         self._u_ref = limit if math.isfinite(limit) else 1.0
         self._graph = None
         w0, _, _ = self._pack(guess, self._u_ref, limit)
         res = self._result(w0, {"return_status": "not solved", "iter_count": 0}, 0.0, self.setup_time,
-                           guess.get("kind", "user"), None)
+                           guess.kind, None)
         detail = f"{_INFEASIBLE}: " if status == Status.INFEASIBLE else ""
         res["success"], res["status"], res["message"] = False, status, f"{STATUS[status]}: {detail}{message}"
         return res

@@ -9,8 +9,19 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from shaping import (HELIOCENTRIC, TWO_BODY, TWO_BODY_PLANAR, KeplerianBody, ShapingProblem, SolverOptions, Transfer,
-                     build_shape, get_body, get_model, load_scenario, verify)
+from shaping import (
+    HELIOCENTRIC,
+    TWO_BODY,
+    TWO_BODY_PLANAR,
+    KeplerianBody,
+    ShapingProblem,
+    SolverOptions,
+    build_shape,
+    get_body,
+    get_model,
+    load_scenario,
+    verify,
+)
 from shaping.constants import AU, MU_SUN
 
 

@@ -102,7 +102,7 @@ def test_relaxed_route_when_the_limited_shape_fails():
     assert not shaped.success
     gpm = sc.gpm_problem()
     guess, route, used = _start(gpm, shaped)
-    assert route == ["relaxed shape"] and guess["kind"] == "relaxed shape"
+    assert route == ["relaxed shape"] and guess.kind == "relaxed shape"
     assert used.success and used.problem.a_max is None
     bm = used.problem.boundary
     floor = 0.5 * min(bm.departure[0], float(bm.arrival_state(bm.tof_ref)[0]))

@@ -188,3 +188,18 @@ def test_min_fuel_reproduces_taheri_gpops_within_2_percent(name, gpops_dv_km_s):
     assert r.success, r.message
     assert r.delta_v / 1e3 == pytest.approx(gpops_dv_km_s, rel=0.02)
     assert r.max_thrust <= sc.spacecraft.max_thrust_n * (1 + 1e-6)
+
+
+def test_guess_is_a_dataclass_and_mappings_still_work():
+    from shaping.refine import Guess
+
+    sc = load_scenario("earth-mars")
+    gpm = sc.gpm_problem()
+    g = gpm.naive_guess()
+    assert isinstance(g, Guess) and g.kind == "naive" and len(g.X) == gpm.K
+    again = Guess.of({"T": g.T, "X": list(g.X), "U": list(g.U)})
+    assert again.kind == "user" and again.T == g.T
+    with pytest.raises(ValueError, match="guess: missing 'U'"):
+        Guess.of({"T": g.T, "X": g.X})
+    with pytest.raises(ValueError, match="guess: expected"):
+        gpm.solve(42)
