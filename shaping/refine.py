@@ -205,6 +205,146 @@ def lagrange_interpolate(points: np.ndarray, values: np.ndarray, x: np.ndarray) 
     return out
 
 
+class _Objective:
+    """What an objective owns in the transcription: the state size (the mass is a seventh state
+    in min-fuel), how the control becomes an acceleration, its extra rows, the cost, the control
+    bound and the outcome reported. Min-dV and min-fuel are the two; min-time would be a third."""
+
+    name: str
+    ns: int
+
+    def control_unit(self, gpm) -> float:
+        """SI per canonical control unit."""
+        return gpm.units.A
+
+    def acceleration(self, U, X):
+        """The thrust acceleration at the LG points of a segment (CasADi) from its controls."""
+        return U
+
+    def initial_rows(self, X0) -> list:
+        return []
+
+    def thrust_of(self, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Thrust acceleration (canonical) from interpolated controls and states (numpy)."""
+        return u
+
+    def segment_rows(self, DX, S, h, gpm) -> list:
+        return []
+
+    def cost(self, integral, end):
+        return integral
+
+    def lower_bounds(self, lbx, start: int, N: int) -> None:
+        """Bounds of the extra states of one segment block starting at ``start``."""
+
+    def limit(self, gpm, guess) -> float:
+        if gpm.transfer.max_accel is None:
+            return math.inf
+        return gpm.transfer.max_accel_canonical
+
+    def with_mass(self, gpm, X, A, times, T: float, result=None):
+        """``(X, U)`` of a guess from cylindrical states and accelerations per segment (at the
+        mesh's ``times``, TOF ``T``) and the trajectory they came from."""
+        return X, A
+
+
+class _MinDV(_Objective):
+    name, ns = "min-dv", 6
+
+
+class _MinFuel(_Objective):
+    name, ns = "min-fuel", 7
+
+    def control_unit(self, gpm) -> float:
+        return gpm.thrust_unit
+
+    def acceleration(self, U, X):
+        return U / ca.repmat(X[1:, 6], 1, 3)
+
+    def initial_rows(self, X0) -> list:
+        return [X0[0, 6] - 1.0]
+
+    def thrust_of(self, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        return u / x[:, 6:7]
+
+    def segment_rows(self, DX, S, h, gpm) -> list:
+        return [DX[:, 6] + h / 2 * S / gpm.c]
+
+    def cost(self, integral, end):
+        return -end[6]
+
+    def lower_bounds(self, lbx, start: int, N: int) -> None:
+        lbx[start + 6 * (N + 1):start + 7 * (N + 1)] = 1e-3
+
+    def limit(self, gpm, guess) -> float:
+        if gpm.spacecraft.max_thrust_n is not None:
+            return gpm.spacecraft.max_thrust_n / gpm.thrust_unit
+        if guess.kind == "naive":
+            raise ValueError("spacecraft.max_thrust_n: needed when the min-fuel refinement starts from the naive "
+                             "guess (otherwise F_max = max a(t) m(t) of the shaped trajectory)")
+        return gpm.peak_control(guess)
+
+    def with_mass(self, gpm, X, A, times, T: float, result=None):
+        """The mass: the result's own where it has one, otherwise from integrating
+        m' = -m |a| / (Isp g0) along its acceleration (constant 1 without a result)."""
+        if result is None:
+            mass = [np.ones(len(tk)) for tk in times]
+        else:
+            own = getattr(result, "mass", None)
+            if callable(own) and own(0.0) is not None:
+                mass = [own(tk * gpm.units.TIME) / gpm.spacecraft.mass_kg for tk in times]
+            else:
+                from scipy.integrate import cumulative_trapezoid
+
+                fine = np.linspace(0.0, T, 4001)
+                amag = np.linalg.norm(result.thrust_cylindrical(fine * gpm.units.TIME), axis=1) / gpm.units.A
+                m = np.exp(-cumulative_trapezoid(amag, fine, initial=0.0) / gpm.c)
+                mass = [np.interp(tk, fine, m) for tk in times]
+        X = [np.column_stack([x, mk]) for x, mk in zip(X, mass, strict=True)]
+        return X, [a * mk[1:, None] for a, mk in zip(A, mass, strict=True)]
+
+
+#: The objectives by ``RefineOptions.problem``.
+OBJECTIVES = {o.name: o for o in (_MinDV(), _MinFuel())}
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where each variable sits in the GPM's decision vector, shared by the graph, the packing
+    of a guess and the unpacking of a solution: per segment the states (N + 1) x ns column-major,
+    then per segment the controls N x 3, then the slacks N per segment, then T / T_ref and the
+    departure offset."""
+
+    K: int
+    N: int
+    ns: int
+
+    @property
+    def x_size(self) -> int:
+        return (self.N + 1) * self.ns
+
+    def x_start(self, k: int) -> int:
+        return k * self.x_size
+
+    @property
+    def s_start(self) -> int:
+        return self.K * self.x_size + self.K * self.N * 3
+
+    def variables(self, Xv, Uv, Sv, Ts, dts):
+        return ca.vertcat(*[ca.vec(X) for X in Xv], *[ca.vec(U) for U in Uv], *Sv, Ts, dts)
+
+    def pack(self, Xs, Us, Ss, Ts: float, dts: float) -> np.ndarray:
+        return np.concatenate([*(x.ravel(order="F") for x in Xs), *(u.ravel(order="F") for u in Us), *Ss, [Ts, dts]])
+
+    def unpack(self, w: np.ndarray) -> tuple[list, list, float, float]:
+        """``(X, U, Ts, dts)``: states and (scaled) controls per segment, T / T_ref, offset."""
+        N, ns = self.N, self.ns
+        X = [w[self.x_start(k):self.x_start(k) + self.x_size].reshape(N + 1, ns, order="F") for k in range(self.K)]
+        u0 = self.K * self.x_size
+        U = [w[u0 + k * N * 3:u0 + (k + 1) * N * 3].reshape(N, 3, order="F") for k in range(self.K)]
+        return X, U, float(w[-2]), float(w[-1])
+
+
 @dataclass(frozen=True)
 class Guess:
     """A starting point of the GPM: the time of flight ``T`` (canonical), per segment the states
@@ -306,7 +446,7 @@ class RefineResult(OptimizeResult):
         """The control ``[radial, transverse, axial]`` at times ``t``: acceleration (m/s^2) for
         min-dv, thrust (N) for min-fuel."""
         u = self._interp(t, "u")
-        return u * (self.problem.thrust_unit if self.problem.options.problem == "min-fuel" else self.problem.units.A)
+        return u * self.problem.objective.control_unit(self.problem)
 
     def control(self, t) -> np.ndarray:
         """The Cartesian control at times ``t``: acceleration (m/s^2) for min-dv, thrust (N) for
@@ -315,10 +455,7 @@ class RefineResult(OptimizeResult):
 
     def thrust_cylindrical(self, t) -> np.ndarray:
         """Thrust acceleration ``[a_r, a_theta, a_z]`` (m/s^2) at times ``t``."""
-        u = self._interp(t, "u")
-        if self.problem.options.problem == "min-fuel":
-            u = u / self._interp(t, "x")[:, 6:7]
-        return u * self.problem.units.A
+        return self.problem.objective.thrust_of(self._interp(t, "u"), self._interp(t, "x")) * self.problem.units.A
 
     def thrust(self, t) -> np.ndarray:
         """Cartesian thrust acceleration (m/s^2) at times ``t``."""
@@ -402,7 +539,9 @@ class GPMProblem:
         if self.options.problem == "min-fuel" and spacecraft is None:
             raise ValueError("spacecraft: the min-fuel problem needs a [spacecraft] table (mass_kg, isp_s)")
         self.mesh = _Mesh.build(self.options.nodes)
-        self.ns = 7 if self.options.problem == "min-fuel" else 6
+        self.objective = OBJECTIVES[self.options.problem]
+        self.ns = self.objective.ns
+        self.layout = _Layout(self.K, self.options.nodes, self.ns)
         self.T_ref = self.boundary.tof_ref
         if spacecraft is not None:
             self.thrust_unit = spacecraft.mass_kg * self.units.A  # N per canonical thrust unit
@@ -437,22 +576,7 @@ class GPMProblem:
         times = self.node_times(T)
         X = [result.cylindrical(tk * self.units.TIME) / _cyl_si(self.units) for tk in times]
         A = [result.thrust_cylindrical(tk * self.units.TIME) / self.units.A for tk in times[:, 1:]]
-        if self.ns == 7:
-            own = getattr(result, "mass", None)
-            if callable(own) and own(0.0) is not None:
-                m0 = self.spacecraft.mass_kg
-                mass = [own(tk * self.units.TIME) / m0 for tk in times]
-            else:
-                from scipy.integrate import cumulative_trapezoid
-
-                fine = np.linspace(0.0, T, 4001)
-                amag = np.linalg.norm(result.thrust_cylindrical(fine * self.units.TIME), axis=1) / self.units.A
-                m = np.exp(-cumulative_trapezoid(amag, fine, initial=0.0) / self.c)
-                mass = [np.interp(tk, fine, m) for tk in times]
-            X = [np.column_stack([x, mk]) for x, mk in zip(X, mass, strict=True)]
-            U = [a * mk[1:, None] for a, mk in zip(A, mass, strict=True)]
-        else:
-            U = A
+        X, U = self.objective.with_mass(self, X, A, times, T, result)
         return Guess(T, tuple(X), tuple(U), kind)
 
     def guess_from_cartesian(self, T: float, state, control=None, kind: str = "user") -> Guess:
@@ -468,16 +592,14 @@ class GPMProblem:
                                                           (y[:, 3] / u.V, y[:, 4] / u.V, y[:, 5] / u.V))
         th = np.unwrap(th)
         th = th + TWO_PI * np.round((self.boundary.departure[1] - th[0]) / TWO_PI)
-        cyl = np.column_stack([r, th, z, rd, thd, zd])
-        if self.ns == 7:
-            cyl = np.column_stack([cyl, np.ones(len(flat))])
+        cyl = np.column_stack([r, th, z, rd, thd, zd, np.ones((len(flat), self.ns - 6))])  # mass 1 (min-fuel)
         X = list(cyl.reshape(self.K, self.options.nodes + 1, self.ns))
         ctrl = times[:, 1:].ravel()
         if control is None:
             U = [np.zeros((self.options.nodes, 3)) for _ in range(self.K)]
         else:
             c = np.asarray(control(ctrl * self.units.TIME), dtype=float)
-            unit = self.thrust_unit if self.ns == 7 else self.units.A
+            unit = self.objective.control_unit(self)
             ang = th.reshape(times.shape)[:, 1:].ravel()
             loc = np.column_stack(cylindrical_vector_to_cartesian(-ang, *c.T)) / unit  # rotation by -theta
             U = list(loc.reshape(self.K, self.options.nodes, 3))
@@ -493,25 +615,14 @@ class GPMProblem:
         for tk in self.node_times(T):
             f = (tk / T)[:, None]
             x = dep[None, :] * (1 - f) + arr[None, :] * f
-            if self.ns == 7:
-                x = np.column_stack([x, np.ones(len(tk))])
-            X.append(x)
+            X.append(np.column_stack([x, np.ones((len(tk), self.ns - 6))]))  # mass 1 (min-fuel)
         U = [np.zeros((self.options.nodes, 3)) for _ in range(self.K)]
         return Guess(T, tuple(X), tuple(U), "naive")
 
     # ------------------------------------------------------------------ the NLP
     def _limit(self, guess: Guess) -> float:
         """The control bound in canonical units: a_max (min-dv) or F_max (min-fuel)."""
-        if self.options.problem == "min-dv":
-            if self.transfer.max_accel is None:
-                return math.inf
-            return self.transfer.max_accel_canonical
-        if self.spacecraft.max_thrust_n is not None:
-            return self.spacecraft.max_thrust_n / self.thrust_unit
-        if guess.kind == "naive":
-            raise ValueError("spacecraft.max_thrust_n: needed when the min-fuel refinement starts from the naive "
-                             "guess (otherwise F_max = max a(t) m(t) of the shaped trajectory)")
-        return self.peak_control(guess)
+        return self.objective.limit(self, guess)
 
     @staticmethod
     def peak_control(guess) -> float:
@@ -552,8 +663,8 @@ class GPMProblem:
             ubg.append(np.zeros(n))
 
         eq(Xv[0][0, :6].T - ca.vertcat(*dep))
-        if ns == 7:
-            eq(Xv[0][0, 6] - 1.0)
+        for row in self.objective.initial_rows(Xv[0]):
+            eq(row)
         obj = 0
         edges = self.edges(T)
         h_uniform = T / K  # one expression for every segment of a uniform mesh
@@ -566,15 +677,15 @@ class GPMProblem:
             st = ShapedStates(self.dynamics.coordinates, [q[:, 0], qd[:, 0], qdd[:, 0], q[:, 1], qd[:, 1], qdd[:, 1],
                                                           q[:, 2], qd[:, 2], qdd[:, 2]])
             need = ca.horzcat(*self.dynamics.control(st, 1.0, CASADI))
-            eq(h / 2 * (need - (U / ca.repmat(X[1:, 6], 1, 3) if ns == 7 else U)))
-            if ns == 7:
-                eq(DX[:, 6] + h / 2 * S / self.c)
+            eq(h / 2 * (need - self.objective.acceleration(U, X)))
+            for row in self.objective.segment_rows(DX, S, h, self):
+                eq(row)
             end = X[0, :] + ca.mtimes(w.T, DX)
             if k + 1 < K:
                 eq(Xv[k + 1][0, :] - end)
             else:
                 eq(end[:6].T - ca.vertcat(*arr))
-                final_mass = end[6] if ns == 7 else None
+                final = end
             g.append(ca.sqrt(ca.sum2(Uv[k] * Uv[k]) + self.eps**2) - Sv[k])
             lbg.append(np.full(N, -np.inf))
             ubg.append(np.zeros(N))
@@ -586,8 +697,8 @@ class GPMProblem:
                 lbg.append(np.full(3 * N, -bound))
                 ubg.append(np.full(3 * N, bound))
             obj = obj + h / 2 * ca.dot(w, S)
-        f = -final_mass if ns == 7 else obj
-        wvars = ca.vertcat(*[ca.vec(X) for X in Xv], *[ca.vec(U) for U in Uv], *Sv, Ts, dts)
+        f = self.objective.cost(obj, final)
+        wvars = self.layout.variables(Xv, Uv, Sv, Ts, dts)
         self._graph = {
             "solver": ca.nlpsol("gpm", "ipopt", {"x": wvars, "p": turns, "f": f, "g": ca.vertcat(*g)},
                                 ipopt_options(self.options.tol, self.options.max_iter)),
@@ -602,19 +713,18 @@ class GPMProblem:
         Ss = [np.sqrt(np.sum(u * u, axis=1) + self.eps**2) for u in Us]
         if math.isfinite(limit):
             Ss = [np.minimum(s, limit / u_ref) for s in Ss]
-        w0 = np.concatenate([*(x.ravel(order="F") for x in Xs), *(u.ravel(order="F") for u in Us), *Ss,
-                             [guess.T / self.T_ref, 0.0]])
+        lay = self.layout
+        w0 = lay.pack(Xs, Us, Ss, guess.T / self.T_ref, 0.0)
         n = w0.size
         lbx, ubx = np.full(n, -np.inf), np.full(n, np.inf)
         for k in range(K):  # radius off the axis; mass positive
-            start = k * (N + 1) * ns
+            start = lay.x_start(k)
             lbx[start:start + N + 1] = self.R_MIN
-            if ns == 7:
-                lbx[start + 6 * (N + 1):start + 7 * (N + 1)] = 1e-3
+            self.objective.lower_bounds(lbx, start, N)
         # Slack bound at eps / 2: never active at a feasible point (the cone gives s >= eps),
         # but it keeps IPOPT's barrier on s; a bound at 0 let IPOPT stall with s = 0 < eps on
         # Earth-1989ML, and no bound at all stalls every case.
-        off = K * (N + 1) * ns + K * N * 3
+        off = lay.s_start
         lbx[off:off + K * N] = 0.5 * self.eps
         if math.isfinite(limit) and self.options.bound == "magnitude":
             ubx[off:off + K * N] = limit / u_ref
@@ -725,24 +835,17 @@ class GPMProblem:
         return GPMProblem(self.transfer, self.options, self.spacecraft, breaks=breaks)
 
     def _result(self, w, stats, solve_time, setup, kind, err) -> RefineResult:
-        N, K, ns = self.options.nodes, self.K, self.ns
-        off = 0
-        X, U = [], []
-        for _ in range(K):
-            X.append(w[off:off + (N + 1) * ns].reshape(N + 1, ns, order="F"))
-            off += (N + 1) * ns
-        for _ in range(K):
-            U.append(w[off:off + N * 3].reshape(N, 3, order="F") * self._u_ref)
-            off += N * 3
-        T = float(w[-2]) * self.T_ref
-        jd0 = self.transfer.departure_jd + float(w[-1]) * self.units.TIME / DAY
+        X, U, Ts, dts = self.layout.unpack(w)
+        U = [u * self._u_ref for u in U]
+        T = Ts * self.T_ref
+        jd0 = self.transfer.departure_jd + dts * self.units.TIME / DAY
         st = str(stats.get("return_status", ""))
         status = from_ipopt(st)
         msg = STATUS[status] + (": " + _INFEASIBLE if status == Status.INFEASIBLE else "")
         msg += "" if status in (0, 1) else f" (IPOPT: {st}{'; ' + err if err else ''})"
         umag = np.concatenate([np.linalg.norm(u, axis=1) for u in U])
         end = self._end_state(X[-1])
-        if ns == 7:
+        if self.objective.name == "min-fuel":
             mf = float(end[6])
             final_mass = mf * self.spacecraft.mass_kg
             dv = self.c * self.units.V * math.log(1.0 / mf) if mf > 0 else math.inf
