@@ -318,6 +318,7 @@ class _Layout:
     K: int
     N: int
     ns: int
+    P: int = 1  # duration variables (phases); one: the scaled time of flight
 
     @property
     def x_size(self) -> int:
@@ -330,19 +331,28 @@ class _Layout:
     def s_start(self) -> int:
         return self.K * self.x_size + self.K * self.N * 3
 
+    @property
+    def durations(self) -> slice:
+        """The duration variables (T / T_ref, or each phase's duration / T_ref)."""
+        return slice(-(self.P + 1), -1)
+
     def variables(self, Xv, Uv, Sv, Ts, dts):
-        return ca.vertcat(*[ca.vec(X) for X in Xv], *[ca.vec(U) for U in Uv], *Sv, Ts, dts)
+        """``Ts``: the scaled time of flight, or a list of the phases' scaled durations."""
+        Ts = list(Ts) if isinstance(Ts, list | tuple) else [Ts]
+        return ca.vertcat(*[ca.vec(X) for X in Xv], *[ca.vec(U) for U in Uv], *Sv, *Ts, dts)
 
-    def pack(self, Xs, Us, Ss, Ts: float, dts: float) -> np.ndarray:
-        return np.concatenate([*(x.ravel(order="F") for x in Xs), *(u.ravel(order="F") for u in Us), *Ss, [Ts, dts]])
+    def pack(self, Xs, Us, Ss, Ts, dts: float) -> np.ndarray:
+        Ts = list(Ts) if isinstance(Ts, list | tuple) else [Ts]
+        return np.concatenate([*(x.ravel(order="F") for x in Xs), *(u.ravel(order="F") for u in Us), *Ss, Ts, [dts]])
 
-    def unpack(self, w: np.ndarray) -> tuple[list, list, float, float]:
-        """``(X, U, Ts, dts)``: states and (scaled) controls per segment, T / T_ref, offset."""
+    def unpack(self, w: np.ndarray) -> tuple[list, list, list, float]:
+        """``(X, U, Ts, dts)``: states and (scaled) controls per segment, the scaled durations
+        (one: T / T_ref), the departure offset."""
         N, ns = self.N, self.ns
         X = [w[self.x_start(k):self.x_start(k) + self.x_size].reshape(N + 1, ns, order="F") for k in range(self.K)]
         u0 = self.K * self.x_size
         U = [w[u0 + k * N * 3:u0 + (k + 1) * N * 3].reshape(N, 3, order="F") for k in range(self.K)]
-        return X, U, float(w[-2]), float(w[-1])
+        return X, U, [float(v) for v in w[self.durations]], float(w[-1])
 
 
 @dataclass(frozen=True)
@@ -356,6 +366,7 @@ class Guess:
     X: tuple
     U: tuple
     kind: str = "user"
+    durations: tuple | None = None  # per phase (canonical); None: the phases' fractions of T
 
     @classmethod
     def of(cls, guess) -> Guess:
@@ -368,10 +379,31 @@ class Guess:
                     raise ValueError(f"guess: missing {key!r}")
         except TypeError:
             raise ValueError(f"guess: expected a Guess or a mapping with T, X, U, got {type(guess).__name__}") from None
-        return cls(float(guess["T"]), tuple(guess["X"]), tuple(guess["U"]), str(guess.get("kind", "user")))
+        d = guess.get("durations")
+        return cls(float(guess["T"]), tuple(guess["X"]), tuple(guess["U"]), str(guess.get("kind", "user")),
+                   None if d is None else tuple(float(v) for v in d))
 
     def with_kind(self, kind: str) -> Guess:
         return replace(self, kind=kind)
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of a GPM trajectory: its share of the time of flight in the guess
+    (``fraction``), its equal-length mesh segments, and whether it is a coast arc (controls
+    held at zero). Each phase's duration is a decision variable; the states are continuous
+    across phases (the way dymos links the phases of a trajectory) and the durations add up to
+    the time of flight, within its bounds."""
+
+    fraction: float
+    segments: int = 4
+    coast: bool = False
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.fraction, int | float) and 0.0 < self.fraction < 1.0 + 1e-12):
+            raise ValueError(f"phase.fraction: a share of the time of flight in (0, 1], got {self.fraction!r}")
+        if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
+            raise ValueError(f"phase.segments: need an integer >= 1, got {self.segments!r}")
 
 
 @dataclass(frozen=True)
@@ -404,7 +436,7 @@ class RefineResult(OptimizeResult):
 
     def _segment(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float)) / self.problem.units.TIME
-        b = np.asarray(self.problem.edges(self.T))
+        b = np.asarray(self.edges())
         k = np.clip(np.searchsorted(b, t, side="right") - 1, 0, self.problem.K - 1)
         h = b[k + 1] - b[k]
         tau = 2.0 * (t - b[k]) / h - 1.0
@@ -463,7 +495,11 @@ class RefineResult(OptimizeResult):
 
     def control_times(self) -> np.ndarray:
         """Times (s) of the LG collocation points, where the control is a decision variable."""
-        return self.problem.node_times(self.T)[:, 1:].ravel() * self.problem.units.TIME
+        return self.problem.node_times(self.T, self.get("durations"))[:, 1:].ravel() * self.problem.units.TIME
+
+    def edges(self) -> list[float]:
+        """Segment edges (canonical time) of this solution (with phases: of its durations)."""
+        return self.problem.edges(self.T, self.get("durations"))
 
     @property
     def transfer(self) -> Transfer:
@@ -482,8 +518,11 @@ class RefineResult(OptimizeResult):
             "iterations": int(self.nit), "solve_time_s": self.solve_time, "setup_time_s": self.setup_time,
             "departure_jd": self.departure_jd, "nodes": self.problem.options.nodes,
             "segments": self.problem.K, "bound": self.problem.options.bound,
-            "mesh_breaks": [float(b) for b in self.problem.breaks],
+            "mesh_breaks": [float(e) / float(self.T) for e in self.edges()],
             "warm_start": self.guess_kind,
+            **({"phases": [{"duration_days": d * self.problem.units.TIME / DAY, "segments": p.segments,
+                            "coast": p.coast} for p, d in zip(self.problem.phases, self["durations"], strict=True)]}
+               if self.get("durations") is not None else {}),
             **{k: self[k] for k in ("route", "refine_candidates", "n_rev_candidates", "mesh_history") if k in self},
         }
 
@@ -512,7 +551,7 @@ class GPMProblem:
     R_MIN = R_MIN
 
     def __init__(self, transfer: Transfer, options: RefineOptions | None = None,
-                 spacecraft: Spacecraft | None = None, breaks=None) -> None:
+                 spacecraft: Spacecraft | None = None, breaks=None, phases=None) -> None:
         t0 = time.perf_counter()
         if transfer.dynamics.coordinates != ("r", "theta", "z"):
             raise ValueError(f"dynamics: the GPM refines 3D cylindrical models (r, theta, z), not "
@@ -522,6 +561,21 @@ class GPMProblem:
         self.options = options or RefineOptions()
         self.spacecraft = spacecraft
         self.boundary = BoundaryModel(transfer)
+        self.phases = None
+        if phases is not None:
+            if breaks is not None:
+                raise ValueError("phases: give phases or breaks, not both (each phase has its own segments)")
+            self.phases = tuple(phases)
+            if not self.phases or not all(isinstance(p, Phase) for p in self.phases):
+                raise ValueError("phases: expected a non-empty sequence of Phase")
+            if abs(sum(p.fraction for p in self.phases) - 1.0) > 1e-9:
+                raise ValueError(f"phases: the fractions must add up to 1, got {sum(p.fraction for p in self.phases)!r}")
+            if all(p.coast for p in self.phases):
+                raise ValueError("phases: at least one phase must thrust")
+            cuts = np.concatenate([[0.0], np.cumsum([p.fraction for p in self.phases])])
+            breaks = np.concatenate([[0.0], *[cuts[i] + p.fraction * np.arange(1, p.segments + 1) / p.segments
+                                              for i, p in enumerate(self.phases)]])
+            breaks[-1] = 1.0
         if breaks is None:
             K = self.options.segments
             if K is None:
@@ -535,13 +589,18 @@ class GPMProblem:
         self.K = breaks.size - 1
         #: Equal segments: lengths computed as T / K (bit-for-bit the transcription before meshes
         #: could be non-uniform, so benchmark iterations stay the same).
-        self.uniform = bool(np.allclose(np.diff(breaks), 1.0 / self.K, rtol=0.0, atol=1e-15))
+        self.uniform = self.phases is None and bool(np.allclose(np.diff(breaks), 1.0 / self.K, rtol=0.0, atol=1e-15))
+        #: per segment: its phase (0 without phases) and whether it coasts
+        self.segment_phase = (np.zeros(self.K, int) if self.phases is None else
+                              np.repeat(np.arange(len(self.phases)), [p.segments for p in self.phases]))
+        self.coasting = (np.zeros(self.K, bool) if self.phases is None else
+                         np.array([self.phases[i].coast for i in self.segment_phase]))
         if self.options.problem == "min-fuel" and spacecraft is None:
             raise ValueError("spacecraft: the min-fuel problem needs a [spacecraft] table (mass_kg, isp_s)")
         self.mesh = _Mesh.build(self.options.nodes)
         self.objective = OBJECTIVES[self.options.problem]
         self.ns = self.objective.ns
-        self.layout = _Layout(self.K, self.options.nodes, self.ns)
+        self.layout = _Layout(self.K, self.options.nodes, self.ns, 1 if self.phases is None else len(self.phases))
         self.T_ref = self.boundary.tof_ref
         if spacecraft is not None:
             self.thrust_unit = spacecraft.mass_kg * self.units.A  # N per canonical thrust unit
@@ -552,20 +611,37 @@ class GPMProblem:
         self.eps = EPS
 
     # ------------------------------------------------------------------ guesses
-    def node_times(self, T: float) -> np.ndarray:
+    def node_times(self, T: float, durations=None) -> np.ndarray:
         """Times (TU) of every state point, segment by segment: shape (segments, N + 1)."""
         if self.uniform:
             h = T / self.K
             return np.array([k * h + (self.mesh.state_points + 1.0) * h / 2.0 for k in range(self.K)])
-        b = self.edges(T)
+        b = self.edges(T, durations)
         return np.array([b[k] + (self.mesh.state_points + 1.0) * (b[k + 1] - b[k]) / 2.0 for k in range(self.K)])
 
-    def edges(self, T):
-        """Segment edges in time (the units of T): ``K + 1`` values from 0 to T."""
+    def durations_of(self, T, durations=None) -> list:
+        """The phases' durations (the units of T): ``durations``, or their fractions of T."""
+        if self.phases is None:
+            return [T]
+        if durations is None:
+            return [T * p.fraction for p in self.phases]
+        if len(durations) != len(self.phases):
+            raise ValueError(f"durations: expected {len(self.phases)} phase durations, got {len(durations)}")
+        return list(durations)
+
+    def edges(self, T, durations=None):
+        """Segment edges in time (the units of T): ``K + 1`` values from 0 to T. With phases the
+        segments split each phase's duration (``durations``; default its fraction of T)."""
         if self.uniform:
             h = T / self.K
             return [k * h for k in range(self.K + 1)]
-        return [T * float(b) for b in self.breaks]
+        if self.phases is None:
+            return [T * float(b) for b in self.breaks]
+        out, start = [0.0 * T], 0.0 * T
+        for p, d in zip(self.phases, self.durations_of(T, durations), strict=True):
+            out.extend(start + d * (j / p.segments) for j in range(1, p.segments + 1))
+            start = start + d
+        return out
 
     def guess_from_shaping(self, result, kind: str = "shaping") -> Guess:
         """States, controls and T of a trajectory at this mesh's points: a shaping result, or a
@@ -645,10 +721,14 @@ class GPMProblem:
         Xv = [ca.SX.sym(f"X{k}", N + 1, ns) for k in range(K)]
         Uv = [ca.SX.sym(f"U{k}", N, 3) for k in range(K)]
         Sv = [ca.SX.sym(f"S{k}", N) for k in range(K)]
-        Ts = ca.SX.sym("Ts")
+        if self.phases is None:
+            Ts = ca.SX.sym("Ts")
+            T = Ts * self.T_ref
+        else:  # one duration per phase; T is their sum
+            Ts = [ca.SX.sym(f"D{p}") for p in range(len(self.phases))]
+            T = ca.sum1(ca.vertcat(*Ts)) * self.T_ref
         dts = ca.SX.sym("dt0")
         turns = ca.SX.sym("turns")
-        T = Ts * self.T_ref
         dep = self._departure(dts)
         arr = arrival_cylindrical(self.boundary.kind, self.boundary.target, turns, T + dts, CASADI)
         D = ca.DM(mesh.D)
@@ -669,7 +749,11 @@ class GPMProblem:
         edges = self.edges(T)
         h_uniform = T / K  # one expression for every segment of a uniform mesh
         for k in range(K):
-            h = h_uniform if self.uniform else edges[k + 1] - edges[k]
+            if self.phases is not None:
+                p = self.segment_phase[k]
+                h = Ts[p] * self.T_ref / self.phases[p].segments
+            else:
+                h = h_uniform if self.uniform else edges[k + 1] - edges[k]
             X, U, S = Xv[k], Uv[k] * u_ref, Sv[k] * u_ref
             DX = ca.mtimes(D, X)
             q, qd, qdd = X[1:, 0:3], X[1:, 3:6], DX[:, 3:6] * (2.0 / h)
@@ -696,7 +780,13 @@ class GPMProblem:
                 comp_rows.append((sum(gi.shape[0] for gi in g[:-1]), 3 * N))
                 lbg.append(np.full(3 * N, -bound))
                 ubg.append(np.full(3 * N, bound))
-            obj = obj + h / 2 * ca.dot(w, S)
+            if not self.coasting[k]:
+                obj = obj + h / 2 * ca.dot(w, S)
+        if self.phases is not None:  # the durations add up to a time of flight within its bounds
+            lo, hi = self.transfer.tof_bounds
+            g.append(ca.sum1(ca.vertcat(*Ts)))
+            lbg.append(np.array([lo / self.T_ref]))
+            ubg.append(np.array([hi / self.T_ref]))
         f = self.objective.cost(obj, final)
         wvars = self.layout.variables(Xv, Uv, Sv, Ts, dts)
         self._graph = {
@@ -714,7 +804,8 @@ class GPMProblem:
         if math.isfinite(limit):
             Ss = [np.minimum(s, limit / u_ref) for s in Ss]
         lay = self.layout
-        w0 = lay.pack(Xs, Us, Ss, guess.T / self.T_ref, 0.0)
+        scaled = [d / self.T_ref for d in self.durations_of(guess.T, guess.durations)]
+        w0 = lay.pack(Xs, Us, Ss, scaled if self.phases is not None else scaled[0], 0.0)
         n = w0.size
         lbx, ubx = np.full(n, -np.inf), np.full(n, np.inf)
         for k in range(K):  # radius off the axis; mass positive
@@ -729,7 +820,16 @@ class GPMProblem:
         if math.isfinite(limit) and self.options.bound == "magnitude":
             ubx[off:off + K * N] = limit / u_ref
         lo, hi = self.transfer.tof_bounds
-        lbx[-2], ubx[-2] = lo / self.T_ref, hi / self.T_ref
+        if self.phases is None:
+            lbx[-2], ubx[-2] = lo / self.T_ref, hi / self.T_ref
+        else:  # each phase at least 1e-4 of the reference time; their sum is a constraint row
+            lbx[lay.durations], ubx[lay.durations] = 1e-4, hi / self.T_ref
+            u0 = K * lay.x_size
+            for k in np.flatnonzero(self.coasting):  # a coast arc: zero control, the slack at eps
+                lbx[u0 + k * N * 3:u0 + (k + 1) * N * 3] = ubx[u0 + k * N * 3:u0 + (k + 1) * N * 3] = 0.0
+                lbx[off + k * N:off + (k + 1) * N] = ubx[off + k * N:off + (k + 1) * N] = self.eps
+                w0[u0 + k * N * 3:u0 + (k + 1) * N * 3] = 0.0
+                w0[off + k * N:off + (k + 1) * N] = self.eps
         win = self.options.departure_window_days
         t_unit = self.units.TIME
         lbx[-1], ubx[-1] = (0.0, 0.0) if win is None else (win[0] * DAY / t_unit, win[1] * DAY / t_unit)
@@ -776,9 +876,10 @@ class GPMProblem:
         t0 = time.perf_counter()
         stages = [(w0, lbx, ubx)]
         fix_first = self.options.fixed_tof_first if fix_tof_first is None else fix_tof_first
-        if fix_first and lbx[-2] < ubx[-2]:
+        dur = self.layout.durations
+        if fix_first and np.any(lbx[dur] < ubx[dur]):
             fixed = (lbx.copy(), ubx.copy())
-            fixed[0][-2] = fixed[1][-2] = w0[-2]
+            fixed[0][dur] = fixed[1][dur] = w0[dur]
             stages.insert(0, (w0, *fixed))
         nit, err = 0, None
         for k, (x0, lo, hi) in enumerate(stages):
@@ -832,12 +933,15 @@ class GPMProblem:
 
     def with_breaks(self, breaks) -> GPMProblem:
         """The same problem on another mesh (segment edges as fractions of the time of flight)."""
+        if self.phases is not None:
+            raise ValueError("breaks: a phased problem's mesh is set per phase (Phase.segments)")
         return GPMProblem(self.transfer, self.options, self.spacecraft, breaks=breaks)
 
     def _result(self, w, stats, solve_time, setup, kind, err) -> RefineResult:
         X, U, Ts, dts = self.layout.unpack(w)
         U = [u * self._u_ref for u in U]
-        T = Ts * self.T_ref
+        durations = [d * self.T_ref for d in Ts]
+        T = durations[0] if self.phases is None else float(sum(durations))
         jd0 = self.transfer.departure_jd + dts * self.units.TIME / DAY
         st = str(stats.get("return_status", ""))
         status = from_ipopt(st)
@@ -852,7 +956,7 @@ class GPMProblem:
             ratio, fmax = None, float(np.max(umag)) * self.thrust_unit
         else:
             final_mass, fmax = None, None
-            edges = self.edges(T)
+            edges = self.edges(T, durations)
             dv = float(sum((edges[k + 1] - edges[k]) / 2 * self.mesh.w @ np.linalg.norm(u, axis=1)
                            for k, u in enumerate(U))) * self.units.V
             peak = umag
@@ -865,7 +969,8 @@ class GPMProblem:
                             fun=dv / self.units.V, x=w, delta_v=dv, tof=T * self.units.TIME, final_mass=final_mass,
                             max_thrust=fmax,
                             max_accel_ratio=ratio, n_rev=n_rev, solve_time=solve_time, setup_time=setup,
-                            departure_jd=jd0, X=X, U=U, T=T, problem=self, guess_kind=kind)
+                            departure_jd=jd0, X=X, U=U, T=T, problem=self, guess_kind=kind,
+                            durations=None if self.phases is None else durations)
 
     def _end_state(self, X):
         """Gauss-quadrature end state of a segment from its state points (numpy): X_0 + w^T D X."""

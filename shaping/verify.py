@@ -107,7 +107,7 @@ def thrust_pieces(result) -> list[float]:
     result."""
     problem = result.problem
     if hasattr(problem, "edges"):
-        return [float(e) * result.transfer.units.TIME for e in problem.edges(float(result.T))]
+        return [float(e) * result.transfer.units.TIME for e in result.edges()]
     return [0.0, float(result.tof)]
 
 
@@ -172,7 +172,7 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
     problem = result.problem
     u = result.transfer.units
     T = float(result.T)
-    edges = problem.breaks * T * u.TIME
+    edges = np.asarray(result.edges()) * u.TIME
     starts = []
     for X in result.X:
         pos, vel = cylindrical_to_cartesian(*X[0, :6])

@@ -203,3 +203,39 @@ def test_guess_is_a_dataclass_and_mappings_still_work():
         Guess.of({"T": g.T, "X": g.X})
     with pytest.raises(ValueError, match="guess: expected"):
         gpm.solve(42)
+
+
+def test_phases_burn_coast_burn_with_their_own_durations():
+    """Earth-Mars min-dV as three phases (burn, coast, burn) with their own duration variables:
+    the coast arc's controls stay zero, the durations add up to the time of flight, the result
+    verifies. One phase of K segments is the unphased mesh."""
+    from shaping.refine import Phase
+
+    sc = load_scenario("earth-mars")
+    shaped = sc.problem("bezier").solve()
+    opts = RefineOptions(nodes=8, segments=12)
+    one = GPMProblem(sc.transfer, opts)
+    r1 = one.solve(one.guess_from_shaping(shaped))
+    same = GPMProblem(sc.transfer, opts, phases=[Phase(1.0, 12)])
+    r1b = same.solve(same.guess_from_shaping(shaped))
+    assert r1.success and r1b.success
+    assert r1b.delta_v == pytest.approx(r1.delta_v, rel=1e-6)
+    gpm = GPMProblem(sc.transfer, opts, phases=[Phase(0.35, 5), Phase(0.3, 3, coast=True), Phase(0.35, 5)])
+    assert gpm.K == 13 and list(gpm.coasting) == [False] * 5 + [True] * 3 + [False] * 5
+    r = gpm.solve(gpm.guess_from_shaping(shaped))
+    assert r.success, r.message
+    assert sum(r.durations) == pytest.approx(r.T, rel=1e-12)
+    assert all(np.all(u == 0.0) for u in r.U[5:8])
+    t_coast = np.linspace(r.edges()[5], r.edges()[8], 7)[1:-1] * _U.TIME
+    assert np.allclose(r.control_cylindrical(t_coast), 0.0)
+    # the Earth-Mars min-dV optimum is burn-coast-burn (Fan et al. Fig. 8): a coast phase costs
+    # nothing, and free durations put the mesh edges on the switches (5.67518 against 5.67532
+    # km/s on 12 equal segments)
+    assert r.delta_v == pytest.approx(r1.delta_v, rel=1e-3)
+    assert r.verification.position_error_km < 1e3
+    summary = r.summary()
+    assert [p["coast"] for p in summary["phases"]] == [False, True, False]
+    with pytest.raises(ValueError, match="phases: the fractions"):
+        GPMProblem(sc.transfer, opts, phases=[Phase(0.5, 2), Phase(0.4, 2)])
+    with pytest.raises(ValueError, match="breaks"):
+        gpm.with_breaks(np.linspace(0, 1, 5))
