@@ -568,8 +568,9 @@ class GPMProblem:
             self.phases = tuple(phases)
             if not self.phases or not all(isinstance(p, Phase) for p in self.phases):
                 raise ValueError("phases: expected a non-empty sequence of Phase")
-            if abs(sum(p.fraction for p in self.phases) - 1.0) > 1e-9:
-                raise ValueError(f"phases: the fractions must add up to 1, got {sum(p.fraction for p in self.phases)!r}")
+            total = sum(p.fraction for p in self.phases)
+            if abs(total - 1.0) > 1e-9:
+                raise ValueError(f"phases: the fractions must add up to 1, got {total!r}")
             if all(p.coast for p in self.phases):
                 raise ValueError("phases: at least one phase must thrust")
             cuts = np.concatenate([[0.0], np.cumsum([p.fraction for p in self.phases])])
