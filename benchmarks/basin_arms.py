@@ -22,6 +22,37 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import markdown_table, update_section  # noqa: E402
 
 
+def box_and_floor(n: int, seed0: int, oracle_dir: Path) -> tuple[tuple[int, int], float]:
+    """(inside, total) of the oracle's best solutions in the v2 action box, and the share of
+    random v2 actions at the non-physical penalty."""
+    import numpy as np
+
+    import envs
+    from agents.basin import N_APP, NODES, ORDERS, sample_transfers
+    from shaping.multistart import ORACLE_STARTS
+    from shaping.sweep import load
+
+    df = load(oracle_dir)
+    df = df.assign(transfer=df["point_id"] // len(ORACLE_STARTS))
+    ok = df[df["success"]]
+    best = ok.loc[ok.groupby("transfer")["delta_v_km_s"].idxmin()]
+    transfers = sample_transfers(n, seed0)
+    inside = 0
+    for row in best.itertuples():
+        tr = transfers[int(row.transfer)]
+        task = envs.ShapedTask(tr, "bezier", ORDERS, NODES, N_APP, version=2)
+        x = np.asarray(row.x, dtype=float)
+        a = task.encode(task.problem(int(row.n_rev_set)), x)
+        p, x_back = task.decode(a)
+        lo, hi = tr.tof_bounds
+        same = np.allclose(x_back[:-1], x[:-1], rtol=1e-8, atol=1e-10) and abs(x_back[-1] - x[-1]) <= 1e-6 * (hi - lo)
+        inside += bool(same and p.boundary.n_rev == int(row.n_rev_set))
+    venv = envs.BatchedRendezvousEnv(num_envs=4096, version=2)
+    venv.reset(seed=0)
+    rew, _ = venv.engine.rewards(venv.engine.evaluate(venv.action_space.sample(), venv._batch))
+    return (inside, len(best)), float(np.mean(rew <= -venv.engine.invalid_reward))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=300)
@@ -48,6 +79,7 @@ def main(argv=None) -> int:
         rows.append([f"`{name}`", pct(a["success_rate"]), pct(a["success_rate_oracle_solvable"]),
                      f"{a['mean_solves']:.2f}", f"{a['total_iterations']}", f"{a['wall_time_s']:.2f}",
                      "n/a" if gap is None else f"{gap:+.4f}"])
+    cover, floor = box_and_floor(args.n, s["seed0"], Path(args.cache) / "oracle")
     o = s["arms"]["oracle"]
     ratios = {k: s["arms"][k]["wall_time_s"] / o["wall_time_s"] for k in s["arms"]}
     st = s["settings"]
@@ -74,6 +106,11 @@ def main(argv=None) -> int:
                         "wall/problem [s]", "dV gap [km/s]"], rows),
         "",
         "Wall time relative to the oracle: " + ", ".join(f"{k} {v:.2f}" for k, v in ratios.items()) + ".",
+        "",
+        f"The v2 action box (v1's map) holds {cover[0]}/{cover[1]} ({100 * cover[0] / max(cover[1], 1):.1f} %) of "
+        "the oracle's best solutions of these problems (an optimum is inside when its action decodes back to "
+        "it); uniformly random actions on 4,096 v2 problems end at the non-physical penalty in "
+        f"{100 * floor:.1f} % of episodes.",
     ])
     if not args.no_write:
         update_section("basin-arms", body)
