@@ -122,9 +122,27 @@ class BasinPrior:
         p_ok, p_good, p_solv = out[:, :k], out[:, k:2 * k], out[:, 2 * k]
         return {"success": p_ok, "good": p_good, "solvable": p_solv, "score": p_ok * (0.5 + 0.5 * p_good)}
 
+    #: Starts of one revolution class before the ranking moves to the next class: failures
+    #: within a class are correlated, so the top-3 spreads over classes (chosen on validation
+    #: splits of the training problems: top-3 solves 99.0 % of the solvable ones against 98.0 %
+    #: by score alone; docs/rl.md).
+    PER_CLASS = 2
+
     def ranking(self, obs: np.ndarray) -> np.ndarray:
-        """Start indices per problem, best first."""
-        return np.argsort(-self.predict(obs)["score"], axis=1, kind="stable")
+        """Start indices per problem, best first: by score, at most :attr:`PER_CLASS` starts of
+        one N_rev offset before every other class has had its best, then the rest by score."""
+        order = np.argsort(-self.predict(obs)["score"], axis=1, kind="stable")
+        offsets = np.array([s.offset for s in ORACLE_STARTS])
+        out = np.empty_like(order)
+        for i, row in enumerate(order):
+            count: dict[int, int] = {}
+            first = []
+            for j in row:
+                if count.get(offsets[j], 0) < self.PER_CLASS:
+                    first.append(j)
+                    count[offsets[j]] = count.get(offsets[j], 0) + 1
+            out[i] = first + [j for j in row if j not in first]
+        return out
 
     def save(self, path: str | Path) -> Path:
         import torch

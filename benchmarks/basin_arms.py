@@ -49,7 +49,8 @@ def box_and_floor(n: int, seed0: int, oracle_dir: Path) -> tuple[tuple[int, int]
         inside += bool(same and p.boundary.n_rev == int(row.n_rev_set))
     venv = envs.BatchedRendezvousEnv(num_envs=4096, version=2)
     venv.reset(seed=0)
-    rew, _ = venv.engine.rewards(venv.engine.evaluate(venv.action_space.sample(), venv._batch))
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, venv.action_space.shape)
+    rew, _ = venv.engine.rewards(venv.engine.evaluate(actions, venv._batch))
     return (inside, len(best)), float(np.mean(rew <= -venv.engine.invalid_reward))
 
 
@@ -100,7 +101,10 @@ def main(argv=None) -> int:
         f"trained on {meta.get('n_train', '?')} problems (seeds from {meta.get('train_seed0', 0)}; "
         f"{pct(meta.get('train_solvable_rate'))} oracle-solvable), MLP {meta.get('hidden')}x{meta.get('hidden')}. "
         f"Oracle-solvable held-out problems: {pct(s['solvable_rate'])}; the prior's solvable probability "
-        f"has ROC AUC {s['solvable_auc']:.3f} against that label. Whole run {wall:.0f} s.",
+        f"has ROC AUC {s['solvable_auc']:.3f} against that label. The ranking takes at most two starts of one "
+        "revolution class before every other class has had its best (chosen on validation splits of the training "
+        "problems). Wall times are those measured when each row was first solved (`--cache` keeps the rows; this "
+        f"run: {wall:.0f} s), with other work on the machine at the time: compare iterations for the cost.",
         "",
         markdown_table(["arm", "success", "of oracle-solvable", "solves/problem", "total iterations",
                         "wall/problem [s]", "dV gap [km/s]"], rows),
