@@ -518,13 +518,22 @@ class _Graph:
         self.guard_rows = not shape.families[0].hull_bounded or options.radius_floor is not None
         if self.guard_rows:
             g.append(ex["r_y"])
+        # a model whose control direction is constrained (tangential thrust) has residuals at the
+        # nodes: equality rows, or (``residual_objective``: Taheri's over-determined system, fewer
+        # free coefficients than nodes) the objective, their sum of squares
+        res = ca.vertcat(*ex["residual_y"]) if ex["residual_y"] else None
+        least_squares = res is not None and getattr(dynamics, "residual_objective", False)
+        self.residual_rows = res is not None and not least_squares
+        if self.residual_rows:
+            g.append(res)
         if options.limit_nodes:
             dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0], shape.coordinates)
             _, acc_dense = ex["accel_at"](dense)
             g.append(_squares(acc_dense) / a_max**2 - 1.0)
         self.sizes = [int(gi.shape[0]) for gi in g]
         self.dense_rows = bool(options.limit_nodes)
-        nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": ex["T"] * ca.dot(ca.DM(weights), s), "g": ca.vertcat(*g)}
+        objective = ca.sumsqr(res) if least_squares else ex["T"] * ca.dot(ca.DM(weights), s)
+        nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": objective, "g": ca.vertcat(*g)}
         self.nlp = nlp
         self.solver = ca.nlpsol("shaping", "ipopt", nlp, ipopt_options(options.tol, options.max_iter, options.ipopt))
 
@@ -534,9 +543,14 @@ class _Graph:
         ubg = np.zeros(n)
         lbg[:6] = 0.0
         m = self.sizes[1]
+        start = 6 + m
         if self.guard_rows:
-            lbg[6 + m:6 + 2 * m] = r_floor
-            ubg[6 + m:6 + 2 * m] = np.inf
+            lbg[start:start + m] = r_floor
+            ubg[start:start + m] = np.inf
+            start += m
+        if self.residual_rows:
+            k = self.sizes[2 + int(self.guard_rows)]
+            lbg[start:start + k] = 0.0
         if self.dense_rows and not limited:
             ubg[-self.sizes[-1]:] = np.inf
         return lbg, ubg
@@ -570,7 +584,9 @@ def _expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: in
 
     st, acc = accel(arrival, shape)
     sty, acc_y = accel([y_phys[k] for k in range(6)], shape)
+    residuals = getattr(dynamics, "residuals", None)
     return {"xs": xs, "y": y, "sig": sig, "P": P, "T": T, "y_scale": y_scale, "arrival": arrival,
             "accel": acc, "r": dynamics.radius(st), "delta_v": T * ca.dot(ca.DM(weights), ca.sqrt(_squares(acc))),
             "accel_y": acc_y, "r_y": dynamics.radius(sty),
+            "residual_y": tuple(residuals(sty, T, CASADI)) if residuals else (),
             "accel_at": lambda model: accel([y_phys[k] for k in range(6)], model)}

@@ -12,13 +12,16 @@ edit to the NLP.
   Taheri (2014). The default.
 * :data:`TWO_BODY_PLANAR` (``"two-body-planar"``): the same motion in the ecliptic plane, z
   removed (not z = 0): shaped coordinates (r, theta), control (a_r, a_theta).
+* :data:`TANGENTIAL_PLANAR` (``"tangential-planar"``): planar, the thrust along or against the
+  velocity (Taheri 2014, chapter 2): one equality per node, eq. (2.10) (``residuals``).
 """
 
 from .base import HELIOCENTRIC, Dynamics, Units
+from .tangential import TANGENTIAL_PLANAR, TangentialPlanar
 from .twobody import TWO_BODY, TWO_BODY_PLANAR, TwoBody, TwoBodyPlanar
 
-#: Models by name (``[transfer] dynamics = NAME`` in scenario files).
-MODELS: dict[str, Dynamics] = {TWO_BODY.name: TWO_BODY, TWO_BODY_PLANAR.name: TWO_BODY_PLANAR}
+#: Models by name.
+MODELS: dict[str, Dynamics] = {m.name: m for m in (TWO_BODY, TWO_BODY_PLANAR, TANGENTIAL_PLANAR)}
 
 
 def get_model(name: str) -> Dynamics:
@@ -29,5 +32,5 @@ def get_model(name: str) -> Dynamics:
         raise ValueError(f"dynamics: unknown model {name!r}; choose from {', '.join(MODELS)}") from None
 
 
-__all__ = ["Dynamics", "HELIOCENTRIC", "MODELS", "TWO_BODY", "TWO_BODY_PLANAR", "TwoBody", "TwoBodyPlanar",
-           "Units", "get_model"]
+__all__ = ["Dynamics", "HELIOCENTRIC", "MODELS", "TANGENTIAL_PLANAR", "TWO_BODY", "TWO_BODY_PLANAR", "TangentialPlanar",
+           "TwoBody", "TwoBodyPlanar", "Units", "get_model"]

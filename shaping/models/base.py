@@ -76,3 +76,7 @@ class Dynamics(Protocol):
 
     def project(self, state):
         """A Cartesian state ``[x, y, z, vx, vy, vz]`` (the bodies') as the model sees it."""
+
+    def residuals(self, st, T, ops) -> tuple:
+        """Equality rows at the nodes where the control direction is constrained (e.g. thrust
+        along the velocity); ``()`` when it is free."""

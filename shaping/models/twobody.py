@@ -50,6 +50,10 @@ class TwoBody:
     def radius(self, st):
         return st.r
 
+    def residuals(self, st, T, ops: Ops = NUMPY) -> tuple:
+        """No equality rows: the thrust is free in direction."""
+        return ()
+
     def project(self, state):
         return state
 

@@ -16,6 +16,7 @@ from shaping import (
     KeplerianBody,
     ShapingProblem,
     SolverOptions,
+    Transfer,
     build_shape,
     get_body,
     get_model,
@@ -23,6 +24,7 @@ from shaping import (
     verify,
 )
 from shaping.constants import AU, MU_SUN
+from shaping.models import TANGENTIAL_PLANAR
 
 
 def test_heliocentric_units_are_the_canonical_ones():
@@ -75,3 +77,45 @@ def test_planar_model_equals_the_3d_model_on_a_coplanar_transfer():
     v2, v3 = verify(r2), verify(r3)
     assert v2.position_error_km < 1.0 and v2.velocity_error_m_s < 1e-3
     assert v2.position_error_km == pytest.approx(v3.position_error_km, rel=0.5, abs=1e-3)
+
+
+def _taheri_earth_mars(max_accel_du):
+    """Taheri (2014) Table 2.1: circular coplanar Earth (r 1, theta 0) to Mars (r 1.5234,
+    theta_f = 9.831 rad with N_rev 1) in T = 13.447 TU, thrust limit in DU/TU^2."""
+    jd0, T, th_f = 2460000.5, 13.447, 9.831
+    m0 = (th_f - 1.5234**-1.5 * T) % (2 * math.pi)
+    earth = KeplerianBody("earth-circular", 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, jd0)
+    mars = KeplerianBody("mars-circular", 1.5234, 0.0, 0.0, 0.0, 0.0, m0, jd0)
+    days = T * HELIOCENTRIC.TIME / 86400.0
+    return Transfer(earth, mars, jd0, (days, days), 1,
+                    None if max_accel_du is None else max_accel_du * HELIOCENTRIC.A, dynamics=TANGENTIAL_PLANAR)
+
+
+def test_tangential_thrust_ffs_on_taheri_table_2_1():
+    """Planar FFS with the thrust along the velocity (eq. (2.10) in least squares at the
+    discretisation points; n_r = 2, n_theta = 5, 22 points, as Table 2.1): the unconstrained
+    (UFF) and the constrained (CFF, 0.02 DU/TU^2) problems solve; a limit well below the
+    dissertation's minimum (0.017 DU/TU^2) does not."""
+    shape = build_shape("fourier", (2, 5), 22)
+    opts = SolverOptions(n_app=200, max_iter=1000, limit_check=False)
+    uff = ShapingProblem(_taheri_earth_mars(None), shape, opts).solve()
+    cff = ShapingProblem(_taheri_earth_mars(0.02), shape, opts).solve()
+    low = ShapingProblem(_taheri_earth_mars(0.012), shape, opts).solve()
+    assert uff.success and cff.success and not low.success
+    assert cff.peak_accel / HELIOCENTRIC.A <= 0.02 * (1 + 1e-6) < uff.peak_accel / HELIOCENTRIC.A
+    p = cff.problem
+    st = shape.states(p.boundary.tau_conditions(cff.x[-1]), cff.x[:-1])
+    res = np.abs(TANGENTIAL_PLANAR.residuals(st, cff.x[-1])[0])
+    assert res.max() < 0.05  # eq. (2.10) in least squares: 8 coefficients for 22 equations
+    assert verify(cff).position_error_km < 1.0
+
+
+def test_residuals_as_equality_rows_hold_at_the_nodes():
+    """A model may impose its residuals as equalities instead (more free coefficients than
+    nodes): eq. (2.10) then holds at every node to IPOPT's tolerance."""
+    model = replace(TANGENTIAL_PLANAR, residual_objective=False)
+    tr = replace(_taheri_earth_mars(0.03), dynamics=model)
+    shape = build_shape("fourier", (4, 6), 10)
+    r = ShapingProblem(tr, shape, SolverOptions(n_app=100, max_iter=300, limit_check=False)).solve()
+    st = shape.states(r.problem.boundary.tau_conditions(r.x[-1]), r.x[:-1])
+    assert np.max(np.abs(model.residuals(st, r.x[-1])[0])) < 1e-6
