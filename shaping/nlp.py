@@ -21,8 +21,8 @@ from .nodes import lgl_nodes
 from .result import ShapingResult
 from .shape import ShapeModel
 from .status import IPOPT_CONVERGED as _CONVERGED
-from .status import LIMIT_TOL, check_setup, ipopt_options, within_limit
 from .status import TEXT as STATUS
+from .status import check_setup, ipopt_options, within_limit
 
 #: CasADi expression kinds the NLP graph can be built in (:class:`SolverOptions`).
 GRAPH_KINDS = ("sx", "mx")
@@ -385,7 +385,7 @@ class ShapingProblem:
         T_max = self.transfer.tof_days[1] * DAY
         capacity = self.transfer.max_accel * T_max
         need = ev["delta_v"] / capacity
-        if need <= 1.0 + LIMIT_TOL:
+        if within_limit(need):  # a_max x T_max can give what the relaxed optimum needs
             return None
         ev = self.evaluate(xf)
         res = self._result([(xf, stats)], totals["time"], totals["iter"], totals["eval"], free)
