@@ -11,6 +11,12 @@ AU = 1.495978707e11
 MU_SUN = 1.32712440018e20
 """Sun's gravitational parameter in m^3/s^2 (DE405 value used by JPL's approximate elements)."""
 
+MU_EARTH = 3.986004418e14
+"""Earth's gravitational parameter in m^3/s^2 (WGS 84)."""
+
+R_EARTH = 6378.14e3
+"""Earth's equatorial radius in m (the unit of Taheri 2014's geocentric cases: 1 TU = 806.8 s)."""
+
 DAY = 86400.0
 """Seconds in a day."""
 

@@ -78,8 +78,8 @@ TAHERI_TABLE_4_1: dict[str, tuple[float, float, float, float, float, float, floa
 }
 
 
-def _tu_since(jd, epoch_jd: float):
-    return (jd - epoch_jd) * (DAY / UNITS.TIME)
+def _tu_since(jd, epoch_jd: float, units=UNITS):
+    return (jd - epoch_jd) * (DAY / units.TIME)
 
 
 #: Number of parameters of :func:`propagate_linear`.
@@ -114,13 +114,13 @@ class Body(ABC):
 
     def state(self, jd, ops: Ops = NUMPY):
         """Position (DU) and velocity (DU/TU) as two 3-tuples."""
-        pos, vel, _ = propagate_linear(self.linear_elements(self.ref_jd), _tu_since(jd, self.ref_jd), ops)
+        pos, vel, _ = propagate_linear(self.linear_elements(self.ref_jd), _tu_since(jd, self.ref_jd, self.units), ops)
         return pos, vel
 
     def mean_longitude(self, jd, ops: Ops = NUMPY):
         """A reference longitude (rad), continuous in time, within pi of the body's cylindrical
         azimuth for prograde orbits; it unwraps the azimuth smoothly (:mod:`shaping.boundary`)."""
-        return propagate_linear(self.linear_elements(self.ref_jd), _tu_since(jd, self.ref_jd), ops)[2]
+        return propagate_linear(self.linear_elements(self.ref_jd), _tu_since(jd, self.ref_jd, self.units), ops)[2]
 
     @property
     def ref_jd(self) -> float:
@@ -135,7 +135,7 @@ class Body(ABC):
         """State ``[x, y, z, vx, vy, vz]`` in m and m/s (shape (6,) or (len(jd), 6))."""
         pos, vel = self.state(np.asarray(jd, dtype=float))
         out = np.stack([np.broadcast_to(c, np.shape(jd)) for c in (*pos, *vel)], axis=-1)
-        return out * np.array([UNITS.L] * 3 + [UNITS.V] * 3)
+        return out * np.array([self.units.L] * 3 + [self.units.V] * 3)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r})"
@@ -174,7 +174,9 @@ class JPLPlanet(Body):
 class KeplerianBody(Body):
     """A body on a fixed two-body orbit given by osculating elements at ``epoch_jd``.
 
-    Parameters are in DU and rad; use :meth:`from_elements` for AU and degrees.
+    Parameters are in DU and rad (of ``units``: heliocentric by default, 1 DU = 1 AU; a
+    geocentric orbit takes ``units=shaping.models.GEOCENTRIC``, 1 DU = the Earth's radius); use
+    :meth:`from_elements` for AU and degrees.
     """
 
     name: str
@@ -185,6 +187,7 @@ class KeplerianBody(Body):
     argp: float
     M0: float
     epoch_jd: float
+    units: object = UNITS
 
     def __post_init__(self) -> None:
         values = {"a": self.a, "e": self.e, "i": self.inc, "raan": self.raan, "argp": self.argp,
@@ -221,7 +224,7 @@ class KeplerianBody(Body):
 
     def linear_elements(self, jd0: float) -> np.ndarray:
         n = math.sqrt(1.0 / self.a**3)
-        M = self.M0 + n * _tu_since(jd0, self.epoch_jd)
+        M = self.M0 + n * _tu_since(jd0, self.epoch_jd, self.units)
         return np.array([self.a, 0.0, self.e, 0.0, self.inc, 0.0, self.raan, 0.0, self.argp, 0.0, M, n])
 
     @property

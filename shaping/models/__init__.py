@@ -16,7 +16,7 @@ edit to the NLP.
   velocity (Taheri 2014, chapter 2): one equality per node, eq. (2.10) (``residuals``).
 """
 
-from .base import HELIOCENTRIC, Dynamics, Units
+from .base import GEOCENTRIC, HELIOCENTRIC, Dynamics, Units
 from .tangential import TANGENTIAL_PLANAR, TangentialPlanar
 from .twobody import TWO_BODY, TWO_BODY_PLANAR, TwoBody, TwoBodyPlanar
 
@@ -32,5 +32,5 @@ def get_model(name: str) -> Dynamics:
         raise ValueError(f"dynamics: unknown model {name!r}; choose from {', '.join(MODELS)}") from None
 
 
-__all__ = ["Dynamics", "HELIOCENTRIC", "MODELS", "TANGENTIAL_PLANAR", "TWO_BODY", "TWO_BODY_PLANAR", "TangentialPlanar",
-           "TwoBody", "TwoBodyPlanar", "Units", "get_model"]
+__all__ = ["Dynamics", "GEOCENTRIC", "HELIOCENTRIC", "MODELS", "TANGENTIAL_PLANAR", "TWO_BODY", "TWO_BODY_PLANAR",
+           "TangentialPlanar", "TwoBody", "TwoBodyPlanar", "Units", "get_model"]

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from ..constants import AU, MU_SUN
+from ..constants import AU, MU_EARTH, MU_SUN, R_EARTH
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,9 @@ class Units:
 
 #: 1 AU and the Sun's mu = 1: 1 TIME = 58.13 days, a year is 2 pi.
 HELIOCENTRIC = Units.canonical("heliocentric (AU, TU = year / 2 pi)", MU_SUN, AU)
+
+#: The Earth's equatorial radius and mu = 1: 1 TIME = 806.8 s (Taheri 2014, section 2.4).
+GEOCENTRIC = Units.canonical("geocentric (Earth radius, TU = 806.8 s)", MU_EARTH, R_EARTH)
 
 
 @runtime_checkable

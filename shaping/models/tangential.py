@@ -11,10 +11,10 @@ That is one equality per node, the combined equation of motion (2.10)::
 which is ``r (a_r r theta_dot - a_theta r_dot)``, the cross product of thrust and velocity times r.
 The dissertation's systems have fewer free coefficients than discretisation points (Earth-Mars:
 8 against 22), so the equations hold in least squares: the NLP minimises their sum of squares
-subject to the limit (UFF without it, CFF with it). Where it holds, ``|a| = sqrt(a_r^2 + a_theta^2)`` is the tangential thrust magnitude T_a of eq.
-(2.11), so the NLP's objective (delta-V) and limit (|a| <= a_max) are eq. (2.11)'s without
-change. The residual is written in canonical time (each tau-derivative divided by T), so it is
-of order one.
+subject to the limit (UFF without it, CFF with it). Where it holds,
+``|a| = sqrt(a_r^2 + a_theta^2)`` is the tangential thrust magnitude T_a of eq. (2.11), so the
+limit rows (|a| <= a_max) are eq. (2.11)'s without change. The residual is written in canonical
+time (each tau-derivative divided by T), so it is of order one.
 """
 
 from __future__ import annotations

@@ -119,3 +119,32 @@ def test_residuals_as_equality_rows_hold_at_the_nodes():
     r = ShapingProblem(tr, shape, SolverOptions(n_app=100, max_iter=300, limit_check=False)).solve()
     st = shape.states(r.problem.boundary.tau_conditions(r.x[-1]), r.x[:-1])
     assert np.max(np.abs(model.residuals(st, r.x[-1])[0])) < 1e-6
+
+
+def test_geocentric_units_and_the_leo_geo_rendezvous_of_table_2_2():
+    """Taheri (2014) Table 2.2 in its own units (1 DU = the Earth's radius, 1 TU = 806.8 s):
+    LEO (6,570 km) to GEO (42,160 km) in 120,000 s, theta_f = 15 pi (7 revolutions), tangential
+    thrust, Fourier 2/3 on 40 points. The unconstrained FFS (UFF) solves and, as the
+    dissertation says, stays above the Earth's surface. (r_i = 1.0301 DU, not the table's
+    1.0313: theta_dot_i = 0.95652 and 6,570 km say so; docs/conventions.md.)"""
+    from shaping.models import GEOCENTRIC
+
+    assert GEOCENTRIC.TIME == pytest.approx(806.8, abs=0.05)
+    model = replace(TANGENTIAL_PLANAR, units=GEOCENTRIC)
+    jd0, T = 2460000.5, 148.73
+    ri, rf = 6570e3 / GEOCENTRIC.L, 42160e3 / GEOCENTRIC.L
+    assert ri**-1.5 == pytest.approx(0.95652, abs=1e-4) and rf**-1.5 == pytest.approx(0.058842, abs=1e-5)
+    m0 = (47.123 - rf**-1.5 * T) % (2 * math.pi)
+    leo = KeplerianBody("leo", ri, 0.0, 0.0, 0.0, 0.0, 0.0, jd0, units=GEOCENTRIC)
+    geo = KeplerianBody("geo", rf, 0.0, 0.0, 0.0, 0.0, m0, jd0, units=GEOCENTRIC)
+    days = T * GEOCENTRIC.TIME / 86400.0
+    assert days * 86400.0 == pytest.approx(120000.0, rel=1e-4)
+    with pytest.raises(ValueError, match="departure: its states are in geocentric"):
+        Transfer(leo, geo, jd0, (days, days), 7)  # the default model is heliocentric
+    tr = Transfer(leo, geo, jd0, (days, days), 7, dynamics=model)
+    shape = build_shape("fourier", (2, 3), 40)
+    r = ShapingProblem(tr, shape, SolverOptions(n_app=300, max_iter=1000)).solve()
+    assert r.success and r.n_rev == 7
+    st = shape.states(r.problem.boundary.tau_conditions(r.x[-1]), r.x[:-1], np.linspace(0.0, 1.0, 2001))
+    assert st.r.min() >= ri * (1 - 1e-6) > 1.0
+    assert r.state(0.0)[0, 0] == pytest.approx(6570e3, rel=1e-9)
