@@ -70,8 +70,9 @@ def main(argv=None) -> int:
             f"`python benchmarks/task_feasibility.py --n {args.n}` (the default task distribution of the environments, "
             f"held-out seeds {HELD_OUT}+, each problem solved by the revolution search: Bezier 12/12/8 on 90 nodes, "
             "500 iterations per start, fallback starts; `over budget`: problems whose Edelbaum delta-V with the "
-            "plane change exceeds a_max x TOF_max, unsolvable by any method). The multistart oracle of issue 11 is "
-            "not built; the search is the best single solver here.\n\n"
+            "plane change exceeds a_max x TOF_max, unsolvable by any method). This is the v0/v1 distribution "
+            "(a_max 5e-5-3.2e-4); the v2 distribution and the 16-start oracle's solvable share are in the "
+            "\"Basin prior\" section and docs/rl.md.\n\n"
             + markdown_table(["TOF window", "solved by the revolution search", "over budget", "median time [s]"],
                              rows))
     if not args.no_write:
