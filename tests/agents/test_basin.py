@@ -72,6 +72,8 @@ def test_bad_prior_file_is_a_clear_error(tmp_path, capsys):
     assert "model:" in capsys.readouterr().err
     assert rl_main(["evaluate", str(tmp_path / "missing.pt")]) == 2
     assert rl_main(["evaluate", "--n", "0"]) == 2
+    assert rl_main(["train-basin", "--n", "5"]) == 2
+    assert "--n: need at least 10" in capsys.readouterr().err
 
 
 def test_arms_account_every_start_they_run():
