@@ -128,10 +128,12 @@ class BasinPrior:
     #: by score alone; docs/rl.md).
     PER_CLASS = 2
 
-    def ranking(self, obs: np.ndarray) -> np.ndarray:
+    def ranking(self, obs: np.ndarray, prediction: dict | None = None) -> np.ndarray:
         """Start indices per problem, best first: by score, at most :attr:`PER_CLASS` starts of
-        one N_rev offset before every other class has had its best, then the rest by score."""
-        order = np.argsort(-self.predict(obs)["score"], axis=1, kind="stable")
+        one N_rev offset before every other class has had its best, then the rest by score.
+        ``prediction``: :meth:`predict`'s output for ``obs`` when the caller has it."""
+        prediction = self.predict(obs) if prediction is None else prediction
+        order = np.argsort(-prediction["score"], axis=1, kind="stable")
         offsets = np.array([s.offset for s in ORACLE_STARTS])
         out = np.empty_like(order)
         for i, row in enumerate(order):
@@ -210,7 +212,7 @@ def fit(obs: np.ndarray, labels: dict, hidden: int = 32, steps: int = 2000, lr: 
 ARMS = ("papers", "papers_fallback", "search", "prior_top1", "prior_top3", "oracle")
 
 
-def _picked(order: np.ndarray, lab: dict, i: int, k: int, seen_cost: bool = True):
+def _picked(order: np.ndarray, lab: dict, i: int, k: int):
     """Run the starts ``order[:k]`` of problem ``i`` until one is feasible: (success, delta-V,
     solves, iterations, wall)."""
     solves = iters = wall = 0.0
@@ -286,10 +288,12 @@ def evaluate_arms(prior: BasinPrior, n: int, seed0: int, workers: int = 0, progr
                       "iterations": int(r.iterations), "wall_time_s": float(r.wall_time_s),
                       "solves": int(r.solves)} for r in df.itertuples()]
     t0 = time.perf_counter()
-    order = prior.ranking(observations(transfers))
+    obs = observations(transfers)
+    prediction = prior.predict(obs)
+    order = prior.ranking(obs, prediction)
     prior_time = time.perf_counter() - t0
     arms = arms_summary(n, lab, rows, odf, order, prior_time)
-    p = prior.predict(observations(transfers))["solvable"]
+    p = prediction["solvable"]
     return {"n": n, "seed0": seed0, "solvable_rate": float(lab["solvable"].mean()),
             "solvable_auc": _auc(p, lab["solvable"]), "arms": arms,
             "settings": {"method": METHOD, "orders": list(ORDERS), "nodes": NODES, "n_app": N_APP,

@@ -53,11 +53,7 @@ def main(argv=None) -> int:
         inside = 0
         for transfer, x in optima:
             task = ShapedTask(transfer, "bezier", (12, 12, 8), 90, 300, version=version)
-            a = task.encode(task.base, x)
-            _, x_back = task.decode(a)
-            lo, hi = transfer.tof_bounds  # an optimum on a TOF bound lies up to IPOPT's tolerance outside it
-            inside += bool(np.allclose(x_back[:-1], x[:-1], rtol=1e-8, atol=1e-10)
-                           and abs(x_back[-1] - x[-1]) <= 1e-6 * (hi - lo))  # clipping would move it
+            inside += task.in_box(task.base, x)
         venv = envs.BatchedRendezvousEnv(num_envs=4096, version=version)
         venv.reset(seed=0)
         ev = venv.engine.evaluate(venv.action_space.sample(), venv._batch)

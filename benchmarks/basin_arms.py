@@ -29,24 +29,15 @@ def box_and_floor(n: int, seed0: int, oracle_dir: Path) -> tuple[tuple[int, int]
 
     import envs
     from agents.basin import N_APP, NODES, ORDERS, sample_transfers
-    from shaping.multistart import ORACLE_STARTS
+    from shaping.multistart import ORACLE_STARTS, best_rows
     from shaping.sweep import load
 
-    df = load(oracle_dir)
-    df = df.assign(transfer=df["point_id"] // len(ORACLE_STARTS))
-    ok = df[df["success"]]
-    best = ok.loc[ok.groupby("transfer")["delta_v_km_s"].idxmin()]
+    best = best_rows(load(oracle_dir), len(ORACLE_STARTS))
     transfers = sample_transfers(n, seed0)
     inside = 0
-    for row in best.itertuples():
-        tr = transfers[int(row.transfer)]
-        task = envs.ShapedTask(tr, "bezier", ORDERS, NODES, N_APP, version=2)
-        x = np.asarray(row.x, dtype=float)
-        a = task.encode(task.problem(int(row.n_rev_set)), x)
-        p, x_back = task.decode(a)
-        lo, hi = tr.tof_bounds
-        same = np.allclose(x_back[:-1], x[:-1], rtol=1e-8, atol=1e-10) and abs(x_back[-1] - x[-1]) <= 1e-6 * (hi - lo)
-        inside += bool(same and p.boundary.n_rev == int(row.n_rev_set))
+    for t, row in zip(best.index, best.itertuples(), strict=True):
+        task = envs.ShapedTask(transfers[int(t)], "bezier", ORDERS, NODES, N_APP, version=2)
+        inside += task.in_box(task.problem(int(row.n_rev_set)), np.asarray(row.x, dtype=float))
     venv = envs.BatchedRendezvousEnv(num_envs=4096, version=2)
     venv.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1.0, 1.0, venv.action_space.shape)

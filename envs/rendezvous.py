@@ -218,6 +218,16 @@ class ShapedTask:
         x[-1] = T
         return p, x
 
+    def in_box(self, problem: ShapingProblem, x: np.ndarray) -> bool:
+        """Whether ``(problem, x)`` lies inside the action box: its action decodes back to it (no
+        component clipped; T to 1e-6 of its range, as an optimum on a TOF bound sits up to
+        IPOPT's tolerance outside it)."""
+        p, x_back = self.decode(self.encode(problem, x))
+        lo, hi = self.transfer.tof_bounds
+        return bool(p.boundary.n_rev == problem.boundary.n_rev
+                    and np.allclose(x_back[:-1], x[:-1], rtol=1e-8, atol=1e-10)
+                    and abs(x_back[-1] - x[-1]) <= 1e-6 * (hi - lo))
+
     def encode(self, problem: ShapingProblem, x: np.ndarray) -> np.ndarray:
         """The action that decodes to ``(problem, x)`` (clipped to [-1, 1]): the inverse of
         :meth:`decode`, used to turn NLP optima into behaviour-cloning targets."""

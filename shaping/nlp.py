@@ -522,7 +522,7 @@ class _Graph:
         # nodes: equality rows, or (``residual_objective``: Taheri's over-determined system, fewer
         # free coefficients than nodes) the objective, their sum of squares
         res = ca.vertcat(*ex["residual_y"]) if ex["residual_y"] else None
-        least_squares = res is not None and getattr(dynamics, "residual_objective", False)
+        least_squares = res is not None and dynamics.residual_objective
         self.residual_rows = res is not None and not least_squares
         if self.residual_rows:
             g.append(res)
@@ -584,9 +584,8 @@ def _expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: in
 
     st, acc = accel(arrival, shape)
     sty, acc_y = accel([y_phys[k] for k in range(6)], shape)
-    residuals = getattr(dynamics, "residuals", None)
     return {"xs": xs, "y": y, "sig": sig, "P": P, "T": T, "y_scale": y_scale, "arrival": arrival,
             "accel": acc, "r": dynamics.radius(st), "delta_v": T * ca.dot(ca.DM(weights), ca.sqrt(_squares(acc))),
             "accel_y": acc_y, "r_y": dynamics.radius(sty),
-            "residual_y": tuple(residuals(sty, T, CASADI)) if residuals else (),
+            "residual_y": tuple(dynamics.residuals(sty, T, CASADI)),
             "accel_at": lambda model: accel([y_phys[k] for k in range(6)], model)}

@@ -61,6 +61,7 @@ class Dynamics(Protocol):
     state_index: tuple[int, ...]
     controls: tuple[str, ...]
     units: Units
+    residual_objective: bool  # the NLP minimises the residuals' squares instead of imposing them
 
     def control(self, st, T, ops):
         """The control components a shaped trajectory needs (inverse dynamics): ``st`` holds

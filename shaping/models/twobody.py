@@ -17,6 +17,7 @@ class TwoBody:
     coordinates: tuple[str, ...] = ("r", "theta", "z")
     state_index: tuple[int, ...] = (0, 1, 2)
     controls: tuple[str, ...] = ("a_r", "a_theta", "a_z")
+    residual_objective: bool = False  # residuals (none here) as equality rows
 
     def control(self, st, T, ops: Ops = NUMPY, mu: float = 1.0):
         """Radial, transverse and axial thrust acceleration ``(a_r, a_theta, a_z)``.
