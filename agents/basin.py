@@ -80,6 +80,29 @@ def oracle_rows(transfers, out: str | Path | None = None, workers: int = 0, prog
     return df.assign(transfer=df["point_id"] // n, start_index=df["point_id"] % n)
 
 
+#: Training labels are kept in chunks of this many problems (``seeds-<first>-<stop>`` folders),
+#: so a larger training set solves only the problems it adds.
+LABEL_CHUNK = 500
+
+
+def training_labels(n: int, labels: str | Path | None = None, workers: int = 0, progress: bool = True):
+    """The oracle's rows on training problems 0..n-1 (seeds ``TRAIN_SEED0 + k``): ``labels``
+    keeps them in resumable chunks of :data:`LABEL_CHUNK` problems (the last one may be
+    shorter and is its own folder), so growing ``n`` reuses every complete chunk. Returns
+    ``(transfers, rows)`` with ``transfer`` numbered from 0 across chunks."""
+    import pandas as pd
+
+    transfers, frames = [], []
+    for first in range(0, n, LABEL_CHUNK):
+        stop = min(n, first + LABEL_CHUNK)
+        chunk = sample_transfers(stop - first, TRAIN_SEED0 + first)
+        out = None if labels is None else Path(labels) / f"seeds-{first:07d}-{stop:07d}"
+        df = oracle_rows(chunk, out, workers=workers, progress=progress, resume=out is not None)
+        frames.append(df.assign(transfer=df["transfer"] + first))
+        transfers += chunk
+    return transfers, pd.concat(frames, ignore_index=True)
+
+
 def label_arrays(df, n_transfers: int) -> dict:
     """Per transfer x start arrays of an oracle's rows: success, delta-V (inf when failed),
     iterations, wall time, and the derived labels (good, solvable, best start)."""

@@ -159,13 +159,11 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_train_basin(args) -> int:
-    from .basin import TRAIN_SEED0, fit, label_arrays, observations, oracle_rows, sample_transfers, shipped_basin_path
+    from .basin import TRAIN_SEED0, fit, label_arrays, observations, shipped_basin_path, training_labels
 
     if args.n < 10:
         raise ValueError(f"--n: need at least 10 training problems, got {args.n}")
-    transfers = sample_transfers(args.n, TRAIN_SEED0)
-    df = oracle_rows(transfers, args.labels, workers=args.workers, progress=not args.no_progress,
-                     resume=args.labels is not None)
+    transfers, df = training_labels(args.n, args.labels, workers=args.workers, progress=not args.no_progress)
     lab = label_arrays(df, args.n)
     prior = fit(observations(transfers), lab, meta={"train_seed0": TRAIN_SEED0,
                                                     "train_solvable_rate": float(lab["solvable"].mean())})

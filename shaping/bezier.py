@@ -39,6 +39,12 @@ class Bezier(ShapeFamily):
         n = self.order
         return (0, 1, n - 1, n)
 
+    @property
+    def fixed_free_end(self) -> tuple[int, int, int]:
+        """P_0, P_1 and P_{n-1}: the last control point P_n (the final value) is free."""
+        n = self.order
+        return (0, 1, n - 1)
+
     def basis(self, tau, deriv: int = 0) -> np.ndarray:
         n = self.order
         tau = np.atleast_1d(np.asarray(tau, dtype=float))

@@ -89,6 +89,10 @@ class Transfer:
     dynamics
         The model of motion (:mod:`shaping.models`; default heliocentric two-body in r, theta,
         z). Its unit system is the problem's; the bodies must give states in it.
+    free_theta_f
+        Leave the final polar angle free (an orbit-raising transfer onto the arrival body's
+        circular, uninclined orbit: Taheri 2014, section 2.4.3 and appendix B.2). The shape's
+        theta family must then have a free end (:func:`shaping.nlp.build_shape`).
     """
 
     departure: Body
@@ -99,6 +103,7 @@ class Transfer:
     max_accel: float | None = None
     name: str = "transfer"
     dynamics: Dynamics = TWO_BODY
+    free_theta_f: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.dynamics, Dynamics):
@@ -111,6 +116,13 @@ class Transfer:
             if getattr(self, key).units != self.dynamics.units:
                 raise ValueError(f"{key}: its states are in {getattr(self, key).units.name}, the model "
                                  f"{self.dynamics.name!r} works in {self.dynamics.units.name}")
+        surface = self.dynamics.units.surface_du
+        for key in ("departure", "arrival"):
+            body = getattr(self, key)
+            a, e = getattr(body, "a", None), getattr(body, "e", None)
+            if surface > 0 and a is not None and e is not None and not a * (1.0 - e) > surface:
+                raise ValueError(f"{key}: its orbit's periapsis ({a * (1.0 - e) * self.units.L / 1e3:.1f} km) lies "
+                                 f"below the central body's surface ({self.units.surface / 1e3:.1f} km)")
         if not _finite(self.departure_jd):
             raise ValueError(f"departure_jd: must be a finite number, got {self.departure_jd!r}")
         try:
@@ -130,6 +142,16 @@ class Transfer:
         if self.max_accel is not None:
             if not _finite(self.max_accel) or self.max_accel <= 0.0:
                 raise ValueError(f"max_accel_m_s2: must be a finite number > 0, got {self.max_accel!r}")
+        if not isinstance(self.free_theta_f, bool):
+            raise ValueError(f"theta_f: expected free or fixed, got {self.free_theta_f!r}")
+        if self.free_theta_f:
+            # the final radius, radial and angular rates must not depend on where on the orbit
+            # the transfer ends: a circular orbit in the plane of the shaped motion
+            e, inc = getattr(self.arrival, "e", None), getattr(self.arrival, "inc", None)
+            planar = "z" not in self.dynamics.coordinates
+            if e is None or e > 1e-9 or (not planar and abs(inc) > 1e-9):
+                raise ValueError(f"theta_f: a free final angle needs a circular{'' if planar else ', uninclined'} "
+                                 f"arrival orbit given by elements, got {self.arrival!r}")
 
     @property
     def tof_free(self) -> bool:

@@ -48,6 +48,6 @@ def family_spec(method: str) -> FamilySpec:
     return FAMILIES[method]
 
 
-def make_family(method: str, order: int) -> ShapeFamily:
-    """A shape family by method name."""
-    return family_spec(method).family(order)
+def make_family(method: str, order: int, free_end: bool = False) -> ShapeFamily:
+    """A shape family by method name (``free_end``: its final value free)."""
+    return family_spec(method).family(order, free_end=free_end)

@@ -29,6 +29,11 @@ class Fourier(ShapeFamily):
     def fixed(self) -> tuple[int, int, int, int]:
         return (1, 2, 3, 4)
 
+    @property
+    def fixed_free_end(self) -> tuple[int, int, int]:
+        """a_1, b_1, b_2 (Taheri's c_1, d_1, d_2 of eq. (B.6)): a_2 (c_2) joins the free vector."""
+        return (1, 2, 4)
+
     def basis(self, tau, deriv: int = 0) -> np.ndarray:
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         out = np.zeros((tau.size, self.n_coef))

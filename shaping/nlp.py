@@ -103,12 +103,19 @@ class SolverOptions:
             raise ValueError(f"radius_floor: must be a finite number > 0 (DU), got {rf!r}")
 
 
-def build_shape(method: str, orders, nodes: int) -> ShapeModel:
+def build_shape(method: str, orders, nodes: int, free_ends: tuple[str, ...] = ()) -> ShapeModel:
     """A :class:`ShapeModel` of ``method`` with ``orders = (n_r, n_theta, n_z)`` at ``nodes``
-    Lobatto points (two orders: the planar model's r and theta)."""
+    Lobatto points (two orders: the planar model's r and theta); ``free_ends`` names the
+    coordinates whose final value is free (``("theta",)`` for an orbit-raising transfer)."""
     if not isinstance(nodes, int) or isinstance(nodes, bool) or nodes < 3:
         raise ValueError(f"nodes: need an integer >= 3, got {nodes!r}")
-    fams = tuple(make_family(method, o) for o in orders)
+    from .shape import COORDS
+
+    coords = COORDS[:len(tuple(orders))]
+    unknown = [q for q in free_ends if q not in coords]
+    if unknown:
+        raise ValueError(f"free_ends: no coordinate {unknown[0]!r}; choose from {', '.join(coords)}")
+    fams = tuple(make_family(method, o, free_end=q in free_ends) for o, q in zip(orders, coords, strict=True))
     return ShapeModel(fams, lgl_nodes(nodes)[0])
 
 
@@ -149,6 +156,11 @@ class ShapingProblem:
         if shape.coordinates != self.dynamics.coordinates:
             raise ValueError(f"shape: the model {self.dynamics.name!r} shapes {self.dynamics.coordinates}, the shape "
                              f"model has {shape.coordinates}")
+        wanted = ("theta",) if transfer.free_theta_f else ()
+        if shape.free_ends != wanted:
+            raise ValueError(f"shape: the transfer's theta_f is {'free' if wanted else 'fixed'} but the shape has "
+                             f"free ends {shape.free_ends or 'none'}; build it with build_shape(..., free_ends="
+                             f"{wanted})")
         m = shape.nodes.size
         tau, w = lgl_nodes(m)
         if not np.allclose(tau, shape.nodes):
@@ -176,6 +188,11 @@ class ShapingProblem:
         squares with the boundary conditions forced (Taheri eq. (4.19)). Fourier z coefficients
         start at zero, as Taheri section 4.3 does."""
         cond = self.boundary.tau_conditions(T)
+        if self.transfer.free_theta_f:
+            # theta_f is free: the guess flies N_rev whole turns (theta_0 = 0, Taheri appendix B.2)
+            th = list(cond[1])
+            th[1] = self.boundary.departure[1] + 2.0 * math.pi * self.boundary.n_rev
+            cond = (cond[0], tuple(th), *cond[2:])
         tau_app = lgl_nodes(self.options.n_app)[0]
         cubic = _CUBIC.families[0]
         samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
@@ -204,7 +221,7 @@ class ShapingProblem:
                                [self.a_ref, self.a_max if self.a_max is not None else 1.0]])
 
     def _build(self) -> None:
-        key = (self.shape.method, self.shape.orders, self.shape.nodes.size, self.options.limit_nodes,
+        key = (self.shape.method, self.shape.orders, self.shape.free_ends, self.shape.nodes.size, self.options.limit_nodes,
                self.boundary.kind, tuple(sorted(self.options.ipopt.items())), self.options.tol,
                self.options.max_iter, self.options.radius_floor is not None, self.options.graph, self.dynamics)
         if key not in _GRAPHS:
@@ -219,7 +236,7 @@ class ShapingProblem:
             a0 = np.sqrt(sum(c**2 for c in self.dynamics.control(st, T, NUMPY)))
             self.a_ref = max(float(np.max(a0)), 1e-6)
         self._p = self.parameters()
-        self.r_floor = max(R_MIN, self.options.radius_floor or 0.0)
+        self.r_floor = max(R_MIN, self.options.radius_floor or 0.0, self.units.surface_du)
         self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None, self.r_floor)
 
     def _accel_norm(self, x) -> np.ndarray:
@@ -247,16 +264,17 @@ class ShapingProblem:
                 "tof_days": x[-1] * u.TIME / 86400.0, "peak_accel": peak, "max_accel_ratio": ratio,
                 "physical": physical, "r": r}
 
-    def dense_check(self, x, points: int = DENSE_POINTS) -> tuple[float, float]:
-        """Peak |a| (m/s^2) and delta-V (m/s, Simpson's rule) on ``points`` evenly spaced scaled
-        times: what the nodes do not see."""
+    def dense_check(self, x, points: int = DENSE_POINTS) -> tuple[float, float, float]:
+        """Peak |a| (m/s^2), delta-V (m/s, Simpson's rule) and the smallest radius (DU) on
+        ``points`` evenly spaced scaled times: what the nodes do not see."""
         from scipy.integrate import simpson
 
         tau = np.linspace(0.0, 1.0, points)
         T = float(x[-1])
         st = self.shape.states(self.boundary.tau_conditions(T), x[:-1], tau)
         a = np.sqrt(sum(c**2 for c in self.dynamics.control(st, T, NUMPY)))
-        return float(np.max(a)) * self.units.A, float(simpson(a, x=tau)) * T * self.units.V
+        r_min = float(np.min(self.dynamics.radius(st)))
+        return float(np.max(a)) * self.units.A, float(simpson(a, x=tau)) * T * self.units.V, r_min
 
     # ------------------------------------------------------------------ solving
     def _bounds(self, T_fixed: float | None):
@@ -354,6 +372,17 @@ class ShapingProblem:
         res["n_solves"] = totals["solves"]  # IPOPT runs, the limit check's included
         return res
 
+    def theta_f(self, x) -> float:
+        """The final polar angle of decision vector ``x`` (rad; the target's unless it is free)."""
+        T = float(x[-1])
+        return float(self.shape.states(self.boundary.tau_conditions(T), x[:-1], [1.0]).th[0])
+
+    def n_rev_flown(self, x) -> int:
+        """Whole revolutions flown by decision vector ``x``."""
+        if not self.transfer.free_theta_f:
+            return self.boundary.n_rev_at(float(x[-1]))
+        return int(math.floor((self.theta_f(x) - self.boundary.departure[1]) / (2.0 * math.pi)))
+
     def on_tof_bound(self, x) -> bool:
         """Whether a free time of flight ended on (within 0.1 % of the range of) a bound: the
         case in which :meth:`solve` tries its fallback starts."""
@@ -421,7 +450,7 @@ class ShapingProblem:
                                  max_accel_ratio_dense=None, peak_accel=math.inf, peak_accel_dense=math.inf,
                                  delta_v_dense=math.inf,
                                  solve_time=solve_time, setup_time=self.setup_time, problem=self,
-                                 ipopt_status="none")
+                                 ipopt_status="none", radius_min=math.nan)
         # Prefer points within the limit, then converged ones, then the lowest delta-V.
         scored = []
         for i, (x, stats) in enumerate(runs):
@@ -433,12 +462,18 @@ class ShapingProblem:
         ev = self.evaluate(x)
         ipopt_status = str(stats.get("return_status", ""))
         ratio = ev["max_accel_ratio"]
-        dense_peak, dense_dv = self.dense_check(x) if ev["physical"] else (math.inf, math.inf)
+        dense_peak, dense_dv, r_min = self.dense_check(x) if ev["physical"] else (math.inf, math.inf, math.nan)
+        surface = self.units.surface_du
+        below = surface > 0 and not r_min > surface
         dense_ratio = None if ratio is None else dense_peak / self.transfer.max_accel
         limit_ok = within_limit(ratio)
         resolved = math.isfinite(dense_dv) and abs(dense_dv - ev["delta_v"]) <= RESOLUTION_TOL * max(dense_dv, 1.0)
         if not ev["physical"]:
             status, msg = 5, STATUS[5]
+        elif below:
+            status = 5
+            msg = (f"{STATUS[5]}: the trajectory goes below the central body's surface (lowest altitude "
+                   f"{(r_min - surface) * self.units.L / 1e3:.1f} km)")
         elif not resolved:
             status = 6
             msg = (f"{STATUS[6]}: the nodes do not resolve the shape: delta-V is {ev['delta_v'] / 1e3:.4f} km/s "
@@ -457,8 +492,8 @@ class ShapingProblem:
         else:
             status, msg = 4, f"{STATUS[4]}: IPOPT says {ipopt_status}"
         T = float(x[-1])
-        n_used = self.boundary.n_rev_at(T)
-        if n_used != self.boundary.n_rev:
+        n_used = self.n_rev_flown(x)
+        if n_used != self.boundary.n_rev and not self.transfer.free_theta_f:
             msg += f" (note: {n_used} revolutions flown at this T; {self.boundary.n_rev} were set)"
         maxcv = 0.0 if ratio is None else max(0.0, ev["peak_accel"] - self.transfer.max_accel)
         return ShapingResult(
@@ -467,7 +502,7 @@ class ShapingProblem:
             max_accel_ratio=ratio, max_accel_ratio_dense=dense_ratio, peak_accel=ev["peak_accel"],
             delta_v_dense=dense_dv,
             peak_accel_dense=dense_peak, solve_time=solve_time, setup_time=self.setup_time,
-            problem=self, ipopt_status=ipopt_status,
+            problem=self, ipopt_status=ipopt_status, radius_min=r_min * self.units.L,
         )
 
 

@@ -556,6 +556,9 @@ class GPMProblem:
         if transfer.dynamics.coordinates != ("r", "theta", "z"):
             raise ValueError(f"dynamics: the GPM refines 3D cylindrical models (r, theta, z), not "
                              f"{transfer.dynamics.name!r} {transfer.dynamics.coordinates}")
+        if transfer.free_theta_f:
+            raise ValueError("theta_f: the GPM refines rendezvous transfers (a fixed final angle); fix theta_f "
+                             "at the shape's value to refine an orbit-raising case")
         self.transfer = transfer
         self.dynamics, self.units = transfer.dynamics, transfer.units
         self.options = options or RefineOptions()

@@ -28,6 +28,8 @@ class ShapingResult(OptimizeResult):
         Peak |a| over the limit on the nodes and on a dense grid (None when unconstrained).
     peak_accel, peak_accel_dense : float
         Peak |a| in m/s^2 on the nodes and on the dense grid.
+    radius_min : float
+        Smallest distance from the central body on the dense grid (m).
     solve_time, setup_time : float
         Wall-clock seconds in IPOPT (all starts) and in building the problem.
 
@@ -115,6 +117,8 @@ class ShapingResult(OptimizeResult):
             "peak_accel_dense_m_s2": self.peak_accel_dense,
             "max_accel_ratio": self.max_accel_ratio,
             "max_accel_ratio_dense": self.max_accel_ratio_dense,
+            "radius_min_km": (self.radius_min / 1e3 if np.isfinite(self.get("radius_min", np.nan)) else None),
+            **({"theta_f_rad": self.problem.theta_f(self.x)} if tr.free_theta_f else {}),
             "iterations": int(self.nit),
             "evaluations": int(self.nfev),
             "solve_time_s": self.solve_time,

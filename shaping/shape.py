@@ -26,8 +26,15 @@ from .backend import NUMPY, Ops
 COORDS = ("r", "theta", "z")
 
 
+#: The boundary conditions of a coordinate, in order: ``[q(0), q(1), q'(0), q'(1)]``. A family
+#: with a free end (``free_end=True``) drops ``q(1)`` (the final value, e.g. theta_f of an
+#: orbit-raising transfer, Taheri 2014, appendix B.2) and keeps one more free coefficient.
+CONDITIONS = ("q(0)", "q(1)", "q'(0)", "q'(1)")
+
+
 class ShapeFamily(ABC):
-    """A linear basis for one coordinate with four coefficients fixed by the boundary conditions."""
+    """A linear basis for one coordinate with four coefficients fixed by the boundary conditions
+    (three with ``free_end``: the final value is then free)."""
 
     method: str
     min_order: int
@@ -35,14 +42,18 @@ class ShapeFamily(ABC):
     """Whether the curve lies within the range of its coefficients (Bezier: convex hull of the
     control points), so bounds on the coefficients bound the curve."""
 
-    def __init__(self, order: int) -> None:
+    def __init__(self, order: int, free_end: bool = False) -> None:
         if isinstance(order, bool) or not isinstance(order, int | np.integer) or order < self.min_order:
             raise ValueError(f"order: {self.method} needs an integer order >= {self.min_order}, got {order!r}")
         self.order = int(order)
-        rows = np.vstack([self.basis([0.0, 1.0], 0), self.basis([0.0, 1.0], 1)])
-        free = [j for j in range(self.n_coef) if j not in self.fixed]
+        self.free_end = bool(free_end)
+        #: indices into :data:`CONDITIONS` the family imposes
+        self.imposed = (0, 2, 3) if self.free_end else (0, 1, 2, 3)
+        self.fixed_coefficients = self.fixed_free_end if self.free_end else self.fixed
+        rows = np.vstack([self.basis([0.0, 1.0], 0), self.basis([0.0, 1.0], 1)])[list(self.imposed)]
+        free = [j for j in range(self.n_coef) if j not in self.fixed_coefficients]
         self.free = tuple(free)
-        cfix = rows[:, list(self.fixed)]
+        cfix = rows[:, list(self.fixed_coefficients)]
         self._cfix_inv = np.linalg.inv(cfix)
         self._cfree = rows[:, free]
 
@@ -56,31 +67,42 @@ class ShapeFamily(ABC):
     def fixed(self) -> tuple[int, int, int, int]:
         """Indices of the coefficients the boundary conditions fix."""
 
+    @property
+    def fixed_free_end(self) -> tuple[int, int, int]:
+        """Indices of the three coefficients the conditions fix when the final value is free."""
+        raise ValueError(f"free_end: the {self.method} family does not support a free final value")
+
     @abstractmethod
     def basis(self, tau, deriv: int = 0) -> np.ndarray:
         """Full basis (or its tau-derivative of order ``deriv``) at ``tau``: (len(tau), n_coef)."""
 
     @property
     def n_free(self) -> int:
-        return self.n_coef - 4
+        return self.n_coef - len(self.fixed_coefficients)
 
     def reduced(self, tau, deriv: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """``(G, H)`` so that ``q^(deriv)(tau) = G b + H X``."""
+        """``(G, H)`` so that ``q^(deriv)(tau) = G b + H X``; ``b`` always has the four entries of
+        :data:`CONDITIONS` (a free end's column of G is zero: its final value is not used)."""
         phi = self.basis(tau, deriv)
-        G = phi[:, list(self.fixed)] @ self._cfix_inv
-        H = phi[:, list(self.free)] - G @ self._cfree
+        G_imp = phi[:, list(self.fixed_coefficients)] @ self._cfix_inv
+        H = phi[:, list(self.free)] - G_imp @ self._cfree
+        if not self.free_end:
+            return G_imp, H
+        G = np.zeros((phi.shape[0], 4))
+        G[:, list(self.imposed)] = G_imp
         return G, H
 
     def coefficients(self, b, X) -> np.ndarray:
-        """Full coefficient vector from the boundary values ``b`` and free coefficients ``X``."""
+        """Full coefficient vector from the four boundary values ``b`` and free coefficients ``X``."""
         X = np.asarray(X, dtype=float)
+        b = np.asarray(b, dtype=float)[list(self.imposed)]
         c = np.empty(self.n_coef)
         c[list(self.free)] = X
-        c[list(self.fixed)] = self._cfix_inv @ (np.asarray(b, dtype=float) - self._cfree @ X)
+        c[list(self.fixed_coefficients)] = self._cfix_inv @ (b - self._cfree @ X)
         return c
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.order})"
+        return f"{type(self).__name__}({self.order}{', free_end=True' if self.free_end else ''})"
 
 
 @dataclass
@@ -157,6 +179,11 @@ class ShapeModel:
     @property
     def orders(self) -> tuple[int, ...]:
         return tuple(f.order for f in self.families)
+
+    @property
+    def free_ends(self) -> tuple[str, ...]:
+        """The coordinates whose final value is free (theta of an orbit-raising transfer)."""
+        return tuple(q for q, f in zip(self.coordinates, self.families, strict=True) if f.free_end)
 
     def _matrices(self, tau) -> list[_Block]:
         blocks = []

@@ -96,7 +96,7 @@ def _rhs(dynamics, accel, mu: float):
     """The integrator's right-hand side: the model's forward equations in SI with the fitted
     thrust ``accel(t)``."""
     def rhs(t, y):
-        rd, vd = dynamics.rhs(y[:3], y[3:], accel(t), mu=mu)
+        rd, vd = dynamics.rhs(y[:3], y[3:], dynamics.steer(y[3:], accel(t)), mu=mu)
         return np.concatenate([rd, vd])
 
     return rhs
@@ -155,7 +155,12 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     for a, b in zip(accel.edges[:-1], accel.edges[1:], strict=True):
         sol = solve_ivp(rhs, (a, b), final, method="DOP853", rtol=rtol, atol=atol)
         final, nfev = sol.y[:, -1], nfev + int(sol.nfev)
-    target = dyn.project(tr.arrival.state_si(jd0 + tof / 86400.0))
+    if hasattr(result, "target_si"):  # a result that defines its own end (the inverse polynomial)
+        target = dyn.project(result.target_si())
+    elif tr.free_theta_f:  # on the arrival orbit where the shape ends (its r, r_dot, theta_dot are the orbit's)
+        target = dyn.project(np.asarray(result.state(tof)).ravel())
+    else:
+        target = dyn.project(tr.arrival.state_si(jd0 + tof / 86400.0))
     return Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
                         float(np.linalg.norm(final[3:] - target[3:])), final, target, nfev)
 

@@ -18,14 +18,23 @@ class Units:
     L: float
     TIME: float
     mu: float
+    #: The central body's radius (m): trajectories must stay above it (0: not checked).
+    surface: float = 0.0
 
     @classmethod
-    def canonical(cls, name: str, mu: float, length: float) -> Units:
+    def canonical(cls, name: str, mu: float, length: float, surface: float = 0.0) -> Units:
         """The units in which a body of gravitational parameter ``mu`` (m^3/s^2) has mu = 1 at
-        the length unit ``length`` (m)."""
+        the length unit ``length`` (m); ``surface`` is the body's radius (m)."""
         if not (mu > 0 and length > 0 and math.isfinite(mu) and math.isfinite(length)):
             raise ValueError(f"units: mu and the length unit must be finite and > 0, got {mu!r}, {length!r}")
-        return cls(name, float(length), math.sqrt(length**3 / mu), float(mu))
+        if not (math.isfinite(surface) and surface >= 0):
+            raise ValueError(f"units: the surface radius must be finite and >= 0, got {surface!r}")
+        return cls(name, float(length), math.sqrt(length**3 / mu), float(mu), float(surface))
+
+    @property
+    def surface_du(self) -> float:
+        """The central body's radius in length units."""
+        return self.surface / self.L
 
     @property
     def V(self) -> float:
@@ -43,7 +52,7 @@ class Units:
 HELIOCENTRIC = Units.canonical("heliocentric (AU, TU = year / 2 pi)", MU_SUN, AU)
 
 #: The Earth's equatorial radius and mu = 1: 1 TIME = 806.8 s (Taheri 2014, section 2.4).
-GEOCENTRIC = Units.canonical("geocentric (Earth radius, TU = 806.8 s)", MU_EARTH, R_EARTH)
+GEOCENTRIC = Units.canonical("geocentric (Earth radius, TU = 806.8 s)", MU_EARTH, R_EARTH, surface=R_EARTH)
 
 
 @runtime_checkable
@@ -70,6 +79,11 @@ class Dynamics(Protocol):
 
     def control_cartesian(self, st, controls, ops):
         """The control as Cartesian (x, y, z) components at the shaped points."""
+
+    def steer(self, vel, accel):
+        """The acceleration a forward integration applies at integrated velocity ``vel`` given
+        the result's Cartesian thrust ``accel`` (the thrust itself when its direction is free;
+        realigned with the velocity when the model fixes the direction)."""
 
     def rhs(self, pos, vel, accel, ops, mu: float = 1.0):
         """Forward equations ``(r_dot, v_dot)`` of Cartesian position and velocity with the

@@ -35,6 +35,33 @@ class TangentialPlanar(TwoBodyPlanar):
     #: points) instead of imposing them as equalities; the limit stays a constraint.
     residual_objective: bool = True
 
+    def thrust_magnitude(self, st, T, ops: Ops = NUMPY):
+        """The signed thrust acceleration T_a of eq. (2.11), ``(2 r_dot theta_dot + r theta_ddot)
+        / cos(gamma)`` with ``cos(gamma) = r theta_dot / v``: positive along the velocity,
+        negative against it (canonical)."""
+        _, a_th = self.control(st, T, ops)
+        rthd = st.r * st.th1
+        return a_th * ops.sqrt(st.r1 * st.r1 + rthd * rthd) / rthd
+
+    def control_cartesian(self, st, controls, ops: Ops = NUMPY):
+        """The thrust a tangential-thrust spacecraft flies: T_a of eq. (2.11) along the shaped
+        velocity. Where eq. (2.10) holds this is the inverse dynamics' ``(a_r, a_theta)``;
+        between the points (least squares) only its transverse part is kept."""
+        from ..boundary import cylindrical_vector_to_cartesian
+
+        _, a_th = controls
+        rd, rthd = st.r1, st.r * st.th1
+        tan_gamma = rd / rthd
+        return cylindrical_vector_to_cartesian(st.th, a_th * tan_gamma, a_th, 0.0 * a_th, ops)
+
+    def steer(self, vel, accel):
+        """The thrust magnitude along (or against) the integrated velocity."""
+        import numpy as np
+
+        vel, accel = np.asarray(vel, float), np.asarray(accel, float)
+        v = np.linalg.norm(vel)
+        return np.sign(accel @ vel) * np.linalg.norm(accel) * vel / v
+
     def residuals(self, st, T, ops: Ops = NUMPY, mu: float = 1.0) -> tuple:
         """Eq. (2.10) at the shaped points, in canonical time."""
         inv = 1.0 / T

@@ -41,6 +41,10 @@ class TwoBody:
 
         return cylindrical_vector_to_cartesian(st.th, *controls, ops)
 
+    def steer(self, vel, accel):
+        """The thrust as it is: its direction is free."""
+        return accel
+
     def rhs(self, pos, vel, accel, ops: Ops = NUMPY, mu: float = 1.0):
         """Cartesian two-body equations with an applied acceleration: ``(r_dot, v_dot)``."""
         x, y, z = pos
