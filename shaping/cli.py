@@ -105,7 +105,13 @@ def _table(p: dict) -> str:
                                                                     else "failed") for c in p["n_rev_candidates"])))
     if "reference" in p:
         ref = p["reference"]
-        rows.append(("paper", f"{ref.get('delta_v_km_s')} km/s, {ref.get('tof_days')} days ({ref.get('source', '')})"))
+        vals = ", ".join(f"{k} {v}" for k, v in ref.items() if k != "source")
+        rows.append(("paper", f"{vals} ({ref.get('source', '')})"))
+    if p.get("radius_min_km") is not None and p.get("central_body_radius_km"):
+        rows.append(("lowest altitude", f"{p['radius_min_km'] - p['central_body_radius_km']:.1f} km"))
+    if p.get("theta_f_rad") is not None:
+        rows.append(("final angle", f"{p['theta_f_rad']:.4f} rad ({math.degrees(p['theta_f_rad']) % 360.0:.2f} deg "
+                                    "past whole turns; free)"))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 

@@ -28,6 +28,26 @@ time with errors that name the key.
     [shape.fourier]                      # per-method overrides of order / nodes / n_app
     order = {r = 6, theta = 6, z = 4}
 
+Planar and geocentric problems (Taheri 2014, chapter 2) name the model and the central body and
+may give circular orbits by radius:
+
+.. code-block:: toml
+
+    [transfer]
+    model = "tangential-planar"          # shaping.models.MODELS; default "two-body" (3D)
+    central_body = "earth"               # "sun" (default: AU, TU = year / 2 pi) or "earth"
+                                         # (Earth radius, TU = 806.8 s; trajectories stay above it)
+    departure = {circular_km = 6570}     # or circular_au; theta_deg: the angle at departure (0)
+    arrival = {circular_km = 42160, theta_f_rad = 47.123}   # where it is at the end of a fixed TOF
+    theta_f = "free"                     # instead: orbit raising, the final angle free
+    tof_s = 120000                       # or tof_days, or tof_tu (canonical): exactly one
+    max_accel_du_tu2 = 0.0153            # or max_accel_m_s2
+    [shape]
+    method = "fourier"
+    order = {r = 2, theta = 3}           # the model's coordinates: no z for a planar model
+    guess = "two-cubic"                  # radius profile of the first start: cubic, tanh, two-cubic
+                                         # (guess_width, guess_join, guess_extreme: shaping.guesses)
+
 A body table: ``{elements = {a_au, e, i_deg, raan_deg, argp_deg, M_deg, epoch}}`` (``epoch``
 an ISO date, or ``epoch_jd`` / ``epoch_mjd2000``), or ``{state = [x, y, z, vx, vy, vz]}`` in m
 and m/s: a fixed point, or with an epoch key the two-body orbit through that state. An optional
@@ -44,6 +64,7 @@ from pathlib import Path
 from typing import Any
 
 from .boundary import Transfer
+from .constants import AU
 from .ephemeris import Body, FixedState, KeplerianBody, get_body
 from .epochs import iso_to_jd, mjd2000_to_jd
 from .families import FAMILIES, METHODS
@@ -55,9 +76,14 @@ _SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
 _REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days", "bound", "mesh_tol_km", "mesh_rounds",
                 "max_segments"}
 _TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000",
-                  "tof_days", "n_rev", "max_accel_m_s2"}
-_SHAPE_KEYS = {"method", "order", "nodes", "n_app", "limit_nodes", *METHODS}
+                  "tof_days", "tof_s", "tof_tu", "n_rev", "max_accel_m_s2", "max_accel_du_tu2", "model",
+                  "central_body", "theta_f"}
+_GUESS_KEYS = {"guess", "guess_width", "guess_join", "guess_extreme"}
+_SHAPE_KEYS = {"method", "order", "nodes", "n_app", "limit_nodes", *_GUESS_KEYS, *METHODS}
 _METHOD_KEYS = {"order", "nodes", "n_app", "limit_nodes"}
+_CIRCULAR_KEYS = {"name", "circular_km", "circular_au", "theta_deg", "theta_f_rad"}
+#: Departure epoch of problems given by circular orbits without a date (J2000.0; only phases matter).
+CIRCULAR_EPOCH_JD = 2451545.0
 _ELEMENT_KEYS = {"a_au", "e", "i_deg", "raan_deg", "argp_deg", "M_deg"}
 _EPOCH_KEYS = ("epoch", "epoch_jd", "epoch_mjd2000")
 
@@ -71,10 +97,15 @@ class ShapeConfig:
     """Orders and discretisation of one shape method."""
 
     method: str
-    orders: tuple[int, int, int]
+    orders: tuple[int, ...]
     nodes: int
     n_app: int
     limit_nodes: int | None = None
+    guess: dict = field(default_factory=dict)  # SolverOptions' guess keys given in [shape]
+
+    def options(self, **changes) -> SolverOptions:
+        """The :class:`SolverOptions` of these settings."""
+        return SolverOptions(n_app=self.n_app, limit_nodes=self.limit_nodes, **{**self.guess, **changes})
 
 
 @dataclass(frozen=True)
@@ -102,8 +133,8 @@ class Scenario:
     def problem(self, method: str | None = None, options: SolverOptions | None = None) -> ShapingProblem:
         """The :class:`ShapingProblem` of this scenario with ``method``'s shape settings."""
         sc = self.shape_config(method)
-        shape = build_shape(sc.method, sc.orders, sc.nodes)
-        opts = options or SolverOptions(n_app=sc.n_app, limit_nodes=sc.limit_nodes)
+        shape = build_shape(sc.method, sc.orders, sc.nodes, free_ends=("theta",) if self.transfer.free_theta_f else ())
+        opts = options or sc.options()
         return ShapingProblem(self.transfer, shape, opts)
 
     def gpm_problem(self, problem: str | None = None, nodes: int | None = None,
@@ -211,8 +242,37 @@ def _epoch(table: dict, keys: tuple[str, str, str], where: str, required: bool =
     return number if key.endswith("_jd") else mjd2000_to_jd(number)
 
 
-def parse_body(value, key: str) -> Body:
-    """A body from a config value: a name, ``{elements = {...}}`` or ``{state = [...]}``."""
+def _circular(value: dict, key: str, units, jd0: float) -> Body:
+    """A circular orbit in the plane, ``{circular_km | circular_au, theta_deg}`` (the angle at
+    ``jd0``); ``theta_f_rad`` is placed later (:func:`_place_theta_f`)."""
+    _unknown(value, _CIRCULAR_KEYS, key)
+    given = [k for k in ("circular_km", "circular_au") if k in value]
+    if len(given) != 1:
+        raise ConfigError(f"{key}.circular_km: give exactly one of circular_km, circular_au")
+    radius = _number(value[given[0]], f"{key}.{given[0]}", positive=True) * (1e3 if given[0] == "circular_km"
+                                                                             else AU)
+    if "theta_deg" in value and "theta_f_rad" in value:
+        raise ConfigError(f"{key}.theta_f_rad: give theta_deg or theta_f_rad, not both")
+    theta = math.radians(_number(value.get("theta_deg", 0.0), f"{key}.theta_deg"))
+    name = value.get("name", key.rsplit(".", 1)[-1])
+    if not isinstance(name, str):
+        raise ConfigError(f"{key}.name: expected a string, got {name!r}")
+    try:
+        return KeplerianBody(name, radius / units.L, 0.0, 0.0, 0.0, 0.0, theta, jd0, units=units)
+    except ValueError as exc:
+        raise ConfigError(f"{key}.{exc}") from exc
+
+
+def parse_body(value, key: str, units=None, jd0: float | None = None) -> Body:
+    """A body from a config value: a name, ``{elements = {...}}``, ``{state = [...]}`` or a
+    circular orbit ``{circular_km = ...}`` (in ``units``, at epoch ``jd0``)."""
+    if isinstance(value, dict) and ("circular_km" in value or "circular_au" in value):
+        from .models import HELIOCENTRIC
+
+        return _circular(value, key, units or HELIOCENTRIC, CIRCULAR_EPOCH_JD if jd0 is None else jd0)
+    if units is not None and units.name != _heliocentric_name():
+        raise ConfigError(f"{key}: a {units.name} problem takes circular orbits ({{circular_km = ...}}); named "
+                          f"bodies, elements and states are heliocentric")
     if isinstance(value, str):
         try:
             return get_body(value)
@@ -254,12 +314,51 @@ def parse_body(value, key: str) -> Body:
         raise ConfigError(f"{key}.{exc}") from exc
 
 
-def _orders(value, where: str) -> tuple[int, int, int]:
+def _heliocentric_name() -> str:
+    from .models import HELIOCENTRIC
+
+    return HELIOCENTRIC.name
+
+
+def _central_units(value):
+    from .models import GEOCENTRIC, HELIOCENTRIC
+
+    bodies = {"sun": HELIOCENTRIC, "earth": GEOCENTRIC}
+    return bodies[_choice(value, tuple(bodies), "transfer.central_body", "central body")]
+
+
+def _place_theta_f(body: KeplerianBody, theta_f: float, T: float) -> KeplerianBody:
+    """The circular body moved so that its accumulated angle is ``theta_f`` at T (TU) after its
+    epoch: the rendezvous angle of Taheri's tables (Table 2.2: theta_f = 47.123 rad)."""
+    return replace(body, M0=(theta_f - body.a ** -1.5 * T) % (2.0 * math.pi))
+
+
+def _tof(tr: dict, units) -> tuple[float, float]:
+    """Time-of-flight bounds in days from exactly one of tof_days / tof_s / tof_tu."""
+    given = [k for k in ("tof_days", "tof_s", "tof_tu") if k in tr]
+    if len(given) != 1:
+        raise ConfigError(f"transfer.tof_days: {'missing; give' if not given else 'give'} exactly one of tof_days, "
+                          "tof_s, tof_tu")
+    key = given[0]
+    per_day = {"tof_days": 1.0, "tof_s": 1.0 / 86400.0, "tof_tu": units.TIME / 86400.0}[key]
+    tof = tr[key]
+    if isinstance(tof, list):
+        if len(tof) != 2:
+            raise ConfigError(f"transfer.{key}: expected a number or [min, max], got {tof!r}")
+        lo, hi = (_number(v, f"transfer.{key}", positive=True) for v in tof)
+        if lo > hi:
+            raise ConfigError(f"transfer.{key}: bounds are inverted (min {lo} > max {hi})")
+    else:
+        lo = hi = _number(tof, f"transfer.{key}", positive=True)
+    return lo * per_day, hi * per_day
+
+
+def _orders(value, where: str, coords: tuple[str, ...] = ("r", "theta", "z")) -> tuple[int, ...]:
     if not isinstance(value, dict):
-        raise ConfigError(f"{where}: expected a table {{r = .., theta = .., z = ..}}, got {value!r}")
-    _unknown(value, {"r", "theta", "z"}, where)
+        raise ConfigError(f"{where}: expected a table {{{', '.join(c + ' = ..' for c in coords)}}}, got {value!r}")
+    _unknown(value, set(coords), where)
     out = []
-    for c in ("r", "theta", "z"):
+    for c in coords:
         if c not in value:
             raise ConfigError(f"{where}.{c}: missing")
         out.append(_int(value[c], f"{where}.{c}", 1))
@@ -275,29 +374,53 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     if not isinstance(name, str):
         raise ConfigError(f"name: expected a string, got {name!r}")
     tr = _subtable(data, "transfer", _TRANSFER_KEYS, required=True)
-    for k in ("departure", "arrival", "tof_days"):
+    for k in ("departure", "arrival"):
         if k not in tr:
             raise ConfigError(f"transfer.{k}: missing")
-    dep = parse_body(tr["departure"], "transfer.departure")
-    arr = parse_body(tr["arrival"], "transfer.arrival")
-    jd0 = _epoch(tr, ("departure_date", "departure_jd", "departure_mjd2000"), "transfer")
-    tof = tr["tof_days"]
-    if isinstance(tof, list):
-        if len(tof) != 2:
-            raise ConfigError(f"transfer.tof_days: expected a number or [min, max], got {tof!r}")
-        lo, hi = (_number(v, "transfer.tof_days", positive=True) for v in tof)
-        if lo > hi:
-            raise ConfigError(f"transfer.tof_days: bounds are inverted (min {lo} > max {hi})")
-    else:
-        lo = hi = _number(tof, "transfer.tof_days", positive=True)
+    from .models import TWO_BODY, get_model
+
+    try:
+        model = get_model(tr.get("model", TWO_BODY.name))
+    except ValueError as exc:
+        raise ConfigError(f"transfer.model: {exc}") from exc
+    central = "central_body" in tr
+    units = _central_units(tr["central_body"]) if central else model.units
+    model = replace(model, units=units)
+    circular = [isinstance(tr[k], dict) and ("circular_km" in tr[k] or "circular_au" in tr[k])
+                for k in ("departure", "arrival")]
+    jd0 = _epoch(tr, ("departure_date", "departure_jd", "departure_mjd2000"), "transfer", required=not all(circular))
+    jd0 = CIRCULAR_EPOCH_JD if jd0 is None else jd0
+    lo, hi = _tof(tr, units)
+    dep = parse_body(tr["departure"], "transfer.departure", units if central else None, jd0)
+    arr = parse_body(tr["arrival"], "transfer.arrival", units if central else None, jd0)
+    theta_f = tr.get("theta_f", "fixed")
+    _choice(theta_f, ("fixed", "free"), "transfer.theta_f", "final-angle setting")
     n_rev = tr.get("n_rev", "auto")
     if n_rev != "auto":
         n_rev = _int(n_rev, "transfer.n_rev", 0)
-    amax = tr.get("max_accel_m_s2")
-    if amax is not None:
-        amax = _number(amax, "transfer.max_accel_m_s2", positive=True)
+    if isinstance(tr["arrival"], dict) and "theta_f_rad" in tr["arrival"]:
+        where = "transfer.arrival.theta_f_rad"
+        thf = _number(tr["arrival"]["theta_f_rad"], where)
+        if lo != hi:
+            raise ConfigError(f"{where}: placing the target by its final angle needs a fixed time of flight")
+        if theta_f == "free":
+            raise ConfigError(f"{where}: the final angle is free (transfer.theta_f); give no theta_f_rad")
+        T = lo * 86400.0 / units.TIME
+        arr = _place_theta_f(arr, thf, T)
+        if n_rev == "auto":  # the whole turns in the given angle
+            th_i = dep.M0 if isinstance(dep, KeplerianBody) else 0.0
+            n_rev = max(0, int(math.floor((thf - th_i) / (2.0 * math.pi))))
+    given = [k for k in ("max_accel_m_s2", "max_accel_du_tu2") if k in tr]
+    if len(given) > 1:
+        raise ConfigError("transfer.max_accel_du_tu2: give max_accel_m_s2 or max_accel_du_tu2, not both")
+    amax = None
+    if given:
+        amax = _number(tr[given[0]], f"transfer.{given[0]}", positive=True)
+        if given[0] == "max_accel_du_tu2":
+            amax *= units.A
     try:
-        transfer = Transfer(dep, arr, jd0, (lo, hi), n_rev, amax, name=name)
+        transfer = Transfer(dep, arr, jd0, (lo, hi), n_rev, amax, name=name, dynamics=model,
+                            free_theta_f=theta_f == "free")
     except ValueError as exc:
         raise ConfigError(f"transfer.{exc}") from exc
 
@@ -314,9 +437,11 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         if "order" not in merged:
             continue
         where = f"shape.{m}" if m in sh else "shape"
-        orders = _orders(merged["order"], f"{where}.order")
+        orders = _orders(merged["order"], f"{where}.order", model.coordinates)
         fam_min = FAMILIES[m].min_order
-        for c, o in zip(("r", "theta", "z"), orders, strict=True):
+        if m != method and m not in sh and min(orders) < fam_min:
+            continue  # the shared orders are too low for this other method: it is simply not configured
+        for c, o in zip(model.coordinates, orders, strict=True):
             if o < fam_min:
                 raise ConfigError(f"{where}.order.{c}: {m} needs an order >= {fam_min}, got {o}")
         nodes = _int(merged.get("nodes", 90), f"{where}.nodes", 3)
@@ -324,7 +449,12 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         limit = merged.get("limit_nodes")
         if limit is not None:
             limit = _int(limit, f"{where}.limit_nodes", 3)
-        shapes[m] = ShapeConfig(m, orders, nodes, n_app, limit)
+        guess = {k: sh[k] for k in _GUESS_KEYS if k in sh}
+        try:
+            SolverOptions(n_app=n_app, **guess)
+        except ValueError as exc:
+            raise ConfigError(f"shape.{exc}") from exc
+        shapes[m] = ShapeConfig(m, orders, nodes, n_app, limit, guess)
     if method not in shapes:
         raise ConfigError(f"shape.order: missing for the method {method!r}")
     ref = data.get("reference", {})

@@ -67,6 +67,11 @@ class SolverOptions:
     limit_check
         Whether a solve may prove the limit out of reach by a solve without it
         (:meth:`ShapingProblem.solve`).
+    guess, guess_width, guess_join, guess_extreme
+        The radius profile of the first start (:mod:`shaping.guesses`): ``"cubic"`` (the
+        papers'), ``"tanh"`` (width ``guess_width`` TU/rad) or ``"two-cubic"`` for phasing
+        (joined at scaled time ``guess_join`` at radius ``guess_extreme`` DU; default from the
+        phase the transfer needs).
     graph
         ``"sx"`` (default): the NLP in CasADi's scalar expressions, its derivatives built
         symbolically (about 0.5 s for Earth-Mars, once per shape model and process); ``"mx"``:
@@ -86,8 +91,22 @@ class SolverOptions:
     radius_floor: float | None = None
     limit_check: bool = True
     graph: str = "sx"
+    guess: str = "cubic"
+    guess_width: float = 2.0
+    guess_join: float = 0.5
+    guess_extreme: float | None = None
 
     def __post_init__(self) -> None:
+        from .guesses import GUESSES
+
+        if self.guess not in GUESSES:
+            raise ValueError(f"guess: expected one of {', '.join(GUESSES)}, got {self.guess!r}")
+        for key, lo, hi in (("guess_width", 0.0, math.inf), ("guess_join", 0.0, 1.0), ("guess_extreme", 0.0, math.inf)):
+            v = getattr(self, key)
+            if key == "guess_extreme" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (lo < v < hi):
+                raise ValueError(f"{key}: expected a number in ({lo:g}, {hi:g}), got {v!r}")
         if self.graph not in GRAPH_KINDS:
             raise ValueError(f"graph: expected one of {', '.join(GRAPH_KINDS)}, got {self.graph!r}")
         if not isinstance(self.n_app, int) or self.n_app < 4:
@@ -196,9 +215,23 @@ class ShapingProblem:
         tau_app = lgl_nodes(self.options.n_app)[0]
         cubic = _CUBIC.families[0]
         samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
+        if self.options.guess != "cubic":
+            samples[0] = self._radius_profile(tau_app, cond, T)
         spec = family_spec(self.shape.method)
         samples = [q if spec.fitted(c) else None for q, c in zip(samples, self.shape.coordinates, strict=True)]
         return np.concatenate([self.shape.fit(tau_app, samples, cond), [T]])
+
+    def _radius_profile(self, tau, cond, T: float) -> np.ndarray:
+        """The radius samples of a ``tanh`` or ``two-cubic`` first guess (:mod:`shaping.guesses`)."""
+        from . import guesses
+
+        o = self.options
+        if o.guess == "tanh":
+            return guesses.tanh_profile(tau, cond[0], T, o.guess_width)
+        r_m = o.guess_extreme
+        if r_m is None:
+            r_m = guesses.phasing_extreme(float(cond[0][0]), float(cond[1][1] - cond[1][0]), T)
+        return guesses.two_cubic_profile(tau, cond[0], o.guess_join, r_m)
 
     def _scales(self) -> tuple[np.ndarray, np.ndarray]:
         """Variable scales of the decision vector and of the auxiliary arrival state."""

@@ -35,66 +35,103 @@ def _finish(plt, fig, path) -> Path:
     return path
 
 
-def _orbit(body, jd0: float, days: float, n: int = 600) -> np.ndarray:
-    period = 365.25 * (body.semi_major_axis or 1.0) ** 1.5
+def _length(transfer) -> tuple[float, str]:
+    """Plot length unit (m) and its name: AU about the Sun, km about a body with a surface."""
+    return (1e3, "km") if transfer.units.surface > 0 else (AU, "AU")
+
+
+def _time(tof_s: float) -> tuple[float, str]:
+    """Plot time unit (s) and its name: days, or hours for flights shorter than five days."""
+    return (3600.0, "hours") if tof_s < 5 * DAY else (DAY, "days")
+
+
+def _orbit(body, jd0: float, days: float, units, scale: float, n: int = 600) -> np.ndarray:
+    period = 2.0 * np.pi * (body.semi_major_axis or 1.0) ** 1.5 * units.TIME / DAY
     span = max(days, period)
-    return body.state_si(jd0 + np.linspace(0.0, span, n))[:, :3] / AU
+    return body.state_si(jd0 + np.linspace(0.0, span, n))[:, :3] / scale
 
 
 def plot_trajectory(result: ShapingResult, path: str | Path, title: str = "") -> Path:
-    """3D view and ecliptic-plane view of the transfer with both bodies' orbits."""
+    """3D view and ecliptic-plane view of the transfer with both bodies' orbits (a planar model:
+    the plane only; about a body with a surface, the body drawn to scale)."""
     plt = _pyplot()
     tr = result.problem.transfer
+    scale, unit = _length(tr)
+    planar = "z" not in tr.dynamics.coordinates
     t = np.linspace(0.0, result.tof, 1500)
-    xyz = result.position(t) / AU
+    xyz = result.position(t) / scale
     jd0, jd1 = tr.departure_jd, tr.departure_jd + result.tof / DAY
-    dep, arr = _orbit(tr.departure, jd0, result.tof / DAY), _orbit(tr.arrival, jd0, result.tof / DAY)
-    fig = plt.figure(figsize=(12, 5.5))
-    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-    ax2 = fig.add_subplot(1, 2, 2)
-    for ax, dims in ((ax3, 3), (ax2, 2)):
+    dep = _orbit(tr.departure, jd0, result.tof / DAY, tr.units, scale)
+    arr = _orbit(tr.arrival, jd0, result.tof / DAY, tr.units, scale)
+    fig = plt.figure(figsize=(7, 6.5) if planar else (12, 5.5))
+    ax2 = fig.add_subplot(1, 1, 1) if planar else fig.add_subplot(1, 2, 2)
+    views = [(ax2, 2)] if planar else [(fig.add_subplot(1, 2, 1, projection="3d"), 3), (ax2, 2)]
+    p0 = tr.departure.state_si(jd0)[:3] / scale
+    p1 = (result.position(result.tof)[0] if tr.free_theta_f else tr.arrival.state_si(jd1)[:3]) / scale
+    for ax, dims in views:
         args = (lambda a: a[:, 0], lambda a: a[:, 1], lambda a: a[:, 2])[:dims]
         ax.plot(*(f(dep) for f in args), color="tab:blue", lw=0.8, label=f"{tr.departure.name} orbit")
         ax.plot(*(f(arr) for f in args), color="tab:red", lw=0.8, label=f"{tr.arrival.name} orbit")
-        ax.plot(*(f(xyz) for f in args), color="k", lw=1.4, label="shaped transfer")
-        p0 = tr.departure.state_si(jd0)[:3] / AU
-        p1 = tr.arrival.state_si(jd1)[:3] / AU
+        ax.plot(*(f(xyz) for f in args), color="k", lw=1.0 if planar else 1.4, label="shaped transfer")
         ax.scatter(*p0[:dims], color="tab:blue", s=25)
         ax.scatter(*p1[:dims], color="tab:red", s=25)
-        ax.scatter(*([0.0] * dims), color="orange", s=60)
-        ax.set_xlabel("x [AU]")
-        ax.set_ylabel("y [AU]")
-    ax3.set_zlabel("z [AU]")
+        if tr.units.surface > 0 and dims == 2:
+            ax.add_patch(plt.Circle((0.0, 0.0), tr.units.surface / scale, color="tab:green", alpha=0.5,
+                                    label="central body (to scale)"))
+        else:
+            ax.scatter(*([0.0] * dims), color="orange", s=60)
+        ax.set_xlabel(f"x [{unit}]")
+        ax.set_ylabel(f"y [{unit}]")
+        if dims == 3:
+            ax.set_zlabel(f"z [{unit}]")
     ax2.set_aspect("equal")
     ax2.grid(alpha=0.3)
     ax2.legend(loc="upper right", fontsize=8)
-    ax2.set_title("ecliptic plane")
+    ax2.set_title("orbit plane" if planar else "ecliptic plane")
+    tu, tname = _time(result.tof)
     fig.suptitle(title or f"{tr.name}: {result.problem.shape.method}, dV = {result.delta_v / 1e3:.3f} km/s, "
-                 f"TOF = {result.tof_days:.1f} d, N_rev = {result.n_rev}")
+                 f"TOF = {result.tof / tu:.1f} {tname[0] if tname == 'hours' else 'd'}, N_rev = {result.n_rev}")
     return _finish(plt, fig, path)
 
 
 def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Path:
-    """Thrust-acceleration components (r, theta, z) and magnitude against time, a_max drawn."""
+    """Thrust-acceleration components of the model (r, theta, z) and magnitude against time,
+    a_max drawn; for tangential thrust the signed T_a of eq. (2.11) (negative: against the
+    velocity) as well."""
+    from .backend import NUMPY
+
     plt = _pyplot()
+    problem = result.problem
+    dyn = problem.dynamics
     t = np.linspace(0.0, result.tof, 2001)
-    a = result.thrust_cylindrical(t) * 1e4
+    a_si = result.thrust_cylindrical(t)
+    amax = problem.transfer.max_accel
+    top = max(float(np.max(np.abs(a_si))), amax or 0.0, 1e-300)
+    k10 = int(np.floor(np.log10(top)))
+    fac = 10.0 ** -k10
+    a = a_si * fac
     fig, ax = plt.subplots(figsize=(9, 4.8))
-    days = t / DAY
-    for k, lab in enumerate(("a_r", "a_theta", "a_z")):
-        ax.plot(days, a[:, k], lw=1.0, label=lab)
-    ax.plot(days, np.linalg.norm(a, axis=1), color="k", lw=1.6, label="|a|")
-    nodes_t = result.problem.shape.nodes * result.tof
-    ax.plot(nodes_t / DAY, np.linalg.norm(result.thrust_cylindrical(nodes_t), axis=1) * 1e4, "k.", ms=3,
+    tu, tname = _time(result.tof)
+    x = t / tu
+    for k, lab in enumerate(dyn.controls):
+        ax.plot(x, a[:, k], lw=1.0, label=lab)
+    ax.plot(x, np.linalg.norm(a, axis=1), color="k", lw=1.6, label="|a|")
+    if hasattr(dyn, "thrust_magnitude"):
+        st, T = result._states(t)
+        ax.plot(x, dyn.thrust_magnitude(st, T, NUMPY) * problem.units.A * fac, color="tab:purple", lw=1.4, ls="--",
+                label="T_a (signed, eq. 2.11)")
+    nodes_t = problem.shape.nodes * result.tof
+    ax.plot(nodes_t / tu, np.linalg.norm(result.thrust_cylindrical(nodes_t), axis=1) * fac, "k.", ms=3,
             label="nodes")
-    amax = result.problem.transfer.max_accel
     if amax is not None:
-        ax.axhline(amax * 1e4, color="tab:red", ls="--", lw=1.0, label="a_max")
-    ax.set_xlabel("time from departure [days]")
-    ax.set_ylabel("thrust acceleration [1e-4 m/s^2]")
+        ax.axhline(amax * fac, color="tab:red", ls="--", lw=1.0, label="a_max")
+        if hasattr(dyn, "thrust_magnitude"):
+            ax.axhline(-amax * fac, color="tab:red", ls="--", lw=1.0)
+    ax.set_xlabel(f"time from departure [{tname}]")
+    ax.set_ylabel(f"thrust acceleration [1e{k10} m/s^2]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
-    ax.set_title(title or f"{result.problem.transfer.name}: {result.problem.shape.method} thrust profile")
+    ax.set_title(title or f"{problem.transfer.name}: {problem.shape.method} thrust profile")
     return _finish(plt, fig, path)
 
 
@@ -104,8 +141,8 @@ def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
     plt = _pyplot()
     tr = refined.transfer
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 5.2))
-    arr = _orbit(tr.arrival, refined.departure_jd, refined.tof / DAY)
-    dep = _orbit(tr.departure, refined.departure_jd, refined.tof / DAY)
+    arr = _orbit(tr.arrival, refined.departure_jd, refined.tof / DAY, tr.units, AU)
+    dep = _orbit(tr.departure, refined.departure_jd, refined.tof / DAY, tr.units, AU)
     ax1.plot(dep[:, 0], dep[:, 1], color="tab:blue", lw=0.8, label=f"{tr.departure.name} orbit")
     ax1.plot(arr[:, 0], arr[:, 1], color="tab:red", lw=0.8, label=f"{tr.arrival.name} orbit")
     series = [("GPM", refined, "tab:red", 1.6)] + ([("shaped", shaped, "k", 1.0)] if shaped is not None else [])

@@ -118,6 +118,8 @@ class ShapingResult(OptimizeResult):
             "max_accel_ratio": self.max_accel_ratio,
             "max_accel_ratio_dense": self.max_accel_ratio_dense,
             "radius_min_km": (self.radius_min / 1e3 if np.isfinite(self.get("radius_min", np.nan)) else None),
+            "central_body_radius_km": tr.units.surface / 1e3,
+            "model": tr.dynamics.name,
             **({"theta_f_rad": self.problem.theta_f(self.x)} if tr.free_theta_f else {}),
             "iterations": int(self.nit),
             "evaluations": int(self.nfev),
