@@ -40,6 +40,19 @@ def update_section(name: str, body: str, doc: Path = DOC) -> Path:
     return doc
 
 
+def remove_section(name: str, doc: Path = DOC) -> None:
+    """Drop the section ``name`` (a script that superseded another removes the old one's)."""
+    if not doc.exists():
+        return
+    text = doc.read_text(encoding="utf-8")
+    pattern = re.compile(rf"\n*<!-- begin {re.escape(name)} -->.*?<!-- end {re.escape(name)} -->\n?", re.S)
+    if pattern.search(text):
+        fd, tmp = tempfile.mkstemp(dir=doc.parent, suffix=".md")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(pattern.sub("\n", text, count=1))
+        os.replace(tmp, doc)
+
+
 def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
     out = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     out += ["| " + " | ".join(r) + " |" for r in rows]

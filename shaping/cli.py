@@ -61,7 +61,7 @@ def _shaping_payload(scenario, result) -> dict:
     payload["scenario"] = scenario.name
     payload["departure_date"] = jd_to_iso(scenario.transfer.departure_jd)
     if math.isfinite(result.delta_v):
-        payload["verify"] = verify(result).as_dict()
+        payload["verify"] = (result.get("verification") or verify(result)).as_dict()
     else:
         payload["verify"] = {"position_error_km": None, "velocity_error_m_s": None}
     ref = scenario.reference.get(result.problem.shape.method)

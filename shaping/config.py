@@ -385,7 +385,8 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         raise ConfigError(f"transfer.model: {exc}") from exc
     central = "central_body" in tr
     units = _central_units(tr["central_body"]) if central else model.units
-    model = replace(model, units=units)
+    if units != model.units:
+        model = replace(model, units=units)
     circular = [isinstance(tr[k], dict) and ("circular_km" in tr[k] or "circular_au" in tr[k])
                 for k in ("departure", "arrival")]
     jd0 = _epoch(tr, ("departure_date", "departure_jd", "departure_mjd2000"), "transfer", required=not all(circular))

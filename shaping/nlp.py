@@ -36,6 +36,13 @@ DENSE_POINTS = 2001
 #: nodes and do anything in between).
 RESOLUTION_TOL = 0.02
 
+#: A model that constrains the thrust direction (tangential thrust, eq. (2.10) of Taheri 2014)
+#: holds only in least squares at the nodes, so its shapes are flown forward
+#: (:func:`shaping.verify.verify`, the thrust realigned with the velocity) before they count:
+#: one missing the target by more than ``VERIFY_TOL_DU`` (the GPM's tolerance) is status 7.
+#: Earth-Mars (Table 2.1): at the dissertation's n_r = 2, n_theta = 5 the CFF shape misses Mars
+#: by 17 million km, at 8 / 10 terms by 22 km (docs/conventions.md).
+
 #: Peak |a| / a_max of the papers' guess above which a solve checks, by one solve with the
 #: limit removed, whether the limit can be met at all before its first start (below it, the
 #: check runs only when the first start fails; :meth:`ShapingProblem.solve`).
@@ -388,8 +395,24 @@ class ShapingProblem:
                 if verdict is not None:
                     verdict["n_solves"] = totals["solves"]
                     return verdict
-        xf, stats = run(self.x_paper if x0 is None else x0)
+        first = self.x_paper if x0 is None else x0
+        xf = None
+        if x0 is None and self.dynamics.residual_objective and self.a_max is not None:
+            # least squares with a limit (CFF): the unconstrained least-squares optimum (UFF) is
+            # the answer when it meets the limit, else the first start, as Taheri (2014, section
+            # 2.4.3) uses it; the papers' guess is the fallback
+            xr, st_r = self._relaxed_optimum(totals)
+            if xr is not None and self._score(xr)[0]:
+                xf, stats = xr, st_r
+                runs.append((xr, st_r))
+            elif xr is not None:
+                first = xr
+        if xf is None:
+            xf, stats = run(first)
         good = xf is not None and self._score(xf)[0] and stats.get("return_status") in _CONVERGED
+        if not good and first is not self.x_paper and x0 is None:
+            xf, stats = run(self.x_paper)
+            good = xf is not None and self._score(xf)[0] and stats.get("return_status") in _CONVERGED
         if not good and not checked and self.a_max is not None:
             verdict = self._limit_check(totals)
             if verdict is not None:
@@ -405,6 +428,13 @@ class ShapingProblem:
         res["n_solves"] = totals["solves"]  # IPOPT runs, the limit check's included
         return res
 
+    def residual_max(self, x) -> float:
+        """Largest |residual| of the model's equality conditions at the nodes (0 for a model
+        without them: the thrust free in direction)."""
+        T = float(x[-1])
+        res = self.dynamics.residuals(self.shape.states(self.boundary.tau_conditions(T), x[:-1]), T)
+        return float(max((np.max(np.abs(r)) for r in res), default=0.0))
+
     def theta_f(self, x) -> float:
         """The final polar angle of decision vector ``x`` (rad; the target's unless it is free)."""
         T = float(x[-1])
@@ -415,6 +445,17 @@ class ShapingProblem:
         if not self.transfer.free_theta_f:
             return self.boundary.n_rev_at(float(x[-1]))
         return int(math.floor((self.theta_f(x) - self.boundary.departure[1]) / (2.0 * math.pi)))
+
+    def _relaxed_optimum(self, totals: dict):
+        """The optimum of :meth:`relaxed` from the papers' guess and IPOPT's statistics (the
+        point None unless it converged)."""
+        rel = self.relaxed()
+        xr, st, dt = rel._run(rel.x_paper, None if self.transfer.tof_free else rel.x_paper[-1])
+        totals["solves"] += 1
+        totals["time"] += dt
+        totals["iter"] += int(st.get("iter_count", 0))
+        totals["eval"] += int(st.get("n_call_nlp_f", 0))
+        return (xr, st) if xr is not None and st.get("return_status") in _CONVERGED else (None, st)
 
     def on_tof_bound(self, x) -> bool:
         """Whether a free time of flight ended on (within 0.1 % of the range of) a bound: the
@@ -498,6 +539,7 @@ class ShapingProblem:
         dense_peak, dense_dv, r_min = self.dense_check(x) if ev["physical"] else (math.inf, math.inf, math.nan)
         surface = self.units.surface_du
         below = surface > 0 and not r_min > surface
+        residual = self.residual_max(x) if ev["physical"] else 0.0
         dense_ratio = None if ratio is None else dense_peak / self.transfer.max_accel
         limit_ok = within_limit(ratio)
         resolved = math.isfinite(dense_dv) and abs(dense_dv - ev["delta_v"]) <= RESOLUTION_TOL * max(dense_dv, 1.0)
@@ -529,14 +571,34 @@ class ShapingProblem:
         if n_used != self.boundary.n_rev and not self.transfer.free_theta_f:
             msg += f" (note: {n_used} revolutions flown at this T; {self.boundary.n_rev} were set)"
         maxcv = 0.0 if ratio is None else max(0.0, ev["peak_accel"] - self.transfer.max_accel)
-        return ShapingResult(
+        res = ShapingResult(
             x=x, success=status in (0, 1), status=status, message=msg, fun=ev["delta_v"] / self.units.V,
             nit=nit, nfev=nfev, maxcv=maxcv, delta_v=ev["delta_v"], tof=T * self.units.TIME, n_rev=n_used,
             max_accel_ratio=ratio, max_accel_ratio_dense=dense_ratio, peak_accel=ev["peak_accel"],
             delta_v_dense=dense_dv,
             peak_accel_dense=dense_peak, solve_time=solve_time, setup_time=self.setup_time,
-            problem=self, ipopt_status=ipopt_status, radius_min=r_min * self.units.L,
+            problem=self, ipopt_status=ipopt_status, radius_min=r_min * self.units.L, residual_max=residual,
         )
+        if self.dynamics.residual_objective and status in (0, 1, 2, 3):
+            self._fly(res)
+        return res
+
+    def _fly(self, res: ShapingResult) -> None:
+        """Fly a least-squares shape as its model says (:func:`shaping.verify.verify`); one that
+        misses the target by more than ``VERIFY_TOL_DU`` becomes status 7 (the result keeps the
+        verification)."""
+        from .verify import VERIFY_TOL_DU, verify
+
+        v = verify(res)
+        res["verification"] = v
+        tol_km = VERIFY_TOL_DU * self.units.L / 1e3
+        if v.position_error_km > tol_km:
+            note = "" if res.status in (0, 1) else f" (and: {res.message})"
+            res["success"], res["status"] = False, 7
+            res["message"] = (f"{STATUS[7]}: the {self.dynamics.name} equations hold only in least squares (largest "
+                              f"residual {res.residual_max:.2e} at the nodes); flown as the model says the shape "
+                              f"misses the target by {v.position_error_km:.4g} km (tolerance {tol_km:.4g} km); use "
+                              f"more Fourier terms and points{note}")
 
 
 _GRAPHS: dict = {}

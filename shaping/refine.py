@@ -55,6 +55,7 @@ from .kepler import TWO_PI, wrap_pi
 from .shape import ShapedStates
 from .status import TEXT as STATUS
 from .status import Status, converged, from_ipopt, ipopt_options
+from .verify import VERIFY_TOL_DU
 
 PROBLEMS = ("min-dv", "min-fuel")
 
@@ -83,7 +84,7 @@ def _cyl_si(u) -> np.ndarray:
 
 #: Largest arrival position error (AU) of the forward integration of the interpolated control
 #: for a converged transcription to count as a trajectory (1e-3 AU = 1.5e5 km).
-VERIFY_TOL_AU = 1e-3
+VERIFY_TOL_AU = VERIFY_TOL_DU  # (the name predates the geocentric units)
 
 
 @dataclass(frozen=True)
@@ -656,6 +657,8 @@ class GPMProblem:
         times = self.node_times(T)
         X = [result.cylindrical(tk * self.units.TIME) / _cyl_si(self.units) for tk in times]
         A = [result.thrust_cylindrical(tk * self.units.TIME) / self.units.A for tk in times[:, 1:]]
+        # a planar source (a_r, a_theta) seeds the 3D transcription with zero out-of-plane thrust
+        A = [a if a.shape[1] == 3 else np.pad(a, ((0, 0), (0, 3 - a.shape[1]))) for a in A]
         X, U = self.objective.with_mass(self, X, A, times, T, result)
         return Guess(T, tuple(X), tuple(U), kind)
 

@@ -119,6 +119,7 @@ class ShapingResult(OptimizeResult):
             "max_accel_ratio_dense": self.max_accel_ratio_dense,
             "radius_min_km": (self.radius_min / 1e3 if np.isfinite(self.get("radius_min", np.nan)) else None),
             "central_body_radius_km": tr.units.surface / 1e3,
+            "residual_max": float(self.get("residual_max", 0.0)),
             "model": tr.dynamics.name,
             **({"theta_f_rad": self.problem.theta_f(self.x)} if tr.free_theta_f else {}),
             "iterations": int(self.nit),

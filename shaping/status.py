@@ -20,6 +20,7 @@ class Status(IntEnum):
     SOLVER_FAILED = 4
     INVALID_SHAPE = 5
     UNDER_RESOLVED = 6
+    DYNAMICS_NOT_MET = 7
 
 
 #: The text each message starts with.
@@ -31,6 +32,7 @@ TEXT: dict[int, str] = {
     Status.SOLVER_FAILED: "solver failed",
     Status.INVALID_SHAPE: "invalid shape: the trajectory leaves the physical domain (r <= 0 or non-finite values)",
     Status.UNDER_RESOLVED: "under-resolved",
+    Status.DYNAMICS_NOT_MET: "the equations of motion are not met",
 }
 
 #: IPOPT return statuses that count as converged.

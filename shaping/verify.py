@@ -111,6 +111,12 @@ def thrust_pieces(result) -> list[float]:
     return [0.0, float(result.tof)]
 
 
+#: Largest arrival miss (in the problem's length unit) of a trajectory that counts as reaching
+#: its target: the GPM's check and the least-squares shapes' (1e-3 AU = 149,598 km; 1e-3 Earth
+#: radius = 6.4 km).
+VERIFY_TOL_DU = 1e-3
+
+
 @dataclass(frozen=True)
 class Verification:
     """Arrival errors of the integrated trajectory against the target."""

@@ -93,21 +93,24 @@ def _taheri_earth_mars(max_accel_du):
 
 def test_tangential_thrust_ffs_on_taheri_table_2_1():
     """Planar FFS with the thrust along the velocity (eq. (2.10) in least squares at the
-    discretisation points; n_r = 2, n_theta = 5, 22 points, as Table 2.1): the unconstrained
-    (UFF) and the constrained (CFF, 0.02 DU/TU^2) problems solve; a limit well below the
-    dissertation's minimum (0.017 DU/TU^2) does not."""
-    shape = build_shape("fourier", (2, 5), 22)
-    opts = SolverOptions(n_app=200, max_iter=1000, limit_check=False)
+    discretisation points). At Table 2.1's n_r = 2, n_theta = 5 on 22 points the least-squares
+    optimum leaves residuals of 1.7e-2: not a tangential-thrust trajectory (status 7; flown
+    tangentially it misses Mars by 17 million km). With 8/10 terms on 80 points the
+    unconstrained (UFF) and constrained (CFF, 0.02 DU/TU^2) problems solve, the CFF shape meets
+    Mars within tens of km when flown, and a limit well below the dissertation's minimum (0.017
+    DU/TU^2) does not solve."""
+    opts = SolverOptions(n_app=300, max_iter=1000, limit_check=False)
+    paper = ShapingProblem(_taheri_earth_mars(0.02), build_shape("fourier", (2, 5), 22), opts).solve()
+    assert not paper.success and paper.status == 7 and "least squares" in paper.message
+    assert 1e-2 < paper.residual_max < 5e-2 and paper.verification.position_error_km > 1e6
+    shape = build_shape("fourier", (8, 10), 80)
     uff = ShapingProblem(_taheri_earth_mars(None), shape, opts).solve()
     cff = ShapingProblem(_taheri_earth_mars(0.02), shape, opts).solve()
     low = ShapingProblem(_taheri_earth_mars(0.012), shape, opts).solve()
     assert uff.success and cff.success and not low.success
     assert cff.peak_accel / HELIOCENTRIC.A <= 0.02 * (1 + 1e-6) < uff.peak_accel / HELIOCENTRIC.A
-    p = cff.problem
-    st = shape.states(p.boundary.tau_conditions(cff.x[-1]), cff.x[:-1])
-    res = np.abs(TANGENTIAL_PLANAR.residuals(st, cff.x[-1])[0])
-    assert res.max() < 0.05  # eq. (2.10) in least squares: 8 coefficients for 22 equations
-    assert verify(cff).position_error_km < 1.0
+    assert cff.residual_max < 1e-4
+    assert verify(cff).position_error_km < 100.0
 
 
 def test_residuals_as_equality_rows_hold_at_the_nodes():
@@ -144,7 +147,9 @@ def test_geocentric_units_and_the_leo_geo_rendezvous_of_table_2_2():
     tr = Transfer(leo, geo, jd0, (days, days), 7, dynamics=model)
     shape = build_shape("fourier", (2, 3), 40)
     r = ShapingProblem(tr, shape, SolverOptions(n_app=300, max_iter=1000)).solve()
-    assert r.success and r.n_rev == 7
+    # the dissertation's 2/3 terms meet eq. (2.10) only in least squares (status 7; 3/5 on 60
+    # points and more solve: benchmarks/planar.py)
+    assert r.status == 7 and r.n_rev == 7 and r.verification.position_error_km > 1e3
     st = shape.states(r.problem.boundary.tau_conditions(r.x[-1]), r.x[:-1], np.linspace(0.0, 1.0, 2001))
     assert st.r.min() >= ri * (1 - 1e-6) > 1.0
     assert r.state(0.0)[0, 0] == pytest.approx(6570e3, rel=1e-9)
