@@ -395,24 +395,19 @@ class ShapingProblem:
                 if verdict is not None:
                     verdict["n_solves"] = totals["solves"]
                     return verdict
-        first = self.x_paper if x0 is None else x0
-        xf = None
-        if x0 is None and self.dynamics.residual_objective and self.a_max is not None:
-            # least squares with a limit (CFF): the unconstrained least-squares optimum (UFF) is
-            # the answer when it meets the limit, else the first start, as Taheri (2014, section
-            # 2.4.3) uses it; the papers' guess is the fallback
+        xf, stats = run(self.x_paper if x0 is None else x0)
+        good = xf is not None and self._score(xf)[0] and stats.get("return_status") in _CONVERGED
+        if x0 is None and self.dynamics.residual_objective and self.a_max is not None \
+                and not (good and self._flies(xf)):
+            # least squares with a limit (CFF) whose first point does not fly: the unconstrained
+            # least-squares optimum (UFF), itself when it meets the limit, else as the start of
+            # the constrained problem (Taheri 2014, section 2.4.3: "the UFF solution has the
+            # capability to be used as an initial guess for the CFF method")
             xr, st_r = self._relaxed_optimum(totals)
             if xr is not None and self._score(xr)[0]:
-                xf, stats = xr, st_r
                 runs.append((xr, st_r))
             elif xr is not None:
-                first = xr
-        if xf is None:
-            xf, stats = run(first)
-        good = xf is not None and self._score(xf)[0] and stats.get("return_status") in _CONVERGED
-        if not good and first is not self.x_paper and x0 is None:
-            xf, stats = run(self.x_paper)
-            good = xf is not None and self._score(xf)[0] and stats.get("return_status") in _CONVERGED
+                run(xr)
         if not good and not checked and self.a_max is not None:
             verdict = self._limit_check(totals)
             if verdict is not None:
@@ -445,6 +440,18 @@ class ShapingProblem:
         if not self.transfer.free_theta_f:
             return self.boundary.n_rev_at(float(x[-1]))
         return int(math.floor((self.theta_f(x) - self.boundary.departure[1]) / (2.0 * math.pi)))
+
+    def _flight_miss(self, x) -> float:
+        """Arrival miss (km) of decision vector ``x`` flown as the model says."""
+        from .verify import verify
+
+        return verify(ShapingResult(x=x, problem=self, tof=float(x[-1]) * self.units.TIME)).position_error_km
+
+    def _flies(self, x) -> bool:
+        """Whether ``x`` flown as the model says meets the target within ``VERIFY_TOL_DU``."""
+        from .verify import VERIFY_TOL_DU
+
+        return self._flight_miss(x) <= VERIFY_TOL_DU * self.units.L / 1e3
 
     def _relaxed_optimum(self, totals: dict):
         """The optimum of :meth:`relaxed` from the papers' guess and IPOPT's statistics (the
@@ -527,12 +534,15 @@ class ShapingProblem:
                                  ipopt_status="none", radius_min=math.nan)
         # Prefer points within the limit, then converged ones, then the lowest delta-V.
         scored = []
+        # a least-squares model's points that do not fly to the target rank last
+        check_flight = self.dynamics.residual_objective and len(runs) > 1
         for i, (x, stats) in enumerate(runs):
             ok, val = self._score(x)
             converged = stats.get("return_status") in _CONVERGED
-            scored.append((not ok, not converged, val, i, x, stats))
-        scored.sort(key=lambda s: s[:4])
-        x, stats = scored[0][4], scored[0][5]
+            grounded = check_flight and self.evaluate(x)["physical"] and not self._flies(x)
+            scored.append((grounded, not ok, not converged, val, i, x, stats))
+        scored.sort(key=lambda s: s[:5])
+        x, stats = scored[0][5], scored[0][6]
         ev = self.evaluate(x)
         ipopt_status = str(stats.get("return_status", ""))
         ratio = ev["max_accel_ratio"]
