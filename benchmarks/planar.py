@@ -53,13 +53,13 @@ SWEEP = (0.03, 0.02, 0.018, 0.017, 0.015)
 
 
 def _scenario(name: str, overrides: dict):
-    from shaping.config import _place_theta_f, load_scenario
+    from shaping.config import load_scenario, place_theta_f
 
     sc = load_scenario(name)
     if "theta_f_rad" in overrides:
         tr = sc.transfer
         T = tr.tof_bounds[0]
-        sc = sc.with_transfer(arrival=_place_theta_f(tr.arrival, overrides["theta_f_rad"], T))
+        sc = sc.with_transfer(arrival=place_theta_f(tr.arrival, overrides["theta_f_rad"], T))
     return sc
 
 
@@ -117,29 +117,33 @@ def _ip_row(case, sc, degree: int, repeats: int):
 
 
 def _gpm_row(case, sc, seeds):
+    from shaping.config import place_theta_f
     from shaping.models import TWO_BODY
     from shaping.refine import GPMProblem, RefineOptions
 
     tr = sc.transfer
-    if tr.free_theta_f:
-        return [case, "GPM (free direction)", "not run: the GPM refines rendezvous (theta_f fixed)", "-", "-", "-",
-                "-", "-"]
+    note = ""
+    seeds = list(zip(("rich", "dissertation's terms"), seeds, strict=True))
+    if tr.free_theta_f:  # the GPM refines rendezvous: theta_f fixed at the shape's
+        seeds = [s for s in seeds if s[1].success][:1] or seeds[:1]
+        thf = seeds[0][1].problem.theta_f(seeds[0][1].x)
+        tr = replace(tr, free_theta_f=False, arrival=place_theta_f(tr.arrival, thf, tr.tof_bounds[0]))
+        note = f", theta_f fixed at the shape's {math.degrees(thf) % 360:.2f} deg"
     tr3 = replace(tr, dynamics=replace(TWO_BODY, units=tr.units))
     t0 = time.perf_counter()
-    for k, seed in enumerate(seeds):  # the rich CFF shape, then the dissertation's terms' CFF shape
+    for label, seed in seeds:  # noqa: B007  (the rich CFF shape, then the dissertation's terms')
         n = seed.problem.boundary.n_rev
         gpm = GPMProblem(tr3, RefineOptions(nodes=10, segments=4 * n + 4))
         out = gpm.solve(gpm.guess_from_shaping(seed))
         if out.success:
             break
     t = time.perf_counter() - t0
-    label = "rich" if k == 0 else "dissertation's terms"
     from shaping import verify
 
     v = out.get("verification") or verify(out)
     r_min = float(min(x[:, 0].min() for x in out.X)) * tr.units.L
     ratio = out.max_accel_ratio if out.max_accel_ratio is not None else math.nan
-    return [case, f"GPM (free direction), {gpm.K} x 10 LG, from the {label} CFF shape",
+    return [case, f"GPM (free direction), {gpm.K} x 10 LG, from the {label} CFF shape{note}",
             "yes" if out.success else f"no: {out.message}",
             f"{out.delta_v / 1e3:.4f}", f"{ratio:.3f}", _fmt_alt(r_min, tr.units), f"{v.position_error_km:.3g}",
             f"{t * 1e3:.0f} (1 run)"]

@@ -244,7 +244,7 @@ def _epoch(table: dict, keys: tuple[str, str, str], where: str, required: bool =
 
 def _circular(value: dict, key: str, units, jd0: float) -> Body:
     """A circular orbit in the plane, ``{circular_km | circular_au, theta_deg}`` (the angle at
-    ``jd0``); ``theta_f_rad`` is placed later (:func:`_place_theta_f`)."""
+    ``jd0``); ``theta_f_rad`` is placed later (:func:`place_theta_f`)."""
     _unknown(value, _CIRCULAR_KEYS, key)
     given = [k for k in ("circular_km", "circular_au") if k in value]
     if len(given) != 1:
@@ -327,7 +327,7 @@ def _central_units(value):
     return bodies[_choice(value, tuple(bodies), "transfer.central_body", "central body")]
 
 
-def _place_theta_f(body: KeplerianBody, theta_f: float, T: float) -> KeplerianBody:
+def place_theta_f(body: KeplerianBody, theta_f: float, T: float) -> KeplerianBody:
     """The circular body moved so that its accumulated angle is ``theta_f`` at T (TU) after its
     epoch: the rendezvous angle of Taheri's tables (Table 2.2: theta_f = 47.123 rad)."""
     return replace(body, M0=(theta_f - body.a ** -1.5 * T) % (2.0 * math.pi))
@@ -407,7 +407,7 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         if theta_f == "free":
             raise ConfigError(f"{where}: the final angle is free (transfer.theta_f); give no theta_f_rad")
         T = lo * 86400.0 / units.TIME
-        arr = _place_theta_f(arr, thf, T)
+        arr = place_theta_f(arr, thf, T)
         if n_rev == "auto":  # the whole turns in the given angle
             th_i = dep.M0 if isinstance(dep, KeplerianBody) else 0.0
             n_rev = max(0, int(math.floor((thf - th_i) / (2.0 * math.pi))))

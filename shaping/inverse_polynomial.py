@@ -272,7 +272,7 @@ def _bracket(g, T: float, d0: float) -> tuple[float, int, bool]:
         for d in ds:
             it += 1
             vals.append(g(d))
-        for (da, ga), (db, gb) in zip(zip(ds, vals), zip(ds[1:], vals[1:])):
+        for da, ga, db, gb in zip(ds[:-1], vals[:-1], ds[1:], vals[1:], strict=True):
             if math.isfinite(ga) and math.isfinite(gb) and ga * gb <= 0:
                 d = brentq(g, da, db, xtol=1e-16, rtol=1e-14)
                 return float(d), it + 50, True

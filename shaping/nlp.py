@@ -261,9 +261,10 @@ class ShapingProblem:
                                [self.a_ref, self.a_max if self.a_max is not None else 1.0]])
 
     def _build(self) -> None:
-        key = (self.shape.method, self.shape.orders, self.shape.free_ends, self.shape.nodes.size, self.options.limit_nodes,
-               self.boundary.kind, tuple(sorted(self.options.ipopt.items())), self.options.tol,
-               self.options.max_iter, self.options.radius_floor is not None, self.options.graph, self.dynamics)
+        key = (self.shape.method, self.shape.orders, self.shape.free_ends, self.shape.nodes.size,
+               self.options.limit_nodes, self.boundary.kind, tuple(sorted(self.options.ipopt.items())),
+               self.options.tol, self.options.max_iter, self.options.radius_floor is not None, self.options.graph,
+               self.dynamics)
         if key not in _GRAPHS:
             _GRAPHS[key] = _Graph(self.shape, self.boundary.kind, self.weights, self.options, self.dynamics)
         self.graph = _GRAPHS[key]
