@@ -89,7 +89,9 @@ def _table(p: dict) -> str:
         ("method", f"{p['method']} (orders {'/'.join(map(str, p['orders']))}, {p['nodes']} nodes)"),
         ("success", f"{p['success']}  ({p['message']})"),
         ("delta-V", f"{fmt(p['delta_v_km_s'], '.4f')} km/s"),
-        ("time of flight", f"{fmt(p['tof_days'], '.2f')} days"),
+        ("time of flight", f"{fmt(p['tof_days'], '.2f')} days" + (
+            f" ({p['tof_days'] * 86400.0:,.0f} s)" if p['tof_days'] is not None and math.isfinite(p['tof_days'])
+            and p['tof_days'] < 10 else "")),
         ("N_rev", str(p["n_rev"])),
         ("departure", f"{p['departure_date']} (JD {p['departure_jd']:.2f})"),
         ("a_max", "unconstrained" if p["accel_limit_m_s2"] is None else f"{p['accel_limit_m_s2']:.3e} m/s^2"),

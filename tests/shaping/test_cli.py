@@ -75,3 +75,19 @@ def test_json_mode_writes_no_plots_unless_asked(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["success"]
     assert (tmp_path / "result.json").exists()
     assert not list(tmp_path.glob("*.png"))
+
+
+def test_solve_geocentric_planar_scenario_with_plots(tmp_path, capsys):
+    """A chapter-2 case (Taheri 2014, section 2.4.4) as a user runs it: table, JSON with the
+    lowest altitude and the flown check, plots of the Earth-centred trajectory and signed T_a."""
+    code = main(["solve", "leo-phasing-90", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0 and "lowest altitude" in out and "(7,200 s)" in out  # 8.924 TU
+    data = json.loads((tmp_path / "result.json").read_text())
+    assert data["model"] == "tangential-planar" and data["success"]
+    assert data["radius_min_km"] - data["central_body_radius_km"] > 150.0
+    assert data["verify"]["position_error_km"] < 6.4
+    assert (tmp_path / "trajectory.png").stat().st_size > 0 and (tmp_path / "thrust.png").stat().st_size > 0
+    assert main(["solve", "leo-geo-raising", "--json", "--no-plots", "--out", str(tmp_path / "r")]) == 0
+    raising = json.loads(capsys.readouterr().out)
+    assert raising["theta_f_rad"] > 14 * 3.14159  # seven whole turns, the final angle free
