@@ -232,7 +232,7 @@ def fit(obs: np.ndarray, labels: dict, hidden: int = 32, steps: int = 2000, lr: 
 
 
 # ---------------------------------------------------------------------------- the arms
-ARMS = ("papers", "papers_fallback", "search", "prior_top1", "prior_top3", "oracle")
+ARMS = ("papers", "papers_fallback", "search", "prior_top1", "prior_top3", "prior_top5", "oracle")
 
 
 def _picked(order: np.ndarray, lab: dict, i: int, k: int):
@@ -271,6 +271,7 @@ def arms_summary(n: int, lab: dict, rows: dict, oracle_df, prior_order: np.ndarr
         per_arm["papers"].append(_picked(np.array([0]), lab, i, 1))
         per_arm["prior_top1"].append(_picked(prior_order[i], lab, i, 1))
         per_arm["prior_top3"].append(_picked(prior_order[i], lab, i, 3))
+        per_arm["prior_top5"].append(_picked(prior_order[i], lab, i, 5))
         s, it, w = _unique_cost(groups[i])
         per_arm["oracle"].append((bool(solvable[i]), best[i], s, it, w))
     out = {}

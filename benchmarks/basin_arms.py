@@ -85,7 +85,7 @@ def main(argv=None) -> int:
         f"{'/'.join(map(str, st['orders']))} on {st['nodes']} nodes, n_APP {st['n_app']}, {st['max_iter']} "
         f"iterations, MX graphs; the oracle's 16 starts (the papers', then N_rev offsets -1/0/+1 x TOF bins "
         f"0.1-0.9 of the window, T free) each through the iteration screen (60 iterations, 2 x a_max). "
-        f"`prior_top1` / `prior_top3` run the prior's best-scored start(s) in order and stop at the first "
+        f"`prior_top1` / `prior_top3` / `prior_top5` run the prior's best-scored start(s) in order and stop at the first "
         f"feasible one; their solves are the oracle's rows of those starts (the same solve), their time "
         f"includes the prior's inference. `wall/problem`: mean wall time per problem, failed starts included. "
         f"`dV gap`: median over problems the arm solves of its delta-V minus the oracle's best. Prior: "

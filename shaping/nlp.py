@@ -103,6 +103,25 @@ class SolverOptions:
     guess_join: float = 0.5
     guess_extreme: float | None = None
 
+    #: Fields added after sweeps began storing option fingerprints: :meth:`fingerprint` names
+    #: them only when they differ from their defaults, so stored sweeps stay resumable.
+    _LATER = ("guess", "guess_width", "guess_join", "guess_extreme")
+
+    def fingerprint(self) -> str:
+        """A stable text of the settings (the sweeps' resume check): the dataclass repr of the
+        original fields, then any later field that is not at its default."""
+        from dataclasses import fields
+
+        parts, later = [], []
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in self._LATER:
+                if v != f.default:
+                    later.append(f"{f.name}={v!r}")
+            else:
+                parts.append(f"{f.name}={v!r}")
+        return f"SolverOptions({', '.join(parts + later)})"
+
     def __post_init__(self) -> None:
         from .guesses import GUESSES
 

@@ -737,7 +737,7 @@ class TransferBatch:
         return max(1, len(self.starts))
 
     def fingerprint(self) -> str:
-        desc = [self.method, list(self.orders), self.nodes, repr(self.options), self.solver,
+        desc = [self.method, list(self.orders), self.nodes, self.options.fingerprint(), self.solver,
                 [repr(s) for s in self.starts],
                 list(self.screen) if self.starts else None]
         for tr in self.transfers:

@@ -222,3 +222,13 @@ def test_tangential_verification_converges_with_the_fourier_terms():
         assert res.success
         errs.append(verify(res).position_error_km)
     assert errs[0] > 1e4 and errs[1] < 10.0
+
+
+def test_solver_options_fingerprint_is_stable():
+    """Stored sweeps (and the basin prior's labels) are keyed by this text: fields added later
+    appear only when set, so a new default does not orphan a stored result."""
+    o = SolverOptions(n_app=300, max_iter=500, graph="mx")
+    assert o.fingerprint() == ("SolverOptions(n_app=300, limit_nodes=None, tof_starts=(), fallback_starts=(0.25, "
+                               "0.5, 0.75), tol=1e-09, max_iter=500, ipopt={}, radius_floor=None, limit_check=True, "
+                               "graph='mx')")
+    assert SolverOptions(guess="tanh").fingerprint().endswith("graph='sx', guess='tanh')")
