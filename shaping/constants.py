@@ -14,6 +14,16 @@ MU_SUN = 1.32712440018e20
 MU_EARTH = 3.986004418e14
 """Earth's gravitational parameter in m^3/s^2 (WGS 84)."""
 
+MU_MOON = 4.902800066e12
+"""The Moon's gravitational parameter in m^3/s^2 (DE421)."""
+
+R_MOON = 1737.4e3
+"""The Moon's mean radius in m."""
+
+EARTH_MOON_DISTANCE = 384400e3
+"""The Earth-Moon distance of the circular restricted problem in m (Taheri 2014, section 5.9:
+1 DU = 384,400 km)."""
+
 R_EARTH = 6378.14e3
 """Earth's equatorial radius in m (the unit of Taheri 2014's geocentric cases: 1 TU = 806.8 s)."""
 

@@ -241,15 +241,17 @@ class FixedState(Body):
     """Position in DU."""
     velocity: tuple[float, float, float]
     """Velocity in DU/TU."""
+    units: object = UNITS
+    """The unit system (and frame) of the state (heliocentric by default)."""
 
     @classmethod
-    def from_si(cls, name: str, state_si) -> FixedState:
+    def from_si(cls, name: str, state_si, units=UNITS) -> FixedState:
         s = np.asarray(state_si, dtype=float)
         if s.shape != (6,) or not np.all(np.isfinite(s)):
             raise ValueError(f"state: expected 6 finite numbers [x, y, z, vx, vy, vz], got {state_si!r}")
         if np.hypot(s[0], s[1]) <= 0.0:
             raise ValueError("state: the position must be off the z axis (cylindrical r > 0)")
-        return cls(name, tuple(s[:3] / UNITS.L), tuple(s[3:] / UNITS.V))
+        return cls(name, tuple(s[:3] / units.L), tuple(s[3:] / units.V), units)
 
     def linear_elements(self, jd0: float) -> None:
         return None

@@ -14,14 +14,19 @@ edit to the NLP.
   removed (not z = 0): shaped coordinates (r, theta), control (a_r, a_theta).
 * :data:`TANGENTIAL_PLANAR` (``"tangential-planar"``): planar, the thrust along or against the
   velocity (Taheri 2014, chapter 2): one equality per node, eq. (2.10) (``residuals``).
+* :data:`CR3BP_EARTH` / :data:`CR3BP_MOON` (``"cr3bp-planar-earth"`` / ``"-moon"``): the planar
+  Earth-Moon circular restricted three-body problem in the rotating frame, polar coordinates
+  about the Earth or the Moon, tangential thrust (Taheri 2014, chapter 5; :mod:`.cr3bp`).
 """
 
 from .base import GEOCENTRIC, HELIOCENTRIC, Dynamics, Units
+from .cr3bp import CR3BP_EARTH, CR3BP_MOON, EARTH_MOON, CR3BPPlanar
 from .tangential import TANGENTIAL_PLANAR, TangentialPlanar
 from .twobody import TWO_BODY, TWO_BODY_PLANAR, TwoBody, TwoBodyPlanar
 
 #: Models by name.
-MODELS: dict[str, Dynamics] = {m.name: m for m in (TWO_BODY, TWO_BODY_PLANAR, TANGENTIAL_PLANAR)}
+MODELS: dict[str, Dynamics] = {m.name: m for m in (TWO_BODY, TWO_BODY_PLANAR, TANGENTIAL_PLANAR, CR3BP_EARTH,
+                                                    CR3BP_MOON)}
 
 
 def get_model(name: str) -> Dynamics:
@@ -32,5 +37,5 @@ def get_model(name: str) -> Dynamics:
         raise ValueError(f"dynamics: unknown model {name!r}; choose from {', '.join(MODELS)}") from None
 
 
-__all__ = ["Dynamics", "GEOCENTRIC", "HELIOCENTRIC", "MODELS", "TANGENTIAL_PLANAR", "TWO_BODY", "TWO_BODY_PLANAR",
+__all__ = ["CR3BPPlanar", "CR3BP_EARTH", "CR3BP_MOON", "Dynamics", "EARTH_MOON", "GEOCENTRIC", "HELIOCENTRIC", "MODELS", "TANGENTIAL_PLANAR", "TWO_BODY", "TWO_BODY_PLANAR",
            "TangentialPlanar", "TwoBody", "TwoBodyPlanar", "Units", "get_model"]
