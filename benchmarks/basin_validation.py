@@ -1,10 +1,10 @@
-"""How the basin prior's settings were chosen: five 400/100 validation splits of the 500
+"""How the basin prior's settings were chosen: five 80/20 validation splits of the
 oracle-labelled training problems (never the held-out ones): network size / training length /
 weight decay, the ranking score, and spreading the top-3 over revolution classes. Reads the
-labels `shaping-rl train-basin --n 500 --labels out/basin-labels` wrote. Writes the
-`basin-validation` section of docs/benchmarks.md.
+labels `shaping-rl train-basin --n N --labels out/basin-labels` wrote (chunks of 500 problems).
+Writes the `basin-validation` section of docs/benchmarks.md.
 
-    python benchmarks/basin_validation.py [--labels out/basin-labels]
+    python benchmarks/basin_validation.py [--n 1500] [--labels out/basin-labels]
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import markdown_table, update_section  # noqa: E402
 
-N, SPLITS = 500, 5
+SPLITS = 5
 FITS = [(64, 3000, 1e-4), (32, 2000, 1e-3)]
 SCORES = {
     "P(good) + 0.1 P(success)": lambda p: p["good"] + 0.1 * p["success"],
@@ -35,20 +35,18 @@ SCORES = {
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--labels", default="out/basin-labels")
+    ap.add_argument("--n", type=int, default=1500, help="training problems labelled (seeds from 0)")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     import torch
 
     from agents import basin
-    from shaping.multistart import ORACLE_STARTS
-    from shaping.sweep import load
-
     torch.set_num_threads(1)
-    k = len(ORACLE_STARTS)
-    df = load(args.labels)
-    df = df.assign(transfer=df["point_id"] // k, start_index=df["point_id"] % k)
+    N = args.n
+    transfers, df = basin.training_labels(N, args.labels, progress=False)
     lab = basin.label_arrays(df, N)
-    obs = basin.observations(basin.sample_transfers(N, basin.TRAIN_SEED0))
+    obs = basin.observations(transfers)
+    n_val = N // 5
 
     def sub(d, i):
         return {key: v[i] for key, v in d.items()}
@@ -60,7 +58,7 @@ def main(argv=None) -> int:
     results: dict[tuple, list] = {}
     for split in range(SPLITS):
         idx = np.random.default_rng(split).permutation(N)
-        tr_i, va_i = idx[:400], idx[400:]
+        tr_i, va_i = idx[:N - n_val], idx[N - n_val:]
         L = sub(lab, va_i)
         for hidden, steps, wd in FITS:
             prior = basin.fit(obs[tr_i], sub(lab, tr_i), hidden=hidden, steps=steps, weight_decay=wd)
@@ -84,8 +82,9 @@ def main(argv=None) -> int:
     body = "\n".join([
         "## Basin prior: validation of its settings",
         "",
-        f"`python benchmarks/basin_validation.py` ({SPLITS} random 400/100 splits of the {N} oracle-labelled "
-        "training problems, seeds 0-499; never the held-out problems): share of the validation problems the "
+        f"`python benchmarks/basin_validation.py --n {N}` ({SPLITS} random {N - n_val}/{n_val} splits of the {N} "
+        f"oracle-labelled training problems, seeds 0-{N - 1}; never the held-out problems): share of the validation "
+        "problems the "
         "oracle solves that the prior's first start, or its first three, solve.",
         "",
         markdown_table(["network", "score", "order", "top-1", "top-3"], rows),

@@ -115,3 +115,24 @@ def test_sb3_learns_on_the_batched_env():
     act = model.predict(obs, deterministic=True)[0]
     obs2, rew, done, infos = env.step(act)
     assert done.all() and rew.shape == (16,) and "terminal_observation" in infos[0]
+
+
+def test_training_labels_are_kept_in_chunks_that_growing_n_reuses(tmp_path, monkeypatch):
+    """Labels of problems 0..n-1 live in folders of LABEL_CHUNK problems; a larger n solves only
+    the problems it adds, and the transfer index runs across chunks."""
+    import pandas as pd
+
+    calls = []
+
+    def fake_rows(transfers, out, workers=0, progress=True, resume=False):
+        calls.append((len(transfers), out.name))
+        n = len(transfers)
+        return pd.DataFrame({"transfer": np.repeat(np.arange(n), 2), "start_index": np.tile([0, 1], n)})
+
+    monkeypatch.setattr(basin, "LABEL_CHUNK", 3)
+    monkeypatch.setattr(basin, "oracle_rows", fake_rows)
+    transfers, df = basin.training_labels(7, tmp_path)
+    assert len(transfers) == 7 and calls == [(3, "seeds-0000000-0000003"), (3, "seeds-0000003-0000006"),
+                                             (1, "seeds-0000006-0000007")]
+    assert sorted(df["transfer"].unique()) == list(range(7))
+    assert transfers[3].departure_jd == basin.sample_transfers(1, basin.TRAIN_SEED0 + 3)[0].departure_jd
