@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     pt.add_argument("--no-progress", action="store_true")
     pt.set_defaults(func=cmd_train)
     pb = sub.add_parser("train-basin", help="label problems with the multistart oracle and train the basin prior")
-    pb.add_argument("--n", type=int, default=800, help="training problems (seeds from 0)")
+    pb.add_argument("--n", type=int, default=1500, help="training problems (seeds from 0; the shipped prior: 1500)")
     pb.add_argument("--workers", type=int, default=0, help="Dask worker processes (0: in this process)")
     pb.add_argument("--labels", help="keep the oracle's rows in this folder (resumable)")
     pb.add_argument("--out", help="the prior file (default: the shipped one)")
