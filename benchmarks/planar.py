@@ -133,7 +133,7 @@ def _gpm_row(case, sc, seeds):
     t0 = time.perf_counter()
     for label, seed in seeds:  # noqa: B007  (the rich CFF shape, then the dissertation's terms')
         n = seed.problem.boundary.n_rev
-        gpm = GPMProblem(tr3, RefineOptions(nodes=10, segments=4 * n + 4))
+        gpm = GPMProblem(tr3, RefineOptions(nodes=10, segments=8 * n + 4))  # 4 per turn under-resolves LEO-GEO
         out = gpm.solve(gpm.guess_from_shaping(seed))
         if out.success:
             break
