@@ -37,5 +37,6 @@ def get_model(name: str) -> Dynamics:
         raise ValueError(f"dynamics: unknown model {name!r}; choose from {', '.join(MODELS)}") from None
 
 
-__all__ = ["CR3BPPlanar", "CR3BP_EARTH", "CR3BP_MOON", "Dynamics", "EARTH_MOON", "GEOCENTRIC", "HELIOCENTRIC", "MODELS", "TANGENTIAL_PLANAR", "TWO_BODY", "TWO_BODY_PLANAR",
+__all__ = ["CR3BPPlanar", "CR3BP_EARTH", "CR3BP_MOON", "Dynamics", "EARTH_MOON", "GEOCENTRIC", "HELIOCENTRIC",
+           "MODELS", "TANGENTIAL_PLANAR", "TWO_BODY", "TWO_BODY_PLANAR",
            "TangentialPlanar", "TwoBody", "TwoBodyPlanar", "Units", "get_model"]

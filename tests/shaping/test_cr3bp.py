@@ -49,7 +49,7 @@ def test_units_and_mass_ratio_match_section_5_9():
 def test_jacobi_constant_is_conserved_without_thrust():
     y0 = circular_orbit_state(100_000e3, 0.3)  # a perturbed orbit about the Earth, felt by the Moon
     sol, scale = _integrate(CR3BP_EARTH, y0, 5.0)
-    C = jacobi((sol.y.T / scale))
+    C = jacobi(sol.y.T / scale)
     assert np.ptp(C) < 1e-8 and abs(C[0] - jacobi(y0)) < 1e-14  # DOP853 at rtol 1e-12
 
 
