@@ -232,3 +232,27 @@ def test_solver_options_fingerprint_is_stable():
                                "0.5, 0.75), tol=1e-09, max_iter=500, ipopt={}, radius_floor=None, limit_check=True, "
                                "graph='mx')")
     assert SolverOptions(guess="tanh").fingerprint().endswith("graph='sx', guess='tanh')")
+
+
+def test_gpm_refines_a_planar_case_as_the_3d_model():
+    """A planar shape seeds the GPM of the same transfer in the 3D two-body model (z = 0, the
+    thrust free in direction): the optimal-control value beside the shape's (benchmarks/planar.py;
+    Taheri 2014, Table 2.3, 90-degree phasing)."""
+    from shaping.models import TWO_BODY
+    from shaping.refine import GPMProblem, RefineOptions
+
+    sc = load_scenario("leo-phasing-90")
+    shaped = sc.problem().solve()
+    tr3 = replace(sc.transfer, dynamics=replace(TWO_BODY, units=sc.transfer.units))
+    gpm = GPMProblem(tr3, RefineOptions(nodes=10, segments=12))
+    out = gpm.solve(gpm.guess_from_shaping(shaped))
+    assert out.success and out.max_accel_ratio <= 1.0 + 1e-6
+    assert out.delta_v < shaped.delta_v  # free direction, optimal: 0.50 against 0.71 km/s
+    assert out.verification.position_error_km < 1.0
+    z = np.concatenate([x[:, 2] for x in out.X])
+    assert np.max(np.abs(z)) < 1e-9
+    with pytest.raises(ValueError, match="dynamics: the GPM refines 3D"):
+        GPMProblem(sc.transfer)
+    with pytest.raises(ValueError, match="theta_f: the GPM refines rendezvous"):
+        raising = load_scenario("leo-geo-raising").transfer
+        GPMProblem(replace(raising, dynamics=replace(TWO_BODY, units=raising.units)))
