@@ -38,6 +38,16 @@ class ShapingResult(OptimizeResult):
     departure, anywhere in [0, tof].
     """
 
+    #: The fields :meth:`__repr__` shows (the problem, the decision vector and nested results are
+    #: left out: scipy's repr cannot print a dict keyed by revolution class).
+    REPR_KEYS = ("success", "status", "message", "delta_v", "tof", "n_rev", "max_accel_ratio", "peak_accel",
+                 "nit", "solve_time")
+
+    def __repr__(self) -> str:
+        shown = [k for k in self.REPR_KEYS if k in self]
+        width = max(map(len, shown)) + 1
+        return "\n".join(f"{k.rjust(width)}: {self[k]!r}" for k in shown)
+
     def _states(self, t):
         problem = self.problem
         t = np.atleast_1d(np.asarray(t, dtype=float))

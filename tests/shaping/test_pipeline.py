@@ -163,6 +163,8 @@ def test_earth_dionysus_default_pipeline_reaches_fan_gpm():
 @pytest.mark.parametrize("name", builtin_scenarios())
 def test_auto_is_no_worse_than_the_best_fixed_class(name):
     sc = load_scenario(name).with_transfer(n_rev="auto")
+    if sc.transfer.dynamics.residual_objective:
+        pytest.skip("a least-squares model (tangential thrust) minimises its residuals, not delta-V")
     p = sc.problem()
     found = search(sc.transfer, p.shape, p.options)
     best = math.inf

@@ -256,3 +256,13 @@ def test_gpm_refines_a_planar_case_as_the_3d_model():
     with pytest.raises(ValueError, match="theta_f: the GPM refines rendezvous"):
         raising = load_scenario("leo-geo-raising").transfer
         GPMProblem(replace(raising, dynamics=replace(TWO_BODY, units=raising.units)))
+
+
+def test_result_repr_prints_even_with_nested_class_results():
+    from shaping.revolutions import search
+
+    sc = load_scenario("leo-phasing-90").with_transfer(n_rev="auto")
+    p = sc.problem()
+    found = search(sc.transfer, p.shape, p.options)
+    text = repr(found)
+    assert "delta_v" in text and "success" in text and "class_results" in found
