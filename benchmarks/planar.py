@@ -89,7 +89,7 @@ def _ffs_row(case, method, sc, orders, nodes, limit: bool, repeats: int):
     res, t = _timed(lambda: ShapingProblem(tr, shape, opts).solve(), repeats)
     lim = sc.transfer.max_accel
     ratio = res.peak_accel_dense / lim if math.isfinite(res.peak_accel_dense) else math.inf
-    err = verify(res).position_error_km if math.isfinite(res.delta_v) else math.nan
+    err = (res.get("verification") or verify(res)).position_error_km if math.isfinite(res.delta_v) else math.nan
     extra = ""
     if tr.free_theta_f:
         extra = f"; theta_f {math.degrees(res.problem.theta_f(res.x)) % 360:.2f} deg"

@@ -270,7 +270,7 @@ def parse_body(value, key: str, units=None, jd0: float | None = None) -> Body:
         from .models import HELIOCENTRIC
 
         return _circular(value, key, units or HELIOCENTRIC, CIRCULAR_EPOCH_JD if jd0 is None else jd0)
-    if units is not None and units.name != _heliocentric_name():
+    if units is not None and units != _heliocentric():
         raise ConfigError(f"{key}: a {units.name} problem takes circular orbits ({{circular_km = ...}}); named "
                           f"bodies, elements and states are heliocentric")
     if isinstance(value, str):
@@ -314,10 +314,10 @@ def parse_body(value, key: str, units=None, jd0: float | None = None) -> Body:
         raise ConfigError(f"{key}.{exc}") from exc
 
 
-def _heliocentric_name() -> str:
+def _heliocentric():
     from .models import HELIOCENTRIC
 
-    return HELIOCENTRIC.name
+    return HELIOCENTRIC
 
 
 def _central_units(value):

@@ -221,11 +221,9 @@ def solve(transfer: Transfer, degree: int = 7, psi: float | None = None, d0: flo
     bm = BoundaryModel(transfer)
     T = bm.tof_ref
     dep = bm.departure
+    arr = [float(v) for v in bm.arrival_state(T)]
     if psi is None:
-        arr = [float(v) for v in bm.arrival_state(T)]
         psi = arr[1] - dep[1]
-    else:
-        arr = [float(v) for v in bm.arrival_state(T)]
     if not (math.isfinite(psi) and psi > 0):
         raise ValueError(f"psi: the transfer angle must be finite and > 0, got {psi!r}")
     bc = IPBoundary.of(dep, arr, psi)

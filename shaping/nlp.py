@@ -461,17 +461,22 @@ class ShapingProblem:
             return self.boundary.n_rev_at(float(x[-1]))
         return int(math.floor((self.theta_f(x) - self.boundary.departure[1]) / (2.0 * math.pi)))
 
-    def _flight_miss(self, x) -> float:
-        """Arrival miss (km) of decision vector ``x`` flown as the model says."""
+    def _flight(self, x):
+        """:func:`shaping.verify.verify` of decision vector ``x`` flown as the model says, once
+        per point (the start check, the ranking and the result ask for the same points)."""
         from .verify import verify
 
-        return verify(ShapingResult(x=x, problem=self, tof=float(x[-1]) * self.units.TIME)).position_error_km
+        cache = self.__dict__.setdefault("_flights", {})
+        key = np.asarray(x, float).tobytes()
+        if key not in cache:
+            cache[key] = verify(ShapingResult(x=x, problem=self, tof=float(x[-1]) * self.units.TIME))
+        return cache[key]
 
     def _flies(self, x) -> bool:
         """Whether ``x`` flown as the model says meets the target within ``VERIFY_TOL_DU``."""
         from .verify import VERIFY_TOL_DU
 
-        return self._flight_miss(x) <= VERIFY_TOL_DU * self.units.L / 1e3
+        return self._flight(x).position_error_km <= VERIFY_TOL_DU * self.units.L / 1e3
 
     def _relaxed_optimum(self, totals: dict):
         """The optimum of :meth:`relaxed` from the papers' guess and IPOPT's statistics (the
@@ -617,9 +622,9 @@ class ShapingProblem:
         """Fly a least-squares shape as its model says (:func:`shaping.verify.verify`); one that
         misses the target by more than ``VERIFY_TOL_DU`` becomes status 7 (the result keeps the
         verification)."""
-        from .verify import VERIFY_TOL_DU, verify
+        from .verify import VERIFY_TOL_DU
 
-        v = verify(res)
+        v = self._flight(res.x)
         res["verification"] = v
         tol_km = VERIFY_TOL_DU * self.units.L / 1e3
         if v.position_error_km > tol_km:
