@@ -10,7 +10,8 @@ solves a scenario (default: the built-in Earth-Mars case of Fan et al. 2020), pr
 (or one JSON object with ``--json``) and writes ``result.json`` and two PNG plots into ``--out``
 (default ``out/<scenario>/``). With ``--json`` the plots are written only when ``--plots`` asks
 for them (a JSON caller is a script that waits for the object; plots cost about a second).
-``shaping list`` shows the built-in scenarios.
+``shaping list`` shows the built-in scenarios; ``shaping cache [--clear]`` the compiled NLP
+graphs that ``solve`` and ``refine`` keep for later processes (``shaping.graph_cache``).
 """
 
 from __future__ import annotations
@@ -118,7 +119,16 @@ def _table(p: dict) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
+def _graph_cache(args: argparse.Namespace) -> None:
+    """The command compiles the NLPs it builds in the background for the next process
+    (``shaping.graph_cache``) unless ``--no-graph-cache``; ``$SHAPING_GRAPH_CACHE`` overrides."""
+    from . import graph_cache
+
+    graph_cache.set_mode("off" if args.no_graph_cache else "on")
+
+
 def cmd_solve(args: argparse.Namespace) -> int:
+    _graph_cache(args)
     if args.refine:
         args.source = args.method or load_scenario(args.scenario).method
         return cmd_refine(args)
@@ -210,6 +220,7 @@ def _refine_table(p: dict) -> str:
 
 
 def cmd_refine(args: argparse.Namespace) -> int:
+    _graph_cache(args)
     source = getattr(args, "source", None) or args.method or load_scenario(args.scenario).method
     payload, refined, shaped = refine_payload(args.scenario, source, args.problem, args.nodes, args.segments,
                                                args.bound, args.n_rev)
@@ -253,6 +264,22 @@ def _sweep(args: argparse.Namespace, sweep) -> int:
         sweep.refine_best(out, cfg, args.refine)
     print(sweep.summary(out, top=args.top))
     print(f"wrote {out}")
+    return 0
+
+
+def cmd_cache(args: argparse.Namespace) -> int:
+    from . import graph_cache
+
+    if args.clear:
+        n = graph_cache.clear()
+        print(f"removed {n} files from {graph_cache.cache_dir().parent}")
+        return 0
+    libs = graph_cache.entries()
+    print(f"{graph_cache.cache_dir()}: {len(libs)} compiled graphs, "
+          f"{sum(f.stat().st_size for f in libs) / 1e6:.1f} MB (mode {graph_cache.mode()} in the library, "
+          "on in the shaping command)")
+    for f in libs:
+        print(f"  {f.name}  {f.stat().st_size / 1e6:.1f} MB")
     return 0
 
 
@@ -306,12 +333,17 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("--no-plots", action="store_true", help="write no PNGs")
     pw.add_argument("--no-progress", action="store_true", help="no progress bar")
     pw.set_defaults(func=cmd_sweep)
+    pc = sub.add_parser("cache", help="list (or --clear) the compiled NLP graphs kept between processes")
+    pc.add_argument("--clear", action="store_true", help="remove every compiled graph")
+    pc.set_defaults(func=cmd_cache)
     pl = sub.add_parser("list", help="list the built-in scenarios")
     pl.set_defaults(func=cmd_list)
     return parser
 
 
 def _refine_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-graph-cache", action="store_true",
+                   help="do not compile the NLP for later processes (shaping.graph_cache; $SHAPING_GRAPH_CACHE)")
     p.add_argument("--problem", choices=PROBLEMS, help="GPM problem (default: the scenario's)")
     p.add_argument("--nodes", type=int, help="LG points per segment (default: the scenario's)")
     p.add_argument("--segments", type=int, help="mesh segments (default: the scenario's)")

@@ -13,6 +13,7 @@ from functools import reduce
 import casadi as ca
 import numpy as np
 
+from . import graph_cache
 from .backend import CASADI, NUMPY
 from .boundary import BoundaryModel, Transfer, arrival_cylindrical, conditions
 from .constants import DAY, R_MIN
@@ -700,7 +701,7 @@ class _Graph:
         objective = ca.sumsqr(res) if least_squares else ex["T"] * ca.dot(ca.DM(weights), s)
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": objective, "g": ca.vertcat(*g)}
         self.nlp = nlp
-        self.solver = ca.nlpsol("shaping", "ipopt", nlp, ipopt_options(options.tol, options.max_iter, options.ipopt))
+        self.solver = graph_cache.nlpsol("shaping", nlp, ipopt_options(options.tol, options.max_iter, options.ipopt))
 
     def constraint_bounds(self, limited: bool, r_floor: float = R_MIN) -> tuple[np.ndarray, np.ndarray]:
         n = sum(self.sizes)

@@ -41,6 +41,7 @@ import numpy as np
 from scipy.optimize import OptimizeResult
 from scipy.special import roots_legendre
 
+from . import graph_cache
 from .backend import CASADI
 from .boundary import (
     BoundaryModel,
@@ -797,8 +798,8 @@ class GPMProblem:
         f = self.objective.cost(obj, final)
         wvars = self.layout.variables(Xv, Uv, Sv, Ts, dts)
         self._graph = {
-            "solver": ca.nlpsol("gpm", "ipopt", {"x": wvars, "p": turns, "f": f, "g": ca.vertcat(*g)},
-                                ipopt_options(self.options.tol, self.options.max_iter)),
+            "solver": graph_cache.nlpsol("gpm", {"x": wvars, "p": turns, "f": f, "g": ca.vertcat(*g)},
+                                         ipopt_options(self.options.tol, self.options.max_iter)),
             "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg), "component_rows": comp_rows,
         }
         self._u_ref = u_ref

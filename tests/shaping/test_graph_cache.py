@@ -1,0 +1,110 @@
+"""Compiled NLP graphs between processes (shaping.graph_cache, issue 9): the same IPOPT path
+from the compiled library as from the SX virtual machine, modes, locks and bad files."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, get_body, graph_cache
+from shaping import nlp as nlp_module
+
+pytestmark = pytest.mark.skipif(graph_cache.compiler() is None, reason="no C compiler")
+
+
+def _problem() -> ShapingProblem:
+    # a small NLP (Bezier 5/5/4 on 12 nodes: 16 iterations to 6.29 km/s) so its C code compiles in seconds
+    tr = Transfer(departure=get_body("earth"), arrival=get_body("mars"), departure_jd=2461102.0,
+                  tof_days=(500.0, 1500.0), n_rev=1, max_accel=1.5e-4, name="cache-test")
+    return ShapingProblem(tr, build_shape("bezier", (5, 5, 4), 12), SolverOptions(n_app=40))
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path))
+    monkeypatch.setenv(graph_cache.ENV_MODE, "read")
+    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    return tmp_path
+
+
+def _lib_of(p: ShapingProblem):
+    return graph_cache.cache_dir() / f"shaping-{graph_cache.graph_key(p.graph.nlp)}.so"
+
+
+def test_compiled_graph_takes_the_same_ipopt_path(cache, monkeypatch):
+    built = _problem()
+    r_built = built.solve()
+    assert graph_cache.counts["built"] >= 1
+    spec = cache / "spec.casadi"
+    graph_cache._oracle(built.graph.nlp).save(str(spec))
+    lib = graph_cache.compile_graph(spec, _lib_of(built), flags=("-O0",))
+    assert lib.exists()
+    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    loaded_before = graph_cache.counts["loaded"]
+    again = _problem()
+    assert graph_cache.counts["loaded"] == loaded_before + 1
+    r_loaded = again.solve()
+    assert r_loaded.nit == r_built.nit
+    assert r_loaded.delta_v == r_built.delta_v  # the same operations in the same order
+    assert r_loaded.success and r_built.success
+
+
+def test_off_mode_never_reads_and_a_bad_library_is_rebuilt(cache, monkeypatch):
+    p = _problem()
+    lib = _lib_of(p)
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    lib.write_bytes(b"not a shared library")
+    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    before = dict(graph_cache.counts)
+    q = _problem()  # a foreign file under the key: built as if it were not there
+    assert graph_cache.counts["built"] == before["built"] + 1
+    assert q.solve().success
+    monkeypatch.setenv(graph_cache.ENV_MODE, "off")
+    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    _problem()
+    assert graph_cache.counts["loaded"] == before["loaded"]
+
+
+def test_the_key_depends_on_the_expressions_not_the_process(cache):
+    a, b = _problem(), _problem()
+    assert graph_cache.graph_key(a.graph.nlp) == graph_cache.graph_key(b.graph.nlp)
+    other = ShapingProblem(a.transfer, build_shape("bezier", (5, 5, 5), 12), SolverOptions(n_app=40))
+    assert graph_cache.graph_key(other.graph.nlp) != graph_cache.graph_key(a.graph.nlp)
+
+
+def test_a_compile_under_way_is_not_started_twice(cache, monkeypatch):
+    p = _problem()
+    lib = _lib_of(p)
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    lib.with_suffix(".lock").touch()
+    started = []
+    monkeypatch.setattr(graph_cache.subprocess, "Popen", lambda *a, **k: started.append(a))
+    assert not graph_cache.schedule(p.graph.nlp, lib)
+    old = time.time() - 2 * graph_cache.STALE_LOCK_S  # a killed compile's lock is taken over
+    os.utime(lib.with_suffix(".lock"), (old, old))
+    assert graph_cache.schedule(p.graph.nlp, lib)
+    assert len(started) == 1
+
+
+def test_bad_mode_is_named(monkeypatch):
+    monkeypatch.setenv(graph_cache.ENV_MODE, "sometimes")
+    with pytest.raises(ValueError, match="SHAPING_GRAPH_CACHE"):
+        graph_cache.mode()
+    with pytest.raises(ValueError, match="graph cache mode"):
+        graph_cache.set_mode("always")
+
+
+def test_cache_command_lists_and_clears(cache, capsys):
+    from shaping.cli import main
+
+    d = graph_cache.cache_dir()
+    d.mkdir(parents=True)
+    (d / "shaping-0123.so").write_bytes(b"x" * 1000)
+    assert main(["cache"]) == 0
+    out = capsys.readouterr().out
+    assert str(d) in out and "shaping-0123.so" in out and "1 compiled graphs" in out
+    assert main(["cache", "--clear"]) == 0
+    assert "removed 1 files" in capsys.readouterr().out
+    assert not d.exists()
