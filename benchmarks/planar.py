@@ -149,6 +149,29 @@ def _gpm_row(case, sc, seeds):
             f"{t * 1e3:.0f} (1 run)"]
 
 
+#: The chapter-3 cases (Tables 3.1-3.3 have the boundary conditions and limits of these scenarios)
+ONOFF_CASES = ("earth-mars-planar", "leo-geo", "leo-phasing-90")
+
+
+def _onoff_row(case, seed, cff_ms: float, structure: str):
+    from shaping.onoff import OnOffOptions, solve_onoff
+
+    t0 = time.perf_counter()
+    try:
+        res = solve_onoff(seed, OnOffOptions(structure=structure))
+    except ValueError as exc:
+        return [case, f"on/off ({structure})", f"no: {exc}", "", "", "", "", ""]
+    t = time.perf_counter() - t0
+    units = seed.problem.units
+    code = "".join({1: "+", 0: "0", -1: "-"}[v] for v in res.signs)
+    how = "relaxation rounded" if structure == "relaxed" else "CFF rounded"
+    solved = "yes" if res.success else f"no: {res.message}"
+    return [case, f"on/off ({how}, then switch times), from the rich CFF",
+            f"{solved}; {len(res.signs)} intervals {code}",
+            f"{res.delta_v / 1e3:.4f}", "1.000 (on/off)", _fmt_alt(res.radius_min, units),
+            f"{res.verification.position_error_km:.3g}", f"{t * 1e3:.0f} (1 run; {t * 1e3 / cff_ms:.1f}x the CFF)"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -174,7 +197,10 @@ def main(argv=None) -> int:
             rows.append(_ip_row(case, sc, 6, args.repeats))
         if not args.no_gpm:
             rows.append(_gpm_row(case, sc, [seed, paper_cff]))
-        for r in rows[-6:]:
+        if name in ONOFF_CASES and not over:
+            for structure in ("relaxed", "cff"):
+                rows.append(_onoff_row(case, seed, float(row[7]), structure))
+        for r in rows[-8:]:
             print(" | ".join(r), flush=True)
 
     sweep = []
@@ -214,7 +240,14 @@ def main(argv=None) -> int:
         markdown_table(["Fourier terms", "limit [DU/TU^2]", "solved", "dV [km/s]", "peak |a| / limit",
                         "arrival error [km]"], sweep),
         "",
-        "On/off thrust (chapter 3) is not built yet.",
+        "On/off rows (chapter 3, Tables 3.1-3.3: the same boundary conditions and limits; `shaping.onoff`, "
+        "docs/conventions.md \"On/off thrust\"): the interval values (+T_a,max, coast, -T_a,max) from a relaxation "
+        "(thrust u T_a,max along the velocity on 16 intervals per turn of the lowest orbit, |u| <= 1, L1 delta-V, "
+        "fractional intervals split into thrust and coast) or from the CFF's T_a rounded directly, then the "
+        "switch times with the values fixed (single shooting, Runge-Kutta, the arrival as equalities, the delta-V "
+        "minimised); every interval's thrust is exactly one of the three values. Arrival error: DOP853 restarted "
+        "at every switch. Run time: structure and switch times together, against the rich CFF's median "
+        "(the dissertation: 1,000-10,000x its continuous FFS).",
     ])
     if not args.no_write:
         update_section("planar", body)

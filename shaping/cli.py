@@ -106,6 +106,15 @@ def _table(p: dict) -> str:
     if p.get("n_rev_candidates"):
         rows.append(("classes tried", ", ".join(f"{c['n_rev']}: " + (f"{c['delta_v_km_s']:.4f} km/s" if c["success"]
                                                                     else "failed") for c in p["n_rev_candidates"])))
+    if p.get("on_off"):
+        o = p["on_off"]
+        ve = o["verify"] or {}
+        rows.append(("on/off", f"{o['success']}  ({o['message']})"))
+        rows.append(("on/off delta-V", f"{fmt(o['delta_v_km_s'], '.4f')} km/s in {len(o['intervals'])} intervals, "
+                                       f"{o['iterations']} iterations, {o['solve_time_s']:.2f} s"))
+        rows.append(("on/off intervals", " ".join({1: "+", 0: "0", -1: "-"}[i["value"]] for i in o["intervals"])))
+        rows.append(("on/off arrival", f"{fmt(ve.get('position_error_km'), '.3e')} km, "
+                                       f"{fmt(ve.get('velocity_error_m_s'), '.3e')} m/s (integrated)"))
     if "reference" in p:
         ref = p["reference"]
         vals = ", ".join(f"{k} {v}" for k, v in ref.items() if k != "source")
@@ -133,15 +142,25 @@ def cmd_solve(args: argparse.Namespace) -> int:
         args.source = args.method or load_scenario(args.scenario).method
         return cmd_refine(args)
     payload, result = solve_payload(args.scenario, args.method, args.n_rev)
+    onoff = None
+    if args.on_off:
+        from .onoff import solve_onoff
+
+        onoff = solve_onoff(result)
+        payload["on_off"] = clean_json(onoff.summary())
     out = Path(args.out) if args.out else Path("out") / payload["scenario"]
     files = []
     write_json(out / "result.json", payload)
     files.append(out / "result.json")
     if _want_plots(args) and math.isfinite(result.delta_v):
-        from .plots import plot_thrust, plot_trajectory
+        from .plots import plot_onoff, plot_thrust, plot_trajectory
 
         files.append(plot_trajectory(result, out / "trajectory.png"))
         files.append(plot_thrust(result, out / "thrust.png"))
+        if onoff is not None:
+            files.append(plot_onoff(onoff, out / "onoff.png"))
+    if onoff is not None:  # the on/off result decides the exit status
+        payload = {**payload, "success": payload["on_off"]["success"]}
     return _emit(args, payload, _table, files)
 
 
@@ -304,6 +323,8 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--no-plots", action="store_true", help="write result.json only")
     ps.add_argument("--plots", action="store_true", help="write the plots with --json too")
     ps.add_argument("--refine", action="store_true", help="refine the shaped trajectory by the GPM (as `refine`)")
+    ps.add_argument("--on-off", action="store_true",
+                    help="tangential-thrust models: on/off thrust from the solution (shaping.onoff; Taheri ch. 3)")
     _refine_args(ps)
     ps.set_defaults(func=cmd_solve)
     pr = sub.add_parser("refine", help="refine a scenario by the Gauss pseudospectral method")

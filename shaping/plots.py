@@ -94,6 +94,35 @@ def plot_trajectory(result: ShapingResult, path: str | Path, title: str = "") ->
     return _finish(plt, fig, path)
 
 
+def plot_onoff(result, path: str | Path, title: str = "") -> Path:
+    """An on/off trajectory's interval structure (signed T_a: +T_a,max, 0, -T_a,max) beside the
+    continuous solution it was found from (:mod:`shaping.onoff`)."""
+    from .backend import NUMPY
+
+    plt = _pyplot()
+    cont = result.continuous
+    problem = cont.problem
+    amax = problem.transfer.max_accel
+    t = np.linspace(0.0, result.tof, 4001)
+    tu, tname = _time(result.tof)
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    st, T = cont._states(t)
+    ax.plot(t / tu, problem.dynamics.thrust_magnitude(st, T, NUMPY) * problem.units.A / amax, color="tab:purple",
+            lw=1.0, ls="--", label="continuous CFF T_a / T_a,max")
+    ax.step(t / tu, result.thrust_magnitude(t) / amax, where="post", color="k", lw=1.6, label="on/off")
+    for e in result.edges[1:-1] * problem.units.TIME / tu:
+        ax.axvline(e, color="0.8", lw=0.6, zorder=0)
+    ax.set_ylim(-1.2, 1.2)
+    ax.set_yticks([-1, 0, 1])
+    ax.set_yticklabels(["-T_a,max", "coast", "+T_a,max"])
+    ax.set_xlabel(f"time from departure [{tname}]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"{problem.transfer.name}: on/off thrust, {len(result.signs)} intervals, "
+                          f"delta-V {result.delta_v / 1e3:.4f} km/s")
+    return _finish(plt, fig, path)
+
+
 def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Path:
     """Thrust-acceleration components of the model (r, theta, z) and magnitude against time,
     a_max drawn; for tangential thrust the signed T_a of eq. (2.11) (negative: against the

@@ -106,6 +106,8 @@ def thrust_pieces(result) -> list[float]:
     """Where a result's thrust is smooth: [0, tof] for a shape, the segment edges (s) of a GPM
     result."""
     problem = result.problem
+    if hasattr(result, "switch_edges"):  # an on/off trajectory: its switches
+        return [float(e) * result.transfer.units.TIME for e in result.switch_edges()]
     if hasattr(problem, "edges"):
         return [float(e) * result.transfer.units.TIME for e in result.edges()]
     return [0.0, float(result.tof)]

@@ -59,8 +59,12 @@ class TangentialPlanar(TwoBodyPlanar):
         import numpy as np
 
         vel, accel = np.asarray(vel, float), np.asarray(accel, float)
-        v = np.linalg.norm(vel)
-        return np.sign(accel @ vel) * np.linalg.norm(accel) * vel / v
+        return np.sign(accel @ vel) * np.linalg.norm(accel) * vel / np.linalg.norm(vel)
+
+    def along_velocity(self, vel, magnitude, ops: Ops = NUMPY):
+        """A thrust of signed ``magnitude`` along the velocity (against it when negative)."""
+        v = ops.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+        return tuple(magnitude * vel[i] / v for i in range(3))
 
     def residuals(self, st, T, ops: Ops = NUMPY, mu: float = 1.0) -> tuple:
         """Eq. (2.10) at the shaped points, in canonical time."""

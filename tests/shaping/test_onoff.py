@@ -1,0 +1,75 @@
+"""On/off thrust (shaping.onoff; Taheri 2014, chapter 3): the relaxation's rounding, the
+switch-time solve on the 90-degree phasing case, and refusals."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from shaping import ShapingProblem, load_scenario
+from shaping.onoff import OnOffOptions, round_controls, solve_onoff
+
+# The continuous optimum of the 90-degree phasing (GPM, free direction, 12 x 10 LG, the case's
+# limit): 0.5007 km/s (`python benchmarks/planar.py`, docs/benchmarks.md "planar"). An on/off
+# tangential trajectory cannot do better and should not be far above it.
+GPM_PHASING_90_KM_S = 0.5007
+
+
+@pytest.fixture(scope="module")
+def phasing():
+    sc = load_scenario("leo-phasing-90")
+    cont = sc.problem().solve()
+    return cont, solve_onoff(cont)
+
+
+def test_phasing_on_off_is_exactly_on_off_and_flies(phasing):
+    cont, res = phasing
+    assert res.success, res.message
+    assert set(res.signs) <= {-1, 0, 1} and len(res.signs) >= 3
+    t = np.linspace(0.0, res.tof, 5001)
+    a = res.thrust_magnitude(t) / cont.problem.transfer.max_accel
+    assert set(np.unique(np.round(a, 12))) <= {-1.0, 0.0, 1.0}  # every interval: +T_a,max, coast or -T_a,max
+    # flown with DOP853 (restarted at every switch) it meets the target
+    assert res.verification.position_error_km < 1.0
+    assert res.verification.velocity_error_m_s < 1.0
+    assert res.radius_min > cont.problem.units.surface
+    assert GPM_PHASING_90_KM_S * 1e3 <= res.delta_v <= 1.02 * GPM_PHASING_90_KM_S * 1e3
+    assert res.delta_v < cont.delta_v  # below the continuous CFF's 0.7109 km/s
+
+
+def test_fractional_interval_inside_a_burn_becomes_a_coast():
+    edges = np.linspace(0.0, 5.0, 6)
+    signs, e = round_controls(np.array([1.0, 0.6, 1.0, 0.0, -1.0]), edges, OnOffOptions(min_arc=0.0))
+    assert signs == [1, 0, 1, 0, -1]
+    d = np.diff(e)
+    # the impulse is kept: 1 + 0.6 + 1 of thrust forward, 0.4 + 1 of coast
+    assert d[0] + d[2] == pytest.approx(2.6)
+    assert d[1] + d[3] == pytest.approx(1.4)
+    assert e[-1] == 5.0
+
+
+def test_fractional_interval_at_a_burn_end_joins_the_burn():
+    edges = np.linspace(0.0, 4.0, 5)
+    signs, e = round_controls(np.array([0.0, 0.3, 1.0, 0.0]), edges, OnOffOptions(min_arc=0.0))
+    assert signs == [0, 1, 0]
+    assert np.diff(e) == pytest.approx([1.7, 1.3, 1.0])
+
+
+def test_refusals_are_named(phasing):
+    cont, _ = phasing
+    with pytest.raises(ValueError, match="threshold"):
+        OnOffOptions(threshold=1.5)
+    with pytest.raises(ValueError, match="structure"):
+        OnOffOptions(structure="guess")
+    sc = load_scenario("earth-mars")
+    res3d = sc.problem("bezier").solve()
+    with pytest.raises(ValueError, match="no tangential thrust"):
+        solve_onoff(res3d)
+    unlimited = copy.copy(cont)
+    unlimited["problem"] = ShapingProblem(replace(cont.problem.transfer, max_accel=None), cont.problem.shape,
+                                          cont.problem.options)
+    with pytest.raises(ValueError, match="no thrust-acceleration limit"):
+        solve_onoff(unlimited)
