@@ -134,6 +134,8 @@ def _graph_cache(args: argparse.Namespace) -> None:
     from . import graph_cache
 
     graph_cache.set_mode("off" if args.no_graph_cache else "on")
+    if getattr(args, "export", None):  # a bad format is named before any work starts
+        _export_formats(args.export)
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
@@ -142,6 +144,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         args.source = args.method or load_scenario(args.scenario).method
         return cmd_refine(args)
     payload, result = solve_payload(args.scenario, args.method, args.n_rev)
+    payload["source"] = args.scenario
     onoff = None
     if args.on_off:
         from .onoff import solve_onoff
@@ -159,9 +162,71 @@ def cmd_solve(args: argparse.Namespace) -> int:
         files.append(plot_thrust(result, out / "thrust.png"))
         if onoff is not None:
             files.append(plot_onoff(onoff, out / "onoff.png"))
+    files += _exports(args, onoff if onoff is not None else result, out, "trajectory")
     if onoff is not None:  # the on/off result decides the exit status
         payload = {**payload, "success": payload["on_off"]["success"]}
     return _emit(args, payload, _table, files)
+
+
+def _exports(args: argparse.Namespace, result, out: Path, stem: str) -> list[Path]:
+    """``--export csv,oem,oem-xml``: the trajectory files (``shaping.export``) beside the JSON."""
+    if not getattr(args, "export", None):
+        return []
+    from .export import export
+
+    if not math.isfinite(float(result.tof)) or not result.success:
+        return []
+    suffix = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml"}
+    return [export(result, out / f"{stem}{suffix[f]}", f, args.export_step) for f in _export_formats(args.export)]
+
+
+def _export_formats(text: str) -> list[str]:
+    from .export import FORMATS
+
+    fmts = [f.strip().lower() for f in str(text).split(",") if f.strip()]
+    bad = [f for f in fmts if f not in FORMATS]
+    if bad or not fmts:
+        raise ConfigError(f"--export: expected a comma-separated list of {', '.join(FORMATS)}, got {text!r}")
+    return fmts
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``shaping export RESULT.json --format csv|oem|oem-xml [--step S] [--out FILE]``: the shape
+    a ``shaping solve`` wrote, rebuilt from its decision vector and scenario, as a file."""
+    import numpy as np
+
+    from .export import ExportError, export
+    from .nlp import ShapingProblem, build_shape
+    from .result import ShapingResult
+
+    fmts = _export_formats(args.format)
+    path = Path(args.result)
+    try:
+        payload = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"result: cannot read {path}: {exc}") from None
+    missing = [k for k in ("x", "method", "orders", "nodes", "n_rev") if k not in payload]
+    if missing or "source" not in payload and "scenario" not in payload:
+        raise ConfigError(f"result: {path} is not a `shaping solve` result.json "
+                          f"(missing {', '.join(missing) or 'source'})")
+    scenario = _load(payload.get("source") or payload["scenario"], int(payload["n_rev"]))
+    tr = scenario.transfer
+    shape = build_shape(payload["method"], tuple(payload["orders"]), int(payload["nodes"]),
+                        free_ends=("theta",) if tr.free_theta_f else ())
+    problem = ShapingProblem(tr, shape, scenario.shape_config(payload["method"]).options())
+    x = np.asarray(payload["x"], dtype=float)
+    if x.size != problem.n_x:
+        raise ConfigError(f"result: its decision vector has {x.size} values, the scenario's shape {problem.n_x}")
+    result = ShapingResult(x=x, problem=problem, tof=float(x[-1]) * tr.units.TIME, success=True)
+    suffix = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml"}
+    try:
+        for f in fmts:
+            target = Path(args.out) if args.out and len(fmts) == 1 else path.with_suffix(suffix[f])
+            print(f"wrote {export(result, target, f, args.step)}")
+    except ExportError as exc:
+        print(f"shaping: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def _want_plots(args: argparse.Namespace) -> bool:
@@ -250,6 +315,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
         from .plots import plot_refined
 
         files.append(plot_refined(refined, shaped, out / "refined.png"))
+    files += _exports(args, refined, out, "refined")
     return _emit(args, payload, _refine_table, files)
 
 
@@ -354,6 +420,12 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("--no-plots", action="store_true", help="write no PNGs")
     pw.add_argument("--no-progress", action="store_true", help="no progress bar")
     pw.set_defaults(func=cmd_sweep)
+    pe = sub.add_parser("export", help="write a solve's result.json as CSV or CCSDS OEM (KVN / XML)")
+    pe.add_argument("result", help="a result.json written by `shaping solve`")
+    pe.add_argument("--format", default="oem", help="csv, oem or oem-xml (comma-separated for several)")
+    pe.add_argument("--step", type=float, help="sample step in seconds (default: 2001 even samples)")
+    pe.add_argument("--out", help="output file (one format only; default: beside the JSON)")
+    pe.set_defaults(func=cmd_export)
     pc = sub.add_parser("cache", help="list (or --clear) the compiled NLP graphs kept between processes")
     pc.add_argument("--clear", action="store_true", help="remove every compiled graph")
     pc.set_defaults(func=cmd_cache)
@@ -363,6 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _refine_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--export", metavar="FORMATS",
+                   help="also write the trajectory as csv, oem and/or oem-xml (comma-separated; shaping.export)")
+    p.add_argument("--export-step", type=float, metavar="S", help="sample step of --export in seconds")
     p.add_argument("--no-graph-cache", action="store_true",
                    help="do not compile the NLP for later processes (shaping.graph_cache; $SHAPING_GRAPH_CACHE)")
     p.add_argument("--problem", choices=PROBLEMS, help="GPM problem (default: the scenario's)")

@@ -1,0 +1,206 @@
+"""Trajectories a mission tool can read: CSV of states and controls, CCSDS OEM 2.0 (KVN and XML).
+
+Any result with ``state(t)``, ``thrust(t)``, ``tof``, ``departure_jd`` and ``transfer`` exports
+(a shape, a GPM refinement, an inverse polynomial, an on/off trajectory), sampled every
+``step`` seconds from departure to arrival (the arrival always included).
+
+- **Time.** The epochs are the ephemerides' time argument, Barycentric Dynamical Time (TDB):
+  ``departure_jd`` is a TDB Julian date (the JPL approximate elements and DE421 take TDB), so
+  the files say ``TIME_SYSTEM = TDB`` and the CSV's column is ``jd_tdb``.
+- **Frames.** The project's states are heliocentric (or geocentric) ecliptic J2000. The CSV keeps
+  them (``frame = ECLIPJ2000`` in its header); the OEM is written in ``EME2000`` (mean equator
+  and equinox of J2000, which the CCSDS registry names; within 0.02 arcsec of ICRF), rotated by
+  the J2000 obliquity 84381.448 arcsec (IAU 1976, the value JPL's ecliptic frame uses).
+  Planar geocentric problems are the Earth's equatorial plane in canonical reading, written as
+  ``EME2000`` about the Earth as well. Rotating-frame (CR3BP) results are refused.
+- **OEM.** The KVN is written here (keywords of CCSDS 502.0-B-2, units km and km/s, no
+  covariance) and read back with the ``oem`` package (MIT; ``pip install ".[export]"``), which
+  also writes the XML form; a test compares both with the result's own states.
+- **Atomic files.** Every file is written to a temporary name beside it and renamed: nothing
+  writes half a file.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import numpy as np
+
+from .epochs import JD_J2000
+
+FORMATS = ("csv", "oem", "oem-xml")
+#: J2000 obliquity of the ecliptic, IAU 1976 (rad)
+OBLIQUITY_J2000 = math.radians(84381.448 / 3600.0)
+_CENTERS = {"heliocentric": "SUN", "geocentric": "EARTH"}
+
+
+class ExportError(ValueError):
+    """A result or a request that cannot be exported (named)."""
+
+
+def sample(result, step: float | None = None, points: int = 2001) -> dict:
+    """The result's states and thrust at ``step`` seconds (or ``points`` even samples) from
+    departure through arrival: ``t`` (s), ``jd_tdb``, ``state`` (n x 6, m and m/s, ecliptic
+    J2000), ``thrust`` (n x 3, m/s^2) and ``mass`` (kg, or None)."""
+    tof = float(result.tof)
+    if not math.isfinite(tof) or tof <= 0.0:
+        raise ExportError(f"export: the result has no finite time of flight ({tof}); nothing to sample")
+    if step is not None:
+        if not math.isfinite(step) or step <= 0.0:
+            raise ExportError(f"step: expected a positive number of seconds, got {step}")
+        if tof / step > 1e6:
+            raise ExportError(f"step: {step} s gives {tof / step:.3g} samples (at most 1e6)")
+        t = np.arange(0.0, tof, step)
+        t = np.append(t, tof) if t[-1] < tof else t
+    else:
+        t = np.linspace(0.0, tof, points)
+    state = np.asarray(result.state(t), dtype=float)
+    thrust = np.asarray(result.thrust(t), dtype=float)
+    mass = result.mass(t) if hasattr(result, "mass") else None
+    return {"t": t, "jd_tdb": float(result.departure_jd) + t / 86400.0, "state": state, "thrust": thrust,
+            "mass": None if mass is None else np.asarray(mass, dtype=float)}
+
+
+def ecliptic_to_eme2000(v: np.ndarray) -> np.ndarray:
+    """Rotate rows of 3-vectors from ecliptic J2000 to EME2000 (about x by the obliquity)."""
+    c, s = math.cos(OBLIQUITY_J2000), math.sin(OBLIQUITY_J2000)
+    v = np.asarray(v, dtype=float)
+    return np.column_stack([v[:, 0], c * v[:, 1] - s * v[:, 2], s * v[:, 1] + c * v[:, 2]])
+
+
+def jd_to_iso_tdb(jd: float) -> str:
+    """ISO 8601 calendar label of a TDB Julian date, to the microsecond (no zone: the scale is
+    the file's TIME_SYSTEM)."""
+    dt = datetime(2000, 1, 1, 12, tzinfo=UTC) + timedelta(microseconds=round((jd - JD_J2000) * 86400e6))
+    return dt.strftime("%Y-%m-%dT%H:%M:%S.%f")
+
+
+def _center(result) -> str:
+    units = result.transfer.units
+    name = getattr(result.transfer.dynamics, "name", "")
+    if name.startswith("cr3bp"):
+        raise ExportError(f"export: {name} results are in the rotating frame of the Earth-Moon system; OEM and CSV "
+                          "export take inertial results")
+    center = _CENTERS.get(units.name.split()[0])
+    if center is None:
+        raise ExportError(f"export: no OEM center for the {units.name!r} unit system")
+    return center
+
+
+def _atomic_write(path: Path, text: str) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_csv(result, path, step: float | None = None) -> Path:
+    """CSV: ``t_s, jd_tdb, x_m .. vz_m_s, ax_m_s2 .. az_m_s2[, mass_kg]`` (ecliptic J2000)."""
+    center = _center(result)
+    s = sample(result, step)
+    cols = ["t_s", "jd_tdb", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "ax_m_s2", "ay_m_s2", "az_m_s2"]
+    data = [s["t"], s["jd_tdb"], *s["state"].T, *s["thrust"].T]
+    if s["mass"] is not None:
+        cols.append("mass_kg")
+        data.append(s["mass"])
+    rows = np.column_stack(data)
+    head = (f"# lowthrust-shaping trajectory: {result.transfer.name}; center {center}; frame ECLIPJ2000; "
+            "time TDB; thrust acceleration in the same frame\n" + ",".join(cols) + "\n")
+    body = "\n".join(",".join(f"{v:.17g}" for v in row) for row in rows)
+    return _atomic_write(path, head + body + "\n")
+
+
+def oem_kvn(result, step: float | None = None) -> str:
+    """The CCSDS OEM 2.0 KVN text of a result (EME2000, TDB, km and km/s)."""
+    center = _center(result)
+    s = sample(result, step)
+    pos = ecliptic_to_eme2000(s["state"][:, :3]) / 1e3
+    vel = ecliptic_to_eme2000(s["state"][:, 3:]) / 1e3
+    epochs = [jd_to_iso_tdb(j) for j in s["jd_tdb"]]
+    name = result.transfer.name or "spacecraft"
+    meta = [
+        "CCSDS_OEM_VERS = 2.0",
+        f"CREATION_DATE = {datetime.now(UTC).strftime('%Y-%m-%dT%H:%M:%S')}",
+        "ORIGINATOR = lowthrust-shaping",
+        "",
+        "META_START",
+        f"OBJECT_NAME = {name}",
+        f"OBJECT_ID = {name}",
+        f"CENTER_NAME = {center}",
+        "REF_FRAME = EME2000",
+        "TIME_SYSTEM = TDB",
+        f"START_TIME = {epochs[0]}",
+        f"USEABLE_START_TIME = {epochs[0]}",
+        f"USEABLE_STOP_TIME = {epochs[-1]}",
+        f"STOP_TIME = {epochs[-1]}",
+        "INTERPOLATION = HERMITE",
+        "INTERPOLATION_DEGREE = 5",
+        "META_STOP",
+        "",
+        "COMMENT low-thrust trajectory from lowthrust-shaping (shape or refined solution), no covariance",
+    ]
+    rows = [f"{e} " + " ".join(f"{v: .16e}" for v in (*p, *v)) for e, p, v in zip(epochs, pos, vel, strict=True)]
+    return "\n".join(meta + rows) + "\n"
+
+
+def write_oem(result, path, step: float | None = None, fmt: str = "kvn") -> Path:
+    """CCSDS OEM 2.0 as KVN (``fmt="kvn"``) or XML (``"xml"``, converted by the ``oem``
+    package from the KVN, which it parses and checks first)."""
+    path = Path(path)
+    text = oem_kvn(result, step)
+    if fmt == "kvn":
+        _check_oem_text(text)
+        return _atomic_write(path, text)
+    if fmt != "xml":
+        raise ExportError(f"OEM format: expected 'kvn' or 'xml', got {fmt!r}")
+    OEM = _oem_class()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+        kvn = Path(tmp) / "in.oem"
+        kvn.write_text(text)
+        xml = Path(tmp) / "out.xml"
+        OEM.open(str(kvn)).save_as(str(xml), file_format="xml")
+        os.replace(xml, path)
+    return path
+
+
+def _oem_class():
+    try:
+        from oem import OrbitEphemerisMessage
+    except ImportError as exc:  # pragma: no cover (the test extra installs it)
+        raise ExportError('OEM export needs the oem package: pip install ".[export]"') from exc
+    return OrbitEphemerisMessage
+
+
+def _check_oem_text(text: str) -> None:
+    """Parse the KVN with the ``oem`` package when it is installed (its constraint checks)."""
+    try:
+        from oem import OrbitEphemerisMessage
+    except ImportError:
+        return
+    with tempfile.NamedTemporaryFile("w", suffix=".oem", delete=False) as fh:
+        fh.write(text)
+    try:
+        OrbitEphemerisMessage.open(fh.name)
+    finally:
+        os.unlink(fh.name)
+
+
+def export(result, path, fmt: str, step: float | None = None) -> Path:
+    """Write ``result`` to ``path`` as ``fmt`` (one of :data:`FORMATS`)."""
+    if fmt not in FORMATS:
+        raise ExportError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
+    if fmt == "csv":
+        return write_csv(result, path, step)
+    return write_oem(result, path, step, "xml" if fmt == "oem-xml" else "kvn")
