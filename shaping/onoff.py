@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 
 from .backend import CASADI, NUMPY
+from .result import OfProblem
 from .status import ipopt_options
 from .verify import VERIFY_TOL_DU, verify
 
@@ -141,7 +142,7 @@ def _merge(signs: list[int], edges: list[float], shortest: float) -> tuple[list[
 
 
 @dataclass
-class OnOffResult:
+class OnOffResult(OfProblem):
     """An on/off tangential-thrust trajectory: interval values, durations and its verification."""
 
     success: bool
@@ -156,17 +157,9 @@ class OnOffResult:
     continuous: object
     problem: object
     verification: object = None
-    states: np.ndarray = field(default=None, repr=False)  # canonical [x, y, vx, vy] at the shooting nodes
+    states: np.ndarray = field(default=None, repr=False)  # canonical [x, y, vx, vy] at the Runge-Kutta steps
     node_times: np.ndarray = field(default=None, repr=False)
-    radius_min: float = math.nan  # m, at the shooting nodes and RK steps
-
-    @property
-    def transfer(self):
-        return self.problem.transfer
-
-    @property
-    def departure_jd(self) -> float:
-        return self.problem.transfer.departure_jd
+    radius_min: float = math.nan  # m, at the Runge-Kutta steps
 
     def switch_edges(self) -> list[float]:
         """Interval edges in canonical time (the pieces :func:`shaping.verify.verify` restarts at)."""

@@ -11,7 +11,19 @@ from .constants import DAY
 from .status import TEXT as STATUS  # noqa: F401  (the one table of outcomes, re-exported)
 
 
-class ShapingResult(OptimizeResult):
+class OfProblem:
+    """The transfer and departure of a result that keeps its ``problem``."""
+
+    @property
+    def transfer(self):
+        return self.problem.transfer
+
+    @property
+    def departure_jd(self) -> float:
+        return self.problem.transfer.departure_jd
+
+
+class ShapingResult(OfProblem, OptimizeResult):
     """Outcome of :meth:`shaping.nlp.ShapingProblem.solve`.
 
     Attributes (besides ``x, success, status, message, fun, nit, nfev, maxcv``)
@@ -101,14 +113,6 @@ class ShapingResult(OptimizeResult):
     @property
     def tof_days(self) -> float:
         return self.tof / DAY
-
-    @property
-    def transfer(self):
-        return self.problem.transfer
-
-    @property
-    def departure_jd(self) -> float:
-        return self.problem.transfer.departure_jd
 
     def summary(self) -> dict:
         """A JSON-ready dict of the scalar outcome (the keys of ``shaping solve --json``)."""
