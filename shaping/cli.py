@@ -46,12 +46,27 @@ def parse_n_rev(text) -> int | str:
     return value
 
 
-def _load(scenario_name: str, n_rev: int | str | None):
-    """A scenario, with its revolutions replaced when ``n_rev`` is given (``--n-rev``)."""
+def _load(scenario_name: str, n_rev: int | str | None, ephemeris: str | None = None):
+    """A scenario, with its revolutions replaced when ``n_rev`` is given (``--n-rev``) and its
+    planets from ``ephemeris`` (``--ephemeris``)."""
+    from .config import with_ephemeris
+
     scenario = load_scenario(scenario_name)
+    if ephemeris is not None:
+        scenario = scenario.with_transfer(**_bodies(with_ephemeris(scenario.transfer, ephemeris)))
     if n_rev is None:
         return scenario
     return scenario.with_transfer(n_rev=parse_n_rev(n_rev))
+
+
+def _ephemeris_of(transfer) -> str:
+    from .de421 import DE421Body
+
+    return "de421" if any(isinstance(b, DE421Body) for b in (transfer.departure, transfer.arrival)) else "approx"
+
+
+def _bodies(transfer) -> dict:
+    return {"departure": transfer.departure, "arrival": transfer.arrival}
 
 
 def _shaping_payload(scenario, result) -> dict:
@@ -71,12 +86,13 @@ def _shaping_payload(scenario, result) -> dict:
     return clean_json(payload)
 
 
-def solve_payload(scenario_name: str, method: str | None, n_rev: int | str | None = None) -> tuple[dict, object]:
+def solve_payload(scenario_name: str, method: str | None, n_rev: int | str | None = None,
+                  ephemeris: str | None = None) -> tuple[dict, object]:
     """Solve a scenario (the revolution search with ``n_rev = "auto"``) and verify it; return
     the JSON payload and the result."""
     from .pipeline import shape
 
-    scenario = _load(scenario_name, n_rev)
+    scenario = _load(scenario_name, n_rev, ephemeris)
     result = shape(scenario, method)
     return _shaping_payload(scenario, result), result
 
@@ -143,8 +159,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.refine:
         args.source = args.method or load_scenario(args.scenario).method
         return cmd_refine(args)
-    payload, result = solve_payload(args.scenario, args.method, args.n_rev)
+    payload, result = solve_payload(args.scenario, args.method, args.n_rev, args.ephemeris)
     payload["source"] = args.scenario
+    payload["ephemeris"] = args.ephemeris or _ephemeris_of(result.transfer)
     onoff = None
     if args.on_off:
         from .onoff import solve_onoff
@@ -209,7 +226,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     if missing or "source" not in payload and "scenario" not in payload:
         raise ConfigError(f"result: {path} is not a `shaping solve` result.json "
                           f"(missing {', '.join(missing) or 'source'})")
-    scenario = _load(payload.get("source") or payload["scenario"], int(payload["n_rev"]))
+    scenario = _load(payload.get("source") or payload["scenario"], int(payload["n_rev"]), payload.get("ephemeris"))
     tr = scenario.transfer
     shape = build_shape(payload["method"], tuple(payload["orders"]), int(payload["nodes"]),
                         free_ends=("theta",) if tr.free_theta_f else ())
@@ -249,14 +266,15 @@ def _emit(args: argparse.Namespace, payload: dict, table, files) -> int:
 
 def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: int | None,
                    segments: int | None, bound: str | None = None,
-                   n_rev: int | str | None = None) -> tuple[dict, object, object]:
+                   n_rev: int | str | None = None, ephemeris: str | None = None) -> tuple[dict, object, object]:
     """Shape (unless ``source`` is naive), refine by the GPM pipeline
     (:func:`shaping.pipeline.refine`: relaxed route, homotopies, revolution classes, adaptive
     mesh), verify; return the payload, the refined result and the shape behind its start
     (None for naive)."""
     from .pipeline import refine
 
-    scenario = _load(scenario_name, n_rev).with_refine(problem=problem, nodes=nodes, segments=segments, bound=bound)
+    scenario = _load(scenario_name, n_rev, ephemeris).with_refine(problem=problem, nodes=nodes, segments=segments,
+                                                                  bound=bound)
     refined = refine(scenario, source)
     shaped = refined.get("shaped")
     payload: dict = {}
@@ -307,7 +325,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     _graph_cache(args)
     source = getattr(args, "source", None) or args.method or load_scenario(args.scenario).method
     payload, refined, shaped = refine_payload(args.scenario, source, args.problem, args.nodes, args.segments,
-                                               args.bound, args.n_rev)
+                                               args.bound, args.n_rev, args.ephemeris)
     out = Path(args.out) if args.out else Path("out") / payload["scenario"]
     write_json(out / "refine.json", payload)
     files = [out / "refine.json"]
@@ -435,6 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _refine_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ephemeris", choices=("approx", "de421"),
+                   help="planets from JPL's approximate elements or DE421 (default: the scenario's)")
     p.add_argument("--export", metavar="FORMATS",
                    help="also write the trajectory as csv, oem and/or oem-xml (comma-separated; shaping.export)")
     p.add_argument("--export-step", type=float, metavar="S", help="sample step of --export in seconds")

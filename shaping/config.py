@@ -77,7 +77,7 @@ _REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days", "bound"
                 "max_segments"}
 _TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000",
                   "tof_days", "tof_s", "tof_tu", "n_rev", "max_accel_m_s2", "max_accel_du_tu2", "model",
-                  "central_body", "theta_f"}
+                  "central_body", "theta_f", "ephemeris"}
 _GUESS_KEYS = {"guess", "guess_width", "guess_join", "guess_extreme"}
 _SHAPE_KEYS = {"method", "order", "nodes", "n_app", "limit_nodes", *_GUESS_KEYS, *METHODS}
 _METHOD_KEYS = {"order", "nodes", "n_app", "limit_nodes"}
@@ -263,6 +263,37 @@ def _circular(value: dict, key: str, units, jd0: float) -> Body:
         raise ConfigError(f"{key}.{exc}") from exc
 
 
+EPHEMERIDES = ("approx", "de421")
+
+
+def with_ephemeris(transfer, ephemeris: str):
+    """The transfer with its named planets from ``ephemeris``: ``"approx"`` (JPL's approximate
+    elements, as built) or ``"de421"`` (:class:`shaping.de421.DE421Body`, the departure planet
+    fitted at the departure epoch, the arrival planet over the time-of-flight window). Small
+    bodies (elements, states) and circular orbits are kept."""
+    from dataclasses import replace
+
+    from .ephemeris import JPLPlanet
+
+    if ephemeris not in EPHEMERIDES:
+        raise ConfigError(f"ephemeris: expected one of {', '.join(EPHEMERIDES)}, got {ephemeris!r}")
+    if ephemeris == "approx":
+        return transfer
+    from .de421 import DE421Body, EphemerisUnavailableError
+
+    jd0 = transfer.departure_jd
+    lo, hi = transfer.tof_days
+    try:
+        dep, arr = transfer.departure, transfer.arrival
+        if isinstance(dep, JPLPlanet):
+            dep = DE421Body(dep.name, (jd0, jd0))
+        if isinstance(arr, JPLPlanet):
+            arr = DE421Body(arr.name, (jd0 + lo, jd0 + hi))
+    except (EphemerisUnavailableError, ValueError) as exc:
+        raise ConfigError(f"transfer.ephemeris: {exc}") from exc
+    return replace(transfer, departure=dep, arrival=arr)
+
+
 def parse_body(value, key: str, units=None, jd0: float | None = None) -> Body:
     """A body from a config value: a name, ``{elements = {...}}``, ``{state = [...]}`` or a
     circular orbit ``{circular_km = ...}`` (in ``units``, at epoch ``jd0``)."""
@@ -424,6 +455,9 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
                             free_theta_f=theta_f == "free")
     except ValueError as exc:
         raise ConfigError(f"transfer.{exc}") from exc
+    ephemeris = _choice(tr.get("ephemeris", "approx"), EPHEMERIDES, "transfer.ephemeris", "ephemeris")
+    if ephemeris != "approx":
+        transfer = with_ephemeris(transfer, ephemeris)
 
     sh = _subtable(data, "shape", _SHAPE_KEYS, required=True)
     method = _choice(sh.get("method", "bezier"), METHODS, "shape.method", "shape method")
