@@ -7,7 +7,7 @@ time with errors that name the key.
     [transfer]
     departure = "earth"                  # a body name, {elements = {...}} or {state = [...]}
     arrival = "mars"
-    departure_jd = 2461102.0             # exactly one of departure_date / _jd / _mjd2000
+    departure_jd = 2461102.0             # one of departure_date / _jd / _mjd2000 (ESA) / _j2000_days
     tof_days = [500, 1500]               # a number: fixed; [min, max]: free
     n_rev = 1                            # whole revolutions, or "auto" (eq. (5) of Fan et al.)
     max_accel_m_s2 = 1.5e-4              # omitted: unconstrained
@@ -49,7 +49,8 @@ may give circular orbits by radius:
                                          # (guess_width, guess_join, guess_extreme: shaping.guesses)
 
 A body table: ``{elements = {a_au, e, i_deg, raan_deg, argp_deg, M_deg, epoch}}`` (``epoch``
-an ISO date, or ``epoch_jd`` / ``epoch_mjd2000``), or ``{state = [x, y, z, vx, vy, vz]}`` in m
+an ISO date, or ``epoch_jd`` / ``epoch_mjd2000`` (ESA: JD - 2451544.5) / ``epoch_j2000_days``),
+or ``{state = [x, y, z, vx, vy, vz]}`` in m
 and m/s: a fixed point, or with an epoch key the two-body orbit through that state. An optional
 ``name`` labels it. ``[reference]`` holds published values for the benchmarks.
 """
@@ -66,7 +67,7 @@ from typing import Any
 from .boundary import Transfer
 from .constants import AU
 from .ephemeris import Body, FixedState, KeplerianBody, get_body
-from .epochs import iso_to_jd, mjd2000_to_jd
+from .epochs import iso_to_jd, j2000_days_to_jd, mjd2000_to_jd
 from .families import FAMILIES, METHODS
 from .nlp import ShapingProblem, SolverOptions, build_shape
 from .refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
@@ -75,7 +76,7 @@ _TOP_KEYS = {"name", "description", "transfer", "shape", "reference", "spacecraf
 _SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
 _REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days", "bound", "mesh_tol_km", "mesh_rounds",
                 "max_segments"}
-_TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000",
+_TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000", "departure_j2000_days",
                   "tof_days", "tof_s", "tof_tu", "n_rev", "max_accel_m_s2", "max_accel_du_tu2", "model",
                   "central_body", "theta_f", "ephemeris"}
 _GUESS_KEYS = {"guess", "guess_width", "guess_join", "guess_extreme"}
@@ -85,7 +86,7 @@ _CIRCULAR_KEYS = {"name", "circular_km", "circular_au", "theta_deg", "theta_f_ra
 #: Departure epoch of problems given by circular orbits without a date (J2000.0; only phases matter).
 CIRCULAR_EPOCH_JD = 2451545.0
 _ELEMENT_KEYS = {"a_au", "e", "i_deg", "raan_deg", "argp_deg", "M_deg"}
-_EPOCH_KEYS = ("epoch", "epoch_jd", "epoch_mjd2000")
+_EPOCH_KEYS = ("epoch", "epoch_jd", "epoch_mjd2000", "epoch_j2000_days")
 
 
 class ConfigError(ValueError):
@@ -221,7 +222,10 @@ def _int(value, key: str, minimum: int) -> int:
     return value
 
 
-def _epoch(table: dict, keys: tuple[str, str, str], where: str, required: bool = True) -> float | None:
+def _epoch(table: dict, keys: tuple[str, ...], where: str, required: bool = True) -> float | None:
+    """An epoch as a JD from the one of ``keys`` given: ``*_date`` / ``epoch`` an ISO string,
+    ``*_jd`` a Julian date, ``*_mjd2000`` ESA's MJD2000 (JD - 2451544.5), ``*_j2000_days`` days
+    from J2000.0 (JD - 2451545.0)."""
     given = [k for k in keys if k in table]
     if len(given) > 1:
         raise ConfigError(f"{where}.{given[1]}: give exactly one of {', '.join(keys)}")
@@ -239,7 +243,9 @@ def _epoch(table: dict, keys: tuple[str, str, str], where: str, required: bool =
         except ValueError as exc:
             raise ConfigError(f"{where}.{key}: {exc}") from exc
     number = _number(value, f"{where}.{key}")
-    return number if key.endswith("_jd") else mjd2000_to_jd(number)
+    if key.endswith("_jd"):
+        return number
+    return j2000_days_to_jd(number) if key.endswith("_j2000_days") else mjd2000_to_jd(number)
 
 
 def _circular(value: dict, key: str, units, jd0: float) -> Body:
@@ -420,7 +426,8 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         model = replace(model, units=units)
     circular = [isinstance(tr[k], dict) and ("circular_km" in tr[k] or "circular_au" in tr[k])
                 for k in ("departure", "arrival")]
-    jd0 = _epoch(tr, ("departure_date", "departure_jd", "departure_mjd2000"), "transfer", required=not all(circular))
+    jd0 = _epoch(tr, ("departure_date", "departure_jd", "departure_mjd2000", "departure_j2000_days"), "transfer",
+                 required=not all(circular))
     jd0 = CIRCULAR_EPOCH_JD if jd0 is None else jd0
     lo, hi = _tof(tr, units)
     dep = parse_body(tr["departure"], "transfer.departure", units if central else None, jd0)

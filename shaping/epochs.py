@@ -31,13 +31,28 @@ def jd_to_iso(jd: float) -> str:
     return datetime.fromtimestamp(round(ts), tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
+#: JD of MJD2000 = 0: 2000-01-01 00:00 (ESA's and pykep's MJD2000, JD - 2451544.5)
+JD_MJD2000_ZERO = 2451544.5
+
+
 def mjd2000_to_jd(mjd2000: float) -> float:
-    """JD of an MJD2000 (days since J2000, 2000-01-01 12:00)."""
-    return float(mjd2000) + JD_J2000
+    """JD of an MJD2000 as ESA and pykep define it: days from 2000-01-01 00:00 (JD - 2451544.5).
+    Before issue 15 this project used days from J2000.0 (noon) under this name; that reading is
+    :func:`j2000_days_to_jd` (``departure_j2000_days`` in configs)."""
+    return float(mjd2000) + JD_MJD2000_ZERO
 
 
 def jd_to_mjd2000(jd: float) -> float:
-    """MJD2000 of a JD."""
+    """MJD2000 (ESA, pykep) of a JD."""
+    return float(jd) - JD_MJD2000_ZERO
+
+
+def j2000_days_to_jd(days: float) -> float:
+    """JD of days from J2000.0 (2000-01-01 12:00, JD 2451545.0)."""
+    return float(days) + JD_J2000
+
+
+def jd_to_j2000_days(jd: float) -> float:
     return float(jd) - JD_J2000
 
 

@@ -12,7 +12,7 @@ from shaping import FixedState, KeplerianBody, get_body
 from shaping.backend import CASADI
 from shaping.constants import AU, DAY, MU_SUN
 from shaping.ephemeris import JPL_TABLE1, TAHERI_TABLE_4_1, builtin_bodies
-from shaping.epochs import iso_to_jd, jd_to_iso, jd_to_mjd2000, mjd2000_to_jd
+from shaping.epochs import iso_to_jd, j2000_days_to_jd, jd_to_iso, jd_to_j2000_days, jd_to_mjd2000, mjd2000_to_jd
 from shaping.kepler import eccentric_anomaly, elements_to_state, state_to_elements
 from shaping.models import HELIOCENTRIC as _U
 
@@ -134,8 +134,12 @@ def test_ephemeris_derivative_in_time_matches_finite_differences():
 def test_epoch_conversions():
     assert iso_to_jd("2000-01-01T12:00:00") == pytest.approx(2451545.0, abs=1e-9)
     assert iso_to_jd("2020-03-21") == pytest.approx(2458929.5, abs=1e-9)
-    assert mjd2000_to_jd(0.0) == 2451545.0
-    assert jd_to_mjd2000(2461102.0) == pytest.approx(9557.0)
+    # ESA / pykep MJD2000: days from 2000-01-01 00:00 (pykep.epoch(0) is that midnight)
+    assert mjd2000_to_jd(0.0) == 2451544.5 == iso_to_jd("2000-01-01T00:00:00Z")
+    assert jd_to_mjd2000(2461102.0) == pytest.approx(9557.5)
+    # the old meaning, days from J2000.0 (noon), under its own name
+    assert j2000_days_to_jd(0.0) == 2451545.0 == iso_to_jd("2000-01-01T12:00:00Z")
+    assert jd_to_j2000_days(2461102.0) == pytest.approx(9557.0)
     assert jd_to_iso(2451545.0) == "2000-01-01T12:00:00Z"
     with pytest.raises(ValueError, match="ISO"):
         iso_to_jd("yesterday")
