@@ -59,6 +59,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -270,6 +271,8 @@ def _circular(value: dict, key: str, units, jd0: float) -> Body:
 
 
 EPHEMERIDES = ("approx", "de421")
+#: planets whose approximate elements pass 1e5 km of error against DE421 over 2020-2040 (issue 15)
+APPROX_BEYOND_1E5_KM = ("jupiter", "saturn", "uranus", "neptune", "pluto")
 
 
 def with_ephemeris(transfer, ephemeris: str):
@@ -284,6 +287,11 @@ def with_ephemeris(transfer, ephemeris: str):
     if ephemeris not in EPHEMERIDES:
         raise ConfigError(f"ephemeris: expected one of {', '.join(EPHEMERIDES)}, got {ephemeris!r}")
     if ephemeris == "approx":
+        for body in (transfer.departure, transfer.arrival):
+            if isinstance(body, JPLPlanet) and body.name in APPROX_BEYOND_1E5_KM:
+                warnings.warn(f"{body.name}: JPL's approximate elements are 1e5-1e6 km off DE421 for the planets "
+                              "beyond Mars (no correction terms for 1800-2050); use ephemeris = \"de421\"",
+                              UserWarning, stacklevel=2)
         return transfer
     from .de421 import DE421Body, EphemerisUnavailableError
 
@@ -463,8 +471,7 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     except ValueError as exc:
         raise ConfigError(f"transfer.{exc}") from exc
     ephemeris = _choice(tr.get("ephemeris", "approx"), EPHEMERIDES, "transfer.ephemeris", "ephemeris")
-    if ephemeris != "approx":
-        transfer = with_ephemeris(transfer, ephemeris)
+    transfer = with_ephemeris(transfer, ephemeris)
 
     sh = _subtable(data, "shape", _SHAPE_KEYS, required=True)
     method = _choice(sh.get("method", "bezier"), METHODS, "shape.method", "shape method")

@@ -49,3 +49,10 @@ def test_earth_mars_with_de421_within_one_percent_of_the_approximate_case(earth_
 def test_bad_ephemeris_is_named():
     with pytest.raises(ConfigError, match="ephemeris"):
         with_ephemeris(load_scenario("earth-mars").transfer, "de430")
+
+
+def test_outer_planet_with_approximate_elements_warns():
+    sc = load_scenario("earth-mars")
+    tr = sc.with_transfer(arrival=get_body("jupiter")).transfer
+    with pytest.warns(UserWarning, match="beyond Mars"):
+        with_ephemeris(tr, "approx")
