@@ -78,6 +78,11 @@ def _shaping_payload(scenario, result) -> dict:
     payload["departure_date"] = jd_to_iso(scenario.transfer.departure_jd)
     if math.isfinite(result.delta_v):
         payload["verify"] = (result.get("verification") or verify(result)).as_dict()
+        from .de421 import offsets_km
+
+        off = offsets_km(scenario.transfer, float(result.tof))
+        if off:  # the approximate elements' distance from DE421 at the two ends
+            payload["verify"]["approx_vs_de421"] = off
     else:
         payload["verify"] = {"position_error_km": None, "velocity_error_m_s": None}
     ref = scenario.reference.get(result.problem.shape.method)
@@ -119,6 +124,10 @@ def _table(p: dict) -> str:
         ("verification", f"{fmt(p['verify']['position_error_km'], '.3e')} km, "
                          f"{fmt(p['verify']['velocity_error_m_s'], '.3e')} m/s at arrival"),
     ]
+    off = (p.get("verify") or {}).get("approx_vs_de421")
+    if off:
+        rows.append(("approx vs DE421", ", ".join(f"{k.replace('_km', '')} {v:,.0f} km" for k, v in off.items())
+                     + " (the approximate elements' own error)"))
     if p.get("n_rev_candidates"):
         rows.append(("classes tried", ", ".join(f"{c['n_rev']}: " + (f"{c['delta_v_km_s']:.4f} km/s" if c["success"]
                                                                     else "failed") for c in p["n_rev_candidates"])))

@@ -155,3 +155,21 @@ def _fit_linear_elements(name: str, lo: float, hi: float) -> tuple[np.ndarray, f
     pos, _, _ = propagate_linear(p, dt)
     err = np.max(np.linalg.norm(np.asarray(pos).T - s[:, :3], axis=1)) * UNITS.L / 1e3
     return p, float(err)
+
+
+def offsets_km(transfer, tof_s: float) -> dict | None:
+    """How far the transfer's approximate-element planets are from DE421 at departure and at
+    arrival (km): the modelling error of a result solved without DE421. None when neither end
+    is a JPL planet or DE421 is not installed."""
+    from .ephemeris import JPLPlanet
+
+    out = {}
+    jd0 = transfer.departure_jd
+    for key, body, jd in (("departure", transfer.departure, jd0), ("arrival", transfer.arrival, jd0 + tof_s / DAY)):
+        if isinstance(body, JPLPlanet) and body.name in BARYCENTRES:
+            try:
+                true = heliocentric_state_si(body.name, jd)
+            except EphemerisUnavailableError:
+                return None
+            out[f"{key}_km"] = float(np.linalg.norm(body.state_si(jd)[:3] - true[:3]) / 1e3)
+    return out or None

@@ -56,3 +56,14 @@ def test_outer_planet_with_approximate_elements_warns():
     tr = sc.with_transfer(arrival=get_body("jupiter")).transfer
     with pytest.warns(UserWarning, match="beyond Mars"):
         with_ephemeris(tr, "approx")
+
+
+def test_approximate_results_report_their_distance_from_de421(earth_mars_result):
+    from shaping.de421 import offsets_km
+
+    off = offsets_km(earth_mars_result.transfer, earth_mars_result.tof)
+    # the Earth-Moon barycentre and Mars of JPL's approximate elements against DE421 (measured
+    # 11,626 km at departure, 59,429 km at arrival; issue 15 quotes 9,644 / 61,019 km against
+    # the Earth itself and its own arrival date)
+    assert 5_000 < off["departure_km"] < 20_000
+    assert 40_000 < off["arrival_km"] < 80_000
