@@ -9,19 +9,20 @@ thrust between them (a smooth Fourier series cannot jump from T_a,max to 0; in o
 thrust swung to 30-44 times the limit between the points, docs/conventions.md). So the shape is
 used for what it is good at, the structure, and the on/off trajectory is flown exactly:
 
-1. **Structure.** The continuous CFF solution (the model's own solve, limit active) gives the
-   signed tangential thrust T_a(t) of eq. (2.11) on a dense grid; each point is rounded to
-   +1, 0 or -1 (``|T_a| / T_a,max`` above ``threshold``: thrust with its sign, else coast), runs
-   of equal values are the intervals, and intervals shorter than ``min_arc`` of the flight are
-   merged into their neighbours. This is the relaxation-and-rounding of the issue, with the
-   continuous CFF as the relaxation (its T_a / T_a,max in [-1, 1] is sigma relaxed to [0, 2]).
+1. **Relaxation and rounding.** The relaxation (:func:`relaxed`): thrust ``u_k T_a,max``
+   along the velocity on equal intervals, ``|u_k| <= 1``, the L1 delta-V minimised subject to the
+   arrival state, started from the continuous CFF's T_a / T_a,max; its optimum is bang-off-bang
+   but for a few fractional intervals, which :func:`round_controls` splits into thrust and coast
+   (they hold the freedom the arrival needs). The comparison variant
+   (``OnOffOptions(structure="cff")``, :func:`structure`) rounds the continuous CFF's T_a directly.
 2. **Switch times.** With the interval values fixed, the unknowns are the interval durations:
-   a small NLP over them (their sum the time of flight; single shooting), with the
-   model's forward equations (:meth:`Dynamics.rhs`, thrust of magnitude T_a,max along or against
-   the velocity, the tangential model's :meth:`along_velocity`) integrated by CasADi's
-   fixed-step Runge-Kutta integrator, the arrival state as equalities and the delta-V
-   ``T_a,max * (total thrusting time)`` as the objective. Every interval's thrust is exactly
-   one of +T_a,max, 0, -T_a,max by construction; an interval may shrink to zero.
+   a small NLP over them (their sum the time of flight; single shooting), with the model's
+   forward equations (:meth:`Dynamics.rhs`, thrust of magnitude T_a,max along or against the
+   velocity, the tangential model's :meth:`along_velocity`) integrated by CasADi's fixed-step
+   Runge-Kutta integrator, the arrival state as equalities and the delta-V
+   ``T_a,max * (total thrusting time)`` as the objective (:func:`_switch_times`). Every
+   interval's thrust is exactly one of +T_a,max, 0, -T_a,max by construction; an interval may
+   shrink to zero and is then dropped.
 3. **Verification.** :func:`shaping.verify.verify` integrates the on/off thrust with DOP853
    (restarted at every switch) and reports the arrival miss; above ``VERIFY_TOL_DU`` the result
    is unsuccessful (status 7), as for the least-squares shapes.
