@@ -18,7 +18,8 @@ def test_solve_json_default_scenario(tmp_path, capsys):
     assert code == 0
     assert REQUIRED <= set(payload)
     assert payload["scenario"] == "earth-mars" and payload["method"] == "bezier"
-    assert set(payload["verify"]) == {"position_error_km", "velocity_error_m_s"}
+    assert set(payload["verify"]) == {"position_error_km", "velocity_error_m_s", "approx_vs_de421"}
+    assert set(payload["verify"]["approx_vs_de421"]) == {"departure_km", "arrival_km"}
     assert payload["verify"]["position_error_km"] < 10.0
     assert json.loads((tmp_path / "result.json").read_text())["delta_v_km_s"] == payload["delta_v_km_s"]
     for png in ("trajectory.png", "thrust.png"):
