@@ -399,7 +399,9 @@ def solve_onoff(continuous, options: OnOffOptions = OnOffOptions()) -> OnOffResu
         signs, edges = structure(continuous, options)
     T = sh.T
     dur, stats, nit = np.diff(edges), {"success": False, "return_status": ""}, 0
-    if len(signs) - 1 < 4:
+    if options.structure == "relaxed" and not rel.success:  # rounding an unconverged relaxation is a guess
+        stats["return_status"] = f"the relaxation did not converge in {rel.nit} iterations"
+    elif len(signs) - 1 < 4:
         stats["return_status"] = (f"{len(signs)} intervals leave {len(signs) - 1} free switch times for the 4 "
                                   "arrival conditions")
     else:
