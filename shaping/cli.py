@@ -154,11 +154,13 @@ def _table(p: dict) -> str:
 
 
 def _graph_cache(args: argparse.Namespace) -> None:
-    """The command compiles the NLPs it builds in the background for the next process
-    (``shaping.graph_cache``) unless ``--no-graph-cache``; ``$SHAPING_GRAPH_CACHE`` overrides."""
+    """Compiled NLP graphs (``shaping.graph_cache``): read when present; ``--compile-graphs``
+    also compiles the ones built here in the background for later processes (minutes of one
+    core and several GB of memory per graph, so only when asked), ``--no-graph-cache`` neither
+    reads nor compiles; ``$SHAPING_GRAPH_CACHE`` overrides both."""
     from . import graph_cache
 
-    graph_cache.set_mode("off" if args.no_graph_cache else "on")
+    graph_cache.set_mode("off" if args.no_graph_cache else ("on" if args.compile_graphs else "read"))
     if getattr(args, "export", None):  # a bad format is named before any work starts
         _export_formats(args.export)
 
@@ -388,8 +390,8 @@ def cmd_cache(args: argparse.Namespace) -> int:
         return 0
     libs = graph_cache.entries()
     print(f"{graph_cache.cache_dir()}: {len(libs)} compiled graphs, "
-          f"{sum(f.stat().st_size for f in libs) / 1e6:.1f} MB (mode {graph_cache.mode()} in the library, "
-          "on in the shaping command)")
+          f"{sum(f.stat().st_size for f in libs) / 1e6:.1f} MB (mode {graph_cache.mode()}; "
+          "`--compile-graphs` or SHAPING_GRAPH_CACHE=on compiles)")
     for f in libs:
         print(f"  {f.name}  {f.stat().st_size / 1e6:.1f} MB")
     return 0
@@ -467,8 +469,10 @@ def _refine_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--export", metavar="FORMATS",
                    help="also write the trajectory as csv, oem and/or oem-xml (comma-separated; shaping.export)")
     p.add_argument("--export-step", type=float, metavar="S", help="sample step of --export in seconds")
+    p.add_argument("--compile-graphs", action="store_true",
+                   help="compile the NLPs built here in the background so later runs load them (shaping.graph_cache)")
     p.add_argument("--no-graph-cache", action="store_true",
-                   help="do not compile the NLP for later processes (shaping.graph_cache; $SHAPING_GRAPH_CACHE)")
+                   help="neither load nor compile cached NLP graphs ($SHAPING_GRAPH_CACHE=off|read|on)")
     p.add_argument("--problem", choices=PROBLEMS, help="GPM problem (default: the scenario's)")
     p.add_argument("--nodes", type=int, help="LG points per segment (default: the scenario's)")
     p.add_argument("--segments", type=int, help="mesh segments (default: the scenario's)")

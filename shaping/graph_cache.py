@@ -9,7 +9,8 @@ depend on the transfer (it enters as parameters), so this module keeps them as c
   SHA-256 of the serialised ``(x, p) -> (f, g)`` function (the same expressions give the same
   key, in any process), loads ``<name>-<key>.so`` from the cache folder when it is there (a few
   milliseconds), and otherwise builds the solver as before.
-- With the cache mode ``on`` a miss also starts a detached background process (``shaping.graph_cache._main
+- With the cache mode ``on`` (``shaping solve|refine --compile-graphs`` or
+  ``SHAPING_GRAPH_CACHE=on``) a miss also starts a detached background process (``shaping.graph_cache._main
   compile ...``) that rebuilds the solver from the serialised function,
   writes its C code (``generate_dependencies``), compiles it with the system C compiler at
   :data:`COMPILE_FLAGS` and moves the library into place atomically. The process that asked
@@ -22,10 +23,13 @@ Where it lives: ``$SHAPING_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/lowthrust-
 default ``~/.cache/lowthrust-shaping``), in a subfolder per CasADi version. ``shaping cache``
 lists it, ``shaping cache --clear`` empties it (or delete the folder).
 
-Modes (``$SHAPING_GRAPH_CACHE``, which overrides :func:`set_mode`): ``off`` (build every time),
-``read`` (load compiled graphs, never compile: the library's default) and ``on`` (load, and
-compile a miss in the background: the ``shaping`` command's default, ``--no-graph-cache`` turns
-it off). Without a C compiler ``on`` behaves as ``read``.
+Modes (``$SHAPING_GRAPH_CACHE``, which overrides :func:`set_mode`): ``off`` (build every time,
+``--no-graph-cache``), ``read`` (load compiled graphs, never compile: the default of the library
+and of the command) and ``on`` (load, and compile a miss in the background: ``--compile-graphs``).
+Compiling is opt-in because one compile takes minutes of a core and several GB of memory (the
+GPM's graphs of a refinement with many segments: 6-18 minutes each, and the test suite's
+commands would otherwise leave compiles running after it). Without a C compiler ``on`` behaves
+as ``read``.
 """
 
 from __future__ import annotations
