@@ -204,7 +204,7 @@ def _exports(args: argparse.Namespace, result, out: Path, stem: str) -> list[Pat
 
     if not math.isfinite(float(result.tof)) or not result.success:
         return []
-    suffix = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml"}
+    suffix = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml", "spk": ".bsp"}
     return [export(result, out / f"{stem}{suffix[f]}", f, args.export_step) for f in _export_formats(args.export)]
 
 
@@ -246,7 +246,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     if x.size != problem.n_x:
         raise ConfigError(f"result: its decision vector has {x.size} values, the scenario's shape {problem.n_x}")
     result = ShapingResult(x=x, problem=problem, tof=float(x[-1]) * tr.units.TIME, success=True)
-    suffix = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml"}
+    suffix = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml", "spk": ".bsp"}
     try:
         for f in fmts:
             target = Path(args.out) if args.out and len(fmts) == 1 else path.with_suffix(suffix[f])
@@ -451,7 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
     pw.set_defaults(func=cmd_sweep)
     pe = sub.add_parser("export", help="write a solve's result.json as CSV or CCSDS OEM (KVN / XML)")
     pe.add_argument("result", help="a result.json written by `shaping solve`")
-    pe.add_argument("--format", default="oem", help="csv, oem or oem-xml (comma-separated for several)")
+    pe.add_argument("--format", default="oem", help="csv, oem, oem-xml or spk (comma-separated for several)")
     pe.add_argument("--step", type=float, help="sample step in seconds (default: 2001 even samples)")
     pe.add_argument("--out", help="output file (one format only; default: beside the JSON)")
     pe.set_defaults(func=cmd_export)
@@ -467,7 +467,7 @@ def _refine_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ephemeris", choices=("approx", "de421"),
                    help="planets from JPL's approximate elements or DE421 (default: the scenario's)")
     p.add_argument("--export", metavar="FORMATS",
-                   help="also write the trajectory as csv, oem and/or oem-xml (comma-separated; shaping.export)")
+                   help="also write the trajectory as csv, oem, oem-xml and/or spk (comma-separated; shaping.export)")
     p.add_argument("--export-step", type=float, metavar="S", help="sample step of --export in seconds")
     p.add_argument("--compile-graphs", action="store_true",
                    help="compile the NLPs built here in the background so later runs load them (shaping.graph_cache)")

@@ -16,6 +16,8 @@ Any result with ``state(t)``, ``thrust(t)``, ``tof``, ``departure_jd`` and ``tra
 - **OEM.** The KVN is written here (keywords of CCSDS 502.0-B-2, units km and km/s, no
   covariance) and read back with the ``oem`` package (MIT; ``pip install ".[export]"``), which
   also writes the XML form; a test compares both with the result's own states.
+- **SPK.** SPICE type 13 (Hermite) with spiceypy, object -999 about the Sun (10) or the Earth
+  (399), frame ``ECLIPJ2000``, read back with spiceypy's ``spkgeo`` in the tests.
 - **Atomic files.** Every file is written to a temporary name beside it and renamed: nothing
   writes half a file.
 """
@@ -32,7 +34,10 @@ import numpy as np
 
 from .epochs import JD_J2000
 
-FORMATS = ("csv", "oem", "oem-xml")
+FORMATS = ("csv", "oem", "oem-xml", "spk")
+#: SPICE ids of the exported object (a spacecraft id) and of the centres
+SPK_OBJECT_ID = -999
+_SPK_CENTERS = {"SUN": 10, "EARTH": 399}
 #: J2000 obliquity of the ecliptic, IAU 1976 (rad)
 OBLIQUITY_J2000 = math.radians(84381.448 / 3600.0)
 _CENTERS = {"heliocentric": "SUN", "geocentric": "EARTH"}
@@ -197,10 +202,40 @@ def _check_oem_text(text: str) -> None:
         os.unlink(fh.name)
 
 
+def write_spk(result, path, step: float | None = None, degree: int = 7) -> Path:
+    """SPICE SPK type 13 (Hermite, unequal steps) with spiceypy: object ``SPK_OBJECT_ID``
+    about the Sun (10) or the Earth (399) in ``ECLIPJ2000`` (SPICE's own ecliptic J2000, so no
+    rotation), epochs in TDB seconds past J2000 (SPICE's ET)."""
+    try:
+        import spiceypy as sp
+    except ImportError as exc:  # pragma: no cover
+        raise ExportError('SPK export needs spiceypy: pip install ".[export]"') from exc
+    center = _SPK_CENTERS[_center(result)]
+    s = sample(result, step)
+    if s["t"].size < degree + 1:
+        raise ExportError(f"step: {s['t'].size} samples are too few for a degree-{degree} SPK (give a smaller step)")
+    et = (float(result.departure_jd) - JD_J2000) * 86400.0 + s["t"]
+    states = s["state"] / 1e3  # km, km/s
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.unlink(missing_ok=True)
+    handle = sp.spkopn(str(tmp), "lowthrust-shaping", 0)
+    try:
+        sp.spkw13(handle, SPK_OBJECT_ID, center, "ECLIPJ2000", float(et[0]), float(et[-1]),
+                  (result.transfer.name or "trajectory")[:40], degree, int(et.size), states.tolist(), et.tolist())
+    finally:
+        sp.spkcls(handle)
+    os.replace(tmp, path)
+    return path
+
+
 def export(result, path, fmt: str, step: float | None = None) -> Path:
     """Write ``result`` to ``path`` as ``fmt`` (one of :data:`FORMATS`)."""
     if fmt not in FORMATS:
         raise ExportError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
     if fmt == "csv":
         return write_csv(result, path, step)
+    if fmt == "spk":
+        return write_spk(result, path, step)
     return write_oem(result, path, step, "xml" if fmt == "oem-xml" else "kvn")

@@ -85,3 +85,21 @@ def test_shaping_export_rebuilds_a_result_json(tmp_path, capsys):
     bad.write_text("{}")
     assert main(["export", str(bad)]) == 2
     assert "not a `shaping solve` result.json" in capsys.readouterr().err
+
+
+def test_spk_reads_back_with_spiceypy(earth_mars_result, tmp_path):
+    import spiceypy as sp
+
+    from shaping.export import SPK_OBJECT_ID
+
+    path = export(earth_mars_result, tmp_path / "t.bsp", "spk", step=86400.0)
+    et0 = (earth_mars_result.departure_jd - 2451545.0) * 86400.0
+    t = np.array([0.0, 1.2345678e7, 3.3e7, earth_mars_result.tof])
+    sp.furnsh(str(path))
+    try:
+        got = np.array([sp.spkgeo(SPK_OBJECT_ID, et0 + ti, "ECLIPJ2000", 10)[0] for ti in t])
+    finally:
+        sp.unload(str(path))
+    want = earth_mars_result.state(t)
+    assert np.max(np.linalg.norm(got[:, :3] * 1e3 - want[:, :3], axis=1)) < 1.0  # m, between the samples too
+    assert np.max(np.linalg.norm(got[:, 3:] * 1e3 - want[:, 3:], axis=1)) < 1e-3  # m/s
