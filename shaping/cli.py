@@ -200,12 +200,11 @@ def _exports(args: argparse.Namespace, result, out: Path, stem: str) -> list[Pat
     """``--export csv,oem,oem-xml``: the trajectory files (``shaping.export``) beside the JSON."""
     if not getattr(args, "export", None):
         return []
-    from .export import export
+    from .export import SUFFIXES, export
 
     if not math.isfinite(float(result.tof)) or not result.success:
         return []
-    suffix = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml", "spk": ".bsp"}
-    return [export(result, out / f"{stem}{suffix[f]}", f, args.export_step) for f in _export_formats(args.export)]
+    return [export(result, out / f"{stem}{SUFFIXES[f]}", f, args.export_step) for f in _export_formats(args.export)]
 
 
 def _export_formats(text: str) -> list[str]:
@@ -223,7 +222,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     a ``shaping solve`` wrote, rebuilt from its decision vector and scenario, as a file."""
     import numpy as np
 
-    from .export import ExportError, export
+    from .export import SUFFIXES, ExportError, export
     from .nlp import ShapingProblem, build_shape
     from .result import ShapingResult
 
@@ -246,10 +245,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     if x.size != problem.n_x:
         raise ConfigError(f"result: its decision vector has {x.size} values, the scenario's shape {problem.n_x}")
     result = ShapingResult(x=x, problem=problem, tof=float(x[-1]) * tr.units.TIME, success=True)
-    suffix = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml", "spk": ".bsp"}
     try:
         for f in fmts:
-            target = Path(args.out) if args.out and len(fmts) == 1 else path.with_suffix(suffix[f])
+            target = Path(args.out) if args.out and len(fmts) == 1 else path.with_suffix(SUFFIXES[f])
             print(f"wrote {export(result, target, f, args.step)}")
     except ExportError as exc:
         print(f"shaping: error: {exc}", file=sys.stderr)

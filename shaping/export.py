@@ -35,6 +35,8 @@ import numpy as np
 from .epochs import JD_J2000
 
 FORMATS = ("csv", "oem", "oem-xml", "spk")
+#: file name endings of the formats
+SUFFIXES = {"csv": ".csv", "oem": ".oem", "oem-xml": ".oem.xml", "spk": ".bsp"}
 #: SPICE ids of the exported object (a spacecraft id) and of the centres
 SPK_OBJECT_ID = -999
 _SPK_CENTERS = {"SUN": 10, "EARTH": 399}

@@ -42,8 +42,6 @@ from .result import OfProblem
 from .status import ipopt_options
 from .verify import VERIFY_TOL_DU, verify
 
-SIGNS = (1, 0, -1)
-
 
 @dataclass(frozen=True)
 class OnOffOptions:
@@ -221,9 +219,6 @@ class Relaxed:
     success: bool
     states: np.ndarray
     times: np.ndarray
-
-    def states_at(self, t) -> np.ndarray:
-        return np.column_stack([np.interp(t, self.times, self.states[:, i]) for i in range(4)])
 
 
 class _Shooting:
