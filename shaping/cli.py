@@ -204,7 +204,12 @@ def _exports(args: argparse.Namespace, result, out: Path, stem: str) -> list[Pat
 
     if not math.isfinite(float(result.tof)) or not result.success:
         return []
-    return [export(result, out / f"{stem}{SUFFIXES[f]}", f, args.export_step) for f in _export_formats(args.export)]
+    from .export import ExportError
+
+    try:
+        return [export(result, out / f"{stem}{SUFFIXES[f]}", f, args.export_step) for f in _export_formats(args.export)]
+    except ExportError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _export_formats(text: str) -> list[str]:

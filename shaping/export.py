@@ -233,9 +233,17 @@ def write_spk(result, path, step: float | None = None, degree: int = 7) -> Path:
 
 
 def export(result, path, fmt: str, step: float | None = None) -> Path:
-    """Write ``result`` to ``path`` as ``fmt`` (one of :data:`FORMATS`)."""
+    """Write ``result`` to ``path`` as ``fmt`` (one of :data:`FORMATS`); a path that cannot be
+    written is an :class:`ExportError` naming it."""
     if fmt not in FORMATS:
         raise ExportError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
+    try:
+        return _export(result, Path(path), fmt, step)
+    except OSError as exc:
+        raise ExportError(f"out: cannot write {path}: {exc.strerror or exc}") from exc
+
+
+def _export(result, path: Path, fmt: str, step: float | None) -> Path:
     if fmt == "csv":
         return write_csv(result, path, step)
     if fmt == "spk":

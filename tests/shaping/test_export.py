@@ -103,3 +103,10 @@ def test_spk_reads_back_with_spiceypy(earth_mars_result, tmp_path):
     want = earth_mars_result.state(t)
     assert np.max(np.linalg.norm(got[:, :3] * 1e3 - want[:, :3], axis=1)) < 1.0  # m, between the samples too
     assert np.max(np.linalg.norm(got[:, 3:] * 1e3 - want[:, 3:], axis=1)) < 1e-3  # m/s
+
+
+def test_unwritable_path_is_named(earth_mars_result, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    with pytest.raises(ExportError, match="cannot write .*a-file"):
+        export(earth_mars_result, blocker / "t.csv", "csv")
