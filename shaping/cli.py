@@ -200,12 +200,10 @@ def _exports(args: argparse.Namespace, result, out: Path, stem: str) -> list[Pat
     """``--export csv,oem,oem-xml``: the trajectory files (``shaping.export``) beside the JSON."""
     if not getattr(args, "export", None):
         return []
-    from .export import SUFFIXES, export
+    from .export import SUFFIXES, ExportError, export
 
     if not math.isfinite(float(result.tof)) or not result.success:
         return []
-    from .export import ExportError
-
     try:
         return [export(result, out / f"{stem}{SUFFIXES[f]}", f, args.export_step) for f in _export_formats(args.export)]
     except ExportError as exc:
