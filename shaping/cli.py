@@ -78,11 +78,14 @@ def _shaping_payload(scenario, result) -> dict:
     payload["departure_date"] = jd_to_iso(scenario.transfer.departure_jd)
     if math.isfinite(result.delta_v):
         payload["verify"] = (result.get("verification") or verify(result)).as_dict()
-        from .de421 import offsets_km
+        from .de421 import endpoints_km, offsets_km
 
         off = offsets_km(scenario.transfer, float(result.tof))
         if off:  # the approximate elements' distance from DE421 at the two ends
             payload["verify"]["approx_vs_de421"] = off
+        ends = endpoints_km(result)
+        if ends:  # solved on DE421: the shape's ends against DE421's states
+            payload["verify"]["de421_endpoints"] = ends
     else:
         payload["verify"] = {"position_error_km": None, "velocity_error_m_s": None}
     ref = scenario.reference.get(result.problem.shape.method)
@@ -128,6 +131,10 @@ def _table(p: dict) -> str:
     if off:
         rows.append(("approx vs DE421", ", ".join(f"{k.replace('_km', '')} {v:,.0f} km" for k, v in off.items())
                      + " (the approximate elements' own error)"))
+    ends = (p.get("verify") or {}).get("de421_endpoints")
+    if ends:
+        rows.append(("ends vs DE421", ", ".join(f"{k} {ends[k + '_km']:.3f} km" for k in ("departure", "arrival")
+                                                 if k + "_km" in ends)))
     if p.get("n_rev_candidates"):
         rows.append(("classes tried", ", ".join(f"{c['n_rev']}: " + (f"{c['delta_v_km_s']:.4f} km/s" if c["success"]
                                                                     else "failed") for c in p["n_rev_candidates"])))
@@ -297,6 +304,12 @@ def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: 
     payload["from"] = source
     v = refined.get("verification")
     payload["verify"] = v.as_dict() if v is not None else {"position_error_km": None, "velocity_error_m_s": None}
+    if v is not None:
+        from .de421 import endpoints_km
+
+        ends = endpoints_km(refined)
+        if ends:  # refined on DE421: the trajectory's ends against DE421's states
+            payload["verify"]["de421_endpoints"] = ends
     ref = (scenario.reference.get("gpm" if scenario.refine.problem == "min-dv" else "gpops")
            or scenario.reference.get("gpm") or scenario.reference.get("indirect"))
     if ref:
@@ -320,6 +333,10 @@ def _refine_table(p: dict) -> str:
     pv = p["verify"]
     rows.append(("verification", fmt(g and g["verify"]["position_error_km"], ".2e") + " km" if g else "",
                  f"{fmt(pv['position_error_km'], '.2e')} km, {fmt(pv['velocity_error_m_s'], '.2e')} m/s"))
+    ends = pv.get("de421_endpoints")
+    if ends:
+        rows.append(("ends vs DE421", "", ", ".join(f"{k} {ends[k + '_km']:.3f} km" for k in ("departure", "arrival")
+                                                     if k + "_km" in ends)))
     rows.append(("route", "", p.get("route", "")))
     rows.append(("mesh", "", f"{p['segments']} segments x {p['nodes']} LG points"))
     if p.get("refine_candidates"):

@@ -38,6 +38,11 @@ BARYCENTRES = {"mercury": 1, "venus": 2, "earth": 3, "mars": 4, "jupiter": 5, "s
 FIT_SAMPLES = 120
 #: days added to both ends of the window the elements are fitted over
 FIT_MARGIN_DAYS = 10.0
+#: a local model (:meth:`DE421Body.recentred`) is kept while the arrival epoch stays this close
+#: to its centre (days): its position error there is below 0.05 km for Mars
+RECENTRE_TOL_DAYS = 0.25
+#: half-step (days) of the central difference giving the local model's element rates
+RATE_STEP_DAYS = 0.25
 _OBLIQUITY = math.radians(84381.448 / 3600.0)
 
 
@@ -83,10 +88,11 @@ def heliocentric_state_si(name: str, jd) -> np.ndarray:
 @dataclass(frozen=True, repr=False)
 class DE421Body(Body):
     """A planet from DE421, with linear elements fitted over ``window`` (TDB Julian dates) for
-    the NLP."""
+    the NLP, or, with ``centre``, the local model about that epoch (:meth:`recentred`)."""
 
     name: str
     window: tuple[float, float]
+    centre: float | None = None
     _fit: np.ndarray = field(init=False, repr=False, compare=False)
     fit_error_km: float = field(init=False, compare=False)
 
@@ -96,14 +102,35 @@ class DE421Body(Body):
             raise ValueError(f"ephemeris window: expected two increasing dates, got {self.window}")
         if self.name not in BARYCENTRES:
             raise ValueError(f"body: DE421 has no {self.name!r} (known: {', '.join(BARYCENTRES)})")
-        params, err = _fit_linear_elements(self.name, lo - FIT_MARGIN_DAYS, hi + FIT_MARGIN_DAYS)
+        if self.centre is None:
+            params, err = _fit_linear_elements(self.name, lo - FIT_MARGIN_DAYS, hi + FIT_MARGIN_DAYS)
+        else:
+            c = float(self.centre)
+            if not math.isfinite(c):
+                raise ValueError(f"ephemeris centre: expected a finite date, got {self.centre!r}")
+            object.__setattr__(self, "centre", c)
+            params, err = _local_elements(self.name, c)
         object.__setattr__(self, "window", (lo, hi))
         object.__setattr__(self, "_fit", params)
         object.__setattr__(self, "fit_error_km", err)
 
     @property
     def ref_jd(self) -> float:
-        return self.window[0] - FIT_MARGIN_DAYS
+        return self.window[0] - FIT_MARGIN_DAYS if self.centre is None else self.centre
+
+    def recentred(self, jd: float) -> DE421Body | None:
+        """The local model about ``jd`` (osculating elements of DE421 there, rates by a central
+        difference), or None when this body already is one within ``RECENTRE_TOL_DAYS`` of
+        ``jd``."""
+        if self.centre is not None and abs(float(jd) - self.centre) <= RECENTRE_TOL_DAYS:
+            return None
+        return DE421Body(self.name, self.window, centre=float(jd))
+
+    def model_error_km(self, jd: float) -> float:
+        """Distance (km) between the NLP's model of the body and DE421 at ``jd``."""
+        pos, _ = super().state(float(jd))
+        return float(np.linalg.norm(np.asarray(pos, float) * self.units.L - heliocentric_state_si(self.name, jd)[:3])
+                     / 1e3)
 
     def linear_elements(self, jd0: float) -> np.ndarray:
         dt = (float(jd0) - self.ref_jd) * DAY / UNITS.TIME
@@ -155,6 +182,42 @@ def _fit_linear_elements(name: str, lo: float, hi: float) -> tuple[np.ndarray, f
     pos, _, _ = propagate_linear(p, dt)
     err = np.max(np.linalg.norm(np.asarray(pos).T - s[:, :3], axis=1)) * UNITS.L / 1e3
     return p, float(err)
+
+
+def _local_elements(name: str, jd: float) -> tuple[np.ndarray, float]:
+    """:func:`propagate_linear` parameters referred to ``jd``: DE421's osculating elements there
+    and their rates by a central difference of ``RATE_STEP_DAYS``; with the largest position error
+    (km) at ``jd`` +- ``RECENTRE_TOL_DAYS``."""
+    scale = np.array([UNITS.L] * 3 + [UNITS.V] * 3)
+    h = RATE_STEP_DAYS
+    s = heliocentric_state_si(name, np.array([jd - h, jd, jd + h])) / scale
+    els = np.array([state_to_elements(row[:3], row[3:]) for row in s])
+    for k in (3, 4, 5):
+        els[:, k] = np.unwrap(els[:, k])
+    p = np.empty(12)
+    p[0::2] = els[1]
+    p[1::2] = (els[2] - els[0]) / (2.0 * h * DAY / UNITS.TIME)
+    tol = RECENTRE_TOL_DAYS
+    pos, _, _ = propagate_linear(p, np.array([-tol, tol]) * DAY / UNITS.TIME)
+    true = heliocentric_state_si(name, np.array([jd - tol, jd + tol]))[:, :3] / UNITS.L
+    err = np.max(np.linalg.norm(np.asarray(pos).T - true, axis=1)) * UNITS.L / 1e3
+    return p, float(err)
+
+
+def endpoints_km(result) -> dict | None:
+    """How far a result's end states are from DE421's states of its DE421 bodies (km, and m/s
+    for the velocity): the NLP's ephemeris error at the solved epochs. None without DE421
+    bodies."""
+    tr = result.transfer
+    out = {}
+    states = result.state(np.array([0.0, float(result.tof)]))
+    jd0 = float(result.departure_jd)  # a refined result's departure may move
+    for k, (key, body) in enumerate((("departure", tr.departure), ("arrival", tr.arrival))):
+        if isinstance(body, DE421Body):
+            d = states[k] - heliocentric_state_si(body.name, jd0 + (0.0 if k == 0 else result.tof / DAY))
+            out[f"{key}_km"] = float(np.linalg.norm(d[:3]) / 1e3)
+            out[f"{key}_velocity_m_s"] = float(np.linalg.norm(d[3:]))
+    return out or None
 
 
 def offsets_km(transfer, tof_s: float) -> dict | None:

@@ -49,6 +49,10 @@ RESOLUTION_TOL = 0.02
 #: check runs only when the first start fails; :meth:`ShapingProblem.solve`).
 PRECHECK_RATIO = 1000.0
 
+#: Most re-solves on an arrival body's local model (:meth:`ShapingProblem._recentre`; DE421
+#: needs one or two).
+RECENTRE_MAX = 4
+
 
 @dataclass(frozen=True)
 class SolverOptions:
@@ -385,7 +389,12 @@ class ShapingProblem:
         (fractions of the time-of-flight range) and each is solved with T free; the best
         converged feasible point wins. ``SolverOptions.tof_starts`` adds such starts always.
         Everything is deterministic: the same problem gives the same answer run after run.
+        An arrival body with a local model (DE421) is then put on its true state at the solved
+        epoch (:meth:`_recentre`).
         """
+        return self._recentre(self._solve(x0))
+
+    def _solve(self, x0=None) -> ShapingResult:
         if x0 is not None:
             x0 = np.asarray(x0, dtype=float)
             if x0.shape != (self.n_x,):
@@ -442,6 +451,36 @@ class ShapingProblem:
             run(self.cubic_guess(lo + f * (hi - lo)))
         res = self._result(runs, totals["time"], totals["iter"], totals["eval"], free)
         res["n_solves"] = totals["solves"]  # IPOPT runs, the limit check's included
+        return res
+
+    def _recentre(self, res: ShapingResult) -> ShapingResult:
+        """Solve again, from ``res``, on the arrival body's local model about the solved arrival
+        epoch when the body offers one (:meth:`shaping.de421.DE421Body.recentred`: the NLP's
+        arrival is then DE421's state, not the window fit's), until the epoch stays within the
+        model's tolerance; at most ``RECENTRE_MAX`` times. The result counts every solve's
+        iterations and time; a re-solve that fails keeps ``res`` and says so."""
+        problem = self
+        for _ in range(RECENTRE_MAX):
+            recentred = getattr(problem.transfer.arrival, "recentred", None)
+            if recentred is None or not res.success:
+                return res
+            body = recentred(problem.transfer.departure_jd + res.tof / DAY)
+            if body is None:
+                return res
+            t0 = time.perf_counter()
+            problem = ShapingProblem(replace(problem.transfer, arrival=body), self.shape, self.options,
+                                     tof_ref=self.boundary.tof_ref)
+            new = problem._solve(res.x)
+            setup = time.perf_counter() - t0 - new.solve_time
+            if not new.success:
+                res["message"] += (f"; the re-solve on DE421's state at the arrival epoch failed ({new.message}): "
+                                   "the arrival is the window fit's")
+                return res
+            for key in ("nit", "nfev", "n_solves"):
+                new[key] = new[key] + res[key]
+            new["solve_time"] += res.solve_time
+            new["setup_time"] = res.setup_time + setup
+            res = new
         return res
 
     def residual_max(self, x) -> float:

@@ -182,6 +182,7 @@ def adapt_mesh(result: RefineResult) -> RefineResult:
         if nxt.status not in (0, 1):
             history.append(_mesh_row(nxt))
             break
+        nxt = nxt.problem.recentre(nxt)
         GPMProblem.check(nxt)
         history.append(_mesh_row(nxt))
         current = nxt
@@ -240,6 +241,7 @@ def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
                 shaped = by_class[k] = sc.problem(source).solve()
         guess, route, used = _start(gpm, shaped)
         result = solve_with_homotopy(gpm, guess, route, used)
+        result = result.problem.recentre(result)  # DE421 bodies: onto their states at the solved epochs
         result["route"] = " + ".join(route)
         result["shaped"] = used if used is not None else shaped
         if result.status in (0, 1):

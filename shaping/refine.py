@@ -86,6 +86,8 @@ def _cyl_si(u) -> np.ndarray:
 #: Largest arrival position error (AU) of the forward integration of the interpolated control
 #: for a converged transcription to count as a trajectory (1e-3 AU = 1.5e5 km).
 VERIFY_TOL_AU = VERIFY_TOL_DU  # (the name predates the geocentric units)
+#: Most re-solves on the bodies' local models (:meth:`GPMProblem._recentre`)
+RECENTRE_MAX = 4
 
 
 @dataclass(frozen=True)
@@ -852,7 +854,7 @@ class GPMProblem:
         return TWO_PI * round((th_end - base) / TWO_PI)
 
     def solve(self, guess, limit_scale: float = 1.0, fix_tof_first: bool | None = None,
-              check: bool = True) -> RefineResult:
+              check: bool = True, recentre: bool = True) -> RefineResult:
         """Solve from a guess (:meth:`guess_from_shaping`, :meth:`naive_guess`,
         :meth:`guess_from_cartesian`: a :class:`Guess`, or a mapping with its fields). The
         refinement flies the guess's revolution class.
@@ -860,7 +862,9 @@ class GPMProblem:
         ``limit_scale`` multiplies the control bound (a homotopy step: the scaling, the graph
         and the reported ratio stay those of the real limit); ``fix_tof_first`` overrides
         :attr:`RefineOptions.fixed_tof_first`; ``check=False`` skips the forward-integration
-        verification (intermediate homotopy and mesh steps)."""
+        verification (intermediate homotopy and mesh steps). A verified solve with the real
+        limit whose bodies offer a local model (DE421) is then put on their true states at the
+        solved epochs (:meth:`recentre`; ``recentre=False`` skips it)."""
         if not (isinstance(limit_scale, int | float) and math.isfinite(limit_scale) and limit_scale > 0):
             raise ValueError(f"limit_scale: must be a finite number > 0, got {limit_scale!r}")
         t_start = time.perf_counter()
@@ -904,8 +908,42 @@ class GPMProblem:
         stats = {**stats, "iter_count": nit}
         dt = time.perf_counter() - t0
         res = self._result(wopt, stats, dt, setup, guess.kind, err)
+        if res.success and check and recentre and limit_scale == 1.0:
+            res = self.recentre(res)
         if res.success and check:
             self.check(res)
+        return res
+
+    def recentre(self, res: RefineResult) -> RefineResult:
+        """Solve again, from ``res``, with each body that offers a local model about its solved
+        epoch (:meth:`shaping.de421.DE421Body.recentred`) replaced by it, until the epochs stay
+        within the models' tolerance; at most ``RECENTRE_MAX`` times (as
+        :meth:`shaping.nlp.ShapingProblem._recentre`). Iterations and times add up; a re-solve
+        that fails keeps ``res`` and says so."""
+        problem = self
+        for _ in range(RECENTRE_MAX):
+            tr = problem.transfer
+            ends = {}
+            for key, jd in (("departure", res.departure_jd), ("arrival", res.departure_jd + res.tof / DAY)):
+                recentred = getattr(getattr(tr, key), "recentred", None)
+                body = recentred(jd) if recentred is not None else None
+                if body is not None:
+                    ends[key] = body
+            if not ends:
+                return res
+            nxt = GPMProblem(replace(tr, **ends), problem.options, problem.spacecraft,
+                             breaks=None if problem.phases is not None else problem.breaks, phases=problem.phases)
+            guess = Guess(res.T, tuple(res.X), tuple(res.U), res.guess_kind,
+                          None if res.durations is None else tuple(res.durations))
+            new = nxt.solve(guess, fix_tof_first=False, check=False, recentre=False)
+            if not new.success:
+                res["message"] += (f"; the re-solve on DE421's states at the solved epochs failed ({new.message}): "
+                                   "the ends are the window fit's")
+                return res
+            new["nit"] += res.nit
+            new["solve_time"] += res.solve_time
+            new["setup_time"] += res.setup_time
+            res, problem = new, nxt
         return res
 
     @staticmethod

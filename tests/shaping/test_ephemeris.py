@@ -132,17 +132,40 @@ def test_ephemeris_derivative_in_time_matches_finite_differences():
 
 
 def test_epoch_conversions():
-    assert iso_to_jd("2000-01-01T12:00:00") == pytest.approx(2451545.0, abs=1e-9)
-    assert iso_to_jd("2020-03-21") == pytest.approx(2458929.5, abs=1e-9)
+    # TDB calendar strings are the JD itself (no time scale conversion)
+    assert iso_to_jd("2000-01-01T12:00:00 TDB") == 2451545.0
+    assert iso_to_jd("2020-03-21 TDB") == pytest.approx(2458929.5, abs=1e-9)
     # ESA / pykep MJD2000: days from 2000-01-01 00:00 (pykep.epoch(0) is that midnight)
-    assert mjd2000_to_jd(0.0) == 2451544.5 == iso_to_jd("2000-01-01T00:00:00Z")
+    assert mjd2000_to_jd(0.0) == 2451544.5 == iso_to_jd("2000-01-01T00:00:00 TDB")
     assert jd_to_mjd2000(2461102.0) == pytest.approx(9557.5)
     # the old meaning, days from J2000.0 (noon), under its own name
-    assert j2000_days_to_jd(0.0) == 2451545.0 == iso_to_jd("2000-01-01T12:00:00Z")
+    assert j2000_days_to_jd(0.0) == 2451545.0
     assert jd_to_j2000_days(2461102.0) == pytest.approx(9557.0)
-    assert jd_to_iso(2451545.0) == "2000-01-01T12:00:00Z"
+    assert jd_to_iso(2451545.0) == "2000-01-01T12:00:00 TDB"
+    for text, label in (("2026-03-01T06:30:15 TDB", "2026-03-01T06:30:15 TDB"),
+                        ("1999-12-31T23:59:59 TDB", "1999-12-31T23:59:59 TDB"),
+                        ("2040-02-29 TDB", "2040-02-29T00:00:00 TDB")):
+        assert jd_to_iso(iso_to_jd(text)) == label
     with pytest.raises(ValueError, match="ISO"):
         iso_to_jd("yesterday")
+    with pytest.raises(ValueError, match="contradict"):
+        iso_to_jd("2000-01-01T12:00:00Z TDB")
+
+
+def test_utc_strings_are_converted_to_tdb():
+    """TDB - UTC = 32.184 s + TAI - UTC (+ TDB - TT, under 2 ms): 64.184 s at J2000.0 (TAI - UTC
+    = 32 s from 1999 to 2005; IERS Bulletin C), 69.184 s since 2017-01-01 (37 s)."""
+    from shaping.epochs import jd_to_iso_utc, tdb_minus_utc
+
+    j2000_utc = iso_to_jd("2000-01-01T12:00:00")  # a bare string is UTC
+    assert (j2000_utc - 2451545.0) * 86400.0 == pytest.approx(64.184, abs=2e-3)
+    assert tdb_minus_utc(2451545.0) == pytest.approx(64.184, abs=2e-3)
+    assert iso_to_jd("2000-01-01T12:00:00Z") == iso_to_jd("2000-01-01T13:00:00+01:00") == j2000_utc
+    assert iso_to_jd("2000-01-01T12:00:00 UTC") == j2000_utc
+    assert (iso_to_jd("2000-01-01T12:00:00 TT") - 2451545.0) * 86400.0 == pytest.approx(0.0, abs=2e-3)
+    assert tdb_minus_utc(iso_to_jd("2026-03-01")) == pytest.approx(69.184, abs=2e-3)
+    assert jd_to_iso_utc(iso_to_jd("2026-03-01")) == "2026-03-01T00:00:00Z"
+    assert jd_to_iso_utc(2451545.0) == "2000-01-01T11:58:56Z"
 
 
 def test_unknown_body_names_the_field():

@@ -217,7 +217,7 @@ def test_builtin_sweeps_load():
     names = sweep.builtin_sweeps()
     assert {"earth-mars-window", "earth-1989ml-window", "nea-catalogue"} <= set(names)
     em = sweep.load_sweep("earth-mars-window")
-    jd = sweep.iso_to_jd("2028-02-22")
+    jd = sweep.iso_to_jd("2028-02-22 TDB")  # the papers' dates are TDB (docs/conventions.md)
     assert jd in em.departures_jd and (950.0, 950.0) in em.tofs_days  # the scenario's point is on the grid
     cat = sweep.load_sweep(ROOT / "configs" / "sweeps" / "nea-catalogue.toml")
     assert len(cat.targets) == 60 and cat.n_revs == ("auto",)
