@@ -40,7 +40,7 @@ WINDOW = """
 name = "bench-earth-mars-window"
 scenario = "earth-mars-ffs"
 [sweep]
-departure = {start = "2027-09-25", stop = "2028-07-21", step_days = 50}
+departure = {start = "2027-09-25 TDB", stop = "2028-07-21 TDB", step_days = 50}
 tof_days = {start = 800, stop = 1100, step = 50}
 n_rev = [1, 2, 3, 4]
 methods = ["fourier"]
