@@ -57,7 +57,9 @@ class OnOffOptions:
         Runge-Kutta steps per 2 pi of the smallest orbit's angular motion (the step is
         ``2 pi r_min^1.5 / steps_per_turn`` in canonical time), at least ``min_steps`` per arc.
     intervals_per_turn
-        Intervals of the relaxation per such period.
+        Intervals of the relaxation per revolution of the continuous solution (``grid =
+        "angle"``, default: equal steps of its polar angle) or per period of the lowest orbit
+        (``grid = "time"``: equal times).
     structure
         ``"relaxed"`` (the relaxation rounded, default) or ``"cff"`` (the continuous solution
         rounded directly).
@@ -72,6 +74,7 @@ class OnOffOptions:
     full_tol: float = 1e-3
     split: str = "adjacent"
     structure: str = "relaxed"
+    grid: str = "angle"
     tol: float = 1e-10
     max_iter: int = 500
 
@@ -82,6 +85,8 @@ class OnOffOptions:
             raise ValueError(f"on/off min_arc: expected a fraction in [0, 0.5), got {self.min_arc}")
         if self.structure not in ("relaxed", "cff"):
             raise ValueError(f"on/off structure: expected 'relaxed' or 'cff', got {self.structure!r}")
+        if self.grid not in ("time", "angle"):
+            raise ValueError(f"on/off grid: expected 'time' or 'angle', got {self.grid!r}")
         for name in ("samples", "steps_per_turn", "min_steps", "max_iter"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"on/off {name}: expected a whole number >= 1, got {getattr(self, name)}")
@@ -307,23 +312,23 @@ class _Shooting:
 
 
 def relaxed(continuous, options: OnOffOptions = OnOffOptions(), shooting: _Shooting | None = None):
-    """The relaxation: thrust ``u_k T_a,max`` along the velocity on equal intervals (about
-    ``intervals_per_turn`` per period of the lowest orbit), ``u_k`` in [-1, 1], minimising the
-    delta-V ``T_a,max h sum |u_k|`` (as ``u = u+ - u-``, both in [0, 1]) subject to the arrival
+    """The relaxation: thrust ``u_k T_a,max`` along the velocity on intervals (equal steps of
+    the continuous solution's polar angle, ``intervals_per_turn`` per revolution; or equal times,
+    :func:`_relaxation_edges`), ``u_k`` in [-1, 1], minimising the delta-V
+    ``T_a,max sum h_k |u_k|`` (as ``u = u+ - u-``, both in [0, 1]) subject to the arrival
     state; started from the continuous solution's T_a / T_a,max. An L1 cost with a bounded
     control makes the optimum bang-off-bang where it is not singular, so rounding it is mild.
     Returns a :class:`Relaxed`."""
     sh = shooting or _Shooting(continuous, options)
     T = sh.T
-    n = max(8, int(math.ceil(T / sh.period * options.intervals_per_turn)))
-    d = T / n
-    steps = max(options.min_steps, int(math.ceil(d / sh.h)))
-    F = sh.flow(steps)
+    edges = _relaxation_edges(sh, continuous, options)
+    n = edges.size - 1
+    d = np.diff(edges)
+    steps = [max(options.min_steps, int(math.ceil(dk / sh.h))) for dk in d]
     up, um = ca.MX.sym("up", n), ca.MX.sym("um", n)
     starts = [ca.MX.sym(f"S{k}", 4) for k in range(n - 1)]
-    g, lbg, ubg = sh.chain([(F, up[k] - um[k], d) for k in range(n)], starts)
-    f = sh.a_max * d * ca.sum1(up + um)
-    edges = np.linspace(0.0, T, n + 1)
+    g, lbg, ubg = sh.chain([(sh.flow(steps[k]), up[k] - um[k], float(d[k])) for k in range(n)], starts)
+    f = sh.a_max * ca.dot(ca.DM(d), up + um)
     problem = continuous.problem
     st = problem.shape.states(problem.boundary.tau_conditions(T), continuous.x[:-1], (edges[:-1] + d / 2) / T)
     u0 = np.clip(np.asarray(problem.dynamics.thrust_magnitude(st, T, NUMPY), float) / sh.a_max, -1.0, 1.0)
@@ -332,8 +337,26 @@ def relaxed(continuous, options: OnOffOptions = OnOffOptions(), shooting: _Shoot
     ubx = np.concatenate([np.ones(2 * n), np.full(4 * (n - 1), np.inf)])
     w, stats = sh.solve(ca.vertcat(up, um, *starts), f, g, lbg, ubg, w0, lbx, ubx)
     uk = w[:n] - w[n:2 * n]
-    states, times, _ = _dense(sh.flow, list(uk), np.full(n, d), [1] * n, [steps] * n, sh.x0, w[2 * n:].reshape(-1, 4))
+    states, times, _ = _dense(sh.flow, list(uk), d, [1] * n, steps, sh.x0, w[2 * n:].reshape(-1, 4))
     return Relaxed(uk, edges, int(stats["iter_count"]), bool(stats["success"]), states, times)
+
+
+def _relaxation_edges(sh: _Shooting, continuous, options: OnOffOptions) -> np.ndarray:
+    """Interval edges (canonical time) of the relaxation: ``options.grid == "time"``, equal
+    intervals, about ``intervals_per_turn`` per period of the lowest orbit; ``"angle"``, equal
+    steps of the continuous solution's polar angle, ``intervals_per_turn`` per revolution (a
+    spiral's outer turns are slow: equal times spend most intervals there)."""
+    T = sh.T
+    if options.grid == "time":
+        n = max(8, int(math.ceil(T / sh.period * options.intervals_per_turn)))
+        return np.linspace(0.0, T, n + 1)
+    t = np.linspace(0.0, T, 4001)
+    th = continuous.cylindrical(t * sh.problem.units.TIME)[:, 1]
+    th = np.maximum.accumulate(th - th[0])  # the angle flown (non-decreasing)
+    n = max(8, int(math.ceil(th[-1] / (2.0 * math.pi) * options.intervals_per_turn)))
+    edges = np.interp(np.linspace(0.0, th[-1], n + 1), th, t)
+    edges[0], edges[-1] = 0.0, T
+    return edges
 
 
 def round_controls(u: np.ndarray, edges: np.ndarray, options: OnOffOptions = OnOffOptions()):
