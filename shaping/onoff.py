@@ -300,9 +300,10 @@ class _Shooting:
             ubg.append(np.full(len(starts), np.inf))
         return g, lbg, ubg
 
-    def solver(self, w, f, g, p=None, hessian: str = "exact") -> ca.Function:
+    def solver(self, w, f, g, p=None, hessian: str = "exact", extra: dict | None = None) -> ca.Function:
         nlp = {"x": w, "f": f, "g": ca.vertcat(*g), **({"p": p} if p is not None else {})}
-        opts = ipopt_options(self.options.tol, self.options.max_iter, {"hessian_approximation": hessian})
+        opts = ipopt_options(self.options.tol, self.options.max_iter, {"hessian_approximation": hessian,
+                                                                        **(extra or {})})
         return ca.nlpsol("onoff", "ipopt", nlp, opts)
 
     def solve(self, w, f, g, lbg, ubg, w0, lbx, ubx) -> tuple[np.ndarray, dict]:
@@ -423,12 +424,23 @@ def solve_onoff(continuous, options: OnOffOptions = OnOffOptions()) -> OnOffResu
         stats["return_status"] = (f"{len(signs)} intervals leave {len(signs) - 1} free switch times for the 4 "
                                   "arrival conditions")
     else:
-        # the Runge-Kutta steps follow the durations: solved again when a duration outgrew its steps
+        # the Runge-Kutta steps follow the durations: solved again when a duration outgrew its
+        # steps; a re-solve that fails keeps the last solved durations (the verification judges them)
+        solved = None
         for _ in range(4):
             steps = _steps(sh, dur)
-            dur, stats, k = _switch_times(sh, signs, dur, steps)
+            new_dur, stats, k = _switch_times(sh, signs, dur, steps)
             nit += k
-            if not stats["success"] or all(n >= m for n, m in zip(steps, _steps(sh, dur, 1.0), strict=True)):
+            if not stats["success"]:
+                if solved is not None:
+                    dur, stats = solved
+                    stats = {**stats, "return_status": f"{stats['return_status']} (a re-solve with more "
+                                                      "Runge-Kutta steps failed; the verification judges it)"}
+                else:
+                    dur = new_dur
+                break
+            dur, solved = new_dur, (new_dur, stats)
+            if all(n >= m for n, m in zip(steps, _steps(sh, dur, 1.0), strict=True)):
                 break
     signs, dur = _prune(signs, dur, 1e-6 * T)
     steps = _steps(sh, dur, 1.0)
@@ -479,6 +491,11 @@ def _steps(sh: _Shooting, dur, margin: float = 1.25) -> list[int]:
     return [max(sh.options.min_steps, int(math.ceil(margin * d / sh.h))) for d in dur]
 
 
+#: IPOPT moves a start within ``bound_push`` (relative) of a bound inside: 1 % of the flight for
+#: a duration near zero (1.5 TU on LEO-GEO), which wrecks a start made of many short arcs
+_KEEP_START = {"bound_push": 1e-9, "bound_frac": 1e-9}
+
+
 def _switch_times(sh: _Shooting, signs, dur0, steps) -> tuple[np.ndarray, dict, int]:
     """The arc durations (canonical) of the fixed interval values ``signs`` that end on the
     arrival state, from ``dur0``, minimising the delta-V: single shooting (each arc one
@@ -501,7 +518,7 @@ def _switch_times(sh: _Shooting, signs, dur0, steps) -> tuple[np.ndarray, dict, 
     _, _, ends = _dense(sh.flow, signs, dur0, [1] * len(signs), steps, sh.x0, None)
     w = np.asarray(dur0, dtype=float) / T
     lbx, ubx = np.zeros(len(signs)), np.ones(len(signs))
-    feasible = sh.solver(D, f, g, ca.vertcat(target, weight), "limited-memory")
+    feasible = sh.solver(D, f, g, ca.vertcat(target, weight), "limited-memory", _KEEP_START)
     lam, step, start, nit, stats = 0.0, 1.0, ends[-1], 0, {}
     while lam < 1.0 and step >= 1.0 / 16:
         nxt = min(1.0, lam + step)
@@ -517,7 +534,7 @@ def _switch_times(sh: _Shooting, signs, dur0, steps) -> tuple[np.ndarray, dict, 
     if lam < 1.0:
         return w * T, {**stats, "success": False,
                        "return_status": f"the homotopy to the arrival stopped at {lam:.3f} of the way"}, nit
-    polish = sh.solver(D, f, g, ca.vertcat(target, weight))
+    polish = sh.solver(D, f, g, ca.vertcat(target, weight), extra=_KEEP_START)
     sol = polish(x0=w, p=np.concatenate([sh.xf, [1.0]]), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     pst = polish.stats()
     nit += int(pst["iter_count"])
