@@ -242,7 +242,8 @@ def main(argv=None) -> int:
         "",
         "On/off rows (chapter 3, Tables 3.1-3.3: the same boundary conditions and limits; `shaping.onoff`, "
         "docs/conventions.md \"On/off thrust\"): the interval values (+T_a,max, coast, -T_a,max) from a relaxation "
-        "(thrust u T_a,max along the velocity on 16 intervals per revolution, equal steps of the CFF's polar angle, |u| <= 1, L1 delta-V, "
+        "(thrust u T_a,max along the velocity on 16 intervals per revolution, equal steps of the CFF's polar "
+        "angle, |u| <= 1, L1 delta-V, "
         "fractional intervals split into thrust and coast) or from the CFF's T_a rounded directly, then the "
         "switch times with the values fixed (single shooting, Runge-Kutta, the arrival as equalities, the delta-V "
         "minimised); every interval's thrust is exactly one of the three values. Arrival error: DOP853 restarted "
