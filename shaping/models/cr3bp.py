@@ -153,6 +153,12 @@ def circular_orbit_state(radius_m: float, angle: float = 0.0, primary: str = "ea
     ``radius_m`` about that primary at polar angle ``angle``: inertial speed sqrt(m_c / r), the
     frame's rotation removed (Taheri's initial and final orbits, section 5.9)."""
     _, m_c, _ = _geometry(primary, mass_ratio)
+    surface = R_EARTH if primary == "earth" else R_MOON
+    if not (isinstance(radius_m, int | float) and math.isfinite(radius_m)):
+        raise ValueError(f"radius: expected a finite orbit radius in m about the {primary}, got {radius_m!r}")
+    if radius_m <= surface:
+        raise ValueError(f"radius: a {radius_m / 1e3:,.1f} km orbit lies below the {primary}'s surface "
+                         f"({surface / 1e3:,.1f} km; altitude {(radius_m - surface) / 1e3:,.1f} km)")
     r = radius_m / EARTH_MOON_DISTANCE
     v = math.sqrt(m_c / r) * (1.0 if prograde else -1.0)
     thd = v / r - 1.0  # rotating-frame angular rate

@@ -134,3 +134,43 @@ def test_the_shape_nlp_flies_a_cr3bp_escape_arc():
     tr = Transfer(dep, arr, 2451545.0, (days, days), 1, None, dynamics=CR3BP_EARTH)
     res = ShapingProblem(tr, build_shape("fourier", (4, 6), 40), SolverOptions(max_iter=1000)).solve()
     assert res.success and res.verification.position_error_km < 10.0
+
+
+def test_polar_and_rotating_frames_round_trip():
+    """Earth-centred polar -> rotating Cartesian -> barycentric -> Moon-centred -> polar about the
+    Moon, and back: the states of section 5.2's two coordinate systems (Figure 5.1)."""
+    from shaping.boundary import cartesian_to_cylindrical, cylindrical_to_cartesian
+    from shaping.models.cr3bp import from_barycentric, to_barycentric
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        polar_e = np.array([rng.uniform(0.02, 1.5), rng.uniform(-np.pi, np.pi), 0.0,
+                            rng.normal(0, 0.3), rng.normal(0, 2.0), 0.0])
+        pos, vel = cylindrical_to_cartesian(*polar_e)
+        cart_e = np.array([*pos, *vel], dtype=float)
+        cart_m = from_barycentric(to_barycentric(cart_e, "earth"), "moon")
+        assert cart_m[0] == pytest.approx(cart_e[0] - 1.0, abs=1e-15)  # the Moon at (1, 0) from the Earth
+        polar_m = np.array([float(v) for v in cartesian_to_cylindrical(cart_m[:3], cart_m[3:])])
+        pos, vel = cylindrical_to_cartesian(*polar_m)
+        back = from_barycentric(to_barycentric(np.array([*pos, *vel], dtype=float), "moon"), "earth")
+        np.testing.assert_allclose(back, cart_e, atol=1e-13)
+        again = np.array([float(v) for v in cartesian_to_cylindrical(back[:3], back[3:])])
+        np.testing.assert_allclose(again[[0, 2, 3, 4, 5]], polar_e[[0, 2, 3, 4, 5]], atol=1e-12)
+        assert np.cos(again[1] - polar_e[1]) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_orbits_below_either_surface_are_named():
+    from shaping.constants import R_EARTH, R_MOON
+    from shaping.perkins import nondimensional_acceleration
+
+    with pytest.raises(ValueError, match="below the earth's surface"):
+        circular_orbit_state(R_EARTH - 1e3, primary="earth")
+    with pytest.raises(ValueError, match="below the moon's surface"):
+        circular_orbit_state(R_MOON - 1.0, primary="moon")
+    with pytest.raises(ValueError, match="radius"):
+        circular_orbit_state(float("nan"))
+    circular_orbit_state(R_MOON + 100e3, primary="moon")  # Table 5.6's 100 km lunar orbit
+    with pytest.raises(ValueError, match="max_accel"):
+        nondimensional_acceleration(0.0, 3.986e14, R_EARTH + 315e3)
+    with pytest.raises(ValueError, match="max_accel"):
+        nondimensional_acceleration(-1e-3, 3.986e14, R_EARTH + 315e3)
