@@ -62,7 +62,11 @@ for k in range({repeats}):
     tr = replace(sc.transfer, departure_jd=sc.transfer.departure_jd + 5.0 * (k + 1))
     t0 = time.perf_counter()
     r = ShapingProblem(tr, first.problem.shape, first.problem.options).solve()
-    second.append([time.perf_counter() - t0, r.setup_time, r.solve_time, r.nit, bool(r.success)])
+    st = r.problem.graph.solver.stats()  # the last IPOPT run's own clocks
+    evals = sum(st[k] for k in st if k.startswith("t_wall_nlp_"))
+    second.append([time.perf_counter() - t0, r.setup_time, r.solve_time, r.nit, bool(r.success),
+                   st["t_wall_nlp_hess_l"], evals - st["t_wall_nlp_hess_l"], r.solve_time - evals,
+                   int(st["n_call_nlp_hess_l"]), int(r["n_solves"])])
     t0 = time.perf_counter(); v = verify(first); verif.append(time.perf_counter() - t0)
     errs = [v.position_error_km, v.velocity_error_m_s]
 print(json.dumps({{"import": t_import, "first": t_first, "first_setup": first.setup_time,
@@ -106,6 +110,13 @@ def main(argv=None) -> int:
                  f"{median([s[0] for s in sec]):.3f}", " / ".join(f"{s[0]:.3f}" for s in sec),
                  f"setup {median([s[1] for s in sec]):.3f} s, IPOPT {median([s[2] for s in sec]):.3f} s, "
                  f"{int(median([s[3] for s in sec]))} iterations, {sum(s[4] for s in sec)}/{len(sec)} succeed"])
+    rows.append(["in-process: second solve, inside IPOPT (CasADi's clocks of its last run)",
+                 f"{median([s[2] for s in sec]):.3f}", "",
+                 f"Hessian of the Lagrangian {median([s[5] for s in sec]):.3f} s "
+                 f"({int(median([s[8] for s in sec]))} evaluations), other evaluations "
+                 f"{median([s[6] for s in sec]):.3f} s, IPOPT's own work (linear algebra, barrier; "
+                 "the call's wall time less the evaluations) "
+                 f"{median([s[7] for s in sec]):.3f} s; {int(median([s[9] for s in sec]))} IPOPT run(s) per solve"])
     rows.append(["in-process: verification of the Earth-Mars shape", f"{median(ip['verify']):.3f}",
                  " / ".join(f"{t:.3f}" for t in ip["verify"]),
                  f"arrival error {ip['errors'][0]:.2e} km, {ip['errors'][1]:.2e} m/s"])
@@ -127,7 +138,7 @@ def main(argv=None) -> int:
                  f"{median([s[0] for s in sec]):.3f}", " / ".join(f"{s[0]:.3f}" for s in sec),
                  f"setup {median([s[1] for s in sec]):.3f} s, IPOPT {median([s[2] for s in sec]):.3f} s, "
                  f"{int(median([s[3] for s in sec]))} iterations, {sum(s[4] for s in sec)}/{len(sec)} succeed"])
-    for r in rows[-8:]:
+    for r in rows[-9:]:
         print(" | ".join(r), flush=True)
     body = ("## End to end: what a user waits for\n\n"
             f"`python benchmarks/end_to_end.py` (median of {args.repeats}, one core, `OMP_NUM_THREADS=1`). Whole "
