@@ -21,8 +21,38 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+#: Table 5.6's cases: (initial altitude, final lunar altitude, T_a,max, the dissertation's N_rev,e
+#: and N_rev,c (section 5.9; eq. (5.20)'s N_rev,max for cases 1-2), its T_e and T_c in days)
+TABLE_5_6 = [(315e3, 100e3, 3.237e-2, (12, 2), (2.1938, 0.4415)),
+             (35863e3, 6710e3, 2.7e-3, (4, 1), (7.9314, 2.4427)),
+             (407e3, 100e3, 1.53e-3, (269, 50), (54.735, 11.27)),
+             (407e3, 100e3, 5.6e-4, (798, 149), (158.6, 34.32))]
+
+
+def perkins_table() -> None:
+    """Each case's escape and capture spirals on the mean path (`shaping.perkins`): the
+    non-dimensional acceleration, Perkins' escape time TE (eq. (5.35)) and the turns flown to
+    escape (1 / (4 a) + 0.726 rad), beside the dissertation's revolutions and phase times."""
+    from shaping.constants import MU_EARTH, MU_MOON, R_EARTH, R_MOON
+    from shaping.perkins import A_MAX, mean_path, nondimensional_acceleration
+
+    mp = mean_path()
+    print("case | spiral | a | TE [d] | turns to escape | dissertation: N_rev, T [d]")
+    for k, (h_i, h_f, acc, nrev, times) in enumerate(TABLE_5_6, start=1):
+        spirals = (("escape", MU_EARTH, R_EARTH, h_i), ("capture", MU_MOON, R_MOON, h_f))
+        for j, (name, mu, radius, h) in enumerate(spirals):
+            r0 = radius + h
+            a = nondimensional_acceleration(acc, mu, r0)
+            # the mean path's formulas, also past a = A_MAX where it is only an extrapolation
+            te_s = (a**-0.25 - mp.escape["TE_offset"]) * r0 / math.sqrt(mu / r0) / a**0.75
+            angle = 0.25 / a + mp.total_angle_offset
+            note = "" if a <= A_MAX else f" (a above the mean path's {A_MAX})"
+            print(f"{k} | {name} | {a:.4g}{note} | {te_s / 86400:.3f} | {angle / (2 * math.pi):.2f} | "
+                  f"{nrev[j]}, {times[j]}")
+
 
 def main() -> int:
+    perkins_table()
     from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, verify
     from shaping.constants import MU_EARTH, R_EARTH
     from shaping.ephemeris import FixedState
