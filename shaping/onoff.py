@@ -63,6 +63,11 @@ class OnOffOptions:
     structure
         ``"relaxed"`` (the relaxation rounded, default) or ``"cff"`` (the continuous solution
         rounded directly).
+    pulse_per_turn, pulse_refine
+        When the switch times from the relaxation fail: cells per period of the lowest orbit of
+        the relaxation's pulse-width modulation (:func:`pulse_width`), and the factor on the
+        Runge-Kutta steps of the solve that puts its durations on the arrival
+        (:func:`_least_change`).
     """
 
     threshold: float = 0.5
@@ -75,6 +80,8 @@ class OnOffOptions:
     split: str = "adjacent"
     structure: str = "relaxed"
     grid: str = "angle"
+    pulse_per_turn: float = 32.0
+    pulse_refine: float = 3.0
     tol: float = 1e-10
     max_iter: int = 500
 
@@ -85,6 +92,10 @@ class OnOffOptions:
             raise ValueError(f"on/off min_arc: expected a fraction in [0, 0.5), got {self.min_arc}")
         if self.structure not in ("relaxed", "cff"):
             raise ValueError(f"on/off structure: expected 'relaxed' or 'cff', got {self.structure!r}")
+        for name in ("pulse_per_turn", "pulse_refine"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"on/off {name}: expected a number > 0, got {v}")
         if self.grid not in ("time", "angle"):
             raise ValueError(f"on/off grid: expected 'time' or 'angle', got {self.grid!r}")
         for name in ("samples", "steps_per_turn", "min_steps", "max_iter"):
@@ -408,7 +419,6 @@ def solve_onoff(continuous, options: OnOffOptions = OnOffOptions()) -> OnOffResu
     solution rounded directly, :func:`structure`)."""
     t_start = time.perf_counter()
     sh = _Shooting(continuous, options)
-    problem, u = sh.problem, sh.problem.units
     nit_relaxed = 0
     if options.structure == "relaxed":
         rel = relaxed(continuous, options, sh)
@@ -416,7 +426,6 @@ def solve_onoff(continuous, options: OnOffOptions = OnOffOptions()) -> OnOffResu
         signs, edges = round_controls(rel.u, rel.edges, options)
     else:
         signs, edges = structure(continuous, options)
-    T = sh.T
     dur, stats, nit = np.diff(edges), {"success": False, "return_status": ""}, 0
     if options.structure == "relaxed" and not rel.success:  # rounding an unconverged relaxation is a guess
         stats["return_status"] = f"the relaxation did not converge in {rel.nit} iterations"
@@ -442,6 +451,35 @@ def solve_onoff(continuous, options: OnOffOptions = OnOffOptions()) -> OnOffResu
             dur, solved = new_dur, (new_dur, stats)
             if all(n >= m for n, m in zip(steps, _steps(sh, dur, 1.0), strict=True)):
                 break
+    converged = bool(stats["success"])
+    if converged:
+        message = stats["return_status"] if stats["return_status"].startswith("switch") else "on/off structure solved"
+    else:
+        message = f"switch times: {stats['return_status']}"
+    res = _result(sh, continuous, signs, dur, converged, message, nit_relaxed + nit, t_start)
+    if not res.success and options.structure == "relaxed" and rel.success:
+        # the switch times failed: the relaxation pulse-width modulated, its durations put on the
+        # arrival by the least change, on a finer Runge-Kutta flow
+        p_signs, p_edges = pulse_width(rel.u, rel.edges, sh.period / options.pulse_per_turn, options)
+        p_dur, p_stats, k = _least_change(sh, p_signs, np.diff(p_edges), options.pulse_refine)
+        nit += k
+        how = (f"pulse-width modulated relaxation, {len(p_signs)} intervals, durations moved onto the arrival by the "
+               f"least change (the switch times failed: {res.message})")
+        pulsed = _result(sh, continuous, p_signs, p_dur, bool(p_stats["success"]),
+                         how if p_stats["success"] else f"{how}; that solve failed: {p_stats['return_status']}",
+                         nit_relaxed + nit, t_start)
+        if pulsed.success:
+            return pulsed
+        res.message += f"; pulse-width modulated relaxation: {pulsed.message}"
+    return res
+
+
+def _result(sh: _Shooting, continuous, signs, dur, converged: bool, message: str, nit: int,
+            t_start: float) -> OnOffResult:
+    """The on/off result of interval values ``signs`` and durations ``dur`` (canonical): its
+    Runge-Kutta states for the plots, DOP853's verification for the verdict (a miss above
+    ``VERIFY_TOL_DU`` is status 7, a pass below the surface status 5)."""
+    problem, u, T = sh.problem, sh.problem.units, sh.T
     signs, dur = _prune(signs, dur, 1e-6 * T)
     steps = _steps(sh, dur, 1.0)
     new_edges = np.concatenate([[0.0], np.cumsum(dur)])
@@ -450,13 +488,8 @@ def solve_onoff(continuous, options: OnOffOptions = OnOffOptions()) -> OnOffResu
     states, times, _ = _dense(sh.flow, signs, dur, [1] * len(signs), steps, sh.x0, None)
     solve_time = time.perf_counter() - t_start
     dv = sh.a_max * float(np.sum(burning * dur)) * u.V
-    converged = bool(stats["success"])
-    if converged:
-        message = stats["return_status"] if stats["return_status"].startswith("switch") else "on/off structure solved"
-    else:
-        message = f"switch times: {stats['return_status']}"
     res = OnOffResult(success=converged, status=0 if converged else 4, message=message,
-                      signs=signs, edges=new_edges, delta_v=dv, tof=T * u.TIME, nit=nit_relaxed + nit,
+                      signs=signs, edges=new_edges, delta_v=dv, tof=T * u.TIME, nit=nit,
                       solve_time=solve_time, continuous=continuous, problem=problem, states=states,
                       node_times=times, radius_min=float(np.min(np.hypot(states[:, 0], states[:, 1]))) * u.L)
     res.verification = verify(res)
@@ -470,6 +503,58 @@ def solve_onoff(continuous, options: OnOffOptions = OnOffOptions()) -> OnOffResu
         res.success, res.status = False, 5
         res.message = f"the on/off trajectory passes {(u.surface - res.radius_min) / 1e3:.1f} km below the surface"
     return res
+
+
+def pulse_width(u: np.ndarray, edges: np.ndarray, cell: float, options: OnOffOptions = OnOffOptions()):
+    """Interval values and edges of relaxed controls ``u`` on ``edges`` by pulse-width
+    modulation: each fractional interval is cut into cells no longer than ``cell`` (canonical
+    time), each thrusting for ``|u|`` of its length and coasting for the rest, neighbouring
+    cells' pulses back to back (burn-coast, coast-burn, ...); full and zero intervals are kept.
+    Every cell keeps the relaxation's impulse, so the trajectory tends to the relaxation's as the
+    cells shrink (as sum-up rounding does in mixed-integer optimal control), at the price of
+    more switches. Runs of equal value are joined; nothing is merged by length."""
+    u = np.clip(np.asarray(u, dtype=float), -1.0, 1.0)
+    tol = options.full_tol
+    pieces = []
+    for k, uk in enumerate(u):
+        d = float(edges[k + 1] - edges[k])
+        a = abs(uk)
+        if a >= 1.0 - tol or a <= tol:
+            pieces.append((int(np.sign(uk)) if a > tol else 0, d))
+            continue
+        sgn, m = int(np.sign(uk)), max(1, int(math.ceil(d / cell)))
+        for j in range(m):
+            burn, coast = (sgn, a * d / m), (0, (1.0 - a) * d / m)
+            pieces.extend([burn, coast] if j % 2 == 0 else [coast, burn])
+    signs, e = [], [float(edges[0])]
+    for v, d in pieces:
+        if signs and signs[-1] == v:
+            e[-1] += d
+        else:
+            signs.append(v)
+            e.append(e[-1] + d)
+    e[-1] = float(edges[-1])
+    return signs, np.asarray(e)
+
+
+def _least_change(sh: _Shooting, signs, dur0, refine: float) -> tuple[np.ndarray, dict, int]:
+    """The durations nearest ``dur0`` (least squares, their sum the time of flight) whose
+    interval values ``signs`` end on the arrival state, flown with ``refine`` times the
+    Runge-Kutta steps of the switch-time solves (single shooting, quasi-Newton). From a
+    pulse-width modulated relaxation, which already nearly arrives, this is a few Newton steps."""
+    T = sh.T
+    dur0 = np.asarray(dur0, dtype=float)
+    steps = [max(sh.options.min_steps, int(math.ceil(refine * d / sh.h))) for d in dur0]
+    D = ca.MX.sym("D", len(signs))
+    arcs = [(sh.flow(n), float(sk), D[k] * T) for k, (sk, n) in enumerate(zip(signs, steps, strict=True))]
+    g, lbg, ubg = sh.chain(arcs, [])
+    g.append(ca.sum1(D))
+    lbg, ubg = np.concatenate([*lbg, [1.0]]), np.concatenate([*ubg, [1.0]])
+    f = ca.sumsqr(D - ca.DM(dur0 / T))
+    solver = sh.solver(D, f, g, None, "limited-memory", _KEEP_START)
+    sol = solver(x0=dur0 / T, lbx=np.zeros(len(signs)), ubx=np.ones(len(signs)), lbg=lbg, ubg=ubg)
+    stats = solver.stats()
+    return np.asarray(sol["x"]).ravel() * T, stats, int(stats["iter_count"])
 
 
 def _prune(signs, dur, shortest: float) -> tuple[list[int], np.ndarray]:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from shaping import ShapingProblem, load_scenario
-from shaping.onoff import OnOffOptions, round_controls, solve_onoff
+from shaping.onoff import OnOffOptions, pulse_width, round_controls, solve_onoff
 
 # The continuous optimum of the 90-degree phasing (GPM, free direction, 12 x 10 LG, the case's
 # limit): 0.5007 km/s (`python benchmarks/planar.py`, docs/benchmarks.md "planar"). An on/off
@@ -51,6 +51,20 @@ def test_fractional_interval_inside_a_burn_becomes_a_coast():
     assert e[-1] == 5.0
 
 
+def test_pulse_width_keeps_each_cells_impulse():
+    u = np.array([0.0, 0.25, 1.0, -0.5, 0.0])
+    edges = np.array([0.0, 1.0, 3.0, 4.0, 7.0, 8.0])
+    signs, e = pulse_width(u, edges, 0.5)
+    assert set(signs) <= {-1, 0, 1} and e[0] == 0.0 and e[-1] == 8.0 and np.all(np.diff(e) > 0)
+    d = np.diff(e)
+    forward = sum(dk for v, dk in zip(signs, d, strict=True) if v == 1)
+    reverse = sum(dk for v, dk in zip(signs, d, strict=True) if v == -1)
+    assert forward == pytest.approx(0.25 * 2.0 + 1.0) and reverse == pytest.approx(0.5 * 3.0)
+    # the 3-unit interval at -0.5 is cut into six cells of 0.5, their pulses back to back in
+    # pairs: reverse pulses of 0.25, 0.5, 0.5, 0.25
+    assert np.diff(e)[np.array(signs) == -1] == pytest.approx([0.25, 0.5, 0.5, 0.25])
+
+
 def test_fractional_interval_at_a_burn_end_joins_the_burn():
     edges = np.linspace(0.0, 4.0, 5)
     signs, e = round_controls(np.array([0.0, 0.3, 1.0, 0.0]), edges, OnOffOptions(min_arc=0.0))
@@ -73,3 +87,20 @@ def test_refusals_are_named(phasing):
                                           cont.problem.options)
     with pytest.raises(ValueError, match="no thrust-acceleration limit"):
         solve_onoff(unlimited)
+
+
+@pytest.mark.slow
+def test_leo_geo_on_off_flies_by_the_pulse_width_fallback():
+    """Table 3.2's LEO-GEO: the rounded relaxation's switch times fail, the pulse-width
+    modulated relaxation put on the arrival flies (measured: 105 intervals, 4.2037 km/s against
+    the GPM's 4.1607, DOP853 miss 0.21 km; about 2 minutes)."""
+    from shaping import build_shape
+
+    sc = load_scenario("leo-geo")
+    cont = ShapingProblem(sc.transfer, build_shape("fourier", (8, 10), 100), sc.shape_config().options()).solve()
+    res = solve_onoff(cont)
+    assert res.success, res.message
+    assert "pulse-width" in res.message
+    assert res.verification.position_error_km < 6.378
+    assert 4160.7 <= res.delta_v <= 1.02 * 4160.7
+    assert res.radius_min > cont.problem.units.surface
