@@ -246,7 +246,10 @@ def main(argv=None) -> int:
         "angle, |u| <= 1, L1 delta-V, "
         "fractional intervals split into thrust and coast) or from the CFF's T_a rounded directly, then the "
         "switch times with the values fixed (single shooting, Runge-Kutta, the arrival as equalities, the delta-V "
-        "minimised); every interval's thrust is exactly one of the three values. Arrival error: DOP853 restarted "
+        "minimised); when those fail (LEO-GEO), the relaxation pulse-width modulated (its fractional intervals cut "
+        "into burn-coast cells of a thirty-second of the lowest orbit's period) and its durations put on the "
+        "arrival by the least change on a flow with three times the steps. "
+        "Every interval's thrust is exactly one of the three values. Arrival error: DOP853 restarted "
         "at every switch. Run time: structure and switch times together, against the rich CFF's median "
         "(the dissertation: 1,000-10,000x its continuous FFS).",
     ])
