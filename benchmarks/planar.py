@@ -164,8 +164,12 @@ def _onoff_row(case, seed, cff_ms: float, structure: str):
     t = time.perf_counter() - t0
     units = seed.problem.units
     code = "".join({1: "+", 0: "0", -1: "-"}[v] for v in res.signs)
+    if len(code) > 24:
+        code = f"{code[:12]}...{code[-6:]}"
     how = "relaxation rounded" if structure == "relaxed" else "CFF rounded"
     solved = "yes" if res.success else f"no: {res.message}"
+    if res.success and res.message.startswith("pulse-width"):
+        solved += " (the switch times failed: the pulse-width modulated relaxation, least change)"
     return [case, f"on/off ({how}, then switch times), from the rich CFF",
             f"{solved}; {len(res.signs)} intervals {code}",
             f"{res.delta_v / 1e3:.4f}", "1.000 (on/off)", _fmt_alt(res.radius_min, units),
