@@ -384,30 +384,16 @@ def round_controls(u: np.ndarray, edges: np.ndarray, options: OnOffOptions = OnO
     coast, and two more switch times). Runs of equal value are joined and pieces shorter than
     ``options.min_arc`` of the flight are merged into their neighbours."""
     u = np.clip(np.asarray(u, dtype=float), -1.0, 1.0)
-    tol = options.full_tol
-    pieces = []  # (value, length)
-    for k, uk in enumerate(u):
-        d = float(edges[k + 1] - edges[k])
-        a = abs(uk)
-        if a >= 1.0 - tol or a <= tol:
-            pieces.append((int(np.sign(uk)) if a > tol else 0, d))
-            continue
-        sgn = int(np.sign(uk))
+
+    def fractional(k, sgn, a, d):
         if options.split == "centred":
-            pieces.extend([(0, 0.5 * (1.0 - a) * d), (sgn, a * d), (0, 0.5 * (1.0 - a) * d)])
-            continue
+            return [(0, 0.5 * (1.0 - a) * d), (sgn, a * d), (0, 0.5 * (1.0 - a) * d)]
         left = sgn * u[k - 1] if k > 0 else 0.0
         right = sgn * u[k + 1] if k + 1 < u.size else 0.0
         burn, coast = (sgn, a * d), (0, (1.0 - a) * d)
-        pieces.extend([coast, burn] if right >= left else [burn, coast])
-    signs, e = [], [float(edges[0])]
-    for v, d in pieces:
-        if signs and signs[-1] == v:
-            e[-1] += d
-        else:
-            signs.append(v)
-            e.append(e[-1] + d)
-    e[-1] = float(edges[-1])
+        return [coast, burn] if right >= left else [burn, coast]
+
+    signs, e = _pieces(u, edges, options.full_tol, fractional)
     return _merge(signs, e, options.min_arc * float(edges[-1]))
 
 
@@ -416,7 +402,9 @@ def solve_onoff(continuous, options: OnOffOptions = OnOffOptions()) -> OnOffResu
     rendezvous (:meth:`shaping.ShapingProblem.solve` with a limit): the relaxation
     (:func:`relaxed`) rounded to interval values (:func:`round_controls`), then the switch
     times with the values fixed (or, with ``options.structure == "cff"``, the continuous
-    solution rounded directly, :func:`structure`)."""
+    solution rounded directly, :func:`structure`). When those switch times fail, the
+    relaxation pulse-width modulated (:func:`pulse_width`) with its durations moved onto the
+    arrival by the least change (:func:`_least_change`); the message says which flew."""
     t_start = time.perf_counter()
     sh = _Shooting(continuous, options)
     nit_relaxed = 0
@@ -505,27 +493,24 @@ def _result(sh: _Shooting, continuous, signs, dur, converged: bool, message: str
     return res
 
 
-def pulse_width(u: np.ndarray, edges: np.ndarray, cell: float, options: OnOffOptions = OnOffOptions()):
-    """Interval values and edges of relaxed controls ``u`` on ``edges`` by pulse-width
-    modulation: each fractional interval is cut into cells no longer than ``cell`` (canonical
-    time), each thrusting for ``|u|`` of its length and coasting for the rest, neighbouring
-    cells' pulses back to back (burn-coast, coast-burn, ...); full and zero intervals are kept.
-    Every cell keeps the relaxation's impulse, so the trajectory tends to the relaxation's as the
-    cells shrink (as sum-up rounding does in mixed-integer optimal control), at the price of
-    more switches. Runs of equal value are joined; nothing is merged by length."""
-    u = np.clip(np.asarray(u, dtype=float), -1.0, 1.0)
-    tol = options.full_tol
+def _pieces(u, edges, tol: float, fractional) -> tuple[list[int], list[float]]:
+    """Interval values and edges of relaxed controls ``u`` (clipped to [-1, 1]) on ``edges``: an
+    interval within ``tol`` of full or of zero kept as it is, a fractional one as the ``(value,
+    length)`` pieces ``fractional(k, sign, |u_k|, length)`` gives; runs of equal value joined."""
     pieces = []
-    for k, uk in enumerate(u):
+    for k, uk in enumerate(np.clip(np.asarray(u, dtype=float), -1.0, 1.0)):
         d = float(edges[k + 1] - edges[k])
         a = abs(uk)
         if a >= 1.0 - tol or a <= tol:
             pieces.append((int(np.sign(uk)) if a > tol else 0, d))
-            continue
-        sgn, m = int(np.sign(uk)), max(1, int(math.ceil(d / cell)))
-        for j in range(m):
-            burn, coast = (sgn, a * d / m), (0, (1.0 - a) * d / m)
-            pieces.extend([burn, coast] if j % 2 == 0 else [coast, burn])
+        else:
+            pieces.extend(fractional(k, int(np.sign(uk)), a, d))
+    return _join(pieces, edges)
+
+
+def _join(pieces, edges) -> tuple[list[int], list[float]]:
+    """Interval values and edges of consecutive ``(value, length)`` pieces from ``edges[0]``,
+    runs of equal value joined, the last edge set to ``edges[-1]`` exactly."""
     signs, e = [], [float(edges[0])]
     for v, d in pieces:
         if signs and signs[-1] == v:
@@ -534,6 +519,27 @@ def pulse_width(u: np.ndarray, edges: np.ndarray, cell: float, options: OnOffOpt
             signs.append(v)
             e.append(e[-1] + d)
     e[-1] = float(edges[-1])
+    return signs, e
+
+
+def pulse_width(u: np.ndarray, edges: np.ndarray, cell: float, options: OnOffOptions = OnOffOptions()):
+    """Interval values and edges of relaxed controls ``u`` on ``edges`` by pulse-width
+    modulation: each fractional interval is cut into cells no longer than ``cell`` (canonical
+    time), each thrusting for ``|u|`` of its length and coasting for the rest, neighbouring
+    cells' pulses back to back (burn-coast, coast-burn, ...); full and zero intervals are kept.
+    Every cell keeps the relaxation's impulse, so the trajectory tends to the relaxation's as the
+    cells shrink (as sum-up rounding does in mixed-integer optimal control), at the price of
+    more switches. Runs of equal value are joined; nothing is merged by length."""
+
+    def fractional(k, sgn, a, d):
+        m = max(1, int(math.ceil(d / cell)))
+        out = []
+        for j in range(m):
+            burn, coast = (sgn, a * d / m), (0, (1.0 - a) * d / m)
+            out.extend([burn, coast] if j % 2 == 0 else [coast, burn])
+        return out
+
+    signs, e = _pieces(u, edges, options.full_tol, fractional)
     return signs, np.asarray(e)
 
 
