@@ -209,6 +209,8 @@ def endpoints_km(result) -> dict | None:
     for the velocity): the NLP's ephemeris error at the solved epochs. None without DE421
     bodies."""
     tr = result.transfer
+    if not any(isinstance(b, DE421Body) for b in (tr.departure, tr.arrival)):
+        return None
     out = {}
     states = result.state(np.array([0.0, float(result.tof)]))
     jd0 = float(result.departure_jd)  # a refined result's departure may move

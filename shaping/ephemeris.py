@@ -126,6 +126,12 @@ class Body(ABC):
     def ref_jd(self) -> float:
         return JD_J2000
 
+    def recentred(self, jd: float) -> Body | None:
+        """A more exact model of this body about epoch ``jd`` for a re-solve there, or None
+        (the default: the body's model is exact everywhere it is used; DE421 planets override it,
+        :meth:`shaping.de421.DE421Body.recentred`)."""
+        return None
+
     @property
     def semi_major_axis(self) -> float | None:
         """Semi-major axis in DU if the body is on an orbit, else ``None``."""

@@ -461,10 +461,9 @@ class ShapingProblem:
         iterations and time; a re-solve that fails keeps ``res`` and says so."""
         problem = self
         for _ in range(RECENTRE_MAX):
-            recentred = getattr(problem.transfer.arrival, "recentred", None)
-            if recentred is None or not res.success:
+            if not res.success:
                 return res
-            body = recentred(problem.transfer.departure_jd + res.tof / DAY)
+            body = problem.transfer.arrival.recentred(problem.transfer.departure_jd + res.tof / DAY)
             if body is None:
                 return res
             t0 = time.perf_counter()

@@ -925,8 +925,7 @@ class GPMProblem:
             tr = problem.transfer
             ends = {}
             for key, jd in (("departure", res.departure_jd), ("arrival", res.departure_jd + res.tof / DAY)):
-                recentred = getattr(getattr(tr, key), "recentred", None)
-                body = recentred(jd) if recentred is not None else None
+                body = getattr(tr, key).recentred(jd)
                 if body is not None:
                     ends[key] = body
             if not ends:
