@@ -137,7 +137,7 @@ class Transfer:
             raise ValueError(f"tof_days: bounds are inverted (min {lo} > max {hi})")
         object.__setattr__(self, "tof_days", (lo, hi))
         if self.n_rev != "auto" and (isinstance(self.n_rev, bool) or not isinstance(self.n_rev, int)
-                                     or self.n_rev < 0):
+                                     or (self.n_rev < 0 and not self.dynamics.clockwise)):
             raise ValueError(f"n_rev: expected a whole number >= 0 or 'auto', got {self.n_rev!r}")
         if self.max_accel is not None:
             if not _finite(self.max_accel) or self.max_accel <= 0.0:

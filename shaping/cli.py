@@ -174,6 +174,10 @@ def _graph_cache(args: argparse.Namespace) -> None:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     _graph_cache(args)
+    from .earthmoon import is_case
+
+    if is_case(args.scenario):
+        return cmd_earth_moon(args)
     if args.refine:
         args.source = args.method or load_scenario(args.scenario).method
         return cmd_refine(args)
@@ -201,6 +205,48 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if onoff is not None:  # the on/off result decides the exit status
         payload = {**payload, "success": payload["on_off"]["success"]}
     return _emit(args, payload, _table, files)
+
+
+def cmd_earth_moon(args: argparse.Namespace) -> int:
+    """``shaping solve earth-moon-1``: the three-phase CR3BP transfer (:mod:`shaping.earthmoon`)."""
+    from .earthmoon import load_case, solve
+
+    for opt in ("refine", "on_off", "export", "method", "n_rev", "ephemeris"):
+        if getattr(args, opt, None):
+            raise ConfigError(f"--{opt.replace('_', '-')}: not available for the Earth-Moon CR3BP scenarios")
+    case = load_case(args.scenario)
+    result = solve(case)
+    payload = clean_json(result.summary())
+    payload["scenario"] = case.name
+    payload["reference"] = case.reference
+    out = Path(args.out) if args.out else Path("out") / case.name
+    files = [write_json(out / "result.json", payload)]
+    if _want_plots(args) and all(math.isfinite(r.tof) for r in result.phases.values()):
+        from .plots import plot_earth_moon
+
+        files += plot_earth_moon(result, out)
+    return _emit(args, payload, _earth_moon_table, files)
+
+
+def _earth_moon_table(p: dict) -> str:
+    ref = p.get("reference") or {}
+    lines = [f"{p['scenario']}: {'feasible' if p['success'] else 'NOT feasible'} ({p['message']})",
+             f"{'phase':<13}{'N_rev':>6}{'TOF [d]':>10}{'peak/limit':>12}{'dense':>8}{'dV [km/s]':>11}"
+             f"{'end error [km]':>16}"]
+    for name, ph in p["phases"].items():
+        err = ph["end_error_km"]
+        lines.append(f"{name:<13}{ph['n_rev']:>6}{ph['tof_days']:>10.4f}{(ph['max_accel_ratio'] or math.nan):>12.4f}"
+                     f"{(ph['max_accel_ratio_dense'] or math.nan):>8.4f}{ph['delta_v_km_s']:>11.4f}"
+                     f"{(math.nan if err is None else err):>16.4g}")
+    total_dv = sum(ph["delta_v_km_s"] for ph in p["phases"].values())
+    lines.append(f"{'total':<13}{'':>6}{p['tof_days']:>10.4f}{'':>12}{'':>8}{total_dv:>11.4f}")
+    if ref:
+        lines.append(f"dissertation ({ref.get('source', '')}): N_rev {ref.get('n_rev_e')}/{ref.get('n_rev_c')}, "
+                     f"T_e {ref.get('T_e_days')} d, T_m {ref.get('T_m_days')} d, T_c {ref.get('T_c_days')} d, "
+                     f"total {ref.get('tof_days')} d")
+    lines.append(f"outer level: {p['evaluations']} points in {p['time_s']:.1f} s; theta_f,e "
+                 f"{p['theta_fe_deg']:.0f} deg")
+    return "\n".join(lines)
 
 
 def _exports(args: argparse.Namespace, result, out: Path, stem: str) -> list[Path]:

@@ -301,7 +301,10 @@ class ShapingProblem:
             a0 = np.sqrt(sum(c**2 for c in self.dynamics.control(st, T, NUMPY)))
             self.a_ref = max(float(np.max(a0)), 1e-6)
         self._p = self.parameters()
-        self.r_floor = max(R_MIN, self.options.radius_floor or 0.0, self.units.surface_du)
+        # the guard: the central body's surface where the units have one (R_MIN is heliocentric,
+        # 0.1 AU: in the Earth-Moon units' 384,400 km it would forbid every low orbit)
+        guard = self.units.surface_du if self.units.surface > 0 else R_MIN
+        self.r_floor = max(guard, self.options.radius_floor or 0.0)
         self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None, self.r_floor)
 
     def _accel_norm(self, x) -> np.ndarray:

@@ -155,5 +155,106 @@ def mean_path(a: float = A_TABLE, points: int = 20001) -> MeanPath:
     return MeanPath(sigma, X, Y, gamma, total - th_all, T_esc, esc, total - 0.25 / a)
 
 
-__all__ = ["A_MAX", "DISSERTATION_ESCAPE", "DISSERTATION_QUINTIC", "MeanPath", "escape_time", "mean_path",
-           "nondimensional_acceleration"]
+def ramp(x):
+    """The thrust's smooth switch-on, 0 at x <= 0 to 1 at x >= 1 (quintic smootherstep: the
+    thrust and its first two derivatives continuous)."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+
+
+@dataclass(frozen=True)
+class Spiral:
+    """One tangential-thrust spiral from a circular orbit (two-body, thrust ``a`` along the
+    velocity, switched on smoothly over ``ramp_turns`` turns of the initial orbit), integrated
+    to zero energy. Lengths in the orbit's radius, times in ``sqrt(r0^3 / mu)``.
+
+    From the exact circular velocity a thrust switched on at once leaves the radius oscillating
+    with relative amplitude about 2 a once per revolution (a radial acceleration of about twice
+    the thrust, which no smooth shape can follow); switched on over a few turns the spiral is
+    the smooth mean path (Perkins' circle asymptote) within about 1 % of that amplitude."""
+
+    a: float
+    ramp_turns: float
+    t_escape: float
+    solution: object  # scipy's dense output over [0, t_escape]
+
+    def thrust_factor(self, t):
+        """The fraction of ``a`` flown at non-dimensional time ``t``."""
+        if self.ramp_turns <= 0:
+            return np.ones_like(np.asarray(t, float))
+        return ramp(np.asarray(t, float) / (2.0 * math.pi * self.ramp_turns))
+    def at(self, t) -> dict:
+        """Radius, radial and transverse velocity and the polar angle flown at non-dimensional
+        times ``t`` (0 <= t <= t_escape)."""
+        t = np.atleast_1d(np.asarray(t, float))
+        if np.any(t < 0) or np.any(t > self.t_escape * (1 + 1e-12)):
+            raise ValueError(f"t: the spiral is defined on [0, {self.t_escape:.6g}], "
+                             f"got [{t.min():.6g}, {t.max():.6g}]")
+        x, y, vx, vy, phi = self.solution(np.minimum(t, self.t_escape))
+        r = np.hypot(x, y)
+        return {"r": r, "v_r": (x * vx + y * vy) / r, "v_theta": (x * vy - y * vx) / r, "angle": phi}
+
+    def states(self, r0_m: float, mu: float, t_s) -> dict:
+        """:meth:`at` in SI for an orbit of ``r0_m`` about a body of ``mu`` after ``t_s`` seconds."""
+        t_unit = math.sqrt(r0_m**3 / mu)
+        v0 = math.sqrt(mu / r0_m)
+        p = self.at(np.asarray(t_s, float) / t_unit)
+        return {"r": p["r"] * r0_m, "v_r": p["v_r"] * v0, "v_theta": p["v_theta"] * v0, "angle": p["angle"],
+                "thrust_factor": self.thrust_factor(np.asarray(t_s, float) / t_unit)}
+
+    def escape_time_s(self, r0_m: float, mu: float) -> float:
+        """Seconds from the circular orbit of ``r0_m`` to zero two-body energy."""
+        return self.t_escape * math.sqrt(r0_m**3 / mu)
+
+
+#: :func:`spiral` switches the thrust on over this many turns of the initial orbit at least,
+RAMP_TURNS = 2.0
+#: and over this fraction of the time to escape (about 1 / a) at least: a spiral of hundreds of
+#: turns (Table 5.6, cases 3-4) is shaped on a few points per hundred turns, where two turns
+#: would be a jump.
+RAMP_FRACTION = 0.05
+
+
+def ramp_turns_for(a: float) -> float:
+    """The switch-on of :func:`spiral`: ``max(RAMP_TURNS, RAMP_FRACTION / (2 pi a))`` turns."""
+    return max(RAMP_TURNS, RAMP_FRACTION / (2.0 * math.pi * a))
+
+
+@lru_cache(maxsize=16)
+def spiral(a: float, ramp_turns: float | None = None) -> Spiral:
+    """Integrate the tangential-thrust spiral of non-dimensional acceleration ``a`` (eq. (5.34))
+    from the circular orbit to zero energy, the thrust switched on over ``ramp_turns`` turns
+    (default :func:`ramp_turns_for`; DOP853, rtol 1e-11; cached). Unlike the mean path it needs
+    no universality: Table 5.6's capture spirals of cases 1 and 2 and the escape of case 2 have
+    a above 0.01."""
+    if ramp_turns is None:
+        ramp_turns = ramp_turns_for(a) if isinstance(a, int | float) and a > 0 else RAMP_TURNS
+    if not (isinstance(a, int | float) and math.isfinite(a) and 0.0 < a < 1.0):
+        raise ValueError(f"a: the spiral needs a non-dimensional acceleration in (0, 1), got {a!r}")
+    if not (isinstance(ramp_turns, int | float) and math.isfinite(ramp_turns) and ramp_turns >= 0):
+        raise ValueError(f"ramp_turns: expected a number of turns >= 0, got {ramp_turns!r}")
+    from scipy.integrate import solve_ivp
+
+    t_ramp = 2.0 * math.pi * ramp_turns
+
+    def rhs(t, y):
+        x, yy, vx, vy, _ = y
+        r = math.hypot(x, yy)
+        v = math.hypot(vx, vy)
+        k = -1.0 / r**3
+        f = a * (float(ramp(t / t_ramp)) if t_ramp > 0 else 1.0)
+        return [vx, vy, k * x + f * vx / v, k * yy + f * vy / v, (x * vy - yy * vx) / (r * r)]
+
+    def escape(t, y):
+        return 0.5 * (y[2] ** 2 + y[3] ** 2) - 1.0 / math.hypot(y[0], y[1])
+
+    escape.terminal = True
+    sol = solve_ivp(rhs, (0.0, 10.0 / a + t_ramp), [1.0, 0.0, 0.0, 1.0, 0.0], method="DOP853", rtol=1e-11,
+                    atol=1e-12, events=escape, dense_output=True)
+    if not sol.t_events[0].size:
+        raise ValueError(f"a: the spiral of a = {a!r} does not reach escape within {10.0 / a:.4g} time units")
+    return Spiral(float(a), float(ramp_turns), float(sol.t_events[0][0]), sol.sol)
+
+
+__all__ = ["A_MAX", "DISSERTATION_ESCAPE", "DISSERTATION_QUINTIC", "MeanPath", "Spiral", "escape_time", "mean_path",
+           "nondimensional_acceleration", "ramp_turns_for", "spiral"]

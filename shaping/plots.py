@@ -198,3 +198,58 @@ def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
     fig.suptitle(title or f"{tr.name}: GPM ({refined.problem.options.problem}) dV = {refined.delta_v / 1e3:.3f} km/s, "
                  f"TOF = {refined.tof_days:.1f} d")
     return _finish(plt, fig, path)
+
+
+def plot_earth_moon(result, out: str | Path) -> list[Path]:
+    """An Earth-Moon transfer (:class:`shaping.earthmoon.EarthMoonResult`): the whole trajectory
+    in the Earth-centred rotating frame with both primaries and the lunar orbit
+    (``trajectory.png``), and each phase's thrust acceleration, signed along the rotating-frame
+    velocity (``thrust.png``)."""
+    from .backend import NUMPY
+    from .constants import EARTH_MOON_DISTANCE, R_EARTH, R_MOON
+
+    plt = _pyplot()
+    out = Path(out)
+    km = 1e3
+    colours = {"escape": "tab:blue", "intermediate": "tab:green", "capture": "tab:orange"}
+    fig, ax = plt.subplots(figsize=(7.5, 7.0))
+    ring = np.linspace(0.0, 2.0 * np.pi, 400)
+    ax.plot(EARTH_MOON_DISTANCE / km * np.cos(ring), EARTH_MOON_DISTANCE / km * np.sin(ring), color="0.7", lw=0.8,
+            ls=":", label="lunar orbit (inertial radius)")
+    for name, res in result.phases.items():
+        xy = res.position(np.linspace(0.0, res.tof, 4000))[:, :2]
+        if res.problem.dynamics.primary == "moon":
+            xy = xy + np.array([EARTH_MOON_DISTANCE, 0.0])
+        ax.plot(xy[:, 0] / km, xy[:, 1] / km, lw=0.9, color=colours.get(name), label=name)
+    ax.add_patch(plt.Circle((0.0, 0.0), R_EARTH / km, color="tab:blue", alpha=0.6))
+    ax.add_patch(plt.Circle((EARTH_MOON_DISTANCE / km, 0.0), R_MOON / km, color="0.4", alpha=0.8))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x, Earth-centred rotating frame [km]")
+    ax.set_ylabel("y [km]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(f"{result.case.name}: {result.tof_days:.3f} days, the Earth-Moon line along +x")
+    files = [_finish(plt, fig, out / "trajectory.png")]
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.0))
+    amax = result.case.max_accel
+    for ax, (name, res) in zip(axes, result.phases.items(), strict=True):
+        t = np.linspace(0.0, res.tof, 3000)
+        dyn = res.problem.dynamics
+        st, T = res._states(t)
+        if dyn.residual_objective:  # tangential: the signed T_a of eq. (5.10) / (5.12)
+            a = dyn.thrust_magnitude(st, T, NUMPY) * res.problem.units.A
+            label = "T_a (signed)"
+        else:
+            a = np.linalg.norm(res.thrust(t), axis=1)
+            label = "|a| (free direction)"
+        ax.plot(t / DAY, a, color=colours.get(name), lw=1.0, label=label)
+        ax.axhline(amax, color="tab:red", ls="--", lw=0.8)
+        ax.axhline(-amax, color="tab:red", ls="--", lw=0.8)
+        ax.set_title(f"{name}: {res.tof / DAY:.3f} d")
+        ax.set_xlabel("time in phase [days]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("thrust acceleration [m/s^2]")
+    files.append(_finish(plt, fig, out / "thrust.png"))
+    return files

@@ -230,21 +230,32 @@ class ShapeModel:
             out.extend(vals)
         return ShapedStates(self.coordinates, out)
 
-    def fit(self, tau, samples, conditions) -> np.ndarray:
+    def fit(self, tau, samples, conditions, weights=None) -> np.ndarray:
         """Least-squares free coefficients reproducing ``samples = (r, theta, z)`` at ``tau`` while
         meeting the boundary conditions exactly (the boundary-forced fit of Taheri 2014, eq. (4.19)).
-        A coordinate whose samples are ``None`` gets zero free coefficients."""
+        A coordinate whose samples are ``None`` gets zero free coefficients.
+
+        A coordinate's samples may also be a tuple ``(q, q', q'')`` of the value and its first two
+        tau-derivatives, fitted together with ``weights[k] = (w0, w1, w2)`` (numbers or arrays per
+        sample): a fit that must reproduce the motion, not only the path (a spiral's thrust is a
+        fraction of a per cent of gravity, set by its derivatives)."""
         X = []
         tau = np.asarray(tau, dtype=float)
-        for f, q, b in zip(self.families, samples, conditions, strict=True):
+        for k, (f, q, b) in enumerate(zip(self.families, samples, conditions, strict=True)):
             if f.n_free == 0:
                 continue
             if q is None:
                 X.append(np.zeros(f.n_free))
                 continue
-            G, H = f.reduced(tau, 0)
-            rhs = np.asarray(q, dtype=float) - G @ np.asarray(b, dtype=float)
-            X.append(np.linalg.lstsq(H, rhs, rcond=None)[0])
+            parts = q if isinstance(q, tuple) else (q,)
+            w = (1.0, 1.0, 1.0) if weights is None or weights[k] is None else weights[k]
+            rows, rhs = [], []
+            for d, qd in enumerate(parts):
+                G, H = f.reduced(tau, d)
+                wd = np.broadcast_to(np.asarray(w[d], dtype=float), tau.shape)[:, None]
+                rows.append(wd * H)
+                rhs.append(wd[:, 0] * (np.asarray(qd, dtype=float) - G @ np.asarray(b, dtype=float)))
+            X.append(np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0])
         return np.concatenate(X) if X else np.zeros(0)
 
     def __repr__(self) -> str:

@@ -102,6 +102,16 @@ def _rhs(dynamics, accel, mu: float):
     return rhs
 
 
+def _terminal(limit):
+    """A terminal event where ``limit(y)`` falls through zero (a flight into a body, where the
+    integrator would crawl near its centre, or a tangential thrust whose velocity vanishes)."""
+    def event(t, y):
+        return limit(y)
+
+    event.terminal, event.direction = True, -1.0
+    return event
+
+
 def thrust_pieces(result) -> list[float]:
     """Where a result's thrust is smooth: [0, tof] for a shape, the segment edges (s) of a GPM
     result."""
@@ -128,6 +138,10 @@ class Verification:
     final_state: np.ndarray
     target_state: np.ndarray
     nfev: int
+    impact_s: float | None = None
+    """When the flight stopped early (s after departure: it entered a body, or a tangential
+    thrust's velocity vanished; :meth:`shaping.models.TwoBody.flight_limits`), else None; the
+    errors are then from that state."""
 
     def as_dict(self) -> dict:
         return {"position_error_km": self.position_error_km, "velocity_error_m_s": self.velocity_error_m_s}
@@ -160,9 +174,14 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     # rounding in the thrust)
     final, nfev = np.asarray(y0, dtype=float), 0
     atol = np.array([atol_km * 1e3] * 3 + [atol_km * 1e-3] * 3)
+    events = [_terminal(f) for f in dyn.flight_limits()] or None
+    impact_s = None
     for a, b in zip(accel.edges[:-1], accel.edges[1:], strict=True):
-        sol = solve_ivp(rhs, (a, b), final, method="DOP853", rtol=rtol, atol=atol)
+        sol = solve_ivp(rhs, (a, b), final, method="DOP853", rtol=rtol, atol=atol, events=events)
         final, nfev = sol.y[:, -1], nfev + int(sol.nfev)
+        if events is not None and any(e.size for e in sol.t_events):
+            impact_s = float(sol.t[-1])
+            break
     if hasattr(result, "target_si"):  # a result that defines its own end (the inverse polynomial)
         target = dyn.project(result.target_si())
     elif tr.free_theta_f:  # on the arrival orbit where the shape ends (its r, r_dot, theta_dot are the orbit's)
@@ -170,7 +189,7 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     else:
         target = dyn.project(tr.arrival.state_si(jd0 + tof / 86400.0))
     return Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
-                        float(np.linalg.norm(final[3:] - target[3:])), final, target, nfev)
+                        float(np.linalg.norm(final[3:] - target[3:])), final, target, nfev, impact_s)
 
 
 def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:

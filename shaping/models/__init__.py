@@ -20,13 +20,13 @@ edit to the NLP.
 """
 
 from .base import GEOCENTRIC, HELIOCENTRIC, Dynamics, Units
-from .cr3bp import CR3BP_EARTH, CR3BP_MOON, EARTH_MOON, CR3BPPlanar
+from .cr3bp import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON, EARTH_MOON, CR3BPPlanar
 from .tangential import TANGENTIAL_PLANAR, TangentialPlanar
 from .twobody import TWO_BODY, TWO_BODY_PLANAR, TwoBody, TwoBodyPlanar
 
 #: Models by name.
 MODELS: dict[str, Dynamics] = {m.name: m for m in (TWO_BODY, TWO_BODY_PLANAR, TANGENTIAL_PLANAR, CR3BP_EARTH,
-                                                    CR3BP_MOON)}
+                                                    CR3BP_MOON, CR3BP_EARTH_FREE)}
 
 
 def get_model(name: str) -> Dynamics:
@@ -37,6 +37,7 @@ def get_model(name: str) -> Dynamics:
         raise ValueError(f"dynamics: unknown model {name!r}; choose from {', '.join(MODELS)}") from None
 
 
-__all__ = ["CR3BPPlanar", "CR3BP_EARTH", "CR3BP_MOON", "Dynamics", "EARTH_MOON", "GEOCENTRIC", "HELIOCENTRIC",
+__all__ = ["CR3BPPlanar", "CR3BP_EARTH", "CR3BP_EARTH_FREE", "CR3BP_MOON", "Dynamics", "EARTH_MOON", "GEOCENTRIC",
+           "HELIOCENTRIC",
            "MODELS", "TANGENTIAL_PLANAR", "TWO_BODY", "TWO_BODY_PLANAR",
            "TangentialPlanar", "TwoBody", "TwoBodyPlanar", "Units", "get_model"]

@@ -71,6 +71,7 @@ class Dynamics(Protocol):
     controls: tuple[str, ...]
     units: Units
     residual_objective: bool  # the NLP minimises the residuals' squares instead of imposing them
+    clockwise: bool  # a transfer may turn clockwise (a negative n_rev: a retrograde lunar orbit)
 
     def control(self, st, T, ops):
         """The control components a shaped trajectory needs (inverse dynamics): ``st`` holds
@@ -84,6 +85,14 @@ class Dynamics(Protocol):
         """The acceleration a forward integration applies at integrated velocity ``vel`` given
         the result's Cartesian thrust ``accel`` (the thrust itself when its direction is free;
         realigned with the velocity when the model fixes the direction)."""
+
+    def bodies(self) -> tuple:
+        """``((centre, radius), ...)`` (m, the model's frame): solid bodies a flight stops at."""
+
+    def flight_limits(self) -> list:
+        """Functions of the integrated SI state that stay positive on a valid flight (the
+        bodies' surfaces; a tangential-thrust model's velocity): the verification stops where
+        one crosses zero."""
 
     def rhs(self, pos, vel, accel, ops, mu: float = 1.0):
         """Forward equations ``(r_dot, v_dot)`` of Cartesian position and velocity with the

@@ -40,6 +40,7 @@ from ..backend import NUMPY, Ops
 from ..constants import EARTH_MOON_DISTANCE, MU_EARTH, MU_MOON, R_EARTH, R_MOON
 from .base import Units
 from .tangential import TangentialPlanar
+from .twobody import TwoBodyPlanar
 
 #: Moon / (Earth + Moon) from the DE421 gravitational parameters (Taheri: 0.01215).
 MU_RATIO = MU_MOON / (MU_EARTH + MU_MOON)
@@ -70,11 +71,41 @@ class CR3BPPlanar(TangentialPlanar):
     name: str = "cr3bp-planar-earth"
     primary: str = "earth"
     mass_ratio: float = MU_RATIO
+    clockwise: bool = True
+    #: ``"tangential"`` (Taheri's eq. (5.5): along or against the rotating-frame velocity, the
+    #: equations met in least squares) or ``"free"`` (the thrust the shape needs, in any
+    #: direction: every shape flies exactly, as the heliocentric models)
+    steering: str = "tangential"
 
     def __post_init__(self) -> None:
         _geometry(self.primary, self.mass_ratio)
         if not 0.0 < self.mass_ratio < 0.5:
             raise ValueError(f"mass_ratio: expected 0 < mu < 0.5, got {self.mass_ratio!r}")
+        if self.steering not in ("tangential", "free"):
+            raise ValueError(f"steering: expected 'tangential' or 'free', got {self.steering!r}")
+        if self.steering == "free" and self.residual_objective:
+            object.__setattr__(self, "residual_objective", False)
+
+    @property
+    def tangential(self) -> bool:
+        return self.steering == "tangential"
+
+    def control_cartesian(self, st, controls, ops: Ops = NUMPY):
+        if self.tangential:
+            return super().control_cartesian(st, controls, ops)
+        return TwoBodyPlanar.control_cartesian(self, st, controls, ops)
+
+    def steer(self, vel, accel):
+        return super().steer(vel, accel) if self.tangential else accel
+
+    def flight_limits(self) -> list:
+        return super().flight_limits() if self.tangential else TwoBodyPlanar.flight_limits(self)
+
+    def bodies(self) -> tuple:
+        """The Earth and the Moon (centre in m in this model's frame, radius in m)."""
+        s, _, _ = _geometry(self.primary, self.mass_ratio)
+        own, other = (R_EARTH, R_MOON) if self.primary == "earth" else (R_MOON, R_EARTH)
+        return (((0.0, 0.0, 0.0), own), ((s * self.units.L, 0.0, 0.0), other))
 
     def control(self, st, T, ops: Ops = NUMPY, mu: float = 1.0):
         """``(a_r, a_theta)`` in the rotating frame (eqs. (5.1)-(5.4); tau-derivatives / T)."""
@@ -91,7 +122,10 @@ class CR3BPPlanar(TangentialPlanar):
         return a_r, a_th
 
     def residuals(self, st, T, ops: Ops = NUMPY, mu: float = 1.0) -> tuple:
-        """``r (a_r r theta_dot - a_theta r_dot)``: thrust parallel to the rotating velocity."""
+        """``r (a_r r theta_dot - a_theta r_dot)``: thrust parallel to the rotating velocity
+        (none with free steering)."""
+        if not self.tangential:
+            return ()
         a_r, a_th = self.control(st, T, ops)
         inv = 1.0 / T
         return (st.r * (a_r * st.r * st.th1 * inv - a_th * st.r1 * inv),)
@@ -117,6 +151,9 @@ class CR3BPPlanar(TangentialPlanar):
 CR3BP_EARTH = CR3BPPlanar()
 #: The capture phase's model (Moon-centred polar rotating).
 CR3BP_MOON = CR3BPPlanar(units=EARTH_MOON_LUNAR, name="cr3bp-planar-moon", primary="moon")
+#: Earth-centred, the thrust free in direction (the intermediate arc by default:
+#: :mod:`shaping.earthmoon`).
+CR3BP_EARTH_FREE = CR3BPPlanar(name="cr3bp-planar-earth-free", steering="free")
 
 
 def to_barycentric(state, primary: str, mass_ratio: float = MU_RATIO) -> np.ndarray:
@@ -166,5 +203,5 @@ def circular_orbit_state(radius_m: float, angle: float = 0.0, primary: str = "ea
     return np.array([r * c, r * s, 0.0, -r * thd * s, r * thd * c, 0.0])
 
 
-__all__ = ["CR3BPPlanar", "CR3BP_EARTH", "CR3BP_MOON", "EARTH_MOON", "EARTH_MOON_LUNAR", "MU_RATIO",
+__all__ = ["CR3BPPlanar", "CR3BP_EARTH", "CR3BP_EARTH_FREE", "CR3BP_MOON", "EARTH_MOON", "EARTH_MOON_LUNAR", "MU_RATIO",
            "circular_orbit_state", "from_barycentric", "jacobi", "to_barycentric"]

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..backend import NUMPY, Ops
 from .twobody import TwoBodyPlanar
 
@@ -34,6 +36,14 @@ class TangentialPlanar(TwoBodyPlanar):
     #: fmincon on an over-determined system: fewer free coefficients than discretisation
     #: points) instead of imposing them as equalities; the limit stays a constraint.
     residual_objective: bool = True
+
+    #: Below this speed (m/s) the thrust's direction (the velocity's) is undefined: a flight
+    #: whose velocity vanishes stops there (its thrust would flip sign at every step).
+    STALL_SPEED = 1e-3
+
+    def flight_limits(self) -> list:
+        """The solid bodies (:meth:`TwoBody.flight_limits`) and a vanishing velocity."""
+        return [*super().flight_limits(), lambda y: float(np.linalg.norm(y[3:])) - self.STALL_SPEED]
 
     def thrust_magnitude(self, st, T, ops: Ops = NUMPY):
         """The signed thrust acceleration T_a of eq. (2.11), ``(2 r_dot theta_dot + r theta_ddot)

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..backend import NUMPY, Ops
 from .base import HELIOCENTRIC, Units
+
+
+def _distance_above(centre: np.ndarray, radius: float):
+    """The flight's height above the sphere of ``radius`` at ``centre`` (m)."""
+    return lambda y: float(np.linalg.norm(y[:3] - centre)) - radius
 
 
 @dataclass(frozen=True)
@@ -18,6 +25,20 @@ class TwoBody:
     state_index: tuple[int, ...] = (0, 1, 2)
     controls: tuple[str, ...] = ("a_r", "a_theta", "a_z")
     residual_objective: bool = False  # residuals (none here) as equality rows
+    #: Whether a transfer may turn clockwise (a negative ``n_rev``): heliocentric transfers
+    #: never do; a retrograde lunar orbit in the rotating frame does.
+    clockwise: bool = False
+
+    def bodies(self) -> tuple:
+        """``((centre, radius), ...)`` in m of the solid bodies a flight must not enter, in the
+        model's frame (the verification stops a flight that does)."""
+        return (((0.0, 0.0, 0.0), self.units.surface),) if self.units.surface > 0 else ()
+
+    def flight_limits(self) -> list:
+        """Functions of the integrated SI state ``[x, y, z, vx, vy, vz]`` that stay positive on
+        a valid flight: the distance to each of :meth:`bodies` above its surface (the
+        verification stops a flight where one crosses zero)."""
+        return [_distance_above(np.asarray(c, float), rad) for c, rad in self.bodies()]
 
     def control(self, st, T, ops: Ops = NUMPY, mu: float = 1.0):
         """Radial, transverse and axial thrust acceleration ``(a_r, a_theta, a_z)``.
@@ -93,8 +114,6 @@ class TwoBodyPlanar(TwoBody):
 
     def project(self, state):
         """The in-plane part: z and v_z dropped (set to 0)."""
-        import numpy as np
-
         out = np.array(state, dtype=float)
         out[[2, 5]] = 0.0
         return out

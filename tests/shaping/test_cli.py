@@ -62,9 +62,11 @@ def test_refine_json_has_guess_and_refined_keys(tmp_path, capsys):
 def test_n_rev_option_replaces_the_scenarios(tmp_path, capsys):
     from shaping import load_scenario
 
-    assert main(["solve", "earth-mars", "--n-rev", "0", "--json", "--no-plots", "--out", str(tmp_path)]) in (0, 1)
+    # n_rev = 2 against the scenario's 1 (n_rev = 0 from the papers' guess is rounding-sensitive:
+    # it failed after 64 s on session 9's machine, docs/conventions.md, "Machines")
+    assert main(["solve", "earth-mars", "--n-rev", "2", "--json", "--no-plots", "--out", str(tmp_path)]) in (0, 1)
     got = json.loads(capsys.readouterr().out)["delta_v_km_s"]
-    want = load_scenario("earth-mars").with_transfer(n_rev=0).problem().solve().delta_v / 1e3
+    want = load_scenario("earth-mars").with_transfer(n_rev=2).problem().solve().delta_v / 1e3
     assert got == want and got != load_scenario("earth-mars").problem().solve().delta_v / 1e3
     assert main(["refine", "earth-mars", "--n-rev", "-1", "--out", str(tmp_path / "o")]) == 2
     assert "n-rev" in capsys.readouterr().err

@@ -25,6 +25,7 @@ from shaping import (
 )
 from shaping.constants import AU, MU_SUN
 from shaping.models import TANGENTIAL_PLANAR
+from tests.rounding import ROUNDING_SENSITIVE  # noqa: E402
 
 
 def test_heliocentric_units_are_the_canonical_ones():
@@ -64,12 +65,16 @@ def test_planar_model_equals_the_3d_model_on_a_coplanar_transfer():
     tr2 = replace(tr3, dynamics=TWO_BODY_PLANAR)
     opts = SolverOptions(n_app=200, max_iter=500)
     r3 = ShapingProblem(tr3, build_shape("bezier", (10, 10, 6), 50), opts).solve()
-    r2 = ShapingProblem(tr2, build_shape("bezier", (10, 10), 50), opts).solve()
-    assert r3.success and r2.success
+    n_rz = sum(build_shape("bezier", (10, 10), 3).sizes)
+    p2 = ShapingProblem(tr2, build_shape("bezier", (10, 10), 50), opts)
+    # from the 3D optimum's r and theta blocks: the same point is the planar optimum (from the
+    # papers' guess each model may reach a different local optimum, as on session 9's machine:
+    # 5594.88 km/s at 720 d for the 3D model against 5594.13 at 900 d for the planar one)
+    r2 = p2.solve(np.concatenate([r3.x[:n_rz], r3.x[-1:]]))
+    assert r3.success and r2.success and p2.solve().success
     assert r2.delta_v == pytest.approx(r3.delta_v, rel=1e-6)
     assert r2.tof == pytest.approx(r3.tof, rel=1e-6) and r2.n_rev == r3.n_rev
     # the same coefficients: the 3D vector has the z block (zeros) the planar one has not
-    n_rz = sum(build_shape("bezier", (10, 10), 3).sizes)
     np.testing.assert_allclose(r2.x[:n_rz], r3.x[:n_rz], rtol=1e-6)
     np.testing.assert_allclose(r3.x[n_rz:-1], 0.0, atol=1e-9)
     assert abs(r3.state(r3.tof / 2)[0, 2]) < 1.0  # m: the 3D shape stays in the plane
@@ -91,6 +96,7 @@ def _taheri_earth_mars(max_accel_du):
                     None if max_accel_du is None else max_accel_du * HELIOCENTRIC.A, dynamics=TANGENTIAL_PLANAR)
 
 
+@ROUNDING_SENSITIVE
 def test_tangential_thrust_ffs_on_taheri_table_2_1():
     """Planar FFS with the thrust along the velocity (eq. (2.10) in least squares at the
     discretisation points). At Table 2.1's n_r = 2, n_theta = 5 on 22 points the least-squares

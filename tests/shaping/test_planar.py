@@ -17,6 +17,7 @@ from shaping.families import make_family
 from shaping.guesses import phasing_extreme, tanh_profile, two_cubic_profile
 from shaping.models import GEOCENTRIC, HELIOCENTRIC, TANGENTIAL_PLANAR, Units
 from shaping.shape import ShapedStates
+from tests.rounding import ROUNDING_SENSITIVE  # noqa: E402
 
 JD0 = 2451545.0
 
@@ -211,6 +212,7 @@ def test_chapter_two_scenarios_load_and_phasing_meets_its_limit():
     assert float(em.problem().boundary.arrival_state(13.447)[1]) == pytest.approx(9.831, abs=1e-9)
 
 
+@ROUNDING_SENSITIVE
 def test_tangential_verification_converges_with_the_fourier_terms():
     """The residual is zero only at the points, so the forward integration with T_a along the
     velocity is the honest quality number: it shrinks as the series grows (Table 2.1's case)."""
@@ -234,6 +236,7 @@ def test_solver_options_fingerprint_is_stable():
     assert SolverOptions(guess="tanh").fingerprint().endswith("graph='sx', guess='tanh')")
 
 
+@ROUNDING_SENSITIVE
 def test_gpm_refines_a_planar_case_as_the_3d_model():
     """A planar shape seeds the GPM of the same transfer in the 3D two-body model (z = 0, the
     thrust free in direction): the optimal-control value beside the shape's (benchmarks/planar.py;

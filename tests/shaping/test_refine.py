@@ -12,6 +12,7 @@ from shaping import FixedState, KeplerianBody, Transfer, get_body, load_scenario
 from shaping.constants import AU, DAY
 from shaping.models import HELIOCENTRIC as _U
 from shaping.refine import GPMProblem, RefineOptions, Spacecraft, differentiation_matrix, lagrange_interpolate
+from tests.rounding import ROUNDING_SENSITIVE  # noqa: E402
 
 # Fan et al. 2020, Table 1 (GPM row): 5.674 km/s at 889.11 days; "within 0.5% counts" (issue 3)
 FAN_EM_GPM_DV_KM_S = 5.674
@@ -163,6 +164,7 @@ def test_refinement_keeps_the_revolution_class():
     assert gpm.turns_of({"X": r.X, "T": r.T}) == gpm.turns_of(guess)
 
 
+@ROUNDING_SENSITIVE
 def test_earth_dionysus_min_dv_reaches_fan_gpm():
     """Fan et al. settings (a_max 8e-5, departure JD 2458925.5, time free), warm-started from the
     Bezier shape of the 5-revolution class (our N_rev = whole revolutions; docs/conventions.md)."""

@@ -1,0 +1,119 @@
+"""The three-phase Earth-Moon CR3BP transfer (Taheri 2014, chapter 5; shaping.earthmoon)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from shaping import ConfigError
+from shaping.constants import DAY, MU_EARTH, R_EARTH
+from shaping.earthmoon import (EarthMoonCase, Outer, PhaseShape, builtin_cases, legs, load_case, phase_problems,
+                               solve)
+from shaping.models import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON
+from shaping.perkins import mean_path, nondimensional_acceleration, ramp_turns_for, spiral
+from shaping.verify import verify
+
+
+def test_the_four_cases_of_table_5_6_are_built_in():
+    assert builtin_cases() == [f"earth-moon-{k}" for k in (1, 2, 3, 4)]
+    c = load_case("earth-moon-1")
+    assert (c.h_initial_km, c.h_final_km, c.max_accel, c.prograde) == (315.0, 100.0, 3.237e-2, True)
+    assert (c.escape.n_r, c.escape.n_theta, c.escape.ppr) == (6, 8, 10)  # Table 5.2
+    assert c.reference["tof_days"] == 6.878
+    assert not load_case("earth-moon-2").prograde  # the retrograde lunar orbit of section 5.9.2
+    # eq. (5.20): whole turns to escape, 12 and 2 in the dissertation for case 1
+    assert c.n_rev_max() == (12, 2)
+
+
+def test_spiral_without_ramp_is_the_mean_path_and_the_ramp_removes_the_wiggle():
+    """The spiral switched on at once escapes when the mean path says (a^-0.25 - 0.808) but its
+    radial velocity swings between 0 and about 4 a once per revolution; the ramped one (the
+    default) follows the Edelbaum spiral's r_dot = 2 a r^1.5 once the thrust is on."""
+    a = 1e-3
+    s0, s1 = spiral(a, 0.0), spiral(a)
+    assert s0.t_escape * a**0.75 == pytest.approx(mean_path().T_escape_of(a), rel=2e-3)
+    assert ramp_turns_for(a) == pytest.approx(max(2.0, 0.05 / (2 * math.pi * a)))
+    first = s0.at(np.linspace(0.0, 2 * math.pi, 2001))["v_r"]
+    assert first.max() > 3.0 * a and first.min() < 0.1 * a
+    on = ramp_turns_for(a)  # turns until the thrust is fully on
+    after = s1.at(np.linspace(on + 0.5, on + 2.0, 2001) * 2 * math.pi)
+    assert np.max(np.abs(after["v_r"] / (2 * a * after["r"] ** 1.5) - 1.0)) < 0.05
+    with pytest.raises(ValueError, match="ramp_turns"):
+        spiral(a, -1.0)
+
+
+def test_phases_meet_by_construction():
+    """Section 5.6.2: the escape ends where the intermediate starts, the capture starts where it
+    ends (Moon-centred + (1, 0)), on the circular orbits at both ends."""
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    lg = legs(c, Outer(0.9 * te, 0.9 * tc, math.radians(250.0)))
+    np.testing.assert_array_equal(lg.intermediate[0], lg.escape[1])
+    np.testing.assert_allclose(lg.intermediate[1][1:], lg.capture[0][1:])
+    assert lg.intermediate[1][0] == pytest.approx(lg.capture[0][0] + 1.0)
+    assert np.hypot(*lg.escape[0][:2]) == pytest.approx((R_EARTH + 315e3) / 384400e3)
+    assert math.degrees(math.atan2(lg.escape[1][1], lg.escape[1][0])) % 360 == pytest.approx(250.0)
+    assert lg.turns_e / (2 * math.pi) == pytest.approx(12.6, abs=0.1)  # rotating-frame turns at 0.9 TE
+
+
+def test_capture_and_intermediate_phases_fly_in_the_cr3bp():
+    """One outer point of case 1: the capture spiral (Fourier 4/6, Table 5.2) from the boundary-
+    forced fit of the spiral converges and, flown tangentially in the CR3BP, ends within 100 km
+    of the lunar orbit; the intermediate arc (free steering) flies exactly within the limit."""
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    probs = phase_problems(c, Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY))
+    cap = probs["capture"][0].solve(probs["capture"][1])
+    assert cap.problem.dynamics is CR3BP_MOON and cap.success
+    assert cap.verification.position_error_km < 100.0 and cap.max_accel_ratio <= 1.0 + 1e-6
+    mid = probs["intermediate"][0].solve()
+    assert mid.problem.dynamics is CR3BP_EARTH_FREE and mid.success
+    assert verify(mid).position_error_km < 1e-3
+    assert probs["escape"][0].dynamics is CR3BP_EARTH
+
+
+@pytest.mark.slow
+def test_case_1_end_to_end_beside_table_5_6():
+    """Case 1 by the default outer level: every phase feasible, N_rev 12 / 2 as Table 5.6, the
+    total time of flight below the table's 6.878 d, each phase end within 100 km."""
+    r = solve(load_case("earth-moon-1"))
+    assert r.success, r.message
+    assert (r.phases["escape"].n_rev, r.phases["capture"].n_rev) == (12, 2)
+    assert r.tof_days <= 6.878 * 1.1
+    assert all(p.verification.position_error_km < 100.0 for p in r.phases.values())
+
+
+def test_bad_input_is_named(tmp_path):
+    with pytest.raises(ValueError, match="h_initial_km"):
+        EarthMoonCase("x", -10.0, 100.0, 1e-3)
+    with pytest.raises(ValueError, match="max_accel"):
+        EarthMoonCase("x", 300.0, 100.0, 0.0)
+    with pytest.raises(ValueError, match="n_r"):
+        PhaseShape(1, 6, ppr=10)
+    with pytest.raises(ValueError, match="ppr"):
+        PhaseShape(4, 6)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[earth_moon]\nh_initial_km = 300.0\nh_final_km = 100.0\nmax_accel_m_s2 = -1.0\n")
+    with pytest.raises(ConfigError, match="earth_moon.max_accel_m_s2"):
+        load_case(str(bad))
+    bad.write_text("[earth_moon]\nh_initial_km = 300.0\nh_final_km = 100.0\nmax_accel_m_s2 = 1e-3\n"
+                   "escape = { n_r = 6, n_theta = 6, ppr = 10, bogus = 1 }\n")
+    with pytest.raises(ConfigError, match="earth_moon.escape.bogus"):
+        load_case(str(bad))
+    with pytest.raises(ValueError, match="T_e"):
+        legs(load_case("earth-moon-1"), Outer(1e9, 1e3, 0.0))
+    # the spiral's acceleration is named too
+    with pytest.raises(ValueError, match="max_accel_m_s2"):
+        nondimensional_acceleration(-1.0, MU_EARTH, R_EARTH)
+
+
+def test_flight_stops_where_the_tangential_velocity_vanishes_or_a_body_is_hit():
+    limits = CR3BP_EARTH.flight_limits()
+    assert len(limits) == 3  # the Earth, the Moon, the velocity
+    at_rest = np.array([1e8, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert limits[0](at_rest) > 0 and limits[2](at_rest) < 0
+    inside_moon = np.array([384400e3 + 100.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+    assert limits[1](inside_moon) < 0
+    assert len(CR3BP_EARTH_FREE.flight_limits()) == 2
