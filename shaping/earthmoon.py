@@ -393,9 +393,10 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     total time of flight with every phase feasible.
 
     ``"grid"`` (default): a deterministic multistart: the spirals at ``GRID_FRACTIONS`` of their
-    escape times (the next fraction only when no point of the previous one flies), theta_f,e on ``GRID_THETA_FE`` and for each the intermediate's time on
-    ``GRID_TM_DAYS`` (within ``case.tm_days``), shortest first, up to the first that flies
-    (the spirals' phases are solved once per angle and time, not per T_m). ``"de"``: scipy's differential evolution over
+    escape times (the next fraction only when no point of the previous one flies), theta_f,e on
+    ``GRID_THETA_FE`` and for each the intermediate's time on ``GRID_TM_DAYS`` (within
+    ``case.tm_days``), shortest first, up to the first that flies (the spirals' phases are
+    solved once per angle and time, not per T_m). ``"de"``: scipy's differential evolution over
     (T_e / TE_e, T_c / TE_c, theta_f,e, T_m) within eq. (5.26)'s bounds and section 5.6.2's
     angles (population ``popsize`` x 4, ``maxiter`` generations, ``seed``), the dissertation's
     genetic algorithm with exact-derivative inner solves."""
@@ -485,27 +486,18 @@ def load_case(name_or_path: str) -> EarthMoonCase:
     from importlib import resources
     from pathlib import Path
 
-    from .config import ConfigError
+    from .config import ConfigError, _read_toml, _subtable, _unknown
 
     text = str(name_or_path)
     if text in builtin_cases():
         raw = (resources.files("shaping") / "scenarios" / "earth-moon" / f"{text}.toml").read_text(encoding="utf-8")
-        name = text
+        data, name = tomllib.loads(raw), text
     else:
         path = Path(text)
         if not path.is_file():
             raise ConfigError(f"scenario: no such file {text!r}")
-        raw, name = path.read_text(encoding="utf-8"), path.stem
-    try:
-        data = tomllib.loads(raw)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{text}: not valid TOML: {exc}") from exc
-    table = data.get("earth_moon")
-    if not isinstance(table, dict):
-        raise ConfigError("earth_moon: missing [earth_moon] table")
-    extra = sorted(set(table) - _CASE_KEYS)
-    if extra:
-        raise ConfigError(f"earth_moon.{extra[0]}: unknown key (allowed: {', '.join(sorted(_CASE_KEYS))})")
+        data, name = _read_toml(path), path.stem
+    table = _subtable(data, "earth_moon", _CASE_KEYS, required=True)
     for key in ("h_initial_km", "h_final_km", "max_accel_m_s2"):
         if key not in table:
             raise ConfigError(f"earth_moon.{key}: required")
@@ -525,9 +517,7 @@ def load_case(name_or_path: str) -> EarthMoonCase:
         spec = table[phase]
         if not isinstance(spec, dict):
             raise ConfigError(f"earth_moon.{phase}: expected a table {{ n_r, n_theta, ppr | points }}")
-        extra = sorted(set(spec) - _PHASE_KEYS)
-        if extra:
-            raise ConfigError(f"earth_moon.{phase}.{extra[0]}: unknown key (allowed: {', '.join(sorted(_PHASE_KEYS))})")
+        _unknown(spec, _PHASE_KEYS, f"earth_moon.{phase}")
         try:
             kwargs[phase] = PhaseShape(**spec)
         except (TypeError, ValueError) as exc:

@@ -9,8 +9,7 @@ import pytest
 
 from shaping import ConfigError
 from shaping.constants import DAY, MU_EARTH, R_EARTH
-from shaping.earthmoon import (EarthMoonCase, Outer, PhaseShape, builtin_cases, legs, load_case, phase_problems,
-                               solve)
+from shaping.earthmoon import EarthMoonCase, Outer, PhaseShape, builtin_cases, legs, load_case, phase_problems, solve
 from shaping.models import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON
 from shaping.perkins import mean_path, nondimensional_acceleration, ramp_turns_for, spiral
 from shaping.verify import verify
@@ -117,3 +116,15 @@ def test_flight_stops_where_the_tangential_velocity_vanishes_or_a_body_is_hit():
     inside_moon = np.array([384400e3 + 100.0, 0.0, 0.0, 1.0, 0.0, 0.0])
     assert limits[1](inside_moon) < 0
     assert len(CR3BP_EARTH_FREE.flight_limits()) == 2
+
+
+def test_the_command_names_a_bad_earth_moon_file(tmp_path, capsys):
+    from shaping.cli import main
+
+    bad = tmp_path / "my-moon.toml"
+    bad.write_text("[earth_moon]\nh_initial_km = 300.0\nh_final_km = -5.0\nmax_accel_m_s2 = 1e-2\n")
+    assert main(["solve", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "earth_moon.h_final_km" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+    assert main(["solve", "earth-moon-1", "--on-off", "--out", str(tmp_path / "o")]) == 2
+    assert "--on-off" in capsys.readouterr().err

@@ -1,0 +1,107 @@
+"""Taheri (2014) Table 5.6: the four Earth-Moon CR3BP transfers by the three-phase FFS
+(`shaping.earthmoon`), beside the dissertation, and the outer-level alternatives on case 1.
+
+    python benchmarks/earth_moon.py [--repeats 3] [--cases 1,2,3,4] [--de-generations 2] [--no-write]
+
+Each case runs `shaping.earthmoon.solve` (the default grid outer level) `--repeats` times in
+fresh processes' worth of work (the graphs are rebuilt for every case: a new shape per phase);
+the run time is the median, the table's numbers are the last run's (the solve is deterministic).
+Then case 1's outer level by scipy's differential evolution (population 20 as the dissertation's
+GA, `--de-generations` generations, seed 0) beside the grid. Writes the section "earth-moon" of
+docs/benchmarks.md and prints it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _report import markdown_table, median, update_section  # noqa: E402
+
+
+def _fmt(v, spec=".4f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cases", default="1,2,3,4")
+    ap.add_argument("--de-generations", type=int, default=2)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    from shaping.constants import DAY
+    from shaping.earthmoon import load_case, solve
+
+    de_rows = []
+    if "1" in args.cases.split(","):
+        case = load_case("earth-moon-1")
+        for method, kw in (("grid", {}), ("de", {"maxiter": args.de_generations, "popsize": 5, "seed": 0})):
+            t0 = time.perf_counter()
+            r = solve(case, method, **kw)
+            dt = time.perf_counter() - t0
+            de_rows.append([method if method == "grid" else f"differential evolution (20 x {args.de_generations + 1})",
+                            f"{r.evaluations}", r.message.split(";")[0].split(": ", 1)[1],
+                            f"{r.tof_days:.3f}" if r.success else "-", f"{dt:.1f}"])
+            print(" | ".join(de_rows[-1]), flush=True)
+    rows = []
+    for k in [int(c) for c in args.cases.split(",")]:
+        case = load_case(f"earth-moon-{k}")
+        ref = case.reference
+        times, res = [], None
+        for _ in range(max(1, args.repeats)):
+            t0 = time.perf_counter()
+            res = solve(case)
+            times.append(time.perf_counter() - t0)
+        ph = res.phases
+        err = [ph[n].get("verification") for n in ("escape", "intermediate", "capture")]
+        rows.append([
+            case.name, f"{case.max_accel:.4g}", "yes" if res.success else "**no**",
+            f"{ph['escape'].n_rev} / {ph['capture'].n_rev} ({ref['n_rev_e']} / {ref['n_rev_c']})",
+            f"{ph['escape'].tof / DAY:.4f} ({ref['T_e_days']})",
+            f"{ph['intermediate'].tof / DAY:.4f} ({ref['T_m_days']})",
+            f"{ph['capture'].tof / DAY:.4f} ({ref['T_c_days']})", f"{res.tof_days:.3f} ({ref['tof_days']})",
+            " / ".join(_fmt(ph[n].max_accel_ratio_dense, ".3f") for n in ("escape", "intermediate", "capture")),
+            " / ".join("-" if v is None else f"{v.position_error_km:.3g}" for v in err),
+            f"{sum(p.delta_v for p in ph.values()) / 1e3:.3f}", f"{res.evaluations}", f"{median(times):.1f}",
+        ])
+        print(" | ".join(rows[-1]), flush=True)
+        if not res.success:
+            print("   ", res.message, flush=True)
+    body = "\n".join([
+        "## Earth-Moon CR3BP, three-phase FFS (Taheri 2014, Table 5.6)",
+        "",
+        "`python benchmarks/earth_moon.py` (one core, `OMP_NUM_THREADS=1`). `shaping.earthmoon.solve` with the "
+        "default grid outer level: the spirals at 0.9 (then 0.8) of their escape times, theta_f,e every 30 deg "
+        "from 180 to 360, T_m from 3 days up to the first that flies; escape and capture tangential (least "
+        "squares, the dissertation's Fourier terms and points per revolution), the intermediate arc free in "
+        "direction (docs/conventions.md, \"Earth-Moon CR3BP\"). Dissertation values in parentheses. Peak: the "
+        "thrust over the limit on a 2001-point grid per phase (escape / intermediate / capture). End error: "
+        "each phase flown in the CR3BP (DOP853, tangential thrust along the integrated rotating-frame velocity, "
+        "or the shaped thrust) against the next phase's start or the lunar orbit. Time: median of "
+        f"{args.repeats} whole solves (outer level included).",
+        "",
+        markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "T_e [d]", "T_m [d]", "T_c [d]",
+                        "TOF [d]", "peak / limit", "end error [km]", "dV [km/s]", "outer points", "time [s]"],
+                       rows),
+        "",
+        "Outer level on case 1 (the dissertation: a genetic algorithm, population 20, 10 generations, with "
+        "derivative-free fmincon inside; here exact derivatives inside both):",
+        "",
+        markdown_table(["outer level", "points", "feasible", "best TOF [d]", "time [s]"], de_rows) if de_rows else "",
+    ])
+    if not args.no_write:
+        update_section("earth-moon", body)
+    print(body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
