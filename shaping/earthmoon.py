@@ -222,6 +222,10 @@ def legs(case: EarthMoonCase, outer: Outer, samples: int = 2000) -> Legs:
         if not (math.isfinite(T) and 0 < T <= hi * (1 + 1e-12)):
             raise ValueError(f"{key}: expected a phase time in (0, {hi / DAY:.6g}] days (the spiral escapes then), "
                              f"got {T / DAY if math.isfinite(T) else T!r} days")
+    if not math.isfinite(outer.theta_fe):
+        raise ValueError(f"theta_fe: expected a finite angle in rad, got {outer.theta_fe!r}")
+    if outer.T_m is not None and not (math.isfinite(outer.T_m) and outer.T_m > 0):
+        raise ValueError(f"T_m: expected a time > 0 s for the intermediate arc, got {outer.T_m!r}")
     acc = case.margin * case.max_accel
     # escape: the spiral from the circular orbit, its rotating-frame turn ending at theta_f,e
     t = np.linspace(0.0, outer.T_e, samples)

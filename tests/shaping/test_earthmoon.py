@@ -103,6 +103,8 @@ def test_bad_input_is_named(tmp_path):
         load_case(str(bad))
     with pytest.raises(ValueError, match="T_e"):
         legs(load_case("earth-moon-1"), Outer(1e9, 1e3, 0.0))
+    with pytest.raises(ValueError, match="theta_fe"):
+        legs(load_case("earth-moon-1"), Outer(1e5, 1e3, float("nan")))
     # the spiral's acceleration is named too
     with pytest.raises(ValueError, match="max_accel_m_s2"):
         nondimensional_acceleration(-1.0, MU_EARTH, R_EARTH)
