@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     from shaping.constants import DAY
-    from shaping.earthmoon import load_case, solve
+    from shaping.earthmoon import GRID_FRACTIONS, load_case, solve
 
     de_rows = []
     if "1" in args.cases.split(","):
@@ -79,7 +79,8 @@ def main(argv=None) -> int:
         "## Earth-Moon CR3BP, three-phase FFS (Taheri 2014, Table 5.6)",
         "",
         "`python benchmarks/earth_moon.py` (one core, `OMP_NUM_THREADS=1`). `shaping.earthmoon.solve` with the "
-        "default grid outer level: the spirals at 0.9 (then 0.8) of their escape times, theta_f,e every 30 deg "
+        "default grid outer level: the spirals at " + ", then ".join(f"{f:g}" for f in GRID_FRACTIONS)
+        + " of their escape times (the next only when nothing flies), theta_f,e every 30 deg "
         "from 180 to 360, T_m from 3 days up to the first that flies; escape and capture tangential (least "
         "squares, the dissertation's Fourier terms and points per revolution), the intermediate arc free in "
         "direction (docs/conventions.md, \"Earth-Moon CR3BP\"). Dissertation values in parentheses. Peak: the "

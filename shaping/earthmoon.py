@@ -378,9 +378,11 @@ def solve_inner(case: EarthMoonCase, outer: Outer, options=None, cache: dict | N
 
 
 #: The outer level's grid (``method="grid"``): the escape's final polar angle (deg; the range
-#: of section 5.6.2) and the spirals' times as fractions of their escape times (eq. (5.26)).
+#: of section 5.6.2) and the spirals' times as fractions of their escape times (eq. (5.26): 0.8
+#: to 1; below that only when nothing flies there: the dissertation's own case 2 has T_e at 0.71
+#: of this TE, and from GEO the escape at 0.8 TE ends 201,000 km out).
 GRID_THETA_FE = tuple(range(180, 361, 30))
-GRID_FRACTIONS = (0.9, 0.8)
+GRID_FRACTIONS = (0.9, 0.8, 0.7, 0.6)
 #: The intermediate arc's times (days) the grid tries, shortest first, within the case's range.
 GRID_TM_DAYS = (3.0, 4.0, 5.0, 7.0, 10.0)
 
