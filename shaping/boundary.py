@@ -81,7 +81,8 @@ class Transfer:
     tof_days
         ``(min, max)`` time of flight in days; equal values mean a fixed time of flight.
     n_rev
-        Whole revolutions around the Sun, or ``"auto"`` for eq. (5) of Fan et al. (2020).
+        Whole revolutions around the Sun, or ``"auto"`` for eq. (5) of Fan et al. (2020);
+        negative (clockwise turns, a retrograde lunar orbit) only for a model with ``clockwise``.
     max_accel
         Thrust-acceleration limit in m/s^2, or ``None`` for the unconstrained problem.
     name
