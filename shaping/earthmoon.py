@@ -453,12 +453,15 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
 # ---------------------------------------------------------------------------- scenarios
 
 
-def builtin_cases() -> list[str]:
-    """The built-in Earth-Moon scenarios (Table 5.6: ``earth-moon-1`` .. ``earth-moon-4``)."""
+def _case_dir():
     from importlib import resources
 
-    files = resources.files("shaping") / "scenarios" / "earth-moon"
-    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+    return resources.files("shaping") / "scenarios" / "earth-moon"
+
+
+def builtin_cases() -> list[str]:
+    """The built-in Earth-Moon scenarios (Table 5.6: ``earth-moon-1`` .. ``earth-moon-4``)."""
+    return sorted(p.name[:-5] for p in _case_dir().iterdir() if p.name.endswith(".toml"))
 
 
 def is_case(name_or_path: str) -> bool:
@@ -489,14 +492,13 @@ def load_case(name_or_path: str) -> EarthMoonCase:
     """An Earth-Moon scenario by built-in name or TOML path (``[earth_moon]`` and an optional
     ``[reference]`` table); a bad key or value is named (``earth_moon.escape.n_r: ...``)."""
     import tomllib
-    from importlib import resources
     from pathlib import Path
 
     from .config import ConfigError, _read_toml, _subtable, _unknown
 
     text = str(name_or_path)
     if text in builtin_cases():
-        raw = (resources.files("shaping") / "scenarios" / "earth-moon" / f"{text}.toml").read_text(encoding="utf-8")
+        raw = (_case_dir() / f"{text}.toml").read_text(encoding="utf-8")
         data, name = tomllib.loads(raw), text
     else:
         path = Path(text)

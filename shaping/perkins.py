@@ -119,33 +119,20 @@ class MeanPath:
 @lru_cache(maxsize=1)
 def mean_path(a: float = A_TABLE, points: int = 20001) -> MeanPath:
     """Integrate the spiral once (DOP853, rtol 1e-11) at acceleration ``a`` from the circular orbit
-    to zero energy and tabulate it against sigma (a few seconds; cached per process)."""
-    from scipy.integrate import solve_ivp
-
-    def rhs(t, y):
-        x, yy, vx, vy, _ = y
-        r = math.hypot(x, yy)
-        v = math.hypot(vx, vy)
-        k = -1.0 / r**3
-        return [vx, vy, k * x + a * vx / v, k * yy + a * vy / v, (x * vy - yy * vx) / (r * r)]
-
-    def escape(t, y):
-        return 0.5 * (y[2] ** 2 + y[3] ** 2) - 1.0 / math.hypot(y[0], y[1])
-
-    escape.terminal = True
-    sol = solve_ivp(rhs, (0.0, 10.0 / a), [1.0, 0.0, 0.0, 1.0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12,
-                    events=escape, dense_output=True)
-    te = float(sol.t_events[0][0])
+    to zero energy and tabulate it against sigma (a few seconds; cached per process): the
+    :func:`spiral` of ``a`` switched on at once."""
+    sp = spiral(a, 0.0)
+    te = sp.t_escape
     T_esc = te * a**0.75
     # the table: the last sigma span well inside the universal part (sigma >= 1 - TE)
     s_lo = 1.0 - T_esc
     ts = (T_esc + np.linspace(s_lo, 0.0, points)) / a**0.75
-    Yv = sol.sol(ts)
+    Yv = sp.solution(ts)
     r = np.hypot(Yv[0], Yv[1])
     v = np.hypot(Yv[2], Yv[3])
     vr = (Yv[0] * Yv[2] + Yv[1] * Yv[3]) / r
     th_all = Yv[4]  # the polar angle, integrated with the state (eq. (5.37))
-    total = float(sol.y_events[0][0][4])
+    total = float(sp.solution(te)[4])
     X = a**0.5 * r
     Y = a**-0.25 * v
     gamma = np.arcsin(np.clip(vr / v, -1.0, 1.0))
