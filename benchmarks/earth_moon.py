@@ -30,6 +30,13 @@ def _fmt(v, spec=".4f") -> str:
     return "-" if v is None else format(v, spec)
 
 
+def _shape(res, table) -> str:
+    """A phase's Fourier terms and nodes, starred where they are richer than the table's."""
+    n_r, n_t = res.problem.shape.orders[:2]
+    star = "*" if (n_r, n_t) != (table.n_r, table.n_theta) or res.get("shapes_tried", 1) > 1 else ""
+    return f"{n_r}/{n_t}@{res.problem.shape.nodes.size}{star}"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -70,7 +77,9 @@ def main(argv=None) -> int:
             f"{ph['capture'].tof / DAY:.4f} ({ref['T_c_days']})", f"{res.tof_days:.3f} ({ref['tof_days']})",
             " / ".join(_fmt(ph[n].max_accel_ratio_dense, ".3f") for n in ("escape", "intermediate", "capture")),
             " / ".join("-" if v is None else f"{v.position_error_km:.3g}" for v in err),
-            f"{sum(p.delta_v for p in ph.values()) / 1e3:.3f}", f"{res.evaluations}", f"{median(times):.1f}",
+            f"{sum(p.delta_v for p in ph.values()) / 1e3:.3f}",
+            " / ".join(_shape(ph[n], getattr(case, n)) for n in ("escape", "intermediate", "capture")),
+            f"{res.evaluations}", f"{median(times):.1f}",
         ])
         print(" | ".join(rows[-1]), flush=True)
         if not res.success:
@@ -87,10 +96,12 @@ def main(argv=None) -> int:
         "thrust over the limit on a 2001-point grid per phase (escape / intermediate / capture). End error: "
         "each phase flown in the CR3BP (DOP853, tangential thrust along the integrated rotating-frame velocity, "
         "or the shaped thrust) against the next phase's start or the lunar orbit. Time: median of "
-        f"{args.repeats} whole solves (outer level included).",
+        f"{args.repeats} whole solves (outer level included). Terms @ nodes: n_r / n_theta and the nodes of "
+        "each phase; * where the table's shape failed and a richer one of `shape_ladder` was used.",
         "",
         markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "T_e [d]", "T_m [d]", "T_c [d]",
-                        "TOF [d]", "peak / limit", "end error [km]", "dV [km/s]", "outer points", "time [s]"],
+                        "TOF [d]", "peak / limit", "end error [km]", "dV [km/s]", "terms @ nodes", "outer points",
+                        "time [s]"],
                        rows),
         "",
         "Outer level on case 1 (the dissertation: a genetic algorithm, population 20, 10 generations, with "

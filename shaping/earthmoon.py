@@ -29,9 +29,12 @@ depend on when it starts); the outer level chooses the rest (:func:`solve`).
 
 from __future__ import annotations
 
+import copy
+import logging
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -41,6 +44,7 @@ from .models.cr3bp import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON, EARTH_MOON,
 from .perkins import nondimensional_acceleration, spiral
 
 TWO_PI = 2.0 * math.pi
+_log = logging.getLogger(__name__)
 #: The rotating frame's rate (rad/s).
 OMEGA = 1.0 / EARTH_MOON.TIME
 #: The reference epoch of the phases' transfers (the CR3BP is autonomous; it only labels).
@@ -105,6 +109,10 @@ class EarthMoonCase:
     intermediate_steering: str = "free"
     """The intermediate arc's thrust: ``"free"`` in direction (default; it flies exactly) or
     ``"tangential"`` as the dissertation (least squares: docs/conventions.md)."""
+    spirals_in: str = "cr3bp"
+    """Where the spirals of the end conditions are flown: ``"cr3bp"`` (default: the model's own
+    equations, the other primary's pull included) or ``"two-body"`` (about the central body
+    alone, as Perkins' mean path the dissertation reads them from)."""
     reference: dict = field(default_factory=dict)
     """The dissertation's numbers for the case (reports only)."""
 
@@ -117,6 +125,8 @@ class EarthMoonCase:
             raise ValueError(f"max_accel: the thrust-acceleration limit must be > 0 m/s^2, got {self.max_accel!r}")
         if not 0.0 < self.margin <= 1.0:
             raise ValueError(f"margin: expected a fraction in (0, 1], got {self.margin!r}")
+        if self.spirals_in not in ("cr3bp", "two-body"):
+            raise ValueError(f"spirals_in: expected 'cr3bp' or 'two-body', got {self.spirals_in!r}")
         if self.intermediate_steering not in ("free", "tangential"):
             raise ValueError(f"intermediate_steering: expected 'free' or 'tangential', "
                              f"got {self.intermediate_steering!r}")
@@ -213,10 +223,120 @@ def _spiral_rates(p: dict, mu: float, accel: float) -> tuple:
     return rdd, phid, phidd
 
 
+#: DOP853's relative tolerance for the spirals flown in the CR3BP (:func:`_flown_spiral`).
+SPIRAL_RTOL = 1e-10
+#: The escape spiral's end angle (rad) within this of theta_f,e (4 m at the Moon's distance; the
+#: flights' own rounding over 1,600 rad of turning is about 1e-9),
+#: in at most this many flights.
+ANGLE_TOL = 1e-8
+ANGLE_ITERATIONS = 8
+#: Samples per revolution of a flown spiral handed to the shape's fit (at least ``samples``).
+SAMPLES_PER_REV = 8
+
+
+def _flown_spiral(model, y_start, t_span, magnitude, sign: float, samples: int):
+    """Fly a tangential-thrust spiral in the CR3BP ``model`` (its own forward equations) from
+    ``y_start`` (canonical rotating Cartesian about the model's primary) over ``t_span`` (s; a
+    decreasing span flies backwards in time), the thrust ``sign * magnitude(t)`` (m/s^2) along
+    the rotating-frame velocity (eq. (5.5)). Returns ``(end, polar)``: the canonical state at
+    ``t_span[1]`` and the samples ``(t, r, r_dot, r_ddot, theta, theta_dot, theta_ddot)`` (SI,
+    the rotating-frame polar angle unwrapped) at ``samples`` times in increasing order."""
+    from scipy.integrate import solve_ivp
+
+    u = model.units
+    scale = np.array([u.L] * 3 + [u.V] * 3)
+
+    def thrust(t, vel):
+        v = np.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+        m = sign * magnitude(t) / v
+        return (m * vel[0], m * vel[1], m * vel[2])
+
+    def rhs(t, y):
+        y = y.tolist()  # Python floats: the model's scalar arithmetic at a third of numpy scalars' cost
+        rd, vd = model.rhs(y[:3], y[3:], thrust(t, y[3:]))
+        return [*rd, *vd]
+
+    y0 = np.asarray(y_start, float) * scale
+    t = np.linspace(min(t_span), max(t_span), samples)
+    sol = solve_ivp(rhs, t_span, y0, method="DOP853", rtol=SPIRAL_RTOL, atol=np.array([1e-3] * 3 + [1e-9] * 3),
+                    t_eval=t if t_span[1] > t_span[0] else t[::-1])
+    if sol.status != 0:
+        raise ValueError(f"the spiral's flight in the CR3BP failed: {sol.message}")
+    Y = sol.y if t_span[1] > t_span[0] else sol.y[:, ::-1]
+    pos, vel = Y[:3], Y[3:]
+    acc = np.array(model.rhs(pos, vel, thrust(t, vel))[1])
+    x, y, vx, vy, ax, ay = pos[0], pos[1], vel[0], vel[1], acc[0], acc[1]
+    r = np.hypot(x, y)
+    rd = (x * vx + y * vy) / r
+    thd = (x * vy - y * vx) / (r * r)
+    rdd = (vx * vx + vy * vy + x * ax + y * ay) / r - rd * rd / r
+    thdd = (x * ay - y * ax) / (r * r) - 2.0 * rd * thd / r
+    th = np.unwrap(np.arctan2(y, x))
+    end = Y[:, -1] if t_span[1] > t_span[0] else Y[:, 0]
+    return end / scale, (t, r, rd, rdd, th, thd, thdd)
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % TWO_PI - math.pi
+
+
+@lru_cache(maxsize=32)
+def _escape_flight(r0: float, accel: float, T: float, theta_fe: float, samples: int):
+    """The escape spiral flown in the CR3BP from the circular orbit of ``r0`` (m) for ``T`` s,
+    its start angle found (secant on the near-rotation the start angle makes of the end) so
+    that it ends at the rotating-frame polar angle ``theta_fe``; cached."""
+    sp = spiral(nondimensional_acceleration(accel, MU_EARTH, r0))
+    t_unit = math.sqrt(r0**3 / MU_EARTH)
+    p = sp.states(r0, MU_EARTH, np.array([T]))
+    th0 = theta_fe - float(p["angle"][0] - OMEGA * T)  # the two-body spiral's start
+
+    def magnitude(t):
+        return accel * sp.thrust_factor(t / t_unit)
+
+    slope, last = 1.0, None
+    for _ in range(ANGLE_ITERATIONS):
+        end, polar = _flown_spiral(CR3BP_EARTH, circular_orbit_state(r0, th0, "earth"), (0.0, T), magnitude, 1.0,
+                                   samples)
+        miss = _wrap(math.atan2(end[1], end[0]) - theta_fe)
+        if abs(miss) < ANGLE_TOL:
+            break
+        if last is not None and last[1] != miss:
+            slope = (miss - last[1]) / (th0 - last[0])
+        last = (th0, miss)
+        th0 -= miss / slope
+    else:
+        raise ValueError(f"theta_fe: the escape spiral flown in the CR3BP does not end at "
+                         f"{math.degrees(theta_fe):.6g} deg "
+                         f"within {ANGLE_ITERATIONS} flights (last miss {miss:.3g} rad)")
+    return circular_orbit_state(r0, th0, "earth"), end, polar
+
+
+@lru_cache(maxsize=32)
+def _capture_flight(r_final: float, accel: float, T: float, theta_fc: float, prograde: bool, samples: int):
+    """The capture spiral flown backwards in the CR3BP from the final lunar orbit at
+    ``theta_fc`` (the thrust against the velocity, switched off smoothly at arrival); cached."""
+    sp = spiral(nondimensional_acceleration(accel, MU_MOON, r_final))
+    t_unit = math.sqrt(r_final**3 / MU_MOON)
+
+    def magnitude(t):
+        return accel * sp.thrust_factor((T - t) / t_unit)
+
+    end = circular_orbit_state(r_final, theta_fc, "moon", prograde=prograde)
+    start, polar = _flown_spiral(CR3BP_MOON, end, (T, 0.0), magnitude, -1.0, samples)
+    return start, end, polar
+
+
+def _polar_fit(polar, T_s, units):
+    """A flown spiral's samples as the shape's tau-samples and fit weights (:func:`_motion`)."""
+    t, r, rd, rdd, th, thd, thdd = polar
+    return (t - t[0]) / T_s, _motion(r, rd, rdd, th, thd, thdd, T_s, units)
+
+
 def legs(case: EarthMoonCase, outer: Outer, samples: int = 2000) -> Legs:
     """The phases' boundary states for the outer variables (section 5.6.2) and the spirals'
-    samples for the first guesses (section 5.7.1)."""
-    se, sc = case.spirals()
+    samples for the first guesses (section 5.7.1): the spirals flown in the CR3BP
+    (``case.spirals_in``; the escape from the circular orbit, the capture backwards from the
+    lunar orbit) or about the central body alone."""
     te_max, tc_max = case.escape_times()
     for key, T, hi in (("T_e", outer.T_e, te_max), ("T_c", outer.T_c, tc_max)):
         if not (math.isfinite(T) and 0 < T <= hi * (1 + 1e-12)):
@@ -227,36 +347,47 @@ def legs(case: EarthMoonCase, outer: Outer, samples: int = 2000) -> Legs:
     if outer.T_m is not None and not (math.isfinite(outer.T_m) and outer.T_m > 0):
         raise ValueError(f"T_m: expected a time > 0 s for the intermediate arc, got {outer.T_m!r}")
     acc = case.margin * case.max_accel
-    # escape: the spiral from the circular orbit, its rotating-frame turn ending at theta_f,e
-    t = np.linspace(0.0, outer.T_e, samples)
-    p = se.states(case.r_initial, MU_EARTH, t)
-    rot = p["angle"] - OMEGA * t
-    turns_e = float(rot[-1])
-    th_e = outer.theta_fe - turns_e + rot
-    start_e = circular_orbit_state(case.r_initial, float(th_e[0]), "earth")
-    end_e = _polar_to_cartesian(p["r"][-1], outer.theta_fe, p["v_r"][-1], p["v_theta"][-1] / p["r"][-1] - OMEGA,
-                                EARTH_MOON)
-    rdd, phid, phidd = _spiral_rates(p, MU_EARTH, acc)
-    fit_e = _motion(p["r"], p["v_r"], rdd, th_e, phid - OMEGA, phidd, outer.T_e, EARTH_MOON)
-    # capture: the Moon's spiral from the final orbit flown backwards (inward, decelerating)
-    sign = 1.0 if case.prograde else -1.0
-    th_fc = math.radians(case.theta_fc_deg)
-    tc = np.linspace(0.0, outer.T_c, samples)
-    q = sc.states(case.r_final, MU_MOON, outer.T_c - tc)  # the spiral's state at the time still to fly
-    phi_total = float(q["angle"][0])
-    rot_c = sign * (phi_total - q["angle"]) - OMEGA * tc
-    turns_c = float(rot_c[-1])
-    th_c = th_fc - turns_c + rot_c
-    start_c = _polar_to_cartesian(q["r"][0], float(th_c[0]), -q["v_r"][0], sign * q["v_theta"][0] / q["r"][0] - OMEGA,
-                                  EARTH_MOON_LUNAR)
-    end_c = circular_orbit_state(case.r_final, th_fc, "moon", prograde=case.prograde)
-    rdd, phid, phidd = _spiral_rates(q, MU_MOON, acc)
-    fit_c = _motion(q["r"], -q["v_r"], rdd, th_c, sign * phid - OMEGA, -sign * phidd, outer.T_c, EARTH_MOON_LUNAR)
+    if case.spirals_in == "cr3bp":
+        n = max(samples, int(SAMPLES_PER_REV * sum(case.n_rev_max())))
+        start_e, end_e, pe = _escape_flight(case.r_initial, acc, float(outer.T_e), float(outer.theta_fe), n)
+        start_c, end_c, pc = _capture_flight(case.r_final, acc, float(outer.T_c), math.radians(case.theta_fc_deg),
+                                             bool(case.prograde), n)
+        turns_e, turns_c = float(pe[4][-1] - pe[4][0]), float(pc[4][-1] - pc[4][0])
+        tau_e, fit_e = _polar_fit(pe, outer.T_e, EARTH_MOON)
+        tau_c, fit_c = _polar_fit(pc, outer.T_c, EARTH_MOON_LUNAR)
+    else:
+        se, sc = case.spirals()
+        # escape: the spiral from the circular orbit, its rotating-frame turn ending at theta_f,e
+        t = np.linspace(0.0, outer.T_e, samples)
+        p = se.states(case.r_initial, MU_EARTH, t)
+        rot = p["angle"] - OMEGA * t
+        turns_e = float(rot[-1])
+        th_e = outer.theta_fe - turns_e + rot
+        start_e = circular_orbit_state(case.r_initial, float(th_e[0]), "earth")
+        end_e = _polar_to_cartesian(p["r"][-1], outer.theta_fe, p["v_r"][-1], p["v_theta"][-1] / p["r"][-1] - OMEGA,
+                                    EARTH_MOON)
+        rdd, phid, phidd = _spiral_rates(p, MU_EARTH, acc)
+        fit_e = _motion(p["r"], p["v_r"], rdd, th_e, phid - OMEGA, phidd, outer.T_e, EARTH_MOON)
+        # capture: the Moon's spiral from the final orbit flown backwards (inward, decelerating)
+        sign = 1.0 if case.prograde else -1.0
+        th_fc = math.radians(case.theta_fc_deg)
+        tc = np.linspace(0.0, outer.T_c, samples)
+        q = sc.states(case.r_final, MU_MOON, outer.T_c - tc)  # the spiral's state at the time still to fly
+        phi_total = float(q["angle"][0])
+        rot_c = sign * (phi_total - q["angle"]) - OMEGA * tc
+        turns_c = float(rot_c[-1])
+        th_c = th_fc - turns_c + rot_c
+        start_c = _polar_to_cartesian(q["r"][0], float(th_c[0]), -q["v_r"][0],
+                                      sign * q["v_theta"][0] / q["r"][0] - OMEGA, EARTH_MOON_LUNAR)
+        end_c = circular_orbit_state(case.r_final, th_fc, "moon", prograde=case.prograde)
+        rdd, phid, phidd = _spiral_rates(q, MU_MOON, acc)
+        fit_c = _motion(q["r"], -q["v_r"], rdd, th_c, sign * phid - OMEGA, -sign * phidd, outer.T_c, EARTH_MOON_LUNAR)
+        tau_e, tau_c = t / outer.T_e, tc / outer.T_c
     start_m = end_e
     end_m = start_c.copy()
     end_m[0] += 1.0  # the Moon at (1, 0) from the Earth
-    return Legs((start_e, end_e), (start_c, end_c), (start_m, end_m), turns_e, turns_c,
-                (t / outer.T_e, fit_e), (tc / outer.T_c, fit_c))
+    return Legs((start_e, end_e), (start_c, end_c), (start_m, end_m), turns_e, turns_c, (tau_e, fit_e),
+                (tau_c, fit_c))
 
 
 def _n_rev(turn: float) -> int:
@@ -266,38 +397,135 @@ def _n_rev(turn: float) -> int:
 PHASES = ("escape", "intermediate", "capture")
 
 
-def phase_problems(case: EarthMoonCase, outer: Outer, options=None) -> dict:
-    """The three phases as shape NLPs of the CR3BP tangential-thrust model, each with its first
-    guess: ``{phase: (problem, x0)}`` (``x0`` None: the papers' cubic, section 5.7.2)."""
+def _phase(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, lg: Legs, options=None,
+           max_accel: float | None = None):
+    """One phase as a shape NLP of its CR3BP model on the shape ``ps`` (the limit
+    ``max_accel``, default the case's) and its first guess ``x0`` (None: the papers' cubic)."""
     from .boundary import Transfer
     from .nlp import ShapingProblem, SolverOptions, build_shape
 
     opts = options or SolverOptions(max_iter=1000, limit_check=False)
+    if name == "escape":
+        ends, dyn, units, tof, n_rev, nmax, samples = (lg.escape, CR3BP_EARTH, EARTH_MOON, (outer.T_e / DAY,) * 2,
+                                                       _n_rev(lg.turns_e), case.n_rev_max()[0], lg.samples_e)
+    elif name == "capture":
+        ends, dyn, units, tof, n_rev, nmax, samples = (lg.capture, CR3BP_MOON, EARTH_MOON_LUNAR,
+                                                       (outer.T_c / DAY,) * 2, _n_rev(lg.turns_c),
+                                                       case.n_rev_max()[1], lg.samples_c)
+    else:
+        ends, units, n_rev, nmax, samples = lg.intermediate, EARTH_MOON, 0, 0, None
+        dyn = CR3BP_EARTH_FREE if case.intermediate_steering == "free" else CR3BP_EARTH
+        tof = case.tm_days if outer.T_m is None else (outer.T_m / DAY,) * 2
+    a, b = ends
+    tr = Transfer(FixedState(f"{name} start", tuple(a[:3]), tuple(a[3:]), units),
+                  FixedState(f"{name} end", tuple(b[:3]), tuple(b[3:]), units), EPOCH, tof, n_rev,
+                  case.max_accel if max_accel is None else max_accel, name=f"{case.name} {name}", dynamics=dyn)
+    nodes = ps.nodes(nmax)
+    prob = ShapingProblem(tr, build_shape("fourier", (ps.n_r, ps.n_theta), nodes),
+                          replace(opts, n_app=max(opts.n_app, 2 * nodes)))
+    x0 = None
+    if samples is not None:  # the boundary-forced fit of the spiral (section 5.7.1)
+        tau, (r_s, th_s, weights) = samples
+        T = tof[0] * DAY / units.TIME
+        cond = prob.boundary.tau_conditions(T)
+        th_s = (th_s[0] - th_s[0][0] + float(cond[1][0]),) + th_s[1:]
+        x0 = np.concatenate([prob.shape.fit(tau, [r_s, th_s], cond, weights), [T]])
+    return prob, x0
+
+
+def phase_problems(case: EarthMoonCase, outer: Outer, options=None) -> dict:
+    """The three phases as shape NLPs of the CR3BP models on the case's shapes, each with its
+    first guess: ``{phase: (problem, x0)}`` (``x0`` None: the papers' cubic, section 5.7.2)."""
     lg = legs(case, outer)
-    n_e, n_c = case.n_rev_max()
-    out = {}
-    specs = (("escape", lg.escape, CR3BP_EARTH, EARTH_MOON, (outer.T_e / DAY,) * 2, _n_rev(lg.turns_e), case.escape,
-              n_e, lg.samples_e),
-             ("intermediate", lg.intermediate,
-              CR3BP_EARTH_FREE if case.intermediate_steering == "free" else CR3BP_EARTH, EARTH_MOON,
-              case.tm_days if outer.T_m is None else (outer.T_m / DAY,) * 2, 0, case.intermediate, 0, None),
-             ("capture", lg.capture, CR3BP_MOON, EARTH_MOON_LUNAR, (outer.T_c / DAY,) * 2, _n_rev(lg.turns_c),
-              case.capture, n_c, lg.samples_c))
-    for name, (a, b), dyn, units, tof, n_rev, ps, nmax, samples in specs:
-        tr = Transfer(FixedState(f"{name} start", tuple(a[:3]), tuple(a[3:]), units),
-                      FixedState(f"{name} end", tuple(b[:3]), tuple(b[3:]), units), EPOCH, tof, n_rev,
-                      case.max_accel, name=f"{case.name} {name}", dynamics=dyn)
-        nodes = ps.nodes(nmax)
-        prob = ShapingProblem(tr, build_shape("fourier", (ps.n_r, ps.n_theta), nodes),
-                              replace(opts, n_app=max(opts.n_app, 2 * nodes)))
-        x0 = None
-        if samples is not None:  # the boundary-forced fit of the spiral (section 5.7.1)
-            tau, (r_s, th_s, weights) = samples
-            T = tof[0] * DAY / units.TIME
-            cond = prob.boundary.tau_conditions(T)
-            th_s = (th_s[0] - th_s[0][0] + float(cond[1][0]),) + th_s[1:]
-            x0 = np.concatenate([prob.shape.fit(tau, [r_s, th_s], cond, weights), [T]])
-        out[name] = (prob, x0)
+    return {name: _phase(case, outer, name, getattr(case, name), lg, options) for name in PHASES}
+
+
+#: A spiral phase whose shape fails (its NLP, or its flight in the CR3BP) is solved again on
+#: richer shapes, in this order: ``NODES_STEP`` x the nodes, then as many nodes with 2 and 4
+#: more Fourier terms per coordinate (docs/conventions.md, "Earth-Moon CR3BP": the table's
+#: shapes of cases 3-4 fly, or solve, only so).
+NODES_STEP = 2.5
+MORE_TERMS = (2, 4)
+
+
+def shape_ladder(ps: PhaseShape) -> list[PhaseShape]:
+    """The shapes a spiral phase tries, the case's own first (:data:`NODES_STEP`, :data:`MORE_TERMS`)."""
+    denser = (replace(ps, ppr=ps.ppr * NODES_STEP) if ps.ppr is not None
+              else replace(ps, points=int(math.ceil(ps.points * NODES_STEP))))
+    return [ps, denser] + [replace(denser, n_r=ps.n_r + k, n_theta=ps.n_theta + k) for k in MORE_TERMS]
+
+
+#: A phase whose thrust exceeds the limit between its nodes (on the dense grid) is solved again,
+#: from its solution, with the NLP's limit lowered by the excess and ``DENSE_MARGIN`` more (the
+#: excess moves a little with the shape): at most ``DENSE_PASSES`` times.
+DENSE_PASSES = 3
+DENSE_MARGIN = 1e-4
+
+
+def _true_ratios(res, limit: float):
+    """``res``'s peak ratios against ``limit`` (m/s^2), the case's, whatever limit its NLP had."""
+    res["limit_factor"] = res.problem.transfer.max_accel / limit
+    if res.get("peak_accel") is not None and math.isfinite(res.peak_accel):
+        res["max_accel_ratio"] = res.peak_accel / limit
+    if res.get("peak_accel_dense") is not None and math.isfinite(res.peak_accel_dense):
+        res["max_accel_ratio_dense"] = res.peak_accel_dense / limit
+    return res
+
+
+def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None):
+    """A phase's shape solved and flown (:func:`_verified`) on :func:`shape_ladder`'s shapes for
+    the spirals until one succeeds (the free intermediate arc flies exactly: its own shape
+    only). The result keeps ``shape`` (the one used) and ``shapes_tried``; the limit is met at
+    the nodes (:func:`_within_dense` then closes the excess between them)."""
+    shapes = [getattr(case, name)]
+    if name != "intermediate" or case.intermediate_steering == "tangential":
+        shapes = shape_ladder(shapes[0])
+    first = None
+    for k, ps in enumerate(shapes):
+        prob, x0 = _phase(case, outer, name, ps, lg, options)
+        res = _true_ratios(_verified(prob.solve(x0)), case.max_accel)
+        res["shape"] = ps
+        _log.debug("%s %s: %s", name, ps, res.message)
+        if res.success:
+            res["shapes_tried"] = k + 1
+            return res
+        first = first or res
+    first["shapes_tried"] = len(shapes)
+    return first
+
+
+def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, options=None):
+    """``res`` solved again from its own solution with the NLP's limit lowered by its excess
+    on the dense grid until it meets the limit there (at most :data:`DENSE_PASSES` times); a
+    phase that still exceeds it is unsuccessful and says so."""
+    from .status import within_limit
+
+    if not res.success or within_limit(res.get("max_accel_ratio_dense")):
+        return res
+    lg = legs(case, outer)
+    for _ in range(DENSE_PASSES):
+        ratio = res["max_accel_ratio_dense"]
+        a_nlp = res.problem.transfer.max_accel / ratio * (1.0 - DENSE_MARGIN)
+        tight, _ = _phase(case, outer, name, res["shape"], lg, options, a_nlp)
+        new = _true_ratios(_verified(tight.solve(res.x)), case.max_accel)
+        new["shape"], new["shapes_tried"] = res["shape"], res.get("shapes_tried", 1)
+        _log.debug("%s %s at %.6g x the limit: %s", name, res["shape"], new["limit_factor"], new.message)
+        if not new.success:
+            res = _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({ratio:.4f} x a_max on "
+                                      f"the dense grid) and the phase does not solve with a lower limit "
+                                      f"({new['limit_factor']:.4f} x: {new.message})")
+            return res
+        res = new
+        if within_limit(res["max_accel_ratio_dense"]):
+            return res
+    return _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({res['max_accel_ratio_dense']:.4f} "
+                               f"x a_max on the dense grid after {DENSE_PASSES} passes with a lower limit)")
+
+
+def _unsuccessful(res, message: str):
+    """A copy of ``res`` marked unsuccessful (status 2, the limit not met) with ``message``."""
+    out = copy.copy(res)
+    out["success"], out["status"], out["message"] = False, 2, message
     return out
 
 
@@ -330,7 +558,10 @@ class EarthMoonResult:
                           "max_accel_ratio": r.max_accel_ratio, "max_accel_ratio_dense": r.max_accel_ratio_dense,
                           "residual_max": float(r.get("residual_max", 0.0)),
                           "end_error_km": None if v is None else v.position_error_km,
-                          "end_error_m_s": None if v is None else v.velocity_error_m_s}
+                          "end_error_m_s": None if v is None else v.velocity_error_m_s,
+                          "fourier_terms": [int(r.problem.shape.orders[0]), int(r.problem.shape.orders[1])],
+                          "nodes": int(r.problem.shape.nodes.size), "shapes_tried": int(r.get("shapes_tried", 1)),
+                          "limit_factor": float(r.get("limit_factor", 1.0))}
         return {"case": self.case.name, "success": self.success, "message": self.message,
                 "tof_days": self.tof_days, "T_e_days": self.outer.T_e / DAY, "T_c_days": self.outer.T_c / DAY,
                 "theta_fe_deg": math.degrees(self.outer.theta_fe), "time_s": self.time,
@@ -353,28 +584,56 @@ def _verified(res):
     return res
 
 
-def solve_inner(case: EarthMoonCase, outer: Outer, options=None, cache: dict | None = None) -> EarthMoonResult:
+def _phase_keys(outer: Outer) -> dict:
+    """The cache keys of the phases' results (the capture depends on T_c only, the escape on
+    T_e and theta_f,e; the intermediate on all: not cached)."""
+    return {"escape": ("escape", outer.T_e, outer.theta_fe), "capture": ("capture", outer.T_c), "intermediate": None}
+
+
+def _point(case: EarthMoonCase, outer: Outer, phases: dict, t0: float) -> EarthMoonResult:
+    failed = [k for k in PHASES if not phases[k].success]
+    msg = "every phase flies within the limit" if not failed else "; ".join(
+        f"{k}: {phases[k].message}" for k in failed)
+    return EarthMoonResult(case, outer, {k: phases[k] for k in PHASES}, time.perf_counter() - t0, message=msg)
+
+
+def solve_inner(case: EarthMoonCase, outer: Outer, options=None, cache: dict | None = None,
+                dense: bool = True) -> EarthMoonResult:
     """The inner level (section 5.6.3): each phase's Fourier coefficients for the outer point,
-    each flown in the CR3BP. ``cache`` keeps the spirals' phases between calls that share
-    their times (the capture depends on T_c only, the escape on T_e and theta_f,e)."""
+    each flown in the CR3BP, and (``dense``) within the limit on the dense grid
+    (:func:`_within_dense`; the outer level's search leaves that to its best points).
+    ``cache`` keeps the spirals' phases between calls that share their times."""
     t0 = time.perf_counter()
-    probs = phase_problems(case, outer, options)
-    keys = {"escape": ("escape", outer.T_e, outer.theta_fe), "capture": ("capture", outer.T_c), "intermediate": None}
+    lg = legs(case, outer)
+    keys = _phase_keys(outer)
     res = {}
     for name in ("capture", "escape", "intermediate"):
         key = keys[name]
         if cache is not None and key is not None and key in cache:
             res[name] = cache[key]
             continue
-        prob, x0 = probs[name]
-        res[name] = _verified(prob.solve(x0))
+        res[name] = _solve_phase(case, outer, name, lg, options)
         if cache is not None and key is not None:
             cache[key] = res[name]
-    phases = {k: res[k] for k in PHASES}
-    failed = [k for k in PHASES if not phases[k].success]
-    msg = "every phase flies within the limit" if not failed else "; ".join(
-        f"{k}: {phases[k].message}" for k in failed)
-    return EarthMoonResult(case, outer, phases, time.perf_counter() - t0, message=msg)
+    r = _point(case, outer, res, t0)
+    return densify(r, options, cache) if dense else r
+
+
+def densify(point: EarthMoonResult, options=None, cache: dict | None = None) -> EarthMoonResult:
+    """``point`` with each phase within the limit on the dense grid (:func:`_within_dense`),
+    the cache's entries replaced."""
+    t0 = time.perf_counter() - point.time
+    keys = _phase_keys(point.outer)
+    phases = {}
+    for name in PHASES:
+        key = keys[name]
+        if cache is not None and key is not None and key in cache and cache[key] is not point.phases[name]:
+            phases[name] = cache[key]  # densified already (another point shares the phase)
+        else:
+            phases[name] = _within_dense(point.case, point.outer, name, point.phases[name], options)
+        if cache is not None and key is not None:
+            cache[key] = phases[name]
+    return _point(point.case, point.outer, phases, t0)
 
 
 #: The outer level's grid (``method="grid"``): the escape's final polar angle (deg; the range
@@ -415,7 +674,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
 
     def run(outer: Outer) -> EarthMoonResult:
         try:
-            r = solve_inner(case, outer, options, cache)
+            r = solve_inner(case, outer, options, cache, dense=False)
         except ValueError as exc:  # an outer point whose phases cannot be set up
             raise ValueError(f"outer point {outer}: {exc}") from exc
         evaluated.append(r)
@@ -442,11 +701,25 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
 
         differential_evolution(merit, [(0.8, 1.0), (0.8, 1.0), (180.0, 360.0), (lo_m, hi_m)], seed=seed,
                                maxiter=maxiter, popsize=popsize, polish=False, tol=0.0, atol=0.0)
-    best = min(evaluated, key=_merit)
+    # the best points within the limit between their nodes too: the first that stays feasible
+    ranked = sorted(evaluated, key=_merit)
+    best, dropped = None, 0
+    for r in ranked:
+        if not r.success:
+            break
+        d = densify(r, options, cache)
+        if d.success:
+            best = d
+            break
+        dropped += 1
+    if best is None:
+        best = ranked[0] if not ranked[0].success else densify(ranked[0], options, cache)
     best.time = time.perf_counter() - t0
     best.evaluations = len(evaluated)
-    feasible = sum(r.success for r in evaluated)
-    best.message = f"{method}: {feasible} of {len(evaluated)} outer points feasible; best: {best.message}"
+    feasible = sum(r.success for r in evaluated) - dropped
+    note = f" ({dropped} more met the limit at the nodes only)" if dropped else ""
+    best.message = (f"{method}: {feasible} of {len(evaluated)} outer points feasible{note}; "
+                    f"best: {best.message}")
     return best
 
 
@@ -484,7 +757,7 @@ def is_case(name_or_path: str) -> bool:
 
 
 _CASE_KEYS = {"h_initial_km", "h_final_km", "max_accel_m_s2", "prograde", "escape", "intermediate", "capture",
-              "theta_fc_deg", "margin", "tm_days", "intermediate_steering"}
+              "theta_fc_deg", "margin", "tm_days", "intermediate_steering", "spirals_in"}
 _PHASE_KEYS = {"n_r", "n_theta", "ppr", "points"}
 
 
@@ -511,7 +784,7 @@ def load_case(name_or_path: str) -> EarthMoonCase:
             raise ConfigError(f"earth_moon.{key}: required")
     kwargs = {"name": name, "h_initial_km": table["h_initial_km"], "h_final_km": table["h_final_km"],
               "max_accel": table["max_accel_m_s2"], "reference": dict(data.get("reference", {}))}
-    for key in ("prograde", "theta_fc_deg", "margin", "intermediate_steering"):
+    for key in ("prograde", "theta_fc_deg", "margin", "intermediate_steering", "spirals_in"):
         if key in table:
             kwargs[key] = table[key]
     if "tm_days" in table:

@@ -166,10 +166,17 @@ class Spiral:
     solution: object  # scipy's dense output over [0, t_escape]
 
     def thrust_factor(self, t):
-        """The fraction of ``a`` flown at non-dimensional time ``t``."""
+        """The fraction of ``a`` flown at non-dimensional time ``t`` (a float for a float: the
+        integrators call it per step)."""
+        if isinstance(t, float):
+            if self.ramp_turns <= 0:
+                return 1.0
+            x = min(max(t / (2.0 * math.pi * self.ramp_turns), 0.0), 1.0)
+            return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
         if self.ramp_turns <= 0:
             return np.ones_like(np.asarray(t, float))
         return ramp(np.asarray(t, float) / (2.0 * math.pi * self.ramp_turns))
+
     def at(self, t) -> dict:
         """Radius, radial and transverse velocity and the polar angle flown at non-dimensional
         times ``t`` (0 <= t <= t_escape)."""

@@ -21,6 +21,11 @@ from numpy.polynomial import chebyshev
 #: below which a piece counts as resolved.
 CHEB_DEGREES = (16, 32, 64, 128, 256, 512)
 CHEB_TOL = 1e-12
+#: A piece whose highest degree leaves a relative error above ``SPLIT_TOL`` is halved, at most
+#: ``MAX_SPLITS`` times (2^8 sub-pieces); between ``CHEB_TOL`` and it the series is kept (a
+#: thrust's own rounding can hold the error above CHEB_TOL at any degree).
+SPLIT_TOL = 1e-8
+MAX_SPLITS = 8
 
 
 class PiecewiseThrust:
@@ -28,8 +33,11 @@ class PiecewiseThrust:
 
     On each piece the thrust is sampled at Chebyshev points of the second kind, the degree
     doubling until the interpolant reproduces the samples of the next level to ``CHEB_TOL``
-    (relative to the piece's largest value); a call evaluates the barycentric formula (one
-    vectorised numpy expression, no Python loop over the degree).
+    (relative to the piece's largest value); a piece the highest degree leaves above
+    ``SPLIT_TOL`` is halved (up to ``MAX_SPLITS`` times: a spiral of hundreds of revolutions turns its
+    Cartesian thrust hundreds of times, more than one series of degree 512 follows). A call
+    evaluates the barycentric formula (one vectorised numpy expression, no Python loop over
+    the degree).
 
     Parameters
     ----------
@@ -37,37 +45,47 @@ class PiecewiseThrust:
         ``thrust(t)`` for an array of times (s), rows of 3 components.
     edges
         Piece boundaries in s, increasing from 0 to the time of flight; a time on an edge belongs
-        to the piece that starts there (as the GPM's segment lookup).
+        to the piece that starts there (as the GPM's segment lookup). They stay :attr:`edges`
+        (where the thrust may jump, the integrator restarts); :attr:`knots` adds the halvings.
     """
 
     def __init__(self, thrust, edges) -> None:
         self.edges = [float(e) for e in edges]
+        self.knots: list[float] = [self.edges[0]]
         self.pieces = []
         self.max_error = 0.0
         for a, b in zip(self.edges[:-1], self.edges[1:], strict=True):
-            def f(x, a=a, b=b):
-                # the ends a hair inside: on an edge the result's own lookup answers with the next piece
-                x = np.clip(x, -1.0 + 1e-13, 1.0 - 1e-13)
-                return np.asarray(thrust(a + (x + 1.0) * (b - a) / 2.0), dtype=float)
+            self._fit(thrust, a, b, 0)
 
-            x = chebyshev.chebpts2(CHEB_DEGREES[0] + 1)
-            y = f(x)
-            for deg in CHEB_DEGREES[1:]:
-                x2 = chebyshev.chebpts2(deg + 1)
-                new = x2[1::2]  # the points the finer level adds
-                y2 = np.empty((deg + 1, y.shape[1]))
-                y2[0::2], y2[1::2] = y, f(new)
-                err = float(np.max(np.abs(_barycentric(x, y, new) - y2[1::2]))) / max(float(np.max(np.abs(y2))),
-                                                                                     1e-300)
-                x, y = x2, y2
-                if err < CHEB_TOL:
-                    break
-            self.max_error = max(self.max_error, err)
-            self.pieces.append((x, y, _weights(x.size)))
+    def _fit(self, thrust, a: float, b: float, depth: int) -> None:
+        def f(x):
+            # the ends a hair inside: on an edge the result's own lookup answers with the next piece
+            x = np.clip(x, -1.0 + 1e-13, 1.0 - 1e-13)
+            return np.asarray(thrust(a + (x + 1.0) * (b - a) / 2.0), dtype=float)
+
+        x = chebyshev.chebpts2(CHEB_DEGREES[0] + 1)
+        y = f(x)
+        for deg in CHEB_DEGREES[1:]:
+            x2 = chebyshev.chebpts2(deg + 1)
+            new = x2[1::2]  # the points the finer level adds
+            y2 = np.empty((deg + 1, y.shape[1]))
+            y2[0::2], y2[1::2] = y, f(new)
+            err = float(np.max(np.abs(_barycentric(x, y, new) - y2[1::2]))) / max(float(np.max(np.abs(y2))), 1e-300)
+            x, y = x2, y2
+            if err < CHEB_TOL:
+                break
+        if err > SPLIT_TOL and depth < MAX_SPLITS:
+            m = 0.5 * (a + b)
+            self._fit(thrust, a, m, depth + 1)
+            self._fit(thrust, m, b, depth + 1)
+            return
+        self.max_error = max(self.max_error, err)
+        self.pieces.append((x, y, _weights(x.size)))
+        self.knots.append(b)
 
     def __call__(self, t: float) -> np.ndarray:
-        k = min(max(bisect.bisect_right(self.edges, t) - 1, 0), len(self.pieces) - 1)
-        a, b = self.edges[k], self.edges[k + 1]
+        k = min(max(bisect.bisect_right(self.knots, t) - 1, 0), len(self.pieces) - 1)
+        a, b = self.knots[k], self.knots[k + 1]
         x, y, w = self.pieces[k]
         d = (2.0 * (t - a) / (b - a) - 1.0) - x
         hit = np.flatnonzero(d == 0.0)

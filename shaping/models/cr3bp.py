@@ -135,16 +135,17 @@ class CR3BPPlanar(TangentialPlanar):
         verification integrates): ``(r_dot, v_dot)``; ``mu`` is ignored (the units' own)."""
         u = self.units
         s, m_c, m_o = _geometry(self.primary, self.mass_ratio)
-        x, y, z = (p / u.L for p in pos)
-        vx, vy, vz = (v / u.V for v in vel)
-        ax, ay, az = (a / u.A for a in accel)
+        L, V, A = u.L, u.V, u.A
+        x, y, z = (p / L for p in pos)
+        vx, vy, vz = (v / V for v in vel)
+        ax, ay, az = (a / A for a in accel)
         r3 = (x * x + y * y + z * z) ** 1.5
         dx = x - s
         d3 = (dx * dx + y * y + z * z) ** 1.5
         fx = 2.0 * vy + (x - s * m_o) - m_c * x / r3 - m_o * dx / d3 + ax
         fy = -2.0 * vx + y - m_c * y / r3 - m_o * y / d3 + ay
         fz = -m_c * z / r3 - m_o * z / d3 + az
-        return tuple(vel), (fx * u.A, fy * u.A, fz * u.A)
+        return tuple(vel), (fx * A, fy * A, fz * A)
 
 
 #: The escape and intermediate phases' model (Earth-centred polar rotating).

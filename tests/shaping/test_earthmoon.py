@@ -9,10 +9,21 @@ import pytest
 
 from shaping import ConfigError
 from shaping.constants import DAY, MU_EARTH, R_EARTH
-from shaping.earthmoon import EarthMoonCase, Outer, PhaseShape, builtin_cases, legs, load_case, phase_problems, solve
+from shaping.earthmoon import (
+    EarthMoonCase,
+    Outer,
+    PhaseShape,
+    builtin_cases,
+    legs,
+    load_case,
+    phase_problems,
+    shape_ladder,
+    solve,
+    solve_inner,
+)
 from shaping.models import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON
 from shaping.perkins import mean_path, nondimensional_acceleration, ramp_turns_for, spiral
-from shaping.verify import verify
+from shaping.verify import SPLIT_TOL, PiecewiseThrust, verify
 
 
 def test_the_four_cases_of_table_5_6_are_built_in():
@@ -73,6 +84,62 @@ def test_capture_and_intermediate_phases_fly_in_the_cr3bp():
     assert probs["escape"][0].dynamics is CR3BP_EARTH
 
 
+def test_spirals_flown_in_the_cr3bp_end_where_the_outer_level_says():
+    """The default end conditions: the escape spiral flown in the CR3BP from the circular orbit
+    ends at theta_f,e (its start angle found for it), the capture flown backwards ends on the
+    lunar orbit; both lie within a few hundred km of the two-body spirals' (the Moon's pull
+    over 12 turns; the Earth's tide on the Moon's spiral)."""
+    from dataclasses import replace
+
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    o = Outer(0.9 * te, 0.9 * tc, math.radians(250.0))
+    a, b = legs(c, o), legs(replace(c, spirals_in="two-body"), o)
+    assert math.degrees(math.atan2(a.escape[1][1], a.escape[1][0])) % 360 == pytest.approx(250.0, abs=1e-6)
+    np.testing.assert_array_equal(a.capture[1], b.capture[1])  # the lunar orbit itself
+    for x, y in ((a.escape[1], b.escape[1]), (a.capture[0], b.capture[0]), (a.escape[0], b.escape[0])):
+        assert 0.0 < np.linalg.norm(x[:2] - y[:2]) * 384400.0 < 500.0
+    assert a.turns_e == pytest.approx(b.turns_e, abs=0.01)
+    with pytest.raises(ValueError, match="spirals_in"):
+        replace(c, spirals_in="perkins")
+
+
+def test_richer_shapes_come_after_the_tables():
+    ladder = shape_ladder(PhaseShape(4, 6, ppr=0.8))
+    assert ladder[0] == PhaseShape(4, 6, ppr=0.8)
+    assert [(p.n_r, p.n_theta, p.ppr) for p in ladder[1:]] == [(4, 6, 2.0), (6, 8, 2.0), (8, 10, 2.0)]
+    assert shape_ladder(PhaseShape(8, 8, points=30))[1].points == 75
+
+
+def test_piecewise_thrust_halves_what_one_series_cannot_follow():
+    """A thrust turning 300 times (a spiral of hundreds of revolutions) is more than a degree-512
+    series resolves: the pieces are halved until each is (before, the error was of order 1)."""
+    w = 2 * math.pi * 300
+
+    def thrust(t):
+        t = np.asarray(t, float)
+        return np.stack([np.cos(w * t), np.sin(w * t), 0.0 * t], axis=-1)
+
+    p = PiecewiseThrust(thrust, [0.0, 1.0])
+    assert len(p.pieces) > 1 and p.max_error < SPLIT_TOL and p.edges == [0.0, 1.0]
+    t = np.linspace(0.0, 1.0, 777)
+    assert max(np.max(np.abs(p(x) - thrust([x])[0])) for x in t) < 1e-7
+
+
+def test_a_phase_meets_the_limit_on_the_dense_grid():
+    """Case 1's capture and intermediate at one outer point: flown within 100 km and exactly,
+    and within the limit on the dense grid, not only at the nodes (the NLP's limit lowered by
+    the excess between the nodes when there is one)."""
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    r = solve_inner(c, Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY))
+    for name in ("capture", "intermediate"):
+        p = r.phases[name]
+        assert p.success, p.message
+        assert p.max_accel_ratio_dense <= 1.0 + 1e-6 and p["limit_factor"] <= 1.0
+    assert r.phases["capture"].verification.position_error_km < 100.0
+
+
 @pytest.mark.slow
 def test_case_1_end_to_end_beside_table_5_6():
     """Case 1 by the default outer level: every phase feasible, N_rev 12 / 2 as Table 5.6, the
@@ -82,6 +149,7 @@ def test_case_1_end_to_end_beside_table_5_6():
     assert (r.phases["escape"].n_rev, r.phases["capture"].n_rev) == (12, 2)
     assert r.tof_days <= 6.878 * 1.1
     assert all(p.verification.position_error_km < 100.0 for p in r.phases.values())
+    assert all(p.max_accel_ratio_dense <= 1.0 + 1e-6 for p in r.phases.values())  # the dense grid too
 
 
 def test_bad_input_is_named(tmp_path):
