@@ -440,25 +440,26 @@ def phase_problems(case: EarthMoonCase, outer: Outer, options=None) -> dict:
     return {name: _phase(case, outer, name, getattr(case, name), lg, options) for name in PHASES}
 
 
-#: A spiral phase whose shape fails (its NLP, or its flight in the CR3BP) is solved again on
-#: richer shapes, in this order: ``NODES_STEP`` x the nodes, then as many nodes with 2 and 4
-#: more Fourier terms per coordinate (docs/conventions.md, "Earth-Moon CR3BP": the table's
-#: shapes of cases 3-4 fly, or solve, only so).
-NODES_STEP = 2.5
-MORE_TERMS = (2, 4)
+#: A spiral phase whose shape fails (its NLP, its flight in the CR3BP, or the limit on the dense
+#: grid) is solved again on richer shapes, in this order: (more Fourier terms per coordinate,
+#: nodes x the table's) (docs/conventions.md, "Earth-Moon CR3BP": the table's shapes of case 3
+#: fly, or meet the limit between the nodes, only so).
+LADDER = ((0, 2.5), (2, 2.5), (4, 2.5), (6, 6.25))
 
 
 def shape_ladder(ps: PhaseShape) -> list[PhaseShape]:
-    """The shapes a spiral phase tries, the case's own first (:data:`NODES_STEP`, :data:`MORE_TERMS`)."""
-    denser = (replace(ps, ppr=ps.ppr * NODES_STEP) if ps.ppr is not None
-              else replace(ps, points=int(math.ceil(ps.points * NODES_STEP))))
-    return [ps, denser] + [replace(denser, n_r=ps.n_r + k, n_theta=ps.n_theta + k) for k in MORE_TERMS]
+    """The shapes a spiral phase tries, the case's own first (:data:`LADDER`)."""
+    out = [ps]
+    for k, f in LADDER:
+        nodes = {"ppr": ps.ppr * f} if ps.ppr is not None else {"points": int(math.ceil(ps.points * f))}
+        out.append(replace(ps, n_r=ps.n_r + k, n_theta=ps.n_theta + k, **nodes))
+    return out
 
 
 #: A phase whose thrust exceeds the limit between its nodes (on the dense grid) is solved again,
-#: from its solution, with the NLP's limit lowered by the excess and ``DENSE_MARGIN`` more (the
-#: excess moves a little with the shape): at most ``DENSE_PASSES`` times.
-DENSE_PASSES = 3
+#: from its solution, with the NLP's limit lowered by twice the excess and ``DENSE_MARGIN`` more
+#: (the excess moves with the shape): at most ``DENSE_PASSES`` times.
+DENSE_PASSES = 4
 DENSE_MARGIN = 1e-4
 
 
@@ -472,24 +473,30 @@ def _true_ratios(res, limit: float):
     return res
 
 
-def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None):
-    """A phase's shape solved and flown (:func:`_verified`) on :func:`shape_ladder`'s shapes for
-    the spirals until one succeeds (the free intermediate arc flies exactly: its own shape
-    only). The result keeps ``shape`` (the one used) and ``shapes_tried``; the limit is met at
-    the nodes (:func:`_within_dense` then closes the excess between them)."""
+def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None, start: int = 0,
+                 dense: bool = False):
+    """A phase's shape solved and flown (:func:`_verified`; and within the limit on the dense
+    grid when ``dense``: :func:`_within_dense`) on :func:`shape_ladder`'s shapes from rung
+    ``start`` for the spirals until one succeeds (the free intermediate arc flies exactly: its
+    own shape only). The result keeps ``shape``, ``rung`` and ``shapes_tried``."""
     shapes = [getattr(case, name)]
     if name != "intermediate" or case.intermediate_steering == "tangential":
         shapes = shape_ladder(shapes[0])
     first = None
-    for k, ps in enumerate(shapes):
+    for k in range(start, len(shapes)):
+        ps = shapes[k]
         prob, x0 = _phase(case, outer, name, ps, lg, options)
         res = _true_ratios(_verified(prob.solve(x0)), case.max_accel)
-        res["shape"] = ps
+        res["shape"], res["rung"] = ps, k
         _log.debug("%s %s: %s", name, ps, res.message)
+        if dense:
+            res = _within_dense(case, outer, name, res, options)
         if res.success:
             res["shapes_tried"] = k + 1
             return res
         first = first or res
+    if first is None:
+        return None
     first["shapes_tried"] = len(shapes)
     return first
 
@@ -505,10 +512,10 @@ def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, options=Non
     lg = legs(case, outer)
     for _ in range(DENSE_PASSES):
         ratio = res["max_accel_ratio_dense"]
-        a_nlp = res.problem.transfer.max_accel / ratio * (1.0 - DENSE_MARGIN)
+        a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - DENSE_MARGIN)
         tight, _ = _phase(case, outer, name, res["shape"], lg, options, a_nlp)
         new = _true_ratios(_verified(tight.solve(res.x)), case.max_accel)
-        new["shape"], new["shapes_tried"] = res["shape"], res.get("shapes_tried", 1)
+        new["shape"], new["rung"], new["shapes_tried"] = res["shape"], res.get("rung", 0), res.get("shapes_tried", 1)
         _log.debug("%s %s at %.6g x the limit: %s", name, res["shape"], new["limit_factor"], new.message)
         if not new.success:
             res = _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({ratio:.4f} x a_max on "
@@ -630,7 +637,12 @@ def densify(point: EarthMoonResult, options=None, cache: dict | None = None) -> 
         if cache is not None and key is not None and key in cache and cache[key] is not point.phases[name]:
             phases[name] = cache[key]  # densified already (another point shares the phase)
         else:
-            phases[name] = _within_dense(point.case, point.outer, name, point.phases[name], options)
+            res = _within_dense(point.case, point.outer, name, point.phases[name], options)
+            if not res.success and point.phases[name].success:  # the next richer shapes, the dense grid required
+                more = _solve_phase(point.case, point.outer, name, legs(point.case, point.outer), options,
+                                    start=point.phases[name].get("rung", 0) + 1, dense=True)
+                res = more if more is not None and more.success else res
+            phases[name] = res
         if cache is not None and key is not None:
             cache[key] = phases[name]
     return _point(point.case, point.outer, phases, t0)

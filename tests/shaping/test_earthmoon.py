@@ -107,7 +107,7 @@ def test_spirals_flown_in_the_cr3bp_end_where_the_outer_level_says():
 def test_richer_shapes_come_after_the_tables():
     ladder = shape_ladder(PhaseShape(4, 6, ppr=0.8))
     assert ladder[0] == PhaseShape(4, 6, ppr=0.8)
-    assert [(p.n_r, p.n_theta, p.ppr) for p in ladder[1:]] == [(4, 6, 2.0), (6, 8, 2.0), (8, 10, 2.0)]
+    assert [(p.n_r, p.n_theta, p.ppr) for p in ladder[1:]] == [(4, 6, 2.0), (6, 8, 2.0), (8, 10, 2.0), (10, 12, 5.0)]
     assert shape_ladder(PhaseShape(8, 8, points=30))[1].points == 75
 
 
