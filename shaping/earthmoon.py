@@ -109,6 +109,10 @@ class EarthMoonCase:
     intermediate_steering: str = "free"
     """The intermediate arc's thrust: ``"free"`` in direction (default; it flies exactly) or
     ``"tangential"`` as the dissertation (least squares: docs/conventions.md)."""
+    verify_tol_km: float = 100.0
+    """A phase counts only if its CR3BP flight ends within this of the next phase's start (or
+    the lunar orbit): the issue's bar; Table 5.6's long spirals (cases 3-4) set the package's
+    1e-3 DU (384.4 km) in their scenarios."""
     spirals_in: str = "cr3bp"
     """Where the spirals of the end conditions are flown: ``"cr3bp"`` (default: the model's own
     equations, the other primary's pull included) or ``"two-body"`` (about the central body
@@ -117,12 +121,14 @@ class EarthMoonCase:
     """The dissertation's numbers for the case (reports only)."""
 
     def __post_init__(self) -> None:
-        for key in ("h_initial_km", "h_final_km", "max_accel", "margin", "theta_fc_deg"):
+        for key in ("h_initial_km", "h_final_km", "max_accel", "margin", "theta_fc_deg", "verify_tol_km"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ValueError(f"{key}: expected a finite number, got {v!r}")
         if not self.max_accel > 0:
             raise ValueError(f"max_accel: the thrust-acceleration limit must be > 0 m/s^2, got {self.max_accel!r}")
+        if not self.verify_tol_km > 0:
+            raise ValueError(f"verify_tol_km: expected a tolerance > 0 km, got {self.verify_tol_km!r}")
         if not 0.0 < self.margin <= 1.0:
             raise ValueError(f"margin: expected a fraction in (0, 1], got {self.margin!r}")
         if self.spirals_in not in ("cr3bp", "two-body"):
@@ -486,7 +492,7 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     for k in range(start, len(shapes)):
         ps = shapes[k]
         prob, x0 = _phase(case, outer, name, ps, lg, options)
-        res = _true_ratios(_verified(prob.solve(x0)), case.max_accel)
+        res = _true_ratios(_verified(prob.solve(x0), case.verify_tol_km), case.max_accel)
         res["shape"], res["rung"] = ps, k
         _log.debug("%s %s: %s", name, ps, res.message)
         if dense:
@@ -514,7 +520,7 @@ def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, options=Non
         ratio = res["max_accel_ratio_dense"]
         a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - DENSE_MARGIN)
         tight, _ = _phase(case, outer, name, res["shape"], lg, options, a_nlp)
-        new = _true_ratios(_verified(tight.solve(res.x)), case.max_accel)
+        new = _true_ratios(_verified(tight.solve(res.x), case.verify_tol_km), case.max_accel)
         new["shape"], new["rung"], new["shapes_tried"] = res["shape"], res.get("rung", 0), res.get("shapes_tried", 1)
         _log.debug("%s %s at %.6g x the limit: %s", name, res["shape"], new["limit_factor"], new.message)
         if not new.success:
@@ -575,19 +581,19 @@ class EarthMoonResult:
                 "evaluations": self.evaluations, "phases": rows}
 
 
-def _verified(res):
+def _verified(res, tol_km: float):
     """``res`` with its CR3BP flight (:func:`shaping.verify.verify`; a least-squares phase
-    already has it) and unsuccessful when the flight misses the next phase's start by more
-    than ``VERIFY_TOL_DU``."""
-    from .verify import VERIFY_TOL_DU, verify
+    already has it) and unsuccessful when the flight misses the phase's end (the next phase's
+    start, or the lunar orbit) by more than ``tol_km``."""
+    from .verify import verify
 
     if res.get("verification") is None and res.status in (0, 1, 2, 3):
-        v = res["verification"] = verify(res)
-        tol_km = VERIFY_TOL_DU * res.problem.units.L / 1e3
-        if v.position_error_km > tol_km and res.success:
-            res["success"], res["status"] = False, 7
-            res["message"] = (f"the flight misses the phase's end by {v.position_error_km:.4g} km "
-                              f"(tolerance {tol_km:.4g} km)")
+        res["verification"] = verify(res)
+    v = res.get("verification")
+    if v is not None and v.position_error_km > tol_km and res.success:
+        res["success"], res["status"] = False, 7
+        res["message"] = (f"the flight misses the phase's end by {v.position_error_km:.4g} km "
+                          f"(tolerance {tol_km:.4g} km)")
     return res
 
 
@@ -649,11 +655,12 @@ def densify(point: EarthMoonResult, options=None, cache: dict | None = None) -> 
 
 
 #: The outer level's grid (``method="grid"``): the escape's final polar angle (deg; the range
-#: of section 5.6.2) and the spirals' times as fractions of their escape times (eq. (5.26): 0.8
-#: to 1; below that only when nothing flies there: the dissertation's own case 2 has T_e at 0.71
-#: of this TE, and from GEO the escape at 0.8 TE ends 201,000 km out).
+#: of section 5.6.2) and the spirals' times as fractions of their escape times: eq. (5.26)'s
+#: lower bound 0.8 first (the shortest spirals it allows: the merit is the total time), 0.9 when
+#: nothing flies there, below the range only when nothing flies in it (the dissertation's own
+#: case 2 has T_e at 0.71 of this TE).
 GRID_THETA_FE = tuple(range(180, 361, 30))
-GRID_FRACTIONS = (0.9, 0.8, 0.7, 0.6)
+GRID_FRACTIONS = (0.8, 0.9, 0.7, 0.6)
 #: The intermediate arc's times (days) the grid tries, shortest first, within the case's range.
 GRID_TM_DAYS = (3.0, 4.0, 5.0, 7.0, 10.0)
 
@@ -769,7 +776,7 @@ def is_case(name_or_path: str) -> bool:
 
 
 _CASE_KEYS = {"h_initial_km", "h_final_km", "max_accel_m_s2", "prograde", "escape", "intermediate", "capture",
-              "theta_fc_deg", "margin", "tm_days", "intermediate_steering", "spirals_in"}
+              "theta_fc_deg", "margin", "tm_days", "intermediate_steering", "spirals_in", "verify_tol_km"}
 _PHASE_KEYS = {"n_r", "n_theta", "ppr", "points"}
 
 
@@ -796,7 +803,7 @@ def load_case(name_or_path: str) -> EarthMoonCase:
             raise ConfigError(f"earth_moon.{key}: required")
     kwargs = {"name": name, "h_initial_km": table["h_initial_km"], "h_final_km": table["h_final_km"],
               "max_accel": table["max_accel_m_s2"], "reference": dict(data.get("reference", {}))}
-    for key in ("prograde", "theta_fc_deg", "margin", "intermediate_steering", "spirals_in"):
+    for key in ("prograde", "theta_fc_deg", "margin", "intermediate_steering", "spirals_in", "verify_tol_km"):
         if key in table:
             kwargs[key] = table[key]
     if "tm_days" in table:
