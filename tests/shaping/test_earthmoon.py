@@ -157,6 +157,9 @@ def test_bad_input_is_named(tmp_path):
         EarthMoonCase("x", -10.0, 100.0, 1e-3)
     with pytest.raises(ValueError, match="max_accel"):
         EarthMoonCase("x", 300.0, 100.0, 0.0)
+    with pytest.raises(ValueError, match="verify_tol_km"):
+        EarthMoonCase("x", 300.0, 100.0, 1e-3, verify_tol_km=-1.0)
+    assert [load_case(f"earth-moon-{k}").verify_tol_km for k in (1, 2, 3, 4)] == [100.0, 100.0, 384.4, 384.4]
     with pytest.raises(ValueError, match="n_r"):
         PhaseShape(1, 6, ppr=10)
     with pytest.raises(ValueError, match="ppr"):
