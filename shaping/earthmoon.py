@@ -479,6 +479,11 @@ def _true_ratios(res, limit: float):
     return res
 
 
+def _solved(case: EarthMoonCase, prob, x0):
+    """``prob`` solved from ``x0``, flown (:func:`_verified`) and its peaks against the case's limit."""
+    return _true_ratios(_verified(prob.solve(x0), case.verify_tol_km), case.max_accel)
+
+
 def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None, start: int = 0,
                  dense: bool = False):
     """A phase's shape solved and flown (:func:`_verified`; and within the limit on the dense
@@ -492,11 +497,11 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     for k in range(start, len(shapes)):
         ps = shapes[k]
         prob, x0 = _phase(case, outer, name, ps, lg, options)
-        res = _true_ratios(_verified(prob.solve(x0), case.verify_tol_km), case.max_accel)
+        res = _solved(case, prob, x0)
         res["shape"], res["rung"] = ps, k
         _log.debug("%s %s: %s", name, ps, res.message)
         if dense:
-            res = _within_dense(case, outer, name, res, options)
+            res = _within_dense(case, outer, name, res, lg, options)
         if res.success:
             res["shapes_tried"] = k + 1
             return res
@@ -507,7 +512,7 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     return first
 
 
-def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, options=None):
+def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, options=None):
     """``res`` solved again from its own solution with the NLP's limit lowered by its excess
     on the dense grid until it meets the limit there (at most :data:`DENSE_PASSES` times); a
     phase that still exceeds it is unsuccessful and says so."""
@@ -515,12 +520,11 @@ def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, options=Non
 
     if not res.success or within_limit(res.get("max_accel_ratio_dense")):
         return res
-    lg = legs(case, outer)
     for _ in range(DENSE_PASSES):
         ratio = res["max_accel_ratio_dense"]
         a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - DENSE_MARGIN)
         tight, _ = _phase(case, outer, name, res["shape"], lg, options, a_nlp)
-        new = _true_ratios(_verified(tight.solve(res.x), case.verify_tol_km), case.max_accel)
+        new = _solved(case, tight, res.x)
         new["shape"], new["rung"], new["shapes_tried"] = res["shape"], res.get("rung", 0), res.get("shapes_tried", 1)
         _log.debug("%s %s at %.6g x the limit: %s", name, res["shape"], new["limit_factor"], new.message)
         if not new.success:
@@ -629,23 +633,24 @@ def solve_inner(case: EarthMoonCase, outer: Outer, options=None, cache: dict | N
         if cache is not None and key is not None:
             cache[key] = res[name]
     r = _point(case, outer, res, t0)
-    return densify(r, options, cache) if dense else r
+    return densify(r, options, cache, lg) if dense else r
 
 
-def densify(point: EarthMoonResult, options=None, cache: dict | None = None) -> EarthMoonResult:
+def densify(point: EarthMoonResult, options=None, cache: dict | None = None, lg: Legs | None = None) -> EarthMoonResult:
     """``point`` with each phase within the limit on the dense grid (:func:`_within_dense`),
-    the cache's entries replaced."""
+    the cache's entries replaced; ``lg`` the point's :func:`legs` when the caller has them."""
     t0 = time.perf_counter() - point.time
     keys = _phase_keys(point.outer)
+    lg = lg or legs(point.case, point.outer)
     phases = {}
     for name in PHASES:
         key = keys[name]
         if cache is not None and key is not None and key in cache and cache[key] is not point.phases[name]:
             phases[name] = cache[key]  # densified already (another point shares the phase)
         else:
-            res = _within_dense(point.case, point.outer, name, point.phases[name], options)
+            res = _within_dense(point.case, point.outer, name, point.phases[name], lg, options)
             if not res.success and point.phases[name].success:  # the next richer shapes, the dense grid required
-                more = _solve_phase(point.case, point.outer, name, legs(point.case, point.outer), options,
+                more = _solve_phase(point.case, point.outer, name, lg, options,
                                     start=point.phases[name].get("rung", 0) + 1, dense=True)
                 res = more if more is not None and more.success else res
             phases[name] = res
