@@ -1,9 +1,12 @@
 """Taheri (2014) Table 5.6: the four Earth-Moon CR3BP transfers by the three-phase FFS
 (`shaping.earthmoon`), beside the dissertation, and the outer-level alternatives on case 1.
 
-    python benchmarks/earth_moon.py [--repeats 3] [--cases 1,2,3,4] [--de-generations 2] [--no-write]
+    python benchmarks/earth_moon.py [--repeats 3] [--long-repeats N] [--cases 1,2,3,4] [--de-generations 2]
+                                    [--no-write]
 
-Each case runs `shaping.earthmoon.solve` (the default grid outer level) `--repeats` times in
+Each case runs `shaping.earthmoon.solve` (the default grid outer level) `--repeats` times
+(cases 3-4, whose spirals of hundreds of turns take 10-30 minutes a solve: `--long-repeats`,
+default `--repeats`; the table says how many per row) in
 fresh processes' worth of work (the graphs are rebuilt for every case: a new shape per phase);
 the run time is the median, the table's numbers are the last run's (the solve is deterministic).
 Then case 1's outer level by scipy's differential evolution (population 20 as the dissertation's
@@ -14,6 +17,7 @@ docs/benchmarks.md and prints it.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -40,6 +44,7 @@ def _shape(res, table) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--long-repeats", type=int, default=None, help="repeats of cases 3-4 (default: --repeats)")
     ap.add_argument("--cases", default="1,2,3,4")
     ap.add_argument("--de-generations", type=int, default=2)
     ap.add_argument("--no-write", action="store_true")
@@ -50,11 +55,12 @@ def main(argv=None) -> int:
     de_rows = []
     if "1" in args.cases.split(","):
         case = load_case("earth-moon-1")
-        for method, kw in (("grid", {}), ("de", {"maxiter": args.de_generations, "popsize": 5, "seed": 0})):
+        for method, kw in (("grid", {}), ("de", {"maxiter": args.de_generations, "popsize": 4, "seed": 0})):
             t0 = time.perf_counter()
             r = solve(case, method, **kw)
             dt = time.perf_counter() - t0
-            de_rows.append([method if method == "grid" else f"differential evolution (20 x {args.de_generations + 1})",
+            label = f"differential evolution (20 x {args.de_generations + 1}) + descent"
+            de_rows.append(["grid + descent" if method == "grid" else label,
                             f"{r.evaluations}", r.message.split(";")[0].split(": ", 1)[1],
                             f"{r.tof_days:.3f}" if r.success else "-", f"{dt:.1f}"])
             print(" | ".join(de_rows[-1]), flush=True)
@@ -63,7 +69,8 @@ def main(argv=None) -> int:
         case = load_case(f"earth-moon-{k}")
         ref = case.reference
         times, res = [], None
-        for _ in range(max(1, args.repeats)):
+        n = args.repeats if k <= 2 or args.long_repeats is None else args.long_repeats
+        for _ in range(max(1, n)):
             t0 = time.perf_counter()
             res = solve(case)
             times.append(time.perf_counter() - t0)
@@ -72,6 +79,7 @@ def main(argv=None) -> int:
         rows.append([
             case.name, f"{case.max_accel:.4g}", "yes" if res.success else "**no**",
             f"{ph['escape'].n_rev} / {ph['capture'].n_rev} ({ref['n_rev_e']} / {ref['n_rev_c']})",
+            f"{math.degrees(res.outer.theta_fe) % 360:.0f} / {math.degrees(res.outer.fc(case)) % 360:.0f}",
             f"{ph['escape'].tof / DAY:.4f} ({ref['T_e_days']})",
             f"{ph['intermediate'].tof / DAY:.4f} ({ref['T_m_days']})",
             f"{ph['capture'].tof / DAY:.4f} ({ref['T_c_days']})", f"{res.tof_days:.3f} ({ref['tof_days']})",
@@ -79,7 +87,7 @@ def main(argv=None) -> int:
             " / ".join("-" if v is None else f"{v.position_error_km:.3g}" for v in err),
             f"{sum(p.delta_v for p in ph.values()) / 1e3:.3f}",
             " / ".join(_shape(ph[n], getattr(case, n)) for n in ("escape", "intermediate", "capture")),
-            f"{res.evaluations}", f"{median(times):.1f}",
+            f"{res.evaluations}", f"{median(times):.1f} ({len(times)})",
         ])
         print(" | ".join(rows[-1]), flush=True)
         if not res.success:
@@ -90,16 +98,20 @@ def main(argv=None) -> int:
         "`python benchmarks/earth_moon.py` (one core, `OMP_NUM_THREADS=1`). `shaping.earthmoon.solve` with the "
         "default grid outer level: the spirals at " + ", then ".join(f"{f:g}" for f in GRID_FRACTIONS)
         + " of their escape times (the next only when nothing flies), theta_f,e every 30 deg "
-        "from 180 to 360, T_m from 3 days up to the first that flies; escape and capture tangential (least "
+        "from 180 to 360 (up to the first point that flies at the shortest T_m), T_m from 3 days up to the first "
+        "that flies, theta_f,c 270 deg; then the local descent from the best point (`_polish`: each time "
+        "shortened in turn, theta_f,c +-90 deg and theta_f,e +-30 deg tried where the shorter point does not fly, "
+        "as many outer points as the grid used, 4-30); escape and capture tangential (least "
         "squares, the dissertation's Fourier terms and points per revolution), the intermediate arc free in "
         "direction (docs/conventions.md, \"Earth-Moon CR3BP\"). Dissertation values in parentheses. Peak: the "
         "thrust over the limit on a 2001-point grid per phase (escape / intermediate / capture). End error: "
         "each phase flown in the CR3BP (DOP853, tangential thrust along the integrated rotating-frame velocity, "
         "or the shaped thrust) against the next phase's start or the lunar orbit. Time: median of "
-        f"{args.repeats} whole solves (outer level included). Terms @ nodes: n_r / n_theta and the nodes of "
+        "the runs in parentheses (whole solves, outer level included). Terms @ nodes: n_r / n_theta and the nodes of "
         "each phase; * where the table's shape failed and a richer one of `shape_ladder` was used.",
         "",
-        markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "T_e [d]", "T_m [d]", "T_c [d]",
+        markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "theta_f,e / theta_f,c [deg]",
+                        "T_e [d]", "T_m [d]", "T_c [d]",
                         "TOF [d]", "peak / limit", "end error [km]", "dV [km/s]", "terms @ nodes", "outer points",
                         "time [s]"],
                        rows),

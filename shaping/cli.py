@@ -245,7 +245,7 @@ def _earth_moon_table(p: dict) -> str:
                      f"T_e {ref.get('T_e_days')} d, T_m {ref.get('T_m_days')} d, T_c {ref.get('T_c_days')} d, "
                      f"total {ref.get('tof_days')} d")
     lines.append(f"outer level: {p['evaluations']} points in {p['time_s']:.1f} s; theta_f,e "
-                 f"{p['theta_fe_deg']:.0f} deg")
+                 f"{p['theta_fe_deg']:.0f} deg, theta_f,c {p['theta_fc_deg']:.0f} deg")
     return "\n".join(lines)
 
 

@@ -180,6 +180,13 @@ class Outer:
     theta_fe: float
     T_m: float | None = None
     """The intermediate arc's time (s); None: free within ``EarthMoonCase.tm_days``."""
+    theta_fc: float | None = None
+    """The capture's final polar angle (rad, Moon-centred rotating frame); None: the case's
+    ``theta_fc_deg`` (the dissertation's fixed 270 deg)."""
+
+    def fc(self, case: EarthMoonCase) -> float:
+        """theta_f,c (rad) of this point for ``case``."""
+        return math.radians(case.theta_fc_deg) if self.theta_fc is None else float(self.theta_fc)
 
 
 def _polar_to_cartesian(r_m, theta, r_dot, theta_dot, units) -> np.ndarray:
@@ -348,15 +355,17 @@ def legs(case: EarthMoonCase, outer: Outer, samples: int = 2000) -> Legs:
         if not (math.isfinite(T) and 0 < T <= hi * (1 + 1e-12)):
             raise ValueError(f"{key}: expected a phase time in (0, {hi / DAY:.6g}] days (the spiral escapes then), "
                              f"got {T / DAY if math.isfinite(T) else T!r} days")
-    if not math.isfinite(outer.theta_fe):
-        raise ValueError(f"theta_fe: expected a finite angle in rad, got {outer.theta_fe!r}")
+    for key in ("theta_fe", "theta_fc"):
+        v = getattr(outer, key)
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"{key}: expected a finite angle in rad, got {v!r}")
     if outer.T_m is not None and not (math.isfinite(outer.T_m) and outer.T_m > 0):
         raise ValueError(f"T_m: expected a time > 0 s for the intermediate arc, got {outer.T_m!r}")
     acc = case.margin * case.max_accel
     if case.spirals_in == "cr3bp":
         n = max(samples, int(SAMPLES_PER_REV * sum(case.n_rev_max())))
         start_e, end_e, pe = _escape_flight(case.r_initial, acc, float(outer.T_e), float(outer.theta_fe), n)
-        start_c, end_c, pc = _capture_flight(case.r_final, acc, float(outer.T_c), math.radians(case.theta_fc_deg),
+        start_c, end_c, pc = _capture_flight(case.r_final, acc, float(outer.T_c), outer.fc(case),
                                              bool(case.prograde), n)
         turns_e, turns_c = float(pe[4][-1] - pe[4][0]), float(pc[4][-1] - pc[4][0])
         tau_e, fit_e = _polar_fit(pe, outer.T_e, EARTH_MOON)
@@ -376,7 +385,7 @@ def legs(case: EarthMoonCase, outer: Outer, samples: int = 2000) -> Legs:
         fit_e = _motion(p["r"], p["v_r"], rdd, th_e, phid - OMEGA, phidd, outer.T_e, EARTH_MOON)
         # capture: the Moon's spiral from the final orbit flown backwards (inward, decelerating)
         sign = 1.0 if case.prograde else -1.0
-        th_fc = math.radians(case.theta_fc_deg)
+        th_fc = outer.fc(case)
         tc = np.linspace(0.0, outer.T_c, samples)
         q = sc.states(case.r_final, MU_MOON, outer.T_c - tc)  # the spiral's state at the time still to fly
         phi_total = float(q["angle"][0])
@@ -581,7 +590,8 @@ class EarthMoonResult:
                           "limit_factor": float(r.get("limit_factor", 1.0))}
         return {"case": self.case.name, "success": self.success, "message": self.message,
                 "tof_days": self.tof_days, "T_e_days": self.outer.T_e / DAY, "T_c_days": self.outer.T_c / DAY,
-                "theta_fe_deg": math.degrees(self.outer.theta_fe), "time_s": self.time,
+                "theta_fe_deg": math.degrees(self.outer.theta_fe),
+                "theta_fc_deg": math.degrees(self.outer.fc(self.case)), "time_s": self.time,
                 "evaluations": self.evaluations, "phases": rows}
 
 
@@ -602,9 +612,10 @@ def _verified(res, tol_km: float):
 
 
 def _phase_keys(outer: Outer) -> dict:
-    """The cache keys of the phases' results (the capture depends on T_c only, the escape on
-    T_e and theta_f,e; the intermediate on all: not cached)."""
-    return {"escape": ("escape", outer.T_e, outer.theta_fe), "capture": ("capture", outer.T_c), "intermediate": None}
+    """The cache keys of the phases' results (the capture depends on T_c and theta_f,c, the
+    escape on T_e and theta_f,e; the intermediate on all: not cached)."""
+    return {"escape": ("escape", outer.T_e, outer.theta_fe), "capture": ("capture", outer.T_c, outer.theta_fc),
+            "intermediate": None}
 
 
 def _point(case: EarthMoonCase, outer: Outer, phases: dict, t0: float) -> EarthMoonResult:
@@ -670,6 +681,55 @@ GRID_FRACTIONS = (0.8, 0.9, 0.7, 0.6)
 GRID_TM_DAYS = (3.0, 4.0, 5.0, 7.0, 10.0)
 
 
+#: The local descent after the grid (``polish``): from the best feasible point, each time in
+#: turn (T_m, then the escape's and the capture's fraction of their escape times) is shortened
+#: by its step; the shorter point is tried at the current angles, then with theta_f,c moved by
+#: +-90 deg and theta_f,e by +-30 deg (``POLISH_ANGLES``: offsets in deg), and the first
+#: feasible one is kept; a time none of them flies has its step halved, down to its last step.
+#: It spends as many outer points as the global stage did (at least ``POLISH_MIN``, at most
+#: ``solve``'s ``polish``, default ``POLISH_TRIALS``): each costs a few seconds (an
+#: intermediate arc the limit rules out takes 3-8 s to say so), and the descent should cost
+#: about what the search did. Times stay within ``case.tm_days`` and ``min(GRID_FRACTIONS)``..1
+#: of the escape times.
+POLISH_STEPS = (("T_m", 1.0 * DAY, 0.25 * DAY), ("f_e", 0.1, 0.025), ("f_c", 0.1, 0.025))
+POLISH_ANGLES = ((0.0, 0.0), (0.0, 90.0), (0.0, -90.0), (30.0, 0.0), (-30.0, 0.0))
+POLISH_TRIALS = 30
+POLISH_MIN = 4
+
+
+def _polish(case: EarthMoonCase, best: EarthMoonResult, run, te: float, tc: float, trials: int) -> EarthMoonResult:
+    """Compass descent on the total time from the feasible point ``best`` (``POLISH_STEPS``);
+    ``run`` solves one outer point (and records it). Returns the shortest feasible point met."""
+    o = best.outer
+    x = {"T_m": best.phases["intermediate"].tof, "f_e": o.T_e / te, "f_c": o.T_c / tc}
+    low = {"T_m": case.tm_days[0] * DAY, "f_e": min(GRID_FRACTIONS), "f_c": min(GRID_FRACTIONS)}
+    step = {k: s0 for k, s0, _ in POLISH_STEPS}
+    last = {k: m for k, _, m in POLISH_STEPS}
+    angles = (o.theta_fe, o.fc(case))
+    used = 0
+    while used < trials and any(step[k] >= last[k] * (1 - 1e-9) for k in step):
+        for k in step:
+            if step[k] < last[k] * (1 - 1e-9) or used >= trials:
+                continue
+            v = max(x[k] - step[k], low[k])
+            if v >= x[k] * (1 - 1e-12):  # at its bound already
+                step[k] = 0.0
+                continue
+            trial = {**x, k: v}
+            for d_fe, d_fc in POLISH_ANGLES:
+                if used >= trials:
+                    break
+                th = (_wrap(angles[0] + math.radians(d_fe)), _wrap(angles[1] + math.radians(d_fc)))
+                r = run(Outer(trial["f_e"] * te, trial["f_c"] * tc, th[0], trial["T_m"], th[1]))
+                used += 1
+                if r.success and r.tof_days < best.tof_days:
+                    best, x, angles = r, trial, th
+                    break
+            else:
+                step[k] *= 0.5
+    return best
+
+
 def _merit(r: EarthMoonResult) -> float:
     """Total time of flight (days) of a feasible point; infeasible ones rank after every
     feasible one by how many phases fail."""
@@ -677,8 +737,8 @@ def _merit(r: EarthMoonResult) -> float:
 
 
 def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None, maxiter: int = 10,
-          popsize: int = 5) -> EarthMoonResult:
-    """The outer level: choose T_e, T_c and theta_f,e (and T_m for ``"de"``) for the shortest
+          popsize: int = 4, polish: int = POLISH_TRIALS) -> EarthMoonResult:
+    """The outer level: choose T_e, T_m, T_c and theta_f,e (and theta_f,c for ``"de"``) for the shortest
     total time of flight with every phase feasible.
 
     ``"grid"`` (default): a deterministic multistart: the spirals at ``GRID_FRACTIONS`` of their
@@ -686,11 +746,18 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     ``GRID_THETA_FE`` and for each the intermediate's time on ``GRID_TM_DAYS`` (within
     ``case.tm_days``), shortest first, up to the first that flies (the spirals' phases are
     solved once per angle and time, not per T_m). ``"de"``: scipy's differential evolution over
-    (T_e / TE_e, T_c / TE_c, theta_f,e, T_m) within eq. (5.26)'s bounds and section 5.6.2's
-    angles (population ``popsize`` x 4, ``maxiter`` generations, ``seed``), the dissertation's
-    genetic algorithm with exact-derivative inner solves."""
+    (T_e / TE_e, T_c / TE_c, theta_f,e, T_m, theta_f,c) within eq. (5.26)'s bounds and section
+    5.6.2's angles (population ``popsize`` x 5, ``maxiter`` generations, ``seed``), the dissertation's
+    genetic algorithm with exact-derivative inner solves; theta_f,c stays the case's on the
+    grid and is a fifth variable (0-360 deg) of the evolution.
+
+    Either is followed by the local descent :func:`_polish` from its best feasible point (as
+    many outer points as the search used, at least ``POLISH_MIN`` and at most ``polish``; 0:
+    none)."""
     if method not in ("grid", "de"):
         raise ValueError(f"method: expected 'grid' or 'de', got {method!r}")
+    if isinstance(polish, bool) or not isinstance(polish, int) or polish < 0:
+        raise ValueError(f"polish: expected a number of outer points >= 0, got {polish!r}")
     t0 = time.perf_counter()
     te, tc = case.escape_times()
     cache: dict = {}
@@ -715,16 +782,21 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
                     r = run(Outer(f * te, f * tc, math.radians(th), tm * DAY))
                     if r.success or not (r.phases["escape"].success and r.phases["capture"].success):
                         break
+                if r.success and tm == times[0]:  # no angle of this fraction is shorter: the descent goes on
+                    break
     else:
         from scipy.optimize import differential_evolution
 
         lo_m, hi_m = case.tm_days
 
         def merit(v):
-            return _merit(run(Outer(v[0] * te, v[1] * tc, math.radians(v[2]), v[3] * DAY)))
+            return _merit(run(Outer(v[0] * te, v[1] * tc, math.radians(v[2]), v[3] * DAY, math.radians(v[4]))))
 
-        differential_evolution(merit, [(0.8, 1.0), (0.8, 1.0), (180.0, 360.0), (lo_m, hi_m)], seed=seed,
-                               maxiter=maxiter, popsize=popsize, polish=False, tol=0.0, atol=0.0)
+        differential_evolution(merit, [(0.8, 1.0), (0.8, 1.0), (180.0, 360.0), (lo_m, hi_m), (0.0, 360.0)],
+                               seed=seed, maxiter=maxiter, popsize=popsize, polish=False, tol=0.0, atol=0.0)
+    start = min(evaluated, key=_merit)
+    if polish and start.success:
+        _polish(case, start, run, te, tc, min(polish, max(POLISH_MIN, len(evaluated))))
     # the best points within the limit between their nodes too: the first that stays feasible
     ranked = sorted(evaluated, key=_merit)
     best, dropped = None, 0

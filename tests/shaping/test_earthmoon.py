@@ -10,9 +10,11 @@ import pytest
 from shaping import ConfigError
 from shaping.constants import DAY, MU_EARTH, R_EARTH
 from shaping.earthmoon import (
+    GRID_FRACTIONS,
     EarthMoonCase,
     Outer,
     PhaseShape,
+    _polish,
     builtin_cases,
     legs,
     load_case,
@@ -140,13 +142,55 @@ def test_a_phase_meets_the_limit_on_the_dense_grid():
     assert r.phases["capture"].verification.position_error_km < 100.0
 
 
+class _Phase:
+    def __init__(self, ok, tof):
+        self.success, self.tof = ok, tof
+
+
+class _Point:
+    def __init__(self, outer, ok, te, tc):
+        self.outer, self.success = outer, ok
+        self.phases = {"escape": _Phase(True, outer.T_e), "intermediate": _Phase(ok, outer.T_m),
+                       "capture": _Phase(True, outer.T_c)}
+        self.tof_days = (outer.T_e + outer.T_m + outer.T_c) / DAY
+
+
+def test_the_local_descent_shortens_each_time_to_where_the_points_stop_flying():
+    """A made-up feasibility map: T_m >= 4.3 d and the escape above 0.72 of its time fly only
+    with theta_f,c at 0 deg (the start's 270 deg flies at T_m >= 6.5 d); the capture flies
+    down to the fractions' floor. The descent moves theta_f,c, ends within one last step of each
+    boundary, and never uses more points than it is given."""
+    case = load_case("earth-moon-2")
+    te, tc = 10.0 * DAY, 3.0 * DAY
+    seen = []
+
+    def run(o):
+        fc = math.degrees(o.fc(case)) % 360.0
+        ok = o.T_e / te >= 0.72 - 1e-9 and o.T_m >= (4.3 if abs(fc) < 1e-6 else 6.5) * DAY
+        seen.append(o)
+        return _Point(o, ok, te, tc)
+
+    start = run(Outer(0.8 * te, 0.8 * tc, math.radians(330.0), 7.0 * DAY))
+    seen.clear()
+    best = _polish(case, start, run, te, tc, 200)
+    assert 0 < len(seen) < 200
+    assert math.degrees(best.outer.fc(case)) % 360.0 == pytest.approx(0.0, abs=1e-9)
+    assert 4.3 * DAY <= best.outer.T_m < (4.3 + 0.25) * DAY
+    assert 0.72 <= best.outer.T_e / te < 0.72 + 0.025
+    assert best.outer.T_c / tc == pytest.approx(min(GRID_FRACTIONS))
+    seen.clear()
+    _polish(case, start, run, te, tc, 3)
+    assert len(seen) == 3
+
+
 @pytest.mark.slow
 def test_case_1_end_to_end_beside_table_5_6():
-    """Case 1 by the default outer level: every phase feasible, N_rev 12 / 2 as Table 5.6, the
-    total time of flight below the table's 6.878 d, each phase end within 100 km."""
+    """Case 1 by the default outer level: every phase feasible, N_rev 12 / 2 as Table 5.6 (the
+    escape one turn fewer where the descent shortens it), the total time of flight below the
+    table's 6.878 d, each phase end within 100 km."""
     r = solve(load_case("earth-moon-1"))
     assert r.success, r.message
-    assert (r.phases["escape"].n_rev, r.phases["capture"].n_rev) == (12, 2)
+    assert r.phases["escape"].n_rev in (11, 12) and r.phases["capture"].n_rev == 2
     assert r.tof_days <= 6.878 * 1.1
     assert all(p.verification.position_error_km < 100.0 for p in r.phases.values())
     assert all(p.max_accel_ratio_dense <= 1.0 + 1e-6 for p in r.phases.values())  # the dense grid too
@@ -176,6 +220,10 @@ def test_bad_input_is_named(tmp_path):
         legs(load_case("earth-moon-1"), Outer(1e9, 1e3, 0.0))
     with pytest.raises(ValueError, match="theta_fe"):
         legs(load_case("earth-moon-1"), Outer(1e5, 1e3, float("nan")))
+    with pytest.raises(ValueError, match="theta_fc"):
+        legs(load_case("earth-moon-1"), Outer(1e5, 1e3, 0.0, None, float("inf")))
+    with pytest.raises(ValueError, match="polish"):
+        solve(load_case("earth-moon-1"), polish=-1)
     # the spiral's acceleration is named too
     with pytest.raises(ValueError, match="max_accel_m_s2"):
         nondimensional_acceleration(-1.0, MU_EARTH, R_EARTH)
