@@ -590,8 +590,8 @@ class EarthMoonResult:
                           "limit_factor": float(r.get("limit_factor", 1.0))}
         return {"case": self.case.name, "success": self.success, "message": self.message,
                 "tof_days": self.tof_days, "T_e_days": self.outer.T_e / DAY, "T_c_days": self.outer.T_c / DAY,
-                "theta_fe_deg": math.degrees(self.outer.theta_fe),
-                "theta_fc_deg": math.degrees(self.outer.fc(self.case)), "time_s": self.time,
+                "theta_fe_deg": math.degrees(self.outer.theta_fe) % 360.0,
+                "theta_fc_deg": math.degrees(self.outer.fc(self.case)) % 360.0, "time_s": self.time,
                 "evaluations": self.evaluations, "phases": rows}
 
 

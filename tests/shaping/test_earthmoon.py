@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -104,6 +105,21 @@ def test_spirals_flown_in_the_cr3bp_end_where_the_outer_level_says():
     assert a.turns_e == pytest.approx(b.turns_e, abs=0.01)
     with pytest.raises(ValueError, match="spirals_in"):
         replace(c, spirals_in="perkins")
+
+
+def test_theta_fc_places_the_capture_on_the_lunar_orbit():
+    """theta_f,c of the outer point (None: the case's 270 deg) is where the capture ends on the
+    lunar orbit; the escape does not depend on it."""
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    o = Outer(0.9 * te, 0.9 * tc, math.radians(250.0))
+    same = legs(c, replace(o, theta_fc=math.radians(270.0)))
+    base, moved = legs(c, o), legs(c, replace(o, theta_fc=0.0))
+    np.testing.assert_array_equal(base.capture[1], same.capture[1])
+    for lg, deg in ((base, 270.0), (moved, 0.0)):
+        x, y = lg.capture[1][:2]
+        assert math.degrees(math.atan2(y, x)) % 360.0 == pytest.approx(deg, abs=1e-9)
+    np.testing.assert_array_equal(base.escape[1], moved.escape[1])
 
 
 def test_richer_shapes_come_after_the_tables():
