@@ -518,7 +518,27 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     if first is None:
         return None
     first["shapes_tried"] = len(shapes)
+    if name != "intermediate":
+        first = copy.copy(first)
+        other, ratio = tide_ratio(case, name, lg)
+        first["message"] += (f"; no shape of the ladder flies ({len(shapes)} tried): the {other}'s tide at the "
+                             f"spiral's far end is {ratio:.2f} x the limit over {abs(_turns(name, lg)) / TWO_PI:.0f} "
+                             f"turns (docs/conventions.md, \"Earth-Moon CR3BP\")")
     return first
+
+
+def _turns(name: str, lg: Legs) -> float:
+    return lg.turns_e if name == "escape" else lg.turns_c
+
+
+def tide_ratio(case: EarthMoonCase, name: str, lg: Legs) -> tuple[str, float]:
+    """The other primary's tidal acceleration at a spiral's far end (the escape's end, the
+    capture's start), ``2 mu_other r / d^3`` along the Earth-Moon line, over the case's limit:
+    the perturbation a tangential spiral's shape must follow (case 3's capture: 0.16, case 4's:
+    0.52 at 0.8 TE)."""
+    state, other, mu = (lg.escape[1], "Moon", MU_MOON) if name == "escape" else (lg.capture[0], "Earth", MU_EARTH)
+    r = math.hypot(float(state[0]), float(state[1])) * EARTH_MOON.L
+    return other, 2.0 * mu * r / EARTH_MOON.L**3 / case.max_accel
 
 
 def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, options=None):

@@ -23,8 +23,10 @@ from shaping.earthmoon import (
     shape_ladder,
     solve,
     solve_inner,
+    tide_ratio,
 )
 from shaping.models import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON
+from shaping.models.cr3bp import EARTH_MOON
 from shaping.perkins import mean_path, nondimensional_acceleration, ramp_turns_for, spiral
 from shaping.verify import SPLIT_TOL, PiecewiseThrust, verify
 
@@ -120,6 +122,20 @@ def test_theta_fc_places_the_capture_on_the_lunar_orbit():
         x, y = lg.capture[1][:2]
         assert math.degrees(math.atan2(y, x)) % 360.0 == pytest.approx(deg, abs=1e-9)
     np.testing.assert_array_equal(base.escape[1], moved.escape[1])
+
+
+def test_the_tide_a_spiral_must_follow_is_the_other_primarys_differential_pull():
+    """tide_ratio: 2 mu_E r / d^3 at the capture's start, over the limit; against the exact
+    difference of the Earth's pull at that distance towards the Earth and at the Moon."""
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    lg = legs(c, Outer(0.8 * te, 0.8 * tc, math.radians(240.0)))
+    other, ratio = tide_ratio(c, "capture", lg)
+    d = EARTH_MOON.L
+    r = math.hypot(*lg.capture[0][:2]) * d
+    exact = MU_EARTH / (d - r) ** 2 - MU_EARTH / d**2
+    assert other == "Earth" and ratio * c.max_accel == pytest.approx(exact, rel=3 * r / d)
+    assert ratio < 0.01  # case 1: the thrust dwarfs it (case 4's capture: 0.52, docs/conventions.md)
 
 
 def test_richer_shapes_come_after_the_tables():
