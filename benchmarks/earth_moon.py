@@ -37,6 +37,8 @@ def _fmt(v, spec=".4f") -> str:
 def _shape(res, table) -> str:
     """A phase's Fourier terms and nodes, starred where they are richer than the table's."""
     n_r, n_t = res.problem.shape.orders[:2]
+    if "windows" in res:
+        return f"{n_r}/{n_t}@{res.problem.shape.nodes.size} x {len(res['windows'])} windows*"
     star = "*" if (n_r, n_t) != (table.n_r, table.n_theta) or res.get("shapes_tried", 1) > 1 else ""
     return f"{n_r}/{n_t}@{res.problem.shape.nodes.size}{star}"
 
@@ -108,7 +110,9 @@ def main(argv=None) -> int:
         "each phase flown in the CR3BP (DOP853, tangential thrust along the integrated rotating-frame velocity, "
         "or the shaped thrust) against the next phase's start or the lunar orbit. Time: median of "
         "the runs in parentheses (whole solves, outer level included). Terms @ nodes: n_r / n_theta and the nodes of "
-        "each phase; * where the table's shape failed and a richer one of `shape_ladder` was used.",
+        "each phase; * where the table's shape failed and a richer one of `shape_ladder` was used; `x N windows`: "
+        "the spiral flown as N windows of about one turn, each its own shape between states of the spiral's "
+        "CR3BP flight (where the other primary's tide reaches a quarter of the limit: `WINDOW_TIDE`).",
         "",
         markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "theta_f,e / theta_f,c [deg]",
                         "T_e [d]", "T_m [d]", "T_c [d]",

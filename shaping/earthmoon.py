@@ -208,6 +208,10 @@ class Legs:
     turns_c: float
     samples_e: tuple
     samples_c: tuple
+    flown_e: tuple | None = None
+    """The spirals' CR3BP flights (:func:`_flown_spiral`'s polar samples, SI; None for
+    ``spirals_in = "two-body"``): the states the windows of :func:`_solve_windows` run between."""
+    flown_c: tuple | None = None
 
 
 def _motion(r, rd, rdd, th, thd, thdd, T_s, units) -> tuple:
@@ -362,6 +366,7 @@ def legs(case: EarthMoonCase, outer: Outer, samples: int = 2000) -> Legs:
     if outer.T_m is not None and not (math.isfinite(outer.T_m) and outer.T_m > 0):
         raise ValueError(f"T_m: expected a time > 0 s for the intermediate arc, got {outer.T_m!r}")
     acc = case.margin * case.max_accel
+    pe = pc = None
     if case.spirals_in == "cr3bp":
         n = max(samples, int(SAMPLES_PER_REV * sum(case.n_rev_max())))
         start_e, end_e, pe = _escape_flight(case.r_initial, acc, float(outer.T_e), float(outer.theta_fe), n)
@@ -402,7 +407,7 @@ def legs(case: EarthMoonCase, outer: Outer, samples: int = 2000) -> Legs:
     end_m = start_c.copy()
     end_m[0] += 1.0  # the Moon at (1, 0) from the Earth
     return Legs((start_e, end_e), (start_c, end_c), (start_m, end_m), turns_e, turns_c, (tau_e, fit_e),
-                (tau_c, fit_c))
+                (tau_c, fit_c), pe, pc)
 
 
 def _n_rev(turn: float) -> int:
@@ -413,9 +418,10 @@ PHASES = ("escape", "intermediate", "capture")
 
 
 def _phase(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, lg: Legs, options=None,
-           max_accel: float | None = None):
+           max_accel: float | None = None, window: tuple[int, int] | None = None):
     """One phase as a shape NLP of its CR3BP model on the shape ``ps`` (the limit
-    ``max_accel``, default the case's) and its first guess ``x0`` (None: the papers' cubic)."""
+    ``max_accel``, default the case's) and its first guess ``x0`` (None: the papers' cubic);
+    ``window``: only the spiral's flight between those two samples (:func:`_solve_windows`)."""
     from .boundary import Transfer
     from .nlp import ShapingProblem, SolverOptions, build_shape
 
@@ -431,6 +437,8 @@ def _phase(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, lg: Leg
         ends, units, n_rev, nmax, samples = lg.intermediate, EARTH_MOON, 0, 0, None
         dyn = CR3BP_EARTH_FREE if case.intermediate_steering == "free" else CR3BP_EARTH
         tof = case.tm_days if outer.T_m is None else (outer.T_m / DAY,) * 2
+    if window is not None:
+        ends, tof, n_rev, nmax, samples = _window(lg, name, units, window)
     a, b = ends
     tr = Transfer(FixedState(f"{name} start", tuple(a[:3]), tuple(a[3:]), units),
                   FixedState(f"{name} end", tuple(b[:3]), tuple(b[3:]), units), EPOCH, tof, n_rev,
@@ -446,6 +454,23 @@ def _phase(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, lg: Leg
         th_s = (th_s[0] - th_s[0][0] + float(cond[1][0]),) + th_s[1:]
         x0 = np.concatenate([prob.shape.fit(tau, [r_s, th_s], cond, weights), [T]])
     return prob, x0
+
+
+def _window(lg: Legs, name: str, units, window: tuple[int, int]):
+    """A spiral's flight between samples ``window``: its end states (the phase's own at the
+    phase's ends), time (days, fixed), turns, nodes' turns and first-guess samples."""
+    polar = lg.flown_e if name == "escape" else lg.flown_c
+    if polar is None:
+        raise ValueError("window: the spirals' windows need their CR3BP flights (spirals_in = 'cr3bp')")
+    t, r, rd, rdd, th, thd, thdd = polar
+    i, j = window
+    phase = lg.escape if name == "escape" else lg.capture
+    a = phase[0] if i == 0 else _polar_to_cartesian(r[i], th[i], rd[i], thd[i], units)
+    b = phase[1] if j == len(t) - 1 else _polar_to_cartesian(r[j], th[j], rd[j], thd[j], units)
+    span = slice(i, j + 1)
+    T_s = float(t[j] - t[i])
+    samples = _polar_fit(tuple(v[span] for v in polar), T_s, units)
+    return (a, b), (T_s / DAY,) * 2, _n_rev(float(th[j] - th[i])), 0, samples
 
 
 def phase_problems(case: EarthMoonCase, outer: Outer, options=None) -> dict:
@@ -498,10 +523,23 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     """A phase's shape solved and flown (:func:`_verified`; and within the limit on the dense
     grid when ``dense``: :func:`_within_dense`) on :func:`shape_ladder`'s shapes from rung
     ``start`` for the spirals until one succeeds (the free intermediate arc flies exactly: its
-    own shape only). The result keeps ``shape``, ``rung`` and ``shapes_tried``."""
+    own shape only). The result keeps ``shape``, ``rung`` and ``shapes_tried``.
+
+    A spiral whose far end feels the other primary's tide at ``WINDOW_TIDE`` x the limit or
+    more (:func:`tide_ratio`) is solved in windows instead (:func:`_solve_windows`, rung
+    ``len(shape_ladder(...))``): no single series follows the swings the tide drives there."""
     shapes = [getattr(case, name)]
-    if name != "intermediate" or case.intermediate_steering == "tangential":
+    spiral = name != "intermediate"
+    if spiral or case.intermediate_steering == "tangential":
         shapes = shape_ladder(shapes[0])
+    if spiral and case.spirals_in == "cr3bp" and tide_ratio(case, name, lg)[1] >= WINDOW_TIDE:
+        if start > len(shapes):
+            return None
+        res = _solve_windows(case, outer, name, lg, options)
+        res["rung"], res["shapes_tried"] = len(shapes), 1
+        if not res.success:
+            res["message"] += _tide_note(case, name, lg, "in windows")
+        return res
     first = None
     for k in range(start, len(shapes)):
         ps = shapes[k]
@@ -518,13 +556,109 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     if first is None:
         return None
     first["shapes_tried"] = len(shapes)
-    if name != "intermediate":
+    if spiral:
         first = copy.copy(first)
-        other, ratio = tide_ratio(case, name, lg)
-        first["message"] += (f"; no shape of the ladder flies ({len(shapes)} tried): the {other}'s tide at the "
-                             f"spiral's far end is {ratio:.2f} x the limit over {abs(_turns(name, lg)) / TWO_PI:.0f} "
-                             f"turns (docs/conventions.md, \"Earth-Moon CR3BP\")")
+        first["message"] += _tide_note(case, name, lg, f"on any of the ladder's {len(shapes)} shapes")
     return first
+
+
+def _tide_note(case: EarthMoonCase, name: str, lg: Legs, how: str) -> str:
+    other, ratio = tide_ratio(case, name, lg)
+    return (f"; the spiral does not fly {how}: the {other}'s tide at its far end is {ratio:.2f} x the limit over "
+            f"{abs(_turns(name, lg)) / TWO_PI:.0f} turns (docs/conventions.md, \"Earth-Moon CR3BP\")")
+
+
+#: The ladder's last rung for a spiral (:func:`_solve_windows`): the CR3BP flight cut into
+#: windows of about ``WINDOW_TURNS`` turns, each a shape of ``WINDOW_SHAPE`` between the
+#: flight's states; a window that fails is solved first at ``WINDOW_LOOSE`` x the limit and
+#: then at the limit from there (docs/conventions.md, "Earth-Moon CR3BP": case 4's capture).
+WINDOW_TURNS = 1.0
+#: Windows instead of the ladder where the tide (:func:`tide_ratio`) is at least this: case 4's
+#: capture (0.52) flies so and on no single shape; case 3's (0.16) flies on the ladder's top rung.
+WINDOW_TIDE = 0.25
+WINDOW_SHAPE = PhaseShape(10, 10, points=60)
+WINDOW_LOOSE = 100.0
+
+
+@dataclass
+class WindowFlight:
+    """The worst of a windowed spiral's flights (each window flown from its own start)."""
+
+    position_error_km: float
+    velocity_error_m_s: float
+    window: int
+
+
+class WindowedPhase(dict):
+    """A spiral phase as consecutive windows (:func:`_solve_windows`): each a
+    :class:`shaping.result.ShapingResult`; read as one phase (its time, delta-V and turns the
+    windows' sums, its peaks and flight errors their worst) by the summary, the plots and the
+    benchmark."""
+
+    def __init__(self, windows: list, turns: float, n_windows: int) -> None:
+        bad = next((w for w in windows if not w.success), None)
+        worst = max(range(len(windows)), key=lambda k: windows[k]["verification"].position_error_km
+                    if windows[k].get("verification") is not None else math.inf)
+        v = windows[worst].get("verification")
+        super().__init__(
+            windows=windows, success=bad is None and len(windows) == n_windows, status=0 if bad is None else bad.status,
+            message=(f"{n_windows} windows of about {WINDOW_TURNS:g} turn fly within the limit" if bad is None else
+                     f"window {len(windows)} of {n_windows}: {bad.message}"),
+            tof=sum(w.tof for w in windows), n_rev=_n_rev(turns), delta_v=sum(w.delta_v for w in windows),
+            max_accel_ratio=max(w.max_accel_ratio for w in windows),
+            max_accel_ratio_dense=max(w.max_accel_ratio_dense for w in windows),
+            peak_accel=max(w.peak_accel for w in windows),
+            residual_max=max(w.get("residual_max", 0.0) for w in windows),
+            verification=None if v is None else WindowFlight(
+                max(w["verification"].position_error_km for w in windows if w.get("verification") is not None),
+                max(w["verification"].velocity_error_m_s for w in windows if w.get("verification") is not None),
+                worst),
+            problem=windows[0].problem, shape=WINDOW_SHAPE, limit_factor=1.0)
+
+    def __getattr__(self, key):
+        try:
+            return self[key]
+        except KeyError as exc:
+            raise AttributeError(key) from exc
+
+    def pieces(self) -> list:
+        """The windows, in time order (what the plots draw)."""
+        return self["windows"]
+
+
+def _window_cuts(polar, turns_per_window: float) -> list[int]:
+    """Sample indices that cut a flight into windows of about ``turns_per_window`` turns."""
+    th = polar[4]
+    turns = np.abs(th - th[0]) / TWO_PI
+    k = max(1, int(math.ceil(turns[-1] / turns_per_window)))
+    cuts = sorted({0, len(th) - 1, *(int(np.searchsorted(turns, j * turns[-1] / k)) for j in range(1, k))})
+    return cuts
+
+
+def _solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None):
+    """A spiral phase solved window by window (:data:`WINDOW_TURNS`), each within the limit on
+    its dense grid; stops at the first window that fails. None without the CR3BP flights."""
+    polar = lg.flown_e if name == "escape" else lg.flown_c
+    if polar is None:
+        return None
+    cuts = _window_cuts(polar, WINDOW_TURNS)
+    out = []
+    for i, j in zip(cuts[:-1], cuts[1:], strict=True):
+        prob, x0 = _phase(case, outer, name, WINDOW_SHAPE, lg, options, window=(i, j))
+        res = _solved(case, prob, x0)
+        if not res.success:  # IPOPT lost from the fit near a body: from the loose limit's solution
+            loose, _ = _phase(case, outer, name, WINDOW_SHAPE, lg, options, case.max_accel * WINDOW_LOOSE, (i, j))
+            first = _solved(case, loose, x0)
+            if first.status in (0, 1, 2, 3):
+                again = _solved(case, prob, first.x)
+                res = again if again.success else res
+        res["shape"], res["window"] = WINDOW_SHAPE, (i, j)
+        res = _within_dense(case, outer, name, res, lg, options)
+        out.append(res)
+        if not res.success:
+            break
+    turns = lg.turns_e if name == "escape" else lg.turns_c
+    return WindowedPhase(out, turns, len(cuts) - 1)
 
 
 def _turns(name: str, lg: Legs) -> float:
@@ -552,9 +686,10 @@ def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, o
     for _ in range(DENSE_PASSES):
         ratio = res["max_accel_ratio_dense"]
         a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - DENSE_MARGIN)
-        tight, _ = _phase(case, outer, name, res["shape"], lg, options, a_nlp)
+        tight, _ = _phase(case, outer, name, res["shape"], lg, options, a_nlp, res.get("window"))
         new = _solved(case, tight, res.x)
         new["shape"], new["rung"], new["shapes_tried"] = res["shape"], res.get("rung", 0), res.get("shapes_tried", 1)
+        new["window"] = res.get("window")
         _log.debug("%s %s at %.6g x the limit: %s", name, res["shape"], new["limit_factor"], new.message)
         if not new.success:
             res = _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({ratio:.4f} x a_max on "
@@ -607,6 +742,7 @@ class EarthMoonResult:
                           "end_error_m_s": None if v is None else v.velocity_error_m_s,
                           "fourier_terms": [int(r.problem.shape.orders[0]), int(r.problem.shape.orders[1])],
                           "nodes": int(r.problem.shape.nodes.size), "shapes_tried": int(r.get("shapes_tried", 1)),
+                          "windows": len(r["windows"]) if "windows" in r else None,
                           "limit_factor": float(r.get("limit_factor", 1.0))}
         return {"case": self.case.name, "success": self.success, "message": self.message,
                 "tof_days": self.tof_days, "T_e_days": self.outer.T_e / DAY, "T_c_days": self.outer.T_c / DAY,

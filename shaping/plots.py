@@ -200,6 +200,11 @@ def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
     return _finish(plt, fig, path)
 
 
+def _pieces(res) -> list:
+    """A phase's consecutive shapes: its windows (:class:`shaping.earthmoon.WindowedPhase`) or itself."""
+    return res.pieces() if callable(getattr(res, "pieces", None)) else [res]
+
+
 def plot_earth_moon(result, out: str | Path) -> list[Path]:
     """An Earth-Moon transfer (:class:`shaping.earthmoon.EarthMoonResult`): the whole trajectory
     in the Earth-centred rotating frame with both primaries and the lunar orbit
@@ -217,7 +222,8 @@ def plot_earth_moon(result, out: str | Path) -> list[Path]:
     ax.plot(EARTH_MOON_DISTANCE / km * np.cos(ring), EARTH_MOON_DISTANCE / km * np.sin(ring), color="0.7", lw=0.8,
             ls=":", label="lunar orbit (inertial radius)")
     for name, res in result.phases.items():
-        xy = res.position(np.linspace(0.0, res.tof, 4000))[:, :2]
+        pieces = _pieces(res)
+        xy = np.vstack([p.position(np.linspace(0.0, p.tof, max(50, 4000 // len(pieces))))[:, :2] for p in pieces])
         if res.problem.dynamics.primary == "moon":
             xy = xy + np.array([EARTH_MOON_DISTANCE, 0.0])
         ax.plot(xy[:, 0] / km, xy[:, 1] / km, lw=0.9, color=colours.get(name), label=name)
@@ -234,15 +240,20 @@ def plot_earth_moon(result, out: str | Path) -> list[Path]:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.0))
     amax = result.case.max_accel
     for ax, (name, res) in zip(axes, result.phases.items(), strict=True):
-        t = np.linspace(0.0, res.tof, 3000)
         dyn = res.problem.dynamics
-        st, T = res._states(t)
-        if dyn.residual_objective:  # tangential: the signed T_a of eq. (5.10) / (5.12)
-            a = dyn.thrust_magnitude(st, T, NUMPY) * res.problem.units.A
-            label = "T_a (signed)"
-        else:
-            a = np.linalg.norm(res.thrust(t), axis=1)
-            label = "|a| (free direction)"
+        label = "T_a (signed)" if dyn.residual_objective else "|a| (free direction)"
+        ts, accs, offset = [], [], 0.0
+        pieces = _pieces(res)
+        for p in pieces:
+            tp = np.linspace(0.0, p.tof, max(50, 3000 // len(pieces)))
+            if dyn.residual_objective:  # tangential: the signed T_a of eq. (5.10) / (5.12)
+                st, T = p._states(tp)
+                accs.append(dyn.thrust_magnitude(st, T, NUMPY) * p.problem.units.A)
+            else:
+                accs.append(np.linalg.norm(p.thrust(tp), axis=1))
+            ts.append(tp + offset)
+            offset += p.tof
+        t, a = np.concatenate(ts), np.concatenate(accs)
         ax.plot(t / DAY, a, color=colours.get(name), lw=1.0, label=label)
         ax.axhline(amax, color="tab:red", ls="--", lw=0.8)
         ax.axhline(-amax, color="tab:red", ls="--", lw=0.8)
