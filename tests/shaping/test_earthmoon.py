@@ -12,10 +12,13 @@ from shaping import ConfigError
 from shaping.constants import DAY, MU_EARTH, R_EARTH
 from shaping.earthmoon import (
     GRID_FRACTIONS,
+    WINDOW_TURNS,
     EarthMoonCase,
     Outer,
     PhaseShape,
     _polish,
+    _solve_windows,
+    _window_cuts,
     builtin_cases,
     legs,
     load_case,
@@ -172,6 +175,34 @@ def test_a_phase_meets_the_limit_on_the_dense_grid():
         assert p.success, p.message
         assert p.max_accel_ratio_dense <= 1.0 + 1e-6 and p["limit_factor"] <= 1.0
     assert r.phases["capture"].verification.position_error_km < 100.0
+
+
+def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
+    """Case 1's capture (2 turns) cut into one-turn windows (`_solve_windows`, the rung of
+    spirals under a strong tide: case 4's capture, docs/conventions.md): every window flies
+    within the limit on its dense grid; together they take the phase's time and turns, and the
+    summary and the plots read them as one phase."""
+    from shaping.plots import plot_earth_moon
+
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    o = Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY)
+    lg = legs(c, o)
+    cuts = _window_cuts(lg.flown_c, WINDOW_TURNS)
+    turns = np.abs(lg.flown_c[4][cuts] - lg.flown_c[4][0]) / (2 * math.pi)
+    assert cuts[0] == 0 and cuts[-1] == lg.flown_c[0].size - 1 and np.all(np.diff(cuts) > 0)
+    assert np.diff(turns) == pytest.approx(np.full(len(cuts) - 1, turns[-1] / (len(cuts) - 1)), abs=0.02)
+    w = _solve_windows(c, o, "capture", lg)
+    assert w.success, w.message
+    assert len(w.pieces()) == len(cuts) - 1 == 3  # 2.1 turns in windows of about one
+    assert w.tof == pytest.approx(o.T_c, rel=1e-12)
+    assert w.max_accel_ratio_dense <= 1.0 + 1e-6
+    assert w.verification.position_error_km < 1.0
+    r = solve_inner(c, o)
+    assert w.n_rev == r.phases["capture"].n_rev == 2
+    r.phases["capture"] = w
+    assert r.summary()["phases"]["capture"]["windows"] == 3
+    assert [f.name for f in plot_earth_moon(r, tmp_path)] == ["trajectory.png", "thrust.png"]
 
 
 class _Phase:
