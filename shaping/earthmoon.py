@@ -605,10 +605,10 @@ class WindowedPhase(dict):
             message=(f"{n_windows} windows of about {WINDOW_TURNS:g} turn fly within the limit" if bad is None else
                      f"window {len(windows)} of {n_windows}: {bad.message}"),
             tof=sum(w.tof for w in windows), n_rev=_n_rev(turns), delta_v=sum(w.delta_v for w in windows),
-            max_accel_ratio=max(w.max_accel_ratio for w in windows),
-            max_accel_ratio_dense=max(w.max_accel_ratio_dense for w in windows),
-            peak_accel=max(w.peak_accel for w in windows),
-            residual_max=max(w.get("residual_max", 0.0) for w in windows),
+            max_accel_ratio=_worst(w.get("max_accel_ratio") for w in windows),
+            max_accel_ratio_dense=_worst(w.get("max_accel_ratio_dense") for w in windows),
+            peak_accel=_worst(w.get("peak_accel") for w in windows),
+            residual_max=_worst(w.get("residual_max") for w in windows),
             verification=None if v is None else WindowFlight(
                 max(w["verification"].position_error_km for w in windows if w.get("verification") is not None),
                 max(w["verification"].velocity_error_m_s for w in windows if w.get("verification") is not None),
@@ -624,6 +624,13 @@ class WindowedPhase(dict):
     def pieces(self) -> list:
         """The windows, in time order (what the plots draw)."""
         return self["windows"]
+
+
+def _worst(values) -> float | None:
+    """The largest of the values that are numbers (None when there is none: a window that
+    failed before it had a peak)."""
+    nums = [float(v) for v in values if v is not None and math.isfinite(v)]
+    return max(nums) if nums else None
 
 
 def _window_cuts(polar, turns_per_window: float) -> list[int]:
