@@ -247,6 +247,10 @@ SPIRAL_RTOL = 1e-10
 #: in at most this many flights.
 ANGLE_TOL = 1e-8
 ANGLE_ITERATIONS = 8
+#: ... or, after those flights, within this fraction of the spiral's turning (10x the flights'
+#: relative tolerance): case 4's 704 turns (4,424 rad) stall at a miss of 1.2e-7 rad, their
+#: rounding, where cases 1-3 reach ANGLE_TOL.
+ANGLE_NOISE = 10 * SPIRAL_RTOL
 #: Samples per revolution of a flown spiral handed to the shape's fit (at least ``samples``).
 SAMPLES_PER_REV = 8
 
@@ -322,6 +326,8 @@ def _escape_flight(r0: float, accel: float, T: float, theta_fe: float, samples: 
         last = (th0, miss)
         th0 -= miss / slope
     else:
+        if abs(miss) <= ANGLE_NOISE * abs(float(polar[4][-1] - polar[4][0])):
+            return circular_orbit_state(r0, last[0], "earth"), end, polar  # the last flight's start: its rounding
         raise ValueError(f"theta_fe: the escape spiral flown in the CR3BP does not end at "
                          f"{math.degrees(theta_fe):.6g} deg "
                          f"within {ANGLE_ITERATIONS} flights (last miss {miss:.3g} rad)")
