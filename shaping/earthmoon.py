@@ -531,21 +531,14 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     ``start`` for the spirals until one succeeds (the free intermediate arc flies exactly: its
     own shape only). The result keeps ``shape``, ``rung`` and ``shapes_tried``.
 
-    A spiral whose far end feels the other primary's tide at ``WINDOW_TIDE`` x the limit or
-    more (:func:`tide_ratio`) is solved in windows instead (:func:`_solve_windows`, rung
-    ``len(shape_ladder(...))``): no single series follows the swings the tide drives there."""
+    A spiral that flies on none of them and whose far end feels the other primary's tide at
+    ``WINDOW_TIDE`` x the limit or more (:func:`tide_ratio`) is then solved in windows
+    (:func:`_solve_windows`, rung ``len(shape_ladder(...))``): no single series follows the
+    swings the tide drives there."""
     shapes = [getattr(case, name)]
     spiral = name != "intermediate"
     if spiral or case.intermediate_steering == "tangential":
         shapes = shape_ladder(shapes[0])
-    if spiral and case.spirals_in == "cr3bp" and tide_ratio(case, name, lg)[1] >= WINDOW_TIDE:
-        if start > len(shapes):
-            return None
-        res = _solve_windows(case, outer, name, lg, options)
-        res["rung"], res["shapes_tried"] = len(shapes), 1
-        if not res.success:
-            res["message"] += _tide_note(case, name, lg, "in windows")
-        return res
     first = None
     for k in range(start, len(shapes)):
         ps = shapes[k]
@@ -559,6 +552,15 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
             res["shapes_tried"] = k + 1
             return res
         first = first or res
+    windows = spiral and case.spirals_in == "cr3bp" and start <= len(shapes)
+    if windows and tide_ratio(case, name, lg)[1] >= WINDOW_TIDE:
+        res = _solve_windows(case, outer, name, lg, options)
+        res["rung"], res["shapes_tried"] = len(shapes), len(shapes) - start + 1
+        if res.success:
+            return res
+        first = copy.copy(first or res)
+        first["message"] += _tide_note(case, name, lg, "on the ladder's shapes nor in windows")
+        return first
     if first is None:
         return None
     first["shapes_tried"] = len(shapes)
@@ -579,8 +581,9 @@ def _tide_note(case: EarthMoonCase, name: str, lg: Legs, how: str) -> str:
 #: flight's states; a window that fails is solved first at ``WINDOW_LOOSE`` x the limit and
 #: then at the limit from there (docs/conventions.md, "Earth-Moon CR3BP": case 4's capture).
 WINDOW_TURNS = 1.0
-#: Windows instead of the ladder where the tide (:func:`tide_ratio`) is at least this: case 4's
-#: capture (0.52) flies so and on no single shape; case 3's (0.16) flies on the ladder's top rung.
+#: Windows after the ladder where the tide (:func:`tide_ratio`) is at least this: case 4's
+#: capture (0.52) flies so and on no single shape; case 3's (0.16-0.28) flies on the ladder's
+#: top rung (and did not in windows at 0.9 TE: windows come after the ladder).
 WINDOW_TIDE = 0.25
 WINDOW_SHAPE = PhaseShape(10, 10, points=60)
 WINDOW_LOOSE = 100.0
