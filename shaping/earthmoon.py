@@ -465,7 +465,7 @@ def _phase(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, lg: Leg
 def _window(lg: Legs, name: str, units, window: tuple[int, int]):
     """A spiral's flight between samples ``window``: its end states (the phase's own at the
     phase's ends), time (days, fixed), turns, nodes' turns and first-guess samples."""
-    polar = lg.flown_e if name == "escape" else lg.flown_c
+    polar = _flown(name, lg)
     if polar is None:
         raise ValueError("window: the spirals' windows need their CR3BP flights (spirals_in = 'cr3bp')")
     t, r, rd, rdd, th, thd, thdd = polar
@@ -654,7 +654,7 @@ def _window_cuts(polar, turns_per_window: float) -> list[int]:
 def _solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None):
     """A spiral phase solved window by window (:data:`WINDOW_TURNS`), each within the limit on
     its dense grid; stops at the first window that fails. None without the CR3BP flights."""
-    polar = lg.flown_e if name == "escape" else lg.flown_c
+    polar = _flown(name, lg)
     if polar is None:
         return None
     cuts = _window_cuts(polar, WINDOW_TURNS)
@@ -673,12 +673,16 @@ def _solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, optio
         out.append(res)
         if not res.success:
             break
-    turns = lg.turns_e if name == "escape" else lg.turns_c
-    return WindowedPhase(out, turns, len(cuts) - 1)
+    return WindowedPhase(out, _turns(name, lg), len(cuts) - 1)
 
 
 def _turns(name: str, lg: Legs) -> float:
     return lg.turns_e if name == "escape" else lg.turns_c
+
+
+def _flown(name: str, lg: Legs):
+    """A spiral's CR3BP flight samples (None for two-body spirals)."""
+    return lg.flown_e if name == "escape" else lg.flown_c
 
 
 def tide_ratio(case: EarthMoonCase, name: str, lg: Legs) -> tuple[str, float]:
