@@ -2,7 +2,7 @@
 (`shaping.earthmoon`), beside the dissertation, and the outer-level alternatives on case 1.
 
     python benchmarks/earth_moon.py [--repeats 3] [--long-repeats N] [--cases 1,2,3,4] [--de-generations 2]
-                                    [--no-write]
+                                    [--no-write] [--keep-others]
 
 Each case runs `shaping.earthmoon.solve` (the default grid outer level) `--repeats` times
 (cases 3-4, whose spirals of hundreds of turns take 10-30 minutes a solve: `--long-repeats`,
@@ -17,6 +17,7 @@ docs/benchmarks.md and prints it.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -50,6 +51,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", default="1,2,3,4")
     ap.add_argument("--de-generations", type=int, default=2)
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--keep-others", action="store_true",
+                    help="keep the rows of the cases not run (and case 1's outer-level table) from this script's "
+                         "last runs (out/earth-moon/rows.json), so long cases can run in their own processes")
     args = ap.parse_args(argv)
     from shaping.constants import DAY
     from shaping.earthmoon import GRID_FRACTIONS, load_case, solve
@@ -94,6 +98,17 @@ def main(argv=None) -> int:
         print(" | ".join(rows[-1]), flush=True)
         if not res.success:
             print("   ", res.message, flush=True)
+    record = Path("out") / "earth-moon" / "rows.json"
+    if args.keep_others:
+        done = {r[0] for r in rows}
+        kept = json.loads(record.read_text()) if record.exists() else {"rows": [], "de_rows": []}
+        rows = sorted(rows + [r for r in kept["rows"] if r[0] not in done], key=lambda r: r[0])
+        de_rows = de_rows or kept["de_rows"]
+    if not args.no_write:
+        record.parent.mkdir(parents=True, exist_ok=True)
+        tmp = record.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"rows": rows, "de_rows": de_rows}, indent=1))
+        tmp.replace(record)
     body = "\n".join([
         "## Earth-Moon CR3BP, three-phase FFS (Taheri 2014, Table 5.6)",
         "",

@@ -255,13 +255,15 @@ ANGLE_NOISE = 10 * SPIRAL_RTOL
 SAMPLES_PER_REV = 8
 
 
-def _flown_spiral(model, y_start, t_span, magnitude, sign: float, samples: int):
+def _flown_spiral(model, y_start, t_span, magnitude, sign: float, samples: int, times=None):
     """Fly a tangential-thrust spiral in the CR3BP ``model`` (its own forward equations) from
     ``y_start`` (canonical rotating Cartesian about the model's primary) over ``t_span`` (s; a
     decreasing span flies backwards in time), the thrust ``sign * magnitude(t)`` (m/s^2) along
     the rotating-frame velocity (eq. (5.5)). Returns ``(end, polar)``: the canonical state at
     ``t_span[1]`` and the samples ``(t, r, r_dot, r_ddot, theta, theta_dot, theta_ddot)`` (SI,
-    the rotating-frame polar angle unwrapped) at ``samples`` times in increasing order."""
+    the rotating-frame polar angle unwrapped) at ``samples`` times in increasing order (or at
+    ``times``, increasing, within the span: :func:`screen`'s states at several fractions of one
+    flight)."""
     from scipy.integrate import solve_ivp
 
     u = model.units
@@ -278,7 +280,7 @@ def _flown_spiral(model, y_start, t_span, magnitude, sign: float, samples: int):
         return [*rd, *vd]
 
     y0 = np.asarray(y_start, float) * scale
-    t = np.linspace(min(t_span), max(t_span), samples)
+    t = np.linspace(min(t_span), max(t_span), samples) if times is None else np.asarray(times, float)
     sol = solve_ivp(rhs, t_span, y0, method="DOP853", rtol=SPIRAL_RTOL, atol=np.array([1e-3] * 3 + [1e-9] * 3),
                     t_eval=t if t_span[1] > t_span[0] else t[::-1])
     if sol.status != 0:
@@ -687,12 +689,18 @@ def _flown(name: str, lg: Legs):
 
 def tide_ratio(case: EarthMoonCase, name: str, lg: Legs) -> tuple[str, float]:
     """The other primary's tidal acceleration at a spiral's far end (the escape's end, the
-    capture's start), ``2 mu_other r / d^3`` along the Earth-Moon line, over the case's limit:
-    the perturbation a tangential spiral's shape must follow (case 3's capture: 0.16, case 4's:
-    0.52 at 0.8 TE)."""
+    capture's start) over the case's limit: the difference of its pull at the far end's
+    distance ``r`` on the primaries' line towards it and at the central body,
+    ``mu_other / (d - r)^2 - mu_other / d^2`` (about ``2 mu_other r / d^3`` for ``r << d``;
+    session 11 used that, which understates it 5x for case 4's escape at 0.9 TE, r = 0.62 d);
+    the perturbation a tangential spiral's shape must follow (case 3's capture: 0.18, case 4's:
+    0.6 at 0.8 TE). Infinite where the far end is as far as the other primary."""
     state, other, mu = (lg.escape[1], "Moon", MU_MOON) if name == "escape" else (lg.capture[0], "Earth", MU_EARTH)
-    r = math.hypot(float(state[0]), float(state[1])) * EARTH_MOON.L
-    return other, 2.0 * mu * r / EARTH_MOON.L**3 / case.max_accel
+    d = EARTH_MOON.L
+    r = math.hypot(float(state[0]), float(state[1])) * d
+    if r >= d:
+        return other, math.inf
+    return other, (mu / (d - r) ** 2 - mu / d**2) / case.max_accel
 
 
 def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, options=None):
@@ -780,6 +788,13 @@ def _verified(res, tol_km: float):
     if res.get("verification") is None and res.status in (0, 1, 2, 3):
         res["verification"] = verify(res)
     v = res.get("verification")
+    free = getattr(res.problem.dynamics, "steering", "") == "free"
+    if free and res.status == 3 and v is not None and v.position_error_km <= tol_km:
+        # the intermediate arc at the iteration limit within the limit and flying to its end:
+        # a trajectory within every constraint, its delta-V not converged (the case's merit
+        # is the time of flight; docs/conventions.md, "Earth-Moon CR3BP")
+        res["success"] = True
+        res["message"] += "; it flies within the limit: kept, its delta-V not converged"
     if v is not None and v.position_error_km > tol_km and res.success:
         res["success"], res["status"] = False, 7
         res["message"] = (f"the flight misses the phase's end by {v.position_error_km:.4g} km "
@@ -906,6 +921,172 @@ def _polish(case: EarthMoonCase, best: EarthMoonResult, run, te: float, tc: floa
     return best
 
 
+def _coast_stm(model, state, times):
+    """A coasting arc of ``model`` (planar, canonical rotating Cartesian ``x, y, vx, vy`` about
+    its primary) from ``state`` with its state-transition matrix, at ``times`` (canonical,
+    increasing from 0): ``(X, Phi)`` of shapes ``(n, 4)`` and ``(n, 4, 4)``, or None where the
+    flight fails (it meets a primary)."""
+    from scipy.integrate import solve_ivp
+
+    u = model.units
+    A = np.zeros((4, 4))
+    A[0, 2] = A[1, 3] = 1.0
+    A[2, 3], A[3, 2] = 2.0, -2.0  # Coriolis (the model's clockwise rotating frame)
+
+    def rhs(t, z):
+        _, acc = model.rhs((z[0] * u.L, z[1] * u.L, 0.0), (z[2] * u.V, z[3] * u.V, 0.0), (0.0, 0.0, 0.0))
+        A[2:, :2] = model.gravity_jacobian(z[0], z[1])
+        return np.concatenate([[z[2], z[3], acc[0] / u.A, acc[1] / u.A], (A @ z[4:].reshape(4, 4)).ravel()])
+
+    sol = solve_ivp(rhs, (0.0, float(times[-1])), np.concatenate([np.asarray(state, float), np.eye(4).ravel()]),
+                    t_eval=times, method="DOP853", rtol=1e-9, atol=1e-11)
+    if sol.status != 0 or sol.y.shape[1] != len(times):
+        return None
+    return sol.y[:4].T, sol.y[4:].T.reshape(-1, 4, 4)
+
+
+#: Samples per canonical time unit of :func:`arc_need`'s Gramian quadrature.
+NEED_SAMPLES = 100
+
+
+def arc_need(start, targets, times, limit: float, model=CR3BP_EARTH_FREE) -> np.ndarray:
+    """The thrust an intermediate arc needs, linearised: for each of ``times`` (canonical) and
+    each row of ``targets`` (planar canonical states ``x, y, vx, vy``, Earth-centred), the
+    peak of the minimum-energy steering that takes the coasting arc from ``start`` there, over
+    ``limit`` (canonical acceleration). Shape ``(len(times), len(targets))``; inf where the
+    coast fails.
+
+    The steering ``u(t) = B^T Phi(T, t)^T W^-1 d`` with ``d`` the target less the coast's state
+    at ``T`` and ``W`` the controllability Gramian (trapezoidal rule on ``NEED_SAMPLES``
+    samples per time unit). It ranks the outer points by how nearly the escape's end and the
+    capture's start lie on one natural arc (:func:`screen`); it is a linearisation, not a
+    bound: near 1 the full solve's arcs needed 0.6-0.9 of it in case 4 (docs/conventions.md,
+    "Earth-Moon CR3BP"), and where the thrust bends the arc far from its coast (case 1) it is
+    far off."""
+    times = np.asarray(times, float)
+    targets = np.atleast_2d(np.asarray(targets, float))
+    grid = np.union1d(np.linspace(0.0, times.max(), max(2, int(NEED_SAMPLES * times.max()) + 1)), times)
+    out = np.full((times.size, targets.shape[0]), np.inf)
+    flight = _coast_stm(model, start, grid)
+    if flight is None:
+        return out
+    X, Phi = flight
+    inv = np.linalg.inv(Phi)
+    for i, T in enumerate(times):
+        k = int(np.searchsorted(grid, T))
+        M = np.einsum("ij,kjl->kil", Phi[k], inv[:k + 1])[:, :, 2:]  # Phi(T, t) B at the samples
+        h = np.diff(grid[:k + 1])
+        w = np.zeros(k + 1)
+        w[:-1] += h / 2
+        w[1:] += h / 2
+        W = np.einsum("k,kij,klj->il", w, M, M)
+        lam = np.linalg.solve(W, (targets - X[k]).T)
+        u = np.einsum("kij,in->knj", M, lam)
+        out[i] = np.max(np.hypot(u[..., 0], u[..., 1]), axis=0) / limit
+    return out
+
+
+#: The phasing screen (:func:`screen`): start angles of the escape and final angles of the
+#: capture (each every 360 / ``SCREEN_ANGLES`` deg), the spirals' fractions of their escape
+#: times, and the linearised need (:func:`arc_need`) a candidate may have.
+SCREEN_ANGLES = 24
+SCREEN_FRACTIONS = (0.86, 0.88, 0.9, 0.92, 0.95, 1.0)
+SCREEN_NEED = 1.5
+#: The candidates the outer level solves in full, best need first (``method="screen"``).
+SCREEN_TRIES = 6
+
+
+def _planar(polar, i: int, shift: float = 0.0) -> np.ndarray:
+    """Sample ``i`` of a flight's polar samples (SI) as a planar canonical state ``x, y, vx, vy``
+    (``shift``: added to x, the Moon-centred state moved to the Earth-centred frame)."""
+    t, r, rd, _, th, thd, _ = polar
+    c, s = math.cos(th[i]), math.sin(th[i])
+    u = EARTH_MOON
+    return np.array([r[i] * c / u.L + shift, r[i] * s / u.L, (rd[i] * c - r[i] * thd[i] * s) / u.V,
+                     (rd[i] * s + r[i] * thd[i] * c) / u.V])
+
+
+def screen(case: EarthMoonCase, angles: int = SCREEN_ANGLES, fractions=SCREEN_FRACTIONS, tm_days=None,
+           need: float = SCREEN_NEED) -> list[tuple[float, Outer]]:
+    """Outer points whose escape end and capture start lie nearly on one natural arc: the
+    escape flown in the CR3BP from ``angles`` start angles and the capture backwards from
+    ``angles`` final angles (each once, to its longest fraction: the thrust does not depend on
+    the phase's time), their states at ``fractions`` of the escape times paired, and each pair
+    and intermediate time (``GRID_TM_DAYS`` within ``case.tm_days``, or ``tm_days``) ranked by
+    :func:`arc_need`. Returns ``(need, Outer)`` with a need of at most ``need``, smallest first;
+    theta_f,e is the flight's own end angle (the inner level's secant finds its start again).
+
+    At a low limit the spirals must end near escape (the arc cannot make up their energy,
+    :func:`jacobi_time`) and the outer level's question becomes one of phasing: the
+    dissertation's case 4 spends 0.998 and 1.06 of its escape times in the spirals, and the
+    30-deg grid with theta_f,c fixed found no arc within 23 x the limit there."""
+    if isinstance(angles, bool) or not isinstance(angles, int) or angles < 1:
+        raise ValueError(f"angles: expected a number of angles >= 1, got {angles!r}")
+    fr = sorted({float(f) for f in fractions})
+    if not fr or not all(0.0 < f <= 1.0 for f in fr):
+        raise ValueError(f"fractions: expected fractions of the escape times in (0, 1], got {fractions!r}")
+    lo_m, hi_m = case.tm_days
+    days = [t for t in (tm_days or GRID_TM_DAYS) if lo_m <= t <= hi_m] or [lo_m]
+    te, tc = case.escape_times()
+    acc = case.margin * case.max_accel
+    n = max(2000, int(SAMPLES_PER_REV * sum(case.n_rev_max())))
+    sp = spiral(nondimensional_acceleration(acc, MU_EARTH, case.r_initial))
+    t_unit = math.sqrt(case.r_initial**3 / MU_EARTH)
+
+    def magnitude(t):
+        return acc * sp.thrust_factor(t / t_unit)
+
+    escapes = []  # (fraction, start angle, end angle, state)
+    for k in range(angles):
+        th0 = TWO_PI * k / angles
+        try:
+            _, polar = _flown_spiral(CR3BP_EARTH, circular_orbit_state(case.r_initial, th0, "earth"),
+                                     (0.0, fr[-1] * te), magnitude, 1.0, n, times=[f * te for f in fr])
+        except ValueError:  # the flight meets the Moon (or its velocity vanishes): no candidates from it
+            continue
+        escapes += [(f, th0, float(polar[4][i]), _planar(polar, i)) for i, f in enumerate(fr) if i < len(polar[0])]
+    captures = []  # (fraction, theta_fc, state)
+    for k in range(angles):
+        thc = TWO_PI * k / angles
+        try:
+            _, _, polar = _capture_flight(case.r_final, acc, fr[-1] * tc, thc, bool(case.prograde), n)
+        except ValueError:
+            continue
+        # the capture at fraction f starts (1 - f / f_max) of the longest one's time into its flight
+        idx = [int(round((1.0 - f / fr[-1]) * (len(polar[0]) - 1))) for f in fr]
+        captures += [(f, thc, _planar(polar, i, shift=1.0)) for f, i in zip(fr, idx, strict=True)]
+    if not escapes or not captures:
+        return []
+    targets = np.array([c[2] for c in captures])
+    limit = case.max_accel / EARTH_MOON.A
+    times = np.array(days) * DAY / EARTH_MOON.TIME
+    found = []
+    for f_e, _, th_end, x_e in escapes:
+        needs = arc_need(x_e, targets, times, limit)
+        for i, j in zip(*np.nonzero(needs <= need), strict=True):
+            f_c, thc, _ = captures[j]
+            found.append((float(needs[i, j]), Outer(f_e * te, f_c * tc, _wrap(th_end), days[i] * DAY, thc)))
+    found.sort(key=lambda c: (c[0], c[1].T_e + c[1].T_c + c[1].T_m))
+    return found
+
+
+def jacobi_time(case: EarthMoonCase, fraction: float, theta_fe: float = math.pi) -> float:
+    """The intermediate arc's time (s) that the change of the Jacobi constant between the
+    escape's end and the capture's start takes at the limit, the spirals at ``fraction`` of
+    their escape times: ``|C_c - C_e| / (2 a_max v)`` with ``v`` the mean of the two states'
+    rotating-frame speeds (the thrust changes C at ``-2 v . a``). An estimate of the
+    shortest arc, not a bound; the outer level's test of whether the grid's spirals end near
+    enough to escape (:func:`solve`)."""
+    from .models.cr3bp import jacobi
+
+    te, tc = case.escape_times()
+    lg = legs(case, Outer(fraction * te, fraction * tc, theta_fe))
+    (xe, xm) = lg.intermediate
+    c_e, c_c = jacobi(xe, "earth"), jacobi(xm, "earth")
+    v = 0.5 * (math.hypot(xe[3], xe[4]) + math.hypot(xm[3], xm[4]))
+    return abs(float(c_c - c_e)) / (2.0 * case.max_accel / EARTH_MOON.A * v) * EARTH_MOON.TIME
+
+
 def _merit(r: EarthMoonResult) -> float:
     """Total time of flight (days) of a feasible point; infeasible ones rank after every
     feasible one by how many phases fail."""
@@ -930,8 +1111,8 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     Either is followed by the local descent :func:`_polish` from its best feasible point (as
     many outer points as the search used, at least ``POLISH_MIN`` and at most ``polish``; 0:
     none)."""
-    if method not in ("grid", "de"):
-        raise ValueError(f"method: expected 'grid' or 'de', got {method!r}")
+    if method not in ("grid", "de", "screen"):
+        raise ValueError(f"method: expected 'grid', 'de' or 'screen', got {method!r}")
     if isinstance(polish, bool) or not isinstance(polish, int) or polish < 0:
         raise ValueError(f"polish: expected a number of outer points >= 0, got {polish!r}")
     t0 = time.perf_counter()
@@ -947,6 +1128,14 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
         evaluated.append(r)
         return r
 
+    if method == "grid" and jacobi_time(case, GRID_FRACTIONS[0]) > case.tm_days[1] * DAY:
+        method = "screen"  # the grid's spirals end too deep in their wells for any arc of the range
+    if method == "screen":
+        for _, outer in screen(case)[:SCREEN_TRIES]:
+            if run(outer).success:
+                break
+        if not evaluated:  # no pair within SCREEN_NEED: the grid as usual
+            method = "grid"
     if method == "grid":
         lo_m, hi_m = case.tm_days
         times = [t for t in GRID_TM_DAYS if lo_m <= t <= hi_m] or [lo_m]
@@ -960,7 +1149,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
                         break
                 if r.success and tm == times[0]:  # no angle of this fraction is shorter: the descent goes on
                     break
-    else:
+    elif method == "de":
         from scipy.optimize import differential_evolution
 
         lo_m, hi_m = case.tm_days

@@ -147,6 +147,19 @@ class CR3BPPlanar(TangentialPlanar):
         fz = -m_c * z / r3 - m_o * z / d3 + az
         return tuple(vel), (fx * A, fy * A, fz * A)
 
+    def gravity_jacobian(self, x, y) -> np.ndarray:
+        """The planar 2 x 2 Jacobian of :meth:`rhs`'s position terms (gravity of both
+        primaries and the centrifugal term; canonical, about the model's primary) at ``(x, y)``:
+        the variational equations' lower-left block, for the state-transition matrix of a
+        coasting arc (:func:`shaping.earthmoon.arc_need`)."""
+        s, m_c, m_o = _geometry(self.primary, self.mass_ratio)
+        jac = np.eye(2)
+        for px, m in ((x, m_c), (x - s, m_o)):
+            r2 = px * px + y * y
+            d = np.array([px, y])
+            jac += m * (3.0 * np.outer(d, d) / r2**2.5 - np.eye(2) / r2**1.5)
+        return jac
+
 
 #: The escape and intermediate phases' model (Earth-centred polar rotating).
 CR3BP_EARTH = CR3BPPlanar()

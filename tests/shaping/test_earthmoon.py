@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 
@@ -16,13 +17,18 @@ from shaping.earthmoon import (
     EarthMoonCase,
     Outer,
     PhaseShape,
+    _coast_stm,
     _polish,
     _solve_windows,
+    _verified,
     _window_cuts,
+    arc_need,
     builtin_cases,
+    jacobi_time,
     legs,
     load_case,
     phase_problems,
+    screen,
     shape_ladder,
     solve,
     solve_inner,
@@ -139,6 +145,96 @@ def test_the_tide_a_spiral_must_follow_is_the_other_primarys_differential_pull()
     exact = MU_EARTH / (d - r) ** 2 - MU_EARTH / d**2
     assert other == "Earth" and ratio * c.max_accel == pytest.approx(exact, rel=3 * r / d)
     assert ratio < 0.01  # case 1: the thrust dwarfs it (case 4's capture: 0.52, docs/conventions.md)
+
+
+def test_the_coasting_arcs_transition_matrix_is_its_flights_derivative():
+    """_coast_stm's Phi against central differences of the coast itself, and the model's
+    gravity Jacobian against differences of its forward equations (both primaries)."""
+    for model in (CR3BP_EARTH, CR3BP_MOON):
+        u, (x, y), h = model.units, (0.7, 0.3), 1e-6
+
+        def acc(px, py, model=model, u=u):
+            return np.array(model.rhs((px * u.L, py * u.L, 0.0), (0.0,) * 3, (0.0,) * 3)[1][:2]) / u.A
+
+        num = np.column_stack([(acc(x + h, y) - acc(x - h, y)) / (2 * h), (acc(x, y + h) - acc(x, y - h)) / (2 * h)])
+        np.testing.assert_allclose(model.gravity_jacobian(x, y), num, atol=1e-8)
+    s0, times = np.array([0.6, 0.2, 0.1, 0.5]), np.linspace(0.0, 2.0, 21)
+    X, Phi = _coast_stm(CR3BP_EARTH_FREE, s0, times)
+    num = np.column_stack([(_coast_stm(CR3BP_EARTH_FREE, s0 + d, times)[0][-1]
+                            - _coast_stm(CR3BP_EARTH_FREE, s0 - d, times)[0][-1]) / 2e-7 for d in 1e-7 * np.eye(4)])
+    np.testing.assert_allclose(Phi[-1], num, atol=1e-6 * np.abs(Phi[-1]).max())
+
+
+def test_the_arcs_linearised_need_is_nothing_on_the_coast_and_linear_off_it():
+    """arc_need: a target on the coasting arc needs no thrust; a small displacement needs
+    thrust in proportion (the minimum-energy steering is linear in it) and less with time."""
+    s0, T = np.array([0.6, 0.2, 0.1, 0.5]), 2.0
+    X, _ = _coast_stm(CR3BP_EARTH_FREE, s0, np.linspace(0.0, T, 11))
+    d = np.array([1e-3, -2e-3, 1e-3, 0.0])
+    need = arc_need(s0, [X[-1], X[-1] + d, X[-1] + 2 * d], [T / 2, T], limit=1e-3)
+    assert need[1, 0] == pytest.approx(0.0, abs=1e-9)
+    assert need[1, 2] == pytest.approx(2 * need[1, 1], rel=1e-6)
+    assert need[1, 1] > 0
+    # a target on the coast at T is off the coast at T / 2 and costs more there
+    assert need[0, 0] > need[1, 0]
+
+
+def test_the_phasing_screen_pairs_the_spirals_flights(monkeypatch):
+    """screen: outer points at the asked fractions, within its need, best first, each a
+    pair of the flights' own end states (case 1, 4 angles: cheap)."""
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    found = screen(c, angles=4, fractions=(0.9, 1.0), need=1e9)
+    assert len(found) == 2 * 4 * 2 * 4 * 5  # fractions e x angles x fractions c x angles x T_m (3-10 d)
+    assert [n for n, _ in found] == sorted(n for n, _ in found)
+    outers = [o for _, o in found]
+    assert {round(o.T_e / te, 9) for o in outers} == {0.9, 1.0} == {round(o.T_c / tc, 9) for o in outers}
+    assert {round(o.T_m / DAY, 9) for o in outers} == {3.0, 4.0, 5.0, 7.0, 10.0}
+    assert {round(math.degrees(o.theta_fc) % 360, 6) for o in outers} == {0.0, 90.0, 180.0, 270.0}
+    # the screen's escape end is the state legs() flies to that theta_f,e (the secant's start)
+    n, o = found[0]
+    lg = legs(c, o)
+    need = arc_need(lg.intermediate[0][[0, 1, 3, 4]], lg.intermediate[1][[0, 1, 3, 4]], [o.T_m / EARTH_MOON.TIME],
+                    c.max_accel / EARTH_MOON.A)
+    assert need[0, 0] == pytest.approx(n, rel=1e-3)
+    assert screen(c, angles=4, fractions=(0.9,), need=0.0) == []
+    for kw, key in (({"angles": 0}, "angles"), ({"fractions": (0.5, 1.2)}, "fractions")):
+        with pytest.raises(ValueError, match=key):
+            screen(c, **kw)
+
+
+def test_the_jacobi_time_sends_only_low_limits_to_the_screen():
+    """jacobi_time at the grid's first fraction: well inside the arc's range for cases 1-2
+    (docs/conventions.md; case 3: 6.8 d, case 4: 16.6 d > 10, one-off); and |dC| / (2 a v)."""
+    from shaping.models.cr3bp import jacobi
+
+    for name in ("earth-moon-1", "earth-moon-2"):
+        c = load_case(name)
+        assert 0 < jacobi_time(c, GRID_FRACTIONS[0]) < 0.5 * c.tm_days[1] * DAY
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    xe, xm = legs(c, Outer(0.8 * te, 0.8 * tc, math.pi)).intermediate
+    v = 0.5 * (math.hypot(*xe[3:5]) + math.hypot(*xm[3:5]))
+    expect = abs(jacobi(xm, "earth") - jacobi(xe, "earth")) / (2 * c.max_accel / EARTH_MOON.A * v) * EARTH_MOON.TIME
+    assert jacobi_time(c, 0.8) == pytest.approx(expect, rel=1e-12)
+
+
+def test_an_arc_at_the_iteration_limit_within_every_constraint_is_kept():
+    """_verified: the free intermediate arc at IPOPT's iteration limit that meets the limit and
+    flies to its end counts (its delta-V marked not converged); one that misses it does not."""
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    probs = phase_problems(c, Outer(0.8 * te, 0.8 * tc, math.radians(240.0), 4.0 * DAY))
+    prob, x0 = probs["intermediate"]
+    res = prob.solve(x0)
+    assert res.success
+    capped = copy.copy(res)
+    capped["success"], capped["status"], capped["message"] = False, 3, "iteration limit reached"
+    out = _verified(capped, c.verify_tol_km)
+    assert out.success and "not converged" in out.message
+    far = copy.copy(capped)
+    far["success"], far["status"] = False, 3
+    assert not _verified(far, 1e-9).success  # misses its end at this tolerance
 
 
 def test_richer_shapes_come_after_the_tables():
