@@ -478,7 +478,8 @@ def _window(lg: Legs, name: str, units, window: tuple[int, int]):
     span = slice(i, j + 1)
     T_s = float(t[j] - t[i])
     samples = _polar_fit(tuple(v[span] for v in polar), T_s, units)
-    return (a, b), (T_s / DAY,) * 2, _n_rev(float(th[j] - th[i])), 0, samples
+    n_rev = _n_rev(float(th[j] - th[i]))
+    return (a, b), (T_s / DAY,) * 2, n_rev, abs(n_rev), samples
 
 
 def phase_problems(case: EarthMoonCase, outer: Outer, options=None) -> dict:
@@ -589,6 +590,9 @@ WINDOW_TURNS = 1.0
 WINDOW_TIDE = 0.25
 WINDOW_SHAPE = PhaseShape(10, 10, points=60)
 WINDOW_LOOSE = 100.0
+#: The flight's samples per turn a window's first guess needs (its fit has some 30 coefficients):
+#: a spiral flown with fewer (case 4's escape: 10 per turn) is flown again for its windows.
+WINDOW_SAMPLES = 40
 
 
 @dataclass
@@ -606,15 +610,16 @@ class WindowedPhase(dict):
     windows' sums, its peaks and flight errors their worst) by the summary, the plots and the
     benchmark."""
 
-    def __init__(self, windows: list, turns: float, n_windows: int) -> None:
+    def __init__(self, windows: list, turns: float, n_windows: int, head_turns: float = 0.0) -> None:
         bad = next((w for w in windows if not w.success), None)
         worst = max(range(len(windows)), key=lambda k: windows[k]["verification"].position_error_km
                     if windows[k].get("verification") is not None else math.inf)
         v = windows[worst].get("verification")
         super().__init__(
             windows=windows, success=bad is None and len(windows) == n_windows, status=0 if bad is None else bad.status,
-            message=(f"{n_windows} windows of about {WINDOW_TURNS:g} turn fly within the limit" if bad is None else
-                     f"window {len(windows)} of {n_windows}: {bad.message}"),
+            message=((f"a head of {head_turns:.0f} turns and " if head_turns else "")
+                     + (f"{n_windows - bool(head_turns)} windows of about {WINDOW_TURNS:g} turn fly within the limit"
+                        if bad is None else f"piece {len(windows)} of {n_windows}: {bad.message}")),
             tof=sum(w.tof for w in windows), n_rev=_n_rev(turns), delta_v=sum(w.delta_v for w in windows),
             max_accel_ratio=_worst(w.get("max_accel_ratio") for w in windows),
             max_accel_ratio_dense=_worst(w.get("max_accel_ratio_dense") for w in windows),
@@ -659,8 +664,23 @@ def _solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, optio
     polar = _flown(name, lg)
     if polar is None:
         return None
+    turns = abs(_turns(name, lg)) / TWO_PI
+    if len(polar[0]) < WINDOW_SAMPLES * turns:  # too few samples for a window's fit: fly it again, denser
+        lg = legs(case, outer, samples=int(math.ceil(WINDOW_SAMPLES * turns)) + 1)
+        polar = _flown(name, lg)
     cuts = _window_cuts(polar, WINDOW_TURNS)
     out = []
+    head = _escape_head(case, polar, cuts) if name == "escape" else 0
+    if head:  # the escape's quiet turns as one piece on the ladder's shapes, the windows after it
+        for ps in shape_ladder(case.escape):
+            prob, x0 = _phase(case, outer, name, ps, lg, options, window=(0, cuts[head]))
+            res = _solved(case, prob, x0)
+            res["shape"], res["window"] = ps, (0, cuts[head])
+            res = _within_dense(case, outer, name, res, lg, options)
+            if res.success:
+                out.append(res)
+                cuts = cuts[head:]
+                break
     for i, j in zip(cuts[:-1], cuts[1:], strict=True):
         prob, x0 = _phase(case, outer, name, WINDOW_SHAPE, lg, options, window=(i, j))
         res = _solved(case, prob, x0)
@@ -675,7 +695,28 @@ def _solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, optio
         out.append(res)
         if not res.success:
             break
-    return WindowedPhase(out, _turns(name, lg), len(cuts) - 1)
+    head_turns = abs(float(polar[4][cuts[0]] - polar[4][0])) / TWO_PI  # 0 without a head
+    return WindowedPhase(out, _turns(name, lg), len(cuts) - 1 + (head_turns > 0), head_turns)
+
+
+#: The escape's turns where the Moon's tide stays below this fraction of the limit are one piece
+#: of its windowed flight (:func:`_escape_head`).
+HEAD_TIDE = 0.05
+
+
+def _escape_head(case: EarthMoonCase, polar, cuts: list[int]) -> int:
+    """How many of the escape's windows (``cuts``) to merge into its head: those whose far
+    end feels the Moon's tide below ``HEAD_TIDE`` x the limit (the Moon's pull at the
+    sample's distance on the primaries' line less its pull at the Earth, as :func:`tide_ratio`).
+    A window there is a turn near the Earth, where the thrust is some 1e-4 of gravity or less:
+    a one-turn shape's error exceeds the limit (case 4's second window: 416 x), while the quiet
+    spiral flies on the ladder's shapes. 0: no head (fewer than two windows quiet)."""
+    d = EARTH_MOON.L
+    r = np.minimum(np.asarray(polar[1], float), 0.999 * d)
+    tide = (MU_MOON / (d - r) ** 2 - MU_MOON / d**2) / case.max_accel
+    quiet = int(np.argmax(tide >= HEAD_TIDE)) if np.any(tide >= HEAD_TIDE) else len(r) - 1
+    k = int(np.searchsorted(cuts, quiet, side="right")) - 1  # the last cut within the quiet turns
+    return k if k >= 2 else 0
 
 
 def _turns(name: str, lg: Legs) -> float:
@@ -693,8 +734,8 @@ def tide_ratio(case: EarthMoonCase, name: str, lg: Legs) -> tuple[str, float]:
     distance ``r`` on the primaries' line towards it and at the central body,
     ``mu_other / (d - r)^2 - mu_other / d^2`` (about ``2 mu_other r / d^3`` for ``r << d``;
     session 11 used that, which understates it 5x for case 4's escape at 0.9 TE, r = 0.62 d);
-    the perturbation a tangential spiral's shape must follow (case 3's capture: 0.18, case 4's:
-    0.6 at 0.8 TE). Infinite where the far end is as far as the other primary."""
+    the perturbation a tangential spiral's shape must follow (the captures at 0.8 TE: case 3
+    0.17, case 4 0.57). Infinite where the far end is as far as the other primary."""
     state, other, mu = (lg.escape[1], "Moon", MU_MOON) if name == "escape" else (lg.capture[0], "Earth", MU_EARTH)
     d = EARTH_MOON.L
     r = math.hypot(float(state[0]), float(state[1])) * d
@@ -1108,7 +1149,13 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     genetic algorithm with exact-derivative inner solves; theta_f,c stays the case's on the
     grid and is a fifth variable (0-360 deg) of the evolution.
 
-    Either is followed by the local descent :func:`_polish` from its best feasible point (as
+    ``"screen"``: the outer points of :func:`screen` (the spirals near escape, phased so the
+    arc between them is nearly natural), best first, up to ``SCREEN_TRIES`` or the first that
+    flies. ``"grid"`` turns to it by itself where the arc cannot make up the spirals' energy at
+    the grid's first fraction (:func:`jacobi_time` longer than ``case.tm_days``' upper end: case
+    4 at 16.6 d, cases 1-3 at 0.2-6.8 d); the screen falls back to the grid if no pair passes.
+
+    Each is followed by the local descent :func:`_polish` from its best feasible point (as
     many outer points as the search used, at least ``POLISH_MIN`` and at most ``polish``; 0:
     none)."""
     if method not in ("grid", "de", "screen"):

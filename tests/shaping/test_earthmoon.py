@@ -10,14 +10,17 @@ import numpy as np
 import pytest
 
 from shaping import ConfigError
-from shaping.constants import DAY, MU_EARTH, R_EARTH
+from shaping.constants import DAY, MU_EARTH, MU_MOON, R_EARTH
 from shaping.earthmoon import (
     GRID_FRACTIONS,
+    HEAD_TIDE,
+    WINDOW_SAMPLES,
     WINDOW_TURNS,
     EarthMoonCase,
     Outer,
     PhaseShape,
     _coast_stm,
+    _escape_head,
     _polish,
     _solve_windows,
     _verified,
@@ -299,6 +302,52 @@ def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
     r.phases["capture"] = w
     assert r.summary()["phases"]["capture"]["windows"] == 3
     assert [f.name for f in plot_earth_moon(r, tmp_path)] == ["trajectory.png", "thrust.png"]
+
+
+def test_a_sparsely_sampled_spiral_is_flown_again_for_its_windows(monkeypatch):
+    """_solve_windows flies a spiral again, denser, when its samples are too few for a window's
+    fit (WINDOW_SAMPLES per turn): case 1's escape, 12 turns on the legs' 112 samples (case 4's
+    escape has 10 per turn; its first window failed so, docs/conventions.md). The denser flight
+    is the same flight: the same end state."""
+    import shaping.earthmoon as em
+
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    o = Outer(0.8 * te, 0.8 * tc, math.radians(180.0), 3.0 * DAY)
+    lg = legs(c, o, samples=50)
+    turns = abs(lg.turns_e) / (2 * math.pi)
+    assert lg.flown_e[0].size < WINDOW_SAMPLES * turns
+    calls = []
+
+    def spy(case, outer, samples=2000):
+        calls.append(samples)
+        return legs(case, outer, samples)
+
+    monkeypatch.setattr(em, "legs", spy)
+    _solve_windows(c, o, "escape", lg)
+    assert len(calls) == 1 and calls[0] >= WINDOW_SAMPLES * turns
+    dense = legs(c, o, samples=calls[0])
+    np.testing.assert_allclose(dense.escape[1], lg.escape[1], rtol=0, atol=1e-12)
+    calls.clear()
+    _solve_windows(c, o, "capture", legs(c, o))  # 2 turns on 2000 samples: flown once only
+    assert calls == []
+
+
+def test_the_escapes_quiet_turns_are_its_head():
+    """_escape_head: the windows whose far end feels the Moon's tide below HEAD_TIDE x the limit
+    (case 4: r below about 0.26 of the Earth-Moon distance) merge into one head; none when
+    fewer than two windows are quiet."""
+    c = load_case("earth-moon-4")
+    d = EARTH_MOON.L
+    r = np.linspace(0.02, 0.6, 601) * d
+    polar = (None, r)
+    cuts = list(range(0, 601, 50))
+    tide = (MU_MOON / (d - r) ** 2 - MU_MOON / d**2) / c.max_accel
+    quiet = int(np.argmax(tide >= HEAD_TIDE))
+    k = _escape_head(c, polar, cuts)
+    assert cuts[k] <= quiet < cuts[k + 1] and 0.25 < r[quiet] / d < 0.27
+    assert _escape_head(c, (None, np.full(601, 0.9 * d)), cuts) == 0  # nothing quiet
+    assert _escape_head(c, (None, np.full(601, 0.01 * d)), cuts) == len(cuts) - 1  # all quiet
 
 
 class _Phase:
