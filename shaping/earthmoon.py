@@ -537,11 +537,23 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     A spiral that flies on none of them and whose far end feels the other primary's tide at
     ``WINDOW_TIDE`` x the limit or more (:func:`tide_ratio`) is then solved in windows
     (:func:`_solve_windows`, rung ``len(shape_ladder(...))``): no single series follows the
-    swings the tide drives there."""
+    swings the tide drives there. An escape under such a tide goes to its windows first (its
+    quiet head is solved on the ladder's shapes there, :func:`_escape_head`), the ladder on the
+    whole spiral after: case 4's escape at 0.9 TE failed on every rung in 31 minutes and flew as
+    a head and two windows in 4.5."""
     shapes = [getattr(case, name)]
     spiral = name != "intermediate"
     if spiral or case.intermediate_steering == "tangential":
         shapes = shape_ladder(shapes[0])
+    tidal = (spiral and case.spirals_in == "cr3bp" and start <= len(shapes)
+             and tide_ratio(case, name, lg)[1] >= WINDOW_TIDE)
+    if tidal and name == "escape" and start == 0:
+        # an escape under the Moon's tide: its quiet head on the ladder's shapes and the tidal
+        # turns in windows first (case 4 at 0.9 TE: the whole spiral fails on every rung, 31 min)
+        res = _solve_windows(case, outer, name, lg, options)
+        res["rung"], res["shapes_tried"] = len(shapes), 1
+        if res.success:
+            return res
     first = None
     for k in range(start, len(shapes)):
         ps = shapes[k]
@@ -555,8 +567,7 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
             res["shapes_tried"] = k + 1
             return res
         first = first or res
-    windows = spiral and case.spirals_in == "cr3bp" and start <= len(shapes)
-    if windows and tide_ratio(case, name, lg)[1] >= WINDOW_TIDE:
+    if tidal and not (name == "escape" and start == 0):
         res = _solve_windows(case, outer, name, lg, options)
         res["rung"], res["shapes_tried"] = len(shapes), len(shapes) - start + 1
         if res.success:
@@ -676,7 +687,14 @@ def _solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, optio
             prob, x0 = _phase(case, outer, name, ps, lg, options, window=(0, cuts[head]))
             res = _solved(case, prob, x0)
             res["shape"], res["window"] = ps, (0, cuts[head])
+            at_nodes = res.success
             res = _within_dense(case, outer, name, res, lg, options)
+            if at_nodes and not res.success:  # over the limit between the nodes: from the fit, a lower limit
+                tight, _ = _phase(case, outer, name, ps, lg, options, case.max_accel * HEAD_LIMIT, (0, cuts[head]))
+                again = _solved(case, tight, x0)
+                again["shape"], again["window"] = ps, (0, cuts[head])
+                again = _within_dense(case, outer, name, again, lg, options)
+                res = again if again.success else res
             if res.success:
                 out.append(res)
                 cuts = cuts[head:]
@@ -702,6 +720,11 @@ def _solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, optio
 #: The escape's turns where the Moon's tide stays below this fraction of the limit are one piece
 #: of its windowed flight (:func:`_escape_head`).
 HEAD_TIDE = 0.05
+#: A head that meets the limit at its nodes but not between them, and does not solve again from
+#: its solution at the lowered limit, is solved from its fit at this fraction of the limit (case
+#: 4's: 1.0020 x on the dense grid; from its solution at 0.9959 x IPOPT failed, from the fit at
+#: 0.9959 x it missed by 3,614 km, from the fit at 0.99 x it flew, 0.991 x on the dense grid).
+HEAD_LIMIT = 0.99
 
 
 def _escape_head(case: EarthMoonCase, polar, cuts: list[int]) -> int:
