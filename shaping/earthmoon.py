@@ -1176,7 +1176,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     arc between them is nearly natural), best first, up to ``SCREEN_TRIES`` or the first that
     flies. ``"grid"`` turns to it by itself where the arc cannot make up the spirals' energy at
     the grid's first fraction (:func:`jacobi_time` longer than ``case.tm_days``' upper end: case
-    4 at 16.6 d, cases 1-3 at 0.2-6.8 d); the screen falls back to the grid if no pair passes.
+    4 at 16.6 d, cases 1-3 at 0.18-6.8 d); the screen falls back to the grid if no pair passes.
 
     Each is followed by the local descent :func:`_polish` from its best feasible point (as
     many outer points as the search used, at least ``POLISH_MIN`` and at most ``polish``; 0:
