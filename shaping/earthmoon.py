@@ -303,19 +303,26 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % TWO_PI - math.pi
 
 
+def _escape_thrust(r0: float, accel: float):
+    """The escape spiral from the circular orbit of ``r0`` (m) at ``accel`` (m/s^2) and its
+    thrust magnitude in time from the start (m/s^2; switched on smoothly)."""
+    sp = spiral(nondimensional_acceleration(accel, MU_EARTH, r0))
+    t_unit = math.sqrt(r0**3 / MU_EARTH)
+
+    def magnitude(t):
+        return accel * sp.thrust_factor(t / t_unit)
+
+    return sp, magnitude
+
+
 @lru_cache(maxsize=32)
 def _escape_flight(r0: float, accel: float, T: float, theta_fe: float, samples: int):
     """The escape spiral flown in the CR3BP from the circular orbit of ``r0`` (m) for ``T`` s,
     its start angle found (secant on the near-rotation the start angle makes of the end) so
     that it ends at the rotating-frame polar angle ``theta_fe``; cached."""
-    sp = spiral(nondimensional_acceleration(accel, MU_EARTH, r0))
-    t_unit = math.sqrt(r0**3 / MU_EARTH)
+    sp, magnitude = _escape_thrust(r0, accel)
     p = sp.states(r0, MU_EARTH, np.array([T]))
     th0 = theta_fe - float(p["angle"][0] - OMEGA * T)  # the two-body spiral's start
-
-    def magnitude(t):
-        return accel * sp.thrust_factor(t / t_unit)
-
     slope, last = 1.0, None
     for _ in range(ANGLE_ITERATIONS):
         end, polar = _flown_spiral(CR3BP_EARTH, circular_orbit_state(r0, th0, "earth"), (0.0, T), magnitude, 1.0,
@@ -734,10 +741,8 @@ def _escape_head(case: EarthMoonCase, polar, cuts: list[int]) -> int:
     A window there is a turn near the Earth, where the thrust is some 1e-4 of gravity or less:
     a one-turn shape's error exceeds the limit (case 4's second window: 416 x), while the quiet
     spiral flies on the ladder's shapes. 0: no head (fewer than two windows quiet)."""
-    d = EARTH_MOON.L
-    r = np.minimum(np.asarray(polar[1], float), 0.999 * d)
-    tide = (MU_MOON / (d - r) ** 2 - MU_MOON / d**2) / case.max_accel
-    quiet = int(np.argmax(tide >= HEAD_TIDE)) if np.any(tide >= HEAD_TIDE) else len(r) - 1
+    tide = _tide(MU_MOON, np.asarray(polar[1], float)) / case.max_accel
+    quiet = int(np.argmax(tide >= HEAD_TIDE)) if np.any(tide >= HEAD_TIDE) else len(tide) - 1
     k = int(np.searchsorted(cuts, quiet, side="right")) - 1  # the last cut within the quiet turns
     return k if k >= 2 else 0
 
@@ -760,11 +765,16 @@ def tide_ratio(case: EarthMoonCase, name: str, lg: Legs) -> tuple[str, float]:
     the perturbation a tangential spiral's shape must follow (the captures at 0.8 TE: case 3
     0.17, case 4 0.57). Infinite where the far end is as far as the other primary."""
     state, other, mu = (lg.escape[1], "Moon", MU_MOON) if name == "escape" else (lg.capture[0], "Earth", MU_EARTH)
+    return other, float(_tide(mu, math.hypot(float(state[0]), float(state[1])) * EARTH_MOON.L)) / case.max_accel
+
+
+def _tide(mu: float, r):
+    """The pull (m/s^2) of a primary of ``mu`` at distance ``d - r`` on the primaries' line less
+    its pull at ``d`` (``r`` in m from the other primary; infinite from ``d`` on)."""
     d = EARTH_MOON.L
-    r = math.hypot(float(state[0]), float(state[1])) * d
-    if r >= d:
-        return other, math.inf
-    return other, (mu / (d - r) ** 2 - mu / d**2) / case.max_accel
+    r = np.asarray(r, float)
+    with np.errstate(divide="ignore"):
+        return np.where(r < d, mu / np.maximum(d - r, 0.0) ** 2 - mu / d**2, np.inf)
 
 
 def _within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, options=None):
@@ -1024,9 +1034,9 @@ def arc_need(start, targets, times, limit: float, model=CR3BP_EARTH_FREE) -> np.
     at ``T`` and ``W`` the controllability Gramian (trapezoidal rule on ``NEED_SAMPLES``
     samples per time unit). It ranks the outer points by how nearly the escape's end and the
     capture's start lie on one natural arc (:func:`screen`); it is a linearisation, not a
-    bound: near 1 the full solve's arcs needed 0.6-0.9 of it in case 4 (docs/conventions.md,
-    "Earth-Moon CR3BP"), and where the thrust bends the arc far from its coast (case 1) it is
-    far off."""
+    bound: at the top of case 4's ranking the full solve's arcs needed 0.6-1.0 of it (2.23 ->
+    1.33, 2.89 -> 2.18, 7.6 -> 7.8; docs/conventions.md, "Earth-Moon CR3BP"), and where the
+    thrust bends the arc far from its coast (case 1) it is far off."""
     times = np.asarray(times, float)
     targets = np.atleast_2d(np.asarray(targets, float))
     grid = np.union1d(np.linspace(0.0, times.max(), max(2, int(NEED_SAMPLES * times.max()) + 1)), times)
@@ -1063,11 +1073,10 @@ SCREEN_TRIES = 6
 def _planar(polar, i: int, shift: float = 0.0) -> np.ndarray:
     """Sample ``i`` of a flight's polar samples (SI) as a planar canonical state ``x, y, vx, vy``
     (``shift``: added to x, the Moon-centred state moved to the Earth-centred frame)."""
-    t, r, rd, _, th, thd, _ = polar
-    c, s = math.cos(th[i]), math.sin(th[i])
-    u = EARTH_MOON
-    return np.array([r[i] * c / u.L + shift, r[i] * s / u.L, (rd[i] * c - r[i] * thd[i] * s) / u.V,
-                     (rd[i] * s + r[i] * thd[i] * c) / u.V])
+    _, r, rd, _, th, thd, _ = polar
+    x = _polar_to_cartesian(r[i], th[i], rd[i], thd[i], EARTH_MOON)[[0, 1, 3, 4]]
+    x[0] += shift
+    return x
 
 
 def screen(case: EarthMoonCase, angles: int = SCREEN_ANGLES, fractions=SCREEN_FRACTIONS, tm_days=None,
@@ -1094,12 +1103,7 @@ def screen(case: EarthMoonCase, angles: int = SCREEN_ANGLES, fractions=SCREEN_FR
     te, tc = case.escape_times()
     acc = case.margin * case.max_accel
     n = max(2000, int(SAMPLES_PER_REV * sum(case.n_rev_max())))
-    sp = spiral(nondimensional_acceleration(acc, MU_EARTH, case.r_initial))
-    t_unit = math.sqrt(case.r_initial**3 / MU_EARTH)
-
-    def magnitude(t):
-        return acc * sp.thrust_factor(t / t_unit)
-
+    _, magnitude = _escape_thrust(case.r_initial, acc)
     escapes = []  # (fraction, start angle, end angle, state)
     for k in range(angles):
         th0 = TWO_PI * k / angles
