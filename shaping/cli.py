@@ -215,7 +215,9 @@ def cmd_earth_moon(args: argparse.Namespace) -> int:
         if getattr(args, opt, None):
             raise ConfigError(f"--{opt.replace('_', '-')}: not available for the Earth-Moon CR3BP scenarios")
     case = load_case(args.scenario)
-    result = solve(case)
+    # the outer level takes from half a minute (case 1) to about an hour (case 4): say where it is
+    # (stderr, table mode only: --json prints one object and nothing else)
+    result = solve(case, progress=None if args.json else (lambda line: print(line, file=sys.stderr, flush=True)))
     payload = clean_json(result.summary())
     payload["scenario"] = case.name
     payload["reference"] = case.reference

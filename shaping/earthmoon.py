@@ -1155,6 +1155,14 @@ def jacobi_time(case: EarthMoonCase, fraction: float, theta_fe: float = math.pi)
     return abs(float(c_c - c_e)) / (2.0 * case.max_accel / EARTH_MOON.A * v) * EARTH_MOON.TIME
 
 
+def _describe(case: EarthMoonCase, outer: Outer) -> str:
+    """An outer point in words (the progress lines)."""
+    te, tc = case.escape_times()
+    tm = "free" if outer.T_m is None else f"{outer.T_m / DAY:g} d"
+    return (f"T_e {outer.T_e / te:.3g} TE, T_c {outer.T_c / tc:.3g} TE, theta_f,e {math.degrees(outer.theta_fe):.1f}, "
+            f"theta_f,c {math.degrees(outer.fc(case)):.1f} deg, T_m {tm}")
+
+
 def _merit(r: EarthMoonResult) -> float:
     """Total time of flight (days) of a feasible point; infeasible ones rank after every
     feasible one by how many phases fail."""
@@ -1162,7 +1170,7 @@ def _merit(r: EarthMoonResult) -> float:
 
 
 def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None, maxiter: int = 10,
-          popsize: int = 4, polish: int = POLISH_TRIALS) -> EarthMoonResult:
+          popsize: int = 4, polish: int = POLISH_TRIALS, progress=None) -> EarthMoonResult:
     """The outer level: choose T_e, T_m, T_c and theta_f,e (and theta_f,c for ``"de"``) for the shortest
     total time of flight with every phase feasible.
 
@@ -1184,28 +1192,46 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
 
     Each is followed by the local descent :func:`_polish` from its best feasible point (as
     many outer points as the search used, at least ``POLISH_MIN`` and at most ``polish``; 0:
-    none)."""
+    none).
+
+    ``progress``: called with one line of text per stage and per outer point solved (the
+    command prints them on stderr: case 4 takes about an hour)."""
     if method not in ("grid", "de", "screen"):
         raise ValueError(f"method: expected 'grid', 'de' or 'screen', got {method!r}")
     if isinstance(polish, bool) or not isinstance(polish, int) or polish < 0:
         raise ValueError(f"polish: expected a number of outer points >= 0, got {polish!r}")
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress: expected a callable taking one line of text or None, got {progress!r}")
     t0 = time.perf_counter()
     te, tc = case.escape_times()
     cache: dict = {}
     evaluated: list[EarthMoonResult] = []
 
+    def say(text: str) -> None:
+        if progress is not None:
+            progress(f"[{time.perf_counter() - t0:7.1f} s] {text}")
+
     def run(outer: Outer) -> EarthMoonResult:
+        t1 = time.perf_counter()
         try:
             r = solve_inner(case, outer, options, cache, dense=False)
         except ValueError as exc:  # an outer point whose phases cannot be set up
             raise ValueError(f"outer point {outer}: {exc}") from exc
         evaluated.append(r)
+        say(f"outer point {len(evaluated)} ({_describe(case, outer)}): "
+            + (f"feasible, {r.tof_days:.3f} d" if r.success else
+               "infeasible in " + ", ".join(k for k in PHASES if not r.phases[k].success))
+            + f" ({time.perf_counter() - t1:.0f} s)")
         return r
 
     if method == "grid" and jacobi_time(case, GRID_FRACTIONS[0]) > case.tm_days[1] * DAY:
         method = "screen"  # the grid's spirals end too deep in their wells for any arc of the range
     if method == "screen":
-        for _, outer in screen(case)[:SCREEN_TRIES]:
+        say(f"screen: the spirals from {SCREEN_ANGLES} angles each, paired by arc_need")
+        found = screen(case)
+        say(f"screen: {len(found)} candidates within {SCREEN_NEED:g}"
+            + (f", the best need {found[0][0]:.2f}" if found else "") + f"; solving up to {SCREEN_TRIES}")
+        for _, outer in found[:SCREEN_TRIES]:
             if run(outer).success:
                 break
         if not evaluated:  # no pair within SCREEN_NEED: the grid as usual
@@ -1235,9 +1261,11 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
                                seed=seed, maxiter=maxiter, popsize=popsize, polish=False, tol=0.0, atol=0.0)
     start = min(evaluated, key=_merit)
     if polish and start.success:
+        say(f"descent from {start.tof_days:.3f} d")
         _polish(case, start, run, te, tc, min(polish, max(POLISH_MIN, len(evaluated))))
     # the best points within the limit between their nodes too: the first that stays feasible
     ranked = sorted(evaluated, key=_merit)
+    say("the best points on the dense grid")
     best, dropped = None, 0
     for r in ranked:
         if not r.success:

@@ -391,6 +391,35 @@ def test_the_local_descent_shortens_each_time_to_where_the_points_stop_flying():
     assert len(seen) == 3
 
 
+def test_the_outer_level_says_where_it_is(monkeypatch):
+    """solve(progress=...): one line per outer point (its variables, its outcome) and per stage,
+    on a made-up feasibility map (T_m >= 5 d flies); a progress that cannot be called is named."""
+    import shaping.earthmoon as em
+
+    case = load_case("earth-moon-1")
+    te, tc = case.escape_times()
+
+    def fake(c, o, options=None, cache=None, dense=True):
+        p = _Point(o, o.T_m >= 5.0 * DAY - 1e-6, te, tc)
+        p.message, p.time = "made up", 0.0
+        return p
+
+    monkeypatch.setattr(em, "solve_inner", fake)
+    monkeypatch.setattr(em, "densify", lambda point, *a, **k: point)
+    monkeypatch.setattr(em, "jacobi_time", lambda *a, **k: 0.0)
+    lines = []
+    best = solve(case, progress=lines.append, polish=4)
+    assert best.success
+    points = [ln for ln in lines if "outer point" in ln]
+    assert len(points) == best.evaluations
+    assert "T_m 3 d): infeasible in intermediate" in points[0]
+    assert any("T_m 5 d): feasible, " in ln for ln in points)
+    assert any("descent from" in ln for ln in lines) and "dense grid" in lines[-1]
+    assert all(ln.startswith("[") and " s] " in ln for ln in lines)
+    with pytest.raises(ValueError, match="progress"):
+        solve(case, progress="stderr")
+
+
 @pytest.mark.slow
 def test_case_1_end_to_end_beside_table_5_6():
     """Case 1 by the default outer level: every phase feasible, N_rev 12 / 2 as Table 5.6 (the
