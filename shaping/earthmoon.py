@@ -544,10 +544,11 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     A spiral that flies on none of them and whose far end feels the other primary's tide at
     ``WINDOW_TIDE`` x the limit or more (:func:`tide_ratio`) is then solved in windows
     (:func:`_solve_windows`, rung ``len(shape_ladder(...))``): no single series follows the
-    swings the tide drives there. An escape under such a tide goes to its windows first (its
-    quiet head is solved on the ladder's shapes there, :func:`_escape_head`), the ladder on the
-    whole spiral after: case 4's escape at 0.9 TE failed on every rung in 31 minutes and flew as
-    a head and two windows in 4.5."""
+    swings the tide drives there. An escape under such a tide goes to its windows only (its
+    quiet head is solved on the ladder's shapes there, :func:`_escape_head`), not to the ladder
+    on the whole spiral: case 4's escape at 0.9 TE failed on every rung in 31 minutes and flew as
+    a head and two windows in 4.5, and where its windows failed the ladder took 30 minutes more
+    to fail too (session 13)."""
     shapes = [getattr(case, name)]
     spiral = name != "intermediate"
     if spiral or case.intermediate_steering == "tangential":
@@ -559,8 +560,11 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
         # turns in windows first (case 4 at 0.9 TE: the whole spiral fails on every rung, 31 min)
         res = _solve_windows(case, outer, name, lg, options)
         res["rung"], res["shapes_tried"] = len(shapes), 1
-        if res.success:
-            return res
+        if not res.success:
+            res = copy.copy(res)
+            res["message"] += _tide_note(case, name, lg, "in windows (the ladder's shapes on the whole spiral are "
+                                                         "not tried under such a tide)")
+        return res
     first = None
     for k in range(start, len(shapes)):
         ps = shapes[k]
@@ -878,9 +882,18 @@ def _verified(res, tol_km: float):
 
 def _phase_keys(outer: Outer) -> dict:
     """The cache keys of the phases' results (the capture depends on T_c and theta_f,c, the
-    escape on T_e and theta_f,e; the intermediate on all: not cached)."""
+    escape on T_e and theta_f,e; the intermediate on all of them and T_m)."""
     return {"escape": ("escape", outer.T_e, outer.theta_fe), "capture": ("capture", outer.T_c, outer.theta_fc),
-            "intermediate": None}
+            "intermediate": ("intermediate", outer.T_e, outer.theta_fe, outer.T_m, outer.T_c, outer.theta_fc)}
+
+
+def _arc(case: EarthMoonCase, outer: Outer, options, cache: dict):
+    """The intermediate arc of ``outer`` alone (its legs and its NLP, some 30-60 s on case 4
+    against 5-30 minutes for the spirals), kept in ``cache`` for the point's full solve."""
+    key = _phase_keys(outer)["intermediate"]
+    if key not in cache:
+        cache[key] = _solve_phase(case, outer, "intermediate", legs(case, outer), options)
+    return cache[key]
 
 
 def _point(case: EarthMoonCase, outer: Outer, phases: dict, t0: float) -> EarthMoonResult:
@@ -964,7 +977,8 @@ POLISH_MIN = 4
 
 def _polish(case: EarthMoonCase, best: EarthMoonResult, run, te: float, tc: float, trials: int) -> EarthMoonResult:
     """Compass descent on the total time from the feasible point ``best`` (``POLISH_STEPS``);
-    ``run`` solves one outer point (and records it). Returns the shortest feasible point met."""
+    ``run`` solves one outer point (and records it; None: ruled out without a full solve).
+    Returns the shortest feasible point met."""
     o = best.outer
     x = {"T_m": best.phases["intermediate"].tof, "f_e": o.T_e / te, "f_c": o.T_c / tc}
     low = {"T_m": case.tm_days[0] * DAY, "f_e": min(GRID_FRACTIONS), "f_c": min(GRID_FRACTIONS)}
@@ -987,7 +1001,7 @@ def _polish(case: EarthMoonCase, best: EarthMoonResult, run, te: float, tc: floa
                 th = (_wrap(angles[0] + math.radians(d_fe)), _wrap(angles[1] + math.radians(d_fc)))
                 r = run(Outer(trial["f_e"] * te, trial["f_c"] * tc, th[0], trial["T_m"], th[1]))
                 used += 1
-                if r.success and r.tof_days < best.tof_days:
+                if r is not None and r.success and r.tof_days < best.tof_days:
                     best, x, angles = r, trial, th
                     break
             else:
@@ -1066,8 +1080,11 @@ def arc_need(start, targets, times, limit: float, model=CR3BP_EARTH_FREE) -> np.
 SCREEN_ANGLES = 24
 SCREEN_FRACTIONS = (0.86, 0.88, 0.9, 0.92, 0.95, 1.0)
 SCREEN_NEED = 1.5
-#: The candidates the outer level solves in full, best need first (``method="screen"``).
+#: The candidates the outer level solves in full, best need first (``method="screen"``), and
+#: the candidates whose intermediate arc it solves first to choose them (the arc decides there:
+#: it costs some 30-60 s on case 4, a spiral 5-30 minutes).
 SCREEN_TRIES = 6
+SCREEN_ARCS = 24
 
 
 def _planar(polar, i: int, shift: float = 0.0) -> np.ndarray:
@@ -1211,8 +1228,16 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
         if progress is not None:
             progress(f"[{time.perf_counter() - t0:7.1f} s] {text}")
 
-    def run(outer: Outer) -> EarthMoonResult:
+    arc_first = False  # the screen's regime: the arc decides, so it is solved before the spirals
+    rejected = []
+
+    def run(outer: Outer) -> EarthMoonResult | None:
         t1 = time.perf_counter()
+        if arc_first and not _arc(case, outer, options, cache).success:
+            rejected.append(outer)
+            say(f"outer point ({_describe(case, outer)}): its intermediate arc does not fly, the spirals not solved "
+                f"({time.perf_counter() - t1:.0f} s)")
+            return None
         try:
             r = solve_inner(case, outer, options, cache, dense=False)
         except ValueError as exc:  # an outer point whose phases cannot be set up
@@ -1230,10 +1255,18 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
         say(f"screen: the spirals from {SCREEN_ANGLES} angles each, paired by arc_need")
         found = screen(case)
         say(f"screen: {len(found)} candidates within {SCREEN_NEED:g}"
-            + (f", the best need {found[0][0]:.2f}" if found else "") + f"; solving up to {SCREEN_TRIES}")
-        for _, outer in found[:SCREEN_TRIES]:
-            if run(outer).success:
+            + (f", the best need {found[0][0]:.2f}" if found else "")
+            + f"; up to {SCREEN_ARCS} arcs, up to {SCREEN_TRIES} points in full")
+        arc_first = True
+        for _, outer in found[:SCREEN_ARCS]:
+            r = run(outer)
+            if (r is not None and r.success) or len(evaluated) >= SCREEN_TRIES:
                 break
+        arc_first = bool(found)  # the descent too (case 4: a spiral costs minutes, its arc seconds)
+        if found and not evaluated:  # no candidate's arc flies: the best one in full, to say why
+            arc_first = False
+            run(found[0][1])
+            arc_first = True
         if not evaluated:  # no pair within SCREEN_NEED: the grid as usual
             method = "grid"
     if method == "grid":
@@ -1262,7 +1295,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     start = min(evaluated, key=_merit)
     if polish and start.success:
         say(f"descent from {start.tof_days:.3f} d")
-        _polish(case, start, run, te, tc, min(polish, max(POLISH_MIN, len(evaluated))))
+        _polish(case, start, run, te, tc, min(polish, max(POLISH_MIN, len(evaluated) + len(rejected))))
     # the best points within the limit between their nodes too: the first that stays feasible
     ranked = sorted(evaluated, key=_merit)
     say("the best points on the dense grid")
@@ -1281,6 +1314,8 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     best.evaluations = len(evaluated)
     feasible = sum(r.success for r in evaluated) - dropped
     note = f" ({dropped} more met the limit at the nodes only)" if dropped else ""
+    if rejected:
+        note += f" ({len(rejected)} more ruled out by their intermediate arc alone)"
     best.message = (f"{method}: {feasible} of {len(evaluated)} outer points feasible{note}; "
                     f"best: {best.message}")
     return best

@@ -420,6 +420,35 @@ def test_the_outer_level_says_where_it_is(monkeypatch):
         solve(case, progress="stderr")
 
 
+def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(monkeypatch):
+    """In the screen's regime the intermediate arc (seconds) is solved before the spirals
+    (minutes): a candidate whose arc does not fly is never solved in full, in the screen and in
+    the descent, and the message counts them (a made-up map: arcs fly at T_m >= 7 d)."""
+    import shaping.earthmoon as em
+
+    case = load_case("earth-moon-1")
+    te, tc = case.escape_times()
+    cands = [(0.1 * k, Outer(0.9 * te, 0.9 * tc, 1.0, tm * DAY, 2.0)) for k, tm in enumerate((3.0, 5.0, 8.0, 9.0))]
+    full = []
+
+    def fake(c, o, options=None, cache=None, dense=True):
+        full.append(o)
+        p = _Point(o, True, te, tc)
+        p.message, p.time = "made up", 0.0
+        return p
+
+    monkeypatch.setattr(em, "solve_inner", fake)
+    monkeypatch.setattr(em, "densify", lambda point, *a, **k: point)
+    monkeypatch.setattr(em, "jacobi_time", lambda *a, **k: 1e9)
+    monkeypatch.setattr(em, "screen", lambda *a, **k: cands)
+    monkeypatch.setattr(em, "_arc", lambda c, o, options, cache: _Phase(o.T_m >= 7.0 * DAY - 1e-6, o.T_m))
+    best = solve(case)
+    assert best.success and full[0] is cands[2][1]
+    assert all(o.T_m >= 7.0 * DAY - 1e-6 for o in full)  # the descent's shorter arcs too
+    assert best.outer.T_m == pytest.approx(7.0 * DAY)
+    assert best.message.startswith("screen: ") and "ruled out by their intermediate arc alone" in best.message
+
+
 @pytest.mark.slow
 def test_case_1_end_to_end_beside_table_5_6():
     """Case 1 by the default outer level: every phase feasible, N_rev 12 / 2 as Table 5.6 (the
