@@ -535,7 +535,7 @@ def _solved(case: EarthMoonCase, prob, x0):
 
 
 def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None, start: int = 0,
-                 dense: bool = False):
+                 dense: bool = False, windows_first: bool = False):
     """A phase's shape solved and flown (:func:`_verified`; and within the limit on the dense
     grid when ``dense``: :func:`_within_dense`) on :func:`shape_ladder`'s shapes from rung
     ``start`` for the spirals until one succeeds (the free intermediate arc flies exactly: its
@@ -548,23 +548,30 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     quiet head is solved on the ladder's shapes there, :func:`_escape_head`), not to the ladder
     on the whole spiral: case 4's escape at 0.9 TE failed on every rung in 31 minutes and flew as
     a head and two windows in 4.5, and where its windows failed the ladder took 30 minutes more
-    to fail too (session 13)."""
+    to fail too (session 13). ``windows_first``: a capture under such a tide too tries its
+    windows before the ladder (the screen's regime, :func:`solve`: the spirals end near escape,
+    and case 4's captures flew in windows only, at 0.8 and 0.95 TE, their ladders failing in
+    5-6 minutes; case 3's at 0.9 TE flies on the ladder and not in windows, so the grid keeps
+    the ladder first)."""
     shapes = [getattr(case, name)]
     spiral = name != "intermediate"
     if spiral or case.intermediate_steering == "tangential":
         shapes = shape_ladder(shapes[0])
     tidal = (spiral and case.spirals_in == "cr3bp" and start <= len(shapes)
              and tide_ratio(case, name, lg)[1] >= WINDOW_TIDE)
-    if tidal and name == "escape" and start == 0:
+    windows = None
+    if tidal and start == 0 and (name == "escape" or windows_first):
         # an escape under the Moon's tide: its quiet head on the ladder's shapes and the tidal
-        # turns in windows first (case 4 at 0.9 TE: the whole spiral fails on every rung, 31 min)
-        res = _solve_windows(case, outer, name, lg, options)
-        res["rung"], res["shapes_tried"] = len(shapes), 1
-        if not res.success:
-            res = copy.copy(res)
-            res["message"] += _tide_note(case, name, lg, "in windows (the ladder's shapes on the whole spiral are "
-                                                         "not tried under such a tide)")
-        return res
+        # turns in windows (case 4 at 0.9 TE: the whole spiral fails on every rung, 31 min)
+        windows = _solve_windows(case, outer, name, lg, options)
+        windows["rung"], windows["shapes_tried"] = len(shapes), 1
+        if windows.success:
+            return windows
+        if name == "escape":
+            windows = copy.copy(windows)
+            windows["message"] += _tide_note(case, name, lg, "in windows (the ladder's shapes on the whole spiral "
+                                                             "are not tried under such a tide)")
+            return windows
     first = None
     for k in range(start, len(shapes)):
         ps = shapes[k]
@@ -575,11 +582,11 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
         if dense:
             res = _within_dense(case, outer, name, res, lg, options)
         if res.success:
-            res["shapes_tried"] = k + 1
+            res["shapes_tried"] = k + 1 + (windows is not None)
             return res
         first = first or res
     if tidal and not (name == "escape" and start == 0):
-        res = _solve_windows(case, outer, name, lg, options)
+        res = windows or _solve_windows(case, outer, name, lg, options)
         res["rung"], res["shapes_tried"] = len(shapes), len(shapes) - start + 1
         if res.success:
             return res
@@ -887,13 +894,23 @@ def _phase_keys(outer: Outer) -> dict:
             "intermediate": ("intermediate", outer.T_e, outer.theta_fe, outer.T_m, outer.T_c, outer.theta_fc)}
 
 
-def _arc(case: EarthMoonCase, outer: Outer, options, cache: dict):
-    """The intermediate arc of ``outer`` alone (its legs and its NLP, some 30-60 s on case 4
-    against 5-30 minutes for the spirals), kept in ``cache`` for the point's full solve."""
-    key = _phase_keys(outer)["intermediate"]
-    if key not in cache:
-        cache[key] = _solve_phase(case, outer, "intermediate", legs(case, outer), options)
-    return cache[key]
+#: The order in which :func:`_ruled_out` solves a point's phases: cheapest first.
+RULE_OUT_ORDER = ("intermediate", "capture", "escape")
+
+
+def _ruled_out(case: EarthMoonCase, outer: Outer, options, cache: dict) -> str | None:
+    """The first phase of ``outer`` that does not fly, solved one at a time, cheapest first
+    (the intermediate arc: its legs and its NLP, some 30-60 s on case 4; then the capture and
+    the escape, minutes each; the screen's regime: spirals' windows first), each kept in
+    ``cache`` for the point's full solve; None when all three fly."""
+    keys, lg = _phase_keys(outer), None
+    for name in RULE_OUT_ORDER:
+        if keys[name] not in cache:
+            lg = lg or legs(case, outer)
+            cache[keys[name]] = _solve_phase(case, outer, name, lg, options, windows_first=True)
+        if not cache[keys[name]].success:
+            return name
+    return None
 
 
 def _point(case: EarthMoonCase, outer: Outer, phases: dict, t0: float) -> EarthMoonResult:
@@ -904,11 +921,12 @@ def _point(case: EarthMoonCase, outer: Outer, phases: dict, t0: float) -> EarthM
 
 
 def solve_inner(case: EarthMoonCase, outer: Outer, options=None, cache: dict | None = None,
-                dense: bool = True) -> EarthMoonResult:
+                dense: bool = True, windows_first: bool = False) -> EarthMoonResult:
     """The inner level (section 5.6.3): each phase's Fourier coefficients for the outer point,
     each flown in the CR3BP, and (``dense``) within the limit on the dense grid
     (:func:`_within_dense`; the outer level's search leaves that to its best points).
-    ``cache`` keeps the spirals' phases between calls that share their times."""
+    ``cache`` keeps the phases between calls that share their times; ``windows_first``: as
+    :func:`_solve_phase`."""
     t0 = time.perf_counter()
     lg = legs(case, outer)
     keys = _phase_keys(outer)
@@ -918,7 +936,7 @@ def solve_inner(case: EarthMoonCase, outer: Outer, options=None, cache: dict | N
         if cache is not None and key is not None and key in cache:
             res[name] = cache[key]
             continue
-        res[name] = _solve_phase(case, outer, name, lg, options)
+        res[name] = _solve_phase(case, outer, name, lg, options, windows_first=windows_first)
         if cache is not None and key is not None:
             cache[key] = res[name]
     r = _point(case, outer, res, t0)
@@ -1228,18 +1246,21 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
         if progress is not None:
             progress(f"[{time.perf_counter() - t0:7.1f} s] {text}")
 
-    arc_first = False  # the screen's regime: the arc decides, so it is solved before the spirals
+    arc_first = False  # the screen's regime: one phase at a time, the arc first (:func:`_ruled_out`)
     rejected = []
 
     def run(outer: Outer) -> EarthMoonResult | None:
         t1 = time.perf_counter()
-        if arc_first and not _arc(case, outer, options, cache).success:
+        failed = _ruled_out(case, outer, options, cache) if arc_first else None
+        if failed is not None:
             rejected.append(outer)
-            say(f"outer point ({_describe(case, outer)}): its intermediate arc does not fly, the spirals not solved "
-                f"({time.perf_counter() - t1:.0f} s)")
+            later = RULE_OUT_ORDER[RULE_OUT_ORDER.index(failed) + 1:]
+            skipped = " and ".join(n for n in later if _phase_keys(outer)[n] not in cache)
+            say(f"outer point ({_describe(case, outer)}): its {failed} does not fly"
+                + (f"; {skipped} not solved" if skipped else "") + f" ({time.perf_counter() - t1:.0f} s)")
             return None
         try:
-            r = solve_inner(case, outer, options, cache, dense=False)
+            r = solve_inner(case, outer, options, cache, dense=False, windows_first=arc_first)
         except ValueError as exc:  # an outer point whose phases cannot be set up
             raise ValueError(f"outer point {outer}: {exc}") from exc
         evaluated.append(r)
@@ -1315,7 +1336,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     feasible = sum(r.success for r in evaluated) - dropped
     note = f" ({dropped} more met the limit at the nodes only)" if dropped else ""
     if rejected:
-        note += f" ({len(rejected)} more ruled out by their intermediate arc alone)"
+        note += f" ({len(rejected)} more ruled out phase by phase before a full solve)"
     best.message = (f"{method}: {feasible} of {len(evaluated)} outer points feasible{note}; "
                     f"best: {best.message}")
     return best

@@ -399,7 +399,7 @@ def test_the_outer_level_says_where_it_is(monkeypatch):
     case = load_case("earth-moon-1")
     te, tc = case.escape_times()
 
-    def fake(c, o, options=None, cache=None, dense=True):
+    def fake(c, o, options=None, cache=None, dense=True, windows_first=False):
         p = _Point(o, o.T_m >= 5.0 * DAY - 1e-6, te, tc)
         p.message, p.time = "made up", 0.0
         return p
@@ -421,9 +421,10 @@ def test_the_outer_level_says_where_it_is(monkeypatch):
 
 
 def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(monkeypatch):
-    """In the screen's regime the intermediate arc (seconds) is solved before the spirals
-    (minutes): a candidate whose arc does not fly is never solved in full, in the screen and in
-    the descent, and the message counts them (a made-up map: arcs fly at T_m >= 7 d)."""
+    """In the screen's regime a point's phases are solved one at a time, the intermediate arc
+    (seconds) before the spirals (minutes): a candidate whose arc does not fly has no spiral
+    solved and is never solved in full, in the screen and in the descent, and the message counts
+    them (a made-up map: arcs fly at T_m >= 7 d)."""
     import shaping.earthmoon as em
 
     case = load_case("earth-moon-1")
@@ -431,7 +432,7 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
     cands = [(0.1 * k, Outer(0.9 * te, 0.9 * tc, 1.0, tm * DAY, 2.0)) for k, tm in enumerate((3.0, 5.0, 8.0, 9.0))]
     full = []
 
-    def fake(c, o, options=None, cache=None, dense=True):
+    def fake(c, o, options=None, cache=None, dense=True, windows_first=False):
         full.append(o)
         p = _Point(o, True, te, tc)
         p.message, p.time = "made up", 0.0
@@ -441,12 +442,51 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
     monkeypatch.setattr(em, "densify", lambda point, *a, **k: point)
     monkeypatch.setattr(em, "jacobi_time", lambda *a, **k: 1e9)
     monkeypatch.setattr(em, "screen", lambda *a, **k: cands)
-    monkeypatch.setattr(em, "_arc", lambda c, o, options, cache: _Phase(o.T_m >= 7.0 * DAY - 1e-6, o.T_m))
+    solved = []
+
+    def phase(c, o, name, lg, options=None, start=0, dense=False, windows_first=False):
+        solved.append((name, o))
+        assert windows_first  # the screen's regime: the spirals' windows first
+        return _Phase(name != "intermediate" or o.T_m >= 7.0 * DAY - 1e-6, o.T_m)
+
+    monkeypatch.setattr(em, "_solve_phase", phase)
+    monkeypatch.setattr(em, "legs", lambda c, o: None)
     best = solve(case)
     assert best.success and full[0] is cands[2][1]
     assert all(o.T_m >= 7.0 * DAY - 1e-6 for o in full)  # the descent's shorter arcs too
     assert best.outer.T_m == pytest.approx(7.0 * DAY)
-    assert best.message.startswith("screen: ") and "ruled out by their intermediate arc alone" in best.message
+    assert best.message.startswith("screen: ") and "ruled out phase by phase" in best.message
+    # one phase at a time, the arc first; a candidate whose arc fails has no spiral solved
+    assert [n for n, o in solved if o is cands[0][1]] == ["intermediate"]
+    assert [n for n, o in solved if o is cands[2][1]] == ["intermediate", "capture", "escape"]
+
+
+class _Res(dict):
+    __getattr__ = dict.get
+
+
+def test_under_a_tide_windows_come_first_where_asked(monkeypatch):
+    """_solve_phase under a strong tide: an escape tries its windows only; a capture its ladder
+    first, and its windows first with ``windows_first`` (the screen's regime), the ladder after
+    they fail; the windows are never solved twice."""
+    import shaping.earthmoon as em
+
+    case = load_case("earth-moon-4")
+    calls = []
+    monkeypatch.setattr(em, "tide_ratio", lambda c, name, lg: ("moon", 1.0))
+    monkeypatch.setattr(em, "_turns", lambda name, lg: 10.0)
+    monkeypatch.setattr(em, "_solve_windows",
+                        lambda *a, **k: calls.append("windows") or _Res(success=False, message="w"))
+    monkeypatch.setattr(em, "_phase", lambda *a, **k: (None, None))
+    monkeypatch.setattr(em, "_solved", lambda *a, **k: calls.append("ladder") or _Res(success=False, message="l"))
+    rungs = len(shape_ladder(case.capture))
+    for name, first, expect in (("escape", False, ["windows"]), ("escape", True, ["windows"]),
+                                ("capture", False, ["ladder"] * rungs + ["windows"]),
+                                ("capture", True, ["windows"] + ["ladder"] * rungs)):
+        calls.clear()
+        r = em._solve_phase(case, None, name, None, windows_first=first)
+        assert calls == expect, (name, first)
+        assert not r.success and "tide" in r.message
 
 
 @pytest.mark.slow
