@@ -1220,8 +1220,10 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     grid and is a fifth variable (0-360 deg) of the evolution.
 
     ``"screen"``: the outer points of :func:`screen` (the spirals near escape, phased so the
-    arc between them is nearly natural), best first, up to ``SCREEN_TRIES`` or the first that
-    flies. ``"grid"`` turns to it by itself where the arc cannot make up the spirals' energy at
+    arc between them is nearly natural), best first, each ruled out at its first phase that
+    does not fly (:func:`_ruled_out`: the arc, the capture, the escape, the spirals' windows
+    first; the descent's points too), up to ``SCREEN_ARCS`` candidates, ``SCREEN_TRIES`` points
+    whose phases all fly, or the first feasible one. ``"grid"`` turns to it by itself where the arc cannot make up the spirals' energy at
     the grid's first fraction (:func:`jacobi_time` longer than ``case.tm_days``' upper end: case
     4 at 16.6 d, cases 1-3 at 0.18-6.8 d); the screen falls back to the grid if no pair passes.
 
