@@ -896,18 +896,42 @@ def _phase_keys(outer: Outer) -> dict:
 
 #: The order in which :func:`_ruled_out` solves a point's phases: cheapest first.
 RULE_OUT_ORDER = ("intermediate", "capture", "escape")
+#: An intermediate arc that IPOPT leaves within this factor of the limit (status 2) is solved
+#: again from that point at the limit lowered by its excess, as :func:`_within_dense` does
+#: (:func:`_ruled_out`): case 4's arc at the screen's second candidate ended at 1.0004 x, the same
+#: point to four digits in theta_f,e having met the limit (1.00000002) in session 12.
+ARC_NEAR = 1.01
+
+
+def _near_miss(case: EarthMoonCase, outer: Outer, res, lg: Legs, options=None):
+    """The free arc ``res`` solved again from its own point at the limit lowered by its
+    excess over it (and ``DENSE_MARGIN``) when IPOPT left it infeasible within ``ARC_NEAR``
+    x the limit; ``res`` itself otherwise, or when that solve does not fly either."""
+    ratio = res.get("max_accel_ratio")
+    if res.success or res.status != 2 or ratio is None or not 1.0 < ratio <= ARC_NEAR or res.get("x") is None:
+        return res
+    tight, _ = _phase(case, outer, "intermediate", case.intermediate, lg, options,
+                      case.max_accel / ratio**2 * (1.0 - DENSE_MARGIN))
+    again = _solved(case, tight, res.x)
+    if not again.success:
+        return res
+    again["shape"], again["rung"], again["shapes_tried"] = case.intermediate, 0, 1
+    again["message"] += f" (solved again at {again['limit_factor']:.4f} x the limit after ending at {ratio:.4f} x)"
+    return again
 
 
 def _ruled_out(case: EarthMoonCase, outer: Outer, options, cache: dict) -> str | None:
     """The first phase of ``outer`` that does not fly, solved one at a time, cheapest first
-    (the intermediate arc: its legs and its NLP, some 30-60 s on case 4; then the capture and
-    the escape, minutes each; the screen's regime: spirals' windows first), each kept in
-    ``cache`` for the point's full solve; None when all three fly."""
+    (the intermediate arc: its legs and its NLP, some 30-60 s on case 4, and again from a near
+    miss, :func:`_near_miss`; then the capture and the escape, minutes each; the screen's
+    regime: spirals' windows first), each kept in ``cache`` for the point's full solve; None
+    when all three fly."""
     keys, lg = _phase_keys(outer), None
     for name in RULE_OUT_ORDER:
         if keys[name] not in cache:
             lg = lg or legs(case, outer)
-            cache[keys[name]] = _solve_phase(case, outer, name, lg, options, windows_first=True)
+            res = _solve_phase(case, outer, name, lg, options, windows_first=True)
+            cache[keys[name]] = _near_miss(case, outer, res, lg, options) if name == "intermediate" else res
         if not cache[keys[name]].success:
             return name
     return None
@@ -1219,13 +1243,14 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     genetic algorithm with exact-derivative inner solves; theta_f,c stays the case's on the
     grid and is a fifth variable (0-360 deg) of the evolution.
 
-    ``"screen"``: the outer points of :func:`screen` (the spirals near escape, phased so the
-    arc between them is nearly natural), best first, each ruled out at its first phase that
-    does not fly (:func:`_ruled_out`: the arc, the capture, the escape, the spirals' windows
-    first; the descent's points too), up to ``SCREEN_ARCS`` candidates, ``SCREEN_TRIES`` points
-    whose phases all fly, or the first feasible one. ``"grid"`` turns to it by itself where the arc cannot make up the spirals' energy at
-    the grid's first fraction (:func:`jacobi_time` longer than ``case.tm_days``' upper end: case
-    4 at 16.6 d, cases 1-3 at 0.18-6.8 d); the screen falls back to the grid if no pair passes.
+    ``"screen"``: the outer points of :func:`screen` (the spirals near escape, phased so the arc
+    between them is nearly natural), best first, each ruled out at its first phase that does not
+    fly (:func:`_ruled_out`: the arc, the capture, the escape, the spirals' windows first; the
+    descent's points too), up to ``SCREEN_ARCS`` candidates, ``SCREEN_TRIES`` points whose
+    phases all fly, or the first feasible one. ``"grid"`` turns to it by itself where the arc
+    cannot make up the spirals' energy at the grid's first fraction (:func:`jacobi_time` longer
+    than ``case.tm_days``' upper end: case 4 at 16.6 d, cases 1-3 at 0.18-6.8 d); the screen
+    falls back to the grid if no pair passes.
 
     Each is followed by the local descent :func:`_polish` from its best feasible point (as
     many outer points as the search used, at least ``POLISH_MIN`` and at most ``polish``; 0:

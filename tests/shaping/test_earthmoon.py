@@ -447,7 +447,7 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
     def phase(c, o, name, lg, options=None, start=0, dense=False, windows_first=False):
         solved.append((name, o))
         assert windows_first  # the screen's regime: the spirals' windows first
-        return _Phase(name != "intermediate" or o.T_m >= 7.0 * DAY - 1e-6, o.T_m)
+        return _Res(success=name != "intermediate" or o.T_m >= 7.0 * DAY - 1e-6, tof=o.T_m, status=5)
 
     monkeypatch.setattr(em, "_solve_phase", phase)
     monkeypatch.setattr(em, "legs", lambda c, o: None)
@@ -487,6 +487,27 @@ def test_under_a_tide_windows_come_first_where_asked(monkeypatch):
         r = em._solve_phase(case, None, name, None, windows_first=first)
         assert calls == expect, (name, first)
         assert not r.success and "tide" in r.message
+
+
+def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
+    """_near_miss: a free arc IPOPT leaves infeasible within ARC_NEAR x the limit is solved
+    again from its point at the limit lowered by its excess; farther off, or feasible, it is
+    left as it is."""
+    import shaping.earthmoon as em
+
+    case = load_case("earth-moon-4")
+    asked = []
+    monkeypatch.setattr(em, "_phase", lambda c, o, name, ps, lg, options=None, max_accel=None: (max_accel, None))
+    monkeypatch.setattr(em, "_solved", lambda c, a, x0: asked.append((a, x0)) or _Res(
+        success=True, message="ok", limit_factor=a / c.max_accel))
+    near = _Res(success=False, status=2, max_accel_ratio=1.0004, x="x", message="needs 1.000 x")
+    again = em._near_miss(case, None, near, None)
+    assert again.success and "solved again" in again.message
+    assert asked == [(pytest.approx(case.max_accel / 1.0004**2 * (1 - em.DENSE_MARGIN)), "x")]
+    for res in (_Res(success=False, status=2, max_accel_ratio=em.ARC_NEAR * 1.01, x="x"),
+                _Res(success=True, status=0, max_accel_ratio=0.99, x="x"),
+                _Res(success=False, status=5, max_accel_ratio=1.0004, x="x")):
+        assert em._near_miss(case, None, res, None) is res
 
 
 @pytest.mark.slow
