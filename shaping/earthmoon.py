@@ -896,22 +896,24 @@ def _phase_keys(outer: Outer) -> dict:
 
 #: The order in which :func:`_ruled_out` solves a point's phases: cheapest first.
 RULE_OUT_ORDER = ("intermediate", "capture", "escape")
-#: An intermediate arc that IPOPT leaves within this factor of the limit (status 2) is solved
-#: again from that point at the limit lowered by its excess, as :func:`_within_dense` does
-#: (:func:`_ruled_out`): case 4's arc at the screen's second candidate ended at 1.0004 x, the same
-#: point to four digits in theta_f,e having met the limit (1.00000002) in session 12.
+#: An intermediate arc that IPOPT leaves within ``ARC_NEAR`` x the limit (status 2) is solved
+#: again from that point at ``ARC_LIMIT`` x the limit (:func:`_ruled_out`): case 4's arc at the
+#: screen's second candidate ended at 1.00034 x, the same point to four digits in theta_f,e
+#: having met the limit (1.00000002) in session 12; from its point at the limit lowered by its
+#: excess (0.99932 x) IPOPT ended at 0.99922 x, status 2 again; at 0.99 x it met that limit
+#: (status 3, kept as the arcs at the iteration limit are; one-off script, session 13).
 ARC_NEAR = 1.01
+ARC_LIMIT = 0.99
 
 
 def _near_miss(case: EarthMoonCase, outer: Outer, res, lg: Legs, options=None):
-    """The free arc ``res`` solved again from its own point at the limit lowered by its
-    excess over it (and ``DENSE_MARGIN``) when IPOPT left it infeasible within ``ARC_NEAR``
-    x the limit; ``res`` itself otherwise, or when that solve does not fly either."""
+    """The free arc ``res`` solved again from its own point at ``ARC_LIMIT`` x the limit when
+    IPOPT left it infeasible within ``ARC_NEAR`` x the limit; ``res`` itself otherwise, or when
+    that solve does not fly either."""
     ratio = res.get("max_accel_ratio")
     if res.success or res.status != 2 or ratio is None or not 1.0 < ratio <= ARC_NEAR or res.get("x") is None:
         return res
-    tight, _ = _phase(case, outer, "intermediate", case.intermediate, lg, options,
-                      case.max_accel / ratio**2 * (1.0 - DENSE_MARGIN))
+    tight, _ = _phase(case, outer, "intermediate", case.intermediate, lg, options, case.max_accel * ARC_LIMIT)
     again = _solved(case, tight, res.x)
     if not again.success:
         return res

@@ -491,8 +491,8 @@ def test_under_a_tide_windows_come_first_where_asked(monkeypatch):
 
 def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
     """_near_miss: a free arc IPOPT leaves infeasible within ARC_NEAR x the limit is solved
-    again from its point at the limit lowered by its excess; farther off, or feasible, it is
-    left as it is."""
+    again from its point at ARC_LIMIT x the limit; farther off, or feasible, it is left as it
+    is."""
     import shaping.earthmoon as em
 
     case = load_case("earth-moon-4")
@@ -503,7 +503,7 @@ def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
     near = _Res(success=False, status=2, max_accel_ratio=1.0004, x="x", message="needs 1.000 x")
     again = em._near_miss(case, None, near, None)
     assert again.success and "solved again" in again.message
-    assert asked == [(pytest.approx(case.max_accel / 1.0004**2 * (1 - em.DENSE_MARGIN)), "x")]
+    assert asked == [(pytest.approx(case.max_accel * em.ARC_LIMIT), "x")]
     for res in (_Res(success=False, status=2, max_accel_ratio=em.ARC_NEAR * 1.01, x="x"),
                 _Res(success=True, status=0, max_accel_ratio=0.99, x="x"),
                 _Res(success=False, status=5, max_accel_ratio=1.0004, x="x")):
