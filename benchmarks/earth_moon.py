@@ -2,7 +2,7 @@
 (`shaping.earthmoon`), beside the dissertation, and the outer-level alternatives on case 1.
 
     python benchmarks/earth_moon.py [--repeats 3] [--long-repeats N] [--cases 1,2,3,4] [--de-generations 2]
-                                    [--no-write] [--keep-others]
+                                    [--no-write] [--keep-others] [--progress]
 
 Each case runs `shaping.earthmoon.solve` (the default grid outer level) `--repeats` times
 (cases 3-4, whose spirals of hundreds of turns take 10-30 minutes a solve: `--long-repeats`,
@@ -54,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--keep-others", action="store_true",
                     help="keep the rows of the cases not run (and case 1's outer-level table) from this script's "
                          "last runs (out/earth-moon/rows.json), so long cases can run in their own processes")
+    ap.add_argument("--progress", action="store_true",
+                    help="print the outer level's lines (a stage, an outer point) on stderr, as `shaping solve` does")
     args = ap.parse_args(argv)
     from shaping.constants import DAY
     from shaping.earthmoon import GRID_FRACTIONS, load_case, solve
@@ -78,7 +80,8 @@ def main(argv=None) -> int:
         n = args.repeats if k <= 2 or args.long_repeats is None else args.long_repeats
         for _ in range(max(1, n)):
             t0 = time.perf_counter()
-            res = solve(case)
+            res = solve(case, progress=(lambda line: print(line, file=sys.stderr, flush=True))
+                        if args.progress else None)
             times.append(time.perf_counter() - t0)
         ph = res.phases
         err = [ph[n].get("verification") for n in ("escape", "intermediate", "capture")]

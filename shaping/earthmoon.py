@@ -700,23 +700,13 @@ def _solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, optio
     cuts = _window_cuts(polar, WINDOW_TURNS)
     out = []
     head = _escape_head(case, polar, cuts) if name == "escape" else 0
-    if head:  # the escape's quiet turns as one piece on the ladder's shapes, the windows after it
-        for ps in shape_ladder(case.escape):
-            prob, x0 = _phase(case, outer, name, ps, lg, options, window=(0, cuts[head]))
-            res = _solved(case, prob, x0)
-            res["shape"], res["window"] = ps, (0, cuts[head])
-            at_nodes = res.success
-            res = _within_dense(case, outer, name, res, lg, options)
-            if at_nodes and not res.success:  # over the limit between the nodes: from the fit, a lower limit
-                tight, _ = _phase(case, outer, name, ps, lg, options, case.max_accel * HEAD_LIMIT, (0, cuts[head]))
-                again = _solved(case, tight, x0)
-                again["shape"], again["window"] = ps, (0, cuts[head])
-                again = _within_dense(case, outer, name, again, lg, options)
-                res = again if again.success else res
-            if res.success:
-                out.append(res)
-                cuts = cuts[head:]
-                break
+    # the escape's quiet turns as one piece, the windows after it; a window shorter when it does not fly
+    for k in range(head, max(head - HEAD_BACKOFF, 2) - 1, -1) if head else ():
+        res = _fly_head(case, outer, lg, options, cuts[k])
+        if res is not None:
+            out.append(res)
+            cuts = cuts[k:]
+            break
     for i, j in zip(cuts[:-1], cuts[1:], strict=True):
         prob, x0 = _phase(case, outer, name, WINDOW_SHAPE, lg, options, window=(i, j))
         res = _solved(case, prob, x0)
@@ -743,6 +733,32 @@ HEAD_TIDE = 0.05
 #: 4's: 1.0020 x on the dense grid; from its solution at 0.9959 x IPOPT failed, from the fit at
 #: 0.9959 x it missed by 3,614 km, from the fit at 0.99 x it flew, 0.991 x on the dense grid).
 HEAD_LIMIT = 0.99
+#: A head that flies on none of the ladder's shapes is tried again up to this many windows
+#: shorter, one at a time (:func:`_solve_windows`): its last turn, at the ``HEAD_TIDE`` edge,
+#: decides. Case 4 at the screen's second candidate: 705 windows flew on no shape (the closest
+#: missed its end by 3,815 km), 704 and 703 flew on the third (8/8 terms), 7 and 101 km from
+#: their ends (one-off script, session 14).
+HEAD_BACKOFF = 2
+
+
+def _fly_head(case: EarthMoonCase, outer: Outer, lg: Legs, options, end: int):
+    """The escape's head, its flight's samples up to ``end``, on the ladder's shapes, cheapest
+    first: the first that flies within the limit on its dense grid (at the limit, or from the fit
+    at ``HEAD_LIMIT`` x the limit when it meets the limit at its nodes only); None when none does."""
+    for ps in shape_ladder(case.escape):
+        prob, x0 = _phase(case, outer, "escape", ps, lg, options, window=(0, end))
+        res = _solved(case, prob, x0)
+        res["shape"], res["window"] = ps, (0, end)
+        at_nodes = res.success
+        res = _within_dense(case, outer, "escape", res, lg, options)
+        if at_nodes and not res.success:  # over the limit between the nodes: from the fit, a lower limit
+            tight, _ = _phase(case, outer, "escape", ps, lg, options, case.max_accel * HEAD_LIMIT, (0, end))
+            again = _solved(case, tight, x0)
+            again["shape"], again["window"] = ps, (0, end)
+            res = _within_dense(case, outer, "escape", again, lg, options)
+        if res.success:
+            return res
+    return None
 
 
 def _escape_head(case: EarthMoonCase, polar, cuts: list[int]) -> int:
@@ -922,12 +938,13 @@ def _near_miss(case: EarthMoonCase, outer: Outer, res, lg: Legs, options=None):
     return again
 
 
-def _ruled_out(case: EarthMoonCase, outer: Outer, options, cache: dict) -> str | None:
+def _ruled_out(case: EarthMoonCase, outer: Outer, options, cache: dict) -> tuple[str | None, Legs | None]:
     """The first phase of ``outer`` that does not fly, solved one at a time, cheapest first
     (the intermediate arc: its legs and its NLP, some 30-60 s on case 4, and again from a near
     miss, :func:`_near_miss`; then the capture and the escape, minutes each; the screen's
     regime: spirals' windows first), each kept in ``cache`` for the point's full solve; None
-    when all three fly."""
+    when all three fly. Also the point's :func:`legs` when they were computed (None when every
+    phase came from the cache), so that its full solve does not fly them again."""
     keys, lg = _phase_keys(outer), None
     for name in RULE_OUT_ORDER:
         if keys[name] not in cache:
@@ -935,8 +952,8 @@ def _ruled_out(case: EarthMoonCase, outer: Outer, options, cache: dict) -> str |
             res = _solve_phase(case, outer, name, lg, options, windows_first=True)
             cache[keys[name]] = _near_miss(case, outer, res, lg, options) if name == "intermediate" else res
         if not cache[keys[name]].success:
-            return name
-    return None
+            return name, lg
+    return None, lg
 
 
 def _point(case: EarthMoonCase, outer: Outer, phases: dict, t0: float) -> EarthMoonResult:
@@ -947,14 +964,14 @@ def _point(case: EarthMoonCase, outer: Outer, phases: dict, t0: float) -> EarthM
 
 
 def solve_inner(case: EarthMoonCase, outer: Outer, options=None, cache: dict | None = None,
-                dense: bool = True, windows_first: bool = False) -> EarthMoonResult:
+                dense: bool = True, windows_first: bool = False, lg: Legs | None = None) -> EarthMoonResult:
     """The inner level (section 5.6.3): each phase's Fourier coefficients for the outer point,
     each flown in the CR3BP, and (``dense``) within the limit on the dense grid
     (:func:`_within_dense`; the outer level's search leaves that to its best points).
     ``cache`` keeps the phases between calls that share their times; ``windows_first``: as
-    :func:`_solve_phase`."""
+    :func:`_solve_phase`; ``lg`` the point's :func:`legs` when the caller has them."""
     t0 = time.perf_counter()
-    lg = legs(case, outer)
+    lg = lg or legs(case, outer)
     keys = _phase_keys(outer)
     res = {}
     for name in ("capture", "escape", "intermediate"):
@@ -1280,7 +1297,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
 
     def run(outer: Outer) -> EarthMoonResult | None:
         t1 = time.perf_counter()
-        failed = _ruled_out(case, outer, options, cache) if arc_first else None
+        failed, lg = _ruled_out(case, outer, options, cache) if arc_first else (None, None)
         if failed is not None:
             rejected.append(outer)
             later = RULE_OUT_ORDER[RULE_OUT_ORDER.index(failed) + 1:]
@@ -1289,7 +1306,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
                 + (f"; {skipped} not solved" if skipped else "") + f" ({time.perf_counter() - t1:.0f} s)")
             return None
         try:
-            r = solve_inner(case, outer, options, cache, dense=False, windows_first=arc_first)
+            r = solve_inner(case, outer, options, cache, dense=False, windows_first=arc_first, lg=lg)
         except ValueError as exc:  # an outer point whose phases cannot be set up
             raise ValueError(f"outer point {outer}: {exc}") from exc
         evaluated.append(r)
