@@ -510,6 +510,34 @@ def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
         assert em._near_miss(case, None, res, None) is res
 
 
+def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
+    """_solve_windows: an escape head that flies on none of the ladder's shapes (`_fly_head`
+    None) is tried again a window shorter, up to HEAD_BACKOFF times and never below two
+    windows; the windows go on from the end of the head that flew, or from the start when none
+    did (case 4: 705 windows flew on no shape, 704 did; docs/conventions.md)."""
+    import shaping.earthmoon as em
+
+    case = load_case("earth-moon-4")
+    th = np.linspace(0.0, 10 * 2 * math.pi, 1001)
+    monkeypatch.setattr(em, "_flown", lambda name, lg: (th, None, None, None, th))
+    monkeypatch.setattr(em, "_turns", lambda name, lg: th[-1])
+    monkeypatch.setattr(em, "_phase", lambda *a, **k: (None, None))
+    monkeypatch.setattr(em, "_solved", lambda *a, **k: _Res(success=True, tof=1.0, delta_v=1.0, message="ok"))
+    monkeypatch.setattr(em, "_within_dense", lambda c, o, name, res, lg, options=None: res)
+    cuts = em._window_cuts((th, None, None, None, th), em.WINDOW_TURNS)
+    for head, flies, asked, pieces in ((6, 4, [6, 5, 4], 1 + 10 - 4), (6, None, [6, 5, 4], 10),
+                                       (3, None, [3, 2], 10), (0, None, [], 10)):
+        ends = []
+        monkeypatch.setattr(em, "_escape_head", lambda c, polar, cs, head=head: head)
+        monkeypatch.setattr(em, "_fly_head", lambda c, o, lg, options, end, flies=flies: ends.append(end) or (
+            _Res(success=True, tof=1.0, delta_v=1.0, message="head") if flies is not None and end == cuts[flies]
+            else None))
+        w = em._solve_windows(case, None, "escape", None)
+        assert ends == [cuts[k] for k in asked], head
+        assert w.success and len(w.pieces()) == pieces
+        assert ("a head of 4 turns" in w.message) == (flies is not None)
+
+
 @pytest.mark.slow
 def test_case_1_end_to_end_beside_table_5_6():
     """Case 1 by the default outer level: every phase feasible, N_rev 12 / 2 as Table 5.6 (the
