@@ -39,7 +39,12 @@ def _shape(res, table) -> str:
     """A phase's Fourier terms and nodes, starred where they are richer than the table's."""
     n_r, n_t = res.problem.shape.orders[:2]
     if "windows" in res:
-        return f"{n_r}/{n_t}@{res.problem.shape.nodes.size} x {len(res['windows'])} windows*"
+        pieces = res["windows"]
+        if res.get("head_turns"):  # the escape's quiet turns as one shape, then the windows
+            w = pieces[1].problem.shape if len(pieces) > 1 else None
+            tail = f" + {len(pieces) - 1} x {w.orders[0]}/{w.orders[1]}@{w.nodes.size}" if w is not None else ""
+            return f"head {n_r}/{n_t}@{res.problem.shape.nodes.size} ({res['head_turns']:.0f} turns){tail} windows*"
+        return f"{n_r}/{n_t}@{res.problem.shape.nodes.size} x {len(pieces)} windows*"
     star = "*" if (n_r, n_t) != (table.n_r, table.n_theta) or res.get("shapes_tried", 1) > 1 else ""
     return f"{n_r}/{n_t}@{res.problem.shape.nodes.size}{star}"
 
@@ -132,7 +137,9 @@ def main(argv=None) -> int:
         "the runs in parentheses (whole solves, outer level included). Terms @ nodes: n_r / n_theta and the nodes of "
         "each phase; * where the table's shape failed and a richer one of `shape_ladder` was used; `x N windows`: "
         "the spiral flown as N windows of about one turn, each its own shape between states of the spiral's "
-        "CR3BP flight (where the other primary's tide reaches a quarter of the limit: `WINDOW_TIDE`).",
+        "CR3BP flight (where the other primary's tide reaches a quarter of the limit: `WINDOW_TIDE`); `head ... + "
+        "N x ... windows`: an escape's turns where the Moon's tide stays below `HEAD_TIDE` of the limit as one "
+        "shape of the ladder, the windows after it (`_escape_head`).",
         "",
         markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "theta_f,e / theta_f,c [deg]",
                         "T_e [d]", "T_m [d]", "T_c [d]",

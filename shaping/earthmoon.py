@@ -658,7 +658,7 @@ class WindowedPhase(dict):
                 max(w["verification"].position_error_km for w in windows if w.get("verification") is not None),
                 max(w["verification"].velocity_error_m_s for w in windows if w.get("verification") is not None),
                 worst),
-            problem=windows[0].problem, shape=WINDOW_SHAPE, limit_factor=1.0)
+            problem=windows[0].problem, shape=WINDOW_SHAPE, limit_factor=1.0, head_turns=head_turns)
 
     def __getattr__(self, key):
         try:
