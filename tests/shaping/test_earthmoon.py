@@ -399,7 +399,7 @@ def test_the_outer_level_says_where_it_is(monkeypatch):
     case = load_case("earth-moon-1")
     te, tc = case.escape_times()
 
-    def fake(c, o, options=None, cache=None, dense=True, windows_first=False):
+    def fake(c, o, options=None, cache=None, dense=True, windows_first=False, lg=None):
         p = _Point(o, o.T_m >= 5.0 * DAY - 1e-6, te, tc)
         p.message, p.time = "made up", 0.0
         return p
@@ -432,7 +432,7 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
     cands = [(0.1 * k, Outer(0.9 * te, 0.9 * tc, 1.0, tm * DAY, 2.0)) for k, tm in enumerate((3.0, 5.0, 8.0, 9.0))]
     full = []
 
-    def fake(c, o, options=None, cache=None, dense=True, windows_first=False):
+    def fake(c, o, options=None, cache=None, dense=True, windows_first=False, lg=None):
         full.append(o)
         p = _Point(o, True, te, tc)
         p.message, p.time = "made up", 0.0
