@@ -903,11 +903,19 @@ def _verified(res, tol_km: float):
     return res
 
 
-def _phase_keys(outer: Outer) -> dict:
+def _angle_key(angle: float) -> float:
+    """An angle as a cache key: wrapped to [-pi, pi) and rounded to 1e-12 rad, so that the same
+    direction written as 195 deg or -165 deg is one key."""
+    return round(_wrap(float(angle)), 12)
+
+
+def _phase_keys(outer: Outer, case: EarthMoonCase) -> dict:
     """The cache keys of the phases' results (the capture depends on T_c and theta_f,c, the
-    escape on T_e and theta_f,e; the intermediate on all of them and T_m)."""
-    return {"escape": ("escape", outer.T_e, outer.theta_fe), "capture": ("capture", outer.T_c, outer.theta_fc),
-            "intermediate": ("intermediate", outer.T_e, outer.theta_fe, outer.T_m, outer.T_c, outer.theta_fc)}
+    escape on T_e and theta_f,e; the intermediate on all of them and T_m); the angles as
+    :func:`_angle_key`, an unset theta_f,c as the case's."""
+    fe, fc = _angle_key(outer.theta_fe), _angle_key(outer.fc(case))
+    return {"escape": ("escape", outer.T_e, fe), "capture": ("capture", outer.T_c, fc),
+            "intermediate": ("intermediate", outer.T_e, fe, outer.T_m, outer.T_c, fc)}
 
 
 #: The order in which :func:`_ruled_out` solves a point's phases: cheapest first.
@@ -945,7 +953,7 @@ def _ruled_out(case: EarthMoonCase, outer: Outer, options, cache: dict) -> tuple
     regime: spirals' windows first), each kept in ``cache`` for the point's full solve; None
     when all three fly. Also the point's :func:`legs` when they were computed (None when every
     phase came from the cache), so that its full solve does not fly them again."""
-    keys, lg = _phase_keys(outer), None
+    keys, lg = _phase_keys(outer, case), None
     for name in RULE_OUT_ORDER:
         if keys[name] not in cache:
             lg = lg or legs(case, outer)
@@ -972,7 +980,7 @@ def solve_inner(case: EarthMoonCase, outer: Outer, options=None, cache: dict | N
     :func:`_solve_phase`; ``lg`` the point's :func:`legs` when the caller has them."""
     t0 = time.perf_counter()
     lg = lg or legs(case, outer)
-    keys = _phase_keys(outer)
+    keys = _phase_keys(outer, case)
     res = {}
     for name in ("capture", "escape", "intermediate"):
         key = keys[name]
@@ -990,7 +998,7 @@ def densify(point: EarthMoonResult, options=None, cache: dict | None = None, lg:
     """``point`` with each phase within the limit on the dense grid (:func:`_within_dense`),
     the cache's entries replaced; ``lg`` the point's :func:`legs` when the caller has them."""
     t0 = time.perf_counter() - point.time
-    keys = _phase_keys(point.outer)
+    keys = _phase_keys(point.outer, point.case)
     lg = lg or legs(point.case, point.outer)
     phases = {}
     for name in PHASES:
@@ -1301,7 +1309,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
         if failed is not None:
             rejected.append(outer)
             later = RULE_OUT_ORDER[RULE_OUT_ORDER.index(failed) + 1:]
-            skipped = " and ".join(n for n in later if _phase_keys(outer)[n] not in cache)
+            skipped = " and ".join(n for n in later if _phase_keys(outer, case)[n] not in cache)
             say(f"outer point ({_describe(case, outer)}): its {failed} does not fly"
                 + (f"; {skipped} not solved" if skipped else "") + f" ({time.perf_counter() - t1:.0f} s)")
             return None
