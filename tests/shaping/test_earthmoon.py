@@ -510,6 +510,22 @@ def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
         assert em._near_miss(case, None, res, None) is res
 
 
+def test_the_phase_cache_reads_one_direction_as_one_key():
+    """_phase_keys: an angle written as 195 deg or -165 deg (the descent wraps the angles it
+    keeps) and an unset theta_f,c against the case's 270 deg are the same phases (case 4's
+    descent solved its capture again at -165 deg, where it did not fly; docs/conventions.md)."""
+    import shaping.earthmoon as em
+
+    c = load_case("earth-moon-4")
+    a = em._phase_keys(Outer(1.0, 2.0, math.radians(-53.059), 3.0, math.radians(195.0)), c)
+    b = em._phase_keys(Outer(1.0, 2.0, math.radians(306.941), 3.0, math.radians(-165.0)), c)
+    assert a == b
+    assert em._phase_keys(Outer(1.0, 2.0, math.pi, 3.0), c) == em._phase_keys(
+        Outer(1.0, 2.0, -math.pi, 3.0, math.radians(-90.0)), c)
+    assert em._phase_keys(Outer(1.0, 2.0, 1.0, 3.0, 2.0), c)["capture"] != em._phase_keys(
+        Outer(1.0, 2.0, 1.0, 3.0, 2.001), c)["capture"]
+
+
 def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
     """_solve_windows: an escape head that flies on none of the ladder's shapes (`_fly_head`
     None) is tried again a window shorter, up to HEAD_BACKOFF times and never below two
