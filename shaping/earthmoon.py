@@ -736,8 +736,9 @@ HEAD_LIMIT = 0.99
 #: A head that flies on none of the ladder's shapes is tried again up to this many windows
 #: shorter, one at a time (:func:`_solve_windows`): its last turn, at the ``HEAD_TIDE`` edge,
 #: decides. Case 4 at the screen's second candidate: 705 windows flew on no shape (the closest
-#: missed its end by 3,815 km), 704 and 703 flew on the third (8/8 terms), 7 and 101 km from
-#: their ends (one-off script, session 14).
+#: missed its end by 3,815 km); 704 and 703 met the limit at the nodes on the third (8/8 terms),
+#: and in `solve` the head of 703 flew (its dense grid, or from its fit at ``HEAD_LIMIT``:
+#: 0.9898 x, 9.4 km from its end in a one-off call, session 14).
 HEAD_BACKOFF = 2
 
 
