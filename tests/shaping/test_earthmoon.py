@@ -545,9 +545,13 @@ def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
                                        (3, None, [3, 2], 10), (0, None, [], 10)):
         ends = []
         monkeypatch.setattr(em, "_escape_head", lambda c, polar, cs, head=head: head)
-        monkeypatch.setattr(em, "_fly_head", lambda c, o, lg, options, end, flies=flies: ends.append(end) or (
-            _Res(success=True, tof=1.0, delta_v=1.0, message="head") if flies is not None and end == cuts[flies]
-            else None))
+
+        def fly(c, o, lg, options, end, flies=flies, ends=ends):
+            ends.append(end)
+            ok = flies is not None and end == cuts[flies]
+            return _Res(success=True, tof=1.0, delta_v=1.0, message="head") if ok else None
+
+        monkeypatch.setattr(em, "_fly_head", fly)
         w = em._solve_windows(case, None, "escape", None)
         assert ends == [cuts[k] for k in asked], head
         assert w.success and len(w.pieces()) == pieces
