@@ -530,7 +530,7 @@ def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
     """_solve_windows: an escape head that flies on none of the ladder's shapes (`_fly_head`
     None) is tried again a window shorter, up to HEAD_BACKOFF times and never below two
     windows; the windows go on from the end of the head that flew, or from the start when none
-    did (case 4: 705 windows flew on no shape, 704 did; docs/conventions.md)."""
+    did (case 4 in `solve`: 705 and 704 windows flew on no shape, 703 did; docs/conventions.md)."""
     import shaping.earthmoon as em
 
     case = load_case("earth-moon-4")
