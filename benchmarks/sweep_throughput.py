@@ -6,12 +6,17 @@ point is compared with the scenario solved at the same date and TOF. Writes the 
 of docs/benchmarks.md.
 
 Times are whole `run()` calls (cluster start-up, graph builds and every point, failed ones
-included), medians of --repeats runs.
+included), medians of --repeats runs. The default runner runs three ways: on CasADi's MX virtual
+machine (graph cache off), on the compiled graph cached in a fresh folder before the timed runs,
+and from an empty cache (the compile runs in the background beside the sweep); their rows must be
+the same.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import sys
 import tempfile
 import time
@@ -22,7 +27,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import markdown_table, median, update_section  # noqa: E402
 
-from shaping import load_scenario, sweep  # noqa: E402
+from shaping import graph_cache, load_scenario, sweep  # noqa: E402
+
+TIMING = ["solve_time_s", "wall_time_s"]
+
+
+def comparable(df):
+    return df.drop(columns=TIMING).reset_index(drop=True)
 
 GRID = """
 name = "bench-earth-mars"
@@ -46,13 +57,21 @@ n_rev = [1, 2, 3, 4]
 methods = ["fourier"]
 """
 
+# (label, sweep changes, workers, graphs): "vm" runs CasADi's MX virtual machine (graph cache off),
+# "cached" loads the compiled graph from a cache folder where it was compiled before the timed
+# runs, "first" starts each run on an empty cache folder (the default on a new machine: the
+# compile runs in the background while the sweep does, and the tasks switch when it is ready)
 ARMS = [
     ("one solve per point (papers' guess, no screen, 1 point per task)",
-     {"points_per_task": 1, "continuation": False, "screen_iter": 0}, 1),
-    ("batched, continuation, no screen", {"screen_iter": 0}, 1),
-    ("batched, continuation, screen (default)", {}, 1),
-    ("batched, continuation, screen (default)", {}, 2),
+     {"points_per_task": 1, "continuation": False, "screen_iter": 0}, 1, "vm"),
+    ("batched, continuation, no screen", {"screen_iter": 0}, 1, "vm"),
+    ("batched, continuation, screen", {}, 1, "vm"),
+    ("batched, continuation, screen", {}, 2, "vm"),
+    ("default: batched, continuation, screen, compiled graph cached", {}, 1, "cached"),
+    ("default: batched, continuation, screen, compiled graph cached", {}, 2, "cached"),
+    ("default on an empty cache (compiled in the background meanwhile)", {}, 2, "first"),
 ]
+GRAPHS = {"vm": "MX virtual machine", "cached": "compiled, cached", "first": "compiled during the run"}
 
 
 def config(text: str, **changes) -> sweep.SweepConfig:
@@ -69,31 +88,66 @@ def timed_run(cfg: sweep.SweepConfig, workers: int) -> tuple[float, object]:
         return wall, sweep.load(out)
 
 
+def graphs(kind: str, cache: Path) -> None:
+    """Set this process's graph cache for an arm (the workers inherit it)."""
+    os.environ.pop(graph_cache.ENV_MODE, None)
+    if kind == "vm":
+        os.environ[graph_cache.ENV_MODE] = "off"
+        return
+    if kind == "first":
+        shutil.rmtree(cache, ignore_errors=True)
+    os.environ[graph_cache.ENV_DIR] = str(cache)
+
+
+def wait_for_compiles(cache: Path, timeout: float = 600.0) -> float:
+    """Wait until no compile lock is left in ``cache``; returns the seconds waited."""
+    t0 = time.perf_counter()
+    while any(cache.rglob("*.lock")) and time.perf_counter() - t0 < timeout:
+        time.sleep(0.5)
+    return time.perf_counter() - t0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
 
-    rows, base_rate, one_worker = [], None, None
-    for label, changes, workers in ARMS:
+    rows, base_rate, one_worker, reference = [], None, {}, None
+    work = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
+    cache = work / "cache"
+    compile_note = ""
+    for label, changes, workers, kind in ARMS:
         cfg = config(GRID, **changes)
+        graphs(kind, cache)
+        if kind == "cached" and not any(cache.rglob("*.so")):  # compile once, untimed
+            sweep.schedule_compiles(cfg)
+            compile_note = f"{wait_for_compiles(cache):.0f} s"
         walls, df = [], None
         for _ in range(args.repeats):
+            if kind == "first":
+                graphs(kind, cache)
             wall, df = timed_run(cfg, workers)
             walls.append(wall)
+            if kind == "first":
+                wait_for_compiles(cache)
         rate = cfg.n_points / median(walls)
         base_rate = base_rate or rate
         if workers == 1 and not changes:
-            one_worker = rate
-        scale = f"{rate / one_worker:.2f}x" if workers > 1 and one_worker else ""
-        rows.append([label, str(workers), str(cfg.n_points), f"{median(walls):.1f}",
+            one_worker[kind] = rate
+        scale = f"{rate / one_worker[kind]:.2f}x" if workers > 1 and kind in one_worker else ""
+        same = ""
+        if not changes:  # the default runner's rows against its first (virtual machine) row
+            reference = df if reference is None else reference
+            same = "yes" if comparable(df).equals(comparable(reference)) else "NO"
+        rows.append([label, GRAPHS[kind], str(workers), str(cfg.n_points), f"{median(walls):.1f}",
                      " / ".join(f"{w:.1f}" for w in walls), f"{rate:.1f}", f"{rate / workers:.1f}",
                      f"{rate / base_rate:.2f}x", scale, f"{int(df['success'].sum())}",
-                     f"{df.loc[df['success'], 'delta_v_km_s'].min():.4f}"])
+                     f"{df.loc[df['success'], 'delta_v_km_s'].min():.4f}", same])
         print(" | ".join(rows[-1]), flush=True)
 
     # the window check (Fig. 4.1 structure: best point vs the scenario at the same date and TOF)
+    graphs("vm", cache)  # a results check: no compile of its Fourier graph beside it
     cfg = config(WINDOW)
     wall, df = timed_run(cfg, 2)
     b = sweep.best(df).iloc[0]
@@ -121,19 +175,25 @@ def main(argv: list[str] | None = None) -> int:
         "2028-10-01 every 50 days x TOF 600-1300 days every 100 x N_rev 1-2; wall time of the whole call: "
         "Dask cluster start-up, graph builds, every point including the infeasible ones). `screen`: each start "
         "runs 60 IPOPT iterations and goes on only within 2 x a_max (`screen_iter`, `screen_ratio`; "
-        "docs/conventions.md, \"Screening at scale\").",
+        "docs/conventions.md, \"Screening at scale\"). `graphs`: the NLP evaluated by CasADi's MX virtual "
+        "machine (graph cache off), or its compiled library (`shaping.graph_cache`: the sweep compiles it in the "
+        f"background when none is cached; compiled once before the cached rows, in {compile_note}), or an empty cache "
+        "at the start of each run (the compile runs beside the sweep and the tasks switch when it is ready). "
+        "`same rows`: every stored column but the timings equals the first default-runner row's.",
         "",
-        markdown_table(["runner", "workers", "points", "median wall [s]", "runs [s]", "points/s", "points/s per worker",
-                        "vs one solve per point", "vs 1 worker", "feasible", "best dV [km/s]"], rows),
+        markdown_table(["runner", "graphs", "workers", "points", "median wall [s]", "runs [s]", "points/s",
+                        "points/s per worker", "vs one solve per point", "vs 1 worker", "feasible", "best dV [km/s]",
+                        "same rows"], rows),
         "",
         "The launch-window check (Taheri 2014 Fig. 4.1 structure): a sub-window of `configs/sweeps/earth-mars-window."
-        "toml` (its 50-day grid, N_rev 1-4, the scenario's Fourier shape) on 2 workers; its best point against the "
+        "toml` (its 50-day grid, N_rev 1-4, the scenario's Fourier shape) on 2 workers, on the virtual machine; its best point against the "
         "earth-mars-ffs scenario solved at the same date, TOF and N_rev by `shaping solve` settings, and the sweep's "
         "value at the scenario's own point (2028-02-22, 950 days; Table 4.2: 5.7294 km/s).",
         "",
         markdown_table(["grid", "wall [s]", "feasible", "best point of the window [km/s]",
                         "scenario at that point [km/s]", "diff", "sweep at 2028-02-22 / 950 d [km/s]"], window_rows),
     ])
+    shutil.rmtree(work, ignore_errors=True)
     if not args.no_write:
         update_section("sweep", body)
     print(body)

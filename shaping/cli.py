@@ -438,8 +438,12 @@ def _sweep(args: argparse.Namespace, sweep) -> int:
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers: expected a whole number >= 0, got {args.workers}")
     cfg = sweep.load_sweep(args.config)
+    if args.no_graph_cache:
+        from . import graph_cache
+
+        graph_cache.set_mode("off")
     out = sweep.run(cfg, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                    progress=not args.no_progress, plots=not args.no_plots)
+                    progress=not args.no_progress, plots=not args.no_plots, compile_graphs=not args.no_graph_cache)
     if args.refine:
         sweep.refine_best(out, cfg, args.refine)
     print(sweep.summary(out, top=args.top))
@@ -514,6 +518,8 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("--top", type=int, default=3, help="points per target in the summary (default 3)")
     pw.add_argument("--no-plots", action="store_true", help="write no PNGs")
     pw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    pw.add_argument("--no-graph-cache", action="store_true",
+                    help="neither compile the sweep's NLP graphs nor load compiled ones (shaping.graph_cache)")
     pw.set_defaults(func=cmd_sweep)
     pe = sub.add_parser("export", help="write a solve's result.json as CSV or CCSDS OEM (KVN / XML)")
     pe.add_argument("result", help="a result.json written by `shaping solve`")

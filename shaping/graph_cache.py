@@ -18,6 +18,14 @@ depend on the transfer (it enters as parameters), so this module keeps them as c
 - The compiled functions do the operations of CasADi's SX virtual machine in the same order, so
   a compiled solver takes the same IPOPT path, iteration for iteration, to the same digits (a
   test compares them on a small problem; ``benchmarks/end_to_end.py`` on Earth-Mars).
+- MX graphs (``SolverOptions(graph="mx")``, the sweeps' NLPs) are cached the same way. Their C
+  code is about 1 MB (the SX Earth-Mars NLP's is 17 MB), so it is written in the asking process
+  from the solver it built (0.14 s) and only the compile runs detached, at
+  :data:`MX_COMPILE_FLAGS`; the library evaluates the MX virtual machine's operations in the
+  same order (the same iterations and bits on the sweep benchmark's 160 points; a test on a small
+  problem). :func:`solver` says whether it loaded, so a long-lived process can switch to a
+  library that appeared after its build (:func:`shaping.nlp.refresh_compiled`, called by the
+  sweep's tasks).
 
 Where it lives: ``$SHAPING_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/lowthrust-shaping`` (by
 default ``~/.cache/lowthrust-shaping``), in a subfolder per CasADi version. ``shaping cache``
@@ -39,6 +47,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -51,10 +60,17 @@ MODES = ("off", "read", "on")
 #: faster per IPOPT iteration than the SX virtual machine; ``-O0`` compiles in 24 s but
 #: evaluates 35 % slower than the virtual machine (docs/conventions.md, "What a user waits for").
 COMPILE_FLAGS = ("-O1",)
+#: MX graphs' C (about 1 MB for the sweep's Earth-Mars Bezier NLP): ``-O2`` compiles in about 22 s
+#: and runs the sweep benchmark's grid 20-25 % faster than the MX virtual machine; ``-O1`` is no
+#: faster than the virtual machine there and ``-O3`` no faster than ``-O2`` (docs/conventions.md,
+#: "Screening at scale")
+MX_COMPILE_FLAGS = ("-O2",)
 #: a compile lock older than this is taken for the remains of a killed compile
 STALE_LOCK_S = 3600.0
 
 _mode = "read"
+#: held while the working folder is changed for CasADi's code generator
+_CWD = threading.Lock()
 #: what :func:`nlpsol` did in this process: solvers loaded compiled, built, compiles started
 counts = {"loaded": 0, "built": 0, "scheduled": 0}
 _CHILD = "import sys; from shaping.graph_cache import _main; sys.exit(_main(sys.argv[1:]))"
@@ -103,28 +119,43 @@ def compiler() -> str | None:
 
 def nlpsol(name: str, nlp: dict, options: dict) -> ca.Function:
     """``casadi.nlpsol(name, "ipopt", nlp, options)``, from the compiled cache when it can be."""
+    return solver(name, nlp, options)[0]
+
+
+def solver(name: str, nlp: dict, options: dict) -> tuple[ca.Function, Path | None, bool]:
+    """:func:`nlpsol`, with the library path the NLP is cached under (None in mode ``off``) and
+    whether the solver was loaded from it."""
     m = mode()
-    if m == "off" or not isinstance(nlp["x"], ca.SX):
+    if m == "off":
         counts["built"] += 1
-        return ca.nlpsol(name, "ipopt", nlp, options)
-    key = graph_key(nlp)
-    lib = cache_dir() / f"{name}-{key}.so"
-    if lib.exists():
-        try:
-            solver = ca.nlpsol(name, "ipopt", str(lib), options)
-            counts["loaded"] += 1
-            return solver
-        except RuntimeError:  # unreadable library (foreign, truncated): build as if it were not there
-            pass
-    solver = ca.nlpsol(name, "ipopt", nlp, options)
+        return ca.nlpsol(name, "ipopt", nlp, options), None, False
+    lib = cache_dir() / f"{name}-{graph_key(nlp)}.so"
+    loaded = load(name, lib, options)
+    if loaded is not None:
+        return loaded, lib, True
+    built = ca.nlpsol(name, "ipopt", nlp, options)
     counts["built"] += 1
-    if m == "on" and compiler() is not None and schedule(nlp, lib):
+    if m == "on" and compiler() is not None and schedule(nlp, lib, built):
         counts["scheduled"] += 1
-    return solver
+    return built, lib, False
 
 
-def schedule(nlp: dict, lib: Path) -> bool:
-    """Start the detached compile of ``nlp`` into ``lib`` unless one is under way."""
+def load(name: str, lib: Path, options: dict) -> ca.Function | None:
+    """The solver compiled into ``lib``, or None when it is not there or not readable (a foreign
+    or truncated file is left alone and the caller builds as if it were not there)."""
+    if not lib.exists():
+        return None
+    try:
+        loaded = ca.nlpsol(name, "ipopt", str(lib), options)
+    except RuntimeError:
+        return None
+    counts["loaded"] += 1
+    return loaded
+
+
+def schedule(nlp: dict, lib: Path, built: ca.Function | None = None) -> bool:
+    """Start the detached compile of ``nlp`` into ``lib`` unless one is under way. An MX graph's
+    C code is written here from ``built`` (its solver) and only compiled in the child."""
     lib.parent.mkdir(parents=True, exist_ok=True)
     lock = lib.with_suffix(".lock")
     try:
@@ -138,39 +169,66 @@ def schedule(nlp: dict, lib: Path) -> bool:
     except FileExistsError:
         return False
     os.close(fd)
-    spec = lib.with_suffix(".casadi")
-    _oracle(nlp).save(str(spec))
+    if isinstance(nlp["x"], ca.SX):
+        spec = lib.with_suffix(".casadi")
+        _oracle(nlp).save(str(spec))
+        job = ["compile", str(spec), str(lib)]
+    else:
+        try:
+            source = _write_c(built if built is not None else ca.nlpsol(lib.stem.split("-")[0], "ipopt", nlp), lib)
+        except Exception:  # noqa: BLE001 (no code, no compile: the caller keeps its built solver)
+            lock.unlink(missing_ok=True)
+            return False
+        job = ["compile-c", str(source), str(lib)]
     log = open(lib.with_suffix(".log"), "w")  # noqa: SIM115 (handed to the child)
-    subprocess.Popen([sys.executable, "-c", _CHILD, "compile", str(spec), str(lib)],
+    subprocess.Popen([sys.executable, "-c", _CHILD, *job],
                      stdin=subprocess.DEVNULL, stdout=log, stderr=log, start_new_session=True,
                      env={**os.environ, ENV_MODE: "off"})
     log.close()
     return True
 
 
+def _write_c(built: ca.Function, lib: Path) -> Path:
+    """Write the C code of a solver (its functions and dependencies) into a fresh work folder
+    beside ``lib``; returns the file."""
+    work = lib.parent / f".{lib.stem}-{os.getpid()}"
+    work.mkdir(parents=True)
+    with _CWD:  # CasADi writes into the working folder and wants a bare file name
+        cwd = os.getcwd()
+        os.chdir(work)
+        try:
+            built.generate_dependencies("nlp.c")
+        finally:
+            os.chdir(cwd)
+    return work / "nlp.c"
+
+
+def _compile_c(source: Path, lib: Path, flags: tuple[str, ...]) -> Path:
+    """Compile ``source`` into ``lib`` (renamed into place: a killed compile leaves no library)
+    and remove its work folder."""
+    try:
+        tmp = source.parent / "nlp.so"
+        subprocess.run([compiler() or "cc", "-fPIC", "-shared", *flags, str(source), "-o", str(tmp)], check=True)
+        os.replace(tmp, lib)
+    finally:
+        shutil.rmtree(source.parent, ignore_errors=True)
+    return lib
+
+
 def compile_graph(spec: Path, lib: Path, flags: tuple[str, ...] = COMPILE_FLAGS) -> Path:
-    """Rebuild the solver of a saved oracle, generate its C code and compile it to ``lib``."""
+    """Rebuild the solver of a saved SX oracle, generate its C code and compile it to ``lib``."""
     oracle = ca.Function.load(str(spec))
     x = ca.SX.sym("x", oracle.size1_in(0))
     p = ca.SX.sym("p", oracle.size1_in(1))
     f, g = oracle(x, p)
     solver = ca.nlpsol(lib.stem.split("-")[0], "ipopt", {"x": x, "p": p, "f": f, "g": g})
-    work = lib.parent / f".{lib.stem}-{os.getpid()}"
-    work.mkdir(parents=True)
-    try:
-        cwd = os.getcwd()
-        os.chdir(work)
-        try:
-            solver.generate_dependencies("nlp.c")
-        finally:
-            os.chdir(cwd)
-        tmp = work / "nlp.so"
-        subprocess.run([compiler() or "cc", "-fPIC", "-shared", *flags, str(work / "nlp.c"), "-o", str(tmp)],
-                       check=True)
-        os.replace(tmp, lib)
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
-    return lib
+    return _compile_c(_write_c(solver, lib), lib, flags)
+
+
+def compile_mx(built: ca.Function, lib: Path, flags: tuple[str, ...] = MX_COMPILE_FLAGS) -> Path:
+    """Compile the solver ``built`` over an MX graph into ``lib`` in this process (what the
+    detached child of :func:`schedule` does from the code written beside the library)."""
+    return _compile_c(_write_c(built, lib), lib, flags)
 
 
 def entries() -> list[Path]:
@@ -198,5 +256,14 @@ def _main(argv: list[str]) -> int:
         finally:
             lib.with_suffix(".lock").unlink(missing_ok=True)
             spec.unlink(missing_ok=True)
-    print("usage: python -m shaping.graph_cache compile SPEC LIB", file=sys.stderr)
+    if len(argv) == 3 and argv[0] == "compile-c":
+        source, lib = Path(argv[1]), Path(argv[2])
+        try:
+            t0 = time.perf_counter()
+            _compile_c(source, lib, MX_COMPILE_FLAGS)
+            print(f"compiled {lib} in {time.perf_counter() - t0:.1f} s")
+            return 0
+        finally:
+            lib.with_suffix(".lock").unlink(missing_ok=True)
+    print("usage: python -m shaping.graph_cache compile SPEC LIB | compile-c SOURCE LIB", file=sys.stderr)
     return 2

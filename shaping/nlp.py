@@ -679,6 +679,15 @@ class ShapingProblem:
 
 
 _GRAPHS: dict = {}
+
+
+def refresh_compiled() -> int:
+    """Load the compiled libraries that have appeared for this process's graphs since they were
+    built (a sweep compiles its graphs in the background while its tasks run); returns how many
+    graphs switched."""
+    return sum(g.refresh() for g in _GRAPHS.values())
+
+
 _NO_LIMIT = "the thrust-acceleration limit cannot be met"
 _LIMIT_MET = "thrust limit met at the nodes"
 _CUBIC = build_shape("bezier", (3, 3, 3), 3)
@@ -742,7 +751,19 @@ class _Graph:
         objective = ca.sumsqr(res) if least_squares else ex["T"] * ca.dot(ca.DM(weights), s)
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": objective, "g": ca.vertcat(*g)}
         self.nlp = nlp
-        self.solver = graph_cache.nlpsol("shaping", nlp, ipopt_options(options.tol, options.max_iter, options.ipopt))
+        self._solver_options = ipopt_options(options.tol, options.max_iter, options.ipopt)
+        self.solver, self.library, self.compiled = graph_cache.solver("shaping", nlp, self._solver_options)
+
+    def refresh(self) -> bool:
+        """Switch to the compiled library of this graph if one has appeared since the build
+        (the same operations in the same order: results do not change); True if it did."""
+        if self.compiled or self.library is None:
+            return False
+        loaded = graph_cache.load("shaping", self.library, self._solver_options)
+        if loaded is None:
+            return False
+        self.solver, self.compiled = loaded, True
+        return True
 
     def constraint_bounds(self, limited: bool, r_floor: float = R_MIN) -> tuple[np.ndarray, np.ndarray]:
         n = sum(self.sizes)

@@ -431,11 +431,17 @@ def solve_point(transfer, shape, options, starts, screen_iter: int = 60, screen_
     return best, label, iters
 
 
+def _transfer(cfg: SweepConfig, col: Column, tof: tuple[float, float]):
+    return replace(cfg.scenario.transfer, arrival=cfg.targets[col.target], departure_jd=col.departure_jd,
+                   tof_days=tof, n_rev=col.n_rev, max_accel=col.limit)
+
+
 def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
     """Solve the points of one task (runs on a worker): the rows to store."""
-    from .nlp import build_shape
+    from .nlp import build_shape, refresh_compiled
     from .revolutions import search
 
+    refresh_compiled()  # a graph compiled since this worker built it (same results, faster)
     rows = []
     models: dict[str, tuple] = {}  # per method: the shape model and options, built once per task
     for col in task:
@@ -448,8 +454,7 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
         prev = None
         for i, tof in enumerate(cfg.tofs_days):
             t0 = time.perf_counter()
-            tr = replace(cfg.scenario.transfer, arrival=target, departure_jd=col.departure_jd, tof_days=tof,
-                         n_rev=col.n_rev, max_accel=col.limit)
+            tr = _transfer(cfg, col, tof)
             if col.n_rev == "auto":
                 res, start = search(tr, shape, opts), "revolution search"
                 iters = res["search_iterations"]
@@ -618,7 +623,8 @@ def default_out(cfg: SweepConfig) -> Path:
 
 
 def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=None, workers: int | None = None,
-        scheduler: str | None = None, resume: bool = False, progress: bool = True, plots: bool = True) -> Path:
+        scheduler: str | None = None, resume: bool = False, progress: bool = True, plots: bool = True,
+        compile_graphs: bool = True) -> Path:
     """Run a sweep into ``out`` (default ``out/sweeps/NAME``) and return that folder.
 
     Parameters
@@ -635,6 +641,10 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     resume
         Continue a sweep stored in ``out`` (its finished tasks are skipped); without it an
         existing sweep in ``out`` is an error, never overwritten.
+    compile_graphs
+        Compile the sweep's NLP graphs in the background when no compiled library is cached
+        (:func:`schedule_compiles`); tasks switch to the library when it appears. The results do
+        not depend on it. ``$SHAPING_GRAPH_CACHE`` (``off``, ``read``) overrides it.
     """
     if not isinstance(cfg, SweepConfig):
         cfg = load_sweep(cfg)
@@ -645,6 +655,11 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     all_tasks = tasks(cfg)
     store = _Store(out, cfg.name, cfg.fingerprint(), cfg.n_points, len(all_tasks), resume, cfg.source)
     done_before = sum(len(all_tasks[k]) for k in store.done) * len(cfg.tofs_days)
+    if compile_graphs and len(store.done) < len(all_tasks):
+        started = schedule_compiles(cfg)
+        if started and progress:
+            print(f"sweep: compiling {started} NLP graph(s) in the background (about 20 s of one core each); "
+                  "tasks load them when they are ready, later sweeps from the start (shaping cache)", file=sys.stderr)
     try:
         _execute(solve_task, cfg, all_tasks, store, cfg.n_points, done_before, progress, client, workers, scheduler,
                  cfg.fingerprint())
@@ -659,6 +674,37 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
             print(f"sweep: the plots failed ({type(exc).__name__}: {exc}); the results are stored in {out}",
                   file=sys.stderr)
     return out
+
+
+def schedule_compiles(cfg: SweepConfig) -> int:
+    """Build the sweep's NLP graphs here and start the background compile of each that has no
+    compiled library yet (:mod:`shaping.graph_cache`; MX graphs, about 20 s of one core each);
+    returns how many compiles were started. Nothing is compiled when ``$SHAPING_GRAPH_CACHE`` is
+    ``off`` or ``read``, or without a C compiler. The compiled library does the virtual machine's
+    operations in the same order, so a task gives the same rows with or without it."""
+    from . import graph_cache
+    from .nlp import ShapingProblem, build_shape
+
+    env = os.environ.get(graph_cache.ENV_MODE, "").strip().lower()
+    if (env and env != "on") or graph_cache.mode() == "off" or graph_cache.compiler() is None:
+        return 0
+    before = graph_cache.counts["scheduled"]
+    default = graph_cache._mode
+    graph_cache.set_mode("on")
+    try:
+        seen = set()
+        for col in columns(cfg):
+            if (col.method, col.target) in seen:
+                continue
+            seen.add((col.method, col.target))
+            sc = cfg.scenario.shape_config(col.method)
+            tr = _transfer(cfg, col, cfg.tofs_days[0])
+            if col.n_rev == "auto":
+                tr = replace(tr, n_rev=0)
+            ShapingProblem(tr, build_shape(col.method, sc.orders, sc.nodes), _options(cfg, col.method, cfg.max_iter))
+    finally:
+        graph_cache.set_mode(default)
+    return graph_cache.counts["scheduled"] - before
 
 
 def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, client, workers, scheduler,
@@ -684,6 +730,20 @@ def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, cli
     _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key)
 
 
+def _solver_friendly_spawn():
+    """Dask's configuration for the local cluster's worker processes, less the
+    ``MALLOC_TRIM_THRESHOLD_ = 65536`` its nannies set before a worker starts by default: with
+    it, glibc hands freed memory back to the system at every 64 KiB, and IPOPT's and CasADi's
+    many small allocations made the sweep benchmark's grid take 17.5 s in a worker against
+    13.3-13.7 s without it (and 14-15 s in a plain process; docs/conventions.md, "Screening at
+    scale"). The rest of the setting (single-threaded BLAS) is kept."""
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return dask.config.set({"distributed.nanny.pre-spawn-environ": env})
+
+
 def _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key: str) -> None:
     """Run ``fn(payload, task)`` for the tasks ``todo`` on Dask and store each task's rows as it
     completes."""
@@ -696,8 +756,14 @@ def _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, sc
             client = Client(scheduler)
         else:
             n = workers or os.cpu_count() or 1
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   env={"OMP_NUM_THREADS": "1"})
+            from . import graph_cache
+
+            # the workers read compiled graphs (never compile them: the client started what is needed)
+            # unless this process reads none
+            cache = "off" if graph_cache.mode() == "off" else "read"
+            with _solver_friendly_spawn():
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                       env={"OMP_NUM_THREADS": "1", graph_cache.ENV_MODE: cache})
             client = Client(cluster)
         print(f"dask: {len(client.scheduler_info()['workers'])} workers, dashboard {client.dashboard_link}",
               file=sys.stderr)

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, get_body, graph_cache
@@ -108,3 +110,31 @@ def test_cache_command_lists_and_clears(cache, capsys):
     assert main(["cache", "--clear"]) == 0
     assert "removed 1 files" in capsys.readouterr().out
     assert not d.exists()
+
+
+def _mx_problem() -> ShapingProblem:
+    tr = _problem().transfer
+    return ShapingProblem(tr, build_shape("bezier", (5, 5, 4), 12), SolverOptions(n_app=40, graph="mx"))
+
+
+def test_compiled_mx_graph_takes_the_same_ipopt_path_and_is_picked_up_later(cache):
+    p = _mx_problem()
+    assert not p.graph.compiled and p.graph.library is not None
+    r_vm = p.solve()
+    assert nlp_module.refresh_compiled() == 0  # nothing compiled yet
+    graph_cache.compile_mx(p.graph.solver, p.graph.library, flags=("-O0",))
+    assert nlp_module.refresh_compiled() == 1 and p.graph.compiled  # the same graph object switches
+    r_lib = _mx_problem().solve()
+    assert r_lib.nit == r_vm.nit and r_lib.success
+    assert r_lib.delta_v == r_vm.delta_v and np.array_equal(r_lib.x, r_vm.x)  # bit for bit
+    assert not any(graph_cache.cache_dir().glob(".*"))  # the work folder is gone
+
+
+def test_an_mx_compile_writes_its_code_here_and_compiles_detached(cache, monkeypatch):
+    p = _mx_problem()
+    started = []
+    monkeypatch.setattr(graph_cache.subprocess, "Popen", lambda *a, **k: started.append(a[0]))
+    assert graph_cache.schedule(p.graph.nlp, p.graph.library, p.graph.solver)
+    (cmd,) = started
+    assert cmd[-3] == "compile-c" and Path(cmd[-2]).read_text().startswith("/* This file was automatically generated")
+    assert cmd[-1] == str(p.graph.library) and p.graph.library.with_suffix(".lock").exists()

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shaping import sweep
+from shaping import graph_cache, sweep
+from shaping import nlp as nlp_module
 from shaping.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -296,3 +297,41 @@ def test_plots_with_one_feasible_point(tmp_path):
     store.write(0, rows)
     files = sweep.plot(tmp_path / "one")
     assert {f.name for f in files} == {"contour.png", "porkchop.png"}
+
+
+# ---------------------------------------------------------------------------- compiled graphs
+needs_cc = pytest.mark.skipif(graph_cache.compiler() is None, reason="no C compiler")
+
+
+@needs_cc
+def test_tasks_switch_to_a_compiled_graph_with_the_same_rows(reference_run, tmp_path, monkeypatch):
+    cfg, _, df = reference_run
+    monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "cache"))
+    monkeypatch.setenv(graph_cache.ENV_MODE, "read")
+    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    sc = cfg.scenario.shape_config("bezier")
+    col = sweep.columns(cfg)[0]
+    p = nlp_module.ShapingProblem(sweep._transfer(cfg, col, cfg.tofs_days[0]),
+                                  nlp_module.build_shape("bezier", sc.orders, sc.nodes),
+                                  sweep._options(cfg, "bezier", cfg.max_iter))
+    assert not p.graph.compiled
+    # what the background compile does, here and at -O0 (seconds); the next task picks it up
+    graph_cache.compile_mx(p.graph.solver, p.graph.library, flags=("-O0",))
+    out = sweep.run(cfg, tmp_path / "compiled", workers=0, progress=False, plots=False)
+    assert p.graph.compiled and all(g.compiled for g in nlp_module._GRAPHS.values())
+    assert comparable(sweep.load(out)).equals(comparable(df))
+
+
+@needs_cc
+def test_the_sweep_schedules_one_compile_per_graph(tmp_path, monkeypatch):
+    cfg = sweep.load_sweep(write(tmp_path, SMALL))
+    monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "cache"))
+    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    asked = []
+    monkeypatch.setattr(graph_cache, "schedule", lambda nlp, lib, built=None: asked.append(lib) or True)
+    monkeypatch.setenv(graph_cache.ENV_MODE, "off")  # the tests' mode, and --no-graph-cache: nothing compiled
+    assert sweep.schedule_compiles(cfg) == 0 and not asked
+    monkeypatch.delenv(graph_cache.ENV_MODE)
+    graph_cache.set_mode("read")
+    assert sweep.schedule_compiles(cfg) == 1 and len(asked) == 1
+    assert graph_cache.mode() == "read"  # the process's own mode is left as it was
