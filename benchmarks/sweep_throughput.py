@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import markdown_table, median, update_section  # noqa: E402
 
-from shaping import graph_cache, load_scenario, sweep  # noqa: E402
+from shaping import graph_cache, load_scenario, nlp, sweep  # noqa: E402
 
 TIMING = ["solve_time_s", "wall_time_s"]
 
@@ -69,6 +69,7 @@ ARMS = [
     ("batched, continuation, screen", {}, 2, "vm"),
     ("default: batched, continuation, screen, compiled graph cached", {}, 1, "cached"),
     ("default: batched, continuation, screen, compiled graph cached", {}, 2, "cached"),
+    ("the same in this process (`workers=0`: no Dask)", {}, 0, "cached"),
     ("default on an empty cache (compiled in the background meanwhile)", {}, 2, "first"),
 ]
 GRAPHS = {"vm": "MX virtual machine", "cached": "compiled, cached", "first": "compiled during the run"}
@@ -88,15 +89,17 @@ def timed_run(cfg: sweep.SweepConfig, workers: int) -> tuple[float, object]:
         return wall, sweep.load(out)
 
 
-def graphs(kind: str, cache: Path) -> None:
-    """Set this process's graph cache for an arm (the workers inherit it)."""
+def graphs(kind: str, work: Path) -> None:
+    """Set this process's graph cache for an arm (the workers inherit it): the cached arms share
+    ``work/cached``, each run of the "first" arm starts on an empty ``work/first``."""
     os.environ.pop(graph_cache.ENV_MODE, None)
     if kind == "vm":
         os.environ[graph_cache.ENV_MODE] = "off"
         return
     if kind == "first":
-        shutil.rmtree(cache, ignore_errors=True)
-    os.environ[graph_cache.ENV_DIR] = str(cache)
+        shutil.rmtree(work / "first", ignore_errors=True)
+        nlp._GRAPHS.clear()  # and this process's graphs, as in a new process
+    os.environ[graph_cache.ENV_DIR] = str(work / kind)
 
 
 def wait_for_compiles(cache: Path, timeout: float = 600.0) -> float:
@@ -113,25 +116,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
 
-    rows, base_rate, one_worker, reference = [], None, {}, None
     work = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
-    cache = work / "cache"
-    compile_note = ""
-    for label, changes, workers, kind in ARMS:
-        cfg = config(GRID, **changes)
-        graphs(kind, cache)
-        if kind == "cached" and not any(cache.rglob("*.so")):  # compile once, untimed
-            sweep.schedule_compiles(cfg)
-            compile_note = f"{wait_for_compiles(cache):.0f} s"
-        walls, df = [], None
-        for _ in range(args.repeats):
+    graphs("cached", work)  # the cached arms' library, compiled once before the timed runs
+    sweep.schedule_compiles(config(GRID))
+    compile_note = f"{wait_for_compiles(work / 'cached'):.0f} s"
+    # the arms alternate within each repeat, so a drift of the machine's speed shows in every arm
+    walls: dict[int, list[float]] = {i: [] for i in range(len(ARMS))}
+    last: dict[int, object] = {}
+    for _ in range(args.repeats):
+        for i, (_label, changes, workers, kind) in enumerate(ARMS):
+            graphs(kind, work)
+            wall, last[i] = timed_run(config(GRID, **changes), workers)
+            walls[i].append(wall)
             if kind == "first":
-                graphs(kind, cache)
-            wall, df = timed_run(cfg, workers)
-            walls.append(wall)
-            if kind == "first":
-                wait_for_compiles(cache)
-        rate = cfg.n_points / median(walls)
+                wait_for_compiles(work / "first")
+    rows, base_rate, one_worker, reference = [], None, {}, None
+    for i, (label, changes, workers, kind) in enumerate(ARMS):
+        df, n_points = last[i], config(GRID).n_points
+        rate = n_points / median(walls[i])
         base_rate = base_rate or rate
         if workers == 1 and not changes:
             one_worker[kind] = rate
@@ -140,14 +142,14 @@ def main(argv: list[str] | None = None) -> int:
         if not changes:  # the default runner's rows against its first (virtual machine) row
             reference = df if reference is None else reference
             same = "yes" if comparable(df).equals(comparable(reference)) else "NO"
-        rows.append([label, GRAPHS[kind], str(workers), str(cfg.n_points), f"{median(walls):.1f}",
-                     " / ".join(f"{w:.1f}" for w in walls), f"{rate:.1f}", f"{rate / workers:.1f}",
+        rows.append([label, GRAPHS[kind], str(workers), str(n_points), f"{median(walls[i]):.1f}",
+                     " / ".join(f"{w:.1f}" for w in walls[i]), f"{rate:.1f}", f"{rate / max(workers, 1):.1f}",
                      f"{rate / base_rate:.2f}x", scale, f"{int(df['success'].sum())}",
                      f"{df.loc[df['success'], 'delta_v_km_s'].min():.4f}", same])
         print(" | ".join(rows[-1]), flush=True)
 
     # the window check (Fig. 4.1 structure: best point vs the scenario at the same date and TOF)
-    graphs("vm", cache)  # a results check: no compile of its Fourier graph beside it
+    graphs("vm", work)  # a results check: no compile of its Fourier graph beside it
     cfg = config(WINDOW)
     wall, df = timed_run(cfg, 2)
     b = sweep.best(df).iloc[0]
@@ -173,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.repeats} runs of `shaping.sweep.run` on the same grid: an Earth-Mars window of the earth-mars-ffs "
         "scenario with its Bezier shape (12/12/8, 40 nodes, a_max 1.5e-4 m/s^2), departures 2027-06-01 to "
         "2028-10-01 every 50 days x TOF 600-1300 days every 100 x N_rev 1-2; wall time of the whole call: "
-        "Dask cluster start-up, graph builds, every point including the infeasible ones). `screen`: each start "
+        "Dask cluster start-up, graph builds, every point including the infeasible ones; the arms alternate within "
+        "each repeat). `screen`: each start "
         "runs 60 IPOPT iterations and goes on only within 2 x a_max (`screen_iter`, `screen_ratio`; "
         "docs/conventions.md, \"Screening at scale\"). `graphs`: the NLP evaluated by CasADi's MX virtual "
         "machine (graph cache off), or its compiled library (`shaping.graph_cache`: the sweep compiles it in the "
@@ -186,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
                         "same rows"], rows),
         "",
         "The launch-window check (Taheri 2014 Fig. 4.1 structure): a sub-window of `configs/sweeps/earth-mars-window."
-        "toml` (its 50-day grid, N_rev 1-4, the scenario's Fourier shape) on 2 workers, on the virtual machine; its best point against the "
+        "toml` (its 50-day grid, N_rev 1-4, the scenario's Fourier shape) on 2 workers, on the virtual machine; "
+        "its best point against the "
         "earth-mars-ffs scenario solved at the same date, TOF and N_rev by `shaping solve` settings, and the sweep's "
         "value at the scenario's own point (2028-02-22, 950 days; Table 4.2: 5.7294 km/s).",
         "",

@@ -47,6 +47,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -129,7 +130,7 @@ def solver(name: str, nlp: dict, options: dict) -> tuple[ca.Function, Path | Non
     if m == "off":
         counts["built"] += 1
         return ca.nlpsol(name, "ipopt", nlp, options), None, False
-    lib = cache_dir() / f"{name}-{graph_key(nlp)}.so"
+    lib = library(name, nlp)
     loaded = load(name, lib, options)
     if loaded is not None:
         return loaded, lib, True
@@ -138,6 +139,11 @@ def solver(name: str, nlp: dict, options: dict) -> tuple[ca.Function, Path | Non
     if m == "on" and compiler() is not None and schedule(nlp, lib, built):
         counts["scheduled"] += 1
     return built, lib, False
+
+
+def library(name: str, nlp: dict) -> Path:
+    """Where the compiled solver of ``nlp`` is kept: ``<cache_dir>/<name>-<key>.so``."""
+    return cache_dir() / f"{name}-{graph_key(nlp)}.so"
 
 
 def load(name: str, lib: Path, options: dict) -> ca.Function | None:
@@ -191,8 +197,8 @@ def schedule(nlp: dict, lib: Path, built: ca.Function | None = None) -> bool:
 def _write_c(built: ca.Function, lib: Path) -> Path:
     """Write the C code of a solver (its functions and dependencies) into a fresh work folder
     beside ``lib``; returns the file."""
-    work = lib.parent / f".{lib.stem}-{os.getpid()}"
-    work.mkdir(parents=True)
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{lib.stem}-", dir=lib.parent))
     with _CWD:  # CasADi writes into the working folder and wants a bare file name
         cwd = os.getcwd()
         os.chdir(work)

@@ -757,7 +757,7 @@ class _Graph:
     def refresh(self) -> bool:
         """Switch to the compiled library of this graph if one has appeared since the build
         (the same operations in the same order: results do not change); True if it did."""
-        if self.compiled or self.library is None:
+        if self.compiled or self.library is None or graph_cache.mode() == "off":
             return False
         loaded = graph_cache.load("shaping", self.library, self._solver_options)
         if loaded is None:

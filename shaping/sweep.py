@@ -677,34 +677,39 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
 
 
 def schedule_compiles(cfg: SweepConfig) -> int:
-    """Build the sweep's NLP graphs here and start the background compile of each that has no
-    compiled library yet (:mod:`shaping.graph_cache`; MX graphs, about 20 s of one core each);
-    returns how many compiles were started. Nothing is compiled when ``$SHAPING_GRAPH_CACHE`` is
-    ``off`` or ``read``, or without a C compiler. The compiled library does the virtual machine's
-    operations in the same order, so a task gives the same rows with or without it."""
+    """Build the sweep's NLP graphs here (or take this process's) and start the background
+    compile of each that has no compiled library yet (:mod:`shaping.graph_cache`; MX graphs,
+    about 20 s of one core each); returns how many compiles were started. Nothing is compiled
+    when ``$SHAPING_GRAPH_CACHE`` is ``off`` or ``read``, in mode ``off``, or without a C compiler.
+    The compiled library does the virtual machine's operations in the same order, so a task gives
+    the same rows with or without it."""
     from . import graph_cache
     from .nlp import ShapingProblem, build_shape
 
     env = os.environ.get(graph_cache.ENV_MODE, "").strip().lower()
     if (env and env != "on") or graph_cache.mode() == "off" or graph_cache.compiler() is None:
         return 0
-    before = graph_cache.counts["scheduled"]
-    default = graph_cache._mode
-    graph_cache.set_mode("on")
-    try:
-        seen = set()
-        for col in columns(cfg):
-            if (col.method, col.target) in seen:
-                continue
-            seen.add((col.method, col.target))
-            sc = cfg.scenario.shape_config(col.method)
-            tr = _transfer(cfg, col, cfg.tofs_days[0])
-            if col.n_rev == "auto":
-                tr = replace(tr, n_rev=0)
-            ShapingProblem(tr, build_shape(col.method, sc.orders, sc.nodes), _options(cfg, col.method, cfg.max_iter))
-    finally:
-        graph_cache.set_mode(default)
-    return graph_cache.counts["scheduled"] - before
+    started, seen, graphs = 0, set(), set()
+    for col in columns(cfg):
+        if (col.method, col.target) in seen:
+            continue
+        seen.add((col.method, col.target))
+        sc = cfg.scenario.shape_config(col.method)
+        tr = _transfer(cfg, col, cfg.tofs_days[0])
+        if col.n_rev == "auto":
+            tr = replace(tr, n_rev=0)
+        g = ShapingProblem(tr, build_shape(col.method, sc.orders, sc.nodes),
+                           _options(cfg, col.method, cfg.max_iter)).graph
+        if id(g) in graphs:
+            continue
+        graphs.add(id(g))
+        lib = graph_cache.library("shaping", g.nlp)  # in this process's cache folder, whatever g was built with
+        if not g.compiled:
+            g.library = lib  # the tasks' refresh_compiled looks there
+        # a solver loaded from a library cannot write C code: the compile then builds its own
+        if not lib.exists() and graph_cache.schedule(g.nlp, lib, None if g.compiled else g.solver):
+            started += 1
+    return started
 
 
 def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, client, workers, scheduler,

@@ -327,11 +327,20 @@ def test_the_sweep_schedules_one_compile_per_graph(tmp_path, monkeypatch):
     cfg = sweep.load_sweep(write(tmp_path, SMALL))
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "cache"))
     monkeypatch.setattr(nlp_module, "_GRAPHS", {})
-    asked = []
-    monkeypatch.setattr(graph_cache, "schedule", lambda nlp, lib, built=None: asked.append(lib) or True)
+    started, real = [], subprocess.Popen  # the detached compiles are recorded, not run (cc itself runs)
+    monkeypatch.setattr(graph_cache.subprocess, "Popen",
+                        lambda cmd, **k: started.append(cmd) if cmd[0] == sys.executable else real(cmd, **k))
     monkeypatch.setenv(graph_cache.ENV_MODE, "off")  # the tests' mode, and --no-graph-cache: nothing compiled
-    assert sweep.schedule_compiles(cfg) == 0 and not asked
+    assert sweep.schedule_compiles(cfg) == 0 and not started
     monkeypatch.delenv(graph_cache.ENV_MODE)
-    graph_cache.set_mode("read")
-    assert sweep.schedule_compiles(cfg) == 1 and len(asked) == 1
-    assert graph_cache.mode() == "read"  # the process's own mode is left as it was
+    assert sweep.schedule_compiles(cfg) == 1 and len(started) == 1
+    assert started[0][-3] == "compile-c"
+    lib = Path(started[0][-1])
+    graph = next(g for g in nlp_module._GRAPHS.values() if g.library == lib)
+    graph_cache.compile_mx(graph.solver, lib, flags=("-O0",))  # what the child does
+    lib.with_suffix(".lock").unlink()
+    assert sweep.schedule_compiles(cfg) == 0  # compiled: nothing more to start
+    assert nlp_module.refresh_compiled() >= 1 and graph.compiled
+    # another cache folder (a new machine's): the loaded solver writes no C, so the compile builds its own
+    monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "other"))
+    assert sweep.schedule_compiles(cfg) == 1 and Path(started[1][-2]).stat().st_size > 100_000
