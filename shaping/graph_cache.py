@@ -251,7 +251,23 @@ def clear() -> int:
     return n
 
 
+def _lowest_priority() -> None:
+    """Give this (compile) process only what the machine leaves idle, so a sweep's workers come
+    first: nice 19, and, where Linux groups a session's processes for scheduling (autogroup, and
+    this process leads its own session), the group's nice too; otherwise nice would only rank it
+    within its own session and the compile would take a whole core from the workers."""
+    try:
+        os.nice(19)
+    except (AttributeError, OSError):
+        pass
+    try:
+        Path("/proc/self/autogroup").write_text("19")
+    except OSError:
+        pass
+
+
 def _main(argv: list[str]) -> int:
+    _lowest_priority()
     if len(argv) == 3 and argv[0] == "compile":
         spec, lib = Path(argv[1]), Path(argv[2])
         try:
