@@ -14,7 +14,8 @@ depend on the transfer (it enters as parameters), so this module keeps them as c
   compile ...``) that rebuilds the solver from the serialised function,
   writes its C code (``generate_dependencies``), compiles it with the system C compiler at
   :data:`COMPILE_FLAGS` and moves the library into place atomically. The process that asked
-  waits for none of it; a later process loads the library.
+  waits for none of it; a later process loads the library. The compile runs at the lowest
+  priority (nice 19, its session's autogroup too), so it takes only idle cores.
 - The compiled functions do the operations of CasADi's SX virtual machine in the same order, so
   a compiled solver takes the same IPOPT path, iteration for iteration, to the same digits (a
   test compares them on a small problem; ``benchmarks/end_to_end.py`` on Earth-Mars).
