@@ -375,6 +375,8 @@ def _refine_table(p: dict) -> str:
     rows.append(("success", str(g["success"]) if g else "", f"{p['success']} ({p['message']})"))
     rows.append(("delta-V [km/s]", fmt(g and g["delta_v_km_s"], ".4f"), fmt(p["delta_v_km_s"], ".4f")))
     rows.append(("TOF [days]", fmt(g and g["tof_days"], ".2f"), fmt(p["tof_days"], ".2f")))
+    # the revolutions flown: a refinement with the TOF free may fly another class than its start's
+    rows.append(("N_rev (flown)", fmt(g and g.get("n_rev"), "d"), fmt(p.get("n_rev"), "d")))
     rows.append(("final mass [kg]", "", fmt(p["final_mass_kg"], ".2f")))
     rows.append(("iterations", str(g["iterations"]) if g else "", str(p["iterations"])))
     rows.append(("solve time [s]", fmt(g and g["solve_time_s"], ".3f"), fmt(p["solve_time_s"], ".3f")))
@@ -387,8 +389,8 @@ def _refine_table(p: dict) -> str:
                                                      if k + "_km" in ends)))
     rows.append(("route", "", p.get("route", "")))
     rows.append(("mesh", "", f"{p['segments']} segments x {p['nodes']} LG points"))
-    if p.get("refine_candidates"):
-        rows.append(("classes refined", "", ", ".join(
+    if p.get("refine_candidates"):  # each class on the mesh it was judged on (the best is then adapted)
+        rows.append(("classes refined (start)", "", ", ".join(
             f"{c['n_rev']}: {fmt(c['delta_v_km_s'], '.4f')} km/s" for c in p["refine_candidates"])))
     if "reference" in p:
         ref = p["reference"]

@@ -94,3 +94,21 @@ def test_solve_geocentric_planar_scenario_with_plots(tmp_path, capsys):
     assert main(["solve", "leo-geo-raising", "--json", "--no-plots", "--out", str(tmp_path / "r")]) == 0
     raising = json.loads(capsys.readouterr().out)
     assert raising["theta_f_rad"] > 14 * 3.14159  # seven whole turns, the final angle free
+
+
+def test_refine_table_names_the_revolutions_flown():
+    from shaping.cli import _refine_table
+
+    # a time-free refinement that started in class 1 and flies 2 revolutions (seen on a user's
+    # Earth-Vesta transfer): the table says both, and that the class values are the starts'
+    ver = {"position_error_km": 3.0, "velocity_error_m_s": 6e-5}
+    guess = {"method": "bezier", "success": True, "delta_v_km_s": 11.11, "tof_days": 1272.6, "iterations": 60,
+             "solve_time_s": 0.2, "verify": ver, "n_rev": 1}
+    payload = {"guess": guess, "problem": "min-dv", "success": True, "message": "converged", "delta_v_km_s": 10.67,
+               "tof_days": 1480.1, "final_mass_kg": None, "iterations": 49, "solve_time_s": 0.3, "verify": ver,
+               "route": "shape", "segments": 14, "nodes": 10, "n_rev": 2,
+               "refine_candidates": [{"n_rev": 1, "delta_v_km_s": 10.81}, {"n_rev": 2, "delta_v_km_s": 12.07}]}
+    lines = _refine_table(payload).splitlines()
+    (flown,) = [ln for ln in lines if ln.startswith("N_rev (flown)")]
+    assert flown.split()[-2:] == ["1", "2"]
+    assert any(ln.startswith("classes refined (start)") and "1: 10.8100 km/s" in ln for ln in lines)
