@@ -658,8 +658,9 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     if compile_graphs and len(store.done) < len(all_tasks):
         started = schedule_compiles(cfg)
         if started and progress:
-            print(f"sweep: compiling {started} NLP graph(s) in the background (about 20 s of one core each); "
-                  "tasks load them when they are ready, later sweeps from the start (shaping cache)", file=sys.stderr)
+            print(f"sweep: compiling {started} NLP graph(s) in the background at low priority (about 20 s of an "
+                  "idle core each); tasks load them when they are ready, later sweeps from the start (shaping cache)",
+                  file=sys.stderr)
     try:
         _execute(solve_task, cfg, all_tasks, store, cfg.n_points, done_before, progress, client, workers, scheduler,
                  cfg.fingerprint())
