@@ -40,6 +40,7 @@ Public API: :func:`load_sweep`, :func:`run`, :func:`load`, :func:`best`, :func:`
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import json
 import math
@@ -431,6 +432,15 @@ def solve_point(transfer, shape, options, starts, screen_iter: int = 60, screen_
     return best, label, iters
 
 
+@functools.lru_cache(maxsize=32)
+def _shape(method: str, orders: tuple[int, ...], nodes: int):
+    """The shape model of a method, orders and node count, built once per process (its basis
+    matrices at the nodes and at the dense check's grid are then computed once, not per task)."""
+    from .nlp import build_shape
+
+    return build_shape(method, orders, nodes)
+
+
 def _transfer(cfg: SweepConfig, col: Column, tof: tuple[float, float]):
     return replace(cfg.scenario.transfer, arrival=cfg.targets[col.target], departure_jd=col.departure_jd,
                    tof_days=tof, n_rev=col.n_rev, max_accel=col.limit)
@@ -438,7 +448,7 @@ def _transfer(cfg: SweepConfig, col: Column, tof: tuple[float, float]):
 
 def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
     """Solve the points of one task (runs on a worker): the rows to store."""
-    from .nlp import build_shape, refresh_compiled
+    from .nlp import refresh_compiled
     from .revolutions import search
 
     refresh_compiled()  # a graph compiled since this worker built it (same results, faster)
@@ -447,7 +457,7 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
     for col in task:
         if col.method not in models:
             sc = cfg.scenario.shape_config(col.method)
-            models[col.method] = (build_shape(col.method, sc.orders, sc.nodes),
+            models[col.method] = (_shape(col.method, tuple(sc.orders), sc.nodes),
                                   _options(cfg, col.method, cfg.max_iter))
         shape, opts = models[col.method]
         target = cfg.targets[col.target]
@@ -685,7 +695,7 @@ def schedule_compiles(cfg: SweepConfig) -> int:
     The compiled library does the virtual machine's operations in the same order, so a task gives
     the same rows with or without it."""
     from . import graph_cache
-    from .nlp import ShapingProblem, build_shape
+    from .nlp import ShapingProblem
 
     env = os.environ.get(graph_cache.ENV_MODE, "").strip().lower()
     if (env and env != "on") or graph_cache.mode() == "off" or graph_cache.compiler() is None:
@@ -699,7 +709,7 @@ def schedule_compiles(cfg: SweepConfig) -> int:
         tr = _transfer(cfg, col, cfg.tofs_days[0])
         if col.n_rev == "auto":
             tr = replace(tr, n_rev=0)
-        g = ShapingProblem(tr, build_shape(col.method, sc.orders, sc.nodes),
+        g = ShapingProblem(tr, _shape(col.method, tuple(sc.orders), sc.nodes),
                            _options(cfg, col.method, cfg.max_iter)).graph
         if id(g) in graphs:
             continue
@@ -819,9 +829,9 @@ class TransferBatch:
 
 
 def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
-    from .nlp import ShapingProblem, build_shape
+    from .nlp import ShapingProblem
 
-    shape = build_shape(batch.method, batch.orders, batch.nodes)
+    shape = _shape(batch.method, tuple(batch.orders), batch.nodes)
     rows = []
     for i in ids:
         tr = batch.transfers[i]
