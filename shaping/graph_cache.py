@@ -76,6 +76,7 @@ _CWD = threading.Lock()
 #: what :func:`nlpsol` did in this process: solvers loaded compiled, built, compiles started
 counts = {"loaded": 0, "built": 0, "scheduled": 0}
 _CHILD = "import sys; from shaping.graph_cache import _main; sys.exit(_main(sys.argv[1:]))"
+_ENV_PRIORITY = "SHAPING_COMPILE_PRIORITY"  # set by schedule for its child: "low" or "normal"
 
 
 def set_mode(mode: str) -> None:
@@ -160,9 +161,11 @@ def load(name: str, lib: Path, options: dict) -> ca.Function | None:
     return loaded
 
 
-def schedule(nlp: dict, lib: Path, built: ca.Function | None = None) -> bool:
+def schedule(nlp: dict, lib: Path, built: ca.Function | None = None, low_priority: bool = True) -> bool:
     """Start the detached compile of ``nlp`` into ``lib`` unless one is under way. An MX graph's
-    C code is written here from ``built`` (its solver) and only compiled in the child."""
+    C code is written here from ``built`` (its solver) and only compiled in the child, which runs
+    at the lowest priority unless ``low_priority`` is False (a long sweep that gains from the
+    library within its own run)."""
     lib.parent.mkdir(parents=True, exist_ok=True)
     lock = lib.with_suffix(".lock")
     try:
@@ -190,7 +193,7 @@ def schedule(nlp: dict, lib: Path, built: ca.Function | None = None) -> bool:
     log = open(lib.with_suffix(".log"), "w")  # noqa: SIM115 (handed to the child)
     subprocess.Popen([sys.executable, "-c", _CHILD, *job],
                      stdin=subprocess.DEVNULL, stdout=log, stderr=log, start_new_session=True,
-                     env={**os.environ, ENV_MODE: "off"})
+                     env={**os.environ, ENV_MODE: "off", _ENV_PRIORITY: "low" if low_priority else "normal"})
     log.close()
     return True
 
@@ -268,7 +271,8 @@ def _lowest_priority() -> None:
 
 
 def _main(argv: list[str]) -> int:
-    _lowest_priority()
+    if os.environ.get(_ENV_PRIORITY, "low") == "low":
+        _lowest_priority()
     if len(argv) == 3 and argv[0] == "compile":
         spec, lib = Path(argv[1]), Path(argv[2])
         try:

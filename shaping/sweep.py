@@ -668,8 +668,9 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     if compile_graphs and len(store.done) < len(all_tasks):
         started = schedule_compiles(cfg)
         if started and progress:
-            print(f"sweep: compiling {started} NLP graph(s) in the background at low priority (about 20 s of an "
-                  "idle core each); tasks load them when they are ready, later sweeps from the start (shaping cache)",
+            how = "low priority" if cfg.n_points < LONG_SWEEP else "normal priority (a long sweep)"
+            print(f"sweep: compiling {started} NLP graph(s) in the background at {how}, about 20 s of a core "
+                  "each; tasks load them when they are ready, later sweeps from the start (shaping cache)",
                   file=sys.stderr)
     try:
         _execute(solve_task, cfg, all_tasks, store, cfg.n_points, done_before, progress, client, workers, scheduler,
@@ -685,6 +686,14 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
             print(f"sweep: the plots failed ({type(exc).__name__}: {exc}); the results are stored in {out}",
                   file=sys.stderr)
     return out
+
+
+#: from this many points a sweep compiles its graphs at normal priority: the compile (about 22 s of
+#: a core) then finishes early in the run and the rest runs about 20 % faster; at the lowest
+#: priority a sweep that keeps every core busy would starve it until its end. Smaller sweeps
+#: compile at the lowest priority (at normal priority the 160-point benchmark grid took 25.8 s
+#: on two workers against 11.8 s without the compile; docs/conventions.md, "Screening at scale").
+LONG_SWEEP = 2000
 
 
 def schedule_compiles(cfg: SweepConfig) -> int:
@@ -718,7 +727,8 @@ def schedule_compiles(cfg: SweepConfig) -> int:
         if not g.compiled:
             g.library = lib  # the tasks' refresh_compiled looks there
         # a solver loaded from a library cannot write C code: the compile then builds its own
-        if not lib.exists() and graph_cache.schedule(g.nlp, lib, None if g.compiled else g.solver):
+        if not lib.exists() and graph_cache.schedule(g.nlp, lib, None if g.compiled else g.solver,
+                                                     low_priority=cfg.n_points < LONG_SWEEP):
             started += 1
     return started
 

@@ -327,14 +327,21 @@ def test_the_sweep_schedules_one_compile_per_graph(tmp_path, monkeypatch):
     cfg = sweep.load_sweep(write(tmp_path, SMALL))
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "cache"))
     monkeypatch.setattr(nlp_module, "_GRAPHS", {})
-    started, real = [], subprocess.Popen  # the detached compiles are recorded, not run (cc itself runs)
-    monkeypatch.setattr(graph_cache.subprocess, "Popen",
-                        lambda cmd, **k: started.append(cmd) if cmd[0] == sys.executable else real(cmd, **k))
+    started, started_env, real = [], [], subprocess.Popen  # the detached compiles are recorded, not run
+
+    def popen(cmd, **k):
+        if cmd[0] != sys.executable:
+            return real(cmd, **k)  # cc itself runs
+        started.append(cmd)
+        started_env.append(k["env"])
+
+    monkeypatch.setattr(graph_cache.subprocess, "Popen", popen)
     monkeypatch.setenv(graph_cache.ENV_MODE, "off")  # the tests' mode, and --no-graph-cache: nothing compiled
     assert sweep.schedule_compiles(cfg) == 0 and not started
     monkeypatch.delenv(graph_cache.ENV_MODE)
     assert sweep.schedule_compiles(cfg) == 1 and len(started) == 1
     assert started[0][-3] == "compile-c"
+    assert started_env[0][graph_cache._ENV_PRIORITY] == "low"  # a small sweep: only idle cores
     lib = Path(started[0][-1])
     graph = next(g for g in nlp_module._GRAPHS.values() if g.library == lib)
     graph_cache.compile_mx(graph.solver, lib, flags=("-O0",))  # what the child does
@@ -344,3 +351,6 @@ def test_the_sweep_schedules_one_compile_per_graph(tmp_path, monkeypatch):
     # another cache folder (a new machine's): the loaded solver writes no C, so the compile builds its own
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "other"))
     assert sweep.schedule_compiles(cfg) == 1 and Path(started[1][-2]).stat().st_size > 100_000
+    monkeypatch.setattr(sweep, "LONG_SWEEP", cfg.n_points)  # a long sweep compiles at normal priority
+    monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "third"))
+    assert sweep.schedule_compiles(cfg) == 1 and started_env[2][graph_cache._ENV_PRIORITY] == "normal"
