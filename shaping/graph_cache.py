@@ -125,27 +125,29 @@ def nlpsol(name: str, nlp: dict, options: dict) -> ca.Function:
     return solver(name, nlp, options)[0]
 
 
-def solver(name: str, nlp: dict, options: dict) -> tuple[ca.Function, Path | None, bool]:
-    """:func:`nlpsol`, with the library path the NLP is cached under (None in mode ``off``) and
-    whether the solver was loaded from it."""
+def solver(name: str, nlp: dict, options: dict) -> tuple[ca.Function, str | None, bool]:
+    """:func:`nlpsol`, with the NLP's :func:`graph_key` (None in mode ``off``, where it is not
+    computed) and whether the solver was loaded from its library."""
     m = mode()
     if m == "off":
         counts["built"] += 1
         return ca.nlpsol(name, "ipopt", nlp, options), None, False
-    lib = library(name, nlp)
+    key = graph_key(nlp)
+    lib = library(name, key)
     loaded = load(name, lib, options)
     if loaded is not None:
-        return loaded, lib, True
+        return loaded, key, True
     built = ca.nlpsol(name, "ipopt", nlp, options)
     counts["built"] += 1
     if m == "on" and compiler() is not None and schedule(nlp, lib, built):
         counts["scheduled"] += 1
-    return built, lib, False
+    return built, key, False
 
 
-def library(name: str, nlp: dict) -> Path:
-    """Where the compiled solver of ``nlp`` is kept: ``<cache_dir>/<name>-<key>.so``."""
-    return cache_dir() / f"{name}-{graph_key(nlp)}.so"
+def library(name: str, key: str) -> Path:
+    """Where the compiled solver of an NLP with :func:`graph_key` ``key`` is kept, in this
+    process's cache folder: ``<cache_dir>/<name>-<key>.so``."""
+    return cache_dir() / f"{name}-{key}.so"
 
 
 def load(name: str, lib: Path, options: dict) -> ca.Function | None:

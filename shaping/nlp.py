@@ -9,6 +9,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from functools import reduce
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -752,12 +753,20 @@ class _Graph:
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": objective, "g": ca.vertcat(*g)}
         self.nlp = nlp
         self._solver_options = ipopt_options(options.tol, options.max_iter, options.ipopt)
-        self.solver, self.library, self.compiled = graph_cache.solver("shaping", nlp, self._solver_options)
+        self.solver, self._key, self.compiled = graph_cache.solver("shaping", nlp, self._solver_options)
+
+    @property
+    def library(self) -> Path:
+        """Where this graph's compiled solver is kept in the current cache folder (the key is
+        computed once, on the first call when the graph was built with the cache off)."""
+        if self._key is None:
+            self._key = graph_cache.graph_key(self.nlp)
+        return graph_cache.library("shaping", self._key)
 
     def refresh(self) -> bool:
         """Switch to the compiled library of this graph if one has appeared since the build
         (the same operations in the same order: results do not change); True if it did."""
-        if self.compiled or self.library is None or graph_cache.mode() == "off":
+        if self.compiled or graph_cache.mode() == "off":
             return False
         loaded = graph_cache.load("shaping", self.library, self._solver_options)
         if loaded is None:

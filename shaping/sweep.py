@@ -453,7 +453,7 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
 
     refresh_compiled()  # a graph compiled since this worker built it (same results, faster)
     rows = []
-    models: dict[str, tuple] = {}  # per method: the shape model and options, built once per task
+    models: dict[str, tuple] = {}  # per method: the shape model (one per process) and the options
     for col in task:
         if col.method not in models:
             sc = cfg.scenario.shape_config(col.method)
@@ -723,9 +723,7 @@ def schedule_compiles(cfg: SweepConfig) -> int:
         if id(g) in graphs:
             continue
         graphs.add(id(g))
-        lib = graph_cache.library("shaping", g.nlp)  # in this process's cache folder, whatever g was built with
-        if not g.compiled:
-            g.library = lib  # the tasks' refresh_compiled looks there
+        lib = g.library  # in this process's cache folder, whatever g was built with
         # a solver loaded from a library cannot write C code: the compile then builds its own
         if not lib.exists() and graph_cache.schedule(g.nlp, lib, None if g.compiled else g.solver,
                                                      low_priority=cfg.n_points < LONG_SWEEP):
