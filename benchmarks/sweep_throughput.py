@@ -57,6 +57,9 @@ n_rev = [1, 2, 3, 4]
 methods = ["fourier"]
 """
 
+# IPOPT's own MUMPS settings (its defaults; the sweep turns both scalings off: sweep.SWEEP_IPOPT)
+MUMPS_OWN = {"mumps_scaling": 77, "mumps_permuting_scaling": 7}
+
 # (label, sweep changes, workers, graphs): "vm" runs CasADi's MX virtual machine (graph cache off),
 # "cached" loads the compiled graph from a cache folder where it was compiled before the timed
 # runs, "first" starts each run on an empty cache folder (the default on a new machine: the
@@ -71,6 +74,7 @@ ARMS = [
     ("default: batched, continuation, screen, compiled graph cached", {}, 2, "cached"),
     ("the same in this process (`workers=0`: no Dask)", {}, 0, "cached"),
     ("default on an empty cache (compiled in the background meanwhile)", {}, 2, "first"),
+    ("the default with MUMPS' own scalings (`[sweep.ipopt]`: session 15's solves)", {"ipopt": MUMPS_OWN}, 1, "cached"),
 ]
 GRAPHS = {"vm": "MX virtual machine", "cached": "compiled, cached", "first": "compiled during the run"}
 
@@ -147,26 +151,30 @@ def main(argv: list[str] | None = None) -> int:
                      f"{rate / base_rate:.2f}x", scale, f"{int(df['success'].sum())}",
                      f"{df.loc[df['success'], 'delta_v_km_s'].min():.4f}", same])
         print(" | ".join(rows[-1]), flush=True)
+    own = next(i for i, arm in enumerate(ARMS) if arm[1].get("ipopt") == MUMPS_OWN)
+    scalings = median(walls[own]) / median(walls[next(i for i, arm in enumerate(ARMS) if arm[1:] == ({}, 1, "cached"))])
 
     # the window check (Fig. 4.1 structure: best point vs the scenario at the same date and TOF)
     graphs("vm", work)  # a results check: no compile of its Fourier graph beside it
-    cfg = config(WINDOW)
-    wall, df = timed_run(cfg, 2)
-    b = sweep.best(df).iloc[0]
-    sc = load_scenario("earth-mars-ffs")
-    sc = sc.with_transfer(departure_jd=float(b["departure_jd"]), tof_days=(b["tof_days"], b["tof_days"]),
-                          n_rev=int(b["n_rev_set"]))
-    ref = sc.problem("fourier").solve()
-    diff = b["delta_v_km_s"] / (ref.delta_v / 1e3) - 1.0
-    scen = load_scenario("earth-mars-ffs")
-    at_scenario = df[(abs(df["departure_jd"] - scen.transfer.departure_jd) < 1e-6)
-                     & (df["tof_min_days"] == scen.transfer.tof_days[0]) & df["success"]]
-    window_rows = [[f"{cfg.n_points} points ({len(cfg.departures_jd)} dates x {len(cfg.tofs_days)} TOFs x N_rev 1-4)",
-                    f"{wall:.1f}", f"{int(df['success'].sum())}",
-                    f"{b['delta_v_km_s']:.4f} ({b['departure_date']}, {b['tof_days']:.0f} d, N_rev {int(b['n_rev'])})",
-                    f"{ref.delta_v / 1e3:.4f}", f"{100 * diff:+.2f}%",
-                    f"{at_scenario['delta_v_km_s'].min():.4f}" if len(at_scenario) else "n/a"]]
-    print(window_rows[0], flush=True)
+    window_rows = []
+    for solves, changes in [("the sweep's", {}), ("MUMPS' own scalings", {"ipopt": MUMPS_OWN})]:
+        cfg = config(WINDOW, **changes)
+        wall, df = timed_run(cfg, 2)
+        b = sweep.best(df).iloc[0]
+        sc = load_scenario("earth-mars-ffs")
+        sc = sc.with_transfer(departure_jd=float(b["departure_jd"]), tof_days=(b["tof_days"], b["tof_days"]),
+                              n_rev=int(b["n_rev_set"]))
+        ref = sc.problem("fourier").solve()
+        diff = b["delta_v_km_s"] / (ref.delta_v / 1e3) - 1.0
+        scen = load_scenario("earth-mars-ffs")
+        at_scenario = df[(abs(df["departure_jd"] - scen.transfer.departure_jd) < 1e-6)
+                         & (df["tof_min_days"] == scen.transfer.tof_days[0]) & df["success"]]
+        window_rows.append([f"{cfg.n_points} points ({len(cfg.departures_jd)} dates x {len(cfg.tofs_days)} TOFs x "
+                            "N_rev 1-4)", solves, f"{wall:.1f}", f"{int(df['success'].sum())}",
+                            f"{b['delta_v_km_s']:.4f} ({b['departure_date']}, {b['tof_days']:.0f} d, "
+                            f"N_rev {int(b['n_rev'])})", f"{ref.delta_v / 1e3:.4f}", f"{100 * diff:+.2f}%",
+                            f"{at_scenario['delta_v_km_s'].min():.4f}" if len(at_scenario) else "n/a"])
+        print(window_rows[-1], flush=True)
 
     body = "\n".join([
         "## Sweeps: throughput and the Earth-Mars launch window",
@@ -182,7 +190,10 @@ def main(argv: list[str] | None = None) -> int:
         "machine (graph cache off), or its compiled library (`shaping.graph_cache`: the sweep compiles it in the "
         f"background when none is cached; compiled once before the cached rows, in {compile_note}), or an empty cache "
         "at the start of each run (the compile runs beside the sweep and the tasks switch when it is ready). "
-        "`same rows`: every stored column but the timings equals the first default-runner row's.",
+        "`same rows`: every stored column but the timings equals the first default-runner row's. "
+        "The sweep's solves run MUMPS without its scalings (`sweep.SWEEP_IPOPT`); the last row turns them back on "
+        f"(IPOPT's defaults, as session 15's sweeps and the single solves): {scalings:.2f}x the default's wall time "
+        "on one worker. Its rows differ from the default's where IPOPT's path moves by rounding.",
         "",
         markdown_table(["runner", "graphs", "workers", "points", "median wall [s]", "runs [s]", "points/s",
                         "points/s per worker", "vs one solve per point", "vs 1 worker", "feasible", "best dV [km/s]",
@@ -194,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         "earth-mars-ffs scenario solved at the same date, TOF and N_rev by `shaping solve` settings, and the sweep's "
         "value at the scenario's own point (2028-02-22, 950 days; Table 4.2: 5.7294 km/s).",
         "",
-        markdown_table(["grid", "wall [s]", "feasible", "best point of the window [km/s]",
+        markdown_table(["grid", "solves", "wall [s]", "feasible", "best point of the window [km/s]",
                         "scenario at that point [km/s]", "diff", "sweep at 2028-02-22 / 950 d [km/s]"], window_rows),
     ])
     shutil.rmtree(work, ignore_errors=True)

@@ -63,6 +63,21 @@ def check_setup(stats: dict, ipopt: dict | None) -> None:
                          "IPOPT has the MUMPS linear solver, not HSL's ma27/ma57)")
 
 
+def check_ipopt(extra: dict) -> None:
+    """Raise ``ValueError`` when IPOPT rejects a name or value of ``extra`` (options without the
+    ``ipopt.`` prefix), found by a solve of a one-variable problem with them (a few ms), so a
+    bad option is reported before any real work starts."""
+    import casadi as ca
+
+    x = ca.SX.sym("x")
+    try:
+        solver = ca.nlpsol("ipopt_check", "ipopt", {"x": x, "f": x * x}, ipopt_options(1e-8, 3, extra))
+        solver(x0=1.0)
+    except RuntimeError as exc:
+        raise ValueError(f"ipopt: CasADi rejected an option of {dict(extra)!r}: {str(exc).splitlines()[-1]}") from None
+    check_setup(solver.stats(), extra)
+
+
 def within_limit(ratio: float | None) -> bool:
     """Whether a peak |a| / a_max meets the limit (``None``: no limit)."""
     return ratio is None or ratio <= 1.0 + LIMIT_TOL

@@ -21,6 +21,7 @@ A sweep file is TOML: a base scenario (its shape settings, spacecraft and depart
     continuation = true                  # warm-start each point from its solved TOF neighbour
     screen_iter = 60                     # first iterations of a start; 0: every start runs to max_iter
     screen_ratio = 2.0                   # ... after which it goes on only if within this x a_max
+    ipopt = {mumps_scaling = 0}          # IPOPT options over the sweep's (SWEEP_IPOPT)
 
 Every grid point (target x method x limit x n_rev x departure x TOF) is one shaping solve with the
 time of flight fixed (or free over the scenario's range when ``tof_days`` is omitted and the
@@ -60,16 +61,24 @@ from .constants import DAY
 from .ephemeris import Body, KeplerianBody
 from .epochs import iso_to_jd, jd_to_iso
 from .io import atomic_path, write_text
+from .status import check_ipopt
 
 _SWEEP_TOP = {"name", "description", "scenario", "sweep"}
 _SWEEP_KEYS = {"departure", "tof_days", "n_rev", "targets", "catalogue", "methods", "max_accel_m_s2", "max_iter",
-               "points_per_task", "continuation", "screen_iter", "screen_ratio"}
+               "points_per_task", "continuation", "screen_iter", "screen_ratio", "ipopt"}
 MANIFEST = "sweep.json"
 _PART = re.compile(r"^part-(\d{6})\.parquet$")
 _TMP = re.compile(r"^\..+\.tmp(\.[a-z]+)?$")  # our own unfinished writes (shaping.io and the parts)
 
 #: Largest grid a sweep file may define (a guard against a mistyped step).
 MAX_POINTS = 5_000_000
+
+#: IPOPT options of the grid's solves, on top of :func:`shaping.status.ipopt_options`: MUMPS
+#: without its automatic scaling (ICNTL(8)) and permuting scaling (ICNTL(6)). On a shaping NLP's
+#: KKT system (one to three hundred rows) they cost 15-20 % of a solve's time and, on the grids
+#: we measured, bought no robustness (docs/conventions.md, "Screening at scale"). They move
+#: IPOPT's path by rounding, so the single solves (and the papers' tables) keep MUMPS' defaults.
+SWEEP_IPOPT = {"mumps_scaling": 0, "mumps_permuting_scaling": 0}
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,13 @@ class SweepConfig:
     description: str = ""
     source: str = ""
     catalogue: str | None = field(default=None)
+    #: IPOPT options of every solve, ``(name, value)`` pairs: :data:`SWEEP_IPOPT` updated by the
+    #: file's ``[sweep.ipopt]`` table
+    ipopt: tuple = tuple(sorted(SWEEP_IPOPT.items()))
+
+    @property
+    def ipopt_options(self) -> dict:
+        return dict(self.ipopt)
 
     @property
     def n_points(self) -> int:
@@ -112,6 +128,7 @@ class SweepConfig:
             "departures_jd": list(self.departures_jd), "tofs_days": [list(t) for t in self.tofs_days],
             "max_iter": self.max_iter, "points_per_task": self.points_per_task, "continuation": self.continuation,
             "screen": [self.screen_iter, self.screen_ratio],
+            "ipopt": self.ipopt_options,  # the solver's settings move the rows: a resume must not mix them
         }
         return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -275,9 +292,22 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
     screen_ratio = _number(sw.get("screen_ratio", 2.0), "sweep.screen_ratio", positive=True)
     if screen_ratio < 1.0:
         raise ConfigError(f"sweep.screen_ratio: must be >= 1 (a multiple of a_max), got {screen_ratio}")
+    ipopt = sw.get("ipopt", {})
+    if not isinstance(ipopt, dict):
+        raise ConfigError(f"sweep.ipopt: expected a table of IPOPT options, got {ipopt!r}")
+    for k, v in ipopt.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+            raise ConfigError(f"sweep.ipopt.{k}: expected a number or a string, got {v!r}")
+    ipopt = {**SWEEP_IPOPT, **ipopt}
+    if "ipopt" in sw:
+        try:
+            check_ipopt(ipopt)
+        except ValueError as exc:
+            raise ConfigError(f"sweep.{exc}") from None
     cfg = SweepConfig(str(data.get("name", Path(source).stem or "sweep")), scenario, tuple(deps), tuple(tofs),
                       tuple(n_revs), tuple(targets), tuple(methods), tuple(limits), max_iter, ppt, cont,
-                      min(screen_iter, max_iter), screen_ratio, str(data.get("description", "")), source, catalogue)
+                      min(screen_iter, max_iter), screen_ratio, str(data.get("description", "")), source, catalogue,
+                      tuple(sorted(ipopt.items())))
     if cfg.n_points > MAX_POINTS:
         raise ConfigError(f"sweep: {cfg.n_points} points exceed {MAX_POINTS}; coarsen the grid")
     # every (target, TOF) must make a valid transfer: fail here, not in a worker
@@ -394,7 +424,7 @@ def _options(cfg: SweepConfig, method: str, max_iter: int):
     # a grid point has its time of flight fixed; the limit check (a second solve without the
     # limit) is left out: a failing point still says how far over the limit it ended
     return SolverOptions(n_app=sc.n_app, limit_nodes=sc.limit_nodes, max_iter=max_iter, limit_check=False,
-                         graph="mx")
+                         graph="mx", ipopt=cfg.ipopt_options)
 
 
 def solve_point(transfer, shape, options, starts, screen_iter: int = 60, screen_ratio: float = 2.0):

@@ -60,6 +60,10 @@ def comparable(df):
     (('max_iter = 200', 'max_iter = 200\nstride = 2'), "sweep.stride"),
     (('scenario = "earth-mars-ffs"', 'scenario = "nowhere"'), "scenario"),
     (('tof_days = [850, 900, 950]', 'tof_days = [850, 850]'), "sweep.tof_days"),
+    (('max_iter = 200', 'max_iter = 200\nipopt = 3'), "sweep.ipopt"),
+    (('max_iter = 200', 'max_iter = 200\nipopt = {mumps_scaling = true}'), "sweep.ipopt.mumps_scaling"),
+    (('max_iter = 200', 'max_iter = 200\nipopt = {no_such_option = 1}'), "sweep.ipopt"),
+    (('max_iter = 200', 'max_iter = 200\nipopt = {mu_strategy = "sideways"}'), "sweep.ipopt"),
 ])
 def test_bad_sweep_files_name_the_field(tmp_path, edit, field):
     text = SMALL.replace(*edit)
@@ -75,6 +79,16 @@ def test_grid_counts_and_tasks():
     assert [len(t) for t in sweep.tasks(cfg)] == [1, 1, 1, 1]
     ids = [c.first_id for t in sweep.tasks(cfg) for c in t]
     assert ids == [0, 3, 6, 9]
+
+
+def test_sweep_solves_use_the_sweep_ipopt_options_and_the_file_can_change_them():
+    tomllib = __import__("tomllib")
+    cfg = sweep.parse_sweep(tomllib.loads(SMALL))
+    assert sweep._options(cfg, "bezier", cfg.max_iter).ipopt == sweep.SWEEP_IPOPT
+    own = sweep.parse_sweep(tomllib.loads(SMALL + "ipopt = {mumps_scaling = 77, mumps_permuting_scaling = 7}\n"))
+    assert sweep._options(own, "bezier", own.max_iter).ipopt == {"mumps_scaling": 77, "mumps_permuting_scaling": 7}
+    # other solver settings give other rows: a resume must not mix them
+    assert own.fingerprint() != cfg.fingerprint()
 
 
 def test_catalogue_reads_the_sbdb_layout():
