@@ -21,7 +21,7 @@ A sweep file is TOML: a base scenario (its shape settings, spacecraft and depart
     continuation = true                  # warm-start each point from its solved TOF neighbour
     screen_iter = 60                     # first iterations of a start; 0: every start runs to max_iter
     screen_ratio = 2.0                   # ... after which it goes on only if within this x a_max
-    ipopt = {mumps_scaling = 0}          # IPOPT options over the sweep's (SWEEP_IPOPT)
+    ipopt = {mumps_scaling = 77}         # IPOPT options over the sweep's SWEEP_IPOPT (77: MUMPS' own)
 
 Every grid point (target x method x limit x n_rev x departure x TOF) is one shaping solve with the
 time of flight fixed (or free over the scenario's range when ``tof_days`` is omitted and the
@@ -75,9 +75,10 @@ MAX_POINTS = 5_000_000
 
 #: IPOPT options of the grid's solves, on top of :func:`shaping.status.ipopt_options`: MUMPS
 #: without its automatic scaling (ICNTL(8)) and permuting scaling (ICNTL(6)). On a shaping NLP's
-#: KKT system (one to three hundred rows) they cost 15-20 % of a solve's time and, on the grids
-#: we measured, bought no robustness (docs/conventions.md, "Screening at scale"). They move
-#: IPOPT's path by rounding, so the single solves (and the papers' tables) keep MUMPS' defaults.
+#: KKT system (one to three hundred rows) they cost 15-25 % of a solve's time and, on the grids
+#: we measured, bought no robustness (the full Earth-Mars window: 2,325 feasible points with
+#: them, 2,327 without; docs/conventions.md, "Screening at scale"). They move IPOPT's path by
+#: rounding, so the single solves (and the papers' tables) keep MUMPS' defaults.
 SWEEP_IPOPT = {"mumps_scaling": 0, "mumps_permuting_scaling": 0}
 
 
