@@ -75,7 +75,7 @@ MAX_POINTS = 5_000_000
 
 #: IPOPT options of the grid's solves, on top of :func:`shaping.status.ipopt_options`: MUMPS
 #: without its automatic scaling (ICNTL(8)) and permuting scaling (ICNTL(6)). On a shaping NLP's
-#: KKT system (one to three hundred rows) they cost 15-25 % of a solve's time and, on the grids
+#: KKT system (one to three hundred rows) they cost 8-20 % of a sweep's time and, on the grids
 #: we measured, bought no robustness (the full Earth-Mars window: 2,325 feasible points with
 #: them, 2,327 without; docs/conventions.md, "Screening at scale"). They move IPOPT's path by
 #: rounding, so the single solves (and the papers' tables) keep MUMPS' defaults.
