@@ -157,16 +157,15 @@ def main(argv: list[str] | None = None) -> int:
     # the window check (Fig. 4.1 structure: best point vs the scenario at the same date and TOF)
     graphs("vm", work)  # a results check: no compile of its Fourier graph beside it
     window_rows = []
+    scen = load_scenario("earth-mars-ffs")
     for solves, changes in [("the sweep's", {}), ("MUMPS' own scalings", {"ipopt": MUMPS_OWN})]:
         cfg = config(WINDOW, **changes)
         wall, df = timed_run(cfg, 2)
         b = sweep.best(df).iloc[0]
-        sc = load_scenario("earth-mars-ffs")
-        sc = sc.with_transfer(departure_jd=float(b["departure_jd"]), tof_days=(b["tof_days"], b["tof_days"]),
+        sc = scen.with_transfer(departure_jd=float(b["departure_jd"]), tof_days=(b["tof_days"], b["tof_days"]),
                               n_rev=int(b["n_rev_set"]))
         ref = sc.problem("fourier").solve()
         diff = b["delta_v_km_s"] / (ref.delta_v / 1e3) - 1.0
-        scen = load_scenario("earth-mars-ffs")
         at_scenario = df[(abs(df["departure_jd"] - scen.transfer.departure_jd) < 1e-6)
                          & (df["tof_min_days"] == scen.transfer.tof_days[0]) & df["success"]]
         window_rows.append([f"{cfg.n_points} points ({len(cfg.departures_jd)} dates x {len(cfg.tofs_days)} TOFs x "
