@@ -57,6 +57,16 @@ n_rev = [1, 2, 3, 4]
 methods = ["fourier"]
 """
 
+# A longer stretch of the same window (2026-2030, the same axes and shape): the cluster's start-up
+# (about 1.4 s of a run here, the workers' imports and graph loads) is a smaller share of it, as in
+# a real window of thousands of points
+LARGE = GRID.replace('"2027-06-01", stop = "2028-10-01"', '"2026-01-01", stop = "2030-12-31"').replace(
+    "bench-earth-mars", "bench-earth-mars-large")
+LARGE_WORKERS = (1, 2)
+
+# The whole configs/sweeps/earth-mars-window.toml grid with the scenario's Bezier shape (--full-window)
+WINDOW_FILE = Path(__file__).resolve().parents[1] / "configs" / "sweeps" / "earth-mars-window.toml"
+
 # IPOPT's own MUMPS settings (its defaults; the sweep turns both scalings off: sweep.SWEEP_IPOPT)
 MUMPS_OWN = {"mumps_scaling": 77, "mumps_permuting_scaling": 7}
 
@@ -83,6 +93,46 @@ def config(text: str, **changes) -> sweep.SweepConfig:
     data = tomllib.loads(text)
     data["sweep"].update(changes)
     return sweep.parse_sweep(data, source="benchmark")
+
+
+def bezier_window() -> sweep.SweepConfig:
+    """configs/sweeps/earth-mars-window.toml with the scenario's Bezier shape instead of Fourier."""
+    data = tomllib.loads(WINDOW_FILE.read_text(encoding="utf-8"))
+    data["name"] = "bench-earth-mars-window-bezier"
+    data["sweep"]["methods"] = ["bezier"]
+    return sweep.parse_sweep(data, source="benchmark")
+
+
+def full_window(work: Path) -> str:
+    """The whole Bezier window once on 2 and once on 1 worker (compiled graph cached): the
+    `sweep-window` section's body."""
+    graphs("cached", work)
+    cfg = bezier_window()
+    rows, rates = [], {}
+    for workers in (2, 1):
+        wall, df = timed_run(cfg, workers)
+        rates[workers] = cfg.n_points / wall
+        b = sweep.best(df).iloc[0]
+        rows.append([str(workers), str(cfg.n_points), f"{wall:.1f}", f"{rates[workers]:.1f}",
+                     f"{rates[workers] / workers:.1f}", f"{int(df['success'].sum())}",
+                     f"{int(df['iterations'].sum())}",
+                     f"{df.loc[df['success'], 'wall_time_s'].sum() / df['wall_time_s'].sum():.0%}",
+                     f"{b['delta_v_km_s']:.4f} ({b['departure_date']}, {b['tof_days']:.0f} d, "
+                     f"N_rev {int(b['n_rev'])})"])
+        print(" | ".join(rows[-1]), flush=True)
+    return "\n".join([
+        "## Sweeps: the whole Earth-Mars window with the Bezier shape",
+        "",
+        "`python benchmarks/sweep_throughput.py --full-window` (one run each, 2 workers first): "
+        "`configs/sweeps/earth-mars-window.toml` (2015-2030 every 50 days x TOF 500-1500 days every 50 x "
+        f"N_rev 1-4, {cfg.n_points} points) with the earth-mars-ffs scenario's Bezier shape (12/12/8, 40 nodes) "
+        "instead of its Fourier one; `shaping.sweep.run` with the compiled graph cached, no plots. "
+        f"Two workers against one: {rates[2] / rates[1]:.2f}x. `feasible share of time`: the points' summed wall "
+        "time spent on the feasible ones (the rest is the infeasible points' screen).",
+        "",
+        markdown_table(["workers", "points", "wall [s]", "points/s", "points/s per worker", "feasible",
+                        "IPOPT iterations", "feasible share of time", "best dV [km/s]"], rows),
+    ])
 
 
 def timed_run(cfg: sweep.SweepConfig, workers: int) -> tuple[float, object]:
@@ -118,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--full-window", action="store_true",
+                    help="also sweep the whole Bezier Earth-Mars window once on 2 and 1 workers (about 20 min)")
     args = ap.parse_args(argv)
 
     work = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
@@ -127,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     # the arms alternate within each repeat, so a drift of the machine's speed shows in every arm
     walls: dict[int, list[float]] = {i: [] for i in range(len(ARMS))}
     last: dict[int, object] = {}
+    large_walls: dict[int, list[float]] = {w: [] for w in LARGE_WORKERS}
+    large_last: dict[int, object] = {}
     for _ in range(args.repeats):
         for i, (_label, changes, workers, kind) in enumerate(ARMS):
             graphs(kind, work)
@@ -134,6 +188,10 @@ def main(argv: list[str] | None = None) -> int:
             walls[i].append(wall)
             if kind == "first":
                 wait_for_compiles(work / "first")
+        graphs("cached", work)
+        for workers in LARGE_WORKERS:
+            wall, large_last[workers] = timed_run(config(LARGE), workers)
+            large_walls[workers].append(wall)
     rows, base_rate, one_worker, reference = [], None, {}, None
     for i, (label, changes, workers, kind) in enumerate(ARMS):
         df, n_points = last[i], config(GRID).n_points
@@ -151,6 +209,15 @@ def main(argv: list[str] | None = None) -> int:
                      f"{rate / base_rate:.2f}x", scale, f"{int(df['success'].sum())}",
                      f"{df.loc[df['success'], 'delta_v_km_s'].min():.4f}", same])
         print(" | ".join(rows[-1]), flush=True)
+    n_large, large_rows = config(LARGE).n_points, []
+    for workers in LARGE_WORKERS:
+        df, rate = large_last[workers], n_large / median(large_walls[workers])
+        one = n_large / median(large_walls[LARGE_WORKERS[0]])
+        large_rows.append([str(workers), str(n_large), f"{median(large_walls[workers]):.1f}",
+                           " / ".join(f"{w:.1f}" for w in large_walls[workers]), f"{rate:.1f}", f"{rate / workers:.1f}",
+                           f"{rate / one:.2f}x", f"{int(df['success'].sum())}",
+                           "yes" if comparable(df).equals(comparable(large_last[LARGE_WORKERS[0]])) else "NO"])
+        print(" | ".join(large_rows[-1]), flush=True)
     own = next(i for i, arm in enumerate(ARMS) if arm[1].get("ipopt") == MUMPS_OWN)
     scalings = median(walls[own]) / median(walls[next(i for i, arm in enumerate(ARMS) if arm[1:] == ({}, 1, "cached"))])
 
@@ -198,6 +265,14 @@ def main(argv: list[str] | None = None) -> int:
                         "points/s per worker", "vs one solve per point", "vs 1 worker", "feasible", "best dV [km/s]",
                         "same rows"], rows),
         "",
+        f"The default runner (compiled graph cached) on a longer stretch of the same window, {n_large} points: "
+        "departures 2026-01-01 to 2030-12-31 every 50 days, the same TOFs, N_rev and shape; the cluster's start-up "
+        "is a smaller share of the run. The 1- and 2-worker runs alternate in each repeat, after the rows above. "
+        "`same rows`: the 2-worker rows equal the 1-worker rows.",
+        "",
+        markdown_table(["workers", "points", "median wall [s]", "runs [s]", "points/s", "points/s per worker",
+                        "vs 1 worker", "feasible", "same rows"], large_rows),
+        "",
         "The launch-window check (Taheri 2014 Fig. 4.1 structure): a sub-window of `configs/sweeps/earth-mars-window."
         "toml` (its 50-day grid, N_rev 1-4, the scenario's Fourier shape) on 2 workers, on the virtual machine; "
         "its best point against the "
@@ -207,10 +282,15 @@ def main(argv: list[str] | None = None) -> int:
         markdown_table(["grid", "solves", "wall [s]", "feasible", "best point of the window [km/s]",
                         "scenario at that point [km/s]", "diff", "sweep at 2028-02-22 / 950 d [km/s]"], window_rows),
     ])
+    window_body = full_window(work) if args.full_window else None
     shutil.rmtree(work, ignore_errors=True)
     if not args.no_write:
         update_section("sweep", body)
+        if window_body:
+            update_section("sweep-window", window_body)
     print(body)
+    if window_body:
+        print(window_body)
     return 0
 
 

@@ -22,8 +22,9 @@ depend on the transfer (it enters as parameters), so this module keeps them as c
 - MX graphs (``SolverOptions(graph="mx")``, the sweeps' NLPs) are cached the same way. Their C
   code is about 1 MB (the SX Earth-Mars NLP's is 17 MB), so it is written in the asking process
   from the solver it built (0.14 s) and only the compile runs detached, at
-  :data:`MX_COMPILE_FLAGS`; the library evaluates the MX virtual machine's operations in the
-  same order (the same iterations and bits on the sweep benchmark's 160 points; a test on a small
+  :data:`MX_COMPILE_FLAGS` (this CPU's vector instructions, no fused multiply-add; the key of an
+  MX graph names the CPU); the library evaluates the MX virtual machine's operations in the
+  same order (the same iterations and bits on the sweep benchmark's 160 points; tests on a small
   problem). :func:`solver` says whether it loaded, so a long-lived process can switch to a
   library that appeared after its build (:func:`shaping.nlp.refresh_compiled`, called by the
   sweep's tasks).
@@ -43,8 +44,10 @@ as ``read``.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -62,11 +65,18 @@ MODES = ("off", "read", "on")
 #: faster per IPOPT iteration than the SX virtual machine; ``-O0`` compiles in 24 s but
 #: evaluates 35 % slower than the virtual machine (docs/conventions.md, "What a user waits for").
 COMPILE_FLAGS = ("-O1",)
-#: MX graphs' C (about 1 MB for the sweep's Earth-Mars Bezier NLP): ``-O2`` compiles in about 22 s
-#: and runs the sweep benchmark's grid 20-25 % faster than the MX virtual machine; ``-O1`` is no
-#: faster than the virtual machine there and ``-O3`` no faster than ``-O2`` (docs/conventions.md,
-#: "Screening at scale")
-MX_COMPILE_FLAGS = ("-O2",)
+#: MX graphs' C (about 1 MB for the sweep's Earth-Mars Bezier NLP): ``-O3`` for this machine's
+#: vector instructions (``-march=native``) compiles in about 34 s and runs the sweep benchmark's
+#: grid about 10 % faster than ``-O2`` (22 s; itself 20-25 % faster than the MX virtual machine;
+#: ``-O3`` alone is no faster than ``-O2``). ``-ffp-contract=off`` keeps the compiler from fusing a
+#: multiply and an add into one FMA instruction, which would round differently from the virtual
+#: machine; ``-fno-math-errno`` only drops the ``errno`` branch of ``sqrt``: the library still does
+#: the virtual machine's operations in the same order, to the same bits (docs/conventions.md,
+#: "Screening at scale"). A library built with them runs only on CPUs like the one it was
+#: compiled on, so :func:`graph_key` names the CPU for MX graphs.
+MX_COMPILE_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno")
+#: what an MX compile falls back to when the compiler rejects :data:`MX_COMPILE_FLAGS`
+MX_PORTABLE_FLAGS = ("-O2",)
 #: a compile lock older than this is taken for the remains of a killed compile
 STALE_LOCK_S = 3600.0
 
@@ -107,8 +117,27 @@ def cache_dir() -> Path:
 
 
 def graph_key(nlp: dict) -> str:
-    """SHA-256 of the serialised ``(x, p) -> (f, g)`` function of an NLP dict."""
-    return hashlib.sha256(_oracle(nlp).serialize().encode()).hexdigest()[:32]
+    """SHA-256 of the serialised ``(x, p) -> (f, g)`` function of an NLP dict; for an MX graph,
+    of the compile flags and this CPU too (its library is built for this CPU's instructions, so
+    a cache folder shared by different machines keeps one library per kind of CPU)."""
+    text = _oracle(nlp).serialize()
+    if isinstance(nlp["x"], ca.MX):
+        text += "\0" + " ".join(MX_COMPILE_FLAGS) + "\0" + cpu_tag()
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+@functools.lru_cache(maxsize=1)
+def cpu_tag() -> str:
+    """What identifies this CPU's instruction set: the model and feature flags of its first
+    processor in ``/proc/cpuinfo`` (Linux), else the platform's machine and processor names."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        text = ""
+    keys = ("model name", "flags", "features", "cpu implementer", "cpu part", "isa")
+    first = text.split("\n\n", 1)[0]
+    lines = sorted(ln.strip() for ln in first.splitlines() if ln.split(":", 1)[0].strip().lower() in keys)
+    return "\n".join(lines) or f"{platform.machine()} {platform.processor()}"
 
 
 def _oracle(nlp: dict) -> ca.Function:
@@ -215,12 +244,20 @@ def _write_c(built: ca.Function, lib: Path) -> Path:
     return work / "nlp.c"
 
 
-def _compile_c(source: Path, lib: Path, flags: tuple[str, ...]) -> Path:
+def _compile_c(source: Path, lib: Path, flags: tuple[str, ...], fallback: tuple[str, ...] | None = None) -> Path:
     """Compile ``source`` into ``lib`` (renamed into place: a killed compile leaves no library)
-    and remove its work folder."""
+    and remove its work folder; if the compiler fails with ``flags``, once more with
+    ``fallback`` when given."""
     try:
         tmp = source.parent / "nlp.so"
-        subprocess.run([compiler() or "cc", "-fPIC", "-shared", *flags, str(source), "-o", str(tmp)], check=True)
+        try:
+            subprocess.run([compiler() or "cc", "-fPIC", "-shared", *flags, str(source), "-o", str(tmp)], check=True)
+        except subprocess.CalledProcessError:
+            if fallback is None:
+                raise
+            print(f"the compiler rejected {' '.join(flags)}; compiling with {' '.join(fallback)}", flush=True)
+            subprocess.run([compiler() or "cc", "-fPIC", "-shared", *fallback, str(source), "-o", str(tmp)],
+                           check=True)
         os.replace(tmp, lib)
     finally:
         shutil.rmtree(source.parent, ignore_errors=True)
@@ -237,10 +274,14 @@ def compile_graph(spec: Path, lib: Path, flags: tuple[str, ...] = COMPILE_FLAGS)
     return _compile_c(_write_c(solver, lib), lib, flags)
 
 
-def compile_mx(built: ca.Function, lib: Path, flags: tuple[str, ...] = MX_COMPILE_FLAGS) -> Path:
+def compile_mx(built: ca.Function, lib: Path, flags: tuple[str, ...] | None = None) -> Path:
     """Compile the solver ``built`` over an MX graph into ``lib`` in this process (what the
-    detached child of :func:`schedule` does from the code written beside the library)."""
-    return _compile_c(_write_c(built, lib), lib, flags)
+    detached child of :func:`schedule` does from the code written beside the library): at
+    ``flags``, or by default at :data:`MX_COMPILE_FLAGS`, falling back to
+    :data:`MX_PORTABLE_FLAGS`."""
+    if flags is not None:
+        return _compile_c(_write_c(built, lib), lib, flags)
+    return _compile_c(_write_c(built, lib), lib, MX_COMPILE_FLAGS, MX_PORTABLE_FLAGS)
 
 
 def entries() -> list[Path]:
@@ -289,7 +330,7 @@ def _main(argv: list[str]) -> int:
         source, lib = Path(argv[1]), Path(argv[2])
         try:
             t0 = time.perf_counter()
-            _compile_c(source, lib, MX_COMPILE_FLAGS)
+            _compile_c(source, lib, MX_COMPILE_FLAGS, MX_PORTABLE_FLAGS)
             print(f"compiled {lib} in {time.perf_counter() - t0:.1f} s")
             return 0
         finally:

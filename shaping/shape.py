@@ -240,7 +240,8 @@ class ShapeModel:
         sample): a fit that must reproduce the motion, not only the path (a spiral's thrust is a
         fraction of a per cent of gravity, set by its derivatives)."""
         X = []
-        tau = np.asarray(tau, dtype=float)
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        blocks = self._grid(tau)  # every start of a sweep fits on the same n_APP points
         for k, (f, q, b) in enumerate(zip(self.families, samples, conditions, strict=True)):
             if f.n_free == 0:
                 continue
@@ -251,7 +252,7 @@ class ShapeModel:
             w = (1.0, 1.0, 1.0) if weights is None or weights[k] is None else weights[k]
             rows, rhs = [], []
             for d, qd in enumerate(parts):
-                G, H = f.reduced(tau, d)
+                G, H = blocks[k].G[d], blocks[k].H[d]
                 wd = np.broadcast_to(np.asarray(w[d], dtype=float), tau.shape)[:, None]
                 rows.append(wd * H)
                 rhs.append(wd[:, 0] * (np.asarray(qd, dtype=float) - G @ np.asarray(b, dtype=float)))

@@ -138,3 +138,32 @@ def test_an_mx_compile_writes_its_code_here_and_compiles_detached(cache, monkeyp
     (cmd,) = started
     assert cmd[-3] == "compile-c" and Path(cmd[-2]).read_text().startswith("/* This file was automatically generated")
     assert cmd[-1] == str(p.graph.library) and p.graph.library.with_suffix(".lock").exists()
+
+
+def test_mx_graph_compiled_at_the_shipped_flags_keeps_the_virtual_machines_bits(cache):
+    # -O3 -march=native with no fused multiply-add (graph_cache.MX_COMPILE_FLAGS): vector
+    # instructions, but the same roundings as CasADi's MX virtual machine
+    p = _mx_problem()
+    r_vm = p.solve()
+    graph_cache.compile_mx(p.graph.solver, p.graph.library)
+    assert nlp_module.refresh_compiled() == 1 and p.graph.compiled
+    r_lib = _mx_problem().solve()
+    assert r_lib.nit == r_vm.nit and r_lib.success
+    assert r_lib.delta_v == r_vm.delta_v and np.array_equal(r_lib.x, r_vm.x)
+
+
+def test_an_mx_key_names_the_cpu_and_an_sx_key_does_not(cache, monkeypatch):
+    mx, sx = _mx_problem().graph.nlp, _problem().graph.nlp
+    here_mx, here_sx = graph_cache.graph_key(mx), graph_cache.graph_key(sx)
+    monkeypatch.setattr(graph_cache, "cpu_tag", lambda: "another CPU")
+    assert graph_cache.graph_key(mx) != here_mx  # a library for other instructions is not loaded
+    assert graph_cache.graph_key(sx) == here_sx  # portable -O1 code: one library for all
+
+
+def test_an_mx_compile_falls_back_to_portable_flags(cache, monkeypatch, capsys):
+    p = _mx_problem()
+    monkeypatch.setattr(graph_cache, "MX_COMPILE_FLAGS", ("-fno-such-option-anywhere",))
+    monkeypatch.setattr(graph_cache, "MX_PORTABLE_FLAGS", ("-O0",))
+    lib = graph_cache.compile_mx(p.graph.solver, p.graph.library)
+    assert lib.exists() and "compiling with -O0" in capsys.readouterr().out
+    assert not any(graph_cache.cache_dir().glob(".*"))  # the work folder is gone
