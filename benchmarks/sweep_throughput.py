@@ -3,7 +3,10 @@ one solve per point (no batching, no continuation, no screen) against the defaul
 (batched tasks, continuation along the TOF axis, the iteration screen) on 1 and 2 Dask workers;
 then a Fourier sub-window around the earth-mars-ffs scenario (Taheri 2014, Table 4.2) whose best
 point is compared with the scenario solved at the same date and TOF. Writes the `sweep` section
-of docs/benchmarks.md.
+of docs/benchmarks.md. The default runner also runs on 1 and 2 workers over a longer stretch of
+the same window (592 points), where the cluster's start-up weighs less; `--full-window` adds the
+whole configs/sweeps/earth-mars-window.toml grid with the Bezier shape (9,240 points, once per
+worker count, about 20 minutes) and writes the `sweep-window` section.
 
 Times are whole `run()` calls (cluster start-up, graph builds and every point, failed ones
 included), medians of --repeats runs. The default runner runs three ways: on CasADi's MX virtual
