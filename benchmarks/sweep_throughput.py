@@ -213,9 +213,9 @@ def main(argv: list[str] | None = None) -> int:
                      f"{df.loc[df['success'], 'delta_v_km_s'].min():.4f}", same])
         print(" | ".join(rows[-1]), flush=True)
     n_large, large_rows = config(LARGE).n_points, []
+    one = n_large / median(large_walls[LARGE_WORKERS[0]])
     for workers in LARGE_WORKERS:
         df, rate = large_last[workers], n_large / median(large_walls[workers])
-        one = n_large / median(large_walls[LARGE_WORKERS[0]])
         large_rows.append([str(workers), str(n_large), f"{median(large_walls[workers]):.1f}",
                            " / ".join(f"{w:.1f}" for w in large_walls[workers]), f"{rate:.1f}", f"{rate / workers:.1f}",
                            f"{rate / one:.2f}x", f"{int(df['success'].sum())}",

@@ -250,14 +250,15 @@ def _compile_c(source: Path, lib: Path, flags: tuple[str, ...], fallback: tuple[
     ``fallback`` when given."""
     try:
         tmp = source.parent / "nlp.so"
-        try:
-            subprocess.run([compiler() or "cc", "-fPIC", "-shared", *flags, str(source), "-o", str(tmp)], check=True)
-        except subprocess.CalledProcessError:
-            if fallback is None:
-                raise
-            print(f"the compiler rejected {' '.join(flags)}; compiling with {' '.join(fallback)}", flush=True)
-            subprocess.run([compiler() or "cc", "-fPIC", "-shared", *fallback, str(source), "-o", str(tmp)],
-                           check=True)
+        attempts = [flags] if fallback is None else [flags, fallback]
+        for i, f in enumerate(attempts):
+            try:
+                subprocess.run([compiler() or "cc", "-fPIC", "-shared", *f, str(source), "-o", str(tmp)], check=True)
+                break
+            except subprocess.CalledProcessError:
+                if i == len(attempts) - 1:
+                    raise
+                print(f"the compiler rejected {' '.join(f)}; compiling with {' '.join(attempts[i + 1])}", flush=True)
         os.replace(tmp, lib)
     finally:
         shutil.rmtree(source.parent, ignore_errors=True)
@@ -279,9 +280,8 @@ def compile_mx(built: ca.Function, lib: Path, flags: tuple[str, ...] | None = No
     detached child of :func:`schedule` does from the code written beside the library): at
     ``flags``, or by default at :data:`MX_COMPILE_FLAGS`, falling back to
     :data:`MX_PORTABLE_FLAGS`."""
-    if flags is not None:
-        return _compile_c(_write_c(built, lib), lib, flags)
-    return _compile_c(_write_c(built, lib), lib, MX_COMPILE_FLAGS, MX_PORTABLE_FLAGS)
+    fallback = None if flags is not None else MX_PORTABLE_FLAGS
+    return _compile_c(_write_c(built, lib), lib, MX_COMPILE_FLAGS if flags is None else flags, fallback)
 
 
 def entries() -> list[Path]:
