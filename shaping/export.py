@@ -4,6 +4,15 @@ Any result with ``state(t)``, ``thrust(t)``, ``tof``, ``departure_jd`` and ``tra
 (a shape, a GPM refinement, an inverse polynomial, an on/off trajectory), sampled every
 ``step`` seconds from departure to arrival (the arrival always included).
 
+- **What is written.** A file satisfies its own equations of motion. The states of a shape of
+  an exact model (inverse dynamics) and of a GPM solution do, and are written as they are. A
+  model whose shapes meet the equations only in least squares (``residual_objective``: thrust
+  along the velocity) flies another path than its shape, and an on/off result's own states are
+  its fixed-step flow between steps: for those the file holds the forward flight
+  (:func:`shaping.verify.fly`, DOP853 dense output restarted at the switches), states and the
+  thrust as applied to the flown velocity; its last row is where the flight arrives, which
+  misses the target by the result's verification error.
+
 - **Time.** The epochs are the ephemerides' time argument, Barycentric Dynamical Time (TDB):
   ``departure_jd`` is a TDB Julian date (the JPL approximate elements and DE421 take TDB), so
   the files say ``TIME_SYSTEM = TDB`` and the CSV's column is ``jd_tdb``.
@@ -65,11 +74,32 @@ def sample(result, step: float | None = None, points: int = 2001) -> dict:
         t = np.append(t, tof) if t[-1] < tof else t
     else:
         t = np.linspace(0.0, tof, points)
-    state = np.asarray(result.state(t), dtype=float)
-    thrust = np.asarray(result.thrust(t), dtype=float)
+    traj = flown(result)
+    if traj.end_s < tof:
+        raise ExportError(f"export: the flown trajectory stops {traj.end_s:.6g} s after departure (it enters a body "
+                          f"or its velocity vanishes), before the arrival at {tof:.6g} s; nothing exported")
+    state = np.asarray(traj.state(t), dtype=float)
+    thrust = np.asarray(traj.thrust(t), dtype=float)
     mass = result.mass(t) if hasattr(result, "mass") else None
     return {"t": t, "jd_tdb": float(result.departure_jd) + t / 86400.0, "state": state, "thrust": thrust,
             "mass": None if mass is None else np.asarray(mass, dtype=float)}
+
+
+class _Exact:
+    """A result whose own states satisfy its equations of motion, sampled as it is."""
+
+    def __init__(self, result) -> None:
+        self.state, self.thrust, self.end_s = result.state, result.thrust, float(result.tof)
+
+
+def flown(result):
+    """What a file of ``result`` holds (see the module docstring): an object with ``state(t)``,
+    ``thrust(t)`` and ``end_s``, the result itself or its forward flight."""
+    if not getattr(result.transfer.dynamics, "residual_objective", False):
+        return _Exact(result)
+    from .verify import fly
+
+    return fly(result)
 
 
 def ecliptic_to_eme2000(v: np.ndarray) -> np.ndarray:

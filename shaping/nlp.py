@@ -425,7 +425,7 @@ class ShapingProblem:
             ratio0 = self.evaluate(self.x_paper)["max_accel_ratio"]
             if ratio0 is None or not ratio0 <= PRECHECK_RATIO:
                 checked = True
-                verdict = self._limit_check(totals)
+                verdict = self.limit_verdict(totals)
                 if verdict is not None:
                     verdict["n_solves"] = totals["solves"]
                     return verdict
@@ -443,7 +443,7 @@ class ShapingProblem:
             elif xr is not None:
                 run(xr)
         if not good and not checked and self.a_max is not None:
-            verdict = self._limit_check(totals)
+            verdict = self.limit_verdict(totals)
             if verdict is not None:
                 verdict["n_solves"] = totals["solves"]
                 return verdict
@@ -540,14 +540,17 @@ class ShapingProblem:
         lo, hi = self.transfer.tof_bounds
         return min(x[-1] - lo, hi - x[-1]) < 1e-3 * (hi - lo)
 
-    def _limit_check(self, totals: dict) -> ShapingResult | None:
+    def limit_verdict(self, totals: dict | None = None) -> ShapingResult | None:
         """One solve with the limit removed; an unsuccessful result when its delta-V already
         exceeds what the limit can give over the longest allowed flight (the integral of |a|
-        is at most a_max T_max), else None.
+        is at most a_max T_max), else None (``totals`` gathers the solve's time, iterations and
+        evaluations when given).
 
         The bound holds for the shape family at the unconstrained solve's (local) optimum:
         every shape meeting the limit needs at least that delta-V, and can give at most
         a_max T_max."""
+        if totals is None:
+            totals = {"time": 0.0, "iter": 0, "eval": 0, "solves": 0}
         free = self.transfer.tof_free
         relaxed = self.relaxed()
         xf, stats, dt = relaxed._run(relaxed.x_paper, None if free else relaxed.x_paper[-1])

@@ -11,6 +11,11 @@ then the full solve (all starts) of the best screened class and of any within ``
 it (none feasible in the screen: of eq. (5)'s class and of the one closest to the limit). It
 returns the best feasible full solve with every class tried in ``n_rev_candidates``
 (``screen_only`` marks the classes that only had the screen).
+
+With a thrust limit, the limit check runs once for the whole search, before any screen
+(:func:`limit_out_of_reach`): the limit counts as out of reach only when the shape without it
+needs more than a_max T_max in every class the search may try, and then no class is screened
+or solved. The classes' own solves do not repeat the check.
 """
 
 from __future__ import annotations
@@ -42,6 +47,32 @@ def candidate(n_rev: int, result: ShapingResult) -> dict:
             "solve_time_s": result.solve_time, "message": result.message}
 
 
+def limit_out_of_reach(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
+                       classes: list[int]) -> ShapingResult | None:
+    """The limit check of :meth:`ShapingProblem.limit_verdict` for every class of ``classes``
+    (eq. (5)'s first): None as soon as one class's relaxed shape can be flown within
+    a_max T_max (or cannot be judged: the relaxed solve did not converge), else the verdict of
+    the class that needs the smallest multiple of a_max, its message naming every class."""
+    verdicts: dict[int, ShapingResult] = {}
+    for k in classes:
+        verdict = ShapingProblem(replace(transfer, n_rev=k), shape, options).limit_verdict()
+        if verdict is None:
+            return None
+        verdicts[k] = verdict
+    k_best = min(verdicts, key=lambda k: (verdicts[k].limit_multiple_needed, k))
+    best = verdicts[k_best]
+    best["n_rev_candidates"] = [{**candidate(k, r), "screen_only": True, "limit_multiple_needed": r.limit_multiple_needed}
+                                for k, r in sorted(verdicts.items())]
+    best["n_solves"] = len(verdicts)
+    best["search_iterations"] = sum(int(r.nit) for r in verdicts.values())
+    best["solve_time"] = sum(r.solve_time for r in verdicts.values())
+    best["class_results"] = dict(sorted(verdicts.items()))
+    best["n_rev_class"] = k_best
+    best["message"] = (f"{best.message} (every revolution class of {sorted(verdicts)} needs at least "
+                       f"{best.limit_multiple_needed:.3g} x a_max, class {k_best} the least)")
+    return best
+
+
 def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None = None,
            classes: list[int] | None = None) -> ShapingResult:
     """Solve the plausible revolution classes of ``transfer`` (its ``n_rev`` is ignored) and
@@ -57,6 +88,11 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     order = list(classes) if classes is not None else base.revolution_classes()
     if not order:
         raise ValueError("n_rev: no revolution class to try")
+    if options.limit_check and transfer.max_accel is not None:
+        verdict = limit_out_of_reach(transfer, shape, options, order)
+        if verdict is not None:
+            return verdict
+        options = replace(options, limit_check=False)  # checked once for every class
     screen_opts = replace(options, max_iter=min(SCREEN_ITER, options.max_iter), fallback_starts=(),
                           tof_starts=(), limit_check=False)
     screened: dict[int, ShapingResult] = {}

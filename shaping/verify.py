@@ -176,6 +176,50 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     identically (inverse dynamics), so its errors measure the boundary conditions and the
     integration; a refined trajectory's errors also measure its collocation.
     """
+    return fly(result, rtol, atol_km, dense=False).verification
+
+
+@dataclass(frozen=True)
+class Flight:
+    """One continuous forward flight of a result: DOP853 from the departure state, restarted
+    (never reset) at each edge of :func:`thrust_pieces`, with the integrator's dense output.
+
+    :meth:`state` and :meth:`thrust` sample the flight itself (the thrust as the model applies
+    it to the flown state, :meth:`shaping.models.Dynamics.steer`), so samples of it satisfy the
+    equations of motion to the integrator's tolerance wherever they are taken."""
+
+    verification: Verification
+    pieces: tuple  # (start s, end s, scipy OdeSolution) per integrated piece
+    accel: PiecewiseThrust
+    dynamics: object
+
+    @property
+    def end_s(self) -> float:
+        """Where the flight ends (s after departure): the arrival, or an impact."""
+        return float(self.pieces[-1][1])
+
+    def state(self, t) -> np.ndarray:
+        """Cartesian ``[x, y, z, vx, vy, vz]`` (m, m/s) of the flight at times ``t`` (s)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.pieces[0][2] is None:
+            raise ValueError("Flight.state: this flight kept no dense output (fly(..., dense=False))")
+        starts = np.array([p[0] for p in self.pieces])
+        k = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.pieces) - 1)
+        out = np.empty((t.size, 6))
+        for j in np.unique(k):
+            out[k == j] = self.pieces[j][2](t[k == j]).T
+        return out
+
+    def thrust(self, t) -> np.ndarray:
+        """The thrust acceleration (m/s^2) applied at times ``t`` (s) to the flown state."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        y = self.state(t)
+        return np.array([self.dynamics.steer(yi[3:], self.accel(ti)) for ti, yi in zip(t, y, strict=True)])
+
+
+def fly(result, rtol: float = 1e-12, atol_km: float = 1e-6, dense: bool = True) -> Flight:
+    """The forward flight behind :func:`verify` (see there), with the integrator's dense output
+    unless ``dense`` is False (then :attr:`Flight.pieces` hold no solutions)."""
     from scipy.integrate import solve_ivp
 
     tr = result.transfer
@@ -194,9 +238,12 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
     atol = np.array([atol_km * 1e3] * 3 + [atol_km * 1e-3] * 3)
     events = [_terminal(f) for f in dyn.flight_limits()] or None
     impact_s = None
+    pieces = []
     for a, b in zip(accel.edges[:-1], accel.edges[1:], strict=True):
-        sol = solve_ivp(rhs, (a, b), final, method="DOP853", rtol=rtol, atol=atol, events=events)
+        sol = solve_ivp(rhs, (a, b), final, method="DOP853", rtol=rtol, atol=atol, events=events,
+                        dense_output=dense)
         final, nfev = sol.y[:, -1], nfev + int(sol.nfev)
+        pieces.append((float(a), float(sol.t[-1]), sol.sol))
         if events is not None and any(e.size for e in sol.t_events):
             impact_s = float(sol.t[-1])
             break
@@ -206,8 +253,9 @@ def verify(result, rtol: float = 1e-12, atol_km: float = 1e-6) -> Verification:
         target = dyn.project(np.asarray(result.state(tof)).ravel())
     else:
         target = dyn.project(tr.arrival.state_si(jd0 + tof / 86400.0))
-    return Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
-                        float(np.linalg.norm(final[3:] - target[3:])), final, target, nfev, impact_s)
+    v = Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
+                     float(np.linalg.norm(final[3:] - target[3:])), final, target, nfev, impact_s)
+    return Flight(v, tuple(pieces), accel, dyn)
 
 
 def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:

@@ -104,3 +104,55 @@ def test_leo_geo_on_off_flies_by_the_pulse_width_fallback():
     assert res.verification.position_error_km < 6.378
     assert 4160.7 <= res.delta_v <= 1.02 * 4160.7
     assert res.radius_min > cont.problem.units.surface
+
+
+def _file_residuals(path, mu: float):
+    """From an exported CSV alone: the central-difference velocity against the written velocity
+    (m/s) and the acceleration left over by the equations of motion (m/s^2), away from the
+    samples next to a thrust switch (where a difference straddles the jump)."""
+    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=2)
+    t, r, v, a = data[:, 0], data[:, 2:5], data[:, 5:8], data[:, 8:11]
+    h = np.diff(t)
+    assert np.allclose(h, h[0], rtol=1e-9)
+    v_fd = (r[2:] - r[:-2]) / (2.0 * h[0])
+    a_fd = (v[2:] - v[:-2]) / (2.0 * h[0])
+    rm = r[1:-1]
+    gravity = -mu * rm / np.linalg.norm(rm, axis=1)[:, None] ** 3
+    mag = np.linalg.norm(a, axis=1)
+    smooth = np.abs(mag[2:] - mag[:-2]) < 1e-2 * mag.max()  # a switch jumps by the whole limit
+    vel_err = np.linalg.norm(v_fd - v[1:-1], axis=1)[smooth]
+    acc_err = np.linalg.norm(a_fd - gravity - a[1:-1], axis=1)[smooth]
+    return vel_err, acc_err, int(smooth.sum())
+
+
+def test_exported_on_off_file_satisfies_its_own_equations_of_motion(phasing, tmp_path):
+    """The file is the flown trajectory (DOP853 dense output, restarted at the switches), not a
+    linear interpolation between the switch-time solve's Runge-Kutta steps (5 km off mid-arc,
+    velocity differences off by 120 m/s)."""
+    from shaping.constants import MU_EARTH
+    from shaping.export import write_csv
+
+    cont, res = phasing
+    path = write_csv(res, tmp_path / "onoff.csv")
+    vel_err, acc_err, n = _file_residuals(path, MU_EARTH)
+    limit = cont.problem.transfer.max_accel
+    assert n > 1950  # of 1999 interior samples: all but those beside a switch
+    assert np.max(vel_err) < 1.0  # m/s
+    assert np.max(acc_err) < 1e-3 * limit
+    # the written thrust is the on/off law itself: T_a,max or a coast
+    a = np.loadtxt(path, delimiter=",", comments="#", skiprows=2)[:, 8:11]
+    mags = np.round(np.linalg.norm(a, axis=1) / limit, 9)
+    assert set(np.unique(mags)) <= {0.0, 1.0}
+
+
+def test_exported_tangential_shape_is_its_flight(phasing, tmp_path):
+    """A least-squares (tangential-thrust) shape meets its equations only at its points in least
+    squares; its file is the flight with T_a along the flown velocity, which does satisfy them."""
+    from shaping.constants import MU_EARTH
+    from shaping.export import write_csv
+
+    cont, _ = phasing
+    vel_err, acc_err, n = _file_residuals(write_csv(cont, tmp_path / "cff.csv"), MU_EARTH)
+    assert n > 1950
+    assert np.max(vel_err) < 1.0
+    assert np.max(acc_err) < 1e-3 * cont.problem.transfer.max_accel
