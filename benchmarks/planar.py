@@ -1,7 +1,8 @@
 """Planar FFS with tangential thrust beside the inverse polynomial and the GPM optimum: the
 cases of Taheri (2014), chapter 2, as the built-in scenarios ``earth-mars-planar``
-(Table 2.1), ``leo-geo`` (Table 2.2), ``leo-geo-raising`` (section 2.4.3, appendix B.2) and
-``leo-phasing-90`` / ``leo-phasing-180`` (Table 2.3, both readings of the 180-degree column).
+(Table 2.1), ``leo-geo`` (Table 2.2), ``leo-geo-raising`` (section 2.4.3, appendix B.2),
+``leo-phasing-90`` and ``benchmarks/scenarios/leo-phasing-180.toml`` (Table 2.3, both readings of
+the 180-degree column).
 Writes the `planar` section of docs/benchmarks.md (and drops the `tangential-ffs` section of
 the script it replaces).
 
@@ -34,18 +35,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import markdown_table, median, remove_section, update_section  # noqa: E402
 
-#: (scenario, label, rich orders and nodes, the dissertation's statement, scenario overrides)
+#: (scenario, label, the dissertation's printed orders and points, rich orders and points, its
+#: statement, scenario overrides); the built-in scenarios ship terms that fly (the rich ones, or
+#: the printed ones where those fly), so the printed terms are given here, as reproduction rows.
+#: ``leo-phasing-180`` is no built-in (no Fourier shape meets its limit in flight, in either
+#: reading): its file is benchmarks/scenarios/leo-phasing-180.toml.
+PHASING_180 = str(Path(__file__).resolve().parent / "scenarios" / "leo-phasing-180.toml")
 CASES = [
-    ("earth-mars-planar", "Earth-Mars (Table 2.1)", ((8, 10), 80),
+    ("earth-mars-planar", "Earth-Mars (Table 2.1)", ((2, 5), 22), ((8, 10), 80),
      "UFF and CFF (0.02) solve; IP violates 0.02; lowest feasible limit 0.017", {}),
-    ("leo-geo", "LEO-GEO rendezvous (Table 2.2)", ((8, 10), 100),
+    ("leo-geo", "LEO-GEO rendezvous (Table 2.2)", ((2, 3), 40), ((8, 10), 100),
      "UFF and CFF (0.0153) solve above the Earth; 7-coef IP inside the Earth; 6-coef IP 7 revs, 206,331.4 s", {}),
-    ("leo-geo-raising", "LEO-GEO raising, theta_f free (2.4.3)", ((6, 8), 80),
+    ("leo-geo-raising", "LEO-GEO raising, theta_f free (2.4.3)", ((5, 7), 70), ((6, 8), 80),
      "UFF and CFF (0.0102) solve; theta_f = 41.76 deg", {}),
-    ("leo-phasing-90", "Phasing 90 deg (Table 2.3)", ((8, 10), 80), "CFF (0.0204) meets the limit", {}),
-    ("leo-phasing-180", "Phasing 180 deg, theta_f = 3 pi (our reading)", ((8, 10), 80),
+    ("leo-phasing-90", "Phasing 90 deg (Table 2.3)", ((3, 6), 60), ((8, 10), 80), "CFF (0.0204) meets the limit", {}),
+    (PHASING_180, "Phasing 180 deg, theta_f = 3 pi (our reading)", ((3, 6), 60), ((8, 10), 80),
      "CFF (0.0051) meets the limit", {}),
-    ("leo-phasing-180", "Phasing 180 deg, theta_f = 7.8539 (as printed)", ((8, 10), 80),
+    (PHASING_180, "Phasing 180 deg, theta_f = 7.8539 (as printed)", ((3, 6), 60), ((8, 10), 80),
      "CFF (0.0051) meets the limit", {"theta_f_rad": 7.8539}),
 ]
 #: The Earth-Mars limit sweep of section 2.4.1 (DU/TU^2).
@@ -186,10 +192,8 @@ def main(argv=None) -> int:
         ap.error("--repeats: need at least 1")
 
     rows = []
-    for name, case, (rich, rich_nodes), said, over in CASES:
+    for name, case, (orders, nodes), (rich, rich_nodes), said, over in CASES:
         sc = _scenario(name, over)
-        sh = sc.shape_config()
-        orders, nodes = sh.orders, sh.nodes
         rows.append([f"**{case}**", "", f"_dissertation: {said}_", "", "", "", "", ""])
         rows.append(_ffs_row(case, "UFF", sc, orders, nodes, False, args.repeats)[1])
         paper_cff, row = _ffs_row(case, "CFF", sc, orders, nodes, True, args.repeats)
@@ -224,7 +228,8 @@ def main(argv=None) -> int:
         "## Planar FFS with tangential thrust beside the inverse polynomial and the GPM (Taheri 2014, chapter 2)",
         "",
         "`python benchmarks/planar.py` (the built-in scenarios `earth-mars-planar`, `leo-geo`, `leo-geo-raising`, "
-        "`leo-phasing-90`, `leo-phasing-180`; `shaping.models.TANGENTIAL_PLANAR`: eq. (2.10) at the Lobatto points "
+        "`leo-phasing-90`, and `benchmarks/scenarios/leo-phasing-180.toml`; `shaping.models.TANGENTIAL_PLANAR`: "
+        "eq. (2.10) at the Lobatto points "
         "in least squares, the limit as rows, the dissertation's uniform points and fsolve / fmincon replaced by "
         "IPOPT with exact derivatives). FFS rows: the dissertation's Fourier terms and points, then more terms "
         "(`rich`). IP: Wall and Conway's inverse polynomial (`shaping.inverse_polynomial`; \"6th / 7th degree\" read "

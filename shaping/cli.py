@@ -182,6 +182,16 @@ def cmd_solve(args: argparse.Namespace) -> int:
         args.source = args.method or load_scenario(args.scenario).method
         return cmd_refine(args)
     payload, result = solve_payload(args.scenario, args.method, args.n_rev, args.ephemeris)
+    if not result.success and not args.on_off and not args.shape_only:
+        from .pipeline import refinable
+
+        scenario = _load(args.scenario, args.n_rev, args.ephemeris)
+        if refinable(scenario, result):
+            note = (f"the thrust-limited shape failed ({result.message}); refined by the GPM, as `shaping refine` "
+                    "does (--shape-only stops at the shape)")
+            print(f"shaping: {note}", file=sys.stderr, flush=True)
+            args.source = args.method or scenario.method
+            return cmd_refine(args, shaped=result, note=note)
     payload["source"] = args.scenario
     payload["ephemeris"] = args.ephemeris or _ephemeris_of(result.transfer)
     onoff = None
@@ -333,16 +343,17 @@ def _emit(args: argparse.Namespace, payload: dict, table, files) -> int:
 
 def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: int | None,
                    segments: int | None, bound: str | None = None,
-                   n_rev: int | str | None = None, ephemeris: str | None = None) -> tuple[dict, object, object]:
-    """Shape (unless ``source`` is naive), refine by the GPM pipeline
-    (:func:`shaping.pipeline.refine`: relaxed route, homotopies, revolution classes, adaptive
-    mesh), verify; return the payload, the refined result and the shape behind its start
-    (None for naive)."""
+                   n_rev: int | str | None = None, ephemeris: str | None = None,
+                   shaped=None) -> tuple[dict, object, object]:
+    """Shape (unless ``source`` is naive, or ``shaped`` is that shape already), refine by the
+    GPM pipeline (:func:`shaping.pipeline.refine`: relaxed route, homotopies, revolution
+    classes, adaptive mesh), verify; return the payload, the refined result and the shape
+    behind its start (None for naive)."""
     from .pipeline import refine
 
     scenario = _load(scenario_name, n_rev, ephemeris).with_refine(problem=problem, nodes=nodes, segments=segments,
                                                                   bound=bound)
-    refined = refine(scenario, source)
+    refined = refine(scenario, source, shaped)
     shaped = refined.get("shaped")
     payload: dict = {}
     if shaped is not None:
@@ -400,11 +411,15 @@ def _refine_table(p: dict) -> str:
     return "\n".join(f"{a:<{w0}}  {b:<{w1}}  {c}" for a, b, c in rows)
 
 
-def cmd_refine(args: argparse.Namespace) -> int:
+def cmd_refine(args: argparse.Namespace, shaped=None, note: str | None = None) -> int:
+    """``shaping refine``; ``shaped`` and ``note`` when ``shaping solve`` goes on to the
+    refinement (the failed shape it starts from, and the line saying why)."""
     _graph_cache(args)
     source = getattr(args, "source", None) or args.method or load_scenario(args.scenario).method
     payload, refined, shaped = refine_payload(args.scenario, source, args.problem, args.nodes, args.segments,
-                                               args.bound, args.n_rev, args.ephemeris)
+                                               args.bound, args.n_rev, args.ephemeris, shaped)
+    if note:
+        payload = {"solved_by": "refine", "note": note, **payload}
     out = Path(args.out) if args.out else Path("out") / payload["scenario"]
     write_json(out / "refine.json", payload)
     files = [out / "refine.json"]
@@ -469,10 +484,35 @@ def cmd_cache(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_list(args: argparse.Namespace) -> int:
+def listing() -> list[dict]:
+    """Every built-in scenario, the Earth-Moon cases included: name, description and, where a
+    solve takes long, its expected whole-process time on one core (s)."""
+    from .earthmoon import builtin_cases, load_case
+
+    rows = []
     for name in builtin_scenarios():
         sc = load_scenario(name)
-        print(f"{name:24s} {sc.description}")
+        rows.append({"name": name, "description": sc.description, "expected_time_s": sc.expected_time_s})
+    for name in builtin_cases():
+        case = load_case(name)
+        rows.append({"name": name, "description": case.description, "expected_time_s": case.expected_time_s})
+    return rows
+
+
+#: ``shaping list`` says how long a scenario takes when it is longer than this (s).
+SLOW_S = 60.0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    rows = listing()
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    width = max(len(r["name"]) for r in rows)
+    for r in rows:
+        t = r["expected_time_s"]
+        slow = f" [slow: about {t / 60.0:.0f} min on one core]" if t is not None and t > SLOW_S else ""
+        print(f"{r['name']:<{width}}  {r['description']}{slow}")
     return 0
 
 
@@ -490,6 +530,9 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--no-plots", action="store_true", help="write result.json only")
     ps.add_argument("--plots", action="store_true", help="write the plots with --json too")
     ps.add_argument("--refine", action="store_true", help="refine the shaped trajectory by the GPM (as `refine`)")
+    ps.add_argument("--shape-only", action="store_true",
+                    help="report a failed shape as it is (default: where the GPM can pose the problem and the "
+                         "limit is within reach, a failed shape goes on to the refinement)")
     ps.add_argument("--on-off", action="store_true",
                     help="tangential-thrust models: on/off thrust from the solution (shaping.onoff; Taheri ch. 3)")
     _refine_args(ps)
@@ -533,6 +576,8 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("--clear", action="store_true", help="remove every compiled graph")
     pc.set_defaults(func=cmd_cache)
     pl = sub.add_parser("list", help="list the built-in scenarios")
+    pl.add_argument("--json", action="store_true",
+                    help="one JSON list: name, description, expected_time_s (one core; null where short)")
     pl.set_defaults(func=cmd_list)
     return parser
 

@@ -73,7 +73,7 @@ from .families import FAMILIES, METHODS
 from .nlp import ShapingProblem, SolverOptions, build_shape
 from .refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
 
-_TOP_KEYS = {"name", "description", "transfer", "shape", "reference", "spacecraft", "refine"}
+_TOP_KEYS = {"name", "description", "expected_time_s", "transfer", "shape", "reference", "spacecraft", "refine"}
 _SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
 _REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days", "bound", "mesh_tol_km", "mesh_rounds",
                 "max_segments"}
@@ -123,6 +123,9 @@ class Scenario:
     source: str = ""
     spacecraft: Spacecraft | None = None
     refine: RefineOptions = field(default_factory=RefineOptions)
+    expected_time_s: float | None = None
+    """Whole-process time of ``shaping solve`` on one core, where it is long enough to say
+    (``shaping list`` shows it)."""
 
     def shape_config(self, method: str | None = None) -> ShapeConfig:
         method = method or self.method
@@ -538,4 +541,12 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         if k in rf:
             opts[k] = _int(rf[k], f"refine.{k}", lo)
     refine = RefineOptions(**opts)
-    return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source, spacecraft, refine)
+    return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source, spacecraft, refine,
+                    expected_time(data))
+
+
+def expected_time(data: dict) -> float | None:
+    """A scenario file's optional ``expected_time_s`` (seconds, > 0)."""
+    if "expected_time_s" not in data:
+        return None
+    return _number(data["expected_time_s"], "expected_time_s", positive=True)

@@ -119,6 +119,9 @@ class EarthMoonCase:
     alone, as Perkins' mean path the dissertation reads them from)."""
     reference: dict = field(default_factory=dict)
     """The dissertation's numbers for the case (reports only)."""
+    description: str = ""
+    expected_time_s: float | None = None
+    """Whole-process time of ``shaping solve`` on one core (``shaping list`` shows it)."""
 
     def __post_init__(self) -> None:
         for key in ("h_initial_km", "h_final_km", "max_accel", "margin", "theta_fc_deg", "verify_tol_km"):
@@ -1433,6 +1436,7 @@ def is_case(name_or_path: str) -> bool:
 _CASE_KEYS = {"h_initial_km", "h_final_km", "max_accel_m_s2", "prograde", "escape", "intermediate", "capture",
               "theta_fc_deg", "margin", "tm_days", "intermediate_steering", "spirals_in", "verify_tol_km"}
 _PHASE_KEYS = {"n_r", "n_theta", "ppr", "points"}
+_CASE_TOP_KEYS = {"description", "expected_time_s", "earth_moon", "reference"}
 
 
 def load_case(name_or_path: str) -> EarthMoonCase:
@@ -1441,7 +1445,7 @@ def load_case(name_or_path: str) -> EarthMoonCase:
     import tomllib
     from pathlib import Path
 
-    from .config import ConfigError, _read_toml, _subtable, _unknown
+    from .config import ConfigError, _read_toml, _subtable, _unknown, expected_time
 
     text = str(name_or_path)
     if text in builtin_cases():
@@ -1452,12 +1456,15 @@ def load_case(name_or_path: str) -> EarthMoonCase:
         if not path.is_file():
             raise ConfigError(f"scenario: no such file {text!r}")
         data, name = _read_toml(path), path.stem
+    _unknown(data, _CASE_TOP_KEYS, "")
     table = _subtable(data, "earth_moon", _CASE_KEYS, required=True)
     for key in ("h_initial_km", "h_final_km", "max_accel_m_s2"):
         if key not in table:
             raise ConfigError(f"earth_moon.{key}: required")
     kwargs = {"name": name, "h_initial_km": table["h_initial_km"], "h_final_km": table["h_final_km"],
-              "max_accel": table["max_accel_m_s2"], "reference": dict(data.get("reference", {}))}
+              "max_accel": table["max_accel_m_s2"], "reference": dict(data.get("reference", {})),
+              "description": str(data.get("description", "")),
+              "expected_time_s": expected_time(data)}
     for key in ("prograde", "theta_fc_deg", "margin", "intermediate_steering", "spirals_in", "verify_tol_km"):
         if key in table:
             kwargs[key] = table[key]

@@ -544,7 +544,8 @@ class ShapingProblem:
         """One solve with the limit removed; an unsuccessful result when its delta-V already
         exceeds what the limit can give over the longest allowed flight (the integral of |a|
         is at most a_max T_max), else None (``totals`` gathers the solve's time, iterations and
-        evaluations when given).
+        evaluations when given, and ``need``: the multiple of a_max the relaxed shape needs, None
+        when the relaxed solve did not converge to a physical point, so nothing was judged).
 
         The bound holds for the shape family at the unconstrained solve's (local) optimum:
         every shape meeting the limit needs at least that delta-V, and can give at most
@@ -558,6 +559,7 @@ class ShapingProblem:
         totals["time"] += dt
         totals["iter"] += int(stats.get("iter_count", 0))
         totals["eval"] += int(stats.get("n_call_nlp_f", 0))
+        totals["need"] = None
         if xf is None or stats.get("return_status") not in _CONVERGED:
             return None
         ev = relaxed.evaluate(xf)
@@ -565,7 +567,7 @@ class ShapingProblem:
             return None
         T_max = self.transfer.tof_days[1] * DAY
         capacity = self.transfer.max_accel * T_max
-        need = ev["delta_v"] / capacity
+        need = totals["need"] = ev["delta_v"] / capacity
         if within_limit(need):  # a_max x T_max can give what the relaxed optimum needs
             return None
         ev = self.evaluate(xf)
@@ -665,12 +667,23 @@ class ShapingProblem:
         return res
 
     def _fly(self, res: ShapingResult) -> None:
-        """Fly a least-squares shape as its model says (:func:`shaping.verify.verify`); one that
-        misses the target by more than ``VERIFY_TOL_DU`` becomes status 7 (the result keeps the
-        verification)."""
+        """Fly a least-squares shape as its model says (:func:`shaping.verify.verify`), with the
+        flown correction of :mod:`shaping.trim` where the shape converged within the limit (the
+        trim's thrust then is the result's); one that still misses the target by more than
+        ``VERIFY_TOL_DU`` becomes status 7 (the result keeps the verification)."""
         from .verify import VERIFY_TOL_DU
 
         v = self._flight(res.x)
+        if res.status in (0, 1):
+            from .trim import trim
+
+            t = trim(res)
+            res["trim"] = {"applied": t["applied"], "miss_before_km": t["miss_before_km"], "flights": t["flights"],
+                           "peak_ratio": t["peak_ratio"], "reason": t["reason"],
+                           "coefficients_m_s2": [float(c) for c in t["coefficients"]]}
+            if t["applied"]:
+                res["thrust_trim"] = t["coefficients"]
+                v = t["verification"]
         res["verification"] = v
         tol_km = VERIFY_TOL_DU * self.units.L / 1e3
         if v.position_error_km > tol_km:

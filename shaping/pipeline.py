@@ -201,9 +201,20 @@ def _objective(result: RefineResult) -> float:
     return result.delta_v if result.status in (0, 1) and math.isfinite(result.delta_v) else math.inf
 
 
-def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
+def refinable(scenario: Scenario, shaped: ShapingResult) -> bool:
+    """Whether a failed shaping of ``scenario`` is worth the refinement: the GPM can pose the
+    problem (a 3D cylindrical model, a fixed final angle) and the shaping did not show the limit
+    out of reach by more than ``UNREACHABLE``."""
+    tr = scenario.transfer
+    need = shaped.get("limit_multiple_needed")
+    return (tr.dynamics.coordinates == ("r", "theta", "z") and not tr.free_theta_f
+            and (need is None or need <= UNREACHABLE))
+
+
+def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult | None = None) -> RefineResult:
     """Refine ``scenario`` by the GPM from ``source`` (``"bezier"``, ``"fourier"`` or
-    ``"naive"``; default the scenario's shape method), with its ``[refine]`` settings.
+    ``"naive"``; default the scenario's shape method), with its ``[refine]`` settings;
+    ``shaped`` is the scenario's :func:`shape` by ``source`` when the caller has it already.
 
     Returns the verified :class:`shaping.refine.RefineResult` with ``route`` (how the start was
     made, e.g. ``"relaxed shape + limit homotopy"``), ``shaped`` (the shaping result behind the
@@ -213,7 +224,10 @@ def refine(scenario: Scenario, source: str | None = None) -> RefineResult:
     """
     source = source or scenario.method
     auto = scenario.transfer.n_rev == "auto"
-    shaped_all = None if source == "naive" else shape(scenario, source)
+    if source == "naive":
+        shaped_all = None
+    else:
+        shaped_all = shaped if shaped is not None else shape(scenario, source)
     need = None if shaped_all is None else shaped_all.get("limit_multiple_needed")
     if need is not None and need > UNREACHABLE:
         gpm = scenario.gpm_problem()

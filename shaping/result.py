@@ -104,7 +104,16 @@ class ShapingResult(OfProblem, OptimizeResult):
         return np.column_stack(self.problem.dynamics.control(st, T, NUMPY)) * self.problem.units.A
 
     def thrust(self, t) -> np.ndarray:
-        """Cartesian thrust acceleration (m/s^2) at times ``t``."""
+        """Cartesian thrust acceleration (m/s^2) at times ``t``: the shape's, with the flown
+        correction of a least-squares shape (``thrust_trim``, :mod:`shaping.trim`) where it has one."""
+        if self.get("thrust_trim") is None:
+            return self.shape_thrust(t)
+        from .trim import trimmed_thrust
+
+        return trimmed_thrust(self, self["thrust_trim"], t)
+
+    def shape_thrust(self, t) -> np.ndarray:
+        """Cartesian thrust acceleration (m/s^2) of the shape itself at times ``t``."""
         st, T = self._states(t)
         dyn = self.problem.dynamics
         a = dyn.control(st, T, NUMPY)
@@ -145,4 +154,5 @@ class ShapingResult(OfProblem, OptimizeResult):
             "nodes": int(self.problem.shape.nodes.size),
             "x": [float(v) for v in self.x],
             **({"n_rev_candidates": self["n_rev_candidates"]} if "n_rev_candidates" in self else {}),
+            **({"trim": self["trim"]} if "trim" in self else {}),
         }

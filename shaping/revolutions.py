@@ -13,9 +13,10 @@ returns the best feasible full solve with every class tried in ``n_rev_candidate
 (``screen_only`` marks the classes that only had the screen).
 
 With a thrust limit, the limit check runs once for the whole search, before any screen
-(:func:`limit_out_of_reach`): the limit counts as out of reach only when the shape without it
-needs more than a_max T_max in every class the search may try, and then no class is screened
-or solved. The classes' own solves do not repeat the check.
+(:func:`limit_verdicts`): class by class until one can be flown within a_max T_max by its
+shape without the limit; a class shown out of reach is neither screened nor solved, and when
+every class is, the search ends there (:func:`out_of_reach`). The classes' own solves do not
+repeat the check.
 """
 
 from __future__ import annotations
@@ -47,22 +48,30 @@ def candidate(n_rev: int, result: ShapingResult) -> dict:
             "solve_time_s": result.solve_time, "message": result.message}
 
 
-def limit_out_of_reach(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
-                       classes: list[int]) -> ShapingResult | None:
-    """The limit check of :meth:`ShapingProblem.limit_verdict` for every class of ``classes``
-    (eq. (5)'s first): None as soon as one class's relaxed shape can be flown within
-    a_max T_max (or cannot be judged: the relaxed solve did not converge), else the verdict of
-    the class that needs the smallest multiple of a_max, its message naming every class."""
+def limit_verdicts(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
+                   classes: list[int]) -> dict[int, ShapingResult]:
+    """The limit check of :meth:`ShapingProblem.limit_verdict` class by class (eq. (5)'s first)
+    until one class's relaxed shape can be flown within a_max T_max: the verdicts of the classes
+    shown out of reach before it (a class whose relaxed solve did not converge is not judged,
+    and the search still tries it)."""
     verdicts: dict[int, ShapingResult] = {}
     for k in classes:
-        verdict = ShapingProblem(replace(transfer, n_rev=k), shape, options).limit_verdict()
-        if verdict is None:
-            return None
-        verdicts[k] = verdict
+        totals = {"time": 0.0, "iter": 0, "eval": 0, "solves": 0}
+        verdict = ShapingProblem(replace(transfer, n_rev=k), shape, options).limit_verdict(totals)
+        if verdict is not None:
+            verdicts[k] = verdict
+        elif totals["need"] is not None:  # reachable in class k: the search decides
+            break
+    return verdicts
+
+
+def out_of_reach(verdicts: dict[int, ShapingResult]) -> ShapingResult:
+    """The result of a search whose every class was shown out of reach: the verdict of the class
+    that needs the smallest multiple of a_max, its message naming every class."""
     k_best = min(verdicts, key=lambda k: (verdicts[k].limit_multiple_needed, k))
     best = verdicts[k_best]
-    best["n_rev_candidates"] = [{**candidate(k, r), "screen_only": True, "limit_multiple_needed": r.limit_multiple_needed}
-                                for k, r in sorted(verdicts.items())]
+    best["n_rev_candidates"] = [{**candidate(k, r), "screen_only": True,
+                                 "limit_multiple_needed": r.limit_multiple_needed} for k, r in sorted(verdicts.items())]
     best["n_solves"] = len(verdicts)
     best["search_iterations"] = sum(int(r.nit) for r in verdicts.values())
     best["solve_time"] = sum(r.solve_time for r in verdicts.values())
@@ -88,15 +97,17 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     order = list(classes) if classes is not None else base.revolution_classes()
     if not order:
         raise ValueError("n_rev: no revolution class to try")
+    proven: dict[int, ShapingResult] = {}
     if options.limit_check and transfer.max_accel is not None:
-        verdict = limit_out_of_reach(transfer, shape, options, order)
-        if verdict is not None:
-            return verdict
-        options = replace(options, limit_check=False)  # checked once for every class
+        proven = limit_verdicts(transfer, shape, options, order)
+        if len(proven) == len(order):
+            return out_of_reach(proven)
+        options = replace(options, limit_check=False)  # checked once, for the whole search
     screen_opts = replace(options, max_iter=min(SCREEN_ITER, options.max_iter), fallback_starts=(),
                           tof_starts=(), limit_check=False)
-    screened: dict[int, ShapingResult] = {}
-    results: dict[int, ShapingResult] = {}
+    # a class shown out of reach counts as a failed screen and a failed full solve, unsolved
+    screened: dict[int, ShapingResult] = dict(proven)
+    results: dict[int, ShapingResult] = dict(proven)
 
     def screen(k: int) -> ShapingResult:
         if k not in screened:

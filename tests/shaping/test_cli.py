@@ -112,3 +112,33 @@ def test_refine_table_names_the_revolutions_flown():
     (flown,) = [ln for ln in lines if ln.startswith("N_rev (flown)")]
     assert flown.split()[-2:] == ["1", "2"]
     assert any(ln.startswith("classes refined (start)") and "1: 10.8100 km/s" in ln for ln in lines)
+
+
+def test_list_shows_every_built_in_with_the_slow_ones_timed(capsys):
+    """`shaping list` names the Earth-Moon cases too; those over a minute say how long."""
+    from shaping.cli import SLOW_S, main
+
+    assert main(["list", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    names = {r["name"] for r in rows}
+    assert {"earth-mars", "earth-moon-1", "earth-moon-4"} <= names
+    assert "leo-phasing-180" not in names  # a reproduction row of benchmarks/planar.py, no built-in
+    slow = {r["name"] for r in rows if r["expected_time_s"] and r["expected_time_s"] > SLOW_S}
+    assert {"earth-moon-2", "earth-moon-3", "earth-moon-4"} <= slow
+    assert main(["list"]) == 0
+    text = capsys.readouterr().out
+    assert "earth-moon-4" in text and "slow: about" in text
+
+
+def test_solve_goes_on_to_the_refinement_only_where_it_can_help():
+    """`shaping solve` refines a failed shape when the GPM can pose the problem and the shaping
+    did not show the limit out of reach (shaping.pipeline.refinable)."""
+    from shaping.config import load_scenario
+    from shaping.pipeline import UNREACHABLE, refinable
+    from shaping.result import ShapingResult
+
+    jiang = load_scenario("jiang-earth-venus-2rev")
+    failed = ShapingResult(success=False, status=5)
+    assert refinable(jiang, failed)
+    assert not refinable(jiang, ShapingResult(success=False, status=2, limit_multiple_needed=2 * UNREACHABLE))
+    assert not refinable(load_scenario("leo-phasing-90"), failed)  # planar tangential: no GPM of that model

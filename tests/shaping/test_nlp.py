@@ -145,6 +145,31 @@ def test_infeasible_limit_returns_unsuccessful_result():
     assert "a_max" in r.message and "x a_max" in r.message
 
 
+def test_out_of_reach_limit_is_checked_once_for_every_revolution_class():
+    """With ``n_rev = "auto"`` the limit check runs before the revolution search, once per
+    class and nothing else: no class pays for a screen and a full solve of its own failure."""
+    from shaping.revolutions import search
+
+    tr = em_transfer(max_accel=1e-6, tof_days=(600.0, 1200.0), n_rev="auto")
+    shape = build_shape("bezier", (8, 8, 6), 40)
+    r = search(tr, shape, SolverOptions(n_app=100))
+    classes = [c["n_rev"] for c in r.n_rev_candidates]
+    assert not r.success and r.status == 2
+    assert len(classes) >= 3 and r.n_solves == len(classes)  # one relaxed solve per class
+    assert f"every revolution class of {classes}" in r.message
+    need = [c["limit_multiple_needed"] for c in r.n_rev_candidates]
+    assert all(n > 1.0 for n in need) and r.limit_multiple_needed == pytest.approx(min(need))
+
+
+def test_reachable_limit_passes_the_class_check():
+    """A limit the shape can meet in some class lets the search run as before."""
+    from shaping.revolutions import limit_verdicts
+
+    tr = em_transfer(tof_days=(600.0, 1200.0), n_rev="auto")
+    shape = build_shape("bezier", (8, 8, 6), 40)
+    assert limit_verdicts(tr, shape, SolverOptions(n_app=100, max_iter=300), [1, 2]) == {}
+
+
 def test_user_x0_is_used(earth_mars_result):
     p = earth_mars_result.problem
     r = p.solve(x0=earth_mars_result.x)

@@ -222,7 +222,7 @@ def test_tangential_verification_converges_with_the_fourier_terms():
     for orders, nodes in (((2, 5), 22), ((8, 10), 80)):
         res = ShapingProblem(tr, build_shape("fourier", orders, nodes), opts).solve()
         assert res.success
-        errs.append(verify(res).position_error_km)
+        errs.append(res.trim["miss_before_km"])  # the shape's own flight, before the trim
     assert errs[0] > 1e4 and errs[1] < 10.0
 
 
@@ -269,3 +269,41 @@ def test_result_repr_prints_even_with_nested_class_results():
     found = search(sc.transfer, p.shape, p.options)
     text = repr(found)
     assert "delta_v" in text and "success" in text and "class_results" in found
+
+
+# The flown correction (shaping.trim). Untrimmed flights of the built-ins' terms, from
+# `python benchmarks/planar.py`: Earth-Mars 8/10 terms on 80 points miss by 22 km, the 90-degree
+# phasing at the printed 3/6 terms by 3.2 km (its thrust on the limit over whole arcs).
+TRIMMED_MISS_KM = 1e-3
+
+
+@pytest.mark.parametrize("name", ["earth-mars-planar", "leo-phasing-90"])
+def test_trim_makes_the_built_in_tangential_shape_fly_within_its_limit(name):
+    from shaping.trim import CHECK_POINTS
+
+    sc = load_scenario(name)
+    res = sc.problem().solve()
+    assert res.success, res.message
+    assert res.trim["applied"], res.trim["reason"]
+    assert res.trim["miss_before_km"] > 1.0
+    v = verify(res)  # the result's thrust is the trimmed one
+    assert v.position_error_km < TRIMMED_MISS_KM and v.velocity_error_m_s < 1e-3
+    t = np.linspace(0.0, res.tof, CHECK_POINTS)
+    peak = np.max(np.linalg.norm(res.thrust(t), axis=1))
+    assert peak <= sc.transfer.max_accel * (1.0 + 1e-6)
+    # the trim is a correction, not a new trajectory: the thrust moves by a small part of the limit
+    shift = np.max(np.linalg.norm(res.thrust(t) - res.shape_thrust(t), axis=1))
+    assert shift < 0.05 * sc.transfer.max_accel
+
+
+def test_a_trim_beyond_the_limit_is_not_applied_and_says_why():
+    """The 180-degree phasing (benchmarks/scenarios/: no built-in) misses by 264 km at 8/10
+    terms; closing it would take 1.15 x its limit (`python benchmarks/planar.py`)."""
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[2] / "benchmarks" / "scenarios" / "leo-phasing-180.toml"
+    sc = load_scenario(path)
+    res = ShapingProblem(sc.transfer, build_shape("fourier", (8, 10), 80), sc.shape_config().options()).solve()
+    assert not res.success and res.status == 7
+    assert not res.trim["applied"] and "x a_max" in res.trim["reason"]
+    assert res.get("thrust_trim") is None
