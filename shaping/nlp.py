@@ -554,6 +554,14 @@ class ShapingProblem:
             totals = {"time": 0.0, "iter": 0, "eval": 0, "solves": 0}
         free = self.transfer.tof_free
         relaxed = self.relaxed()
+        T_max = self.transfer.tof_days[1] * DAY
+        capacity = self.transfer.max_accel * T_max
+        # the papers' guess is a point of the relaxed problem, so its delta-V bounds the relaxed
+        # optimum's from above: within a_max T_max, the limit is within reach without a solve
+        guess = relaxed.evaluate(relaxed.x_paper)
+        if guess["physical"] and within_limit(guess["delta_v"] / capacity):
+            totals["need"] = guess["delta_v"] / capacity
+            return None
         xf, stats, dt = relaxed._run(relaxed.x_paper, None if free else relaxed.x_paper[-1])
         totals["solves"] += 1
         totals["time"] += dt
@@ -565,8 +573,6 @@ class ShapingProblem:
         ev = relaxed.evaluate(xf)
         if not ev["physical"]:
             return None
-        T_max = self.transfer.tof_days[1] * DAY
-        capacity = self.transfer.max_accel * T_max
         need = totals["need"] = ev["delta_v"] / capacity
         if within_limit(need):  # a_max x T_max can give what the relaxed optimum needs
             return None

@@ -12,11 +12,12 @@ it (none feasible in the screen: of eq. (5)'s class and of the one closest to th
 returns the best feasible full solve with every class tried in ``n_rev_candidates``
 (``screen_only`` marks the classes that only had the screen).
 
-With a thrust limit, the limit check runs once for the whole search, before any screen
-(:func:`limit_verdicts`): class by class until one can be flown within a_max T_max by its
-shape without the limit; a class shown out of reach is neither screened nor solved, and when
-every class is, the search ends there (:func:`out_of_reach`). The classes' own solves do not
-repeat the check.
+With a thrust limit, the limit check (:func:`limit_verdicts`) runs once per class: before the
+screens for the classes whose papers' guess needs more than ``PRECHECK_RATIO`` x a_max (as a
+single solve does before its first start), and, when no screen is feasible, for the other
+classes before any full solve. A class shown out of reach is not solved again, and when every
+class is, the search ends there with the multiple of a_max each needs (:func:`out_of_reach`).
+A feasible screen proves nothing is out of reach, so a feasible transfer pays for no check.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import math
 from dataclasses import replace
 
 from .boundary import BoundaryModel, Transfer
-from .nlp import ShapingProblem, SolverOptions
+from .nlp import PRECHECK_RATIO, ShapingProblem, SolverOptions
 from .result import ShapingResult
 from .shape import ShapeModel
 
@@ -48,33 +49,36 @@ def candidate(n_rev: int, result: ShapingResult) -> dict:
             "solve_time_s": result.solve_time, "message": result.message}
 
 
-def limit_verdicts(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
-                   classes: list[int]) -> dict[int, ShapingResult]:
-    """The limit check of :meth:`ShapingProblem.limit_verdict` class by class (eq. (5)'s first)
-    until one class's relaxed shape can be flown within a_max T_max: the verdicts of the classes
-    shown out of reach before it (a class whose relaxed solve did not converge is not judged,
-    and the search still tries it)."""
-    verdicts: dict[int, ShapingResult] = {}
+def limit_verdicts(transfer: Transfer, shape: ShapeModel, options: SolverOptions, classes: list[int],
+                   only_hard: bool = False) -> dict[int, ShapingResult | None]:
+    """The limit check of :meth:`ShapingProblem.limit_verdict` for each class of ``classes``:
+    class -> its verdict (shown out of reach) or None (within reach, or not judged: the relaxed
+    solve did not converge). With ``only_hard``, only the classes whose papers' guess needs more
+    than ``PRECHECK_RATIO`` x a_max are checked (those a single solve checks before its first
+    start); the others are left out of the answer."""
+    verdicts: dict[int, ShapingResult | None] = {}
     for k in classes:
-        totals = {"time": 0.0, "iter": 0, "eval": 0, "solves": 0}
-        verdict = ShapingProblem(replace(transfer, n_rev=k), shape, options).limit_verdict(totals)
-        if verdict is not None:
-            verdicts[k] = verdict
-        elif totals["need"] is not None:  # reachable in class k: the search decides
-            break
+        problem = ShapingProblem(replace(transfer, n_rev=k), shape, options)
+        if only_hard:
+            ratio = problem.evaluate(problem.x_paper)["max_accel_ratio"]
+            if ratio is not None and ratio <= PRECHECK_RATIO:
+                continue
+        verdicts[k] = problem.limit_verdict()
     return verdicts
 
 
-def out_of_reach(verdicts: dict[int, ShapingResult]) -> ShapingResult:
+def out_of_reach(verdicts: dict[int, ShapingResult], screens: tuple[ShapingResult, ...] = ()) -> ShapingResult:
     """The result of a search whose every class was shown out of reach: the verdict of the class
-    that needs the smallest multiple of a_max, its message naming every class."""
+    that needs the smallest multiple of a_max, its message naming every class; its solves, time
+    and iterations count the ``screens`` run before too."""
     k_best = min(verdicts, key=lambda k: (verdicts[k].limit_multiple_needed, k))
     best = verdicts[k_best]
     best["n_rev_candidates"] = [{**candidate(k, r), "screen_only": True,
                                  "limit_multiple_needed": r.limit_multiple_needed} for k, r in sorted(verdicts.items())]
-    best["n_solves"] = len(verdicts)
-    best["search_iterations"] = sum(int(r.nit) for r in verdicts.values())
-    best["solve_time"] = sum(r.solve_time for r in verdicts.values())
+    work = [*verdicts.values(), *screens]
+    best["n_solves"] = sum(int(r.get("n_solves", 1)) for r in work)
+    best["search_iterations"] = sum(int(r.nit) for r in work)
+    best["solve_time"] = sum(r.solve_time for r in work)
     best["class_results"] = dict(sorted(verdicts.items()))
     best["n_rev_class"] = k_best
     best["message"] = (f"{best.message} (every revolution class of {sorted(verdicts)} needs at least "
@@ -97,14 +101,19 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     order = list(classes) if classes is not None else base.revolution_classes()
     if not order:
         raise ValueError("n_rev: no revolution class to try")
-    proven: dict[int, ShapingResult] = {}
-    if options.limit_check and transfer.max_accel is not None:
-        proven = limit_verdicts(transfer, shape, options, order)
-        if len(proven) == len(order):
-            return out_of_reach(proven)
-        options = replace(options, limit_check=False)  # checked once, for the whole search
+    # the limit check, once per class: first for the classes whose papers' guess is far from the
+    # limit (a single solve would check those before its first start), then, when no screen is
+    # feasible, for the rest before their full solves; a class shown out of reach is not solved
+    check = options.limit_check and transfer.max_accel is not None
+    checked: dict[int, ShapingResult | None] = {}
+    if check:
+        checked.update(limit_verdicts(transfer, shape, options, order, only_hard=True))
+    proven = {k: v for k, v in checked.items() if v is not None}
+    if check and len(proven) == len(order):
+        return out_of_reach(proven)
     screen_opts = replace(options, max_iter=min(SCREEN_ITER, options.max_iter), fallback_starts=(),
                           tof_starts=(), limit_check=False)
+    full_opts = replace(options, limit_check=False)  # for the classes checked already
     # a class shown out of reach counts as a failed screen and a failed full solve, unsolved
     screened: dict[int, ShapingResult] = dict(proven)
     results: dict[int, ShapingResult] = dict(proven)
@@ -121,7 +130,8 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
             # solve's first start would return, and it would try no fallback start: reuse it
             settled = (r is not None and r.status in (0, 1) and not r.problem.on_tof_bound(r.x)
                        and not options.tof_starts and r.nit < screen_opts.max_iter)
-            results[k] = r if settled else ShapingProblem(replace(transfer, n_rev=k), shape, options).solve()
+            opts = full_opts if k in checked else options
+            results[k] = r if settled else ShapingProblem(replace(transfer, n_rev=k), shape, opts).solve()
         return results[k]
 
     def value(r: ShapingResult) -> float:
@@ -150,6 +160,14 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
         for k in ranked:
             if value(screened[k]) <= top * (1.0 + RUNNER_UP):
                 full(k)
+    if check and not ranked:  # no screen feasible: the check for the classes not checked yet
+        rest = [k for k in order if k not in checked]
+        checked.update(limit_verdicts(transfer, shape, options, rest))
+        proven = {k: v for k, v in checked.items() if v is not None}
+        if len(proven) == len(order):
+            return out_of_reach(proven, tuple(r for k, r in screened.items() if r is not proven.get(k)))
+        screened.update(proven)
+        results.update(proven)
     if not any(r.success for r in results.values()):  # eq. (5)'s class, then the one closest to the limit
         closest = min(screened, key=lambda k: (screened[k].max_accel_ratio or math.inf, k))
         for k in dict.fromkeys([order[0], closest]):

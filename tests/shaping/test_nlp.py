@@ -155,7 +155,8 @@ def test_out_of_reach_limit_is_checked_once_for_every_revolution_class():
     r = search(tr, shape, SolverOptions(n_app=100))
     classes = [c["n_rev"] for c in r.n_rev_candidates]
     assert not r.success and r.status == 2
-    assert len(classes) >= 3 and r.n_solves == len(classes)  # one relaxed solve per class
+    # per class one relaxed solve, or a screen and then one relaxed solve: nothing else
+    assert len(classes) >= 3 and r.n_solves <= 2 * len(classes)
     assert f"every revolution class of {classes}" in r.message
     need = [c["limit_multiple_needed"] for c in r.n_rev_candidates]
     assert all(n > 1.0 for n in need) and r.limit_multiple_needed == pytest.approx(min(need))
@@ -167,7 +168,7 @@ def test_reachable_limit_passes_the_class_check():
 
     tr = em_transfer(tof_days=(600.0, 1200.0), n_rev="auto")
     shape = build_shape("bezier", (8, 8, 6), 40)
-    assert limit_verdicts(tr, shape, SolverOptions(n_app=100, max_iter=300), [1, 2]) == {}
+    assert limit_verdicts(tr, shape, SolverOptions(n_app=100, max_iter=300), [1, 2]) == {1: None, 2: None}
 
 
 def test_user_x0_is_used(earth_mars_result):
