@@ -250,7 +250,8 @@ def main(argv=None) -> int:
                         "arrival error [km]"], sweep),
         "",
         "On/off rows (chapter 3, Tables 3.1-3.3: the same boundary conditions and limits; `shaping.onoff`, "
-        "docs/conventions.md \"On/off thrust\"): the interval values (+T_a,max, coast, -T_a,max) from a relaxation "
+        "docs/conventions.md \"Planar FFS with tangential thrust\"): the interval values (+T_a,max, coast, "
+        "-T_a,max) from a relaxation "
         "(thrust u T_a,max along the velocity on 16 intervals per revolution, equal steps of the CFF's polar "
         "angle, |u| <= 1, L1 delta-V, "
         "fractional intervals split into thrust and coast) or from the CFF's T_a rounded directly, then the "

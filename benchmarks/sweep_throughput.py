@@ -87,7 +87,7 @@ ARMS = [
     ("default: batched, continuation, screen, compiled graph cached", {}, 2, "cached"),
     ("the same in this process (`workers=0`: no Dask)", {}, 0, "cached"),
     ("default on an empty cache (compiled in the background meanwhile)", {}, 2, "first"),
-    ("the default with MUMPS' own scalings (`[sweep.ipopt]`: session 15's solves)", {"ipopt": MUMPS_OWN}, 1, "cached"),
+    ("the default with MUMPS' own scalings (`[sweep.ipopt]`: IPOPT's defaults)", {"ipopt": MUMPS_OWN}, 1, "cached"),
 ]
 GRAPHS = {"vm": "MX virtual machine", "cached": "compiled, cached", "first": "compiled during the run"}
 
@@ -255,13 +255,13 @@ def main(argv: list[str] | None = None) -> int:
         "Dask cluster start-up, graph builds, every point including the infeasible ones; the arms alternate within "
         "each repeat). `screen`: each start "
         "runs 60 IPOPT iterations and goes on only within 2 x a_max (`screen_iter`, `screen_ratio`; "
-        "docs/conventions.md, \"Screening at scale\"). `graphs`: the NLP evaluated by CasADi's MX virtual "
+        "docs/conventions.md, \"Sweeps\"). `graphs`: the NLP evaluated by CasADi's MX virtual "
         "machine (graph cache off), or its compiled library (`shaping.graph_cache`: the sweep compiles it in the "
         f"background when none is cached; compiled once before the cached rows, in {compile_note}), or an empty cache "
         "at the start of each run (the compile runs beside the sweep and the tasks switch when it is ready). "
         "`same rows`: every stored column but the timings equals the first default-runner row's. "
         "The sweep's solves run MUMPS without its scalings (`sweep.SWEEP_IPOPT`); the last row turns them back on "
-        f"(IPOPT's defaults, as session 15's sweeps and the single solves): {scalings:.2f}x the default's wall time "
+        f"(IPOPT's defaults, as the single solves): {scalings:.2f}x the default's wall time "
         "on one worker. Its rows differ from the default's where IPOPT's path moves by rounding.",
         "",
         markdown_table(["runner", "graphs", "workers", "points", "median wall [s]", "runs [s]", "points/s",

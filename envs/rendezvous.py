@@ -24,7 +24,6 @@ from .tasks import TaskDistribution, budget_ratio
 
 #: Observation size per environment version (version 2 adds the feasibility feature).
 OBS_DIMS = {0: 29, 1: 29, 2: 30}
-OBS_DIM = OBS_DIMS[0]
 #: The action moves the shape, not its coefficients: per coordinate, the deviations from the
 #: papers' cubic guess at ``n_free`` interior points (Chebyshev-spaced in tau), at most these at
 #: action +-1 (AU, rad, AU; what NLP optima of the default distribution need). Bezier control

@@ -25,7 +25,7 @@ than the shapes' z coordinate can follow), above it 83 % (docs/rl.md).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -144,6 +144,3 @@ class TaskDistribution:
             t_ref = float(tof_reference_days(self.tof_model, r2, inc, amax))
             tof = (self.tof_factor[0] * t_ref, self.tof_factor[1] * t_ref)
         return Transfer(earth, target, jd0, tof, "auto", amax, name=f"earth-{target.name}")
-
-    def with_changes(self, **kw) -> TaskDistribution:
-        return replace(self, **kw)

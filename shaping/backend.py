@@ -36,10 +36,3 @@ MATH = Ops("math", math.sin, math.cos, math.sqrt, math.atan2, math.floor, lambda
            False)
 CASADI = Ops("casadi", ca.sin, ca.cos, ca.sqrt, ca.atan2, ca.floor, ca.sign, True)
 
-
-def ops_for(*values: Any) -> Ops:
-    """Return :data:`CASADI` if any value is a CasADi symbol or matrix, else :data:`NUMPY`."""
-    for v in values:
-        if isinstance(v, ca.SX | ca.MX | ca.DM):
-            return CASADI
-    return NUMPY

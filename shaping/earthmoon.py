@@ -551,7 +551,7 @@ def _solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options
     quiet head is solved on the ladder's shapes there, :func:`_escape_head`), not to the ladder
     on the whole spiral: case 4's escape at 0.9 TE failed on every rung in 31 minutes and flew as
     a head and two windows in 4.5, and where its windows failed the ladder took 30 minutes more
-    to fail too (session 13). ``windows_first``: a capture under such a tide too tries its
+    to fail too. ``windows_first``: a capture under such a tide too tries its
     windows before the ladder (the screen's regime, :func:`solve`: the spirals end near escape,
     and case 4's captures flew in windows only, at 0.8 and 0.95 TE, their ladders failing in
     5-6 minutes; case 3's at 0.9 TE flies on the ladder and not in windows, so the grid keeps
@@ -741,7 +741,7 @@ HEAD_LIMIT = 0.99
 #: decides. Case 4 at the screen's second candidate: 705 windows flew on no shape (the closest
 #: missed its end by 3,815 km); 704 and 703 met the limit at the nodes on the third (8/8 terms),
 #: and in `solve` the head of 703 flew (its dense grid, or from its fit at ``HEAD_LIMIT``:
-#: 0.9898 x, 9.4 km from its end in a one-off call, session 14).
+#: 0.9898 x, 9.4 km from its end).
 HEAD_BACKOFF = 2
 
 
@@ -791,8 +791,8 @@ def tide_ratio(case: EarthMoonCase, name: str, lg: Legs) -> tuple[str, float]:
     """The other primary's tidal acceleration at a spiral's far end (the escape's end, the
     capture's start) over the case's limit: the difference of its pull at the far end's
     distance ``r`` on the primaries' line towards it and at the central body,
-    ``mu_other / (d - r)^2 - mu_other / d^2`` (about ``2 mu_other r / d^3`` for ``r << d``;
-    session 11 used that, which understates it 5x for case 4's escape at 0.9 TE, r = 0.62 d);
+    ``mu_other / (d - r)^2 - mu_other / d^2`` (about ``2 mu_other r / d^3`` for ``r << d``,
+    which understates it 5x for case 4's escape at 0.9 TE, r = 0.62 d);
     the perturbation a tangential spiral's shape must follow (the captures at 0.8 TE: case 3
     0.17, case 4 0.57). Infinite where the far end is as far as the other primary."""
     state, other, mu = (lg.escape[1], "Moon", MU_MOON) if name == "escape" else (lg.capture[0], "Earth", MU_EARTH)
@@ -927,9 +927,9 @@ RULE_OUT_ORDER = ("intermediate", "capture", "escape")
 #: An intermediate arc that IPOPT leaves within ``ARC_NEAR`` x the limit (status 2) is solved
 #: again from that point at ``ARC_LIMIT`` x the limit (:func:`_ruled_out`): case 4's arc at the
 #: screen's second candidate ended at 1.00034 x, the same point to four digits in theta_f,e
-#: having met the limit (1.00000002) in session 12; from its point at the limit lowered by its
+#: having met the limit (1.00000002) elsewhere; from its point at the limit lowered by its
 #: excess (0.99932 x) IPOPT ended at 0.99922 x, status 2 again; at 0.99 x it met that limit
-#: (status 3, kept as the arcs at the iteration limit are; one-off script, session 13).
+#: (status 3, kept as the arcs at the iteration limit are).
 ARC_NEAR = 1.01
 ARC_LIMIT = 0.99
 

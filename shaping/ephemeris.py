@@ -82,10 +82,6 @@ def _tu_since(jd, epoch_jd: float, units=UNITS):
     return (jd - epoch_jd) * (DAY / units.TIME)
 
 
-#: Number of parameters of :func:`propagate_linear`.
-N_LINEAR = 12
-
-
 def propagate_linear(p, dt, ops: Ops = NUMPY):
     """State of a body whose elements vary linearly in time.
 

@@ -11,7 +11,6 @@ need no astropy.
 
 from __future__ import annotations
 
-import math
 import re
 import warnings
 from datetime import UTC, datetime, timedelta
@@ -113,13 +112,3 @@ def j2000_days_to_jd(days: float) -> float:
 def jd_to_j2000_days(jd: float) -> float:
     return float(jd) - JD_J2000
 
-
-def check_jd(jd: float, field: str = "epoch") -> float:
-    """Return ``jd`` as float, or raise ``ValueError`` naming ``field`` if it is not finite."""
-    try:
-        value = float(jd)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{field}: expected a number, got {jd!r}") from exc
-    if not math.isfinite(value):
-        raise ValueError(f"{field}: must be finite, got {jd!r}")
-    return value

@@ -63,7 +63,7 @@ ENV_MODE = "SHAPING_GRAPH_CACHE"
 MODES = ("off", "read", "on")
 #: ``-O1``: 110 s for the Earth-Mars Bezier NLP's 17 MB of C on this project's machines, 15 %
 #: faster per IPOPT iteration than the SX virtual machine; ``-O0`` compiles in 24 s but
-#: evaluates 35 % slower than the virtual machine (docs/conventions.md, "What a user waits for").
+#: evaluates 35 % slower than the virtual machine (docs/conventions.md, "The shaping NLP").
 COMPILE_FLAGS = ("-O1",)
 #: MX graphs' C (about 1 MB for the sweep's Earth-Mars Bezier NLP): ``-O3`` for this machine's
 #: vector instructions (``-march=native``) compiles in about 34 s and runs the sweep benchmark's

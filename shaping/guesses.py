@@ -12,7 +12,7 @@ polar angle Eq. (2.17) is used"):
   initial value. The dissertation gives no r_m or t_m; the default is t_m = T/2 and r_m from
   the mean angular rate the phasing needs: the circular radius ``rbar = (dtheta / T)^(-2/3)`` of
   that rate (mu = 1), and r_m = 2 rbar - r_i, so that the mean radius of the two cubics (with
-  zero end slopes, (r_i + r_m) / 2) is rbar (docs/conventions.md, "Planar FFS").
+  zero end slopes, (r_i + r_m) / 2) is rbar (docs/conventions.md, "Planar FFS with tangential thrust").
 
 Profiles take scaled time ``tau`` in [0, 1] and the radius conditions in scaled time,
 ``b = (r(0), r(1), r'(0), r'(1))`` with ``r' = T dr/dt``; the shape fit then forces the

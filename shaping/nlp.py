@@ -90,8 +90,8 @@ class SolverOptions:
         symbolically (about 0.5 s for Earth-Mars, once per shape model and process); ``"mx"``:
         the same NLP as matrix operations, built in about 0.05 s and about 1.3x faster per IPOPT
         iteration. The two give the same derivatives up to rounding, which is enough to move
-        IPOPT's path on the rounding-sensitive cases (docs/conventions.md, "What a user waits
-        for"): the benchmark tables are the SX graph's; the sweeps use MX.
+        IPOPT's path on the rounding-sensitive cases (docs/conventions.md, "The shaping
+        NLP"): the benchmark tables are the SX graph's; the sweeps use MX.
     """
 
     n_app: int = 300
@@ -728,8 +728,8 @@ class _Graph:
     products (basis matrices times coefficients) and the inverse dynamics elementwise vector
     operations, so the graph has a few hundred nodes whatever the node count and ``nlpsol``
     builds it in about 0.05 s; in SX (the default) the Hessian of the Lagrangian alone has
-    472,000 scalar nodes for Earth-Mars and takes 0.5 s to build (docs/conventions.md, "What a
-    user waits for"). :attr:`eval_fn`, called per evaluation by the problems and the
+    472,000 scalar nodes for Earth-Mars and takes 0.5 s to build (docs/conventions.md, "The
+    shaping NLP"). :attr:`eval_fn`, called per evaluation by the problems and the
     environments, is an SX function either way (CasADi's scalar virtual machine evaluates it
     fastest), so evaluations do not depend on the choice.
     """

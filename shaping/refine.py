@@ -83,9 +83,6 @@ def _cyl_si(u) -> np.ndarray:
     """SI per canonical unit of the cylindrical state (r, theta, z, r_dot, theta_dot, z_dot)."""
     return np.array([u.L, 1.0, u.L, u.V, 1.0 / u.TIME, u.V])
 
-#: Largest arrival position error (AU) of the forward integration of the interpolated control
-#: for a converged transcription to count as a trajectory (1e-3 AU = 1.5e5 km).
-VERIFY_TOL_AU = VERIFY_TOL_DU  # (the name predates the geocentric units)
 #: Most re-solves on the bodies' local models (:meth:`GPMProblem._recentre`)
 RECENTRE_MAX = 4
 
@@ -386,10 +383,6 @@ class Guess:
         d = guess.get("durations")
         return cls(float(guess["T"]), tuple(guess["X"]), tuple(guess["U"]), str(guess.get("kind", "user")),
                    None if d is None else tuple(float(v) for v in d))
-
-    def with_kind(self, kind: str) -> Guess:
-        return replace(self, kind=kind)
-
 
 @dataclass(frozen=True)
 class Phase:
@@ -948,13 +941,13 @@ class GPMProblem:
     @staticmethod
     def check(res: RefineResult) -> RefineResult:
         """Verify a converged result by forward integration (``res.verification``); one that
-        misses the target by more than ``VERIFY_TOL_AU`` becomes unsuccessful
+        misses the target by more than ``VERIFY_TOL_DU`` becomes unsuccessful
         (``Status.UNDER_RESOLVED``)."""
         from .verify import verify
 
         v = verify(res)
         res["verification"] = v
-        if v.position_error_km > VERIFY_TOL_AU * res.transfer.units.L / 1e3:
+        if v.position_error_km > VERIFY_TOL_DU * res.transfer.units.L / 1e3:
             res["success"], res["status"] = False, Status.UNDER_RESOLVED
             res["message"] = (f"{STATUS[Status.UNDER_RESOLVED]}: the mesh does not resolve the trajectory: the "
                               f"forward integration of the interpolated control misses the target by "

@@ -77,7 +77,7 @@ MAX_POINTS = 5_000_000
 #: without its automatic scaling (ICNTL(8)) and permuting scaling (ICNTL(6)). On a shaping NLP's
 #: KKT system (one to three hundred rows) they cost 8-20 % of a sweep's time and, on the grids
 #: we measured, bought no robustness (the full Earth-Mars window: 2,325 feasible points with
-#: them, 2,327 without; docs/conventions.md, "Screening at scale"). They move IPOPT's path by
+#: them, 2,327 without; docs/conventions.md, "Sweeps"). They move IPOPT's path by
 #: rounding, so the single solves (and the papers' tables) keep MUMPS' defaults.
 SWEEP_IPOPT = {"mumps_scaling": 0, "mumps_permuting_scaling": 0}
 
@@ -437,7 +437,7 @@ def solve_point(transfer, shape, options, starts, screen_iter: int = 60, screen_
     ``screen_ratio`` x a_max (``screen_iter = 0``: no screen). Most of a launch-window grid
     cannot be flown in its revolution class at all (the peak thrust of those points ends tens of
     times over the limit), and a full solve of each costs ``max_iter`` iterations; converged points need a median of 40
-    (docs/conventions.md, "Screening at scale")."""
+    (docs/conventions.md, "Sweeps")."""
     from .nlp import ShapingProblem
 
     screen = screen_iter if 0 < screen_iter < options.max_iter else 0
@@ -723,7 +723,7 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
 #: a core) then finishes early in the run and the rest runs about 20 % faster; at the lowest
 #: priority a sweep that keeps every core busy would starve it until its end. Smaller sweeps
 #: compile at the lowest priority (at normal priority the 160-point benchmark grid took 25.8 s
-#: on two workers against 11.8 s without the compile; docs/conventions.md, "Screening at scale").
+#: on two workers against 11.8 s without the compile; docs/conventions.md, "Sweeps").
 LONG_SWEEP = 2000
 
 
@@ -790,8 +790,8 @@ def _solver_friendly_spawn():
     ``MALLOC_TRIM_THRESHOLD_ = 65536`` its nannies set before a worker starts by default: with
     it, glibc hands freed memory back to the system at every 64 KiB, and IPOPT's and CasADi's
     many small allocations made the sweep benchmark's grid take 17.5 s in a worker against
-    13.3-13.7 s without it (and 14-15 s in a plain process; docs/conventions.md, "Screening at
-    scale"). The rest of the setting (single-threaded BLAS) is kept."""
+    13.3-13.7 s without it (and 14-15 s in a plain process; docs/conventions.md,
+    "Sweeps"). The rest of the setting (single-threaded BLAS) is kept."""
     import dask
 
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})

@@ -63,7 +63,7 @@ def test_n_rev_option_replaces_the_scenarios(tmp_path, capsys):
     from shaping import load_scenario
 
     # n_rev = 2 against the scenario's 1 (n_rev = 0 from the papers' guess is rounding-sensitive:
-    # it failed after 64 s on session 9's machine, docs/conventions.md, "Machines")
+    # it fails after 64 s on some machines' floating-point rounding, tests/rounding.py)
     assert main(["solve", "earth-mars", "--n-rev", "2", "--json", "--no-plots", "--out", str(tmp_path)]) in (0, 1)
     got = json.loads(capsys.readouterr().out)["delta_v_km_s"]
     want = load_scenario("earth-mars").with_transfer(n_rev=2).problem().solve().delta_v / 1e3

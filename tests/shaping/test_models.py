@@ -68,7 +68,7 @@ def test_planar_model_equals_the_3d_model_on_a_coplanar_transfer():
     n_rz = sum(build_shape("bezier", (10, 10), 3).sizes)
     p2 = ShapingProblem(tr2, build_shape("bezier", (10, 10), 50), opts)
     # from the 3D optimum's r and theta blocks: the same point is the planar optimum (from the
-    # papers' guess each model may reach a different local optimum, as on session 9's machine:
+    # papers' guess each model may reach a different local optimum, as on an AMD EPYC machine:
     # 5594.88 km/s at 720 d for the 3D model against 5594.13 at 900 d for the planar one)
     r2 = p2.solve(np.concatenate([r3.x[:n_rz], r3.x[-1:]]))
     assert r3.success and r2.success and p2.solve().success
