@@ -59,7 +59,7 @@ def sample_transfers(n: int, seed0: int, task=None) -> list[Transfer]:
 def observations(transfers) -> np.ndarray:
     """The v2 observation of each transfer (the batched engine's, equal to the single env's)."""
     from envs import TaskDistribution
-    from envs.vector import Engine
+    from envs.engine import Engine
 
     eng = Engine(METHOD, ORDERS, NODES, N_APP, TaskDistribution(), 10.0, 1.0, 20.0, version=2)
     b = eng.from_transfers(transfers)

@@ -13,7 +13,8 @@ natively batched :class:`envs.vector.BatchedRendezvousEnv` (numpy, same problems
 
 import gymnasium
 
-from .rendezvous import ShapedTask, ShapingRendezvousEnv, reward
+from .engine import reward
+from .rendezvous import ShapedTask, ShapingRendezvousEnv
 from .tasks import TaskDistribution
 from .vector import BatchedRendezvousEnv
 

@@ -8,135 +8,18 @@ an ``x0`` for exactly the decision vector of :class:`shaping.ShapingProblem`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
-from shaping.constants import R_MIN
 from shaping.families import family_spec
 from shaping.models import HELIOCENTRIC as _U
-from shaping.status import LIMIT_TOL, within_limit
 
+from .engine import ACTION_MAPS, MAX_REV_OFFSET, OBS_DIMS, Engine, checked_action, deviation_maps, reward
 from .tasks import TaskDistribution, budget_ratio
-
-#: Observation size per environment version (version 2 adds the feasibility feature).
-OBS_DIMS = {0: 29, 1: 29, 2: 30}
-#: The action moves the shape, not its coefficients: per coordinate, the deviations from the
-#: papers' cubic guess at ``n_free`` interior points (Chebyshev-spaced in tau), at most these at
-#: action +-1 (AU, rad, AU; what NLP optima of the default distribution need). Bezier control
-#: points of high order stray meters-of-AU from their curve, a poor thing for a network to predict;
-#: curve values are smooth in the problem features, and the map is linear and invertible.
-DEVIATION_SCALE = (0.75, 3.0, 0.5)
-
-
-def deviation_points(n: int) -> np.ndarray:
-    """``n`` interior Chebyshev-spaced scaled times."""
-    j = np.arange(1, n + 1)
-    return (1.0 - np.cos(np.pi * j / (n + 1))) / 2.0
-
-
-@dataclass(frozen=True)
-class ActionMap:
-    """How an action component in [-1, 1] becomes a deviation of the shape at a deviation point:
-    ``scale_q * g(a)`` per coordinate q, with ``g(a) = a`` (``sharpness = 0``, version 0) or
-    ``g(a) = sinh(k a) / sinh(k)`` (``k = sharpness``): odd, monotone, ``g(+-1) = +-1``, small
-    near zero, so random actions stay near the papers' guess while the box still reaches far."""
-
-    scale: tuple[float, float, float]
-    sharpness: float = 0.0
-
-    def deviation(self, a: np.ndarray, q: int) -> np.ndarray:
-        k = self.sharpness
-        g = a if k == 0.0 else np.sinh(k * a) / math.sinh(k)
-        return self.scale[q] * g
-
-    def action(self, dev: np.ndarray, q: int) -> np.ndarray:
-        """The inverse of :meth:`deviation`."""
-        y = np.asarray(dev) / self.scale[q]
-        k = self.sharpness
-        return y if k == 0.0 else np.arcsinh(y * math.sinh(k)) / k
-
-
-#: Version 0: linear, ``DEVIATION_SCALE`` at +-1.
-ACTION_V0 = ActionMap(DEVIATION_SCALE)
-#: Version 1: reaches ``ACTION_V1.scale`` at +-1 (AU, rad, AU: above the largest deviation of
-#: the 141 NLP optima of 300 problems of the default distribution, where version 0 holds 81 %;
-#: benchmarks/action_coverage.py),
-#: sinh-shaped with k = 8 so that uniformly random actions stay physical in 63 % of episodes
-#: (version 0: none; docs/rl.md).
-ACTION_V1 = ActionMap((1.6, 9.5, 1.2), sharpness=8.0)
-ACTION_MAPS = {0: ACTION_V0, 1: ACTION_V1, 2: ACTION_V1}
-
-
-def deviation_maps(shape) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per coordinate of ``shape``: H at the deviation points (shape values per free
-    coefficient) and its inverse; constant per shape model."""
-    maps = []
-    for fam in shape.families:
-        if fam.n_free == 0:
-            maps.append((np.zeros((0, 0)), np.zeros((0, 0))))
-            continue
-        _, H = fam.reduced(deviation_points(fam.n_free), 0)
-        maps.append((H, np.linalg.inv(H)))
-    return maps
-
-
-#: Largest revolution offset from eq. (5) the action can choose.
-MAX_REV_OFFSET = 1
-
-
-#: Version 1 reward: the delta-V unit of its logarithm (km/s).
-V1_DV_REF_KM_S = 1.0
-
-
-def reward(ev: dict, dv_scale: float = 1e4, penalty: float = 1.0, invalid_reward: float = 20.0, version: int = 0,
-           weights: np.ndarray | None = None) -> tuple[float, bool]:
-    """The environment's reward and feasibility of an evaluation (``ShapingProblem.evaluate``,
-    one problem; :func:`rewards` for the formulas)."""
-    ratio = ev["max_accel_ratio"]
-    r, ok = rewards({"delta_v": np.array([ev["delta_v"]]), "physical": np.array([ev["physical"]]),
-                     "max_accel_ratio": np.array([np.inf if ratio is None and not ev["physical"] else
-                                                  (1.0 if ratio is None else ratio)]),
-                     "r": np.atleast_2d(ev["r"]),
-                     "nonfinite": np.array([1.0 - np.mean(np.isfinite(ev["accel"]))])},
-                    dv_scale, penalty, invalid_reward, version, weights)
-    return float(r[0]), bool(ok[0]) and within_limit(ratio)
-
-
-def rewards(ev: dict, dv_scale: float, penalty: float, invalid_reward: float, version: int = 0,
-            weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Rewards and feasibility of a batch of evaluations.
-
-    Version 0: ``-min(dV / dv_scale, 10) - penalty * min(max(0, ratio - 1), 10)``, and
-    ``-invalid_reward`` for a non-physical shape (r <= 0 or non-finite at a node).
-    Version 1: ``-L`` with ``L = ln(1 + dV / 1 km/s) + penalty * ln(1 + max(0, ratio - 1))`` up
-    to L = 15, then ``-15 - 5 tanh((L - 15) / 5)`` (strictly decreasing, above -20), for a shape
-    with r >= R_MIN (0.1 AU) and a finite thrust at every node, else
-    ``-invalid_reward - 10 m / (1 + m)``, ``m = d + f``, with ``d`` the node-quadrature mean of
-    ``max(0, R_MIN - r) / R_MIN`` over the flight (how far below R_MIN, for how much of it) and
-    ``f`` the fraction of nodes where r or the thrust is not finite: continuous in the action and
-    strictly decreasing in the measure, so no plateau.
-    """
-    ratio = ev["max_accel_ratio"]
-    with np.errstate(all="ignore"):
-        violation = np.maximum(0.0, ratio - 1.0)
-        feasible = ev["physical"] & (violation <= LIMIT_TOL)
-        if version == 0:
-            r = -np.minimum(ev["delta_v"] / dv_scale, 10.0) - penalty * np.minimum(violation, 10.0)
-            return np.where(ev["physical"], r, -invalid_reward), feasible
-        radii = np.asarray(ev["r"], dtype=float)
-        finite = np.isfinite(radii)
-        below = np.where(finite, np.maximum(0.0, R_MIN - radii) / R_MIN, 0.0)
-        w = np.full(radii.shape[1], 1.0 / radii.shape[1]) if weights is None else weights
-        m = below @ w + np.maximum(1.0 - finite.mean(axis=1), ev.get("nonfinite", 0.0))
-        ok = ev["physical"] & np.all(finite & (radii >= R_MIN), axis=1)
-        L = np.log1p(ev["delta_v"] / (V1_DV_REF_KM_S * 1e3)) + penalty * np.log1p(violation)
-        r = np.where(L <= 15.0, -L, -15.0 - 5.0 * np.tanh((L - 15.0) / 5.0))
-        r = np.where(np.isfinite(r), r, -20.0)
-        return np.where(ok, r, -invalid_reward - 10.0 * m / (1.0 + m)), feasible & ok
 
 
 class ShapedTask:
@@ -329,8 +212,6 @@ class ShapingRendezvousEnv(gym.Env):
             orders = family_spec(method).default_orders
         self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
         self.task_distribution = TaskDistribution.from_dict(task, version)
-        from .vector import Engine
-
         self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
                              penalty, invalid_reward, version)
         n_free = self.engine.shape.n_free
@@ -404,8 +285,6 @@ class ShapingRendezvousEnv(gym.Env):
     def step(self, action):
         if self.transfer is None and self._batch is None:
             raise RuntimeError("step: call reset() first")
-        from .vector import checked_action
-
         action = checked_action(action, self.action_space)
         if self._batch is None:
             problem, x = self.task.decode(action)

@@ -18,9 +18,10 @@ from __future__ import annotations
 import numpy as np
 
 from .backend import MATH, NUMPY
-from .boundary import arrival_cylindrical, cartesian_to_cylindrical, hohmann_tof_estimate
+from .boundary import arrival_cylindrical, hohmann_tof_estimate
 from .ephemeris import propagate_linear
 from .families import family_spec
+from .frames import cartesian_to_cylindrical
 from .kepler import TWO_PI
 from .models import TWO_BODY
 from .nodes import lgl_nodes

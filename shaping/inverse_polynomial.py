@@ -33,7 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .boundary import Transfer, cylindrical_to_cartesian, cylindrical_vector_to_cartesian
+from .boundary import Transfer
+from .frames import cylindrical_to_cartesian, cylindrical_vector_to_cartesian
 
 #: Quadrature points over the transfer angle (Simpson; the sampling interpolates on them).
 GRID = 20001

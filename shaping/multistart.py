@@ -3,7 +3,7 @@
 A start is a revolution class (an offset from eq. (5) of Fan et al.) and a time of flight at
 which the papers' cubic guess is built (a fraction of the window, or T_APP itself); each is
 solved with the time of flight free and no fallback starts, through the sweep's iteration screen
-(:func:`shaping.sweep.solve_point`). :data:`ORACLE_STARTS` (the papers' start, then N_rev offsets
+(:func:`shaping.starts.solve_point`). :data:`ORACLE_STARTS` (the papers' start, then N_rev offsets
 -1, 0, +1 x five TOF bins) is the oracle the learned prior of :mod:`agents.basin` is trained
 against and compared with (docs/rl.md): the prior chooses among the same starts, so an arm that
 picks start j gets exactly the result the oracle's row j holds.
@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 from .boundary import BoundaryModel, Transfer
 from .nlp import ShapingProblem, SolverOptions
 from .shape import ShapeModel
+from .starts import solve_point
 
 #: Revolution offsets and TOF-window fractions (the centres of five equal bins) of the oracle.
 OFFSETS = (-1, 0, 1)
@@ -64,8 +65,6 @@ def solve_start(transfer: Transfer, shape: ShapeModel, options: SolverOptions, s
                 screen_iter: int = 60, screen_ratio: float = 2.0):
     """Solve ``transfer`` from ``start``: ``(result, n_rev, iterations)``. A class below zero
     revolutions is clipped to 0 (the start then repeats offset 0 at its TOF)."""
-    from .sweep import solve_point
-
     n_rev = max(0, eq5_n_rev(transfer) + start.offset)
     opts = start_options(options)
     problem = ShapingProblem(replace(transfer, n_rev=n_rev), shape, opts)

@@ -43,15 +43,9 @@ from scipy.special import roots_legendre
 
 from . import graph_cache
 from .backend import CASADI
-from .boundary import (
-    BoundaryModel,
-    Transfer,
-    arrival_cylindrical,
-    cartesian_to_cylindrical,
-    cylindrical_to_cartesian,
-    cylindrical_vector_to_cartesian,
-)
+from .boundary import BoundaryModel, Transfer, arrival_cylindrical
 from .constants import DAY, G0, R_MIN
+from .frames import cartesian_to_cylindrical, cylindrical_to_cartesian, cylindrical_vector_to_cartesian
 from .kepler import TWO_PI, wrap_pi
 from .shape import ShapedStates
 from .status import TEXT as STATUS

@@ -6,8 +6,8 @@ import numpy as np
 from scipy.optimize import OptimizeResult
 
 from .backend import NUMPY
-from .boundary import cylindrical_to_cartesian
 from .constants import DAY
+from .frames import cylindrical_to_cartesian
 from .status import TEXT as STATUS  # noqa: F401  (the one table of outcomes, re-exported)
 
 

@@ -265,7 +265,7 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
     where the mesh fails to resolve the trajectory (the error estimate of the adaptive mesh)."""
     from scipy.integrate import solve_ivp
 
-    from .boundary import cylindrical_to_cartesian
+    from .frames import cylindrical_to_cartesian
 
     problem = result.problem
     u = result.transfer.units

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..backend import NUMPY, Ops
+from ..frames import cylindrical_vector_to_cartesian
 from .twobody import TwoBodyPlanar
 
 
@@ -57,8 +58,6 @@ class TangentialPlanar(TwoBodyPlanar):
         """The thrust a tangential-thrust spacecraft flies: T_a of eq. (2.11) along the shaped
         velocity. Where eq. (2.10) holds this is the inverse dynamics' ``(a_r, a_theta)``;
         between the points (least squares) only its transverse part is kept."""
-        from ..boundary import cylindrical_vector_to_cartesian
-
         _, a_th = controls
         rd, rthd = st.r1, st.r * st.th1
         tan_gamma = rd / rthd

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..backend import NUMPY, Ops
+from ..frames import cylindrical_vector_to_cartesian
 from .base import HELIOCENTRIC, Units
 
 
@@ -58,8 +59,6 @@ class TwoBody:
         return a_r, a_th, a_z
 
     def control_cartesian(self, st, controls, ops: Ops = NUMPY):
-        from ..boundary import cylindrical_vector_to_cartesian
-
         return cylindrical_vector_to_cartesian(st.th, *controls, ops)
 
     def steer(self, vel, accel):
@@ -107,8 +106,6 @@ class TwoBodyPlanar(TwoBody):
         return a_r, a_th
 
     def control_cartesian(self, st, controls, ops: Ops = NUMPY):
-        from ..boundary import cylindrical_vector_to_cartesian
-
         a_r, a_th = controls
         return cylindrical_vector_to_cartesian(st.th, a_r, a_th, 0.0 * a_r, ops)
 

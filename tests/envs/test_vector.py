@@ -19,7 +19,7 @@ def test_make_vec_returns_the_batched_env(env_id):
     venv = gym.make_vec(env_id, num_envs=5, vectorization_mode="vector_entry_point")
     assert isinstance(venv.unwrapped, BatchedRendezvousEnv)
     obs, info = venv.reset(seed=3)
-    assert obs.shape == (5, envs.rendezvous.OBS_DIMS[int(env_id[-1])]) and obs.dtype == np.float32
+    assert obs.shape == (5, envs.engine.OBS_DIMS[int(env_id[-1])]) and obs.dtype == np.float32
     assert venv.observation_space.contains(obs)
     obs2, rew, term, trunc, info = venv.step(venv.action_space.sample())
     assert rew.shape == (5,) and term.all() and not trunc.any()

@@ -139,7 +139,7 @@ def test_the_shape_nlp_flies_a_cr3bp_escape_arc():
 def test_polar_and_rotating_frames_round_trip():
     """Earth-centred polar -> rotating Cartesian -> barycentric -> Moon-centred -> polar about the
     Moon, and back: the states of section 5.2's two coordinate systems (Figure 5.1)."""
-    from shaping.boundary import cartesian_to_cylindrical, cylindrical_to_cartesian
+    from shaping.frames import cartesian_to_cylindrical, cylindrical_to_cartesian
     from shaping.models.cr3bp import from_barycentric, to_barycentric
 
     rng = np.random.default_rng(5)

@@ -71,7 +71,7 @@ def test_de421_nlp_derivatives_are_exact(de421_result):
     rows' derivative in T against DE421's own rate (the local model's derivative is the kernel's)."""
     import casadi as ca
 
-    from shaping.boundary import cartesian_to_cylindrical
+    from shaping.frames import cartesian_to_cylindrical
 
     pb = de421_result.problem
     nlp = pb.graph.nlp
