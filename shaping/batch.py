@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .backend import MATH, NUMPY
+from .bezier import CUBIC
 from .boundary import arrival_cylindrical, hohmann_tof_estimate
 from .ephemeris import propagate_linear
 from .families import family_spec
@@ -40,8 +41,6 @@ class BatchShape:
     """
 
     def __init__(self, shape: ShapeModel, n_app: int = 300) -> None:
-        from .nlp import _CUBIC
-
         self.shape = shape
         m = shape.nodes.size
         tau, w = lgl_nodes(m)
@@ -61,7 +60,7 @@ class BatchShape:
         # The papers' guess (shaping.nlp.ShapingProblem.cubic_guess) is linear in the four
         # boundary conditions of each coordinate: X_q = A_q b_q.
         tau_app = lgl_nodes(n_app)[0]
-        cubic = _CUBIC.families[0]
+        cubic = CUBIC
         C = cubic.basis(tau_app) @ np.column_stack([cubic.coefficients(e, []) for e in np.eye(4)])
         self._A = []
         spec = family_spec(shape.method)

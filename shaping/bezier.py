@@ -60,3 +60,10 @@ class Bezier(ShapeFamily):
             coef = (-1.0) ** (deriv - i) * comb(deriv, i)
             out[:, i:i + low.shape[1]] += coef * low
         return scale * out
+
+
+#: The papers' cubic (Fan et al. eqs. (18)-(19), Taheri's cubic polynomial, eq. (4.21)): the
+#: order-3 curve through the four boundary conditions of a coordinate, which the first guess of
+#: the NLP (:meth:`shaping.nlp.ShapingProblem.cubic_guess`) and the batched kernel
+#: (:class:`shaping.batch.BatchShape`) both sample.
+CUBIC = Bezier(3)

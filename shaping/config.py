@@ -172,7 +172,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if text.endswith(".toml") or path.exists():
         if not path.is_file():
             raise ConfigError(f"scenario: no such file {text!r}")
-        return parse_scenario(_read_toml(path), source=str(path), default_name=path.stem)
+        return parse_scenario(read_toml(path), source=str(path), default_name=path.stem)
     if text not in builtin_scenarios():
         raise ConfigError(f"scenario: unknown scenario {text!r}; built-in scenarios are "
                           f"{', '.join(builtin_scenarios())} (or give a .toml path)")
@@ -181,28 +181,28 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                           default_name=text)
 
 
-def _read_toml(path: Path) -> dict:
+def read_toml(path: Path) -> dict:
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
 
 
-def _unknown(table: dict, allowed: set, where: str) -> None:
+def reject_unknown(table: dict, allowed: set, where: str) -> None:
     extra = sorted(set(table) - allowed)
     if extra:
         key = f"{where}.{extra[0]}" if where else extra[0]
         raise ConfigError(f"{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
 
 
-def _subtable(data: dict, key: str, allowed: set, required: bool) -> dict:
+def subtable(data: dict, key: str, allowed: set, required: bool) -> dict:
     """``data[key]`` checked to be a table with only ``allowed`` keys (``{}`` if absent and optional)."""
     if key not in data and not required:
         return {}
     table = data.get(key)
     if not isinstance(table, dict):
         raise ConfigError(f"{key}: missing [{key}] table" if table is None else f"{key}: expected a table")
-    _unknown(table, allowed, key)
+    reject_unknown(table, allowed, key)
     return table
 
 
@@ -212,7 +212,7 @@ def _choice(value, choices, key: str, what: str) -> str:
     return value
 
 
-def _number(value, key: str, *, positive: bool = False) -> float:
+def number(value, key: str, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(f"{key}: expected a finite number, got {value!r}")
     if positive and value <= 0:
@@ -246,24 +246,24 @@ def _epoch(table: dict, keys: tuple[str, ...], where: str, required: bool = True
             return iso_to_jd(value)
         except ValueError as exc:
             raise ConfigError(f"{where}.{key}: {exc}") from exc
-    number = _number(value, f"{where}.{key}")
+    days = number(value, f"{where}.{key}")
     if key.endswith("_jd"):
-        return number
-    return j2000_days_to_jd(number) if key.endswith("_j2000_days") else mjd2000_to_jd(number)
+        return days
+    return j2000_days_to_jd(days) if key.endswith("_j2000_days") else mjd2000_to_jd(days)
 
 
 def _circular(value: dict, key: str, units, jd0: float) -> Body:
     """A circular orbit in the plane, ``{circular_km | circular_au, theta_deg}`` (the angle at
     ``jd0``); ``theta_f_rad`` is placed later (:func:`place_theta_f`)."""
-    _unknown(value, _CIRCULAR_KEYS, key)
+    reject_unknown(value, _CIRCULAR_KEYS, key)
     given = [k for k in ("circular_km", "circular_au") if k in value]
     if len(given) != 1:
         raise ConfigError(f"{key}.circular_km: give exactly one of circular_km, circular_au")
-    radius = _number(value[given[0]], f"{key}.{given[0]}", positive=True) * (1e3 if given[0] == "circular_km"
+    radius = number(value[given[0]], f"{key}.{given[0]}", positive=True) * (1e3 if given[0] == "circular_km"
                                                                              else AU)
     if "theta_deg" in value and "theta_f_rad" in value:
         raise ConfigError(f"{key}.theta_f_rad: give theta_deg or theta_f_rad, not both")
-    theta = math.radians(_number(value.get("theta_deg", 0.0), f"{key}.theta_deg"))
+    theta = math.radians(number(value.get("theta_deg", 0.0), f"{key}.theta_deg"))
     name = value.get("name", key.rsplit(".", 1)[-1])
     if not isinstance(name, str):
         raise ConfigError(f"{key}.name: expected a string, got {name!r}")
@@ -328,7 +328,7 @@ def parse_body(value, key: str, units=None, jd0: float | None = None) -> Body:
             raise ConfigError(f"{key}: {exc}") from exc
     if not isinstance(value, dict):
         raise ConfigError(f"{key}: expected a body name or a table with elements or state, got {value!r}")
-    _unknown(value, {"name", "elements", "state", *_EPOCH_KEYS}, key)
+    reject_unknown(value, {"name", "elements", "state", *_EPOCH_KEYS}, key)
     name = value.get("name", key.rsplit(".", 1)[-1])
     if not isinstance(name, str):
         raise ConfigError(f"{key}.name: expected a string, got {name!r}")
@@ -340,18 +340,18 @@ def parse_body(value, key: str, units=None, jd0: float | None = None) -> Body:
             where = f"{key}.elements"
             if not isinstance(el, dict):
                 raise ConfigError(f"{where}: expected a table, got {el!r}")
-            _unknown(el, _ELEMENT_KEYS | set(_EPOCH_KEYS), where)
+            reject_unknown(el, _ELEMENT_KEYS | set(_EPOCH_KEYS), where)
             missing = sorted(_ELEMENT_KEYS - set(el))
             if missing:
                 raise ConfigError(f"{where}.{missing[0]}: missing")
-            nums = {k: _number(el[k], f"{where}.{k}") for k in _ELEMENT_KEYS}
+            nums = {k: number(el[k], f"{where}.{k}") for k in _ELEMENT_KEYS}
             epoch = _epoch(el, _EPOCH_KEYS, where)
             return KeplerianBody.from_elements(name, nums["a_au"], nums["e"], nums["i_deg"], nums["raan_deg"],
                                                nums["argp_deg"], nums["M_deg"], epoch)
         st = value["state"]
         if not isinstance(st, list) or len(st) != 6:
             raise ConfigError(f"{key}.state: expected [x, y, z, vx, vy, vz] (6 numbers), got {st!r}")
-        nums = [_number(v, f"{key}.state[{i}]") for i, v in enumerate(st)]
+        nums = [number(v, f"{key}.state[{i}]") for i, v in enumerate(st)]
         epoch = _epoch(value, _EPOCH_KEYS, key, required=False)
         if epoch is None:
             return FixedState.from_si(name, nums)
@@ -393,18 +393,18 @@ def _tof(tr: dict, units) -> tuple[float, float]:
     if isinstance(tof, list):
         if len(tof) != 2:
             raise ConfigError(f"transfer.{key}: expected a number or [min, max], got {tof!r}")
-        lo, hi = (_number(v, f"transfer.{key}", positive=True) for v in tof)
+        lo, hi = (number(v, f"transfer.{key}", positive=True) for v in tof)
         if lo > hi:
             raise ConfigError(f"transfer.{key}: bounds are inverted (min {lo} > max {hi})")
     else:
-        lo = hi = _number(tof, f"transfer.{key}", positive=True)
+        lo = hi = number(tof, f"transfer.{key}", positive=True)
     return lo * per_day, hi * per_day
 
 
 def _orders(value, where: str, coords: tuple[str, ...] = ("r", "theta", "z")) -> tuple[int, ...]:
     if not isinstance(value, dict):
         raise ConfigError(f"{where}: expected a table {{{', '.join(c + ' = ..' for c in coords)}}}, got {value!r}")
-    _unknown(value, set(coords), where)
+    reject_unknown(value, set(coords), where)
     out = []
     for c in coords:
         if c not in value:
@@ -417,11 +417,11 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     """Validate a parsed TOML document and build the :class:`Scenario`."""
     if not isinstance(data, dict):
         raise ConfigError("scenario: expected a table")
-    _unknown(data, _TOP_KEYS, "")
+    reject_unknown(data, _TOP_KEYS, "")
     name = data.get("name", default_name)
     if not isinstance(name, str):
         raise ConfigError(f"name: expected a string, got {name!r}")
-    tr = _subtable(data, "transfer", _TRANSFER_KEYS, required=True)
+    tr = subtable(data, "transfer", _TRANSFER_KEYS, required=True)
     for k in ("departure", "arrival"):
         if k not in tr:
             raise ConfigError(f"transfer.{k}: missing")
@@ -450,7 +450,7 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         n_rev = _int(n_rev, "transfer.n_rev", 0)
     if isinstance(tr["arrival"], dict) and "theta_f_rad" in tr["arrival"]:
         where = "transfer.arrival.theta_f_rad"
-        thf = _number(tr["arrival"]["theta_f_rad"], where)
+        thf = number(tr["arrival"]["theta_f_rad"], where)
         if lo != hi:
             raise ConfigError(f"{where}: placing the target by its final angle needs a fixed time of flight")
         if theta_f == "free":
@@ -465,7 +465,7 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         raise ConfigError("transfer.max_accel_du_tu2: give max_accel_m_s2 or max_accel_du_tu2, not both")
     amax = None
     if given:
-        amax = _number(tr[given[0]], f"transfer.{given[0]}", positive=True)
+        amax = number(tr[given[0]], f"transfer.{given[0]}", positive=True)
         if given[0] == "max_accel_du_tu2":
             amax *= units.A
     try:
@@ -476,14 +476,14 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     ephemeris = _choice(tr.get("ephemeris", "approx"), EPHEMERIDES, "transfer.ephemeris", "ephemeris")
     transfer = with_ephemeris(transfer, ephemeris)
 
-    sh = _subtable(data, "shape", _SHAPE_KEYS, required=True)
+    sh = subtable(data, "shape", _SHAPE_KEYS, required=True)
     method = _choice(sh.get("method", "bezier"), METHODS, "shape.method", "shape method")
     shapes = {}
     for m in METHODS:
         sub = sh.get(m, {})
         if not isinstance(sub, dict):
             raise ConfigError(f"shape.{m}: expected a table, got {sub!r}")
-        _unknown(sub, _METHOD_KEYS, f"shape.{m}")
+        reject_unknown(sub, _METHOD_KEYS, f"shape.{m}")
         merged = {k: sh[k] for k in _METHOD_KEYS if k in sh}
         merged.update(sub)
         if "order" not in merged:
@@ -514,13 +514,13 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         raise ConfigError("reference: expected a table")
     spacecraft = None
     if "spacecraft" in data:
-        sp = _subtable(data, "spacecraft", _SPACECRAFT_KEYS, required=True)
+        sp = subtable(data, "spacecraft", _SPACECRAFT_KEYS, required=True)
         for k in ("mass_kg", "isp_s"):
             if k not in sp:
                 raise ConfigError(f"spacecraft.{k}: missing")
-        vals = {k: _number(sp[k], f"spacecraft.{k}", positive=True) for k in _SPACECRAFT_KEYS if k in sp}
+        vals = {k: number(sp[k], f"spacecraft.{k}", positive=True) for k in _SPACECRAFT_KEYS if k in sp}
         spacecraft = Spacecraft(vals["mass_kg"], vals["isp_s"], vals.get("max_thrust_n"))
-    rf = _subtable(data, "refine", _REFINE_KEYS, required=False)
+    rf = subtable(data, "refine", _REFINE_KEYS, required=False)
     # only the keys given: every default is RefineOptions' own
     opts: dict = {}
     if "problem" in rf:
@@ -531,12 +531,12 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     if window is not None:
         if not isinstance(window, list) or len(window) != 2:
             raise ConfigError(f"refine.departure_window_days: expected [lo, hi] in days, got {window!r}")
-        window = tuple(_number(v, "refine.departure_window_days") for v in window)
+        window = tuple(number(v, "refine.departure_window_days") for v in window)
         if window[0] > window[1]:
             raise ConfigError(f"refine.departure_window_days: bounds are inverted {list(window)!r}")
         opts["departure_window_days"] = window
     if "mesh_tol_km" in rf:
-        opts["mesh_tol_km"] = _number(rf["mesh_tol_km"], "refine.mesh_tol_km", positive=True)
+        opts["mesh_tol_km"] = number(rf["mesh_tol_km"], "refine.mesh_tol_km", positive=True)
     for k, lo in (("nodes", 4), ("segments", 1), ("mesh_rounds", 0), ("max_segments", 1)):
         if k in rf:
             opts[k] = _int(rf[k], f"refine.{k}", lo)
@@ -549,4 +549,4 @@ def expected_time(data: dict) -> float | None:
     """A scenario file's optional ``expected_time_s`` (seconds, > 0)."""
     if "expected_time_s" not in data:
         return None
-    return _number(data["expected_time_s"], "expected_time_s", positive=True)
+    return number(data["expected_time_s"], "expected_time_s", positive=True)

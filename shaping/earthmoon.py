@@ -1445,7 +1445,7 @@ def load_case(name_or_path: str) -> EarthMoonCase:
     import tomllib
     from pathlib import Path
 
-    from .config import ConfigError, _read_toml, _subtable, _unknown, expected_time
+    from .config import ConfigError, expected_time, read_toml, reject_unknown, subtable
 
     text = str(name_or_path)
     if text in builtin_cases():
@@ -1455,9 +1455,9 @@ def load_case(name_or_path: str) -> EarthMoonCase:
         path = Path(text)
         if not path.is_file():
             raise ConfigError(f"scenario: no such file {text!r}")
-        data, name = _read_toml(path), path.stem
-    _unknown(data, _CASE_TOP_KEYS, "")
-    table = _subtable(data, "earth_moon", _CASE_KEYS, required=True)
+        data, name = read_toml(path), path.stem
+    reject_unknown(data, _CASE_TOP_KEYS, "")
+    table = subtable(data, "earth_moon", _CASE_KEYS, required=True)
     for key in ("h_initial_km", "h_final_km", "max_accel_m_s2"):
         if key not in table:
             raise ConfigError(f"earth_moon.{key}: required")
@@ -1479,7 +1479,7 @@ def load_case(name_or_path: str) -> EarthMoonCase:
         spec = table[phase]
         if not isinstance(spec, dict):
             raise ConfigError(f"earth_moon.{phase}: expected a table {{ n_r, n_theta, ppr | points }}")
-        _unknown(spec, _PHASE_KEYS, f"earth_moon.{phase}")
+        reject_unknown(spec, _PHASE_KEYS, f"earth_moon.{phase}")
         try:
             kwargs[phase] = PhaseShape(**spec)
         except (TypeError, ValueError) as exc:

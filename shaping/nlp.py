@@ -16,6 +16,7 @@ import numpy as np
 
 from . import graph_cache
 from .backend import CASADI, NUMPY
+from .bezier import CUBIC
 from .boundary import BoundaryModel, Transfer, arrival_cylindrical, conditions
 from .constants import DAY, R_MIN
 from .families import family_spec, make_family
@@ -245,7 +246,7 @@ class ShapingProblem:
             th[1] = self.boundary.departure[1] + 2.0 * math.pi * self.boundary.n_rev
             cond = (cond[0], tuple(th), *cond[2:])
         tau_app = lgl_nodes(self.options.n_app)[0]
-        cubic = _CUBIC.families[0]
+        cubic = CUBIC
         samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
         if self.options.guess != "cubic":
             samples[0] = self._radius_profile(tau_app, cond, T)
@@ -713,7 +714,6 @@ def refresh_compiled() -> int:
 
 _NO_LIMIT = "the thrust-acceleration limit cannot be met"
 _LIMIT_MET = "thrust limit met at the nodes"
-_CUBIC = build_shape("bezier", (3, 3, 3), 3)
 
 
 class _Graph:

@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, Scenario, _number, load_scenario, parse_body
+from .config import ConfigError, Scenario, load_scenario, number, parse_body
 from .constants import DAY
 from .ephemeris import Body, KeplerianBody
 from .epochs import iso_to_jd, jd_to_iso
@@ -151,8 +151,8 @@ def _axis(value, key: str, *, dates: bool) -> list[float]:
                     return iso_to_jd(v)
                 except ValueError as exc:
                     raise ConfigError(f"{where}: {exc}") from exc
-            return _number(v, where)  # a JD
-        return _number(v, where, positive=True)
+            return number(v, where)  # a JD
+        return number(v, where, positive=True)
 
     if isinstance(value, list):
         if not value:
@@ -168,7 +168,7 @@ def _axis(value, key: str, *, dates: bool) -> list[float]:
             if k not in value:
                 raise ConfigError(f"{key}.{k}: missing")
         lo, hi = one(value["start"], f"{key}.start"), one(value["stop"], f"{key}.stop")
-        step = _number(value[step_key], f"{key}.{step_key}", positive=True)
+        step = number(value[step_key], f"{key}.{step_key}", positive=True)
         if hi < lo:
             raise ConfigError(f"{key}: the range is inverted (start after stop)")
         n = int(math.floor((hi - lo) / step + 1e-9)) + 1
@@ -277,7 +277,7 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
     lim = sw.get("max_accel_m_s2", [tr.max_accel])
     if not isinstance(lim, list) or not lim:
         raise ConfigError(f"sweep.max_accel_m_s2: expected a non-empty list, got {lim!r}")
-    limits = [None if v is None else _number(v, f"sweep.max_accel_m_s2[{i}]", positive=True)
+    limits = [None if v is None else number(v, f"sweep.max_accel_m_s2[{i}]", positive=True)
               for i, v in enumerate(lim)]
     max_iter = sw.get("max_iter", 300)
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
@@ -291,7 +291,7 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
     screen_iter = sw.get("screen_iter", 60)
     if isinstance(screen_iter, bool) or not isinstance(screen_iter, int) or screen_iter < 0:
         raise ConfigError(f"sweep.screen_iter: expected a whole number >= 0, got {screen_iter!r}")
-    screen_ratio = _number(sw.get("screen_ratio", 2.0), "sweep.screen_ratio", positive=True)
+    screen_ratio = number(sw.get("screen_ratio", 2.0), "sweep.screen_ratio", positive=True)
     if screen_ratio < 1.0:
         raise ConfigError(f"sweep.screen_ratio: must be >= 1 (a multiple of a_max), got {screen_ratio}")
     ipopt = sw.get("ipopt", {})
