@@ -70,8 +70,9 @@ from .constants import AU
 from .ephemeris import Body, FixedState, KeplerianBody, get_body
 from .epochs import iso_to_jd, j2000_days_to_jd, mjd2000_to_jd
 from .families import FAMILIES, METHODS
-from .nlp import ShapingProblem, SolverOptions, build_shape
+from .nlp import ShapingProblem, SolverOptions, build_shape, nlp_memory
 from .refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
+from .resources import ResourceError, check_memory
 
 _TOP_KEYS = {"name", "description", "expected_time_s", "transfer", "shape", "reference", "spacecraft", "refine"}
 _SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
@@ -497,10 +498,14 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
             if o < fam_min:
                 raise ConfigError(f"{where}.order.{c}: {m} needs an order >= {fam_min}, got {o}")
         nodes = _int(merged.get("nodes", 90), f"{where}.nodes", 3)
-        n_app = _int(merged.get("n_app", max(300, nodes + 1)), f"{where}.n_app", nodes + 1)
         limit = merged.get("limit_nodes")
         if limit is not None:
             limit = _int(limit, f"{where}.limit_nodes", 3)
+        try:  # before anything is built: a typo in the nodes must not take the machine's memory
+            check_memory(f"{where}.nodes", nlp_memory(m, orders, nodes, limit), f"the {m} NLP on {nodes} nodes")
+        except ResourceError as exc:
+            raise ConfigError(str(exc)) from None
+        n_app = _int(merged.get("n_app", max(300, nodes + 1)), f"{where}.n_app", nodes + 1)
         guess = {k: sh[k] for k in _GUESS_KEYS if k in sh}
         try:
             SolverOptions(n_app=n_app, **guess)

@@ -16,6 +16,11 @@ depend on the transfer (it enters as parameters), so this module keeps them as c
   :data:`COMPILE_FLAGS` and moves the library into place atomically. The process that asked
   waits for none of it; a later process loads the library. The compile runs at the lowest
   priority (nice 19, its session's autogroup too), so it takes only idle cores.
+- Nothing is loaded that was not verified: when a library is renamed into place, its SHA-256 and
+  size go into ``<name>-<key>.sha256`` beside it, and :func:`load` checks them before CasADi opens
+  the file. A damaged library (truncated by a full disk, a bad copy) or one without its checksum
+  is removed with one warning, and the solve goes on with the graph built in memory; the next
+  compile writes a good one. (Opening a truncated library crashes the process with a bus error.)
 - The compiled functions do the operations of CasADi's SX virtual machine in the same order, so
   a compiled solver takes the same IPOPT path, iteration for iteration, to the same digits (a
   test compares them on a small problem; ``benchmarks/end_to_end.py`` on Earth-Mars).
@@ -54,6 +59,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import casadi as ca
@@ -79,6 +85,9 @@ MX_COMPILE_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errn
 MX_PORTABLE_FLAGS = ("-O2",)
 #: a compile lock older than this is taken for the remains of a killed compile
 STALE_LOCK_S = 3600.0
+#: a library whose checksum file has not appeared this long after it was written is removed (a
+#: compile writes the checksum right after renaming the library into place)
+UNVERIFIED_S = 60.0
 
 _mode = "read"
 #: held while the working folder is changed for CasADi's code generator
@@ -179,10 +188,60 @@ def library(name: str, key: str) -> Path:
     return cache_dir() / f"{name}-{key}.so"
 
 
+def checksum_file(lib: Path) -> Path:
+    """Where the SHA-256 and size of ``lib`` are recorded."""
+    return lib.with_suffix(".sha256")
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _record(lib: Path) -> None:
+    """Write the checksum file of ``lib`` (atomically: a reader sees the whole line or none)."""
+    line = f"{_digest(lib)} {lib.stat().st_size} casadi-{ca.__version__}\n"
+    fd, tmp = tempfile.mkstemp(prefix=f".{lib.name}.", dir=lib.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(line)
+    os.replace(tmp, checksum_file(lib))
+
+
+def _discard(lib: Path, why: str) -> None:
+    """Remove a library that failed its check (and its checksum file), with one warning."""
+    for f in (lib, checksum_file(lib)):
+        f.unlink(missing_ok=True)
+    warnings.warn(f"graph cache: removed {lib.name} ({why}); building the NLP in memory instead "
+                  "(the next compile writes a new library)", RuntimeWarning, stacklevel=3)
+
+
+def verified(lib: Path) -> bool:
+    """Whether ``lib`` matches the checksum recorded when it was put in place. A library that
+    does not, or has had no checksum for ``UNVERIFIED_S``, is removed (:func:`_discard`); one whose
+    checksum is still being written is left for later."""
+    try:
+        digest, size, *_ = checksum_file(lib).read_text().split()
+        stat = lib.stat()
+    except FileNotFoundError:
+        if lib.exists() and time.time() - lib.stat().st_mtime > UNVERIFIED_S:
+            _discard(lib, "it has no checksum")
+        return False
+    except (OSError, ValueError):
+        _discard(lib, "its checksum file is unreadable")
+        return False
+    if stat.st_size != int(size) or _digest(lib) != digest:
+        _discard(lib, f"it does not match its checksum: {stat.st_size} bytes against {size}")
+        return False
+    return True
+
+
 def load(name: str, lib: Path, options: dict) -> ca.Function | None:
-    """The solver compiled into ``lib``, or None when it is not there or not readable (a foreign
-    or truncated file is left alone and the caller builds as if it were not there)."""
-    if not lib.exists():
+    """The solver compiled into ``lib``, or None when it is not there, fails its checksum
+    (:func:`verified`) or is not readable; the caller then builds as if it were not there."""
+    if not lib.exists() or not verified(lib):
         return None
     try:
         loaded = ca.nlpsol(name, "ipopt", str(lib), options)
@@ -260,6 +319,7 @@ def _compile_c(source: Path, lib: Path, flags: tuple[str, ...], fallback: tuple[
                     raise
                 print(f"the compiler rejected {' '.join(f)}; compiling with {' '.join(attempts[i + 1])}", flush=True)
         os.replace(tmp, lib)
+        _record(lib)
     finally:
         shutil.rmtree(source.parent, ignore_errors=True)
     return lib

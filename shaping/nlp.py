@@ -21,6 +21,7 @@ from .boundary import BoundaryModel, Transfer, arrival_cylindrical, conditions
 from .constants import DAY, R_MIN
 from .families import family_spec, make_family
 from .nodes import lgl_nodes
+from .resources import check_memory
 from .result import ShapingResult
 from .shape import ShapeModel
 from .status import IPOPT_CONVERGED as _CONVERGED
@@ -155,6 +156,23 @@ class SolverOptions:
             raise ValueError(f"radius_floor: must be a finite number > 0 (DU), got {rf!r}")
 
 
+#: Memory of the SX graph and its derivatives per node, per (free and fixed) coefficient of the
+#: shape and per coefficient squared (bytes): a bound fitted to the peak resident memory of
+#: building Earth-Mars NLPs (Bezier 6/6/4, 12/12/8 and 20/20/12 on 90 nodes: 33, 68, 134 MB;
+#: 12/12/8 on 180 and 400 nodes: 132 and 294 MB; Fourier 6/6/4 on 40 and 160 nodes: 35, 117 MB).
+NLP_BYTES_PER_NODE_COEF = 20e3
+NLP_BYTES_PER_NODE_COEF2 = 200.0
+
+
+def nlp_memory(method: str, orders, nodes: int, limit_nodes: int | None = None) -> float:
+    """The memory (bytes) that building the shaping NLP of this shape would take, from its
+    sizes alone (nothing is built): the nodes and the extra limit points, times the shape's
+    coefficients."""
+    n_coef = sum(make_family(method, int(o)).n_coef for o in orders)
+    points = int(nodes) + int(limit_nodes or 0)
+    return points * (NLP_BYTES_PER_NODE_COEF * n_coef + NLP_BYTES_PER_NODE_COEF2 * n_coef**2)
+
+
 def build_shape(method: str, orders, nodes: int, free_ends: tuple[str, ...] = ()) -> ShapeModel:
     """A :class:`ShapeModel` of ``method`` with ``orders = (n_r, n_theta, n_z)`` at ``nodes``
     Lobatto points (two orders: the planar model's r and theta); ``free_ends`` names the
@@ -214,6 +232,8 @@ class ShapingProblem:
                              f"free ends {shape.free_ends or 'none'}; build it with build_shape(..., free_ends="
                              f"{wanted})")
         m = shape.nodes.size
+        check_memory("shape.nodes", nlp_memory(shape.method, shape.orders, m, self.options.limit_nodes),
+                     f"the shaping NLP on {m} nodes")
         tau, w = lgl_nodes(m)
         if not np.allclose(tau, shape.nodes):
             raise ValueError("shape: the NLP needs a shape model built on Lobatto nodes (build_shape)")

@@ -167,3 +167,46 @@ def test_an_mx_compile_falls_back_to_portable_flags(cache, monkeypatch, capsys):
     lib = graph_cache.compile_mx(p.graph.solver, p.graph.library)
     assert lib.exists() and "compiling with -O0" in capsys.readouterr().out
     assert not any(graph_cache.cache_dir().glob(".*"))  # the work folder is gone
+
+
+def test_a_damaged_library_is_removed_with_one_warning_and_the_solve_goes_on(cache, monkeypatch):
+    """A library truncated as a full disk or a bad copy leaves it is never opened (CasADi
+    crashed the process with a bus error on one): its checksum does not match, it is removed
+    with one warning, the NLP is built in memory with the same answer, and the next compile
+    puts a good library back."""
+    built = _problem()
+    r_built = built.solve()
+    spec = cache / "spec.casadi"
+    graph_cache._oracle(built.graph.nlp).save(str(spec))
+    lib = graph_cache.compile_graph(spec, _lib_of(built), flags=("-O0",))
+    assert graph_cache.checksum_file(lib).exists()
+    data = lib.read_bytes()
+    lib.write_bytes(data[: len(data) // 2])
+    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    with pytest.warns(RuntimeWarning, match="does not match its checksum") as record:
+        again = _problem()
+    assert len([w for w in record if "graph cache" in str(w.message)]) == 1
+    assert not lib.exists() and not graph_cache.checksum_file(lib).exists()
+    r = again.solve()
+    assert r.success and r.nit == r_built.nit and r.delta_v == r_built.delta_v
+    graph_cache._oracle(built.graph.nlp).save(str(spec))
+    graph_cache.compile_graph(spec, lib, flags=("-O0",))
+    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    loaded = graph_cache.counts["loaded"]
+    _problem()
+    assert graph_cache.counts["loaded"] == loaded + 1
+
+
+def test_a_library_without_its_checksum_is_not_trusted(cache, monkeypatch):
+    """A fresh library whose checksum is still being written is left for later; one that never
+    got a checksum (an old cache, a copied file) is removed once it is older than UNVERIFIED_S."""
+    p = _problem()
+    lib = _lib_of(p)
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    lib.write_bytes(b"\x7fELF truncated")
+    assert not graph_cache.verified(lib) and lib.exists()
+    old = time.time() - 2 * graph_cache.UNVERIFIED_S
+    os.utime(lib, (old, old))
+    with pytest.warns(RuntimeWarning, match="no checksum"):
+        assert not graph_cache.verified(lib)
+    assert not lib.exists()
