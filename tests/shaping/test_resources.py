@@ -37,7 +37,8 @@ def test_the_estimate_bounds_a_measured_build_without_overshooting_it_much():
 def test_a_typo_in_nodes_is_refused_at_once_naming_the_field(monkeypatch):
     monkeypatch.setenv(ENV_LIMIT, "8")
     t0 = time.perf_counter()
-    with pytest.raises(ConfigError, match=r"shape(\.bezier)?\.nodes: the bezier NLP on 20000 nodes would take about 1\d"):
+    want = r"shape(\.bezier)?\.nodes: the bezier NLP on 20000 nodes would take about 1\d"
+    with pytest.raises(ConfigError, match=want):
         parse_scenario(_earth_mars_doc(20000))
     assert time.perf_counter() - t0 < 2.0
 
