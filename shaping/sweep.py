@@ -70,6 +70,8 @@ _SWEEP_KEYS = {"departure", "tof_days", "n_rev", "targets", "catalogue", "method
 MANIFEST = "sweep.json"
 _PART = re.compile(r"^part-(\d{6})\.parquet$")
 _TMP = re.compile(r"^\..+\.tmp(\.[a-z]+)?$")  # our own unfinished writes (shaping.io and the parts)
+LOCK = ".lock"  # the running sweep's pid, host and start, while it writes the folder
+_DAMAGED = re.compile(r"^part-\d{6}\.parquet\.damaged$")  # a part that failed its check, kept aside
 
 #: Largest grid a sweep file may define (a guard against a mistyped step).
 MAX_POINTS = 5_000_000
@@ -527,10 +529,25 @@ class _Store:
                  source: str = "") -> None:
         self.out = out
         self.n_tasks = n_tasks
+        self.locked = False
         manifest = out / MANIFEST
         if out.exists() and not out.is_dir():
             raise SweepStoreError(f"{out}: exists and is not a folder")
-        entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise SweepStoreError(f"{out}: cannot create the output folder ({exc.strerror or exc})") from None
+        self._lock()  # first: a folder another sweep is writing is refused before it is read
+        try:
+            self._open(manifest, name, fingerprint, n_points, n_tasks, resume, source)
+        except BaseException:
+            self.release()
+            raise
+
+    def _open(self, manifest: Path, name: str, fingerprint: str, n_points: int, n_tasks: int, resume: bool,
+              source: str) -> None:
+        out = self.out
+        entries = sorted(p.name for p in out.iterdir() if p.name != LOCK)
         if entries and not manifest.is_file():
             raise SweepStoreError(f"{out}: holds files that are not a sweep's ({', '.join(entries[:3])}); "
                                   "choose another --out")
@@ -547,11 +564,10 @@ class _Store:
                 raise SweepStoreError(f"{out}: already holds this sweep's results; pass --resume to continue it, "
                                       "or choose another --out")
         foreign = [n for n in entries if n != MANIFEST and not _PART.match(n) and not _TMP.match(n)
-                   and n not in _OUTPUTS]
+                   and not _DAMAGED.match(n) and n not in _OUTPUTS]
         if foreign:
             raise SweepStoreError(f"{out}: holds files that are not this sweep's ({', '.join(foreign[:3])}); "
                                   "move them away or choose another --out")
-        out.mkdir(parents=True, exist_ok=True)
         for n in entries:  # our own unfinished writes (a kill during a write)
             if _TMP.match(n):
                 (out / n).unlink()
@@ -561,6 +577,55 @@ class _Store:
                 "name": name, "fingerprint": fingerprint, "source": source, "points": n_points,
                 "tasks": n_tasks, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             }, indent=1))
+
+    def _lock(self) -> None:
+        """Take the folder for this process (``.lock``: pid, host, start), or refuse while another
+        live sweep holds it; a lock left by a dead process of this host is taken over. Creating
+        the lock is also the first write, so an unwritable folder is reported before the grid."""
+        import socket
+
+        lock = self.out / LOCK
+        me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                                          time.gmtime())}
+        for _ in range(2):
+            try:
+                fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    owner = json.loads(lock.read_text())
+                    pid, host = int(owner["pid"]), str(owner["host"])
+                except (OSError, ValueError, KeyError, TypeError):
+                    owner, pid, host = {}, -1, me["host"]  # unreadable: a write killed half way
+                if host == me["host"] and pid > 0 and _alive(pid):
+                    raise SweepStoreError(f"{self.out}: another sweep is writing this folder (pid {pid} on {host}, "
+                                          f"since {owner.get('started', '?')}); wait for it to end or choose "
+                                          "another --out") from None
+                if host != me["host"]:
+                    since = owner.get("started", "?")
+                    raise SweepStoreError(f"{self.out}: a sweep on {host} (pid {pid}, since {since}) holds this "
+                                          f"folder; if it has ended, remove {lock}") from None
+                lock.unlink(missing_ok=True)  # its owner is gone
+                continue
+            except OSError as exc:
+                raise SweepStoreError(f"{self.out}: cannot write there ({exc.strerror or exc}); nothing was "
+                                      "solved") from None
+            with os.fdopen(fd, "w") as fh:
+                fh.write(json.dumps(me))
+            self.locked = True
+            return
+        raise SweepStoreError(f"{self.out}: could not take {lock}; try again")
+
+    def release(self) -> None:
+        """Give the folder back (the lock removed if it is still this process's)."""
+        if not self.locked:
+            return
+        self.locked = False
+        lock = self.out / LOCK
+        try:
+            if json.loads(lock.read_text()).get("pid") == os.getpid():
+                lock.unlink()
+        except (OSError, ValueError, AttributeError):
+            pass
 
     def _check_parts(self) -> set[int]:
         import pyarrow.parquet as pq
@@ -575,9 +640,14 @@ class _Store:
             k = int(m.group(1))
             try:
                 got = pq.read_schema(p)
-            except Exception as exc:  # pyarrow raises several types for a damaged file
-                raise SweepStoreError(f"{p}: not a readable Parquet file ({exc}); move it away to re-run its "
-                                      "points") from exc
+                if k < n_tasks and got.equals(schema):
+                    pq.read_table(p)  # the whole file, not only its footer: a damaged body fails here
+            except Exception as exc:  # noqa: BLE001 (pyarrow raises several types for a damaged file)
+                aside = p.with_name(p.name + ".damaged")
+                os.replace(p, aside)
+                print(f"sweep: {p.name} is damaged ({type(exc).__name__}); kept as {aside.name}, its points are "
+                      "solved again", file=sys.stderr)
+                continue
             if k >= n_tasks or not got.equals(schema):
                 raise SweepStoreError(f"{p}: not a part of this sweep (task {k} of {n_tasks}, or another "
                                       "layout); move it away")
@@ -591,11 +661,27 @@ class _Store:
         table = pa.Table.from_pylist(rows, schema=_schema())
         final = self.out / f"part-{k:06d}.parquet"
         tmp = self.out / f".part-{k:06d}.parquet.{os.getpid()}.tmp"
-        pq.write_table(table, tmp)
-        os.replace(tmp, final)
+        try:
+            pq.write_table(table, tmp)
+            os.replace(tmp, final)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise SweepStoreError(f"{final}: could not be written ({exc.strerror or exc}); the {len(self.done)} "
+                                  f"tasks stored before are kept: free the space and run again with --resume") from None
 
 
 _OUTPUTS = {"contour.png", "porkchop.png", "targets.png", "refined.json"}
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this host."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 
@@ -667,6 +753,8 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
         print(f"interrupted: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
               "run again with --resume to continue", file=sys.stderr)
         raise
+    finally:
+        store.release()
     if plots:
         try:
             plot(out)
@@ -901,8 +989,11 @@ def solve_transfers(transfers, method: str, orders, nodes: int, options=None, ou
         n_rows, k_rows = len(ids) * batch.rows_per_transfer, batch.rows_per_transfer
         store = _Store(out, "transfers", batch.fingerprint(), n_rows, len(all_tasks), resume)
         done_before = sum(len(all_tasks[k]) * k_rows for k in store.done)
-        _execute(_solve_transfers_task, batch, all_tasks, store, n_rows, done_before, progress, client, workers,
-                 scheduler, batch.fingerprint())
+        try:
+            _execute(_solve_transfers_task, batch, all_tasks, store, n_rows, done_before, progress, client, workers,
+                     scheduler, batch.fingerprint())
+        finally:
+            store.release()
         return load(out)
     finally:
         if tmp is not None:

@@ -176,19 +176,63 @@ def test_foreign_and_corrupt_files_are_reported(reference_run, tmp_path):
         sweep.run(cfg, foreign, workers=0, progress=False)
     assert (foreign / "notes.txt").read_text() == "mine"
 
-    d = tmp_path / "corrupt"
-    sweep.run(cfg, d, workers=0, progress=False, plots=False)
-    part = d / "part-000001.parquet"
-    part.write_bytes(b"not parquet")
-    with pytest.raises(sweep.SweepStoreError, match="part-000001.parquet"):
-        sweep.run(cfg, d, workers=0, progress=False, resume=True)
-    assert part.read_bytes() == b"not parquet"
-
     other = sweep.load_sweep(write(tmp_path, SMALL.replace("max_iter = 200", "max_iter = 100"), "other.toml"))
     d2 = tmp_path / "other"
     sweep.run(cfg, d2, workers=0, progress=False, plots=False)
     with pytest.raises(sweep.SweepStoreError, match="another sweep"):
         sweep.run(other, d2, workers=0, progress=False, resume=True)
+
+
+def test_a_damaged_part_is_kept_aside_and_its_points_solved_again(reference_run, tmp_path, capsys):
+    """A part damaged on disk (truncated, overwritten) is detected on --resume, moved aside as
+    ``.damaged`` and its task solved again: the dataset comes out whole, each point once."""
+    cfg, _, df = reference_run
+    d = tmp_path / "corrupt"
+    sweep.run(cfg, d, workers=0, progress=False, plots=False)
+    part = d / "part-000001.parquet"
+    data = part.read_bytes()
+    part.write_bytes(data[: len(data) // 2])
+    sweep.run(cfg, d, workers=0, progress=False, resume=True, plots=False)
+    assert "part-000001.parquet is damaged" in capsys.readouterr().err
+    assert (d / "part-000001.parquet.damaged").exists()
+    again = sweep.load(d)
+    assert list(again["point_id"]) == list(range(cfg.n_points))
+    assert comparable(again).equals(comparable(df))
+
+
+def test_a_folder_another_live_sweep_writes_is_refused(reference_run, tmp_path):
+    """The running sweep holds ``.lock`` (pid, host); a second sweep, --resume included, is
+    refused while that process lives, and takes the folder over once it is gone."""
+    import json
+    import socket
+
+    cfg, _, _ = reference_run
+    d = tmp_path / "busy"
+    d.mkdir()
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (d / sweep.LOCK).write_text(json.dumps({"pid": sleeper.pid, "host": socket.gethostname(),
+                                                "started": "2026-01-01T00:00:00Z"}))
+        for resume in (False, True):
+            want = f"another sweep is writing this folder \\(pid {sleeper.pid}"
+            with pytest.raises(sweep.SweepStoreError, match=want):
+                sweep.run(cfg, d, workers=0, progress=False, resume=resume, plots=False)
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    out = sweep.run(cfg, d, workers=0, progress=False, resume=True, plots=False)  # its owner is gone
+    assert len(sweep.load(out)) == cfg.n_points
+    assert not (d / sweep.LOCK).exists()  # given back at the end
+
+
+def test_an_unwritable_folder_is_reported_before_the_grid(reference_run, tmp_path):
+    cfg, _, _ = reference_run
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    t0 = time.perf_counter()
+    with pytest.raises(sweep.SweepStoreError, match="cannot create the output folder"):
+        sweep.run(cfg, blocker / "out", workers=0, progress=False, plots=False)
+    assert time.perf_counter() - t0 < 5.0
 
 
 def test_kill_and_resume_equals_an_uninterrupted_run(reference_run, tmp_path):
