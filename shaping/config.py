@@ -190,9 +190,13 @@ def read_toml(path: Path) -> dict:
 
 
 def reject_unknown(table: dict, allowed: set, where: str) -> None:
-    extra = sorted(set(table) - allowed)
+    """Raise :class:`ConfigError` naming the first key of ``table`` not in ``allowed`` (quoted when
+    it is not a plain name, so the field stays readable)."""
+    extra = sorted(set(table) - allowed, key=str)
     if extra:
-        key = f"{where}.{extra[0]}" if where else extra[0]
+        name = str(extra[0])
+        name = name if name.isidentifier() else repr(name)
+        key = f"{where}.{name}" if where else name
         raise ConfigError(f"{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
 
 
