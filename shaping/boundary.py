@@ -27,6 +27,10 @@ from .frames import cartesian_to_cylindrical
 from .kepler import TWO_PI, wrap_pi
 from .models import TWO_BODY, Dynamics
 
+#: Longest time of flight a transfer may have (days, about 2,700 years): longer is no transfer,
+#: and far longer ones overflow the NLP's time scaling.
+TOF_MAX_DAYS = 1e6
+
 
 def hohmann_tof_estimate(r1: float, r2: float, max_accel: float) -> float:
     """T_APP of eq. (17) of Fan et al. (2020): twice the Hohmann delta-V over a_max.
@@ -115,6 +119,8 @@ class Transfer:
             raise ValueError(f"tof_days: must be > 0, got {self.tof_days!r}")
         if lo > hi:
             raise ValueError(f"tof_days: bounds are inverted (min {lo} > max {hi})")
+        if hi > TOF_MAX_DAYS:
+            raise ValueError(f"tof_days: must be at most {TOF_MAX_DAYS:g} days, got {self.tof_days!r}")
         object.__setattr__(self, "tof_days", (lo, hi))
         if self.n_rev != "auto" and (isinstance(self.n_rev, bool) or not isinstance(self.n_rev, int)
                                      or (self.n_rev < 0 and not self.dynamics.clockwise)):
