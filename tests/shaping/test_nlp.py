@@ -194,7 +194,7 @@ def test_transfer_validation_names_fields():
         em_transfer(tof_days=(math.nan, 800.0))
     # found by tests/shaping/test_config_fuzz.py: 2e303 days parsed and overflowed to inf seconds
     with pytest.raises(ValueError, match="tof_days: must be at most"):
-        em_transfer(tof_days=2.08e303)
+        em_transfer(tof_days=(2.08e303, 2.08e303))
     with pytest.raises(ValueError, match="departure_jd"):
         em_transfer(departure_jd=math.nan)
     with pytest.raises(ValueError, match="n_rev"):
