@@ -27,9 +27,11 @@ from .frames import cartesian_to_cylindrical
 from .kepler import TWO_PI, wrap_pi
 from .models import TWO_BODY, Dynamics
 
-#: Longest time of flight a transfer may have (days, about 2,700 years): longer is no transfer,
-#: and far longer ones overflow the NLP's time scaling.
+#: Longest and shortest time of flight a transfer may have (days: about 2,700 years, and 0.0864 s):
+#: beyond them there is no transfer, and far beyond them the NLP's time scaling over- or
+#: underflows.
 TOF_MAX_DAYS = 1e6
+TOF_MIN_DAYS = 1e-6
 
 
 def hohmann_tof_estimate(r1: float, r2: float, max_accel: float) -> float:
@@ -117,6 +119,9 @@ class Transfer:
             raise ValueError(f"tof_days: must be finite, got {self.tof_days!r}")
         if lo <= 0.0:
             raise ValueError(f"tof_days: must be > 0, got {self.tof_days!r}")
+        if lo < TOF_MIN_DAYS:
+            raise ValueError(f"tof_days: must be at least {TOF_MIN_DAYS:g} days ({TOF_MIN_DAYS * DAY:g} s), "
+                             f"got {self.tof_days!r}")
         if lo > hi:
             raise ValueError(f"tof_days: bounds are inverted (min {lo} > max {hi})")
         if hi > TOF_MAX_DAYS:

@@ -195,6 +195,8 @@ def test_transfer_validation_names_fields():
     # found by tests/shaping/test_config_fuzz.py: 2e303 days parsed and overflowed to inf seconds
     with pytest.raises(ValueError, match="tof_days: must be at most"):
         em_transfer(tof_days=(2.08e303, 2.08e303))
+    with pytest.raises(ValueError, match="tof_days: must be at least"):
+        em_transfer(tof_days=(5e-324, 900.0))  # found likewise: a denormal that underflows to 0
     with pytest.raises(ValueError, match="departure_jd"):
         em_transfer(departure_jd=math.nan)
     with pytest.raises(ValueError, match="n_rev"):
