@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import math
-import re
 import tomllib
 from importlib import resources
 
@@ -33,9 +32,18 @@ VALUES = st.one_of(
     st.lists(st.floats(allow_nan=True), max_size=7), st.dictionaries(st.text(max_size=6), st.integers(), max_size=3),
 )
 
-#: a field the error message starts with: ``key`` or ``table.key`` (``order.r``, a quoted odd key)
-_PART = r"(?:[^\W\d][\w$-]*|\$\w+|\d+|'(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\")"
-FIELD = re.compile(rf"^{_PART}(?:\.{_PART})*: ")
+def _names_a_field(text: str) -> bool:
+    """Whether an error message starts with a field: ``key`` or ``table.key`` (``order.r``), each
+    part a name, a number or a quoted odd key (``config.reject_unknown``), then ``: ``."""
+    if ": " not in text:
+        return False
+    head = text.split(": ", 1)[0]
+    for q in "'\"":  # a quoted odd key (last) may hold dots and colons of its own
+        if q in head:
+            head = head.split(q, 1)[0].rstrip(".")
+            if not head:
+                return True
+    return all(p.isidentifier() or p.isdigit() or p.startswith("$") for p in head.split("."))
 
 
 def _paths(doc, prefix=()):
@@ -87,7 +95,7 @@ def _check(doc):
         sc = parse_scenario(doc)
     except ConfigError as exc:
         text = str(exc)
-        assert FIELD.match(text), f"the error names no field: {text!r}"
+        assert _names_a_field(text), f"the error names no field: {text!r}"
         assert "\n" not in text and "Traceback" not in text
         return
     # parsed: a usable scenario, finite where the NLP needs it
