@@ -30,9 +30,9 @@ class Bezier(ShapeFamily):
     hull_bounded = True
     min_order = 3
 
-    @property
-    def n_coef(self) -> int:
-        return self.order + 1
+    @staticmethod
+    def n_coef_of(order: int) -> int:
+        return int(order) + 1
 
     @property
     def fixed(self) -> tuple[int, int, int, int]:

@@ -498,9 +498,12 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         fam_min = FAMILIES[m].min_order
         if m != method and m not in sh and min(orders) < fam_min:
             continue  # the shared orders are too low for this other method: it is simply not configured
+        fam_max = FAMILIES[m].family.max_order
         for c, o in zip(model.coordinates, orders, strict=True):
             if o < fam_min:
                 raise ConfigError(f"{where}.order.{c}: {m} needs an order >= {fam_min}, got {o}")
+            if o > fam_max:
+                raise ConfigError(f"{where}.order.{c}: {m} takes orders up to {fam_max}, got {o}")
         nodes = _int(merged.get("nodes", 90), f"{where}.nodes", 3)
         limit = merged.get("limit_nodes")
         if limit is not None:

@@ -21,9 +21,9 @@ class Fourier(ShapeFamily):
     hull_bounded = False
     min_order = 2
 
-    @property
-    def n_coef(self) -> int:
-        return 2 * self.order + 1
+    @staticmethod
+    def n_coef_of(order: int) -> int:
+        return 2 * int(order) + 1
 
     @property
     def fixed(self) -> tuple[int, int, int, int]:

@@ -168,7 +168,8 @@ def nlp_memory(method: str, orders, nodes: int, limit_nodes: int | None = None) 
     """The memory (bytes) that building the shaping NLP of this shape would take, from its
     sizes alone (nothing is built): the nodes and the extra limit points, times the shape's
     coefficients."""
-    n_coef = sum(make_family(method, int(o)).n_coef for o in orders)
+    family = family_spec(method).family
+    n_coef = sum(family.n_coef_of(o) for o in orders)
     points = int(nodes) + int(limit_nodes or 0)
     return points * (NLP_BYTES_PER_NODE_COEF * n_coef + NLP_BYTES_PER_NODE_COEF2 * n_coef**2)
 

@@ -42,9 +42,15 @@ class ShapeFamily(ABC):
     """Whether the curve lies within the range of its coefficients (Bezier: convex hull of the
     control points), so bounds on the coefficients bound the curve."""
 
+    #: the highest order a family takes: beyond it the basis is numerically meaningless, and a
+    #: typo would size arrays by it
+    max_order = 200
+
     def __init__(self, order: int, free_end: bool = False) -> None:
         if isinstance(order, bool) or not isinstance(order, int | np.integer) or order < self.min_order:
             raise ValueError(f"order: {self.method} needs an integer order >= {self.min_order}, got {order!r}")
+        if order > self.max_order:
+            raise ValueError(f"order: {self.method} takes orders up to {self.max_order}, got {order!r}")
         self.order = int(order)
         self.free_end = bool(free_end)
         #: indices into :data:`CONDITIONS` the family imposes
@@ -58,9 +64,14 @@ class ShapeFamily(ABC):
         self._cfree = rows[:, free]
 
     @property
-    @abstractmethod
     def n_coef(self) -> int:
         """Number of coefficients of the full basis."""
+        return self.n_coef_of(self.order)
+
+    @staticmethod
+    @abstractmethod
+    def n_coef_of(order: int) -> int:
+        """Number of coefficients of the full basis of ``order`` (nothing is built)."""
 
     @property
     @abstractmethod
