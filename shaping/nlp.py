@@ -707,8 +707,9 @@ class ShapingProblem:
 
             t = trim(res)
             res["trim"] = {"applied": t["applied"], "miss_before_km": t["miss_before_km"], "flights": t["flights"],
-                           "peak_ratio": t["peak_ratio"], "reason": t["reason"],
-                           "coefficients_m_s2": [float(c) for c in t["coefficients"]]}
+                           "peak_ratio": t["peak_ratio"], "shift": t.get("shift"), "reason": t["reason"],
+                           "delta_v_flown_km_s": t["delta_v_flown"] / 1e3 if "delta_v_flown" in t else None,
+                           "coefficients": [float(c) for c in t["coefficients"]]}
             if t["applied"]:
                 res["thrust_trim"] = t["coefficients"]
                 v = t["verification"]

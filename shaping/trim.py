@@ -11,8 +11,9 @@ to T_a a Chebyshev series in time with as many coefficients as the arrival has c
 that fly at the limit; without a limit the weight is the shape's peak |T_a|), and solves
 ``flight(c) = target`` by Newton's method on the forward flight itself (DOP853 as
 :func:`shaping.verify.fly`; the Jacobian by finite differences once, at ``c = 0``, then reused).
-The trimmed thrust must stay within the limit on a dense grid; a trim that would need more,
-or whose iteration does not close the miss, is not applied and the result says so.
+The trimmed thrust must stay within the limit on a dense grid and move the shape's thrust by at
+most ``TRIM_MAX_SHIFT`` of the limit; a trim that would need more, or whose iteration does not
+close the miss, is not applied and the result says so.
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ FD_STEP = 1e-6
 TRIM_TOL_KM = 1e-4
 #: Samples of the dense limit check of the trimmed thrust.
 CHECK_POINTS = 4001
+#: Largest change of the thrust a trim may make, as a fraction of the limit (without a limit, of
+#: the shape's peak): a correction, not another trajectory; a shape that needs more does not fly.
+TRIM_MAX_SHIFT = 0.05
 
 
 class Trimmed:
@@ -119,14 +123,26 @@ def trim(result) -> dict:
     if v.impact_s is not None or not math.isfinite(v.position_error_km) or v.position_error_km >= v0.position_error_km:
         out["reason"] = f"the trim does not close the miss ({v0.position_error_km:.4g} km untrimmed)"
         return out
-    t = np.linspace(0.0, float(result.tof), CHECK_POINTS)
-    peak = float(np.max(np.linalg.norm(trimmed_thrust(result, c, t), axis=1)))
-    out["peak_ratio"] = peak / tr.max_accel if tr.max_accel is not None else None
+    from scipy.integrate import simpson
+
     from .status import LIMIT_TOL
 
+    t = np.linspace(0.0, float(result.tof), CHECK_POINTS)
+    trimmed = np.linalg.norm(trimmed_thrust(result, c, t), axis=1)
+    peak = float(np.max(trimmed))
+    out["peak_ratio"] = peak / tr.max_accel if tr.max_accel is not None else None
+    scale = float(tr.max_accel) if tr.max_accel is not None else float(result.peak_accel)
+    shift = float(np.max(np.abs(trimmed - np.linalg.norm(result.shape_thrust(t), axis=1)))) / scale
+    out["shift"] = shift
     if tr.max_accel is not None and peak > tr.max_accel * (1.0 + LIMIT_TOL):
         out["reason"] = (f"the trim that meets the target needs {peak / tr.max_accel:.4g} x a_max "
                          f"({v0.position_error_km:.4g} km untrimmed)")
         return out
-    out.update(coefficients=c, verification=v, applied=True, reason="")
+    if shift > TRIM_MAX_SHIFT:
+        out["reason"] = (f"the trim that meets the target moves the thrust by {shift:.3g} of "
+                         f"{'the limit' if tr.max_accel is not None else 'its peak'} (more than {TRIM_MAX_SHIFT:g}; "
+                         f"{v0.position_error_km:.4g} km untrimmed)")
+        return out
+    out.update(coefficients=c, verification=v, applied=True, reason="",
+               delta_v_flown=float(simpson(trimmed, x=t)))
     return out
