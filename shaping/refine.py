@@ -47,6 +47,7 @@ from .boundary import BoundaryModel, Transfer, arrival_cylindrical
 from .constants import DAY, G0, R_MIN
 from .frames import cartesian_to_cylindrical, cylindrical_to_cartesian, cylindrical_vector_to_cartesian
 from .kepler import TWO_PI, wrap_pi
+from .resources import check_memory
 from .shape import ShapedStates
 from .status import TEXT as STATUS
 from .status import Status, converged, from_ipopt, ipopt_options
@@ -76,6 +77,21 @@ MIN_SEGMENTS = 8
 def _cyl_si(u) -> np.ndarray:
     """SI per canonical unit of the cylindrical state (r, theta, z, r_dot, theta_dot, z_dot)."""
     return np.array([u.L, 1.0, u.L, u.V, 1.0 / u.TIME, u.V])
+
+#: Memory of the GPM's SX graph and derivatives (bytes): per segment, per point and per point
+#: squared (the segment's dense differentiation matrix), and once: a bound fitted to the peak
+#: resident memory of building the Earth-Mars graph (8, 32, 64 segments of 10 points: 16, 43,
+#: 80 MB; 16 of 20: 59 MB; min-fuel 32 x 10: 50 MB).
+GPM_BYTES_PER_POINT = 1e5
+GPM_BYTES_PER_POINT2 = 6e3
+GPM_BYTES_BASE = 20e6
+
+
+def gpm_memory(segments: int, nodes: int) -> float:
+    """The memory (bytes) that building the GPM of ``segments`` segments of ``nodes`` LG points
+    would take, from its sizes alone."""
+    return GPM_BYTES_BASE + int(segments) * (GPM_BYTES_PER_POINT * int(nodes) + GPM_BYTES_PER_POINT2 * int(nodes) ** 2)
+
 
 #: Most re-solves on the bodies' local models (:meth:`GPMProblem._recentre`)
 RECENTRE_MAX = 4
@@ -582,6 +598,8 @@ class GPMProblem:
             raise ValueError(f"breaks: expected increasing fractions of the time of flight from 0 to 1, got {breaks!r}")
         self.breaks = breaks
         self.K = breaks.size - 1
+        check_memory("refine.segments", gpm_memory(self.K, self.options.nodes),
+                     f"the GPM on {self.K} segments of {self.options.nodes} points")
         #: Equal segments: lengths computed as T / K (bit-for-bit the transcription before meshes
         #: could be non-uniform, so benchmark iterations stay the same).
         self.uniform = self.phases is None and bool(np.allclose(np.diff(breaks), 1.0 / self.K, rtol=0.0, atol=1e-15))

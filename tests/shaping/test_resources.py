@@ -56,3 +56,16 @@ def test_a_bad_limit_is_named(monkeypatch, bad):
     monkeypatch.setenv(ENV_LIMIT, bad)
     with pytest.raises(ResourceError, match=ENV_LIMIT):
         memory_limit()
+
+
+def test_the_gpm_is_sized_before_it_is_built(monkeypatch):
+    """A typo in [refine] segments is refused by its memory estimate, naming the field; the
+    estimate bounds the measured builds (Earth-Mars 8, 32, 64 x 10: 16, 43, 80 MB)."""
+    from shaping.refine import gpm_memory
+
+    for seg, mb in ((8, 16.0), (32, 43.0), (64, 80.0)):
+        assert mb <= gpm_memory(seg, 10) / 1024**2 <= 2.5 * mb
+    monkeypatch.setenv(ENV_LIMIT, "1")
+    sc = load_scenario("earth-mars")
+    with pytest.raises(ResourceError, match=r"refine\.segments: the GPM on 5000 segments of 40 points"):
+        sc.gpm_problem(segments=5000, nodes=40)
