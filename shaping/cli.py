@@ -181,17 +181,17 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.refine:
         args.source = args.method or load_scenario(args.scenario).method
         return cmd_refine(args)
-    payload, result = solve_payload(args.scenario, args.method, args.n_rev, args.ephemeris)
-    if not result.success and not args.on_off and not args.shape_only:
-        from .pipeline import refinable
+    from .pipeline import refinable, shape
 
-        scenario = _load(args.scenario, args.n_rev, args.ephemeris)
-        if refinable(scenario, result):
-            note = (f"the thrust-limited shape failed ({result.message}); refined by the GPM, as `shaping refine` "
-                    "does (--shape-only stops at the shape)")
-            print(f"shaping: {note}", file=sys.stderr, flush=True)
-            args.source = args.method or scenario.method
-            return cmd_refine(args, shaped=result, note=note)
+    scenario = _load(args.scenario, args.n_rev, args.ephemeris)
+    result = shape(scenario, args.method)
+    if not result.success and not args.on_off and not args.shape_only and refinable(scenario, result):
+        note = (f"the thrust-limited shape failed ({result.message}); refined by the GPM, as `shaping refine` "
+                "does (--shape-only stops at the shape)")
+        print(f"shaping: {note}", file=sys.stderr, flush=True)
+        args.source = args.method or scenario.method
+        return cmd_refine(args, shaped=result, note=note)
+    payload = _shaping_payload(scenario, result)
     payload["source"] = args.scenario
     payload["ephemeris"] = args.ephemeris or _ephemeris_of(result.transfer)
     onoff = None
