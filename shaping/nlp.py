@@ -5,6 +5,7 @@ with exact first and second derivatives.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -562,49 +563,93 @@ class ShapingProblem:
         lo, hi = self.transfer.tof_bounds
         return min(x[-1] - lo, hi - x[-1]) < 1e-3 * (hi - lo)
 
-    def limit_verdict(self, totals: dict | None = None) -> ShapingResult | None:
-        """One solve with the limit removed; an unsuccessful result when its delta-V already
-        exceeds what the limit can give over the longest allowed flight (the integral of |a|
-        is at most a_max T_max), else None (``totals`` gathers the solve's time, iterations and
-        evaluations when given, and ``need``: the multiple of a_max the relaxed shape needs, None
-        when the relaxed solve did not converge to a physical point, so nothing was judged).
+    def limit_bound(self, classes: tuple[int, int] | None = None
+                    ) -> tuple[float | None, np.ndarray | None, dict, float]:
+        """The smallest root-mean-square thrust acceleration (over scaled time, canonical units)
+        of any shape of this family within the time-of-flight bounds, the thrust limit removed:
+        ``(rms, x, stats, seconds)``, ``rms`` None when the solve did not converge.
 
-        The bound holds for the shape family at the unconstrained solve's (local) optimum:
-        every shape meeting the limit needs at least that delta-V, and can give at most
-        a_max T_max."""
+        A shape that meets the limit has |a| <= a_max everywhere, so its mean square is at most
+        a_max^2: an ``rms`` above a_max shows the limit out of reach, and ``rms / a_max`` is a
+        multiple the limit must at least be raised by. The mean square is a smooth least-squares
+        objective (no slacks), so the solve takes a few dozen iterations, and it bounds the
+        delta-V check's ``(integral |a| dt) / (a_max T)`` from above (Cauchy-Schwarz): it is the
+        tighter test. ``classes = (k_lo, k_hi)`` frees the arrival azimuth over those revolution
+        classes (:meth:`_run`), so one solve bounds every class between them; ``x`` is then the
+        point of the class its azimuth ended nearest (``stats["theta_shift"]`` the shift)."""
+        free = self.transfer.tof_free
+        lbx, ubx = self._bounds(None if free else self.x_paper[-1])
+        n = self.n_x
+        lbx, ubx = lbx[:n + 6], ubx[:n + 6]
+        lbg, ubg = self.graph.bound_rows(self.r_floor)
+        if classes is not None:
+            lbg[1], ubg[1] = (2.0 * math.pi * (k - self.boundary.n_rev) / self.y_scale[1] for k in classes)
+        xs0 = np.clip(self.x_paper / self.scale, lbx[:n], ubx[:n])
+        arr0 = np.array([float(v) for v in self.boundary.arrival_state(xs0[-1] * self.scale[-1])]) / self.y_scale
+        solver = self.graph.bound_solver
+        t0 = time.perf_counter()
+        try:
+            sol = solver(x0=np.concatenate([xs0, arr0]), p=self._p, lbx=lbx, ubx=ubx,
+                                          lbg=lbg, ubg=ubg)
+            stats = dict(solver.stats())
+        except RuntimeError as exc:  # CasADi raises on NaN in evaluation, among others
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            return None, None, {"return_status": f"evaluation error: {first}", "iter_count": 0}, \
+                time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        x = np.asarray(sol["x"]).ravel()[:n] * self.scale
+        if classes is not None:
+            stats["theta_shift"] = float(sol["g"][1]) * self.y_scale[1]
+        f = float(sol["f"])
+        if stats.get("return_status") not in _CONVERGED or not math.isfinite(f):
+            return None, x, stats, dt
+        return math.sqrt(max(f, 0.0)) * self.a_ref, x, stats, dt
+
+    def limit_verdict(self, totals: dict | None = None, classes: tuple[int, int] | None = None
+                      ) -> ShapingResult | None:
+        """The limit check: an unsuccessful result (status 2, ``limit_multiple_needed``) when
+        :meth:`limit_bound` shows the limit out of reach, else None. ``totals`` gathers the
+        solve's time, iterations and evaluations when given, and ``need``: the multiple of a_max
+        the bound asks for (None when nothing was judged: the bound's solve did not converge).
+        ``classes`` as in :meth:`limit_bound`: the verdict then holds for every class between.
+
+        The papers' guess is a point of the bound's problem, so its mean square bounds the
+        minimum from above: within a_max^2, the limit is within reach without a solve. The
+        bound holds for the shape family at the solve's (local) minimum."""
         if totals is None:
             totals = {"time": 0.0, "iter": 0, "eval": 0, "solves": 0}
-        free = self.transfer.tof_free
-        relaxed = self.relaxed()
-        T_max = self.transfer.tof_days[1] * DAY
-        capacity = self.transfer.max_accel * T_max
-        # the papers' guess is a point of the relaxed problem, so its delta-V bounds the relaxed
-        # optimum's from above: within a_max T_max, the limit is within reach without a solve
-        guess = relaxed.evaluate(relaxed.x_paper)
-        if guess["physical"] and within_limit(guess["delta_v"] / capacity):
-            totals["need"] = guess["delta_v"] / capacity
+        T = float(self.x_paper[-1])
+        st = self.shape.states(self.boundary.tau_conditions(T), self.x_paper[:-1])
+        a2 = sum(np.asarray(c, float) ** 2 for c in self.dynamics.control(st, T, NUMPY))
+        guess = math.sqrt(float(np.dot(self.weights, a2) / np.sum(self.weights)))
+        if math.isfinite(guess) and within_limit(guess / self.a_max):
+            totals["need"] = guess / self.a_max
             return None
-        xf, stats, dt = relaxed._run(relaxed.x_paper, None if free else relaxed.x_paper[-1])
+        rms, x, stats, dt = self.limit_bound(classes)
         totals["solves"] += 1
         totals["time"] += dt
         totals["iter"] += int(stats.get("iter_count", 0))
         totals["eval"] += int(stats.get("n_call_nlp_f", 0))
         totals["need"] = None
-        if xf is None or stats.get("return_status") not in _CONVERGED:
+        if rms is None:
             return None
-        ev = relaxed.evaluate(xf)
-        if not ev["physical"]:
+        need = totals["need"] = rms / self.a_max
+        if within_limit(need):
             return None
-        need = totals["need"] = ev["delta_v"] / capacity
-        if within_limit(need):  # a_max x T_max can give what the relaxed optimum needs
-            return None
-        ev = self.evaluate(xf)
-        res = self._result([(xf, stats)], totals["time"], totals["iter"], totals["eval"], free)
+        problem, where = self, ""
+        if classes is not None:  # the verdict on the class the bound's azimuth ended nearest
+            k = self.boundary.n_rev + round(stats["theta_shift"] / (2.0 * math.pi))
+            k = min(max(k, classes[0]), classes[1])
+            if k != self.boundary.n_rev:
+                problem = ShapingProblem(replace(self.transfer, n_rev=k), self.shape, self.options)
+            where = f" in any revolution class from {classes[0]} to {classes[1]}"
+        res = problem._result([(x, stats)], totals["time"], totals["iter"], totals["eval"], self.transfer.tof_free)
         res["status"], res["success"] = 2, False
-        res["message"] = (f"{STATUS[2]}: {_NO_LIMIT}: with the limit removed the best shape needs delta-V "
-                          f"{ev['delta_v'] / 1e3:.4g} km/s, but a_max x T_max gives at most {capacity / 1e3:.4g} "
-                          f"km/s: the limit must be at least {need:.3g} x a_max (that shape peaks at "
-                          f"{ev['max_accel_ratio']:.3g} x a_max); raise the limit or lengthen the time of flight")
+        res["message"] = (f"{STATUS[2]}: {_NO_LIMIT}: with the limit removed, no shape{where} flies a "
+                          f"root-mean-square thrust acceleration below {rms * self.units.A:.3g} m/s^2 within "
+                          f"the time-of-flight bounds, and a shape within the limit flies at most a_max = "
+                          f"{self.transfer.max_accel:.3g} m/s^2: the limit must be at least {need:.3g} x a_max; "
+                          "raise the limit or lengthen the time of flight")
         res["limit_multiple_needed"] = need
         return res
 
@@ -759,6 +804,7 @@ class _Graph:
     def __init__(self, shape: ShapeModel, kind: str, weights: np.ndarray, options: SolverOptions,
                  dynamics) -> None:
         self.kind = kind
+        self._shape, self._weights, self._dynamics = shape, weights, dynamics
         n_q = 12 if kind == "orbit" else 6
         eval_ex = _expressions(ca.SX, shape, kind, weights, n_q, dynamics)
         xs, P = eval_ex["xs"], eval_ex["P"]
@@ -798,6 +844,39 @@ class _Graph:
         self.nlp = nlp
         self._solver_options = ipopt_options(options.tol, options.max_iter, options.ipopt)
         self.solver, self._key, self.compiled = graph_cache.solver("shaping", nlp, self._solver_options)
+
+    @functools.cached_property
+    def bound_solver(self) -> ca.Function:
+        """IPOPT on the limit check's problem (:meth:`ShapingProblem.limit_bound`): minimise the
+        mean square of |a| / a_ref over the nodes, variables ``[xs, y]``, rows: the arrival tie,
+        the radius guard and the model's residual equalities as in the NLP (a least-squares
+        model's residuals are left out: fewer conditions only lower the minimum, so the bound
+        stays valid). An MX graph (a few dozen iterations: its build, 0.2 s, is what counts),
+        built on first use."""
+        ex = self._bound_ex
+        nlp = {"x": ca.vertcat(ex["xs"], ex["y"]), "p": ex["P"], "f": ex["f"], "g": ca.vertcat(*ex["g"])}
+        return graph_cache.solver("shaping_bound", nlp, self._solver_options)[0]
+
+    def bound_rows(self, r_floor: float) -> tuple[np.ndarray, np.ndarray]:
+        """Row bounds of :attr:`bound_solver`'s problem (copies)."""
+        sizes = [int(g.shape[0]) for g in self._bound_ex["g"]]
+        lbg, ubg = np.zeros(sum(sizes)), np.zeros(sum(sizes))
+        if self.guard_rows:
+            lbg[6:6 + sizes[1]], ubg[6:6 + sizes[1]] = r_floor, np.inf
+        return lbg, ubg
+
+    @functools.cached_property
+    def _bound_ex(self) -> dict:
+        ex = _expressions(ca.MX, self._shape, self.kind, self._weights, 12 if self.kind == "orbit" else 6,
+                          self._dynamics)
+        a_ref = ex["P"][-2]
+        f = ca.dot(ca.DM(self._weights), _squares(ex["accel_y"])) / (float(np.sum(self._weights)) * a_ref**2)
+        g = [ex["y"] - ca.vertcat(*ex["arrival"]) / ex["y_scale"]]
+        if self.guard_rows:
+            g.append(ex["r_y"])
+        if self.residual_rows:
+            g.append(ca.vertcat(*ex["residual_y"]))
+        return {**ex, "f": f, "g": g}
 
     @property
     def library(self) -> Path:

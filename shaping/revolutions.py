@@ -12,12 +12,14 @@ it (none feasible in the screen: of eq. (5)'s class and of the one closest to th
 returns the best feasible full solve with every class tried in ``n_rev_candidates``
 (``screen_only`` marks the classes that only had the screen).
 
-With a thrust limit, the limit check (:func:`limit_verdicts`) runs once per class: before the
-screens for the classes whose papers' guess needs more than ``PRECHECK_RATIO`` x a_max (as a
-single solve does before its first start), and, when no screen is feasible, for the other
-classes before any full solve. A class shown out of reach is not solved again, and when every
-class is, the search ends there with the multiple of a_max each needs (:func:`out_of_reach`).
-A feasible screen proves nothing is out of reach, so a feasible transfer pays for no check.
+With a thrust limit, the limit check (:meth:`ShapingProblem.limit_verdict`) runs once per
+problem before the search: one least-squares solve with the arrival azimuth free over every
+class the search may try, so its bound holds for all of them; when it shows the limit out of
+reach the search ends there with the multiple of a_max it needs (:func:`out_of_reach`). When no
+screen is feasible, each class not yet ruled out gets its own check (:func:`limit_verdicts`)
+before any full solve, and a class shown out of reach is not solved again. The papers' guess of
+a class within the limit's mean square proves the limit within reach, so a feasible transfer
+pays for no solve of the check.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import math
 from dataclasses import replace
 
 from .boundary import BoundaryModel, Transfer
-from .nlp import PRECHECK_RATIO, ShapingProblem, SolverOptions
+from .nlp import ShapingProblem, SolverOptions
 from .result import ShapingResult
 from .shape import ShapeModel
 
@@ -49,28 +51,18 @@ def candidate(n_rev: int, result: ShapingResult) -> dict:
             "solve_time_s": result.solve_time, "message": result.message}
 
 
-def limit_verdicts(transfer: Transfer, shape: ShapeModel, options: SolverOptions, classes: list[int],
-                   only_hard: bool = False) -> dict[int, ShapingResult | None]:
+def limit_verdicts(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
+                   classes: list[int]) -> dict[int, ShapingResult | None]:
     """The limit check of :meth:`ShapingProblem.limit_verdict` for each class of ``classes``:
-    class -> its verdict (shown out of reach) or None (within reach, or not judged: the relaxed
-    solve did not converge). With ``only_hard``, only the classes whose papers' guess needs more
-    than ``PRECHECK_RATIO`` x a_max are checked (those a single solve checks before its first
-    start); the others are left out of the answer."""
-    verdicts: dict[int, ShapingResult | None] = {}
-    for k in classes:
-        problem = ShapingProblem(replace(transfer, n_rev=k), shape, options)
-        if only_hard:
-            ratio = problem.evaluate(problem.x_paper)["max_accel_ratio"]
-            if ratio is not None and ratio <= PRECHECK_RATIO:
-                continue
-        verdicts[k] = problem.limit_verdict()
-    return verdicts
+    class -> its verdict (shown out of reach) or None (within reach, or not judged: the bound's
+    solve did not converge)."""
+    return {k: ShapingProblem(replace(transfer, n_rev=k), shape, options).limit_verdict() for k in classes}
 
 
 def out_of_reach(verdicts: dict[int, ShapingResult], screens: tuple[ShapingResult, ...] = ()) -> ShapingResult:
-    """The result of a search whose every class was shown out of reach: the verdict of the class
-    that needs the smallest multiple of a_max, its message naming every class; its solves, time
-    and iterations count the ``screens`` run before too."""
+    """The result of a search whose every class was shown out of reach, each by its own check:
+    the verdict of the class that needs the smallest multiple of a_max, its message naming every
+    class; its solves, time and iterations count the ``screens`` run before too."""
     k_best = min(verdicts, key=lambda k: (verdicts[k].limit_multiple_needed, k))
     best = verdicts[k_best]
     best["n_rev_candidates"] = [{**candidate(k, r), "screen_only": True,
@@ -84,6 +76,28 @@ def out_of_reach(verdicts: dict[int, ShapingResult], screens: tuple[ShapingResul
     best["message"] = (f"{best.message} (every revolution class of {sorted(verdicts)} needs at least "
                        f"{best.limit_multiple_needed:.3g} x a_max, class {k_best} the least)")
     return best
+
+
+def span_verdict(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
+                 classes: list[int]) -> ShapingResult | None:
+    """The limit check once for every class of ``classes``: the bound's solve with the arrival
+    azimuth free from the lowest class to the highest (a bound over that span holds for each
+    class in it), posed on the first class. The verdict, when the limit is out of reach, lists
+    every class with the multiple needed; None otherwise."""
+    problem = ShapingProblem(replace(transfer, n_rev=classes[0]), shape, options)
+    verdict = problem.limit_verdict(classes=(min(classes), max(classes)))
+    if verdict is None:
+        return None
+    need = verdict.limit_multiple_needed
+    verdict["n_solves"] = 1
+    verdict["search_iterations"] = int(verdict.nit)
+    verdict["n_rev_candidates"] = [{**candidate(k, verdict), "n_rev_flown": int(k), "screen_only": True,
+                                    "limit_multiple_needed": need} for k in sorted(classes)]
+    verdict["class_results"] = {k: verdict for k in sorted(classes)}
+    verdict["n_rev_class"] = int(verdict.problem.boundary.n_rev)
+    verdict["message"] = (f"{verdict.message} (one bound for every revolution class of {sorted(classes)}: each "
+                          f"needs at least {need:.3g} x a_max)")
+    return verdict
 
 
 def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None = None,
@@ -101,22 +115,20 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     order = list(classes) if classes is not None else base.revolution_classes()
     if not order:
         raise ValueError("n_rev: no revolution class to try")
-    # the limit check, once per class: first for the classes whose papers' guess is far from the
-    # limit (a single solve would check those before its first start), then, when no screen is
-    # feasible, for the rest before their full solves; a class shown out of reach is not solved
+    # the limit check, once for every class the search may try; a class shown out of reach
+    # later, by its own check, is not solved
     check = options.limit_check and transfer.max_accel is not None
+    if check and not transfer.free_theta_f:
+        verdict = span_verdict(transfer, shape, options, order)
+        if verdict is not None:
+            return verdict
     checked: dict[int, ShapingResult | None] = {}
-    if check:
-        checked.update(limit_verdicts(transfer, shape, options, order, only_hard=True))
-    proven = {k: v for k, v in checked.items() if v is not None}
-    if check and len(proven) == len(order):
-        return out_of_reach(proven)
     screen_opts = replace(options, max_iter=min(SCREEN_ITER, options.max_iter), fallback_starts=(),
                           tof_starts=(), limit_check=False)
     full_opts = replace(options, limit_check=False)  # for the classes checked already
     # a class shown out of reach counts as a failed screen and a failed full solve, unsolved
-    screened: dict[int, ShapingResult] = dict(proven)
-    results: dict[int, ShapingResult] = dict(proven)
+    screened: dict[int, ShapingResult] = {}
+    results: dict[int, ShapingResult] = {}
 
     def screen(k: int) -> ShapingResult:
         if k not in screened:
@@ -160,9 +172,8 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
         for k in ranked:
             if value(screened[k]) <= top * (1.0 + RUNNER_UP):
                 full(k)
-    if check and not ranked:  # no screen feasible: the check for the classes not checked yet
-        rest = [k for k in order if k not in checked]
-        checked.update(limit_verdicts(transfer, shape, options, rest))
+    if check and not ranked:  # no screen feasible: each class's own check before its full solve
+        checked.update(limit_verdicts(transfer, shape, options, order))
         proven = {k: v for k, v in checked.items() if v is not None}
         if len(proven) == len(order):
             return out_of_reach(proven, tuple(r for k, r in screened.items() if r is not proven.get(k)))

@@ -146,8 +146,8 @@ def test_infeasible_limit_returns_unsuccessful_result():
 
 
 def test_out_of_reach_limit_is_checked_once_for_every_revolution_class():
-    """With ``n_rev = "auto"`` the limit check runs before the revolution search, once per
-    class and nothing else: no class pays for a screen and a full solve of its own failure."""
+    """With ``n_rev = "auto"`` the limit check runs once, before the revolution search, for every
+    class at once (issue 32): one solve and nothing else, every class listed with the multiple."""
     from shaping.revolutions import search
 
     tr = em_transfer(max_accel=1e-6, tof_days=(600.0, 1200.0), n_rev="auto")
@@ -155,11 +155,34 @@ def test_out_of_reach_limit_is_checked_once_for_every_revolution_class():
     r = search(tr, shape, SolverOptions(n_app=100))
     classes = [c["n_rev"] for c in r.n_rev_candidates]
     assert not r.success and r.status == 2
-    # per class one relaxed solve, or a screen and then one relaxed solve: nothing else
-    assert len(classes) >= 3 and r.n_solves <= 2 * len(classes)
+    assert len(classes) >= 3 and r.n_solves == 1
     assert f"every revolution class of {classes}" in r.message
-    need = [c["limit_multiple_needed"] for c in r.n_rev_candidates]
-    assert all(n > 1.0 for n in need) and r.limit_multiple_needed == pytest.approx(min(need))
+    need = {c["limit_multiple_needed"] for c in r.n_rev_candidates}
+    assert need == {r.limit_multiple_needed} and r.limit_multiple_needed > 10
+    assert "x a_max" in r.message and "at least" in r.message
+
+
+def test_span_bound_is_below_every_class_bound_and_the_delta_v_test():
+    """The bound with the azimuth free over classes 0-3 is a lower bound of each class's own
+    bound (the span contains every class), and each class's bound is at least the delta-V
+    test's (integral |a| dt) / T_max of the relaxed optimum (Cauchy-Schwarz, T <= T_max)."""
+    from dataclasses import replace
+
+    tr = em_transfer(max_accel=1e-6, tof_days=(600.0, 1200.0))
+    shape = build_shape("bezier", (8, 8, 6), 40)
+    opts = SolverOptions(n_app=100)
+    p = ShapingProblem(replace(tr, n_rev=1), shape, opts)
+    span, _, stats, _ = p.limit_bound(classes=(0, 3))
+    assert span is not None and stats["return_status"] == "Solve_Succeeded"
+    for k in (0, 1, 2, 3):
+        q = ShapingProblem(replace(tr, n_rev=k), shape, opts)
+        own, _, _, _ = q.limit_bound()
+        assert own >= span * (1.0 - 1e-6), k
+    rel = p.relaxed()
+    x, st, _ = rel._run(rel.x_paper, None)
+    dv = rel.evaluate(x)["delta_v"] / p.units.V  # canonical
+    own, _, _, _ = p.limit_bound()
+    assert own >= dv / (tr.tof_days[1] * DAY / p.units.TIME) * (1.0 - 1e-6)
 
 
 def test_reachable_limit_passes_the_class_check():
