@@ -1,8 +1,9 @@
 """CI: ``shaping solve NAME --json`` for every built-in that ``shaping list --json`` expects to
 finish within ``--max-time`` seconds, as a user runs it (the installed command, an empty
-folder), two at a time. Each must exit 0 with ``success`` true and, for a single-phase
-transfer, a forward flight that meets the target within 10 km (heliocentric) or 1 km
-(geocentric). Prints one row per scenario; exits 1 when any fails."""
+folder), two at a time. Each must exit 0 with ``success`` true and a forward flight that
+meets the target within 10 km (heliocentric) or 1 km (geocentric; an Earth-Moon case: one
+continuous flight from the initial orbit to the lunar orbit's radius, eccentricity below
+0.005). Prints one row per scenario; exits 1 when any fails."""
 
 from __future__ import annotations
 
@@ -32,10 +33,15 @@ def run(name: str, timeout: float) -> dict:
         p = json.loads(proc.stdout)
     except json.JSONDecodeError:
         return {**row, "ok": False, "why": f"rc {proc.returncode}, no JSON: {proc.stderr.strip()[-300:]}"}
-    if "phases" in p:  # the Earth-Moon CR3BP cases: a phase table
-        errs = {k: ph.get("end_error_km") for k, ph in p["phases"].items()}
-        row["verify"] = "end errors " + ", ".join(f"{k} {v:.3g} km" for k, v in errs.items() if v is not None)
-        row["ok"] = proc.returncode == 0 and p["success"]
+    if "phases" in p:  # the Earth-Moon CR3BP cases: the phases made one continuous flight
+        flight = (p.get("continuous") or {}).get("free-steering") or {}
+        a = flight.get("arrival") or {}
+        err = a.get("radius_error_km")
+        row["verify"] = ("not flown as one trajectory" if err is None else
+                         f"one flight: lunar orbit radius off by {err:.3g} km, e {a['eccentricity']:.2g} "
+                         "(< 1 km, 0.005)")
+        row["ok"] = (proc.returncode == 0 and p["success"] and flight.get("success") is True
+                     and abs(err) < TOL_KM["geocentric"] and a["eccentricity"] < 0.005)
         row["why"] = "" if row["ok"] else p.get("message", "")
         return row
     centre = "geocentric" if p.get("central_body_radius_km") or (p.get("guess") or {}).get(

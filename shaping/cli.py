@@ -221,9 +221,12 @@ def cmd_earth_moon(args: argparse.Namespace) -> int:
     """``shaping solve earth-moon-1``: the three-phase CR3BP transfer (:mod:`shaping.earthmoon`)."""
     from .earthmoon import load_case, solve
 
-    for opt in ("refine", "on_off", "export", "method", "n_rev", "ephemeris"):
+    for opt in ("refine", "on_off", "method", "n_rev", "ephemeris"):
         if getattr(args, opt, None):
             raise ConfigError(f"--{opt.replace('_', '-')}: not available for the Earth-Moon CR3BP scenarios")
+    formats = _export_formats(args.export) if getattr(args, "export", None) else []
+    if set(formats) - {"csv", "oem"}:
+        raise ConfigError(f"--export: an Earth-Moon flight exports as csv or oem, got {args.export!r}")
     case = load_case(args.scenario)
     # the outer level takes from half a minute (case 1) to about an hour (case 4): say where it is
     # (stderr, table mode only: --json prints one object and nothing else)
@@ -237,6 +240,16 @@ def cmd_earth_moon(args: argparse.Namespace) -> int:
         from .plots import plot_earth_moon
 
         files += plot_earth_moon(result, out)
+    from .earthmoon import EPOCH
+    from .export import write_earth_moon_csv, write_earth_moon_oem
+
+    for name, flight in result.flights.items():
+        if not flight.success:
+            continue
+        if "csv" in formats:
+            files.append(write_earth_moon_csv(flight, out / f"flight-{name}.csv", EPOCH, args.export_step))
+        if "oem" in formats:
+            files.append(write_earth_moon_oem(flight, out / f"flight-{name}.oem", EPOCH, case.name, args.export_step))
     return _emit(args, payload, _earth_moon_table, files)
 
 
@@ -258,6 +271,14 @@ def _earth_moon_table(p: dict) -> str:
                      f"total {ref.get('tof_days')} d")
     lines.append(f"outer level: {p['evaluations']} points in {p['time_s']:.1f} s; theta_f,e "
                  f"{p['theta_fe_deg']:.0f} deg, theta_f,c {p['theta_fc_deg']:.0f} deg")
+    for name, f in (p.get("continuous") or {}).items():
+        a = f.get("arrival") or {}
+        lines.append(f"one continuous flight, {name} ({f['steering']} thrust): "
+                     f"{'flies' if f['success'] else 'does NOT fly'}, {f['tof_days']:.4f} d (table "
+                     f"{f.get('reference_tof_days')} d); arrival radius off by "
+                     f"{a.get('radius_error_km', math.nan):.3g} km, e {a.get('eccentricity', math.nan):.2g}, "
+                     "lowest altitude "
+                     f"{a.get('periapsis_alt_km', math.nan):.1f} km; peak {f['peak_accel_ratio']:.6f} x the limit")
     return "\n".join(lines)
 
 

@@ -39,6 +39,9 @@ from functools import lru_cache
 import numpy as np
 
 from .constants import DAY, MU_EARTH, MU_MOON, R_EARTH, R_MOON
+from .cr3bp_flight import FlightGuess, FlightResult
+from .cr3bp_flight import Target as FlightTarget
+from .cr3bp_flight import solve as solve_flight
 from .ephemeris import FixedState
 from .models.cr3bp import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON, EARTH_MOON, EARTH_MOON_LUNAR, circular_orbit_state
 from .perkins import nondimensional_acceleration, spiral
@@ -854,10 +857,20 @@ class EarthMoonResult:
     time: float
     evaluations: int = 1
     message: str = ""
+    flights: dict = field(default_factory=dict)
+    """Per problem of :data:`PROBLEMS` solved, the phases made one continuous flight
+    (:func:`continuous`)."""
+
+    @property
+    def phases_success(self) -> bool:
+        return all(r.success for r in self.phases.values())
 
     @property
     def success(self) -> bool:
-        return all(r.success for r in self.phases.values())
+        """Every phase flies, and (when the continuous flights were solved) the free-steering
+        one reaches the target orbit."""
+        main = self.flights.get("free-steering")
+        return self.phases_success and (main is None or main.success)
 
     @property
     def tof_days(self) -> float:
@@ -877,7 +890,16 @@ class EarthMoonResult:
                           "nodes": int(r.problem.shape.nodes.size), "shapes_tried": int(r.get("shapes_tried", 1)),
                           "windows": len(r["windows"]) if "windows" in r else None,
                           "limit_factor": float(r.get("limit_factor", 1.0))}
+        flights = {}
+        ref = self.case.reference.get("tof_days")
+        for name, f in self.flights.items():
+            row = f.summary()
+            row["steering"] = PROBLEMS[name][0]
+            row["spiral_bounds_te"] = list(PROBLEMS[name][1] or (min(GRID_FRACTIONS), 1.0))
+            row["reference_tof_days"] = ref
+            flights[name] = row
         return {"case": self.case.name, "success": self.success, "message": self.message,
+                "phases_success": self.phases_success, "continuous": flights,
                 "tof_days": self.tof_days, "T_e_days": self.outer.T_e / DAY, "T_c_days": self.outer.T_c / DAY,
                 "theta_fe_deg": math.degrees(self.outer.theta_fe) % 360.0,
                 "theta_fc_deg": math.degrees(self.outer.fc(self.case)) % 360.0, "time_s": self.time,
@@ -1260,7 +1282,8 @@ def _merit(r: EarthMoonResult) -> float:
 
 
 def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None, maxiter: int = 10,
-          popsize: int = 4, polish: int = POLISH_TRIALS, progress=None) -> EarthMoonResult:
+          popsize: int = 4, polish: int = POLISH_TRIALS, progress=None,
+          flights: tuple[str, ...] = ("free-steering",)) -> EarthMoonResult:
     """The outer level: choose T_e, T_m, T_c and theta_f,e (and theta_f,c for ``"de"``) for the shortest
     total time of flight with every phase feasible.
 
@@ -1288,13 +1311,19 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     none).
 
     ``progress``: called with one line of text per stage and per outer point solved (the
-    command prints them on stderr: case 4 takes about an hour)."""
+    command prints them on stderr: case 4 takes about an hour).
+
+    ``flights``: the problems of :data:`PROBLEMS` whose continuous flight (:func:`continuous`)
+    follows from the best point when its phases fly (none: the phases alone)."""
     if method not in ("grid", "de", "screen"):
         raise ValueError(f"method: expected 'grid', 'de' or 'screen', got {method!r}")
     if isinstance(polish, bool) or not isinstance(polish, int) or polish < 0:
         raise ValueError(f"polish: expected a number of outer points >= 0, got {polish!r}")
     if progress is not None and not callable(progress):
         raise ValueError(f"progress: expected a callable taking one line of text or None, got {progress!r}")
+    unknown = [f for f in flights if f not in PROBLEMS]
+    if unknown:
+        raise ValueError(f"flights: unknown problem {unknown[0]!r}; choose from {', '.join(PROBLEMS)}")
     t0 = time.perf_counter()
     te, tc = case.escape_times()
     cache: dict = {}
@@ -1397,6 +1426,12 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
         note += f" ({len(rejected)} more ruled out phase by phase before a full solve)"
     best.message = (f"{method}: {feasible} of {len(evaluated)} outer points feasible{note}; "
                     f"best: {best.message}")
+    if best.phases_success:
+        for name in flights:
+            say(f"the phases as one continuous flight: {name} ({PROBLEMS[name][0]} thrust)")
+            best.flights[name] = continuous(best, name, progress=say)
+            say(f"{name}: {best.flights[name].message}")
+        best.time = time.perf_counter() - t0
     return best
 
 
@@ -1489,3 +1524,78 @@ def load_case(name_or_path: str) -> EarthMoonCase:
     except ValueError as exc:
         key = str(exc).split(":")[0]
         raise ConfigError(f"earth_moon.{key.replace('max_accel', 'max_accel_m_s2')}{str(exc)[len(key):]}") from None
+
+
+# ---------------------------------------------------------------------------- one continuous flight
+
+#: Intervals of the continuous flight per turn about the nearer primary (and the fewest per phase).
+FLIGHT_PER_TURN = 40
+FLIGHT_MIN_INTERVALS = 30
+#: The two problems of a case: Taheri's (tangential thrust in every phase, eq. (5.26)'s spiral
+#: times) and the free-steering variant (the outer search's spiral fractions).
+PROBLEMS = {"dissertation": ("tangential", (0.8, 1.0)), "free-steering": ("free", None)}
+
+
+def _pieces(res) -> list:
+    return res.pieces() if hasattr(res, "pieces") else [res]
+
+
+def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
+                 per_turn: int = FLIGHT_PER_TURN) -> FlightGuess:
+    """The phases of ``point`` as the start of :func:`shaping.cr3bp_flight.solve`: each phase
+    (each window) flown from its own start, sampled on intervals of at most 1 / ``per_turn`` of a
+    turn about either primary (at least ``FLIGHT_MIN_INTERVALS`` per phase), states in the
+    Earth-centred rotating frame, the flown thrust at each interval's midpoint; the phases'
+    duration bounds those of ``problem`` (:data:`PROBLEMS`)."""
+    from .verify import fly
+
+    if problem not in PROBLEMS:
+        raise ValueError(f"problem: expected one of {', '.join(PROBLEMS)}, got {problem!r}")
+    u = EARTH_MOON
+    case = point.case
+    te, tc = case.escape_times()
+    fractions = PROBLEMS[problem][1] or (min(GRID_FRACTIONS), 1.0)
+    bounds = [(fractions[0] * te, fractions[1] * te), (case.tm_days[0] * DAY, case.tm_days[1] * DAY),
+              (fractions[0] * tc, fractions[1] * tc)]
+    times, states, controls, phases = [0.0], [], [], []
+    offset = 0.0
+    for p, name in enumerate(PHASES):
+        edges_p = []
+        for piece in _pieces(point.phases[name]):
+            fl = fly(piece, dense=True)
+            moon = piece.problem.dynamics.primary == "moon"
+            T = float(piece.tof)
+            t = np.linspace(0.0, T, 4001)
+            y = fl.state(t)
+            xy = y[:, :2] / u.L + (np.array([1.0, 0.0]) if moon else 0.0)
+            activity = (np.abs(np.diff(np.unwrap(np.arctan2(xy[:, 1], xy[:, 0]))))
+                        + np.abs(np.diff(np.unwrap(np.arctan2(xy[:, 1], xy[:, 0] - 1.0)))))
+            total = np.concatenate([[0.0], np.cumsum(activity)])
+            k = max(int(math.ceil(total[-1] / (TWO_PI / per_turn))), 1)
+            cuts = np.interp(np.linspace(0.0, total[-1], k + 1), total, t)
+            edges_p.append((offset, cuts, fl, moon))
+            offset += T
+        n_p = sum(len(c) - 1 for _, c, _, _ in edges_p)
+        refine = max(1, int(math.ceil(FLIGHT_MIN_INTERVALS / n_p)))
+        for start, cuts, fl, moon in edges_p:
+            fine = np.interp(np.linspace(0, len(cuts) - 1, refine * (len(cuts) - 1) + 1), np.arange(len(cuts)), cuts)
+            shift = np.array([1.0, 0.0, 0.0, 0.0]) if moon else 0.0
+            y = fl.state(fine)
+            edge_states = np.column_stack([y[:, 0] / u.L, y[:, 1] / u.L, y[:, 3] / u.V, y[:, 4] / u.V]) + shift
+            mid = 0.5 * (fine[:-1] + fine[1:])
+            a = fl.thrust(mid)[:, :2] / u.A
+            if not states:
+                states.append(edge_states[0])
+            states.extend(edge_states[1:])
+            controls.extend(a)
+            phases.extend([p] * (len(fine) - 1))
+            times.extend(start + fine[1:])
+    return FlightGuess(np.array(times), np.array(states), np.array(controls), np.array(phases), bounds)
+
+
+def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=None) -> FlightResult:
+    """The phases of ``point`` made one trajectory (:func:`shaping.cr3bp_flight.solve` from
+    :func:`flight_guess`) for ``problem`` (:data:`PROBLEMS`)."""
+    case = point.case
+    target = FlightTarget(case.r_initial, case.r_final, case.max_accel, case.prograde)
+    return solve_flight(target, flight_guess(point, problem), PROBLEMS[problem][0], progress=progress)

@@ -279,3 +279,56 @@ def _export(result, path: Path, fmt: str, step: float | None) -> Path:
     if fmt == "spk":
         return write_spk(result, path, step)
     return write_oem(result, path, step, "xml" if fmt == "oem-xml" else "kvn")
+
+
+def earth_moon_samples(flight, jd_tdb: float, step: float | None = None) -> dict:
+    """:func:`shaping.cr3bp_flight.sample` of a continuous Earth-Moon flight (duck-typed: the
+    flight module sits beside this one), its errors as :class:`ExportError`."""
+    if not flight.success:
+        raise ExportError(f"export: the continuous Earth-Moon flight does not fly ({flight.message}); nothing exported")
+    try:
+        return flight.sample(jd_tdb, step)
+    except ValueError as exc:
+        raise ExportError(str(exc)) from None
+
+
+def write_earth_moon_csv(flight, path, jd_tdb: float, step: float | None = None) -> Path:
+    """CSV of a continuous Earth-Moon flight: ``t_s, jd_tdb, x_m .. vz_m_s, ax_m_s2 .. az_m_s2,
+    phase`` (Earth-centred, ICRF axes, TDB); a phase's first sample is its boundary epoch."""
+    s = earth_moon_samples(flight, jd_tdb, step)
+    cols = ["t_s", "jd_tdb", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "ax_m_s2", "ay_m_s2", "az_m_s2",
+            "phase"]
+    names = flight.names
+    lines = []
+    for i in range(len(s["t"])):
+        vals = [s["t"][i], s["jd_tdb"][i], *s["state"][i], *s["thrust"][i]]
+        lines.append(",".join(f"{v:.17g}" for v in vals) + f",{names[int(s['phase'][i])]}")
+    head = (f"# lowthrust-shaping Earth-Moon CR3BP continuous flight ({flight.steering} thrust); center EARTH; "
+            "frame ICRF; time TDB; thrust acceleration in the same frame; phase boundaries where the phase column "
+            "changes\n" + ",".join(cols) + "\n")
+    return _atomic_write(path, head + "\n".join(lines) + "\n")
+
+
+def write_earth_moon_oem(flight, path, jd_tdb: float, name: str, step: float | None = None) -> Path:
+    """CCSDS OEM 2.0 KVN of a continuous Earth-Moon flight: one segment per phase (its name in a
+    COMMENT), Earth-centred, EME2000 (ICRF axes), TDB, km and km/s."""
+    s = earth_moon_samples(flight, jd_tdb, step)
+    epochs = [jd_to_iso_tdb(j) for j in s["jd_tdb"]]
+    out = ["CCSDS_OEM_VERS = 2.0", f"CREATION_DATE = {datetime.now(UTC).strftime('%Y-%m-%dT%H:%M:%S')}",
+           "ORIGINATOR = lowthrust-shaping"]
+    ph = s["phase"]
+    for p in range(int(ph.max()) + 1):
+        idx = np.flatnonzero(ph == p)
+        if idx.size == 0:
+            continue
+        if idx[-1] + 1 < len(ph):  # the segment runs to the next phase's first epoch
+            idx = np.append(idx, idx[-1] + 1)
+        out += ["", "META_START", f"OBJECT_NAME = {name}", f"OBJECT_ID = {name}", "CENTER_NAME = EARTH",
+                "REF_FRAME = EME2000", "TIME_SYSTEM = TDB", f"START_TIME = {epochs[idx[0]]}",
+                f"STOP_TIME = {epochs[idx[-1]]}", "INTERPOLATION = HERMITE", "INTERPOLATION_DEGREE = 5", "META_STOP",
+                "", f"COMMENT phase {flight.names[p]} of one continuous low-thrust flight (CR3BP, {flight.steering} "
+                "thrust)"]
+        out += [f"{epochs[i]} " + " ".join(f"{v: .16e}" for v in s["state"][i] / 1e3) for i in idx]
+    text = "\n".join(out) + "\n"
+    _check_oem_text(text)
+    return _atomic_write(path, text)

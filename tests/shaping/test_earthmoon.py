@@ -357,7 +357,7 @@ class _Phase:
 
 class _Point:
     def __init__(self, outer, ok, te, tc):
-        self.outer, self.success = outer, ok
+        self.outer, self.success, self.phases_success = outer, ok, ok
         self.phases = {"escape": _Phase(True, outer.T_e), "intermediate": _Phase(ok, outer.T_m),
                        "capture": _Phase(True, outer.T_c)}
         self.tof_days = (outer.T_e + outer.T_m + outer.T_c) / DAY
@@ -408,7 +408,7 @@ def test_the_outer_level_says_where_it_is(monkeypatch):
     monkeypatch.setattr(em, "densify", lambda point, *a, **k: point)
     monkeypatch.setattr(em, "jacobi_time", lambda *a, **k: 0.0)
     lines = []
-    best = solve(case, progress=lines.append, polish=4)
+    best = solve(case, progress=lines.append, polish=4, flights=())
     assert best.success
     points = [ln for ln in lines if "outer point" in ln]
     assert len(points) == best.evaluations
@@ -451,7 +451,7 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
 
     monkeypatch.setattr(em, "_solve_phase", phase)
     monkeypatch.setattr(em, "legs", lambda c, o: None)
-    best = solve(case)
+    best = solve(case, flights=())
     assert best.success and full[0] is cands[2][1]
     assert all(o.T_m >= 7.0 * DAY - 1e-6 for o in full)  # the descent's shorter arcs too
     assert best.outer.T_m == pytest.approx(7.0 * DAY)

@@ -1,0 +1,156 @@
+"""One continuous flight in the Earth-Moon CR3BP (shaping.cr3bp_flight): its pieces on small
+problems; case 1 end to end in the slow suite."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from shaping import cr3bp_flight as cf
+from shaping.constants import R_MOON
+from shaping.models.cr3bp import CR3BP_EARTH_FREE, EARTH_MOON, circular_orbit_state, jacobi
+
+
+def test_the_canonical_equations_are_the_models_own():
+    """The NLP's (CasADi) and the flight's (numpy) right-hand sides equal the model's SI
+    equations in canonical units, for both steerings."""
+    u = EARTH_MOON
+    s = np.array([0.3, -0.2, 0.4, 1.1])
+    c = np.array([0.05, -0.02])
+    for steering in cf.STEERINGS:
+        f = np.asarray(cf._rhs_canonical(steering)(s, c)).ravel()
+        assert np.allclose(f, cf._rhs_numpy(steering, s, c), rtol=1e-13, atol=1e-15)
+    rd, vd = CR3BP_EARTH_FREE.rhs((s[0] * u.L, s[1] * u.L, 0.0), (s[2] * u.V, s[3] * u.V, 0.0),
+                                  (c[0] * u.A, c[1] * u.A, 0.0))
+    assert np.allclose(cf._rhs_numpy("free", s, c), [rd[0] / u.V, rd[1] / u.V, vd[0] / u.A, vd[1] / u.A])
+    # tangential: the thrust along the rotating velocity, its magnitude the signed control
+    dv = cf._rhs_numpy("tangential", s, c) - cf._rhs_numpy("tangential", s, [0.0, 0.0])
+    assert np.allclose(dv[2:], c[0] * s[2:] / np.hypot(*s[2:]))
+
+
+def test_one_interval_is_runge_kutta_of_the_flight(tmp_path, monkeypatch):
+    """The interval function (8 RK4 steps) agrees with DOP853 over a 1/40 turn of a low orbit
+    to far below a metre; its compile leaves nothing in the working directory."""
+    import os
+
+    from scipy.integrate import solve_ivp
+
+    monkeypatch.chdir(tmp_path)
+    cf._step.cache_clear()
+
+    x0 = circular_orbit_state(6693e3, 0.3)[[0, 1, 3, 4]]
+    c = np.array([5.0, -3.0])  # canonical, about 1.4e-2 m/s^2
+    period = 2.0 * math.pi * 0.0174**1.5
+    h = period / 40.0
+    rk = np.asarray(cf._step("free", 8, "-O0")(x0, c, h)).ravel()
+    ref = solve_ivp(lambda _t, s: cf._rhs_numpy("free", s, c), (0.0, h), x0, method="DOP853", rtol=1e-13,
+                    atol=1e-15).y[:, -1]
+    assert np.linalg.norm(rk[:2] - ref[:2]) * EARTH_MOON.L < 0.01  # m
+    assert os.listdir(tmp_path) == []
+
+
+def test_the_lunar_orbit_reads_back_from_its_state():
+    """A circular lunar orbit's rotating state (Moon-centred, moved to the Earth's frame) reads
+    back as its radius, e = 0 and both altitudes equal; an Earth-centred flight without thrust
+    keeps its Jacobi constant."""
+    r = R_MOON + 100e3
+    st = circular_orbit_state(r, 1.2, primary="moon")
+    earth = np.array([st[0] + 1.0, st[1], st[3], st[4]])
+    a = cf.osculating_lunar(earth)
+    assert a["radius_km"] == pytest.approx(r / 1e3, abs=1e-6)
+    assert a["eccentricity"] < 1e-9 and a["prograde"]
+    assert a["periapsis_alt_km"] == pytest.approx(100.0, abs=1e-6) == pytest.approx(a["apoapsis_alt_km"], abs=1e-6)
+    retro = circular_orbit_state(r, 1.2, primary="moon", prograde=False)
+    assert not cf.osculating_lunar(np.array([retro[0] + 1.0, retro[1], retro[3], retro[4]]))["prograde"]
+    x0 = circular_orbit_state(20000e3, 0.0)[[0, 1, 3, 4]]
+    times = np.linspace(0.0, 0.5, 11) * EARTH_MOON.TIME
+    res = cf.FlightResult(False, "", "free", cf.Target(6693e3, r, 1e-2), times, np.tile(x0, (11, 1)),
+                          np.zeros((10, 2)), np.zeros(10, int), ("arc",), np.array([times[-1]]), 8)
+    end, defects, lowest = cf.fly(res)
+    full = lambda s: np.array([s[0], s[1], 0.0, s[2], s[3], 0.0])  # noqa: E731
+    assert jacobi(full(end)) == pytest.approx(jacobi(full(x0)), rel=1e-10)
+    assert np.all(np.isfinite(defects)) and lowest[0] > 13000.0
+
+
+def test_bad_input_is_named():
+    times = np.linspace(0.0, 1e5, 5)
+    good = dict(times=times, states=np.ones((5, 4)), controls=np.zeros((4, 2)), phases=np.zeros(4, int),
+                bounds=[(1e4, 2e5)])
+    cf.FlightGuess(**good)
+    with pytest.raises(ValueError, match="increase"):
+        cf.FlightGuess(**{**good, "times": times[::-1]})
+    with pytest.raises(ValueError, match="finite"):
+        cf.FlightGuess(**{**good, "states": np.full((5, 4), np.nan)})
+    with pytest.raises(ValueError, match="size"):
+        cf.FlightGuess(**{**good, "controls": np.zeros((3, 2))})
+    g = cf.FlightGuess(**good)
+    with pytest.raises(ValueError, match="steering"):
+        cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, steering="sideways")
+    with pytest.raises(ValueError, match="max_accel"):
+        cf.solve(cf.Target(6693e3, 1838e3, -1.0), g)
+    with pytest.raises(ValueError, match="substeps"):
+        cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, substeps=0)
+
+
+@pytest.mark.slow
+def test_case_1_flies_as_one_trajectory_to_the_lunar_orbit():
+    """Case 1 (Taheri 2014, Table 5.6: 6.878 d): the phases made one trajectory reach the 100 km
+    lunar orbit from the 315 km Earth orbit in one forward flight, within 1 km in radius, e below
+    0.005, above 50 km, within the limit; shorter than the shaped phases alone."""
+    from shaping.earthmoon import load_case, solve
+
+    r = solve(load_case("earth-moon-1"))
+    f = r.flights["free-steering"]
+    assert r.success and f.success, f.message
+    a = f.arrival
+    assert abs(a["radius_error_km"]) < 1.0 and a["eccentricity"] < 0.005 and a["periapsis_alt_km"] > 50.0
+    assert f.peak_ratio <= 1.0 + 1e-6
+    assert f.tof_days <= r.tof_days + 1e-6 and f.tof_days < 6.878
+
+
+@pytest.mark.slow
+def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lunar_orbit(tmp_path):
+    """The CSV of case 1's continuous flight, read alone: its velocity is the derivative of its
+    positions, its thrust what the Earth-centred inertial equations of the two primaries need
+    (the Moon on its circle in the file's ICRF axes), and its last row on the lunar orbit."""
+    import csv
+
+    from shaping.earthmoon import EPOCH, load_case, solve
+    from shaping.export import write_earth_moon_csv
+    from shaping.models.cr3bp import MU_RATIO
+
+    r = solve(load_case("earth-moon-1"))
+    f = r.flights["free-steering"]
+    path = write_earth_moon_csv(f, tmp_path / "flight.csv", EPOCH, step=60.0)
+    rows = list(csv.reader(line for line in path.read_text().splitlines() if not line.startswith("#")))
+    data = np.array([[float(v) for v in row[:11]] for row in rows[1:]])
+    t, pos, vel, thr = data[:, 0], data[:, 2:5], data[:, 5:8], data[:, 8:11]
+    u = EARTH_MOON
+    axes = cf.moon_axes(EPOCH)
+    ang = t / u.TIME
+    moon = np.column_stack([np.cos(ang), np.sin(ang), 0.0 * ang]) @ axes.T * u.L
+    mu_e, mu_m = (1.0 - MU_RATIO) * u.L**3 / u.TIME**2, MU_RATIO * u.L**3 / u.TIME**2
+
+    def gravity(p, m):
+        d = p - m
+        return (-mu_e * p / np.linalg.norm(p, axis=1)[:, None] ** 3
+                - mu_m * (d / np.linalg.norm(d, axis=1)[:, None] ** 3 + m / np.linalg.norm(m, axis=1)[:, None] ** 3))
+
+    inner = np.flatnonzero((np.diff(t, prepend=-1) > 1.0) & (np.diff(t, append=np.inf) > 1.0))[1:-1]
+    inner = inner[(t[inner + 1] - t[inner] > 30.0) & (t[inner] - t[inner - 1] > 30.0)]
+    dt_f, dt_b = t[inner + 1] - t[inner], t[inner] - t[inner - 1]
+    fd_v = (pos[inner + 1] - pos[inner - 1]) / (dt_f + dt_b)[:, None]
+    fd_a = (vel[inner + 1] - vel[inner - 1]) / (dt_f + dt_b)[:, None]
+    speed = np.linalg.norm(vel[inner], axis=1)
+    # central differences over +-60 s of a 91-minute orbit: O(h^2) = 1e-3 relative at most
+    assert np.median(np.linalg.norm(fd_v - vel[inner], axis=1) / speed) < 2e-4
+    need = fd_a - gravity(pos[inner], moon[inner])
+    resid = np.linalg.norm(need - thr[inner], axis=1)
+    assert np.median(resid) < 0.02 * load_case("earth-moon-1").max_accel
+    rel = pos[-1] - moon[-1]
+    w = vel[-1] - np.cross(axes[:, 2] / u.TIME, moon[-1])  # the Moon's own velocity removed
+    rr = np.linalg.norm(rel)
+    e = np.linalg.norm(((w @ w) - mu_m / rr) * rel - (rel @ w) * w) / mu_m
+    assert abs(rr - load_case("earth-moon-1").r_final) < 1e3 and e < 0.005
