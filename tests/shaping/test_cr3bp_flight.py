@@ -94,14 +94,19 @@ def test_bad_input_is_named():
         cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, substeps=0)
 
 
+@pytest.fixture(scope="module")
+def case_1():
+    from shaping.earthmoon import load_case, solve
+
+    return solve(load_case("earth-moon-1"))
+
+
 @pytest.mark.slow
-def test_case_1_flies_as_one_trajectory_to_the_lunar_orbit():
+def test_case_1_flies_as_one_trajectory_to_the_lunar_orbit(case_1):
     """Case 1 (Taheri 2014, Table 5.6: 6.878 d): the phases made one trajectory reach the 100 km
     lunar orbit from the 315 km Earth orbit in one forward flight, within 1 km in radius, e below
     0.005, above 50 km, within the limit; shorter than the shaped phases alone."""
-    from shaping.earthmoon import load_case, solve
-
-    r = solve(load_case("earth-moon-1"))
+    r = case_1
     f = r.flights["free-steering"]
     assert r.success and f.success, f.message
     a = f.arrival
@@ -111,18 +116,17 @@ def test_case_1_flies_as_one_trajectory_to_the_lunar_orbit():
 
 
 @pytest.mark.slow
-def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lunar_orbit(tmp_path):
+def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lunar_orbit(case_1, tmp_path):
     """The CSV of case 1's continuous flight, read alone: its velocity is the derivative of its
     positions, its thrust what the Earth-centred inertial equations of the two primaries need
     (the Moon on its circle in the file's ICRF axes), and its last row on the lunar orbit."""
     import csv
 
-    from shaping.earthmoon import EPOCH, load_case, solve
+    from shaping.earthmoon import EPOCH, load_case
     from shaping.export import write_earth_moon_csv
     from shaping.models.cr3bp import MU_RATIO
 
-    r = solve(load_case("earth-moon-1"))
-    f = r.flights["free-steering"]
+    f = case_1.flights["free-steering"]
     path = write_earth_moon_csv(f, tmp_path / "flight.csv", EPOCH, step=60.0)
     rows = list(csv.reader(line for line in path.read_text().splitlines() if not line.startswith("#")))
     data = np.array([[float(v) for v in row[:11]] for row in rows[1:]])
