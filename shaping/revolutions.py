@@ -15,8 +15,9 @@ returns the best feasible full solve with every class tried in ``n_rev_candidate
 With a thrust limit, the limit check (:meth:`ShapingProblem.limit_verdict`) runs once per
 problem before the search: one least-squares solve with the arrival azimuth free over every
 class the search may try, so its bound holds for all of them; when it shows the limit out of
-reach the search ends there with the multiple of a_max it needs (:func:`out_of_reach`). When no
-screen is feasible, each class not yet ruled out gets its own check (:func:`limit_verdicts`)
+reach by more than ``SPAN_MARGIN``, the search ends there with the multiple of a_max it needs
+(:func:`span_verdict`). When no screen is feasible, each class gets its own check
+(:func:`limit_verdicts`, :func:`out_of_reach` when every class is shown out of reach)
 before any full solve, and a class shown out of reach is not solved again. The papers' guess of
 a class within the limit's mean square proves the limit within reach, so a feasible transfer
 pays for no solve of the check.
@@ -40,6 +41,11 @@ SCREEN_ITER = 250
 
 #: Screened classes within this fraction of the best screened delta-V get the full solve too.
 RUNNER_UP = 0.02
+
+#: The one check for every class ends the search only when its bound needs more than this
+#: multiple of a_max: it is a bound at a local minimum, so a limit just out of its reach still
+#: gets the screens and each class's own check.
+SPAN_MARGIN = 1.5
 
 
 def candidate(n_rev: int, result: ShapingResult) -> dict:
@@ -120,7 +126,7 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     check = options.limit_check and transfer.max_accel is not None
     if check and not transfer.free_theta_f:
         verdict = span_verdict(transfer, shape, options, order)
-        if verdict is not None:
+        if verdict is not None and verdict.limit_multiple_needed > SPAN_MARGIN:
             return verdict
     checked: dict[int, ShapingResult | None] = {}
     screen_opts = replace(options, max_iter=min(SCREEN_ITER, options.max_iter), fallback_starts=(),
