@@ -53,6 +53,13 @@ RESOLUTION_TOL = 0.02
 #: check runs only when the first start fails; :meth:`ShapingProblem.solve`).
 PRECHECK_RATIO = 1000.0
 
+#: The limit check ends a solve only when its bound needs more than this multiple of a_max. The
+#: bound holds at a local minimum of the shape family, and a shape solved just beyond it is a
+#: better start for the refinement than the bound's least-squares shape (earth-encke, whose
+#: classes need 1.12-2.4 x: ``shaping refine`` from the bound's shapes 567.5 kg, from the
+#: solved shapes 572.2 kg).
+VERDICT_MARGIN = 1.5
+
 #: Most re-solves on an arrival body's local model (:meth:`ShapingProblem._recentre`; DE421
 #: needs one or two).
 RECENTRE_MAX = 4
@@ -634,7 +641,7 @@ class ShapingProblem:
         if rms is None:
             return None
         need = totals["need"] = rms / self.a_max
-        if within_limit(need):
+        if need <= VERDICT_MARGIN:  # within reach, or too close to call: the solves decide
             return None
         problem, where = self, ""
         if classes is not None:  # the verdict on the class the bound's azimuth ended nearest

@@ -15,7 +15,7 @@ returns the best feasible full solve with every class tried in ``n_rev_candidate
 With a thrust limit, the limit check (:meth:`ShapingProblem.limit_verdict`) runs once per
 problem before the search: one least-squares solve with the arrival azimuth free over every
 class the search may try, so its bound holds for all of them; when it shows the limit out of
-reach by more than ``SPAN_MARGIN``, the search ends there with the multiple of a_max it needs
+reach (by more than :data:`shaping.nlp.VERDICT_MARGIN`), the search ends there with the multiple of a_max it needs
 (:func:`span_verdict`). When no screen is feasible, each class gets its own check
 (:func:`limit_verdicts`, :func:`out_of_reach` when every class is shown out of reach)
 before any full solve, and a class shown out of reach is not solved again. The papers' guess of
@@ -25,6 +25,7 @@ pays for no solve of the check.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 
@@ -41,11 +42,6 @@ SCREEN_ITER = 250
 
 #: Screened classes within this fraction of the best screened delta-V get the full solve too.
 RUNNER_UP = 0.02
-
-#: The one check for every class ends the search only when its bound needs more than this
-#: multiple of a_max: it is a bound at a local minimum, so a limit just out of its reach still
-#: gets the screens and each class's own check.
-SPAN_MARGIN = 1.5
 
 
 def candidate(n_rev: int, result: ShapingResult) -> dict:
@@ -126,7 +122,7 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     check = options.limit_check and transfer.max_accel is not None
     if check and not transfer.free_theta_f:
         verdict = span_verdict(transfer, shape, options, order)
-        if verdict is not None and verdict.limit_multiple_needed > SPAN_MARGIN:
+        if verdict is not None:
             return verdict
     checked: dict[int, ShapingResult | None] = {}
     screen_opts = replace(options, max_iter=min(SCREEN_ITER, options.max_iter), fallback_starts=(),
@@ -196,6 +192,11 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     else:  # the failure closest to the limit, for its message
         k_best = min(results, key=lambda k: (results[k].max_accel_ratio or math.inf, k))
     best = results[k_best]
+    if not feasible and any(r.get("limit_multiple_needed") is None for r in results.values()):
+        # a class was solved, not shown out of reach: the search proves no multiple (a class's
+        # own verdict stays in class_results)
+        best = copy.copy(best)
+        best["limit_multiple_needed"] = None
     # the work done: every screen, and every full solve that was not a reused screen
     work = [*screened.values(), *(r for k, r in results.items() if r is not screened.get(k))]
     best["n_solves"] = sum(int(r.get("n_solves", 1)) for r in work)
