@@ -1426,7 +1426,13 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
         note += f" ({len(rejected)} more ruled out phase by phase before a full solve)"
     best.message = (f"{method}: {feasible} of {len(evaluated)} outer points feasible{note}; "
                     f"best: {best.message}")
-    if best.phases_success:
+    if best.phases_success and flights:
+        guess = flight_guess(best)
+        if len(guess.controls) > FLIGHT_MAX_INTERVALS:  # cases 3-4: tens of thousands of intervals
+            best.message += (f"; no continuous flight: its mesh would have {len(guess.controls)} intervals (at most "
+                             f"{FLIGHT_MAX_INTERVALS})")
+            say(best.message)
+            flights = ()
         for name in flights:
             say(f"the phases as one continuous flight: {name} ({PROBLEMS[name][0]} thrust)")
             best.flights[name] = continuous(best, name, progress=say)
@@ -1531,6 +1537,9 @@ def load_case(name_or_path: str) -> EarthMoonCase:
 #: Intervals of the continuous flight per turn about the nearer primary (and the fewest per phase).
 FLIGHT_PER_TURN = 40
 FLIGHT_MIN_INTERVALS = 30
+#: The largest mesh the continuous flight is tried on (case 1: 652 intervals, 74-107 s; case 2:
+#: 289, 418 s; cases 3-4, whose spirals turn hundreds of times, would need 10,000-30,000).
+FLIGHT_MAX_INTERVALS = 5000
 #: The two problems of a case: Taheri's (tangential thrust in every phase, eq. (5.26)'s spiral
 #: times) and the free-steering variant (the outer search's spiral fractions).
 PROBLEMS = {"dissertation": ("tangential", (0.8, 1.0)), "free-steering": ("free", None)}
