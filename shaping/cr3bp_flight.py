@@ -131,17 +131,10 @@ class FlightResult:
     arrival: dict = field(default_factory=dict)
     peak_ratio: float = math.nan
     mesh: list = field(default_factory=list)
-    flight: object = None
 
     @property
     def tof_days(self) -> float:
         return float(self.times[-1]) / 86400.0
-
-    def thrust(self, t_s, state_c) -> np.ndarray:
-        """The rotating-frame thrust acceleration (canonical) applied at time ``t_s`` (s) to the
-        canonical state ``state_c``: the interval's control, along the velocity when tangential."""
-        k = int(np.clip(np.searchsorted(self.times, t_s, side="right") - 1, 0, len(self.controls) - 1))
-        return _applied(self.steering, self.controls[k], np.asarray(state_c, float)[2:4])
 
     def sample(self, jd_tdb: float, step: float | None = None) -> dict:
         """:func:`sample`."""
