@@ -151,6 +151,19 @@ def checked_action(action, space) -> np.ndarray:
     return action
 
 
+def checked_options(options, allowed: tuple[str, ...]) -> dict:
+    """``reset(options=...)`` as a dict with only ``allowed`` keys (``None``: no options); a
+    ``TypeError`` / ``ValueError`` naming ``options`` otherwise."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"options: expected a dict or None, got {type(options).__name__}")
+    extra = sorted(map(repr, set(options) - set(allowed)))
+    if extra:
+        raise ValueError(f"options: unknown key {extra[0]} (allowed: {', '.join(allowed) or 'none'})")
+    return options
+
+
 class Engine:
     """The numerics both environments share: one shape model prepared for batches
     (:class:`shaping.batch.BatchShape`), the action maps and the reward, over problems held as

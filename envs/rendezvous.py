@@ -18,7 +18,16 @@ from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
 from shaping.families import family_spec
 from shaping.models import HELIOCENTRIC as _U
 
-from .engine import ACTION_MAPS, MAX_REV_OFFSET, OBS_DIMS, Engine, checked_action, deviation_maps, reward
+from .engine import (
+    ACTION_MAPS,
+    MAX_REV_OFFSET,
+    OBS_DIMS,
+    Engine,
+    checked_action,
+    checked_options,
+    deviation_maps,
+    reward,
+)
 from .tasks import TaskDistribution, budget_ratio
 
 
@@ -269,7 +278,9 @@ class ShapingRendezvousEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._task = None
-        given = (options or {}).get("transfer")
+        given = checked_options(options, ("transfer",)).get("transfer")
+        if given is not None and not isinstance(given, Transfer):
+            raise TypeError(f"options['transfer']: expected a shaping Transfer, got {type(given).__name__}")
         if given is None and self.task_distribution.kind in ("sampled", "window"):
             self._batch, self.transfer = self._next_problem(seeded=seed is not None), None
             self._obs = self._pool_obs[self._pool_next - 1].copy()

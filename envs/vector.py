@@ -23,7 +23,7 @@ from gymnasium.vector.utils import batch_space
 
 from shaping.families import family_spec
 
-from .engine import OBS_DIMS, Engine, checked_action
+from .engine import OBS_DIMS, Engine, checked_action, checked_options
 from .tasks import TaskDistribution
 
 
@@ -61,6 +61,7 @@ class BatchedRendezvousEnv(VectorEnv):
         self._batch = None
 
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        checked_options(options, ())  # the problems come from the task distribution
         if isinstance(seed, list):
             seed = seed[0]
         super().reset(seed=seed)

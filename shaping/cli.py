@@ -26,8 +26,12 @@ from .config import METHODS, ConfigError, builtin_scenarios, load_scenario
 from .epochs import jd_to_iso
 from .io import clean_json, write_json
 from .refine import BOUNDS, PROBLEMS
+from .status import Status
 
 DEFAULT_SCENARIO = "earth-mars"
+
+#: Exit status of a run the time limit stopped (its result is written; 1: unsuccessful, 2: bad input).
+TIME_LIMIT_EXIT = 3
 
 
 def parse_n_rev(text) -> int | str:
@@ -185,7 +189,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
     scenario = _load(args.scenario, args.n_rev, args.ephemeris)
     result = shape(scenario, args.method)
-    if not result.success and not args.on_off and not args.shape_only and refinable(scenario, result):
+    if not result.success and not args.on_off and not args.shape_only and result.status != Status.TIME_LIMIT \
+            and refinable(scenario, result):
         note = (f"the thrust-limited shape failed ({result.message}); refined by the GPM, as `shaping refine` "
                 "does (--shape-only stops at the shape)")
         print(f"shaping: {note}", file=sys.stderr, flush=True)
@@ -221,7 +226,7 @@ def cmd_earth_moon(args: argparse.Namespace) -> int:
     """``shaping solve earth-moon-1``: the three-phase CR3BP transfer (:mod:`shaping.earthmoon`)."""
     from .earthmoon import load_case, solve
 
-    for opt in ("refine", "on_off", "method", "n_rev", "ephemeris"):
+    for opt in ("refine", "on_off", "method", "n_rev", "ephemeris", "time_limit"):
         if getattr(args, opt, None):
             raise ConfigError(f"--{opt.replace('_', '-')}: not available for the Earth-Moon CR3BP scenarios")
     formats = _export_formats(args.export) if getattr(args, "export", None) else []
@@ -296,13 +301,13 @@ def _exports(args: argparse.Namespace, result, out: Path, stem: str) -> list[Pat
         raise ConfigError(str(exc)) from None
 
 
-def _export_formats(text: str) -> list[str]:
+def _export_formats(text: str, option: str = "--export") -> list[str]:
     from .export import FORMATS
 
     fmts = [f.strip().lower() for f in str(text).split(",") if f.strip()]
     bad = [f for f in fmts if f not in FORMATS]
     if bad or not fmts:
-        raise ConfigError(f"--export: expected a comma-separated list of {', '.join(FORMATS)}, got {text!r}")
+        raise ConfigError(f"{option}: expected a comma-separated list of {', '.join(FORMATS)}, got {text!r}")
     return fmts
 
 
@@ -315,24 +320,38 @@ def cmd_export(args: argparse.Namespace) -> int:
     from .nlp import ShapingProblem, build_shape
     from .result import ShapingResult
 
-    fmts = _export_formats(args.format)
+    fmts = _export_formats(args.format, "--format")
     path = Path(args.result)
     try:
         payload = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ConfigError(f"result: cannot read {path}: {exc}") from None
+    if not isinstance(payload, dict):
+        raise ConfigError(f"result: {path} is not a `shaping solve` result.json (not a JSON object)")
     missing = [k for k in ("x", "method", "orders", "nodes", "n_rev") if k not in payload]
     if missing or "source" not in payload and "scenario" not in payload:
         raise ConfigError(f"result: {path} is not a `shaping solve` result.json "
                           f"(missing {', '.join(missing) or 'source'})")
-    scenario = _load(payload.get("source") or payload["scenario"], int(payload["n_rev"]), payload.get("ephemeris"))
+    fields = _result_fields(payload)
+    try:
+        scenario = _load(fields["source"], fields["n_rev"], fields["ephemeris"])
+    except ConfigError as exc:
+        raise ConfigError(f"result.source: {exc}") from None
     tr = scenario.transfer
-    shape = build_shape(payload["method"], tuple(payload["orders"]), int(payload["nodes"]),
-                        free_ends=("theta",) if tr.free_theta_f else ())
-    problem = ShapingProblem(tr, shape, scenario.shape_config(payload["method"]).options())
-    x = np.asarray(payload["x"], dtype=float)
+    try:
+        shape = build_shape(fields["method"], fields["orders"], fields["nodes"],
+                            free_ends=("theta",) if tr.free_theta_f else ())
+    except ValueError as exc:
+        raise ConfigError(f"result.{exc}") from None
+    problem = ShapingProblem(tr, shape, scenario.shape_config(fields["method"]).options())
+    x = fields["x"]
     if x.size != problem.n_x:
-        raise ConfigError(f"result: its decision vector has {x.size} values, the scenario's shape {problem.n_x}")
+        raise ConfigError(f"result.x: its decision vector has {x.size} values, the scenario's shape {problem.n_x}")
+    with np.errstate(all="ignore"):  # a hand-edited vector may overflow: it is refused, not warned about
+        physical = x[-1] > 0 and problem.evaluate(x)["physical"]
+    if not physical:
+        raise ConfigError("result.x: the shape it describes leaves the physical domain (r <= 0, a time of flight "
+                          "<= 0 or non-finite states)")
     result = ShapingResult(x=x, problem=problem, tof=float(x[-1]) * tr.units.TIME, success=True)
     try:
         for f in fmts:
@@ -342,6 +361,39 @@ def cmd_export(args: argparse.Namespace) -> int:
         print(f"shaping: error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def _result_fields(payload: dict) -> dict:
+    """The fields ``shaping export`` reads from a result.json, checked (errors name the field)."""
+    import numpy as np
+
+    def whole(key, value, low):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ConfigError(f"result.{key}: expected a whole number >= {low}, got {value!r}")
+        return value
+
+    key = "source" if payload.get("source") is not None else "scenario"
+    source = payload.get(key)
+    if not isinstance(source, str) or not source:
+        raise ConfigError(f"result.{key}: expected a scenario name or path, got {source!r}")
+    method = payload["method"]
+    if method not in METHODS:
+        raise ConfigError(f"result.method: expected one of {', '.join(METHODS)}, got {method!r}")
+    orders = payload["orders"]
+    if not isinstance(orders, list) or not 2 <= len(orders) <= 3:
+        raise ConfigError(f"result.orders: expected a list of two or three orders, got {orders!r}")
+    ephemeris = payload.get("ephemeris")
+    if ephemeris not in (None, "approx", "de421"):
+        raise ConfigError(f"result.ephemeris: expected 'approx' or 'de421', got {ephemeris!r}")
+    x = payload["x"]
+    if not isinstance(x, list) or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in x):
+        raise ConfigError("result.x: expected a list of numbers (the decision vector)")
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        raise ConfigError("result.x: contains NaN or infinite entries")
+    return {"source": source, "n_rev": whole("n_rev", payload["n_rev"], 0), "method": method,
+            "orders": tuple(whole(f"orders[{i}]", o, 1) for i, o in enumerate(orders)),
+            "nodes": whole("nodes", payload["nodes"], 3), "ephemeris": ephemeris, "x": x}
 
 
 def _want_plots(args: argparse.Namespace) -> bool:
@@ -359,7 +411,9 @@ def _emit(args: argparse.Namespace, payload: dict, table, files) -> int:
     else:
         print(table(payload))
         print("wrote " + ", ".join(str(f) for f in files))
-    return 0 if payload["success"] else 1
+    if payload["success"]:
+        return 0
+    return TIME_LIMIT_EXIT if payload.get("status") == Status.TIME_LIMIT else 1
 
 
 def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: int | None,
@@ -482,11 +536,13 @@ def _sweep(args: argparse.Namespace, sweep) -> int:
         graph_cache.set_mode("off")
     out = sweep.run(cfg, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                     progress=not args.no_progress, plots=not args.no_plots, compile_graphs=not args.no_graph_cache)
-    if args.refine:
+    from .budget import was_cut
+
+    if args.refine and not was_cut():
         sweep.refine_best(out, cfg, args.refine)
     print(sweep.summary(out, top=args.top))
     print(f"wrote {out}")
-    return 0
+    return TIME_LIMIT_EXIT if was_cut() else 0
 
 
 def cmd_cache(args: argparse.Namespace) -> int:
@@ -584,6 +640,9 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("--top", type=int, default=3, help="points per target in the summary (default 3)")
     pw.add_argument("--no-plots", action="store_true", help="write no PNGs")
     pw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    pw.add_argument("--time-limit", type=float, metavar="SECONDS",
+                    help="stop submitting points after SECONDS, keep every point solved (--resume continues; "
+                         f"exit {TIME_LIMIT_EXIT})")
     pw.add_argument("--no-graph-cache", action="store_true",
                     help="neither compile the sweep's NLP graphs nor load compiled ones (shaping.graph_cache)")
     pw.set_defaults(func=cmd_sweep)
@@ -603,7 +662,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _time_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--time-limit", type=float, metavar="SECONDS",
+                   help="stop after SECONDS of wall time with the best result so far (status 'time limit', "
+                        f"exit {TIME_LIMIT_EXIT})")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
 def _refine_args(p: argparse.ArgumentParser) -> None:
+    _time_args(p)
     p.add_argument("--ephemeris", choices=("approx", "de421"),
                    help="planets from JPL's approximate elements or DE421 (default: the scenario's)")
     p.add_argument("--export", metavar="FORMATS",
@@ -620,10 +687,25 @@ def _refine_args(p: argparse.ArgumentParser) -> None:
                    help="control limit on |u| or on each inertial component (default: the scenario's)")
 
 
+def _budget(args: argparse.Namespace):
+    """The run's :class:`shaping.budget.Budget`: ``--time-limit`` and progress on stderr (lines
+    once the run has taken ``quiet_s`` seconds; none with ``--quiet``)."""
+    from .budget import Budget
+
+    limit = getattr(args, "time_limit", None)
+    if limit is not None and not (math.isfinite(limit) and limit > 0):
+        raise ConfigError(f"--time-limit: expected a number of seconds > 0, got {limit!r}")
+    quiet = getattr(args, "quiet", False)
+    return Budget(limit, None if quiet else (lambda line: print(f"shaping: {line}", file=sys.stderr, flush=True)))
+
+
 def main(argv: list[str] | None = None) -> int:
+    from .budget import active
+
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with active(_budget(args)):
+            return args.func(args)
     except ConfigError as exc:
         print(f"shaping: error: {exc}", file=sys.stderr)
         return 2

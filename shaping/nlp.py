@@ -15,7 +15,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import graph_cache
+from . import budget, graph_cache
 from .backend import CASADI, NUMPY
 from .bezier import CUBIC
 from .boundary import BoundaryModel, Transfer, arrival_cylindrical, conditions
@@ -27,7 +27,7 @@ from .result import ShapingResult
 from .shape import ShapeModel
 from .status import IPOPT_CONVERGED as _CONVERGED
 from .status import TEXT as STATUS
-from .status import check_setup, ipopt_options, within_limit
+from .status import Status, check_setup, ipopt_options, within_limit
 
 #: CasADi expression kinds the NLP graph can be built in (:class:`SolverOptions`).
 GRAPH_KINDS = ("sx", "mx")
@@ -482,6 +482,8 @@ class ShapingProblem:
         if free and (not good or on_bound):
             fractions += [f for f in self.options.fallback_starts if f not in fractions]
         for f in fractions:
+            if budget.expired():
+                break
             run(self.cubic_guess(lo + f * (hi - lo)))
         res = self._result(runs, totals["time"], totals["iter"], totals["eval"], free)
         res["n_solves"] = totals["solves"]  # IPOPT runs, the limit check's included
@@ -716,6 +718,10 @@ class ShapingProblem:
             status = 6
             msg = (f"{STATUS[6]}: the nodes do not resolve the shape: delta-V is {ev['delta_v'] / 1e3:.4f} km/s "
                    f"on the nodes but {dense_dv / 1e3:.4f} km/s on a dense grid; use more nodes or lower orders")
+        elif ipopt_status == "User_Requested_Stop":
+            status = Status.TIME_LIMIT
+            msg = (f"{STATUS[Status.TIME_LIMIT]}: {budget.expiry_text()}; the last point, unconverged, needs "
+                   f"{'n/a' if ratio is None else format(ratio, '.3f')} x a_max")
         elif not limit_ok:
             status = 2
             msg = (f"{STATUS[2]}: {_NO_LIMIT}: the best point found still needs {ratio:.3f} x a_max "

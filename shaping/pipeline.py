@@ -35,11 +35,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from . import budget
 from .config import Scenario
 from .refine import GPMProblem, Guess, RefineResult
 from .result import ShapingResult
 from .revolutions import search
-from .status import Status
+from .status import Status, time_limited
 from .verify import segment_errors
 
 #: Radius floor of the relaxed shape, as a fraction of the smaller boundary radius.
@@ -64,10 +65,12 @@ SPLIT_FRACTION = 0.25
 
 def shape(scenario: Scenario, method: str | None = None) -> ShapingResult:
     """The scenario's shaping solve: the revolution search when ``n_rev = "auto"``."""
+    budget.report("shape", f"{method or scenario.method}, revolution class {scenario.transfer.n_rev}")
     problem = scenario.problem(method)
     if scenario.transfer.n_rev == "auto":
         return search(scenario.transfer, problem.shape, problem.options)
-    return problem.solve()
+    result = problem.solve()
+    return time_limited(result) if budget.was_cut() else result
 
 
 def as_guess(result: RefineResult, bound: float | None = None) -> Guess:
@@ -109,7 +112,7 @@ def solve_with_homotopy(gpm: GPMProblem, guess: Guess, route: list[str],
     """Solve directly; where that fails, by the limit homotopy, then (min-fuel) the objective
     homotopy. ``route`` gains what was used; the result is not verified yet."""
     result = gpm.solve(guess, check=False)
-    if result.success:
+    if result.success or budget.expired():
         return result
     limit = gpm._limit(guess)
     peak = gpm.peak_control(guess)
@@ -120,8 +123,9 @@ def solve_with_homotopy(gpm: GPMProblem, guess: Guess, route: list[str],
         # T free at once after the first step: held at a looser step's (shorter) optimum, the
         # tighter problem has no solution
         for i, (scale, following) in enumerate(zip(scales[:-1], scales[1:], strict=True)):
+            budget.report("refine", f"limit homotopy step {i + 1} of {HOMOTOPY_STEPS}, {scale:.3g} x the limit")
             step = gpm.solve(current, limit_scale=scale, check=False, fix_tof_first=None if i == 0 else False)
-            if not step.success:
+            if not step.success or budget.expired():
                 ok = False
                 break
             current = as_guess(step, bound=following * limit)
@@ -130,12 +134,13 @@ def solve_with_homotopy(gpm: GPMProblem, guess: Guess, route: list[str],
             if final.success:
                 route.append("limit homotopy")
                 return final
-    if gpm.options.problem == "min-fuel":
+    if gpm.options.problem == "min-fuel" and not budget.expired():
+        budget.report("refine", "min-dV homotopy (min-dV at F_max / m0, then min-fuel from it)")
         twin = _min_dv_twin(gpm, guess)
         twin_guess = twin.guess_from_shaping(source, kind=guess.kind) if source is not None else twin.naive_guess()
         twin_route: list[str] = []
         mdv = solve_with_homotopy(twin, twin_guess, twin_route)
-        if mdv.success:
+        if mdv.success and not budget.expired():
             final = gpm.solve(gpm.guess_from_shaping(mdv, kind=guess.kind), check=False)
             if final.success:
                 route.extend([*twin_route, "min-dV homotopy"])
@@ -170,12 +175,16 @@ def adapt_mesh(result: RefineResult) -> RefineResult:
         GPMProblem.check(result)
     history = [_mesh_row(result)]
     best = current = result
-    for _ in range(opts.mesh_rounds):
+    for i in range(opts.mesh_rounds):
         if current.get("verification") is None or current.verification.position_error_km <= opts.mesh_tol_km:
+            break
+        if budget.expired():
             break
         breaks = split_breaks(current.problem.breaks, segment_errors(current))
         if breaks.size - 1 > opts.max_segments:
             break
+        budget.report("refine", f"mesh round {i + 1}: {breaks.size - 1} segments (the last misses the target by "
+                                f"{current.verification.position_error_km:.3g} km, tolerance {opts.mesh_tol_km:g} km)")
         finer = current.problem.with_breaks(breaks)
         nxt = finer.solve(finer.guess_from_shaping(current, kind=current.guess_kind), fix_tof_first=False,
                           check=False)
@@ -229,6 +238,12 @@ def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult 
     else:
         shaped_all = shaped if shaped is not None else shape(scenario, source)
     need = None if shaped_all is None else shaped_all.get("limit_multiple_needed")
+    if budget.expired():  # the shaping took the whole time: its result is all there is
+        gpm = scenario.gpm_problem()
+        res = gpm.unsolved(gpm.naive_guess(), f"{budget.expiry_text()}; no GPM solve was started",
+                           status=Status.TIME_LIMIT)
+        res["shaped"] = shaped_all
+        return res
     if need is not None and need > UNREACHABLE:
         gpm = scenario.gpm_problem()
         return gpm.unsolved(gpm.naive_guess(), f"the shaping shows the limit out of reach ({shaped_all.message})")
@@ -254,8 +269,10 @@ def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult 
             if shaped is None:
                 shaped = by_class[k] = sc.problem(source).solve()
         guess, route, used = _start(gpm, shaped)
+        budget.report("refine", f"revolution class {k} from the {' + '.join(route)}{_best_text(attempts)}")
         result = solve_with_homotopy(gpm, guess, route, used)
-        result = result.problem.recentre(result)  # DE421 bodies: onto their states at the solved epochs
+        if not budget.expired():  # DE421 bodies: onto their states at the solved epochs
+            result = result.problem.recentre(result)
         result["route"] = " + ".join(route)
         result["shaped"] = used if used is not None else shaped
         if result.status in (0, 1):
@@ -269,13 +286,13 @@ def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult 
     if auto:  # walk to the neighbouring classes while the refined objective improves
         for step in (+1, -1):
             k = first + step
-            while 0 <= k and abs(k - first) <= MAX_CLASS_STEPS:
+            while 0 <= k and abs(k - first) <= MAX_CLASS_STEPS and not budget.expired():
                 if not _objective(attempt(k)) < _objective(attempts[k - step]):
                     break
                 k += step
     best_k = min(attempts, key=lambda k: (_objective(attempts[k]), k))
     best = attempts[best_k]
-    if best.status in (0, 1, Status.UNDER_RESOLVED) and "mesh_history" not in best:
+    if best.status in (0, 1, Status.UNDER_RESOLVED) and "mesh_history" not in best and not budget.expired():
         best = adapt_mesh(best)
     best["refine_candidates"] = [
         {"n_rev": k, "success": bool(r.status in (0, 1)), "delta_v_km_s": _objective(r) / 1e3
@@ -284,4 +301,15 @@ def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult 
         for k, r in sorted(attempts.items())]
     if shaped_all is not None and "n_rev_candidates" in shaped_all:
         best["n_rev_candidates"] = shaped_all.n_rev_candidates
+    if budget.was_cut():
+        best = time_limited(best)
     return best
+
+
+def _best_text(attempts: dict[int, RefineResult]) -> str:
+    """``"; best so far ..."`` for a progress line, or nothing while no class converged."""
+    done = [(_objective(r), k) for k, r in attempts.items() if math.isfinite(_objective(r))]
+    if not done:
+        return ""
+    dv, k = min(done)
+    return f"; best so far class {k}, {dv / 1e3:.4f} km/s"

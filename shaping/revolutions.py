@@ -29,10 +29,12 @@ import copy
 import math
 from dataclasses import replace
 
+from . import budget
 from .boundary import BoundaryModel, Transfer
 from .nlp import ShapingProblem, SolverOptions
 from .result import ShapingResult
 from .shape import ShapeModel
+from .status import time_limited
 
 #: Consecutive dominated classes after which the walk stops in a direction.
 PATIENCE = 2
@@ -134,6 +136,7 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
 
     def screen(k: int) -> ShapingResult:
         if k not in screened:
+            budget.report("shape", f"screen of revolution class {k}{_best_text(screened)}")
             screened[k] = ShapingProblem(replace(transfer, n_rev=k), shape, screen_opts).solve()
         return screened[k]
 
@@ -145,6 +148,8 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
             settled = (r is not None and r.status in (0, 1) and not r.problem.on_tof_bound(r.x)
                        and not options.tof_starts and r.nit < screen_opts.max_iter)
             opts = full_opts if k in checked else options
+            if not settled:
+                budget.report("shape", f"full solve of revolution class {k}{_best_text(results)}")
             results[k] = r if settled else ShapingProblem(replace(transfer, n_rev=k), shape, opts).solve()
         return results[k]
 
@@ -154,13 +159,15 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     # 1. screen: one capped start per class, walking outward from eq. (5)'s class
     if classes is not None:
         for k in order:
+            if screened and budget.expired():
+                break
             screen(k)
     else:
         start = order[0]
         screen(start)
         for step in (+1, -1):
             misses, k = 0, start + step
-            while misses < PATIENCE and k in order:
+            while misses < PATIENCE and k in order and not budget.expired():
                 best = min(value(r) for r in screened.values())
                 prev = screened.get(k - step)
                 r = screen(k)
@@ -172,9 +179,10 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     if ranked:
         top = value(screened[ranked[0]])
         for k in ranked:
-            if value(screened[k]) <= top * (1.0 + RUNNER_UP):
+            if value(screened[k]) <= top * (1.0 + RUNNER_UP) and not (results and budget.expired()):
                 full(k)
-    if check and not ranked:  # no screen feasible: each class's own check before its full solve
+    # no screen feasible: each class's own check before its full solve
+    if check and not ranked and not budget.expired():
         checked.update(limit_verdicts(transfer, shape, options, order))
         proven = {k: v for k, v in checked.items() if v is not None}
         if len(proven) == len(order):
@@ -184,8 +192,12 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     if not any(r.success for r in results.values()):  # eq. (5)'s class, then the one closest to the limit
         closest = min(screened, key=lambda k: (screened[k].max_accel_ratio or math.inf, k))
         for k in dict.fromkeys([order[0], closest]):
+            if budget.expired():
+                break
             if full(k).success:
                 break
+    if not results:  # the time limit struck before any full solve: the screens are the result
+        results.update(screened)
     feasible = [k for k, r in results.items() if r.success]
     if feasible:
         k_best = min(feasible, key=lambda k: (results[k].delta_v, k))
@@ -207,4 +219,15 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     best["n_rev_class"] = k_best
     if not feasible:
         best["message"] = f"{best.message} (no revolution class of {sorted(results)} is feasible)"
+    if budget.was_cut():
+        best = time_limited(best)
     return best
+
+
+def _best_text(results: dict[int, ShapingResult]) -> str:
+    """``"; best so far ..."`` for a progress line, or nothing while no class is feasible."""
+    ok = [(r.delta_v, k) for k, r in results.items() if r.success]
+    if not ok:
+        return ""
+    dv, k = min(ok)
+    return f"; best so far class {k}, {dv / 1e3:.4f} km/s"

@@ -7,7 +7,10 @@ A result's ``status`` is a :class:`Status` (an ``int``, so JSON keeps the number
 
 from __future__ import annotations
 
+import copy
 from enum import IntEnum
+
+from . import budget
 
 
 class Status(IntEnum):
@@ -21,6 +24,7 @@ class Status(IntEnum):
     INVALID_SHAPE = 5
     UNDER_RESOLVED = 6
     DYNAMICS_NOT_MET = 7
+    TIME_LIMIT = 8
 
 
 #: The text each message starts with.
@@ -33,6 +37,7 @@ TEXT: dict[int, str] = {
     Status.INVALID_SHAPE: "invalid shape: the trajectory leaves the physical domain (r <= 0 or non-finite values)",
     Status.UNDER_RESOLVED: "under-resolved",
     Status.DYNAMICS_NOT_MET: "the equations of motion are not met",
+    Status.TIME_LIMIT: "time limit reached",
 }
 
 #: IPOPT return statuses that count as converged.
@@ -46,7 +51,8 @@ def from_ipopt(return_status: str) -> Status:
     """The code of an IPOPT return status (anything unlisted: solver failed)."""
     return {"Solve_Succeeded": Status.CONVERGED, "Solved_To_Acceptable_Level": Status.ACCEPTABLE,
             "Infeasible_Problem_Detected": Status.INFEASIBLE,
-            "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT}.get(str(return_status), Status.SOLVER_FAILED)
+            "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
+            "User_Requested_Stop": Status.TIME_LIMIT}.get(str(return_status), Status.SOLVER_FAILED)
 
 
 def converged(stats: dict) -> bool:
@@ -78,15 +84,29 @@ def check_ipopt(extra: dict) -> None:
     check_setup(solver.stats(), extra)
 
 
+def time_limited(result):
+    """A copy of ``result`` as the answer of work the active time limit cut short
+    (:func:`shaping.budget.was_cut`): status ``TIME_LIMIT``, unsuccessful, its message saying in
+    which stage the limit struck and what the result so far is (its fields, its verification
+    where it has one, are kept)."""
+    out = copy.copy(result)
+    if out.get("status") != Status.TIME_LIMIT or not str(out.get("message", "")).startswith(TEXT[Status.TIME_LIMIT]):
+        out["message"] = f"{TEXT[Status.TIME_LIMIT]}: {budget.expiry_text()}; the best result so far: {out.message}"
+    out["status"], out["success"] = Status.TIME_LIMIT, False
+    return out
+
+
 def within_limit(ratio: float | None) -> bool:
     """Whether a peak |a| / a_max meets the limit (``None``: no limit)."""
     return ratio is None or ratio <= 1.0 + LIMIT_TOL
 
 
 def ipopt_options(tol: float, max_iter: int, extra: dict | None = None) -> dict:
-    """CasADi ``nlpsol`` options of both NLPs: silent IPOPT, adaptive barrier, ``extra``
-    IPOPT options (without the ``ipopt.`` prefix) last."""
+    """CasADi ``nlpsol`` options of both NLPs: silent IPOPT, adaptive barrier, the active
+    time limit's stop (:func:`shaping.budget.ipopt_callback`), ``extra`` IPOPT options (without
+    the ``ipopt.`` prefix) last."""
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
-            "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive"}
+            "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
+            "iteration_callback": budget.ipopt_callback()}
     opts.update({f"ipopt.{k}": v for k, v in (extra or {}).items()})
     return opts

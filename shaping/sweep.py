@@ -56,7 +56,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, Scenario, load_scenario, number, parse_body
+from . import budget
+from .boundary import TOF_MAX_DAYS, TOF_MIN_DAYS
+from .config import ConfigError, Scenario, load_scenario, number, parse_body, reject_unknown
 from .constants import DAY
 from .ephemeris import Body, KeplerianBody
 from .epochs import iso_to_jd, jd_to_iso
@@ -154,7 +156,11 @@ def _axis(value, key: str, *, dates: bool) -> list[float]:
                 except ValueError as exc:
                     raise ConfigError(f"{where}: {exc}") from exc
             return number(v, where)  # a JD
-        return number(v, where, positive=True)
+        days = number(v, where, positive=True)
+        if not TOF_MIN_DAYS <= days <= TOF_MAX_DAYS:
+            raise ConfigError(f"{where}: a time of flight must lie within {TOF_MIN_DAYS:g}-{TOF_MAX_DAYS:g} days, "
+                              f"got {days!r}")
+        return days
 
     if isinstance(value, list):
         if not value:
@@ -163,9 +169,7 @@ def _axis(value, key: str, *, dates: bool) -> list[float]:
     elif isinstance(value, dict):
         step_key = "step_days" if dates else "step"
         allowed = {"start", "stop", step_key}
-        unknown = sorted(set(value) - allowed)
-        if unknown:
-            raise ConfigError(f"{key}.{unknown[0]}: unknown key; expected {', '.join(sorted(allowed))}")
+        reject_unknown(value, allowed, key)
         for k in sorted(allowed):
             if k not in value:
                 raise ConfigError(f"{key}.{k}: missing")
@@ -212,9 +216,7 @@ def load_sweep(name_or_path: str | Path) -> SweepConfig:
 def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> SweepConfig:
     """Validate a parsed sweep document (see the module docstring)."""
     base_dir = base_dir or Path.cwd()
-    unknown = sorted(set(data) - _SWEEP_TOP)
-    if unknown:
-        raise ConfigError(f"{unknown[0]}: unknown key; expected {', '.join(sorted(_SWEEP_TOP))}")
+    reject_unknown(data, _SWEEP_TOP, "")
     if "scenario" not in data:
         raise ConfigError("scenario: missing (a built-in scenario name or a path)")
     ref = data["scenario"]
@@ -228,9 +230,7 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
     sw = data.get("sweep")
     if not isinstance(sw, dict):
         raise ConfigError("sweep: missing (a table with the grid)")
-    unknown = sorted(set(sw) - _SWEEP_KEYS)
-    if unknown:
-        raise ConfigError(f"sweep.{unknown[0]}: unknown key; expected {', '.join(sorted(_SWEEP_KEYS))}")
+    reject_unknown(sw, _SWEEP_KEYS, "sweep")
     tr = scenario.transfer
     deps = _axis(sw["departure"], "sweep.departure", dates=True) if "departure" in sw else [tr.departure_jd]
     if "tof_days" in sw:
@@ -301,7 +301,8 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
         raise ConfigError(f"sweep.ipopt: expected a table of IPOPT options, got {ipopt!r}")
     for k, v in ipopt.items():
         if isinstance(v, bool) or not isinstance(v, (int, float, str)):
-            raise ConfigError(f"sweep.ipopt.{k}: expected a number or a string, got {v!r}")
+            name = k if str(k).isidentifier() else repr(k)
+            raise ConfigError(f"sweep.ipopt.{name}: expected a number or a string, got {v!r}")
     ipopt = {**SWEEP_IPOPT, **ipopt}
     if "ipopt" in sw:
         try:
@@ -319,7 +320,7 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
         try:
             replace(tr, arrival=b, tof_days=tofs[0])
         except ValueError as exc:
-            raise ConfigError(f"sweep.targets ({b.name}): {exc}") from exc
+            raise ConfigError(f"sweep: the transfer to {b.name} is not valid ({exc})") from exc
     return cfg
 
 
@@ -737,6 +738,8 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers: expected a whole number >= 0, got {workers!r}")
     all_tasks = tasks(cfg)
+    n_workers = _worker_count(client, workers, scheduler)
+    check_sweep_memory(cfg, n_workers)
     store = _Store(out, cfg.name, cfg.fingerprint(), cfg.n_points, len(all_tasks), resume, cfg.source)
     done_before = sum(len(all_tasks[k]) for k in store.done) * len(cfg.tofs_days)
     if compile_graphs and len(store.done) < len(all_tasks):
@@ -746,9 +749,14 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
             print(f"sweep: compiling {started} NLP graph(s) in the background at {how}, about 20 s of a core "
                   "each; tasks load them when they are ready, later sweeps from the start (shaping cache)",
                   file=sys.stderr)
+    if len(store.done) < len(all_tasks) and progress and cfg.n_points - done_before >= ESTIMATE_POINTS:
+        print(estimate_text(cfg, cfg.n_points - done_before, n_workers), file=sys.stderr, flush=True)
     try:
         _execute(solve_task, cfg, all_tasks, store, cfg.n_points, done_before, progress, client, workers, scheduler,
                  cfg.fingerprint())
+        if budget.was_cut():
+            print(f"sweep: {budget.expiry_text()}: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
+                  "run again with --resume to continue", file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         print(f"interrupted: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
               "run again with --resume to continue", file=sys.stderr)
@@ -762,6 +770,77 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
             print(f"sweep: the plots failed ({type(exc).__name__}: {exc}); the results are stored in {out}",
                   file=sys.stderr)
     return out
+
+
+#: A sweep with at least this many points to solve says what it expects before it starts.
+ESTIMATE_POINTS = 100
+
+#: Grid points solved in this process to time a point before a sweep starts (:func:`estimate`).
+ESTIMATE_SAMPLES = 3
+
+
+def _worker_count(client, workers: int | None, scheduler: str | None) -> int:
+    """The processes that will solve at once: a client's or scheduler's workers are not known
+    before they are asked, so one is assumed (the estimate is then per worker)."""
+    if client is not None or scheduler is not None:
+        return 1
+    return 1 if workers == 0 else (workers or os.cpu_count() or 1)
+
+
+def check_sweep_memory(cfg: SweepConfig, n_workers: int) -> None:
+    """Refuse a sweep whose workers would together build more NLP memory than the limit
+    (:func:`shaping.resources.check_memory`, each worker builds every method's graph)."""
+    from .nlp import nlp_memory
+    from .resources import check_memory
+
+    per = sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
+              for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
+    check_memory("--workers", n_workers * per, f"{n_workers} workers building the sweep's NLPs "
+                                               f"({per / 1024.0**2:.0f} MB each)")
+
+
+def estimate(cfg: SweepConfig, n_points: int, n_workers: int, samples: int = ESTIMATE_SAMPLES) -> dict:
+    """What a sweep of ``n_points`` points on ``n_workers`` workers is expected to take: a few
+    grid points (first, middle and last column, middle time of flight) solved here as the tasks
+    solve them, their median time per point times the points over the workers, and the workers'
+    NLP memory. Points differ (an infeasible one costs several times a feasible one), so this
+    is a guide, not a bound."""
+    from .nlp import nlp_memory
+    from .revolutions import search
+
+    cols = columns(cfg)
+    picks = sorted({round(i * (len(cols) - 1) / max(1, samples - 1)) for i in range(samples)})
+    tof = cfg.tofs_days[len(cfg.tofs_days) // 2]
+    times = []
+    for i in picks:
+        col = cols[i]
+        sc = cfg.scenario.shape_config(col.method)
+        shape, opts = _shape(col.method, tuple(sc.orders), sc.nodes), _options(cfg, col.method, cfg.max_iter)
+        tr = _transfer(cfg, col, tof)
+
+        def one(tr=tr, shape=shape, opts=opts, auto=col.n_rev == "auto"):
+            if auto:
+                search(tr, shape, opts)
+            else:
+                solve_point(tr, shape, opts, [("paper", None)], cfg.screen_iter, cfg.screen_ratio)
+
+        t0 = time.perf_counter()  # the first sample builds the graphs too: the median leaves it out
+        one()
+        times.append(time.perf_counter() - t0)
+    per_point = float(np.median(times))
+    memory = n_workers * sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
+                             for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
+    return {"points": int(n_points), "workers": int(n_workers), "samples": len(times), "per_point_s": per_point,
+            "expected_s": per_point * n_points / n_workers, "memory_bytes": memory}
+
+
+def estimate_text(cfg: SweepConfig, n_points: int, n_workers: int) -> str:
+    e = estimate(cfg, n_points, n_workers)
+    t = e["expected_s"]
+    when = f"{t / 3600.0:.1f} h" if t >= 5400 else (f"{t / 60.0:.0f} min" if t >= 90 else f"{t:.0f} s")
+    return (f"sweep: {e['points']} points to solve on {e['workers']} worker(s): expected about {when} "
+            f"({e['per_point_s'] * 1e3:.0f} ms per point, the median of {e['samples']} points solved here first; "
+            f"points differ several-fold) and about {e['memory_bytes'] / 1024.0**3:.1f} GB for the workers' NLPs")
 
 
 #: from this many points a sweep compiles its graphs at normal priority: the compile (about 22 s of
@@ -820,6 +899,8 @@ def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, cli
         bar = make_bar()
         try:
             for k in todo:
+                if budget.expired():
+                    break
                 rows = fn(payload, all_tasks[k])
                 store.write(k, rows)
                 store.done.add(k)
@@ -871,7 +952,7 @@ def _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, sc
     try:
         payload_f = client.scatter(payload, broadcast=True)
         futures = {client.submit(fn, payload_f, all_tasks[k], key=f"sweep-{key}-{k}", pure=False): k for k in todo}
-        for fut in as_completed(futures):
+        for fut in _completed(as_completed(futures), client, futures):
             k = futures[fut]
             rows = fut.result()
             store.write(k, rows)
@@ -883,6 +964,28 @@ def _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, sc
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+#: How often a sweep under a time limit looks at the clock while no task completes (s).
+POLL_S = 0.2
+
+
+def _completed(ac, client, futures):
+    """The futures of ``ac`` (a ``dask.distributed.as_completed``) as they complete; under a time
+    limit (:mod:`shaping.budget`), polled so that at the deadline the tasks not yet finished are
+    cancelled and the iteration ends (what was stored stays; ``--resume`` solves the rest)."""
+    b = budget.current()
+    if b is None or b.seconds is None:
+        yield from ac
+        return
+    while not ac.is_empty():
+        if budget.expired():
+            client.cancel([f for f in futures if not f.done()])
+            return
+        batch = ac.next_batch(block=False)
+        if not batch:
+            time.sleep(POLL_S)
+        yield from batch
 
 
 @dataclass(frozen=True)

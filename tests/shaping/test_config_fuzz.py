@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 from importlib import resources
 
@@ -43,7 +44,10 @@ def _names_a_field(text: str) -> bool:
             head = head.split(q, 1)[0].rstrip(".")
             if not head:
                 return True
-    return all(p.isidentifier() or p.isdigit() or p.startswith("$") for p in head.split("."))
+    if head.startswith("--"):  # a command's option
+        return head[2:].replace("-", "_").isidentifier()
+    return all(re.sub(r"\[\d+\]$", "", p).isidentifier() or p.isdigit() or p.startswith("$")
+               for p in head.split("."))
 
 
 def _paths(doc, prefix=()):

@@ -1,0 +1,105 @@
+"""``--time-limit`` and progress (:mod:`shaping.budget`): IPOPT stops at the deadline, the
+strategies return the best result so far with status ``TIME_LIMIT`` and the stage reached,
+sweeps keep what they stored, and a long solve says what it is doing on stderr."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from shaping import budget, load_scenario, sweep
+from shaping.pipeline import shape
+from shaping.status import Status
+
+from .test_sweep import SMALL, write
+
+
+def expired_budget(**kw) -> budget.Budget:
+    return budget.Budget(1e-9, **kw)
+
+
+@pytest.mark.parametrize("bad", [-1.0, 0.0, math.nan, math.inf])
+def test_a_bad_limit_names_the_option(bad):
+    with pytest.raises(ValueError, match="time-limit"):
+        budget.Budget(bad)
+
+
+def test_without_a_budget_nothing_is_cut(earth_mars_result):
+    assert not budget.expired() and not budget.was_cut()
+    assert earth_mars_result.success and earth_mars_result.status == Status.CONVERGED
+
+
+def test_ipopt_stops_at_the_deadline_and_says_so(earth_mars):
+    with budget.active(expired_budget()):
+        res = earth_mars.problem("bezier").solve()
+        assert budget.was_cut()
+    assert not res.success and res.status == Status.TIME_LIMIT
+    assert res.message.startswith("time limit reached") and res.nit == 0
+    assert res.ipopt_status == "User_Requested_Stop"
+    again = earth_mars.problem("bezier").solve()  # the shared callback lets later solves run
+    assert again.success and again.nit > 0
+
+
+def test_the_revolution_search_returns_what_it_has_with_the_stage():
+    sc = load_scenario("earth-mars").with_transfer(n_rev="auto")
+    with budget.active(expired_budget()):
+        res = shape(sc)
+    assert res.status == Status.TIME_LIMIT and not res.success
+    assert "stage 'shape'" in res.message
+    assert res.n_rev_candidates  # the class it screened before the stop
+
+
+def test_progress_names_the_stages_and_the_best_so_far():
+    lines: list[str] = []
+    sc = load_scenario("earth-mars").with_transfer(n_rev="auto")
+    with budget.active(budget.Budget(None, progress=lines.append, quiet_s=0.0)):
+        res = shape(sc)
+    assert res.success and not budget.was_cut()
+    assert any("screen of revolution class" in s for s in lines)
+    assert any("best so far class" in s for s in lines)
+    assert all(s.startswith("[") and " s] " in s for s in lines)
+
+
+def test_a_quick_solve_prints_nothing(earth_mars):
+    lines: list[str] = []
+    with budget.active(budget.Budget(None, progress=lines.append, quiet_s=60.0)):
+        shape(earth_mars)
+    assert lines == []
+
+
+def test_the_command_writes_the_result_and_exits_3(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "shaping.cli", "solve", "earth-mars", "--n-rev", "auto",
+                           "--time-limit", "1e-6", "--json", "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 3, proc.stderr
+    payload = json.loads(proc.stdout)
+    assert payload["status"] == Status.TIME_LIMIT and payload["success"] is False
+    assert "time limit" in payload["message"]
+    assert json.loads((out / "result.json").read_text())["status"] == Status.TIME_LIMIT
+    assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("value", ["-5", "0", "nan"])
+def test_a_bad_time_limit_is_one_error_line(value, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "shaping.cli", "refine", "earth-mars", "--time-limit", value,
+                           "--out", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
+    assert proc.stderr.startswith("shaping: error: --time-limit")
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_sweep_keeps_what_it_stored_and_resumes(tmp_path, capsys):
+    cfg = sweep.load_sweep(write(tmp_path, SMALL))
+    out = tmp_path / "tl"
+    with budget.active(expired_budget()):
+        sweep.run(cfg, out, workers=0, progress=False, plots=False)
+        assert budget.was_cut()
+    assert "time limit" in capsys.readouterr().err
+    assert not list(out.glob("part-*.parquet"))
+    sweep.run(cfg, out, workers=0, progress=False, resume=True, plots=False)
+    assert list(sweep.load(out)["point_id"]) == list(range(cfg.n_points))
