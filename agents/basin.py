@@ -1,6 +1,6 @@
 """A prior that chooses the basin: which start of the multistart oracle to solve first.
 
-The oracle (:data:`shaping.multistart.ORACLE_STARTS`: the papers' start, then N_rev offsets -1,
+The oracle (:data:`shaping.strategies.multistart.ORACLE_STARTS`: the papers' start, then N_rev offsets -1,
 0, +1 from eq. (5) x five TOF bins, each solved with T free through the iteration screen) finds
 the best optimum a start can reach, at 16 solves per problem. The prior reads the problem's
 observation (the v2 environments' 30 features, the feasibility feature among them) and predicts,
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from shaping import SolverOptions, Transfer
-from shaping.multistart import ORACLE_STARTS
+from shaping.strategies.multistart import ORACLE_STARTS
 
 #: Solver settings of the prior, the oracle and every arm of the evaluation (the v2 environments'
 #: shape model; MX graphs, as the sweeps).

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shaping.status import within_limit
+from shaping.solvers.status import within_limit
 
 
 def evaluate_prior(prior, n: int, seed0: int, progress: bool = True, guard: bool = True) -> dict:
@@ -142,7 +142,7 @@ def arms_table(s: dict) -> str:
 
 
 def cmd_evaluate(args) -> int:
-    from shaping.io import clean_json, write_json
+    from shaping.core.io import clean_json, write_json
 
     from .basin import BasinPrior, evaluate_arms
     from .train import HELD_OUT_SEED0
@@ -174,9 +174,9 @@ def cmd_train_basin(args) -> int:
 
 def cmd_solve(args) -> int:
     from shaping.config import load_scenario
-    from shaping.epochs import jd_to_iso
-    from shaping.io import clean_json
-    from shaping.verify import verify
+    from shaping.core.io import clean_json
+    from shaping.ephem.epochs import jd_to_iso
+    from shaping.solvers.verify import verify
 
     from .warmstart import LearnedPrior
 

@@ -29,7 +29,7 @@ def box_and_floor(n: int, seed0: int, oracle_dir: Path) -> tuple[tuple[int, int]
 
     import envs
     from agents.basin import N_APP, NODES, ORDERS, sample_transfers
-    from shaping.multistart import ORACLE_STARTS, best_rows
+    from shaping.strategies.multistart import ORACLE_STARTS, best_rows
     from shaping.sweep import load
 
     best = best_rows(load(oracle_dir), len(ORACLE_STARTS))

@@ -1,10 +1,10 @@
 """Taheri (2014) Table 5.6: the four Earth-Moon CR3BP transfers by the three-phase FFS
-(`shaping.earthmoon`), beside the dissertation, and the outer-level alternatives on case 1.
+(`shaping.missions.earthmoon`), beside the dissertation, and the outer-level alternatives on case 1.
 
     python benchmarks/earth_moon.py [--repeats 3] [--long-repeats N] [--cases 1,2,3,4] [--de-generations 2]
                                     [--no-write] [--keep-others] [--progress]
 
-Each case runs `shaping.earthmoon.solve` (the default grid outer level) `--repeats` times
+Each case runs `shaping.missions.earthmoon.solve` (the default grid outer level) `--repeats` times
 (cases 3-4, whose spirals of hundreds of turns take 10-30 minutes a solve: `--long-repeats`,
 default `--repeats`; the table says how many per row) in
 fresh processes' worth of work (the graphs are rebuilt for every case: a new shape per phase);
@@ -62,8 +62,8 @@ def main(argv=None) -> int:
     ap.add_argument("--progress", action="store_true",
                     help="print the outer level's lines (a stage, an outer point) on stderr, as `shaping solve` does")
     args = ap.parse_args(argv)
-    from shaping.constants import DAY
-    from shaping.earthmoon import GRID_FRACTIONS, load_case, solve
+    from shaping.core.constants import DAY
+    from shaping.missions.earthmoon import GRID_FRACTIONS, load_case, solve
 
     de_rows = []
     if "1" in args.cases.split(","):
@@ -120,7 +120,8 @@ def main(argv=None) -> int:
     body = "\n".join([
         "## Earth-Moon CR3BP, three-phase FFS (Taheri 2014, Table 5.6)",
         "",
-        "`python benchmarks/earth_moon.py` (one core, `OMP_NUM_THREADS=1`). `shaping.earthmoon.solve` with the "
+        "`python benchmarks/earth_moon.py` (one core, `OMP_NUM_THREADS=1`). `shaping.missions.earthmoon.solve` "
+        "with the "
         "default grid outer level: the spirals at " + ", then ".join(f"{f:g}" for f in GRID_FRACTIONS)
         + " of their escape times (the next only when nothing flies), theta_f,e every 30 deg "
         "from 180 to 360 (up to the first point that flies at the shortest T_m), T_m from 3 days up to the first "

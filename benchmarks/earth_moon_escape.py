@@ -4,7 +4,7 @@ blocks it (issue 14; docs/conventions.md, "Earth-Moon CR3BP"). Prints only.
     python benchmarks/earth_moon_escape.py
 
 From a 315 km circular orbit with 0.03237 m/s^2 along the velocity, the end state is Perkins'
-mean path (`shaping.perkins`) at a fraction of its escape time, at theta_f,e = 270 deg in the
+mean path (`shaping.missions.perkins`) at a fraction of its escape time, at theta_f,e = 270 deg in the
 Earth-centred rotating frame; the phase is a `ShapingProblem` of `CR3BP_EARTH` with `FixedState`
 ends, Fourier 6/8 and 8/10 on 10 points per turn, started from the papers' cubic and from a
 boundary-forced fit of Perkins' spiral, with (CFF) and without (UFF) the limit.
@@ -30,11 +30,11 @@ TABLE_5_6 = [(315e3, 100e3, 3.237e-2, (12, 2), (2.1938, 0.4415)),
 
 
 def perkins_table() -> None:
-    """Each case's escape and capture spirals on the mean path (`shaping.perkins`): the
+    """Each case's escape and capture spirals on the mean path (`shaping.missions.perkins`): the
     non-dimensional acceleration, Perkins' escape time TE (eq. (5.35)) and the turns flown to
     escape (1 / (4 a) + 0.726 rad), beside the dissertation's revolutions and phase times."""
-    from shaping.constants import MU_EARTH, MU_MOON, R_EARTH, R_MOON
-    from shaping.perkins import A_MAX, mean_path, nondimensional_acceleration
+    from shaping.core.constants import MU_EARTH, MU_MOON, R_EARTH, R_MOON
+    from shaping.missions.perkins import A_MAX, mean_path, nondimensional_acceleration
 
     mp = mean_path()
     print("case | spiral | a | TE [d] | turns to escape | dissertation: N_rev, T [d]")
@@ -54,12 +54,12 @@ def perkins_table() -> None:
 def main() -> int:
     perkins_table()
     from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, verify
-    from shaping.constants import MU_EARTH, R_EARTH
-    from shaping.ephemeris import FixedState
+    from shaping.core.constants import MU_EARTH, R_EARTH
+    from shaping.ephem.ephemeris import FixedState
+    from shaping.missions.perkins import mean_path, nondimensional_acceleration
     from shaping.models import CR3BP_EARTH
     from shaping.models import EARTH_MOON as U
     from shaping.models.cr3bp import circular_orbit_state
-    from shaping.perkins import mean_path, nondimensional_acceleration
 
     mp = mean_path()
     r0, acc = R_EARTH + 315e3, 0.03237

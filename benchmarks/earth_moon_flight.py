@@ -1,6 +1,6 @@
 """Earth-Moon: the phases made one continuous flight, beside Taheri 2014's Table 5.6.
 
-For each case asked: ``shaping.earthmoon.solve`` (the outer level and its best point's phases,
+For each case asked: ``shaping.missions.earthmoon.solve`` (the outer level and its best point's phases,
 then the continuous flight of each problem asked), whole solves timed (median of
 ``--repeats``). Writes the ``earth-moon-flight`` section of docs/benchmarks.md.
 
@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     ap.add_argument("--problems", default="free-steering", help="comma-separated: free-steering, dissertation")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
-    from shaping.earthmoon import PROBLEMS, load_case, solve
+    from shaping.missions.earthmoon import PROBLEMS, load_case, solve
 
     problems = tuple(p.strip() for p in args.problems.split(",") if p.strip())
     rows = []
@@ -59,7 +59,8 @@ def main(argv=None) -> int:
         "",
         f"`python benchmarks/earth_moon_flight.py --cases {args.cases} --problems {args.problems} --repeats "
         f"{args.repeats}` on {machine()}. The outer level's best point's phases, each flown, start one "
-        "optimal-control problem (`shaping.cr3bp_flight`: multiple shooting in the Earth-centred rotating frame, "
+        "optimal-control problem (`shaping.solvers.cr3bp_flight`: multiple shooting in the Earth-centred "
+        "rotating frame, "
         "minimum time; docs/conventions.md, \"One continuous flight\"). Shaped: the three phases' total; flight: "
         "the continuous one's TOF, counted only when one DOP853 flight from the initial orbit through every "
         "interval arrives within 1 km of the lunar orbit's radius, e < 0.005, periapsis above 50 km. Arrival: "

@@ -148,7 +148,7 @@ def main(argv=None) -> int:
             "is time free against Mars's ephemeris; the literature section compares pykep on fixed-point "
             "problems). The MX rows build the same NLP as CasADi matrix operations (the graph the sweeps use; "
             "not the default: docs/conventions.md, \"The shaping NLP\"). "
-            "Compiled graphs (`shaping.graph_cache`): "
+            "Compiled graphs (`shaping.solvers.graph_cache`): "
             "the rows \"graph built\" set `SHAPING_GRAPH_CACHE=off`; the script then runs each command once with the "
             "cache on in a fresh folder, waits for the background compiles ("
             + "; ".join(c.replace("compiled ", "").replace(str(cache) + "/", "") for c in compiled)

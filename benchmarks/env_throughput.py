@@ -74,7 +74,7 @@ def main(argv=None) -> int:
             "one core, `OMP_NUM_THREADS=1`; an episode is a reset and its one step: drawing a problem, its "
             "observation, decoding the action and evaluating the shape; the sync vector env's NextStep autoreset "
             "steps complete no episode and are counted as such). Both environments evaluate shapes with the "
-            "batched numpy kernel (`shaping/batch.py`: the shape model's basis blocks and the NLP's inverse "
+            "batched numpy kernel (`shaping/shapes/batch.py`: the shape model's basis blocks and the NLP's inverse "
             "dynamics), which matches the NLP's CasADi evaluation to 1e-10 (tests/envs/test_vector.py).\n\n"
             + markdown_table(["env", "episodes/s (1 env)", "us per episode", "8 sync envs",
                               "batched, 1 per call", "batched, 64", "batched, 1024"], rows))

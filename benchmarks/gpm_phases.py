@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import markdown_table, update_section  # noqa: E402
 
 from shaping import load_scenario  # noqa: E402
-from shaping.refine import GPMProblem, Phase, RefineOptions  # noqa: E402
+from shaping.solvers.refine import GPMProblem, Phase, RefineOptions  # noqa: E402
 
 
 def main(argv=None) -> int:

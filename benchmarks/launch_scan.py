@@ -20,7 +20,7 @@ from dataclasses import replace
 import numpy as np
 
 from shaping import ShapingProblem, SolverOptions, build_shape, load_scenario
-from shaping.epochs import iso_to_jd, jd_to_iso
+from shaping.ephem.epochs import iso_to_jd, jd_to_iso
 
 
 def main(argv: list[str] | None = None) -> int:

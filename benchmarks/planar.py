@@ -11,11 +11,11 @@ the script it replaces).
 Per case: FFS without the limit (UFF) and with it (CFF) at the dissertation's Fourier terms
 and points, CFF with more terms ("rich": the series the forward integration says converges),
 the inverse polynomial of Wall and Conway with seven coefficients (fixed time) and six (time
-free), and the GPM optimum (`shaping.refine`, thrust free in direction, the 3D two-body model
+free), and the GPM optimum (`shaping.solvers.refine`, thrust free in direction, the 3D two-body model
 with z = 0, min-dV with the limit, seeded from the rich CFF shape). Run time: median of
 ``--repeats`` in-process solves, each a new problem (the graph cached after the first, as a
 user's second solve); the GPM: one run. Arrival error: the forward integration
-(`shaping.verify`) with T_a along the integrated velocity (shapes) or the collocated control
+(`shaping.solvers.verify`) with T_a along the integrated velocity (shapes) or the collocated control
 (GPM), against the target.
 """
 
@@ -105,8 +105,8 @@ def _ffs_row(case, method, sc, orders, nodes, limit: bool, repeats: int):
 
 
 def _ip_row(case, sc, degree: int, repeats: int):
-    from shaping import inverse_polynomial as ip
     from shaping import verify
+    from shaping.solvers import inverse_polynomial as ip
 
     tr = sc.transfer
     res, t = _timed(lambda: ip.solve(tr, degree), repeats)
@@ -125,7 +125,7 @@ def _ip_row(case, sc, degree: int, repeats: int):
 def _gpm_row(case, sc, seeds):
     from shaping.config import place_theta_f
     from shaping.models import TWO_BODY
-    from shaping.refine import GPMProblem, RefineOptions
+    from shaping.solvers.refine import GPMProblem, RefineOptions
 
     tr = sc.transfer
     note = ""
@@ -160,7 +160,7 @@ ONOFF_CASES = ("earth-mars-planar", "leo-geo", "leo-phasing-90")
 
 
 def _onoff_row(case, seed, cff_ms: float, structure: str):
-    from shaping.onoff import OnOffOptions, solve_onoff
+    from shaping.solvers.onoff import OnOffOptions, solve_onoff
 
     t0 = time.perf_counter()
     try:
@@ -232,7 +232,8 @@ def main(argv=None) -> int:
         "eq. (2.10) at the Lobatto points "
         "in least squares, the limit as rows, the dissertation's uniform points and fsolve / fmincon replaced by "
         "IPOPT with exact derivatives). FFS rows: the dissertation's Fourier terms and points, then more terms "
-        "(`rich`). IP: Wall and Conway's inverse polynomial (`shaping.inverse_polynomial`; \"6th / 7th degree\" read "
+        "(`rich`). IP: Wall and Conway's inverse polynomial (`shaping.solvers.inverse_polynomial`; "
+        "\"6th / 7th degree\" read "
         "as six / seven coefficients, docs/conventions.md). GPM: the optimal-control optimum with the thrust free in "
         "direction (3D two-body, z = 0, min-dV, the case's limit), seeded from the rich CFF shape. `peak |a| / "
         "limit`: the shape's |a| on a 2001-point grid (IP: |T_a|) over the case's limit, also for UFF rows. Arrival "
@@ -249,7 +250,7 @@ def main(argv=None) -> int:
         markdown_table(["Fourier terms", "limit [DU/TU^2]", "solved", "dV [km/s]", "peak |a| / limit",
                         "arrival error [km]"], sweep),
         "",
-        "On/off rows (chapter 3, Tables 3.1-3.3: the same boundary conditions and limits; `shaping.onoff`, "
+        "On/off rows (chapter 3, Tables 3.1-3.3: the same boundary conditions and limits; `shaping.solvers.onoff`, "
         "docs/conventions.md \"Planar FFS with tangential thrust\"): the interval values (+T_a,max, coast, "
         "-T_a,max) from a relaxation "
         "(thrust u T_a,max along the velocity on 16 intervals per revolution, equal steps of the CFF's polar "

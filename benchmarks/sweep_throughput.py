@@ -30,7 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import markdown_table, median, update_section  # noqa: E402
 
-from shaping import graph_cache, load_scenario, nlp, sweep  # noqa: E402
+from shaping import load_scenario, sweep  # noqa: E402
+from shaping.solvers import graph_cache, nlp
 
 TIMING = ["solve_time_s", "wall_time_s"]
 
@@ -256,7 +257,8 @@ def main(argv: list[str] | None = None) -> int:
         "each repeat). `screen`: each start "
         "runs 60 IPOPT iterations and goes on only within 2 x a_max (`screen_iter`, `screen_ratio`; "
         "docs/conventions.md, \"Sweeps\"). `graphs`: the NLP evaluated by CasADi's MX virtual "
-        "machine (graph cache off), or its compiled library (`shaping.graph_cache`: the sweep compiles it in the "
+        "machine (graph cache off), or its compiled library (`shaping.solvers.graph_cache`: the sweep compiles "
+        "it in the "
         f"background when none is cached; compiled once before the cached rows, in {compile_note}), or an empty cache "
         "at the start of each run (the compile runs beside the sweep and the tasks switch when it is ready). "
         "`same rows`: every stored column but the timings equals the first default-runner row's. "

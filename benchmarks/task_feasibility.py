@@ -1,5 +1,5 @@
 """How solvable the environments' default task distribution is: held-out problems (seeds from
-10^9) solved by the revolution search (`shaping.revolutions.search`, Bezier 12/12/8 on 90 nodes,
+10^9) solved by the revolution search (`shaping.strategies.revolutions.search`, Bezier 12/12/8 on 90 nodes,
 500 iterations per start), with the distribution's time-of-flight window (0.8-1.6 x T_APP of
 eq. (17) of Fan et al., which ignores the plane change) and, as an experiment, the same window
 with T_APP from the Edelbaum delta-V including the inclination. Writes the `task-feasibility`
@@ -34,10 +34,10 @@ def job(args):
     from envs import TaskDistribution
     from envs.tasks import tof_reference_days
     from shaping import SolverOptions, build_shape
-    from shaping.boundary import edelbaum_delta_v
-    from shaping.constants import DAY
+    from shaping.core.constants import DAY
     from shaping.models import HELIOCENTRIC as _U
-    from shaping.revolutions import search
+    from shaping.shapes.boundary import edelbaum_delta_v
+    from shaping.strategies.revolutions import search
 
     k, window = args
     tr = TaskDistribution.from_dict(None, 0).sample(np.random.default_rng(HELD_OUT + k))

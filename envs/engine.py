@@ -1,7 +1,7 @@
 """What the single and the batched rendezvous environments share: observation sizes, the
 action maps (deviations from the papers' cubic guess), the rewards of each version, the action
 check and :class:`Engine` (batched sampling, observation, decoding and reward on
-:mod:`shaping.batch`). Neither environment imports the other; both import this."""
+:mod:`shaping.shapes.batch`). Neither environment imports the other; both import this."""
 
 from __future__ import annotations
 
@@ -11,13 +11,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from shaping import KeplerianBody, Transfer, build_shape, get_body
-from shaping.batch import BatchBoundary, BatchShape, departure_states, orbit_parameters, tof_reference
-from shaping.boundary import arrival_parameters
-from shaping.constants import DAY, JD_J2000, R_MIN
-from shaping.epochs import iso_to_jd
-from shaping.frames import cartesian_to_cylindrical
+from shaping.core.constants import DAY, JD_J2000, R_MIN
+from shaping.core.frames import cartesian_to_cylindrical
+from shaping.ephem.epochs import iso_to_jd
 from shaping.models import HELIOCENTRIC as _U
-from shaping.status import LIMIT_TOL, within_limit
+from shaping.shapes.batch import BatchBoundary, BatchShape, departure_states, orbit_parameters, tof_reference
+from shaping.shapes.boundary import arrival_parameters
+from shaping.solvers.status import LIMIT_TOL, within_limit
 
 from .tasks import TaskDistribution, budget_ratio, tof_reference_days
 
@@ -166,7 +166,7 @@ def checked_options(options, allowed: tuple[str, ...]) -> dict:
 
 class Engine:
     """The numerics both environments share: one shape model prepared for batches
-    (:class:`shaping.batch.BatchShape`), the action maps and the reward, over problems held as
+    (:class:`shaping.shapes.batch.BatchShape`), the action maps and the reward, over problems held as
     arrays (from the task distribution, :meth:`sample`, or from transfers, :meth:`from_transfers`)."""
 
     def __init__(self, method: str, orders, nodes: int, n_app: int, task: TaskDistribution,

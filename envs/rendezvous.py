@@ -15,8 +15,8 @@ import numpy as np
 from gymnasium import spaces
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
-from shaping.families import family_spec
 from shaping.models import HELIOCENTRIC as _U
+from shaping.shapes.families import family_spec
 
 from .engine import (
     ACTION_MAPS,
@@ -141,7 +141,7 @@ class ShapingRendezvousEnv(gym.Env):
     (:class:`envs.tasks.TaskDistribution`). The single action sets the free shape coefficients
     (as offsets from the papers' cubic initial guess), the time of flight and the revolution
     count; the shape is evaluated by the batched kernel of the shape model
-    (:mod:`shaping.batch`, the NLP's own inverse dynamics on numpy arrays; equal to
+    (:mod:`shaping.shapes.batch`, the NLP's own inverse dynamics on numpy arrays; equal to
     :meth:`shaping.ShapingProblem.evaluate` to 1e-10) and the episode ends.
 
     ## Observation Space

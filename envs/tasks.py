@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from shaping import KeplerianBody, Transfer, get_body, load_scenario
-from shaping.boundary import edelbaum_delta_v, hohmann_tof_estimate
-from shaping.constants import DAY
-from shaping.epochs import iso_to_jd
+from shaping.core.constants import DAY
+from shaping.ephem.epochs import iso_to_jd
 from shaping.models import HELIOCENTRIC as _U
+from shaping.shapes.boundary import edelbaum_delta_v, hohmann_tof_estimate
 
 KINDS = ("scenario", "window", "sampled")
 TOF_MODELS = ("edelbaum", "hohmann")

@@ -1,7 +1,7 @@
 """A natively batched rendezvous environment: ``num_envs`` one-step episodes per ``step`` in numpy.
 
 Same problems, observation, action and reward as :class:`envs.rendezvous.ShapingRendezvousEnv`
-(the task distribution is sampled in arrays, the shape evaluated by :mod:`shaping.batch`, the
+(the task distribution is sampled in arrays, the shape evaluated by :mod:`shaping.shapes.batch`, the
 same kernels as the NLP), so a policy trained on one runs on the other. Every episode ends
 after its step; the environment resets the finished episodes in the same call
 (``AutoresetMode.SAME_STEP``) and returns the new problems' observations, the last
@@ -21,7 +21,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from shaping.families import family_spec
+from shaping.shapes.families import family_spec
 
 from .engine import OBS_DIMS, Engine, checked_action, checked_options
 from .tasks import TaskDistribution

@@ -4,7 +4,7 @@ Conventions
 -----------
 * Public inputs and outputs are SI (m, m/s, m/s^2, s) unless a name says otherwise
   (``*_km_s``, ``*_days``); epochs are Julian dates (JD), with ISO 8601 strings (UTC) and
-  MJD2000 accepted at the boundary (:mod:`shaping.epochs`).
+  MJD2000 accepted at the boundary (:mod:`shaping.ephem.epochs`).
 * States are heliocentric, ecliptic and equinox J2000.
 * Inside the solvers everything is canonical in the problem's unit system
   (``transfer.units``, a :class:`shaping.models.Units`; heliocentric: 1 AU, mu_sun = 1,
@@ -12,19 +12,19 @@ Conventions
 * The model of motion is ``transfer.dynamics`` (:mod:`shaping.models`; default the 3D
   heliocentric two-body model).
 * Cylindrical coordinates (r, theta, z) with theta unwrapped; ``n_rev`` counts whole
-  revolutions, theta_f - theta_i in [2 pi n_rev, 2 pi (n_rev + 1)) (:mod:`shaping.boundary`).
+  revolutions, theta_f - theta_i in [2 pi n_rev, 2 pi (n_rev + 1)) (:mod:`shaping.shapes.boundary`).
 
 This package never imports gymnasium, stable_baselines3 or torch.
 """
 
-from .boundary import BoundaryModel, Transfer
 from .config import ConfigError, Scenario, builtin_scenarios, load_scenario, parse_scenario
-from .ephemeris import Body, FixedState, JPLPlanet, KeplerianBody, builtin_bodies, get_body
+from .ephem.ephemeris import Body, FixedState, JPLPlanet, KeplerianBody, builtin_bodies, get_body
 from .models import HELIOCENTRIC, MODELS, TWO_BODY, TWO_BODY_PLANAR, Dynamics, Units, get_model
-from .nlp import ShapingProblem, SolverOptions, build_shape
-from .result import ShapingResult
-from .shape import ShapeModel
-from .verify import verify
+from .shapes.boundary import BoundaryModel, Transfer
+from .shapes.shape import ShapeModel
+from .solvers.nlp import ShapingProblem, SolverOptions, build_shape
+from .solvers.result import ShapingResult
+from .solvers.verify import verify
 
 __all__ = [
     "Body",

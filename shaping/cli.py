@@ -11,7 +11,7 @@ solves a scenario (default: the built-in Earth-Mars case of Fan et al. 2020), pr
 (default ``out/<scenario>/``). With ``--json`` the plots are written only when ``--plots`` asks
 for them (a JSON caller is a script that waits for the object; plots cost about a second).
 ``shaping list`` shows the built-in scenarios; ``shaping cache [--clear]`` the compiled NLP
-graphs that ``solve`` and ``refine`` keep for later processes (``shaping.graph_cache``).
+graphs that ``solve`` and ``refine`` keep for later processes (``shaping.solvers.graph_cache``).
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ import sys
 from pathlib import Path
 
 from .config import METHODS, ConfigError, builtin_scenarios, load_scenario
-from .epochs import jd_to_iso
-from .io import clean_json, write_json
-from .refine import BOUNDS, PROBLEMS
-from .status import Status
+from .core.io import clean_json, write_json
+from .ephem.epochs import jd_to_iso
+from .solvers.refine import BOUNDS, PROBLEMS
+from .solvers.status import Status
 
 DEFAULT_SCENARIO = "earth-mars"
 
@@ -64,7 +64,7 @@ def _load(scenario_name: str, n_rev: int | str | None, ephemeris: str | None = N
 
 
 def _ephemeris_of(transfer) -> str:
-    from .de421 import DE421Body
+    from .ephem.de421 import DE421Body
 
     return "de421" if any(isinstance(b, DE421Body) for b in (transfer.departure, transfer.arrival)) else "approx"
 
@@ -75,14 +75,14 @@ def _bodies(transfer) -> dict:
 
 def _shaping_payload(scenario, result) -> dict:
     """The JSON payload of a shaping result (verified when it has a finite delta-V)."""
-    from .verify import verify
+    from .solvers.verify import verify
 
     payload = result.summary()
     payload["scenario"] = scenario.name
     payload["departure_date"] = jd_to_iso(scenario.transfer.departure_jd)
     if math.isfinite(result.delta_v):
         payload["verify"] = (result.get("verification") or verify(result)).as_dict()
-        from .de421 import endpoints_km, offsets_km
+        from .ephem.de421 import endpoints_km, offsets_km
 
         off = offsets_km(scenario.transfer, float(result.tof))
         if off:  # the approximate elements' distance from DE421 at the two ends
@@ -102,7 +102,7 @@ def solve_payload(scenario_name: str, method: str | None, n_rev: int | str | Non
                   ephemeris: str | None = None) -> tuple[dict, object]:
     """Solve a scenario (the revolution search with ``n_rev = "auto"``) and verify it; return
     the JSON payload and the result."""
-    from .pipeline import shape
+    from .strategies.pipeline import shape
 
     scenario = _load(scenario_name, n_rev, ephemeris)
     result = shape(scenario, method)
@@ -165,11 +165,11 @@ def _table(p: dict) -> str:
 
 
 def _graph_cache(args: argparse.Namespace) -> None:
-    """Compiled NLP graphs (``shaping.graph_cache``): read when present; ``--compile-graphs``
+    """Compiled NLP graphs (``shaping.solvers.graph_cache``): read when present; ``--compile-graphs``
     also compiles the ones built here in the background for later processes (minutes of one
     core and several GB of memory per graph, so only when asked), ``--no-graph-cache`` neither
     reads nor compiles; ``$SHAPING_GRAPH_CACHE`` overrides both."""
-    from . import graph_cache
+    from .solvers import graph_cache
 
     graph_cache.set_mode("off" if args.no_graph_cache else ("on" if args.compile_graphs else "read"))
     if getattr(args, "export", None):  # a bad format is named before any work starts
@@ -178,14 +178,14 @@ def _graph_cache(args: argparse.Namespace) -> None:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     _graph_cache(args)
-    from .earthmoon import is_case
+    from .missions.earthmoon import is_case
 
     if is_case(args.scenario):
         return cmd_earth_moon(args)
     if args.refine:
         args.source = args.method or load_scenario(args.scenario).method
         return cmd_refine(args)
-    from .pipeline import refinable, shape
+    from .strategies.pipeline import refinable, shape
 
     scenario = _load(args.scenario, args.n_rev, args.ephemeris)
     result = shape(scenario, args.method)
@@ -201,7 +201,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     payload["ephemeris"] = args.ephemeris or _ephemeris_of(result.transfer)
     onoff = None
     if args.on_off:
-        from .onoff import solve_onoff
+        from .solvers.onoff import solve_onoff
 
         onoff = solve_onoff(result)
         payload["on_off"] = clean_json(onoff.summary())
@@ -223,8 +223,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 
 def cmd_earth_moon(args: argparse.Namespace) -> int:
-    """``shaping solve earth-moon-1``: the three-phase CR3BP transfer (:mod:`shaping.earthmoon`)."""
-    from .earthmoon import load_case, solve
+    """``shaping solve earth-moon-1``: the three-phase CR3BP transfer (:mod:`shaping.missions.earthmoon`)."""
+    from .missions.earthmoon import load_case, solve
 
     for opt in ("refine", "on_off", "method", "n_rev", "ephemeris", "time_limit"):
         if getattr(args, opt, None):
@@ -245,8 +245,8 @@ def cmd_earth_moon(args: argparse.Namespace) -> int:
         from .plots import plot_earth_moon
 
         files += plot_earth_moon(result, out)
-    from .earthmoon import EPOCH
     from .export import write_earth_moon_csv, write_earth_moon_oem
+    from .missions.earthmoon import EPOCH
 
     for name, flight in result.flights.items():
         if not flight.success:
@@ -317,8 +317,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .export import SUFFIXES, ExportError, export
-    from .nlp import ShapingProblem, build_shape
-    from .result import ShapingResult
+    from .solvers.nlp import ShapingProblem, build_shape
+    from .solvers.result import ShapingResult
 
     fmts = _export_formats(args.format, "--format")
     path = Path(args.result)
@@ -421,10 +421,10 @@ def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: 
                    n_rev: int | str | None = None, ephemeris: str | None = None,
                    shaped=None) -> tuple[dict, object, object]:
     """Shape (unless ``source`` is naive, or ``shaped`` is that shape already), refine by the
-    GPM pipeline (:func:`shaping.pipeline.refine`: relaxed route, homotopies, revolution
+    GPM pipeline (:func:`shaping.strategies.pipeline.refine`: relaxed route, homotopies, revolution
     classes, adaptive mesh), verify; return the payload, the refined result and the shape
     behind its start (None for naive)."""
-    from .pipeline import refine
+    from .strategies.pipeline import refine
 
     scenario = _load(scenario_name, n_rev, ephemeris).with_refine(problem=problem, nodes=nodes, segments=segments,
                                                                   bound=bound)
@@ -439,7 +439,7 @@ def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: 
     v = refined.get("verification")
     payload["verify"] = v.as_dict() if v is not None else {"position_error_km": None, "velocity_error_m_s": None}
     if v is not None:
-        from .de421 import endpoints_km
+        from .ephem.de421 import endpoints_km
 
         ends = endpoints_km(refined)
         if ends:  # refined on DE421: the trajectory's ends against DE421's states
@@ -531,12 +531,12 @@ def _sweep(args: argparse.Namespace, sweep) -> int:
         raise ConfigError(f"--workers: expected a whole number >= 0, got {args.workers}")
     cfg = sweep.load_sweep(args.config)
     if args.no_graph_cache:
-        from . import graph_cache
+        from .solvers import graph_cache
 
         graph_cache.set_mode("off")
     out = sweep.run(cfg, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                     progress=not args.no_progress, plots=not args.no_plots, compile_graphs=not args.no_graph_cache)
-    from .budget import was_cut
+    from .core.budget import was_cut
 
     if args.refine and not was_cut():
         sweep.refine_best(out, cfg, args.refine)
@@ -546,7 +546,7 @@ def _sweep(args: argparse.Namespace, sweep) -> int:
 
 
 def cmd_cache(args: argparse.Namespace) -> int:
-    from . import graph_cache
+    from .solvers import graph_cache
 
     if args.clear:
         n = graph_cache.clear()
@@ -564,7 +564,7 @@ def cmd_cache(args: argparse.Namespace) -> int:
 def listing() -> list[dict]:
     """Every built-in scenario, the Earth-Moon cases included: name, description and, where a
     solve takes long, its expected whole-process time on one core (s)."""
-    from .earthmoon import builtin_cases, load_case
+    from .missions.earthmoon import builtin_cases, load_case
 
     rows = []
     for name in builtin_scenarios():
@@ -611,7 +611,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="report a failed shape as it is (default: where the GPM can pose the problem and the "
                          "limit is within reach, a failed shape goes on to the refinement)")
     ps.add_argument("--on-off", action="store_true",
-                    help="tangential-thrust models: on/off thrust from the solution (shaping.onoff; Taheri ch. 3)")
+                    help="tangential-thrust models: on/off thrust from the solution (shaping.solvers.onoff; "
+                         "Taheri ch. 3)")
     _refine_args(ps)
     ps.set_defaults(func=cmd_solve)
     pr = sub.add_parser("refine", help="refine a scenario by the Gauss pseudospectral method")
@@ -644,7 +645,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="stop submitting points after SECONDS, keep every point solved (--resume continues; "
                          f"exit {TIME_LIMIT_EXIT})")
     pw.add_argument("--no-graph-cache", action="store_true",
-                    help="neither compile the sweep's NLP graphs nor load compiled ones (shaping.graph_cache)")
+                    help="neither compile the sweep's NLP graphs nor load compiled ones (shaping.solvers.graph_cache)")
     pw.set_defaults(func=cmd_sweep)
     pe = sub.add_parser("export", help="write a solve's result.json as CSV or CCSDS OEM (KVN / XML)")
     pe.add_argument("result", help="a result.json written by `shaping solve`")
@@ -677,7 +678,8 @@ def _refine_args(p: argparse.ArgumentParser) -> None:
                    help="also write the trajectory as csv, oem, oem-xml and/or spk (comma-separated; shaping.export)")
     p.add_argument("--export-step", type=float, metavar="S", help="sample step of --export in seconds")
     p.add_argument("--compile-graphs", action="store_true",
-                   help="compile the NLPs built here in the background so later runs load them (shaping.graph_cache)")
+                   help="compile the NLPs built here in the background so later runs load them "
+                        "(shaping.solvers.graph_cache)")
     p.add_argument("--no-graph-cache", action="store_true",
                    help="neither load nor compile cached NLP graphs ($SHAPING_GRAPH_CACHE=off|read|on)")
     p.add_argument("--problem", choices=PROBLEMS, help="GPM problem (default: the scenario's)")
@@ -688,9 +690,9 @@ def _refine_args(p: argparse.ArgumentParser) -> None:
 
 
 def _budget(args: argparse.Namespace):
-    """The run's :class:`shaping.budget.Budget`: ``--time-limit`` and progress on stderr (lines
+    """The run's :class:`shaping.core.budget.Budget`: ``--time-limit`` and progress on stderr (lines
     once the run has taken ``quiet_s`` seconds; none with ``--quiet``)."""
-    from .budget import Budget
+    from .core.budget import Budget
 
     limit = getattr(args, "time_limit", None)
     if limit is not None and not (math.isfinite(limit) and limit > 0):
@@ -700,7 +702,7 @@ def _budget(args: argparse.Namespace):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .budget import active
+    from .core.budget import active
 
     args = build_parser().parse_args(argv)
     try:

@@ -46,7 +46,7 @@ may give circular orbits by radius:
     method = "fourier"
     order = {r = 2, theta = 3}           # the model's coordinates: no z for a planar model
     guess = "two-cubic"                  # radius profile of the first start: cubic, tanh, two-cubic
-                                         # (guess_width, guess_join, guess_extreme: shaping.guesses)
+                                         # (guess_width, guess_join, guess_extreme: shaping.shapes.guesses)
 
 A body table: ``{elements = {a_au, e, i_deg, raan_deg, argp_deg, M_deg, epoch}}`` (``epoch``
 an ISO date, or ``epoch_jd`` / ``epoch_mjd2000`` (ESA: JD - 2451544.5) / ``epoch_j2000_days``),
@@ -65,14 +65,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .boundary import Transfer
-from .constants import AU
-from .ephemeris import Body, FixedState, KeplerianBody, get_body
-from .epochs import iso_to_jd, j2000_days_to_jd, mjd2000_to_jd
-from .families import FAMILIES, METHODS
-from .nlp import ShapingProblem, SolverOptions, build_shape, nlp_memory
-from .refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
-from .resources import ResourceError, check_memory
+from .core.constants import AU
+from .core.resources import ResourceError, check_memory
+from .ephem.ephemeris import Body, FixedState, KeplerianBody, get_body
+from .ephem.epochs import iso_to_jd, j2000_days_to_jd, mjd2000_to_jd
+from .shapes.boundary import Transfer
+from .shapes.families import FAMILIES, METHODS
+from .solvers.nlp import ShapingProblem, SolverOptions, build_shape, nlp_memory
+from .solvers.refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
 
 _TOP_KEYS = {"name", "description", "expected_time_s", "transfer", "shape", "reference", "spacecraft", "refine"}
 _SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
@@ -145,7 +145,7 @@ class Scenario:
 
     def gpm_problem(self, problem: str | None = None, nodes: int | None = None,
                     segments: int | None = None, bound: str | None = None) -> GPMProblem:
-        """The :class:`shaping.refine.GPMProblem` of this scenario (its ``[refine]`` settings,
+        """The :class:`shaping.solvers.refine.GPMProblem` of this scenario (its ``[refine]`` settings,
         overridden by the arguments)."""
         sc = self.with_refine(problem=problem, nodes=nodes, segments=segments, bound=bound)
         return GPMProblem(sc.transfer, sc.refine, sc.spacecraft)
@@ -285,12 +285,12 @@ APPROX_BEYOND_1E5_KM = ("jupiter", "saturn", "uranus", "neptune", "pluto")
 
 def with_ephemeris(transfer, ephemeris: str):
     """The transfer with its named planets from ``ephemeris``: ``"approx"`` (JPL's approximate
-    elements, as built) or ``"de421"`` (:class:`shaping.de421.DE421Body`, the departure planet
+    elements, as built) or ``"de421"`` (:class:`shaping.ephem.de421.DE421Body`, the departure planet
     fitted at the departure epoch, the arrival planet over the time-of-flight window). Small
     bodies (elements, states) and circular orbits are kept."""
     from dataclasses import replace
 
-    from .ephemeris import JPLPlanet
+    from .ephem.ephemeris import JPLPlanet
 
     if ephemeris not in EPHEMERIDES:
         raise ConfigError(f"ephemeris: expected one of {', '.join(EPHEMERIDES)}, got {ephemeris!r}")
@@ -301,7 +301,7 @@ def with_ephemeris(transfer, ephemeris: str):
                               "beyond Mars (no correction terms for 1800-2050); use ephemeris = \"de421\"",
                               UserWarning, stacklevel=2)
         return transfer
-    from .de421 import DE421Body, EphemerisUnavailableError
+    from .ephem.de421 import DE421Body, EphemerisUnavailableError
 
     jd0 = transfer.departure_jd
     lo, hi = transfer.tof_days

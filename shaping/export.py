@@ -9,7 +9,7 @@ Any result with ``state(t)``, ``thrust(t)``, ``tof``, ``departure_jd`` and ``tra
   model whose shapes meet the equations only in least squares (``residual_objective``: thrust
   along the velocity) flies another path than its shape, and an on/off result's own states are
   its fixed-step flow between steps: for those the file holds the forward flight
-  (:func:`shaping.verify.fly`, DOP853 dense output restarted at the switches), states and the
+  (:func:`shaping.solvers.verify.fly`, DOP853 dense output restarted at the switches), states and the
   thrust as applied to the flown velocity; its last row is where the flight arrives, which
   misses the target by the result's verification error.
 
@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .epochs import JD_J2000
+from .ephem.epochs import JD_J2000
 
 FORMATS = ("csv", "oem", "oem-xml", "spk")
 #: file name endings of the formats
@@ -97,7 +97,7 @@ def flown(result):
     ``thrust(t)`` and ``end_s``, the result itself or its forward flight."""
     if not getattr(result.transfer.dynamics, "residual_objective", False):
         return _Exact(result)
-    from .verify import fly
+    from .solvers.verify import fly
 
     return fly(result)
 
@@ -282,7 +282,7 @@ def _export(result, path: Path, fmt: str, step: float | None) -> Path:
 
 
 def earth_moon_samples(flight, jd_tdb: float, step: float | None = None) -> dict:
-    """:func:`shaping.cr3bp_flight.sample` of a continuous Earth-Moon flight (duck-typed: the
+    """:func:`shaping.solvers.cr3bp_flight.sample` of a continuous Earth-Moon flight (duck-typed: the
     flight module sits beside this one), its errors as :class:`ExportError`."""
     if not flight.success:
         raise ExportError(f"export: the continuous Earth-Moon flight does not fly ({flight.message}); nothing exported")

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import AU, DAY
-from .result import ShapingResult
+from .core.constants import AU, DAY
+from .solvers.result import ShapingResult
 
 
 def _pyplot():
@@ -21,7 +21,7 @@ def _pyplot():
 
 def _save(fig, path: Path) -> None:
     """Write atomically: a failed save leaves no half-written file."""
-    from .io import atomic_path
+    from .core.io import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120)
@@ -96,8 +96,8 @@ def plot_trajectory(result: ShapingResult, path: str | Path, title: str = "") ->
 
 def plot_onoff(result, path: str | Path, title: str = "") -> Path:
     """An on/off trajectory's interval structure (signed T_a: +T_a,max, 0, -T_a,max) beside the
-    continuous solution it was found from (:mod:`shaping.onoff`)."""
-    from .backend import NUMPY
+    continuous solution it was found from (:mod:`shaping.solvers.onoff`)."""
+    from .core.backend import NUMPY
 
     plt = _pyplot()
     cont = result.continuous
@@ -127,7 +127,7 @@ def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Pat
     """Thrust-acceleration components of the model (r, theta, z) and magnitude against time,
     a_max drawn; for tangential thrust the signed T_a of eq. (2.11) (negative: against the
     velocity) as well."""
-    from .backend import NUMPY
+    from .core.backend import NUMPY
 
     plt = _pyplot()
     problem = result.problem
@@ -201,17 +201,17 @@ def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
 
 
 def _pieces(res) -> list:
-    """A phase's consecutive shapes: its windows (:class:`shaping.earthmoon.WindowedPhase`) or itself."""
+    """A phase's consecutive shapes: its windows (:class:`shaping.missions.earthmoon.WindowedPhase`) or itself."""
     return res.pieces() if callable(getattr(res, "pieces", None)) else [res]
 
 
 def plot_earth_moon(result, out: str | Path) -> list[Path]:
-    """An Earth-Moon transfer (:class:`shaping.earthmoon.EarthMoonResult`): the whole trajectory
+    """An Earth-Moon transfer (:class:`shaping.missions.earthmoon.EarthMoonResult`): the whole trajectory
     in the Earth-centred rotating frame with both primaries and the lunar orbit
     (``trajectory.png``), and each phase's thrust acceleration, signed along the rotating-frame
     velocity (``thrust.png``)."""
-    from .backend import NUMPY
-    from .constants import EARTH_MOON_DISTANCE, R_EARTH, R_MOON
+    from .core.backend import NUMPY
+    from .core.constants import EARTH_MOON_DISTANCE, R_EARTH, R_MOON
 
     plt = _pyplot()
     out = Path(out)

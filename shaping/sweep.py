@@ -56,29 +56,29 @@ from pathlib import Path
 
 import numpy as np
 
-from . import budget
-from .boundary import TOF_MAX_DAYS, TOF_MIN_DAYS
 from .config import ConfigError, Scenario, load_scenario, number, parse_body, reject_unknown
-from .constants import DAY
-from .ephemeris import Body, KeplerianBody
-from .epochs import iso_to_jd, jd_to_iso
-from .io import atomic_path, write_text
-from .starts import solve_point
-from .status import check_ipopt
+from .core import budget
+from .core.constants import DAY
+from .core.io import atomic_path, write_text
+from .ephem.ephemeris import Body, KeplerianBody
+from .ephem.epochs import iso_to_jd, jd_to_iso
+from .shapes.boundary import TOF_MAX_DAYS, TOF_MIN_DAYS
+from .solvers.status import check_ipopt
+from .strategies.starts import solve_point
 
 _SWEEP_TOP = {"name", "description", "scenario", "sweep"}
 _SWEEP_KEYS = {"departure", "tof_days", "n_rev", "targets", "catalogue", "methods", "max_accel_m_s2", "max_iter",
                "points_per_task", "continuation", "screen_iter", "screen_ratio", "ipopt"}
 MANIFEST = "sweep.json"
 _PART = re.compile(r"^part-(\d{6})\.parquet$")
-_TMP = re.compile(r"^\..+\.tmp(\.[a-z]+)?$")  # our own unfinished writes (shaping.io and the parts)
+_TMP = re.compile(r"^\..+\.tmp(\.[a-z]+)?$")  # our own unfinished writes (shaping.core.io and the parts)
 LOCK = ".lock"  # the running sweep's pid, host and start, while it writes the folder
 _DAMAGED = re.compile(r"^part-\d{6}\.parquet\.damaged$")  # a part that failed its check, kept aside
 
 #: Largest grid a sweep file may define (a guard against a mistyped step).
 MAX_POINTS = 5_000_000
 
-#: IPOPT options of the grid's solves, on top of :func:`shaping.status.ipopt_options`: MUMPS
+#: IPOPT options of the grid's solves, on top of :func:`shaping.solvers.status.ipopt_options`: MUMPS
 #: without its automatic scaling (ICNTL(8)) and permuting scaling (ICNTL(6)). On a shaping NLP's
 #: KKT system (one to three hundred rows) they cost 8-20 % of a sweep's time and, on the grids
 #: we measured, bought no robustness (the full Earth-Mars window: 2,325 feasible points with
@@ -423,7 +423,7 @@ def tasks(cfg: SweepConfig) -> list[list[Column]]:
 
 
 def _options(cfg: SweepConfig, method: str, max_iter: int):
-    from .nlp import SolverOptions
+    from .solvers.nlp import SolverOptions
 
     sc = cfg.scenario.shape_config(method)
     # a grid point has its time of flight fixed; the limit check (a second solve without the
@@ -436,7 +436,7 @@ def _options(cfg: SweepConfig, method: str, max_iter: int):
 def _shape(method: str, orders: tuple[int, ...], nodes: int):
     """The shape model of a method, orders and node count, built once per process (its basis
     matrices at the nodes and at the dense check's grid are then computed once, not per task)."""
-    from .nlp import build_shape
+    from .solvers.nlp import build_shape
 
     return build_shape(method, orders, nodes)
 
@@ -448,8 +448,8 @@ def _transfer(cfg: SweepConfig, col: Column, tof: tuple[float, float]):
 
 def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
     """Solve the points of one task (runs on a worker): the rows to store."""
-    from .nlp import refresh_compiled
-    from .revolutions import search
+    from .solvers.nlp import refresh_compiled
+    from .strategies.revolutions import search
 
     refresh_compiled()  # a graph compiled since this worker built it (same results, faster)
     rows = []
@@ -789,9 +789,9 @@ def _worker_count(client, workers: int | None, scheduler: str | None) -> int:
 
 def check_sweep_memory(cfg: SweepConfig, n_workers: int) -> None:
     """Refuse a sweep whose workers would together build more NLP memory than the limit
-    (:func:`shaping.resources.check_memory`, each worker builds every method's graph)."""
-    from .nlp import nlp_memory
-    from .resources import check_memory
+    (:func:`shaping.core.resources.check_memory`, each worker builds every method's graph)."""
+    from .core.resources import check_memory
+    from .solvers.nlp import nlp_memory
 
     per = sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
               for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
@@ -805,8 +805,8 @@ def estimate(cfg: SweepConfig, n_points: int, n_workers: int, samples: int = EST
     solve them, their median time per point times the points over the workers, and the workers'
     NLP memory. Points differ (an infeasible one costs several times a feasible one), so this
     is a guide, not a bound."""
-    from .nlp import nlp_memory
-    from .revolutions import search
+    from .solvers.nlp import nlp_memory
+    from .strategies.revolutions import search
 
     cols = columns(cfg)
     picks = sorted({round(i * (len(cols) - 1) / max(1, samples - 1)) for i in range(samples)})
@@ -853,13 +853,13 @@ LONG_SWEEP = 2000
 
 def schedule_compiles(cfg: SweepConfig) -> int:
     """Build the sweep's NLP graphs here (or take this process's) and start the background
-    compile of each that has no compiled library yet (:mod:`shaping.graph_cache`; MX graphs,
+    compile of each that has no compiled library yet (:mod:`shaping.solvers.graph_cache`; MX graphs,
     about 20 s of one core each); returns how many compiles were started. Nothing is compiled
     when ``$SHAPING_GRAPH_CACHE`` is ``off`` or ``read``, in mode ``off``, or without a C compiler.
     The compiled library does the virtual machine's operations in the same order, so a task gives
     the same rows with or without it."""
-    from . import graph_cache
-    from .nlp import ShapingProblem
+    from .solvers import graph_cache
+    from .solvers.nlp import ShapingProblem
 
     env = os.environ.get(graph_cache.ENV_MODE, "").strip().lower()
     if (env and env != "on") or graph_cache.mode() == "off" or graph_cache.compiler() is None:
@@ -937,7 +937,7 @@ def _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, sc
             client = Client(scheduler)
         else:
             n = workers or os.cpu_count() or 1
-            from . import graph_cache
+            from .solvers import graph_cache
 
             # the workers read compiled graphs (never compile them: the client started what is needed)
             # unless this process reads none
@@ -972,7 +972,7 @@ POLL_S = 0.2
 
 def _completed(ac, client, futures):
     """The futures of ``ac`` (a ``dask.distributed.as_completed``) as they complete; under a time
-    limit (:mod:`shaping.budget`), polled so that at the deadline the tasks not yet finished are
+    limit (:mod:`shaping.core.budget`), polled so that at the deadline the tasks not yet finished are
     cancelled and the iteration ends (what was stored stays; ``--resume`` solves the rest)."""
     b = budget.current()
     if b is None or b.seconds is None:
@@ -996,8 +996,8 @@ class TransferBatch:
     method: str
     orders: tuple[int, int, int]
     nodes: int
-    options: object  # shaping.nlp.SolverOptions
-    starts: tuple = ()  # shaping.multistart.Start per row of a transfer; () = one solve (papers' guess)
+    options: object  # shaping.solvers.nlp.SolverOptions
+    starts: tuple = ()  # shaping.strategies.multistart.Start per row of a transfer; () = one solve (papers' guess)
     solver: str = "solve"  # without starts: "solve" (ShapingProblem.solve) or "search" (the revolution search)
     screen: tuple[int, float] = (60, 2.0)  # (screen_iter, screen_ratio) of the starts
 
@@ -1016,7 +1016,7 @@ class TransferBatch:
 
 
 def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
-    from .nlp import ShapingProblem
+    from .solvers.nlp import ShapingProblem
 
     shape = _shape(batch.method, tuple(batch.orders), batch.nodes)
     rows = []
@@ -1025,7 +1025,7 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
         if not batch.starts:
             t0 = time.perf_counter()
             if batch.solver == "search":
-                from .revolutions import search
+                from .strategies.revolutions import search
 
                 res = search(tr, shape, batch.options)
                 iters = res["search_iterations"]
@@ -1036,7 +1036,7 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
                              res, batch.solver if batch.solver == "search" else "paper", iters,
                              time.perf_counter() - t0))
             continue
-        from .multistart import eq5_n_rev, solve_start
+        from .strategies.multistart import eq5_n_rev, solve_start
 
         n0 = eq5_n_rev(tr)
         done: dict = {}  # (class, TOF fraction) -> row: a class clipped at 0 repeats a start, solved once
@@ -1064,14 +1064,14 @@ def solve_transfers(transfers, method: str, orders, nodes: int, options=None, ou
 
     Without ``starts`` each transfer is one solve from the papers' guess (``ShapingProblem.solve``
     with ``options``; the agents' behaviour-cloning data), or with ``solver="search"`` the
-    revolution search (:func:`shaping.revolutions.search`). With ``starts`` (a sequence of
-    :class:`shaping.multistart.Start`) each transfer gives one row per start, ``point_id =
+    revolution search (:func:`shaping.strategies.revolutions.search`). With ``starts`` (a sequence of
+    :class:`shaping.strategies.multistart.Start`) each transfer gives one row per start, ``point_id =
     transfer index x len(starts) + start index``, solved by
-    :func:`shaping.multistart.solve_start` with the iteration ``screen`` (the multistart oracle
+    :func:`shaping.strategies.multistart.solve_start` with the iteration ``screen`` (the multistart oracle
     and its labels)."""
     import tempfile
 
-    from .nlp import SolverOptions
+    from .solvers.nlp import SolverOptions
 
     require_extra(dask=client is not None or scheduler is not None or workers != 0)
     batch = TransferBatch(tuple(transfers), method, tuple(orders), int(nodes), options or SolverOptions(),
@@ -1177,10 +1177,10 @@ def summary(out: str | Path, top: int = 3) -> str:
 
 def refine_best(out: str | Path, cfg: SweepConfig, k: int = 1, progress: bool = True) -> Path:
     """Refine the ``k`` best feasible points per target of a stored sweep by the GPM pipeline
-    (:func:`shaping.pipeline.refine`, from the point's shape method and revolution class) and
+    (:func:`shaping.strategies.pipeline.refine`, from the point's shape method and revolution class) and
     write ``refined.json`` (one entry per point: the shape's and the refined delta-V, final
     mass, route, arrival error, message)."""
-    from .pipeline import refine
+    from .strategies.pipeline import refine
 
     out = Path(out)
     picks = best(load(out), top=k)

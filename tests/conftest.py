@@ -7,7 +7,7 @@ import os
 import pytest
 
 # Tests build their NLPs: no compiled graphs read from or compiled into the user's cache
-# (shaping.graph_cache); tests/shaping/test_graph_cache.py sets its own folder and mode.
+# (shaping.solvers.graph_cache); tests/shaping/test_graph_cache.py sets its own folder and mode.
 os.environ["SHAPING_GRAPH_CACHE"] = "off"
 
 from shaping import load_scenario

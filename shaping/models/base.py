@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from ..constants import AU, MU_EARTH, MU_SUN, R_EARTH
+from ..core.constants import AU, MU_EARTH, MU_SUN, R_EARTH
 
 
 @dataclass(frozen=True)

@@ -36,8 +36,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..backend import NUMPY, Ops
-from ..constants import EARTH_MOON_DISTANCE, MU_EARTH, MU_MOON, R_EARTH, R_MOON
+from ..core.backend import NUMPY, Ops
+from ..core.constants import EARTH_MOON_DISTANCE, MU_EARTH, MU_MOON, R_EARTH, R_MOON
 from .base import Units
 from .tangential import TangentialPlanar
 from .twobody import TwoBodyPlanar
@@ -151,7 +151,7 @@ class CR3BPPlanar(TangentialPlanar):
         """The planar 2 x 2 Jacobian of :meth:`rhs`'s position terms (gravity of both
         primaries and the centrifugal term; canonical, about the model's primary) at ``(x, y)``:
         the variational equations' lower-left block, for the state-transition matrix of a
-        coasting arc (:func:`shaping.earthmoon.arc_need`)."""
+        coasting arc (:func:`shaping.missions.earthmoon.arc_need`)."""
         s, m_c, m_o = _geometry(self.primary, self.mass_ratio)
         jac = np.eye(2)
         for px, m in ((x, m_c), (x - s, m_o)):
@@ -166,7 +166,7 @@ CR3BP_EARTH = CR3BPPlanar()
 #: The capture phase's model (Moon-centred polar rotating).
 CR3BP_MOON = CR3BPPlanar(units=EARTH_MOON_LUNAR, name="cr3bp-planar-moon", primary="moon")
 #: Earth-centred, the thrust free in direction (the intermediate arc by default:
-#: :mod:`shaping.earthmoon`).
+#: :mod:`shaping.missions.earthmoon`).
 CR3BP_EARTH_FREE = CR3BPPlanar(name="cr3bp-planar-earth-free", steering="free")
 
 

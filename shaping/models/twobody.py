@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..backend import NUMPY, Ops
-from ..frames import cylindrical_vector_to_cartesian
+from ..core.backend import NUMPY, Ops
+from ..core.frames import cylindrical_vector_to_cartesian
 from .base import HELIOCENTRIC, Units
 
 

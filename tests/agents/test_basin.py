@@ -13,8 +13,8 @@ import pytest
 from agents import basin
 from agents.cli import main as rl_main
 from shaping import load_scenario
-from shaping.multistart import ORACLE_STARTS, Start, eq5_n_rev
-from shaping.nlp import SolverOptions
+from shaping.solvers.nlp import SolverOptions
+from shaping.strategies.multistart import ORACLE_STARTS, Start, eq5_n_rev
 from shaping.sweep import solve_transfers
 
 

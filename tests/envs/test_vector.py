@@ -152,7 +152,7 @@ def test_v2_window_and_feasibility_feature():
     """v2: the TOF window from Edelbaum's delta-V with the plane change (v0/v1 keep eq. (17)'s
     Hohmann window), the log budget ratio as feature 29, equal in the single and batched envs."""
     from envs.tasks import TaskDistribution, budget_ratio, tof_reference_days
-    from shaping.boundary import edelbaum_delta_v
+    from shaping.shapes.boundary import edelbaum_delta_v
 
     # Edelbaum: coplanar, the difference of circular speeds; at one radius, 2 v sin(pi/4 di) (pi/2
     # x the impulsive cost for small di)

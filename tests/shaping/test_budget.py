@@ -1,4 +1,4 @@
-"""``--time-limit`` and progress (:mod:`shaping.budget`): IPOPT stops at the deadline, the
+"""``--time-limit`` and progress (:mod:`shaping.core.budget`): IPOPT stops at the deadline, the
 strategies return the best result so far with status ``TIME_LIMIT`` and the stage reached,
 sweeps keep what they stored, and a long solve says what it is doing on stderr."""
 
@@ -11,9 +11,10 @@ import sys
 
 import pytest
 
-from shaping import budget, load_scenario, sweep
-from shaping.pipeline import shape
-from shaping.status import Status
+from shaping import load_scenario, sweep
+from shaping.core import budget
+from shaping.solvers.status import Status
+from shaping.strategies.pipeline import shape
 
 from .test_sweep import SMALL, write
 

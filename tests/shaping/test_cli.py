@@ -132,10 +132,10 @@ def test_list_shows_every_built_in_with_the_slow_ones_timed(capsys):
 
 def test_solve_goes_on_to_the_refinement_only_where_it_can_help():
     """`shaping solve` refines a failed shape when the GPM can pose the problem and the shaping
-    did not show the limit out of reach (shaping.pipeline.refinable)."""
+    did not show the limit out of reach (shaping.strategies.pipeline.refinable)."""
     from shaping.config import load_scenario
-    from shaping.pipeline import UNREACHABLE, refinable
-    from shaping.result import ShapingResult
+    from shaping.solvers.result import ShapingResult
+    from shaping.strategies.pipeline import UNREACHABLE, refinable
 
     jiang = load_scenario("jiang-earth-venus-2rev")
     failed = ShapingResult(success=False, status=5)

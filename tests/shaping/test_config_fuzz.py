@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from shaping.config import ConfigError, parse_scenario  # noqa: E402
-from shaping.resources import ENV_LIMIT  # noqa: E402
+from shaping.core.resources import ENV_LIMIT  # noqa: E402
 
 BASES = ("earth-mars", "leo-phasing-90", "jiang-earth-venus-3rev")
 DOCS = {n: tomllib.loads((resources.files("shaping") / "scenarios" / f"{n}.toml").read_text()) for n in BASES}

@@ -18,7 +18,7 @@ from shaping.models.cr3bp import (
     jacobi,
     to_barycentric,
 )
-from shaping.shape import ShapedStates
+from shaping.shapes.shape import ShapedStates
 
 U = EARTH_MOON
 
@@ -118,7 +118,7 @@ def test_the_shape_nlp_flies_a_cr3bp_escape_arc():
     constant tangential thrust from a 100,000 km orbit (1.5 TU, 1.5 turns in the rotating frame),
     Fourier 4/6 on 40 points meets eq. (5.6) well enough to fly to the end (verified)."""
     from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
-    from shaping.ephemeris import FixedState
+    from shaping.ephem.ephemeris import FixedState
 
     y0 = circular_orbit_state(100_000e3, 0.0)
     T, ta = 1.5, 3e-2
@@ -139,7 +139,7 @@ def test_the_shape_nlp_flies_a_cr3bp_escape_arc():
 def test_polar_and_rotating_frames_round_trip():
     """Earth-centred polar -> rotating Cartesian -> barycentric -> Moon-centred -> polar about the
     Moon, and back: the states of section 5.2's two coordinate systems (Figure 5.1)."""
-    from shaping.frames import cartesian_to_cylindrical, cylindrical_to_cartesian
+    from shaping.core.frames import cartesian_to_cylindrical, cylindrical_to_cartesian
     from shaping.models.cr3bp import from_barycentric, to_barycentric
 
     rng = np.random.default_rng(5)
@@ -160,8 +160,8 @@ def test_polar_and_rotating_frames_round_trip():
 
 
 def test_orbits_below_either_surface_are_named():
-    from shaping.constants import R_EARTH, R_MOON
-    from shaping.perkins import nondimensional_acceleration
+    from shaping.core.constants import R_EARTH, R_MOON
+    from shaping.missions.perkins import nondimensional_acceleration
 
     with pytest.raises(ValueError, match="below the earth's surface"):
         circular_orbit_state(R_EARTH - 1e3, primary="earth")

@@ -1,4 +1,4 @@
-"""One continuous flight in the Earth-Moon CR3BP (shaping.cr3bp_flight): its pieces on small
+"""One continuous flight in the Earth-Moon CR3BP (shaping.solvers.cr3bp_flight): its pieces on small
 problems; case 1 end to end in the slow suite."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from shaping import cr3bp_flight as cf
-from shaping.constants import R_MOON
+from shaping.core.constants import R_MOON
 from shaping.models.cr3bp import CR3BP_EARTH_FREE, EARTH_MOON, circular_orbit_state, jacobi
+from shaping.solvers import cr3bp_flight as cf
 
 
 def test_the_canonical_equations_are_the_models_own():
@@ -96,7 +96,7 @@ def test_bad_input_is_named():
 
 @pytest.fixture(scope="module")
 def case_1():
-    from shaping.earthmoon import load_case, solve
+    from shaping.missions.earthmoon import load_case, solve
 
     return solve(load_case("earth-moon-1"))
 
@@ -122,8 +122,8 @@ def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lun
     (the Moon on its circle in the file's ICRF axes), and its last row on the lunar orbit."""
     import csv
 
-    from shaping.earthmoon import EPOCH, load_case
     from shaping.export import write_earth_moon_csv
+    from shaping.missions.earthmoon import EPOCH, load_case
     from shaping.models.cr3bp import MU_RATIO
 
     f = case_1.flights["free-steering"]

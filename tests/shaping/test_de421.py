@@ -1,4 +1,4 @@
-"""DE421 behind the Body interface (shaping.de421): the kernel's states, the window fit the NLP
+"""DE421 behind the Body interface (shaping.ephem.de421): the kernel's states, the window fit the NLP
 uses, the solve beside the approximate elements, and refusals."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 
 from shaping import get_body, load_scenario
 from shaping.config import ConfigError, with_ephemeris
-from shaping.de421 import DE421Body, heliocentric_state_si
+from shaping.ephem.de421 import DE421Body, heliocentric_state_si
 
 JD_EM = 2461102.0  # earth-mars scenario's departure (Fan et al. 2020)
 
@@ -54,7 +54,7 @@ def test_earth_mars_with_de421_within_one_percent_of_the_approximate_case(earth_
 def test_de421_endpoints_are_on_the_kernel_states(de421_result):
     """Issue 15: the ends on DE421 to < 1 km (measured 2e-8 km at departure, 0.0076 km at
     arrival after one re-solve on the local model about the arrival epoch)."""
-    from shaping.de421 import RECENTRE_TOL_DAYS, endpoints_km
+    from shaping.ephem.de421 import RECENTRE_TOL_DAYS, endpoints_km
 
     arr = de421_result.transfer.arrival
     assert arr.centre is not None  # solved on the local model
@@ -71,7 +71,7 @@ def test_de421_nlp_derivatives_are_exact(de421_result):
     rows' derivative in T against DE421's own rate (the local model's derivative is the kernel's)."""
     import casadi as ca
 
-    from shaping.frames import cartesian_to_cylindrical
+    from shaping.core.frames import cartesian_to_cylindrical
 
     pb = de421_result.problem
     nlp = pb.graph.nlp
@@ -127,7 +127,7 @@ def test_outer_planet_with_approximate_elements_warns():
 
 
 def test_approximate_results_report_their_distance_from_de421(earth_mars_result):
-    from shaping.de421 import offsets_km
+    from shaping.ephem.de421 import offsets_km
 
     off = offsets_km(earth_mars_result.transfer, earth_mars_result.tof)
     # the Earth-Moon barycentre and Mars of JPL's approximate elements against DE421 (measured
@@ -140,8 +140,8 @@ def test_approximate_results_report_their_distance_from_de421(earth_mars_result)
 def test_refined_ends_are_on_de421_too():
     """The GPM re-solves on the local models as the shape NLP does (measured: 5.6746 km/s,
     ends 0.006 km from DE421's Mars, forward flight 3.5 km, as with approximate elements)."""
-    from shaping.de421 import endpoints_km
-    from shaping.pipeline import refine
+    from shaping.ephem.de421 import endpoints_km
+    from shaping.strategies.pipeline import refine
 
     sc = load_scenario("earth-mars")
     tr = with_ephemeris(sc.transfer, "de421")

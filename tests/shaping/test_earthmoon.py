@@ -1,4 +1,4 @@
-"""The three-phase Earth-Moon CR3BP transfer (Taheri 2014, chapter 5; shaping.earthmoon)."""
+"""The three-phase Earth-Moon CR3BP transfer (Taheri 2014, chapter 5; shaping.missions.earthmoon)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from shaping import ConfigError
-from shaping.constants import DAY, MU_EARTH, MU_MOON, R_EARTH
-from shaping.earthmoon import (
+from shaping.core.constants import DAY, MU_EARTH, MU_MOON, R_EARTH
+from shaping.missions.earthmoon import (
     GRID_FRACTIONS,
     HEAD_TIDE,
     WINDOW_SAMPLES,
@@ -37,10 +37,10 @@ from shaping.earthmoon import (
     solve_inner,
     tide_ratio,
 )
+from shaping.missions.perkins import mean_path, nondimensional_acceleration, ramp_turns_for, spiral
 from shaping.models import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON
 from shaping.models.cr3bp import EARTH_MOON
-from shaping.perkins import mean_path, nondimensional_acceleration, ramp_turns_for, spiral
-from shaping.verify import SPLIT_TOL, PiecewiseThrust, verify
+from shaping.solvers.verify import SPLIT_TOL, PiecewiseThrust, verify
 
 
 def test_the_four_cases_of_table_5_6_are_built_in():
@@ -309,7 +309,7 @@ def test_a_sparsely_sampled_spiral_is_flown_again_for_its_windows(monkeypatch):
     fit (WINDOW_SAMPLES per turn): case 1's escape, 12 turns on the legs' 112 samples (case 4's
     escape has 10 per turn; its first window failed so, docs/conventions.md). The denser flight
     is the same flight: the same end state."""
-    import shaping.earthmoon as em
+    import shaping.missions.earthmoon as em
 
     c = load_case("earth-moon-1")
     te, tc = c.escape_times()
@@ -394,7 +394,7 @@ def test_the_local_descent_shortens_each_time_to_where_the_points_stop_flying():
 def test_the_outer_level_says_where_it_is(monkeypatch):
     """solve(progress=...): one line per outer point (its variables, its outcome) and per stage,
     on a made-up feasibility map (T_m >= 5 d flies); a progress that cannot be called is named."""
-    import shaping.earthmoon as em
+    import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-1")
     te, tc = case.escape_times()
@@ -425,7 +425,7 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
     (seconds) before the spirals (minutes): a candidate whose arc does not fly has no spiral
     solved and is never solved in full, in the screen and in the descent, and the message counts
     them (a made-up map: arcs fly at T_m >= 7 d)."""
-    import shaping.earthmoon as em
+    import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-1")
     te, tc = case.escape_times()
@@ -469,7 +469,7 @@ def test_under_a_tide_windows_come_first_where_asked(monkeypatch):
     """_solve_phase under a strong tide: an escape tries its windows only; a capture its ladder
     first, and its windows first with ``windows_first`` (the screen's regime), the ladder after
     they fail; the windows are never solved twice."""
-    import shaping.earthmoon as em
+    import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-4")
     calls = []
@@ -493,7 +493,7 @@ def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
     """_near_miss: a free arc IPOPT leaves infeasible within ARC_NEAR x the limit is solved
     again from its point at ARC_LIMIT x the limit; farther off, or feasible, it is left as it
     is."""
-    import shaping.earthmoon as em
+    import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-4")
     asked = []
@@ -514,7 +514,7 @@ def test_the_phase_cache_reads_one_direction_as_one_key():
     """_phase_keys: an angle written as 195 deg or -165 deg (the descent wraps the angles it
     keeps) and an unset theta_f,c against the case's 270 deg are the same phases (case 4's
     descent solved its capture again at -165 deg, where it did not fly; docs/conventions.md)."""
-    import shaping.earthmoon as em
+    import shaping.missions.earthmoon as em
 
     c = load_case("earth-moon-4")
     a = em._phase_keys(Outer(1.0, 2.0, math.radians(-53.059), 3.0, math.radians(195.0)), c)
@@ -531,7 +531,7 @@ def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
     None) is tried again a window shorter, up to HEAD_BACKOFF times and never below two
     windows; the windows go on from the end of the head that flew, or from the start when none
     did (case 4 in `solve`: 705 and 704 windows flew on no shape, 703 did; docs/conventions.md)."""
-    import shaping.earthmoon as em
+    import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-4")
     th = np.linspace(0.0, 10 * 2 * math.pi, 1001)

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from shaping import FixedState, KeplerianBody, get_body
-from shaping.backend import CASADI
-from shaping.constants import AU, DAY, MU_SUN
-from shaping.ephemeris import JPL_TABLE1, TAHERI_TABLE_4_1, builtin_bodies
-from shaping.epochs import iso_to_jd, j2000_days_to_jd, jd_to_iso, jd_to_j2000_days, jd_to_mjd2000, mjd2000_to_jd
-from shaping.kepler import eccentric_anomaly, elements_to_state, state_to_elements
+from shaping.core.backend import CASADI
+from shaping.core.constants import AU, DAY, MU_SUN
+from shaping.core.kepler import eccentric_anomaly, elements_to_state, state_to_elements
+from shaping.ephem.ephemeris import JPL_TABLE1, TAHERI_TABLE_4_1, builtin_bodies
+from shaping.ephem.epochs import iso_to_jd, j2000_days_to_jd, jd_to_iso, jd_to_j2000_days, jd_to_mjd2000, mjd2000_to_jd
 from shaping.models import HELIOCENTRIC as _U
 
 rng = np.random.default_rng(7)
@@ -155,7 +155,7 @@ def test_epoch_conversions():
 def test_utc_strings_are_converted_to_tdb():
     """TDB - UTC = 32.184 s + TAI - UTC (+ TDB - TT, under 2 ms): 64.184 s at J2000.0 (TAI - UTC
     = 32 s from 1999 to 2005; IERS Bulletin C), 69.184 s since 2017-01-01 (37 s)."""
-    from shaping.epochs import jd_to_iso_utc, tdb_minus_utc
+    from shaping.ephem.epochs import jd_to_iso_utc, tdb_minus_utc
 
     j2000_utc = iso_to_jd("2000-01-01T12:00:00")  # a bare string is UTC
     assert (j2000_utc - 2451545.0) * 86400.0 == pytest.approx(64.184, abs=2e-3)

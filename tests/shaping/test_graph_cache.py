@@ -1,4 +1,4 @@
-"""Compiled NLP graphs between processes (shaping.graph_cache, issue 9): the same IPOPT path
+"""Compiled NLP graphs between processes (shaping.solvers.graph_cache, issue 9): the same IPOPT path
 from the compiled library as from the SX virtual machine, modes, locks and bad files."""
 
 from __future__ import annotations
@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, get_body, graph_cache
-from shaping import nlp as nlp_module
+from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, get_body
+from shaping.solvers import graph_cache
+from shaping.solvers import nlp as nlp_module
 
 pytestmark = pytest.mark.skipif(graph_cache.compiler() is None, reason="no C compiler")
 

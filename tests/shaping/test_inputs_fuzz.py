@@ -24,7 +24,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from shaping import cli, sweep  # noqa: E402
 from shaping.config import ConfigError  # noqa: E402
-from shaping.resources import ENV_LIMIT  # noqa: E402
+from shaping.core.resources import ENV_LIMIT  # noqa: E402
 
 from .test_config_fuzz import VALUES, _delete, _names_a_field, _paths, _set  # noqa: E402
 from .test_sweep import SMALL  # noqa: E402

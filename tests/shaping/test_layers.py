@@ -19,7 +19,27 @@ def test_import_linter_contracts_are_kept():
         pytest.skip("import-linter is not installed (the test extra installs it)")
     proc = subprocess.run([exe, "--config", str(ROOT / "pyproject.toml")], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
-    assert "BROKEN" not in proc.stdout and "3 kept, 0 broken" in proc.stdout
+    assert "BROKEN" not in proc.stdout and " 0 broken" in proc.stdout
+
+
+def test_the_layers_cover_every_module_and_subpackage():
+    """Every module and subpackage directly in ``shaping/`` sits in one layer of the contract, and
+    every module of a layered subpackage in one layer of that subpackage's contract."""
+    import tomllib
+
+    contracts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+
+    def names(layers):
+        return {n.strip() for layer in layers for n in layer.split("|")}
+
+    by_container = {c: names(k["layers"]) for k in contracts for c in k.get("containers", ())}
+    for container, declared in by_container.items():
+        folder = ROOT.joinpath(*container.split("."))
+        present = {f.stem for f in folder.glob("*.py") if f.stem != "__init__"}
+        present |= {d.name for d in folder.iterdir() if (d / "__init__.py").is_file()}
+        assert present == declared, (container, present ^ declared)
+    subpackages = {d.name for d in (ROOT / "shaping").iterdir() if (d / "__init__.py").is_file()}
+    assert {f"shaping.{n}" for n in subpackages} <= set(by_container), "a subpackage without a contract"
 
 
 def test_no_import_cycle():

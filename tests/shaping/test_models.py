@@ -23,7 +23,7 @@ from shaping import (
     load_scenario,
     verify,
 )
-from shaping.constants import AU, MU_SUN
+from shaping.core.constants import AU, MU_SUN
 from shaping.models import TANGENTIAL_PLANAR
 from tests.rounding import ROUNDING_SENSITIVE  # noqa: E402
 

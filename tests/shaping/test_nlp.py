@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, get_body, verify
-from shaping.constants import AU, DAY
+from shaping.core.constants import AU, DAY
 from shaping.models import HELIOCENTRIC as _U
 from shaping.models import TWO_BODY
 from tests.conftest import (
@@ -148,7 +148,7 @@ def test_infeasible_limit_returns_unsuccessful_result():
 def test_out_of_reach_limit_is_checked_once_for_every_revolution_class():
     """With ``n_rev = "auto"`` the limit check runs once, before the revolution search, for every
     class at once (issue 32): one solve and nothing else, every class listed with the multiple."""
-    from shaping.revolutions import search
+    from shaping.strategies.revolutions import search
 
     tr = em_transfer(max_accel=1e-6, tof_days=(600.0, 1200.0), n_rev="auto")
     shape = build_shape("bezier", (8, 8, 6), 40)
@@ -187,7 +187,7 @@ def test_span_bound_is_below_every_class_bound_and_the_delta_v_test():
 
 def test_reachable_limit_passes_the_class_check():
     """A limit the shape can meet in some class lets the search run as before."""
-    from shaping.revolutions import limit_verdicts
+    from shaping.strategies.revolutions import limit_verdicts
 
     tr = em_transfer(tof_days=(600.0, 1200.0), n_rev="auto")
     shape = build_shape("bezier", (8, 8, 6), 40)
@@ -249,7 +249,7 @@ def test_an_option_ipopt_rejects_is_an_input_error():
     from dataclasses import replace
 
     from shaping import load_scenario
-    from shaping.nlp import ShapingProblem
+    from shaping.solvers.nlp import ShapingProblem
 
     p = load_scenario("earth-mars").problem("bezier")
     bad = ShapingProblem(p.transfer, p.shape, replace(p.options, ipopt={"linear_solver": "ma27"}))

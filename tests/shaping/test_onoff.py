@@ -1,4 +1,4 @@
-"""On/off thrust (shaping.onoff; Taheri 2014, chapter 3): the relaxation's rounding, the
+"""On/off thrust (shaping.solvers.onoff; Taheri 2014, chapter 3): the relaxation's rounding, the
 switch-time solve on the 90-degree phasing case, and refusals."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from shaping import ShapingProblem, load_scenario
-from shaping.onoff import OnOffOptions, pulse_width, round_controls, solve_onoff
+from shaping.solvers.onoff import OnOffOptions, pulse_width, round_controls, solve_onoff
 
 # The continuous optimum of the 90-degree phasing (GPM, free direction, 12 x 10 LG, the case's
 # limit): 0.5007 km/s (`python benchmarks/planar.py`, docs/benchmarks.md "planar"). An on/off
@@ -129,7 +129,7 @@ def test_exported_on_off_file_satisfies_its_own_equations_of_motion(phasing, tmp
     """The file is the flown trajectory (DOP853 dense output, restarted at the switches), not a
     linear interpolation between the switch-time solve's Runge-Kutta steps (5 km off mid-arc,
     velocity differences off by 120 m/s)."""
-    from shaping.constants import MU_EARTH
+    from shaping.core.constants import MU_EARTH
     from shaping.export import write_csv
 
     cont, res = phasing
@@ -148,7 +148,7 @@ def test_exported_on_off_file_satisfies_its_own_equations_of_motion(phasing, tmp
 def test_exported_tangential_shape_is_its_flight(phasing, tmp_path):
     """A least-squares (tangential-thrust) shape meets its equations only at its points in least
     squares; its file is the flight with T_a along the flown velocity, which does satisfy them."""
-    from shaping.constants import MU_EARTH
+    from shaping.core.constants import MU_EARTH
     from shaping.export import write_csv
 
     cont, _ = phasing

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from shaping.constants import MU_EARTH
-from shaping.perkins import DISSERTATION_ESCAPE, escape_time, mean_path, nondimensional_acceleration
+from shaping.core.constants import MU_EARTH
+from shaping.missions.perkins import DISSERTATION_ESCAPE, escape_time, mean_path, nondimensional_acceleration
 
 
 def test_escape_conditions_match_section_5_8():

@@ -1,5 +1,5 @@
 """Issue 8: revolution search, the relaxed-limit route, adaptive mesh, fast infeasibility and
-the literature benchmark set (shaping.revolutions, shaping.pipeline)."""
+the literature benchmark set (shaping.strategies.revolutions, shaping.strategies.pipeline)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ import pytest
 
 from shaping import BoundaryModel, ConfigError, ShapingProblem, builtin_scenarios, load_scenario, parse_scenario
 from shaping.cli import main
-from shaping.pipeline import _start, adapt_mesh, as_guess, refine, split_breaks
-from shaping.refine import GPMProblem
-from shaping.revolutions import search
-from shaping.verify import segment_errors
+from shaping.solvers.refine import GPMProblem
+from shaping.solvers.verify import segment_errors
+from shaping.strategies.pipeline import _start, adapt_mesh, as_guess, refine, split_breaks
+from shaping.strategies.revolutions import search
 
 # Jiang, Baoyin & Li, JGCD 35(1), 2012 (indirect optimum; the values pykep's TOPS set records):
 # final mass in kg of the fixed-time (1000 d) Earth-Venus rendezvous, 1500 kg, 0.33 N, Isp 3800 s.
@@ -224,7 +224,7 @@ def test_limit_homotopy_step_loosens_the_bound_but_reports_the_real_limit():
 def test_objective_homotopy_min_dv_twin_seeds_min_fuel():
     # Taheri 2014 Table 4.2 (GPOPS): 5.7077 km/s with T_max 0.15 N on 1000 kg; the min-dV twin
     # flies a_max = F_max / m0 = 1.5e-4 m/s^2, which the min-fuel spacecraft can always meet.
-    from shaping.pipeline import _min_dv_twin
+    from shaping.strategies.pipeline import _min_dv_twin
 
     sc = load_scenario("earth-mars-ffs")
     shaped = sc.problem("fourier").solve()

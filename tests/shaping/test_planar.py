@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from shaping import KeplerianBody, ShapingProblem, SolverOptions, Transfer, build_shape, verify
-from shaping import inverse_polynomial as ip
 from shaping.config import ConfigError, load_scenario, parse_scenario
-from shaping.families import make_family
-from shaping.guesses import phasing_extreme, tanh_profile, two_cubic_profile
 from shaping.models import GEOCENTRIC, HELIOCENTRIC, TANGENTIAL_PLANAR, Units
-from shaping.shape import ShapedStates
+from shaping.shapes.families import make_family
+from shaping.shapes.guesses import phasing_extreme, tanh_profile, two_cubic_profile
+from shaping.shapes.shape import ShapedStates
+from shaping.solvers import inverse_polynomial as ip
 from tests.rounding import ROUNDING_SENSITIVE  # noqa: E402
 
 JD0 = 2451545.0
@@ -242,7 +242,7 @@ def test_gpm_refines_a_planar_case_as_the_3d_model():
     thrust free in direction): the optimal-control value beside the shape's (benchmarks/planar.py;
     Taheri 2014, Table 2.3, 90-degree phasing)."""
     from shaping.models import TWO_BODY
-    from shaping.refine import GPMProblem, RefineOptions
+    from shaping.solvers.refine import GPMProblem, RefineOptions
 
     sc = load_scenario("leo-phasing-90")
     shaped = sc.problem().solve()
@@ -262,7 +262,7 @@ def test_gpm_refines_a_planar_case_as_the_3d_model():
 
 
 def test_result_repr_prints_even_with_nested_class_results():
-    from shaping.revolutions import search
+    from shaping.strategies.revolutions import search
 
     sc = load_scenario("leo-phasing-90").with_transfer(n_rev="auto")
     p = sc.problem()
@@ -271,7 +271,7 @@ def test_result_repr_prints_even_with_nested_class_results():
     assert "delta_v" in text and "success" in text and "class_results" in found
 
 
-# The flown correction (shaping.trim). Untrimmed flights of the built-ins' terms, from
+# The flown correction (shaping.solvers.trim). Untrimmed flights of the built-ins' terms, from
 # `python benchmarks/planar.py`: Earth-Mars 8/10 terms on 80 points miss by 22 km, the 90-degree
 # phasing at the printed 3/6 terms by 3.2 km (its thrust on the limit over whole arcs).
 TRIMMED_MISS_KM = 1e-3
@@ -279,7 +279,7 @@ TRIMMED_MISS_KM = 1e-3
 
 @pytest.mark.parametrize("name", ["earth-mars-planar", "leo-phasing-90"])
 def test_trim_makes_the_built_in_tangential_shape_fly_within_its_limit(name):
-    from shaping.trim import CHECK_POINTS
+    from shaping.solvers.trim import CHECK_POINTS
 
     sc = load_scenario(name)
     res = sc.problem().solve()

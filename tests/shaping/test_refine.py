@@ -9,9 +9,9 @@ import pytest
 from scipy.special import roots_legendre
 
 from shaping import FixedState, KeplerianBody, Transfer, get_body, load_scenario, verify
-from shaping.constants import AU, DAY
+from shaping.core.constants import AU, DAY
 from shaping.models import HELIOCENTRIC as _U
-from shaping.refine import GPMProblem, RefineOptions, Spacecraft, differentiation_matrix, lagrange_interpolate
+from shaping.solvers.refine import GPMProblem, RefineOptions, Spacecraft, differentiation_matrix, lagrange_interpolate
 from tests.rounding import ROUNDING_SENSITIVE  # noqa: E402
 
 # Fan et al. 2020, Table 1 (GPM row): 5.674 km/s at 889.11 days; "within 0.5% counts" (issue 3)
@@ -193,7 +193,7 @@ def test_min_fuel_reproduces_taheri_gpops_within_2_percent(name, gpops_dv_km_s):
 
 
 def test_guess_is_a_dataclass_and_mappings_still_work():
-    from shaping.refine import Guess
+    from shaping.solvers.refine import Guess
 
     sc = load_scenario("earth-mars")
     gpm = sc.gpm_problem()
@@ -211,7 +211,7 @@ def test_phases_burn_coast_burn_with_their_own_durations():
     """Earth-Mars min-dV as three phases (burn, coast, burn) with their own duration variables:
     the coast arc's controls stay zero, the durations add up to the time of flight, the result
     verifies. One phase of K segments is the unphased mesh."""
-    from shaping.refine import Phase
+    from shaping.solvers.refine import Phase
 
     sc = load_scenario("earth-mars")
     shaped = sc.problem("bezier").solve()

@@ -1,4 +1,4 @@
-"""Resource guards (shaping.resources): a problem too large for the memory limit is refused
+"""Resource guards (shaping.core.resources): a problem too large for the memory limit is refused
 from its sizes, at once, with the field named; nothing is built."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import pytest
 
 from shaping import ShapingProblem, build_shape, load_scenario
 from shaping.config import ConfigError, parse_scenario
-from shaping.nlp import nlp_memory
-from shaping.resources import ENV_LIMIT, ResourceError, memory_limit
+from shaping.core.resources import ENV_LIMIT, ResourceError, memory_limit
+from shaping.solvers.nlp import nlp_memory
 
 # peak resident memory of building the Earth-Mars Bezier 12/12/8 NLP on 90 nodes: 68 MB
 # (measured with resource.getrusage around ShapingProblem(...); the constants of nlp_memory)
@@ -61,7 +61,7 @@ def test_a_bad_limit_is_named(monkeypatch, bad):
 def test_the_gpm_is_sized_before_it_is_built(monkeypatch):
     """A typo in [refine] segments is refused by its memory estimate, naming the field; the
     estimate bounds the measured builds (Earth-Mars 8, 32, 64 x 10: 16, 43, 80 MB)."""
-    from shaping.refine import gpm_memory
+    from shaping.solvers.refine import gpm_memory
 
     for seg, mb in ((8, 16.0), (32, 43.0), (64, 80.0)):
         assert mb <= gpm_memory(seg, 10) / 1024**2 <= 2.5 * mb

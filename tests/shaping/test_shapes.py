@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from shaping.bezier import Bezier
-from shaping.families import make_family
-from shaping.fourier import Fourier
-from shaping.nodes import lgl_nodes
-from shaping.shape import ShapeModel
+from shaping.core.nodes import lgl_nodes
+from shaping.shapes.bezier import Bezier
+from shaping.shapes.families import make_family
+from shaping.shapes.fourier import Fourier
+from shaping.shapes.shape import ShapeModel
 
 FAMILIES = [Bezier(n) for n in (3, 4, 8, 12, 18)] + [Fourier(n) for n in (2, 3, 6, 9)]
 rng = np.random.default_rng(11)

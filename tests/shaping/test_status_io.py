@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from shaping import refine, result
-from shaping.io import atomic_path, clean_json, write_json
-from shaping.status import TEXT, Status, from_ipopt, ipopt_options, within_limit
+from shaping.core.io import atomic_path, clean_json, write_json
+from shaping.solvers import refine, result
+from shaping.solvers.status import TEXT, Status, from_ipopt, ipopt_options, within_limit
 
 
 def test_one_status_table_for_shaping_and_refinement():

@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shaping import graph_cache, sweep
-from shaping import nlp as nlp_module
+from shaping import sweep
 from shaping.config import ConfigError
+from shaping.solvers import graph_cache
+from shaping.solvers import nlp as nlp_module
 
 ROOT = Path(__file__).resolve().parents[2]
 CATALOGUE = ROOT / "shaping" / "catalogues" / "neas-sbdb.csv"

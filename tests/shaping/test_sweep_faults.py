@@ -65,7 +65,7 @@ def test_a_killed_worker_loses_no_point_and_doubles_none(tmp_path):
 
 
 def test_workers_over_the_memory_limit_are_refused_before_the_grid(tmp_path, monkeypatch):
-    from shaping.resources import ENV_LIMIT, ResourceError
+    from shaping.core.resources import ENV_LIMIT, ResourceError
 
     cfg = sweep.load_sweep(write(tmp_path, GRID))
     monkeypatch.setenv(ENV_LIMIT, "0.01")

@@ -1,0 +1,145 @@
+"""A bound on long work and a voice while it runs: ``--time-limit`` and progress on stderr.
+
+A :class:`Budget` is made active for a block of work with :func:`active` (a context variable, so
+a thread or a Dask worker that did not enter it runs unbounded and silent). Inside it:
+
+- every IPOPT run stops at the deadline: :func:`ipopt_callback` is the ``iteration_callback`` of
+  every solver :func:`shaping.solvers.status.ipopt_options` makes, and IPOPT reports
+  ``User_Requested_Stop``, read as :attr:`shaping.solvers.status.Status.TIME_LIMIT`;
+- the strategies (revolution search, refinement pipeline, adaptive mesh, sweeps) ask
+  :func:`expired` between solves and return the best result so far, with the stage they reached
+  (:func:`shaping.solvers.status.time_limited`) when :func:`was_cut` says the limit stopped any work;
+- :func:`report` sends one line of progress (stage, class, mesh round, best so far) to the
+  budget's ``progress`` callable once the work has run for ``quiet_s`` seconds, so a solve of
+  a second prints nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+
+@dataclass
+class Budget:
+    """``seconds`` of wall time from when it was made (None: no limit) and where progress goes."""
+
+    seconds: float | None = None
+    progress: Callable[[str], None] | None = None
+    quiet_s: float = 2.0
+    start: float = field(default_factory=time.monotonic)
+    stage: str = "start"
+    cut: bool = False  # whether the limit stopped or skipped any work
+
+    def __post_init__(self) -> None:
+        if self.seconds is not None and not (math.isfinite(self.seconds) and self.seconds > 0):
+            raise ValueError(f"time-limit: expected a number of seconds > 0, got {self.seconds!r}")
+
+    def elapsed(self) -> float:
+        return time.monotonic() - self.start
+
+    def remaining(self) -> float:
+        return math.inf if self.seconds is None else self.seconds - self.elapsed()
+
+    def expired(self) -> bool:
+        """Whether the time is up; True also marks the work as cut (the caller skips a step)."""
+        if self.remaining() > 0.0:
+            return False
+        self.cut = True
+        return True
+
+
+_CURRENT: contextvars.ContextVar[Budget | None] = contextvars.ContextVar("shaping_budget", default=None)
+
+
+@contextlib.contextmanager
+def active(budget: Budget) -> Iterator[Budget]:
+    """Run the block under ``budget``."""
+    token = _CURRENT.set(budget)
+    try:
+        yield budget
+    finally:
+        _CURRENT.reset(token)
+
+
+def current() -> Budget | None:
+    return _CURRENT.get()
+
+
+def expired() -> bool:
+    """Whether the active budget's time is up (False without one). A caller that asks skips
+    its next step when it is, so the work counts as cut (:func:`was_cut`)."""
+    b = _CURRENT.get()
+    return b is not None and b.expired()
+
+
+def was_cut() -> bool:
+    """Whether the active budget stopped or skipped any work so far."""
+    b = _CURRENT.get()
+    return b is not None and b.cut
+
+
+def stage() -> str:
+    """The last stage :func:`report` named (``"start"`` before any)."""
+    b = _CURRENT.get()
+    return "start" if b is None else b.stage
+
+
+def report(stage: str, detail: str = "") -> None:
+    """Record ``stage`` and, past the budget's quiet time, print ``[elapsed s] stage: detail``."""
+    b = _CURRENT.get()
+    if b is None:
+        return
+    b.stage = stage
+    if b.progress is not None and b.elapsed() >= b.quiet_s:
+        b.progress(f"[{b.elapsed():6.1f} s] {stage}" + (f": {detail}" if detail else ""))
+
+
+def expiry_text() -> str:
+    """The sentence a result stopped by the limit carries."""
+    b = _CURRENT.get()
+    limit = "the time limit" if b is None or b.seconds is None else f"the time limit of {b.seconds:g} s"
+    return f"{limit} was reached in stage {stage()!r}"
+
+
+class _Stop(ca.Callback):
+    """IPOPT's iteration callback: a non-zero return stops the solve (``User_Requested_Stop``)."""
+
+    def __init__(self) -> None:
+        ca.Callback.__init__(self)
+        self.construct("shaping_deadline", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(0, 0)  # the iterate is not needed: only the clock is read
+
+    def eval(self, arg) -> list:
+        return [1 if expired() else 0]
+
+
+_CALLBACK: _Stop | None = None
+
+
+def ipopt_callback() -> _Stop:
+    """The one iteration callback every solver shares (made on first use)."""
+    global _CALLBACK
+    if _CALLBACK is None:
+        _CALLBACK = _Stop()
+    return _CALLBACK

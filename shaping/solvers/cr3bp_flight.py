@@ -1,0 +1,564 @@
+"""One continuous low-thrust flight in the planar Earth-Moon CR3BP: a circular Earth orbit to a
+circular lunar orbit as a single optimal-control problem, and its verification by one forward
+flight.
+
+The phases of :mod:`shaping.missions.earthmoon` (escape spiral, intermediate arc, capture spiral) are
+each shaped and flown from their own start; they meet only within a per-phase tolerance, and an
+error at the end of the escape grows along the arc. This module makes them one trajectory.
+
+Transcription: direct multiple shooting in the Earth-centred rotating frame (canonical
+:data:`shaping.models.cr3bp.EARTH_MOON` units), state ``[x, y, vx, vy]`` at the edges of ``n``
+intervals, one control per interval, ``substeps`` classical Runge-Kutta steps of the model's own
+forward equations (:meth:`shaping.models.cr3bp.CR3BPPlanar.rhs`, no second copy) across each. An
+interval is a fixed fraction of its phase; each phase's duration is a variable, so the grid
+stretches with it. Controls:
+
+- ``"free"``: the thrust acceleration ``(a_x, a_y)`` in the rotating frame, constant on the
+  interval, ``|a| <= a_max`` (the free-steering variant).
+- ``"tangential"``: a signed magnitude along the rotating-frame velocity (Taheri 2014, eq. (5.5),
+  the direction following the velocity within the interval), ``|s| <= a_max``: the
+  dissertation's problem in every phase.
+
+Conditions: the first state on the initial circular orbit at a free polar angle; the last on
+the target orbit about the Moon (radius, zero radial velocity, the circular speed in the
+prograde or retrograde sense, Moon-centred inertial velocity: the rotating velocity plus the
+frame's turn); at every edge the distance to the Earth above its surface and to the Moon above
+``LUNAR_FLOOR_KM`` of altitude; each phase's duration within its bounds. Objective: the total
+time of flight.
+
+Verification (:func:`fly`): DOP853 from the initial orbit through every interval with its
+control, restarted only at the interval edges (where the control may jump), never reset; the
+arrival's osculating two-body orbit about the Moon gives the radius, eccentricity and lowest
+altitude reported. When the flight misses the target orbit by more than the tolerances, the
+intervals whose own defect (DOP853 across the interval from its edge state, against the next
+edge) is largest are halved and the problem solved again from the last point (``MESH_ROUNDS``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..core.backend import CASADI, NUMPY
+from ..core.constants import R_EARTH, R_MOON
+from ..models.cr3bp import CR3BP_EARTH, CR3BP_EARTH_FREE, EARTH_MOON, MU_RATIO
+from .status import ipopt_options
+
+STEERINGS = ("free", "tangential")
+
+#: The lowest altitude above the Moon any edge may have (km): the target's own bar.
+LUNAR_FLOOR_KM = 50.0
+#: The arrival orbit counts within this much of the target radius (km) and below this
+#: eccentricity.
+RADIUS_TOL_KM = 1.0
+ECC_TOL = 0.005
+#: The C compiler's optimisation level of each steering's interval function: -O1 evaluates the
+#: free-steering Hessian 4 x faster than -O0 for 15-30 s of compiling; the tangential law's
+#: derivatives (the direction through every Runge-Kutta stage) compile for minutes at -O1.
+JIT_OPT = {"free": "-O1", "tangential": "-O0"}
+#: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical: 1e-8 DU is 3.8 m, 1e-8 DU/TU 1e-5 m/s),
+#: tried in turn when a solve does not converge: IPOPT's path from the phases' joins depends on
+#: the last bits of rounding (on case 1 each of these failed in one setting of the BLAS threads
+#: and converged in the other).
+TOLERANCES = ((1e-8, 1e-8), (1e-9, 1e-10))
+#: Mesh rounds: solve, fly, halve the worst intervals, solve again.
+MESH_ROUNDS = 4
+#: The share of intervals halved per round (those with the largest defects).
+SPLIT_SHARE = 0.25
+
+
+@dataclass(frozen=True)
+class Target:
+    """The transfer's ends: circular orbits of radius ``r_initial`` (m) about the Earth and
+    ``r_final`` (m) about the Moon (``prograde`` or not), the thrust-acceleration limit (m/s^2)."""
+
+    r_initial: float
+    r_final: float
+    max_accel: float
+    prograde: bool = True
+
+
+@dataclass
+class FlightGuess:
+    """A start for :func:`solve`: ``times`` (s, the interval edges from departure, increasing),
+    ``states`` (edges x 4, canonical Earth-centred rotating ``[x, y, vx, vy]``), ``controls``
+    (intervals x 2, canonical rotating-frame thrust acceleration), ``phases`` (per interval its
+    phase index) and per phase the duration bounds (s)."""
+
+    times: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    phases: np.ndarray
+    bounds: list[tuple[float, float]]
+    names: tuple[str, ...] = ("escape", "intermediate", "capture")
+
+    def __post_init__(self) -> None:
+        n = len(self.times) - 1
+        if n < 1 or self.states.shape != (n + 1, 4) or self.controls.shape != (n, 2) or self.phases.shape != (n,):
+            raise ValueError("guess: times, states (edges x 4), controls and phases (intervals x 2, intervals) "
+                             "disagree in size")
+        if not np.all(np.diff(self.times) > 0):
+            raise ValueError("guess: the interval edges must increase")
+        if not (np.all(np.isfinite(self.states)) and np.all(np.isfinite(self.controls))):
+            raise ValueError("guess: states and controls must be finite")
+        if len(self.bounds) != int(self.phases.max()) + 1 or np.any(np.diff(self.phases) < 0):
+            raise ValueError("guess: phases must be 0, 1, ... in order with one duration range each")
+
+
+@dataclass
+class FlightResult:
+    """A solved continuous flight and its verification."""
+
+    success: bool
+    message: str
+    steering: str
+    target: Target
+    times: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    phases: np.ndarray
+    names: tuple[str, ...]
+    durations: np.ndarray
+    substeps: int
+    iterations: int = 0
+    solve_time: float = 0.0
+    arrival: dict = field(default_factory=dict)
+    peak_ratio: float = math.nan
+    mesh: list = field(default_factory=list)
+
+    @property
+    def tof_days(self) -> float:
+        return float(self.times[-1]) / 86400.0
+
+    def sample(self, jd_tdb: float, step: float | None = None) -> dict:
+        """:func:`sample`."""
+        return sample(self, jd_tdb, step)
+
+    def summary(self) -> dict:
+        return {"success": bool(self.success), "message": self.message, "steering": self.steering,
+                "tof_days": self.tof_days,
+                "phase_days": {n: float(d) / 86400.0 for n, d in zip(self.names, self.durations, strict=True)},
+                "intervals": int(len(self.controls)), "substeps": int(self.substeps),
+                "iterations": int(self.iterations), "solve_time_s": float(self.solve_time),
+                "peak_accel_ratio": float(self.peak_ratio), "arrival": dict(self.arrival),
+                "mesh": list(self.mesh)}
+
+
+def _applied(steering: str, control, vel):
+    """The thrust the interval's ``control`` applies at rotating velocity ``vel`` (numbers)."""
+    if steering == "free":
+        return np.asarray(control, float)
+    v = math.hypot(float(vel[0]), float(vel[1]))
+    return float(control[0]) * np.asarray(vel, float) / v
+
+
+def _model(steering: str):
+    return CR3BP_EARTH_FREE if steering == "free" else CR3BP_EARTH
+
+
+def _derivative(steering: str, state, control, ops):
+    """The canonical state derivative ``(x', y', vx', vy')`` from the model's SI equations with
+    the interval's control (along the rotating velocity when tangential); ``ops`` the backend."""
+    model, u = _model(steering), EARTH_MOON
+    pos = (state[0] * u.L, state[1] * u.L, 0.0)
+    vel = (state[2] * u.V, state[3] * u.V, 0.0)
+    if steering == "free":
+        acc = (control[0] * u.A, control[1] * u.A, 0.0)
+    else:
+        acc = model.along_velocity(vel, control[0] * u.A, ops)
+    rd, vd = model.rhs(pos, vel, acc, ops)
+    return rd[0] / u.V, rd[1] / u.V, vd[0] / u.A, vd[1] / u.A
+
+
+def _rhs_canonical(steering: str):
+    """``f(state, control) -> state_dot`` (CasADi, canonical): :func:`_derivative`."""
+    x = ca.SX.sym("x", 4)
+    c = ca.SX.sym("c", 2)
+    return ca.Function("cr3bp_rhs", [x, c], [ca.vertcat(*_derivative(steering, x, c, CASADI))])
+
+
+def _jit(opt: str) -> dict:
+    """CasADi options that compile a function and its derivatives with the system C compiler
+    (13 x faster evaluations of the interval's Hessian than CasADi's virtual machine, for about
+    15 s of compiling once per process); none without a compiler."""
+    import shutil
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        return {}
+    return {"jit": True, "compiler": "shell", "jit_cleanup": True,
+            "jit_options": {"flags": [opt], "verbose": False, "directory": _jit_dir()}}
+
+
+@functools.lru_cache(maxsize=1)
+def _jit_dir() -> str:
+    """The folder for the compiler's sources and libraries (never the working directory,
+    CasADi's default): one per user under the system's temporary folder; CasADi removes its
+    files when the functions go."""
+    import tempfile
+
+    path = os.path.join(tempfile.gettempdir(), f"shaping-jit-{os.getuid() if hasattr(os, 'getuid') else 'user'}")
+    os.makedirs(path, exist_ok=True)
+    return path + os.sep
+
+
+@functools.lru_cache(maxsize=8)
+def _step(steering: str, substeps: int, opt: str = "-O1") -> ca.Function:
+    """One interval: ``substeps`` classical Runge-Kutta steps of length h / substeps, compiled
+    at optimisation level ``opt`` (:func:`_jit`)."""
+    f = _rhs_canonical(steering)
+    x = ca.SX.sym("x", 4)
+    c = ca.SX.sym("c", 2)
+    h = ca.SX.sym("h")
+    dt = h / substeps
+    y = x
+    for _ in range(substeps):
+        k1 = f(y, c)
+        k2 = f(y + 0.5 * dt * k1, c)
+        k3 = f(y + 0.5 * dt * k2, c)
+        k4 = f(y + dt * k3, c)
+        y = y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return ca.Function("cr3bp_interval", [x, c, h], [y], _jit(opt))
+
+
+def _rhs_numpy(steering: str, state, control) -> np.ndarray:
+    """:func:`_derivative` in numbers (what :func:`fly` integrates)."""
+    return np.array(_derivative(steering, state, control, NUMPY), dtype=float)
+
+
+def _circular(r: float, angle, m_c: float, prograde: bool):
+    """Rotating-frame state (canonical) of a circular orbit of radius ``r`` (DU) about the Earth
+    at polar ``angle`` (symbolic): inertial speed sqrt(m_c / r), the frame's rate removed."""
+    v = math.sqrt(m_c / r) * (1.0 if prograde else -1.0)
+    thd = v / r - 1.0
+    c, s = ca.cos(angle), ca.sin(angle)
+    return ca.vertcat(r * c, r * s, -r * thd * s, r * thd * c)
+
+
+def osculating_lunar(state_c) -> dict:
+    """The osculating two-body orbit about the Moon of a canonical Earth-centred rotating state:
+    radius (km), eccentricity, periapsis and apoapsis altitudes (km; apoapsis inf when not
+    bound), Moon-centred inertial speed (m/s)."""
+    x, y, vx, vy = (float(v) for v in state_c[:4])
+    u = EARTH_MOON
+    rho = np.array([x - 1.0, y])
+    w = np.array([vx - y, vy + (x - 1.0)])  # + omega x rho, omega = 1
+    r = float(np.linalg.norm(rho))
+    mu = MU_RATIO
+    energy = 0.5 * float(w @ w) - mu / r
+    h = float(rho[0] * w[1] - rho[1] * w[0])
+    e = math.sqrt(max(0.0, 1.0 + 2.0 * energy * h * h / mu**2))
+    p = h * h / mu
+    rp = p / (1.0 + e)
+    ra = p / (1.0 - e) if e < 1.0 else math.inf
+    return {"radius_km": r * u.L / 1e3, "eccentricity": e, "periapsis_alt_km": (rp * u.L - R_MOON) / 1e3,
+            "apoapsis_alt_km": (ra * u.L - R_MOON) / 1e3 if math.isfinite(ra) else math.inf,
+            "speed_m_s": float(np.linalg.norm(w)) * u.V, "prograde": h > 0.0}
+
+
+class _Transcription:
+    """The NLP of one mesh (fractions of each phase per interval) and steering."""
+
+    def __init__(self, target: Target, steering: str, fractions: np.ndarray, phases: np.ndarray,
+                 bounds: list[tuple[float, float]], substeps: int, max_iter: int, warm: bool = False,
+                 tolerances: tuple[float, float] = (1e-8, 1e-8)) -> None:
+        """``tolerances``: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical units)."""
+        u = EARTH_MOON
+        self.n = n = len(fractions)
+        self.n_phase = n_p = len(bounds)
+        self.steering, self.substeps = steering, substeps
+        n_c = 2 if steering == "free" else 1
+        self.n_c = n_c
+        a_max = target.max_accel / u.A
+        self.a_max = a_max
+        # MX over the mapped interval function: the derivatives of one interval, evaluated n times
+        X = ca.MX.sym("X", 4, n + 1)
+        C = ca.MX.sym("C", n_c, n)  # controls / a_max
+        T = ca.MX.sym("T", n_p)  # phase durations, TU
+        th0 = ca.MX.sym("th0")
+        step = _step(steering, substeps, JIT_OPT[steering]).map(n)
+        select = np.zeros((n_p, n))
+        select[phases.astype(int), np.arange(n)] = fractions
+        h = T.T @ ca.DM(select)
+        Cfull = C * a_max if n_c == 2 else ca.vertcat(C * a_max, ca.DM.zeros(1, n))
+        nxt = step(X[:, :n], Cfull, h)
+        r0 = target.r_initial / u.L
+        rf = target.r_final / u.L
+        g, lbg, ubg = [], [], []
+
+        def rows(expr, lo, hi):
+            g.append(ca.vec(expr))
+            k = int(ca.vec(expr).shape[0])
+            lbg.extend([lo] * k)
+            ubg.extend([hi] * k)
+
+        rows(X[:, 0] - _circular(r0, th0, 1.0 - MU_RATIO, True), 0.0, 0.0)
+        rows(X[:, 1:] - nxt, 0.0, 0.0)
+        if n_c == 2:
+            rows(ca.sum1(C * C), -ca.inf, 1.0)
+        # keep out of both bodies at the edges
+        rows(ca.sum1(X[:2, :] ** 2) / r0**2, (R_EARTH / target.r_initial) ** 2, ca.inf)
+        dm = ca.vertcat(X[0, :] - 1.0, X[1, :])
+        floor = (R_MOON + LUNAR_FLOOR_KM * 1e3) / target.r_final
+        rows(ca.sum1(dm ** 2) / rf**2, floor**2, ca.inf)
+        # the target orbit
+        xe = X[:, n]
+        rho = ca.vertcat(xe[0] - 1.0, xe[1])
+        w = ca.vertcat(xe[2] - xe[1], xe[3] + xe[0] - 1.0)
+        h_t = math.sqrt(MU_RATIO * rf) * (1.0 if target.prograde else -1.0)
+        rows(ca.dot(rho, rho) / rf**2 - 1.0, 0.0, 0.0)
+        rows(ca.dot(rho, w) / (rf * abs(h_t) / rf), 0.0, 0.0)
+        rows((rho[0] * w[1] - rho[1] * w[0]) / h_t - 1.0, 0.0, 0.0)
+        self.w = ca.vertcat(ca.vec(X), ca.vec(C), T, th0)
+        f = ca.sum1(T)
+        self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
+        nlp = {"x": self.w, "f": f, "g": ca.vertcat(*g)}
+        opts = ipopt_options(tolerances[0], max_iter)
+        opts["ipopt.constr_viol_tol"] = tolerances[1]
+        if warm:  # a re-solve from the last mesh's optimum: keep IPOPT near it
+            opts.update({"ipopt.mu_init": 1e-6, "ipopt.warm_start_init_point": "yes",
+                         "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9})
+        self.solver = ca.nlpsol("cr3bp_flight", "ipopt", nlp, opts)
+        lbx = np.full(self.w.shape[0], -np.inf)
+        ubx = np.full(self.w.shape[0], np.inf)
+        i_c = 4 * (n + 1)
+        if n_c == 1:
+            lbx[i_c:i_c + n], ubx[i_c:i_c + n] = -1.0, 1.0
+        i_t = i_c + n_c * n
+        for k, (lo, hi) in enumerate(bounds):
+            lbx[i_t + k], ubx[i_t + k] = lo / u.TIME, hi / u.TIME
+        self.lbx, self.ubx = lbx, ubx
+        self.i_c, self.i_t = i_c, i_t
+
+    def pack(self, states, controls, durations, th0) -> np.ndarray:
+        c = np.asarray(controls, float)[:, :self.n_c] / self.a_max
+        return np.concatenate([np.asarray(states, float).ravel(), c.ravel(),
+                               np.asarray(durations, float) / EARTH_MOON.TIME, [th0]])
+
+    def unpack(self, w):
+        n = self.n
+        X = w[:self.i_c].reshape(n + 1, 4)
+        C = w[self.i_c:self.i_t].reshape(n, self.n_c) * self.a_max
+        if self.n_c == 1:
+            C = np.column_stack([C[:, 0], np.zeros(n)])
+        T = w[self.i_t:self.i_t + self.n_phase] * EARTH_MOON.TIME
+        return X, C, T, float(w[-1])
+
+
+def _tangential_controls(states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+    """Free controls as signed magnitudes along each interval's starting velocity (column 0)."""
+    v = states[:-1, 2:4]
+    s = np.sum(controls * v, axis=1) / np.linalg.norm(v, axis=1)
+    return np.column_stack([s, np.zeros_like(s)])
+
+
+def fly(result: FlightResult, rtol: float = 1e-12):
+    """The flight of ``result`` from its first state (on the initial orbit) through every
+    interval with its control (DOP853, restarted at the edges, never reset): the final canonical
+    state, the interval defects (km: each interval flown from its own edge state against the
+    next edge) and the lowest altitudes above the Earth and the Moon (km) at the integrator's
+    steps."""
+    from scipy.integrate import solve_ivp
+
+    t_c = result.times / EARTH_MOON.TIME
+    y = result.states[0].copy()
+    defects = np.empty(len(result.controls))
+    lowest_e, lowest_m = math.inf, math.inf
+    for k, c in enumerate(result.controls):
+        def rhs(_t, s, c=c):
+            return _rhs_numpy(result.steering, s, c)
+
+        span = (t_c[k], t_c[k + 1])
+        sol = solve_ivp(rhs, span, y, method="DOP853", rtol=rtol, atol=1e-13)
+        y = sol.y[:, -1]
+        lowest_e = min(lowest_e, float(np.min(np.hypot(sol.y[0], sol.y[1]))))
+        lowest_m = min(lowest_m, float(np.min(np.hypot(sol.y[0] - 1.0, sol.y[1]))))
+        own = solve_ivp(rhs, span, result.states[k], method="DOP853", rtol=rtol, atol=1e-13)
+        defects[k] = float(np.linalg.norm(own.y[:2, -1] - result.states[k + 1][:2])) * EARTH_MOON.L / 1e3
+    u = EARTH_MOON
+    return y, defects, ((lowest_e * u.L - R_EARTH) / 1e3, (lowest_m * u.L - R_MOON) / 1e3)
+
+
+def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: int = 8,
+          max_iter: int = 3000, progress=None) -> FlightResult:
+    """Minimum time of flight from ``guess`` (see the module), then :func:`fly` and the mesh
+    rounds. The result is successful when IPOPT converged and the flight arrives within
+    ``RADIUS_TOL_KM`` of the target radius with eccentricity below ``ECC_TOL`` and above
+    ``LUNAR_FLOOR_KM`` at periapsis."""
+    if steering not in STEERINGS:
+        raise ValueError(f"steering: expected one of {', '.join(STEERINGS)}, got {steering!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps: expected a whole number >= 1, got {substeps!r}")
+    for key in ("r_initial", "r_final", "max_accel"):
+        v = getattr(target, key)
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{key}: expected a positive finite number, got {v!r}")
+    t0 = time.perf_counter()
+    phases = guess.phases.astype(int)
+    durations = np.array([np.sum(np.diff(guess.times)[phases == p]) for p in range(len(guess.bounds))])
+    fractions = np.diff(guess.times) / durations[phases]
+    states, controls = guess.states, guess.controls
+    if steering == "tangential":
+        controls = _tangential_controls(states, controls)
+    controls = _clip(controls, target.max_accel / EARTH_MOON.A, steering)
+    th0 = math.atan2(states[0][1], states[0][0])
+    durations = np.clip(durations, [b[0] for b in guess.bounds], [b[1] for b in guess.bounds])
+    iterations, mesh = 0, []
+    result = None
+    for rnd in range(MESH_ROUNDS):
+        w0 = None
+        for tolerances in TOLERANCES:
+            tr = _Transcription(target, steering, fractions, phases, guess.bounds, substeps, max_iter,
+                                warm=rnd > 0, tolerances=tolerances)
+            w0 = tr.pack(states, controls, durations, th0) if w0 is None else w0
+            sol = tr.solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
+            stats = tr.solver.stats()
+            iterations += int(stats.get("iter_count", 0))
+            if stats.get("success"):
+                break
+            if progress is not None:
+                progress(f"continuous flight ({steering}) mesh {rnd + 1}: {stats.get('return_status')} at tolerances "
+                         f"{tolerances}; again at the next")
+        states, controls, durations, th0 = tr.unpack(np.asarray(sol["x"]).ravel())
+        times = np.concatenate([[0.0], np.cumsum(durations[phases] * fractions)])
+        ok = bool(stats.get("success"))
+        result = FlightResult(False, "", steering, target, times, states, controls, phases, guess.names,
+                              durations, substeps, iterations)
+        end, defects, lowest = fly(result)
+        arrival = osculating_lunar(end)
+        arrival["radius_error_km"] = arrival["radius_km"] - target.r_final / 1e3
+        arrival["lowest_earth_alt_km"], arrival["lowest_moon_alt_km"] = lowest
+        arrival["defect_max_km"] = float(np.max(defects))
+        result.arrival = arrival
+        peak = np.max(np.abs(controls[:, 0])) if steering == "tangential" else np.max(np.hypot(*controls.T))
+        result.peak_ratio = float(peak / (target.max_accel / EARTH_MOON.A))
+        flies = (abs(arrival["radius_error_km"]) <= RADIUS_TOL_KM and arrival["eccentricity"] < ECC_TOL
+                 and arrival["periapsis_alt_km"] > LUNAR_FLOOR_KM and arrival["prograde"] == target.prograde)
+        mesh.append({"stage": "minimum time", "intervals": int(len(fractions)), "ipopt": stats.get("return_status"),
+                     "iterations": int(stats.get("iter_count", 0)), "tof_days": result.tof_days,
+                     "radius_error_km": arrival["radius_error_km"], "eccentricity": arrival["eccentricity"],
+                     "defect_max_km": arrival["defect_max_km"]})
+        if progress is not None:
+            progress(f"continuous flight ({steering}) mesh {rnd + 1}: {len(fractions)} intervals, "
+                     f"{stats.get('return_status')}, {result.tof_days:.4f} d, arrival radius off by "
+                     f"{arrival['radius_error_km']:.3g} km, e = {arrival['eccentricity']:.2g}")
+        if not ok:
+            result.message = f"the continuous flight's NLP did not converge ({stats.get('return_status')})"
+            break
+        if flies and result.peak_ratio <= 1.0 + 1e-6:
+            result.success = True
+            result.message = (f"one continuous flight from the initial orbit reaches the lunar orbit: radius off by "
+                              f"{arrival['radius_error_km']:.3g} km, e = {arrival['eccentricity']:.2g}, periapsis "
+                              f"{arrival['periapsis_alt_km']:.1f} km")
+            break
+        # halve the intervals whose own defect is largest, and solve again from this point
+        order = np.argsort(defects)[::-1]
+        split = set(order[:max(1, int(SPLIT_SHARE * len(defects)))].tolist())
+        fractions, phases, states, controls = _split(fractions, phases, states, controls, split, result)
+        result.message = (f"the continuous flight misses the lunar orbit: radius off by "
+                          f"{arrival['radius_error_km']:.3g} km, e = {arrival['eccentricity']:.2g}")
+    result.mesh = mesh
+    result.solve_time = time.perf_counter() - t0
+    return result
+
+
+def _clip(controls: np.ndarray, a_max: float, steering: str) -> np.ndarray:
+    out = np.array(controls, float)
+    if steering == "free":
+        norm = np.hypot(out[:, 0], out[:, 1])
+        scale = np.minimum(1.0, a_max / np.maximum(norm, 1e-300))
+        return out * scale[:, None]
+    out[:, 0] = np.clip(out[:, 0], -a_max, a_max)
+    return out
+
+
+def _split(fractions, phases, states, controls, split: set, result: FlightResult):
+    """The mesh with each interval of ``split`` halved: the midpoint state flown from the
+    interval's start with its control, the control kept."""
+    from scipy.integrate import solve_ivp
+
+    t_c = result.times / EARTH_MOON.TIME
+    fr, ph, st, co = [], [], [states[0]], []
+    for k in range(len(fractions)):
+        if k in split:
+            mid = 0.5 * (t_c[k] + t_c[k + 1])
+            sol = solve_ivp(lambda _t, s, c=controls[k]: _rhs_numpy(result.steering, s, c), (t_c[k], mid),
+                            states[k], method="DOP853", rtol=1e-12, atol=1e-13)
+            fr += [0.5 * fractions[k]] * 2
+            ph += [phases[k]] * 2
+            co += [controls[k], controls[k]]
+            st += [sol.y[:, -1], states[k + 1]]
+        else:
+            fr.append(fractions[k])
+            ph.append(phases[k])
+            co.append(controls[k])
+            st.append(states[k + 1])
+    return np.array(fr), np.array(ph, int), np.array(st), np.array(co)
+
+
+def dense_flight(result: FlightResult, rtol: float = 1e-12) -> list:
+    """:func:`fly`'s flight with the integrator's dense output: per interval ``(t0, t1, sol)``
+    (s; ``sol`` maps canonical time to the canonical rotating state)."""
+    from scipy.integrate import solve_ivp
+
+    t_c = result.times / EARTH_MOON.TIME
+    y = result.states[0].copy()
+    pieces = []
+    for k, c in enumerate(result.controls):
+        sol = solve_ivp(lambda _t, s, c=c: _rhs_numpy(result.steering, s, c), (t_c[k], t_c[k + 1]), y,
+                        method="DOP853", rtol=rtol, atol=1e-13, dense_output=True)
+        y = sol.y[:, -1]
+        pieces.append((float(result.times[k]), float(result.times[k + 1]), sol.sol))
+    return pieces
+
+
+def moon_axes(jd_tdb: float) -> np.ndarray:
+    """The CR3BP's axes in ICRF (columns: x along the Earth-Moon line, y, z along the Moon's
+    orbit normal) from DE421's geocentric Moon at ``jd_tdb``: where the rotating frame stands at
+    departure."""
+    from ..ephem.de421 import kernel
+
+    k = kernel()
+    pm, vm = k[3, 301].compute_and_differentiate(jd_tdb)
+    pe, ve = k[3, 399].compute_and_differentiate(jd_tdb)
+    r, v = pm - pe, vm - ve
+    x = r / np.linalg.norm(r)
+    z = np.cross(r, v)
+    z /= np.linalg.norm(z)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def sample(result: FlightResult, jd_tdb: float, step: float | None = None, points: int = 4001) -> dict:
+    """The continuous flight sampled from its dense output at ``step`` s (or ``points`` even
+    samples, every interval edge added), Earth-centred inertial with ICRF axes
+    (:func:`moon_axes` at the departure epoch ``jd_tdb``; the frame turns at 1 rad/TU about z):
+    ``t`` (s), ``jd_tdb``, ``state`` (n x 6, m and m/s), ``thrust`` (n x 3, m/s^2), ``phase``
+    (index per sample; an edge belongs to the phase that starts there)."""
+    u = EARTH_MOON
+    tof = float(result.times[-1])
+    if step is not None:
+        if not (math.isfinite(step) and step > 0.0) or tof / step > 1e6:
+            raise ValueError(f"step: expected a positive number of seconds giving at most 1e6 samples, got {step}")
+        t = np.arange(0.0, tof, step)
+    else:
+        t = np.linspace(0.0, tof, points)
+    t = np.unique(np.concatenate([t, result.times]))
+    pieces = dense_flight(result)
+    k = np.clip(np.searchsorted(result.times, t, side="right") - 1, 0, len(pieces) - 1)
+    rot = np.array([pieces[j][2](ti / u.TIME) for ti, j in zip(t, k, strict=True)])
+    acc = np.array([_applied(result.steering, result.controls[j], s[2:4]) for s, j in zip(rot, k, strict=True)])
+    ang = t / u.TIME
+    c, s = np.cos(ang), np.sin(ang)
+    x, y, vx, vy = rot.T
+    vxi, vyi = vx - y, vy + x  # + omega x r
+    pos = np.column_stack([c * x - s * y, s * x + c * y, 0.0 * x]) * u.L
+    vel = np.column_stack([c * vxi - s * vyi, s * vxi + c * vyi, 0.0 * x]) * u.V
+    thr = np.column_stack([c * acc[:, 0] - s * acc[:, 1], s * acc[:, 0] + c * acc[:, 1], 0.0 * x]) * u.A
+    axes = moon_axes(jd_tdb)
+    return {"t": t, "jd_tdb": jd_tdb + t / 86400.0, "state": np.column_stack([pos @ axes.T, vel @ axes.T]),
+            "thrust": thr @ axes.T, "phase": result.phases[k]}

@@ -1,0 +1,112 @@
+"""One table of outcomes for every solve (shaping NLP, GPM refinement, sweeps), the IPOPT
+options both NLPs start from, and the limit test they share.
+
+A result's ``status`` is a :class:`Status` (an ``int``, so JSON keeps the number); its
+``message`` starts with :data:`TEXT` of that code and adds the numbers of the case.
+"""
+
+from __future__ import annotations
+
+import copy
+from enum import IntEnum
+
+from ..core import budget
+
+
+class Status(IntEnum):
+    """Outcome codes; one meaning per code everywhere."""
+
+    CONVERGED = 0
+    ACCEPTABLE = 1
+    INFEASIBLE = 2
+    ITERATION_LIMIT = 3
+    SOLVER_FAILED = 4
+    INVALID_SHAPE = 5
+    UNDER_RESOLVED = 6
+    DYNAMICS_NOT_MET = 7
+    TIME_LIMIT = 8
+
+
+#: The text each message starts with.
+TEXT: dict[int, str] = {
+    Status.CONVERGED: "converged",
+    Status.ACCEPTABLE: "converged to an acceptable point (looser tolerance)",
+    Status.INFEASIBLE: "infeasible",
+    Status.ITERATION_LIMIT: "iteration limit reached before convergence",
+    Status.SOLVER_FAILED: "solver failed",
+    Status.INVALID_SHAPE: "invalid shape: the trajectory leaves the physical domain (r <= 0 or non-finite values)",
+    Status.UNDER_RESOLVED: "under-resolved",
+    Status.DYNAMICS_NOT_MET: "the equations of motion are not met",
+    Status.TIME_LIMIT: "time limit reached",
+}
+
+#: IPOPT return statuses that count as converged.
+IPOPT_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+#: Relative tolerance on |a| / a_max counted as meeting the limit.
+LIMIT_TOL = 1e-6
+
+
+def from_ipopt(return_status: str) -> Status:
+    """The code of an IPOPT return status (anything unlisted: solver failed)."""
+    return {"Solve_Succeeded": Status.CONVERGED, "Solved_To_Acceptable_Level": Status.ACCEPTABLE,
+            "Infeasible_Problem_Detected": Status.INFEASIBLE,
+            "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
+            "User_Requested_Stop": Status.TIME_LIMIT}.get(str(return_status), Status.SOLVER_FAILED)
+
+
+def converged(stats: dict) -> bool:
+    """Whether IPOPT's statistics report convergence."""
+    return stats.get("return_status") in IPOPT_CONVERGED
+
+
+def check_setup(stats: dict, ipopt: dict | None) -> None:
+    """Raise ``ValueError`` naming the user's IPOPT options when IPOPT rejected one of them
+    (``Invalid_Option``: for example a linear solver this IPOPT build does not have); a bad
+    option is an input error, not an unsolved problem (its statistics are garbage)."""
+    if stats.get("return_status") == "Invalid_Option":
+        raise ValueError(f"ipopt: IPOPT rejected an option of {dict(ipopt or {})!r} (Invalid_Option; CasADi's "
+                         "IPOPT has the MUMPS linear solver, not HSL's ma27/ma57)")
+
+
+def check_ipopt(extra: dict) -> None:
+    """Raise ``ValueError`` when IPOPT rejects a name or value of ``extra`` (options without the
+    ``ipopt.`` prefix), found by a solve of a one-variable problem with them (a few ms), so a
+    bad option is reported before any real work starts."""
+    import casadi as ca
+
+    x = ca.SX.sym("x")
+    try:
+        solver = ca.nlpsol("ipopt_check", "ipopt", {"x": x, "f": x * x}, ipopt_options(1e-8, 3, extra))
+        solver(x0=1.0)
+    except RuntimeError as exc:
+        raise ValueError(f"ipopt: CasADi rejected an option of {dict(extra)!r}: {str(exc).splitlines()[-1]}") from None
+    check_setup(solver.stats(), extra)
+
+
+def time_limited(result):
+    """A copy of ``result`` as the answer of work the active time limit cut short
+    (:func:`shaping.core.budget.was_cut`): status ``TIME_LIMIT``, unsuccessful, its message saying in
+    which stage the limit struck and what the result so far is (its fields, its verification
+    where it has one, are kept)."""
+    out = copy.copy(result)
+    if out.get("status") != Status.TIME_LIMIT or not str(out.get("message", "")).startswith(TEXT[Status.TIME_LIMIT]):
+        out["message"] = f"{TEXT[Status.TIME_LIMIT]}: {budget.expiry_text()}; the best result so far: {out.message}"
+    out["status"], out["success"] = Status.TIME_LIMIT, False
+    return out
+
+
+def within_limit(ratio: float | None) -> bool:
+    """Whether a peak |a| / a_max meets the limit (``None``: no limit)."""
+    return ratio is None or ratio <= 1.0 + LIMIT_TOL
+
+
+def ipopt_options(tol: float, max_iter: int, extra: dict | None = None) -> dict:
+    """CasADi ``nlpsol`` options of both NLPs: silent IPOPT, adaptive barrier, the active
+    time limit's stop (:func:`shaping.core.budget.ipopt_callback`), ``extra`` IPOPT options (without
+    the ``ipopt.`` prefix) last."""
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
+            "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
+            "iteration_callback": budget.ipopt_callback()}
+    opts.update({f"ipopt.{k}": v for k, v in (extra or {}).items()})
+    return opts
