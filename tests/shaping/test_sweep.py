@@ -16,6 +16,7 @@ import pytest
 
 from shaping import sweep
 from shaping.config import ConfigError
+from shaping.ephem.epochs import iso_to_jd, jd_to_iso
 from shaping.solvers import graph_cache
 from shaping.solvers import nlp as nlp_module
 
@@ -85,9 +86,9 @@ def test_grid_counts_and_tasks():
 def test_sweep_solves_use_the_sweep_ipopt_options_and_the_file_can_change_them():
     tomllib = __import__("tomllib")
     cfg = sweep.parse_sweep(tomllib.loads(SMALL))
-    assert sweep._options(cfg, "bezier", cfg.max_iter).ipopt == sweep.SWEEP_IPOPT
+    assert sweep.point_options(cfg, "bezier", cfg.max_iter).ipopt == sweep.SWEEP_IPOPT
     own = sweep.parse_sweep(tomllib.loads(SMALL + "ipopt = {mumps_scaling = 77, mumps_permuting_scaling = 7}\n"))
-    assert sweep._options(own, "bezier", own.max_iter).ipopt == {"mumps_scaling": 77, "mumps_permuting_scaling": 7}
+    assert sweep.point_options(own, "bezier", own.max_iter).ipopt == {"mumps_scaling": 77, "mumps_permuting_scaling": 7}
     # other solver settings give other rows: a resume must not mix them
     assert own.fingerprint() != cfg.fingerprint()
 
@@ -277,7 +278,7 @@ def test_builtin_sweeps_load():
     names = sweep.builtin_sweeps()
     assert {"earth-mars-window", "earth-1989ml-window", "nea-catalogue"} <= set(names)
     em = sweep.load_sweep("earth-mars-window")
-    jd = sweep.iso_to_jd("2028-02-22 TDB")  # the papers' dates are TDB (docs/conventions.md)
+    jd = iso_to_jd("2028-02-22 TDB")  # the papers' dates are TDB (docs/conventions.md)
     assert jd in em.departures_jd and (950.0, 950.0) in em.tofs_days  # the scenario's point is on the grid
     cat = sweep.load_sweep(ROOT / "configs" / "sweeps" / "nea-catalogue.toml")
     assert len(cat.targets) == 60 and cat.n_revs == ("auto",)
@@ -343,12 +344,12 @@ def test_missing_extra_is_a_clear_error(monkeypatch, capsys):
 
 def test_plots_with_one_feasible_point(tmp_path):
     """A grid with a single feasible point still draws (a mark instead of a contour)."""
-    store = sweep._Store(tmp_path / "one", "one", "f" * 16, 4, 1, resume=False)
+    store = sweep.Store(tmp_path / "one", "one", "f" * 16, 4, 1, resume=False)
     rows = []
     for pid, (jd, tof) in enumerate([(2461000.5, 500.0), (2461000.5, 700.0), (2461050.5, 500.0), (2461050.5, 700.0)]):
         ok = pid == 3
         rows.append({"point_id": pid, "target": "eros", "method": "bezier", "max_accel_m_s2": 2e-4, "n_rev_set": 1,
-                     "departure_jd": jd, "departure_date": sweep.jd_to_iso(jd)[:10], "tof_min_days": tof,
+                     "departure_jd": jd, "departure_date": jd_to_iso(jd)[:10], "tof_min_days": tof,
                      "tof_max_days": tof, "success": ok, "status": 0 if ok else 2, "message": "m",
                      "delta_v_km_s": 10.3 if ok else None, "tof_days": tof, "n_rev": 1, "max_accel_ratio": 1.0,
                      "max_accel_ratio_dense": 1.0, "iterations": 50, "solve_time_s": 0.1, "wall_time_s": 0.1,
@@ -370,9 +371,9 @@ def test_tasks_switch_to_a_compiled_graph_with_the_same_rows(reference_run, tmp_
     monkeypatch.setattr(nlp_module, "_GRAPHS", {})
     sc = cfg.scenario.shape_config("bezier")
     col = sweep.columns(cfg)[0]
-    p = nlp_module.ShapingProblem(sweep._transfer(cfg, col, cfg.tofs_days[0]),
+    p = nlp_module.ShapingProblem(sweep.point_transfer(cfg, col, cfg.tofs_days[0]),
                                   nlp_module.build_shape("bezier", sc.orders, sc.nodes),
-                                  sweep._options(cfg, "bezier", cfg.max_iter))
+                                  sweep.point_options(cfg, "bezier", cfg.max_iter))
     assert not p.graph.compiled
     # what the background compile does, here and at -O0 (seconds); the next task picks it up
     graph_cache.compile_mx(p.graph.solver, p.graph.library, flags=("-O0",))
@@ -410,6 +411,6 @@ def test_the_sweep_schedules_one_compile_per_graph(tmp_path, monkeypatch):
     # another cache folder (a new machine's): the loaded solver writes no C, so the compile builds its own
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "other"))
     assert sweep.schedule_compiles(cfg) == 1 and Path(started[1][-2]).stat().st_size > 100_000
-    monkeypatch.setattr(sweep, "LONG_SWEEP", cfg.n_points)  # a long sweep compiles at normal priority
+    monkeypatch.setattr(sweep.runner, "LONG_SWEEP", cfg.n_points)  # a long sweep compiles at normal priority
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "third"))
     assert sweep.schedule_compiles(cfg) == 1 and started_env[2][graph_cache._ENV_PRIORITY] == "normal"

@@ -1,0 +1,146 @@
+"""The grid as tasks: columns of points (target, method, limit, class, departure) over the flight
+times, each point's transfer and options, and one task's solve into rows.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, replace
+
+from ..core.constants import DAY
+from ..ephem.epochs import jd_to_iso
+from ..strategies.starts import solve_point
+from .files import SweepConfig
+
+
+# ---------------------------------------------------------------------------- the grid
+@dataclass(frozen=True)
+class Column:
+    """One column of the grid: every TOF of one (target, method, limit, n_rev, departure)."""
+
+    first_id: int
+    target: int
+    method: str
+    limit: float | None
+    n_rev: int | str
+    departure_jd: float
+
+
+def columns(cfg: SweepConfig) -> list[Column]:
+    """The grid's columns in point order (point id = first_id + TOF index)."""
+    out, k, n_t = [], 0, len(cfg.tofs_days)
+    for ti in range(len(cfg.targets)):
+        for m in cfg.methods:
+            for lim in cfg.limits:
+                for nr in cfg.n_revs:
+                    for jd in cfg.departures_jd:
+                        out.append(Column(k, ti, m, lim, nr, jd))
+                        k += n_t
+    return out
+
+
+def tasks(cfg: SweepConfig) -> list[list[Column]]:
+    """Columns grouped into tasks of about ``points_per_task`` points (whole columns, in order:
+    deterministic, so a resumed sweep rebuilds the same tasks)."""
+    ppt = cfg.points_per_task or max(1, min(64, cfg.n_points // 32))
+    per = max(1, ppt // len(cfg.tofs_days))
+    cols = columns(cfg)
+    return [cols[i:i + per] for i in range(0, len(cols), per)]
+
+
+def point_options(cfg: SweepConfig, method: str, max_iter: int):
+    from ..solvers.nlp import SolverOptions
+
+    sc = cfg.scenario.shape_config(method)
+    # a grid point has its time of flight fixed; the limit check (a second solve without the
+    # limit) is left out: a failing point still says how far over the limit it ended
+    return SolverOptions(n_app=sc.n_app, limit_nodes=sc.limit_nodes, max_iter=max_iter, limit_check=False,
+                         graph="mx", ipopt=cfg.ipopt_options)
+
+
+@functools.lru_cache(maxsize=32)
+def shape_model(method: str, orders: tuple[int, ...], nodes: int):
+    """The shape model of a method, orders and node count, built once per process (its basis
+    matrices at the nodes and at the dense check's grid are then computed once, not per task)."""
+    from ..solvers.nlp import build_shape
+
+    return build_shape(method, orders, nodes)
+
+
+def point_transfer(cfg: SweepConfig, col: Column, tof: tuple[float, float]):
+    return replace(cfg.scenario.transfer, arrival=cfg.targets[col.target], departure_jd=col.departure_jd,
+                   tof_days=tof, n_rev=col.n_rev, max_accel=col.limit)
+
+
+def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
+    """Solve the points of one task (runs on a worker): the rows to store."""
+    from ..solvers.nlp import refresh_compiled
+    from ..strategies.revolutions import search
+
+    refresh_compiled()  # a graph compiled since this worker built it (same results, faster)
+    rows = []
+    models: dict[str, tuple] = {}  # per method: the shape model (one per process) and the options
+    for col in task:
+        if col.method not in models:
+            sc = cfg.scenario.shape_config(col.method)
+            models[col.method] = (shape_model(col.method, tuple(sc.orders), sc.nodes),
+                                  point_options(cfg, col.method, cfg.max_iter))
+        shape, opts = models[col.method]
+        target = cfg.targets[col.target]
+        prev = None
+        for i, tof in enumerate(cfg.tofs_days):
+            t0 = time.perf_counter()
+            tr = point_transfer(cfg, col, tof)
+            if col.n_rev == "auto":
+                res, start = search(tr, shape, opts), "revolution search"
+                iters = res["search_iterations"]
+            else:
+                starts = []
+                if prev is not None and tof[0] == tof[1] and cfg.continuation:
+                    x0 = prev.copy()
+                    x0[-1] = tof[0] * DAY / tr.units.TIME
+                    starts.append(("neighbour", x0))
+                starts.append(("paper", None))
+                res, start, iters = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)
+                prev = res.x if res.success else None
+            rows.append(result_row(col.first_id + i, target.name, col.method, col.limit, col.n_rev, col.departure_jd,
+                                   tof, res, start, iters, time.perf_counter() - t0))
+    return rows
+
+
+def finite(v) -> float | None:
+    return float(v) if v is not None and math.isfinite(v) else None
+
+
+def result_row(pid: int, target: str, method: str, limit, n_rev, jd: float, tof, res, start: str, iters: int,
+         wall: float) -> dict:
+    """One stored point: its inputs, the outcome and the decision vector (the Parquet schema)."""
+    ok = bool(res.success)
+    return {
+        "point_id": pid, "target": target, "method": method, "max_accel_m_s2": limit,
+        "n_rev_set": None if n_rev == "auto" else int(n_rev), "departure_jd": jd,
+        "departure_date": jd_to_iso(jd)[:10], "tof_min_days": float(tof[0]), "tof_max_days": float(tof[1]),
+        "success": ok, "status": int(res.status), "message": str(res.message),
+        "delta_v_km_s": finite(res.delta_v / 1e3) if ok else None,
+        "tof_days": float(res.tof / DAY), "n_rev": int(res.n_rev),
+        "max_accel_ratio": finite(res.max_accel_ratio), "max_accel_ratio_dense": finite(res.max_accel_ratio_dense),
+        "iterations": int(iters), "solve_time_s": float(res.solve_time), "wall_time_s": float(wall), "start": start,
+        "x": [float(v) for v in res.x], "solves": int(res.get("n_solves", 1)),
+    }
+
+
+def row_schema():
+    import pyarrow as pa
+
+    return pa.schema([
+        ("point_id", pa.int64()), ("target", pa.string()), ("method", pa.string()),
+        ("max_accel_m_s2", pa.float64()), ("n_rev_set", pa.int32()), ("departure_jd", pa.float64()),
+        ("departure_date", pa.string()), ("tof_min_days", pa.float64()), ("tof_max_days", pa.float64()),
+        ("success", pa.bool_()), ("status", pa.int32()), ("message", pa.string()), ("delta_v_km_s", pa.float64()),
+        ("tof_days", pa.float64()), ("n_rev", pa.int32()), ("max_accel_ratio", pa.float64()),
+        ("max_accel_ratio_dense", pa.float64()), ("iterations", pa.int32()), ("solve_time_s", pa.float64()),
+        ("wall_time_s", pa.float64()), ("start", pa.string()), ("x", pa.list_(pa.float64())),
+        ("solves", pa.int32()),
+    ])

@@ -1,0 +1,442 @@
+"""Running a sweep: in this process or on Dask, the expected time and the workers' memory before it
+starts, the background compiles, the time limit, and any list of transfers on the same runner.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..core import budget
+from ..strategies.starts import solve_point
+from .files import SweepConfig, body_key, load_sweep
+from .grid import columns, point_options, point_transfer, result_row, shape_model, solve_task, tasks
+from .report import load, plot
+from .store import Store, require_extra
+
+
+def default_out(cfg: SweepConfig) -> Path:
+    return Path("out") / "sweeps" / cfg.name
+
+
+def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=None, workers: int | None = None,
+        scheduler: str | None = None, resume: bool = False, progress: bool = True, plots: bool = True,
+        compile_graphs: bool = True) -> Path:
+    """Run a sweep into ``out`` (default ``out/sweeps/NAME``) and return that folder.
+
+    Parameters
+    ----------
+    cfg
+        A :class:`SweepConfig` or the path of a sweep file.
+    client
+        A ``dask.distributed.Client`` to use (then ``workers`` / ``scheduler`` are ignored).
+    workers
+        Worker processes of the local cluster (default: the number of cores); ``0`` solves in this
+        process without Dask.
+    scheduler
+        Address of an existing Dask scheduler (``tcp://host:port``).
+    resume
+        Continue a sweep stored in ``out`` (its finished tasks are skipped); without it an
+        existing sweep in ``out`` is an error, never overwritten.
+    compile_graphs
+        Compile the sweep's NLP graphs in the background when no compiled library is cached
+        (:func:`schedule_compiles`); tasks switch to the library when it appears. The results do
+        not depend on it. ``$SHAPING_GRAPH_CACHE`` (``off``, ``read``) overrides it.
+    """
+    if not isinstance(cfg, SweepConfig):
+        cfg = load_sweep(cfg)
+    require_extra(dask=client is not None or scheduler is not None or workers != 0)
+    out = Path(out) if out is not None else default_out(cfg)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ValueError(f"workers: expected a whole number >= 0, got {workers!r}")
+    all_tasks = tasks(cfg)
+    n_workers = _worker_count(client, workers, scheduler)
+    check_sweep_memory(cfg, n_workers)
+    store = Store(out, cfg.name, cfg.fingerprint(), cfg.n_points, len(all_tasks), resume, cfg.source)
+    done_before = sum(len(all_tasks[k]) for k in store.done) * len(cfg.tofs_days)
+    if compile_graphs and len(store.done) < len(all_tasks):
+        started = schedule_compiles(cfg)
+        if started and progress:
+            how = "low priority" if cfg.n_points < LONG_SWEEP else "normal priority (a long sweep)"
+            print(f"sweep: compiling {started} NLP graph(s) in the background at {how}, about 20 s of a core "
+                  "each; tasks load them when they are ready, later sweeps from the start (shaping cache)",
+                  file=sys.stderr)
+    if len(store.done) < len(all_tasks) and progress and cfg.n_points - done_before >= ESTIMATE_POINTS:
+        print(estimate_text(cfg, cfg.n_points - done_before, n_workers), file=sys.stderr, flush=True)
+    try:
+        _execute(solve_task, cfg, all_tasks, store, cfg.n_points, done_before, progress, client, workers, scheduler,
+                 cfg.fingerprint())
+        if budget.was_cut():
+            print(f"sweep: {budget.expiry_text()}: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
+                  "run again with --resume to continue", file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        print(f"interrupted: {len(store.done)} of {len(all_tasks)} tasks are stored in {out}; "
+              "run again with --resume to continue", file=sys.stderr)
+        raise
+    finally:
+        store.release()
+    if plots:
+        try:
+            plot(out)
+        except Exception as exc:  # a picture must not cost the stored results
+            print(f"sweep: the plots failed ({type(exc).__name__}: {exc}); the results are stored in {out}",
+                  file=sys.stderr)
+    return out
+
+
+#: A sweep with at least this many points to solve says what it expects before it starts.
+ESTIMATE_POINTS = 100
+
+
+#: Grid points solved in this process to time a point before a sweep starts (:func:`estimate`).
+ESTIMATE_SAMPLES = 3
+
+
+def _worker_count(client, workers: int | None, scheduler: str | None) -> int:
+    """The processes that will solve at once: a client's or scheduler's workers are not known
+    before they are asked, so one is assumed (the estimate is then per worker)."""
+    if client is not None or scheduler is not None:
+        return 1
+    return 1 if workers == 0 else (workers or os.cpu_count() or 1)
+
+
+def check_sweep_memory(cfg: SweepConfig, n_workers: int) -> None:
+    """Refuse a sweep whose workers would together build more NLP memory than the limit
+    (:func:`shaping.core.resources.check_memory`, each worker builds every method's graph)."""
+    from ..core.resources import check_memory
+    from ..solvers.nlp import nlp_memory
+
+    per = sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
+              for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
+    check_memory("--workers", n_workers * per, f"{n_workers} workers building the sweep's NLPs "
+                                               f"({per / 1024.0**2:.0f} MB each)")
+
+
+def estimate(cfg: SweepConfig, n_points: int, n_workers: int, samples: int = ESTIMATE_SAMPLES) -> dict:
+    """What a sweep of ``n_points`` points on ``n_workers`` workers is expected to take: a few
+    grid points (first, middle and last column, middle time of flight) solved here as the tasks
+    solve them, their median time per point times the points over the workers, and the workers'
+    NLP memory. Points differ (an infeasible one costs several times a feasible one), so this
+    is a guide, not a bound."""
+    from ..solvers.nlp import nlp_memory
+    from ..strategies.revolutions import search
+
+    cols = columns(cfg)
+    picks = sorted({round(i * (len(cols) - 1) / max(1, samples - 1)) for i in range(samples)})
+    tof = cfg.tofs_days[len(cfg.tofs_days) // 2]
+    times = []
+    for i in picks:
+        col = cols[i]
+        sc = cfg.scenario.shape_config(col.method)
+        shape, opts = shape_model(col.method, tuple(sc.orders), sc.nodes), point_options(cfg, col.method, cfg.max_iter)
+        tr = point_transfer(cfg, col, tof)
+
+        def one(tr=tr, shape=shape, opts=opts, auto=col.n_rev == "auto"):
+            if auto:
+                search(tr, shape, opts)
+            else:
+                solve_point(tr, shape, opts, [("paper", None)], cfg.screen_iter, cfg.screen_ratio)
+
+        t0 = time.perf_counter()  # the first sample builds the graphs too: the median leaves it out
+        one()
+        times.append(time.perf_counter() - t0)
+    per_point = float(np.median(times))
+    memory = n_workers * sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
+                             for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
+    return {"points": int(n_points), "workers": int(n_workers), "samples": len(times), "per_point_s": per_point,
+            "expected_s": per_point * n_points / n_workers, "memory_bytes": memory}
+
+
+def estimate_text(cfg: SweepConfig, n_points: int, n_workers: int) -> str:
+    e = estimate(cfg, n_points, n_workers)
+    t = e["expected_s"]
+    when = f"{t / 3600.0:.1f} h" if t >= 5400 else (f"{t / 60.0:.0f} min" if t >= 90 else f"{t:.0f} s")
+    return (f"sweep: {e['points']} points to solve on {e['workers']} worker(s): expected about {when} "
+            f"({e['per_point_s'] * 1e3:.0f} ms per point, the median of {e['samples']} points solved here first; "
+            f"points differ several-fold) and about {e['memory_bytes'] / 1024.0**3:.1f} GB for the workers' NLPs")
+
+
+#: from this many points a sweep compiles its graphs at normal priority: the compile (about 22 s of
+#: a core) then finishes early in the run and the rest runs about 20 % faster; at the lowest
+#: priority a sweep that keeps every core busy would starve it until its end. Smaller sweeps
+#: compile at the lowest priority (at normal priority the 160-point benchmark grid took 25.8 s
+#: on two workers against 11.8 s without the compile; docs/conventions.md, "Sweeps").
+LONG_SWEEP = 2000
+
+
+def schedule_compiles(cfg: SweepConfig) -> int:
+    """Build the sweep's NLP graphs here (or take this process's) and start the background
+    compile of each that has no compiled library yet (:mod:`shaping.solvers.graph_cache`; MX graphs,
+    about 20 s of one core each); returns how many compiles were started. Nothing is compiled
+    when ``$SHAPING_GRAPH_CACHE`` is ``off`` or ``read``, in mode ``off``, or without a C compiler.
+    The compiled library does the virtual machine's operations in the same order, so a task gives
+    the same rows with or without it."""
+    from ..solvers import graph_cache
+    from ..solvers.nlp import ShapingProblem
+
+    env = os.environ.get(graph_cache.ENV_MODE, "").strip().lower()
+    if (env and env != "on") or graph_cache.mode() == "off" or graph_cache.compiler() is None:
+        return 0
+    started, seen, graphs = 0, set(), set()
+    for col in columns(cfg):
+        if (col.method, col.target) in seen:
+            continue
+        seen.add((col.method, col.target))
+        sc = cfg.scenario.shape_config(col.method)
+        tr = point_transfer(cfg, col, cfg.tofs_days[0])
+        if col.n_rev == "auto":
+            tr = replace(tr, n_rev=0)
+        g = ShapingProblem(tr, shape_model(col.method, tuple(sc.orders), sc.nodes),
+                           point_options(cfg, col.method, cfg.max_iter)).graph
+        if id(g) in graphs:
+            continue
+        graphs.add(id(g))
+        lib = g.library  # in this process's cache folder, whatever g was built with
+        # a solver loaded from a library cannot write C code: the compile then builds its own
+        if not lib.exists() and graph_cache.schedule(g.nlp, lib, None if g.compiled else g.solver,
+                                                     low_priority=cfg.n_points < LONG_SWEEP):
+            started += 1
+    return started
+
+
+def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, client, workers, scheduler,
+             key: str) -> None:
+    """Run ``fn(payload, task)`` for every task not yet in ``store`` (in this process when
+    ``workers == 0`` and no client or scheduler is given, else on Dask) and store each task's rows
+    as it completes, with the progress bar."""
+    todo = [k for k in range(len(all_tasks)) if k not in store.done]
+    if not todo:
+        return
+    make_bar = lambda: _Progress(n_points, done_before, progress)  # noqa: E731
+    if client is None and scheduler is None and workers == 0:
+        bar = make_bar()
+        try:
+            for k in todo:
+                if budget.expired():
+                    break
+                rows = fn(payload, all_tasks[k])
+                store.write(k, rows)
+                store.done.add(k)
+                bar.update(rows)
+        finally:
+            bar.close()
+        return
+    _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key)
+
+
+def _solver_friendly_spawn():
+    """Dask's configuration for the local cluster's worker processes, less the
+    ``MALLOC_TRIM_THRESHOLD_ = 65536`` its nannies set before a worker starts by default: with
+    it, glibc hands freed memory back to the system at every 64 KiB, and IPOPT's and CasADi's
+    many small allocations made the sweep benchmark's grid take 17.5 s in a worker against
+    13.3-13.7 s without it (and 14-15 s in a plain process; docs/conventions.md,
+    "Sweeps"). The rest of the setting (single-threaded BLAS) is kept."""
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return dask.config.set({"distributed.nanny.pre-spawn-environ": env})
+
+
+def _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key: str) -> None:
+    """Run ``fn(payload, task)`` for the tasks ``todo`` on Dask and store each task's rows as it
+    completes."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    own = client is None
+    cluster = None
+    if own:
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            n = workers or os.cpu_count() or 1
+            from ..solvers import graph_cache
+
+            # the workers read compiled graphs (never compile them: the client started what is needed)
+            # unless this process reads none
+            cache = "off" if graph_cache.mode() == "off" else "read"
+            with _solver_friendly_spawn():
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                       env={"OMP_NUM_THREADS": "1", graph_cache.ENV_MODE: cache})
+            client = Client(cluster)
+        print(f"dask: {len(client.scheduler_info()['workers'])} workers, dashboard {client.dashboard_link}",
+              file=sys.stderr)
+    bar = make_bar()
+    try:
+        payload_f = client.scatter(payload, broadcast=True)
+        futures = {client.submit(fn, payload_f, all_tasks[k], key=f"sweep-{key}-{k}", pure=False): k for k in todo}
+        for fut in _completed(as_completed(futures), client, futures):
+            k = futures[fut]
+            rows = fut.result()
+            store.write(k, rows)
+            store.done.add(k)
+            bar.update(rows)
+    finally:
+        bar.close()
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+#: How often a sweep under a time limit looks at the clock while no task completes (s).
+POLL_S = 0.2
+
+
+def _completed(ac, client, futures):
+    """The futures of ``ac`` (a ``dask.distributed.as_completed``) as they complete; under a time
+    limit (:mod:`shaping.core.budget`), polled so that at the deadline the tasks not yet finished are
+    cancelled and the iteration ends (what was stored stays; ``--resume`` solves the rest)."""
+    b = budget.current()
+    if b is None or b.seconds is None:
+        yield from ac
+        return
+    while not ac.is_empty():
+        if budget.expired():
+            client.cancel([f for f in futures if not f.done()])
+            return
+        batch = ac.next_batch(block=False)
+        if not batch:
+            time.sleep(POLL_S)
+        yield from batch
+
+
+@dataclass(frozen=True)
+class TransferBatch:
+    """A list of transfers to solve with one shape model and options (:func:`solve_transfers`)."""
+
+    transfers: tuple
+    method: str
+    orders: tuple[int, int, int]
+    nodes: int
+    options: object  # shaping.solvers.nlp.SolverOptions
+    starts: tuple = ()  # shaping.strategies.multistart.Start per row of a transfer; () = one solve (papers' guess)
+    solver: str = "solve"  # without starts: "solve" (ShapingProblem.solve) or "search" (the revolution search)
+    screen: tuple[int, float] = (60, 2.0)  # (screen_iter, screen_ratio) of the starts
+
+    @property
+    def rows_per_transfer(self) -> int:
+        return max(1, len(self.starts))
+
+    def fingerprint(self) -> str:
+        desc = [self.method, list(self.orders), self.nodes, self.options.fingerprint(), self.solver,
+                [repr(s) for s in self.starts],
+                list(self.screen) if self.starts else None]
+        for tr in self.transfers:
+            desc.append([tr.departure.name, body_key(tr.departure), tr.arrival.name, body_key(tr.arrival),
+                         tr.departure_jd, list(tr.tof_days), tr.n_rev, tr.max_accel])
+        return hashlib.sha256(json.dumps(desc, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
+    from ..solvers.nlp import ShapingProblem
+
+    shape = shape_model(batch.method, tuple(batch.orders), batch.nodes)
+    rows = []
+    for i in ids:
+        tr = batch.transfers[i]
+        if not batch.starts:
+            t0 = time.perf_counter()
+            if batch.solver == "search":
+                from ..strategies.revolutions import search
+
+                res = search(tr, shape, batch.options)
+                iters = res["search_iterations"]
+            else:
+                res = ShapingProblem(tr, shape, batch.options).solve()
+                iters = res.nit
+            rows.append(result_row(i, tr.arrival.name, batch.method, tr.max_accel, tr.n_rev, tr.departure_jd,
+                                   tr.tof_days, res, batch.solver if batch.solver == "search" else "paper", iters,
+                                   time.perf_counter() - t0))
+            continue
+        from ..strategies.multistart import eq5_n_rev, solve_start
+
+        n0 = eq5_n_rev(tr)
+        done: dict = {}  # (class, TOF fraction) -> row: a class clipped at 0 repeats a start, solved once
+        for j, start in enumerate(batch.starts):
+            key = (max(0, n0 + start.offset), start.tof)
+            if key in done:  # the same solve: its row (and its cost) under this start's id and label
+                rows.append({**done[key], "point_id": i * len(batch.starts) + j, "start": start.label})
+                continue
+            t0 = time.perf_counter()
+            res, n_rev, iters = solve_start(tr, shape, batch.options, start, *batch.screen)
+            rows.append(result_row(i * len(batch.starts) + j, tr.arrival.name, batch.method, tr.max_accel, n_rev,
+                             tr.departure_jd, tr.tof_days, res, start.label, iters, time.perf_counter() - t0))
+            done[key] = rows[-1]
+    return rows
+
+
+def solve_transfers(transfers, method: str, orders, nodes: int, options=None, out: str | Path | None = None,
+                    client=None, workers: int | None = 0, scheduler: str | None = None, resume: bool = False,
+                    points_per_task: int = 16, progress: bool = True, starts=(), screen=(60, 2.0),
+                    solver: str = "solve"):
+    """Solve a list of transfers with the sweep runner: Dask when ``workers`` is not 0 or a
+    ``client``/``scheduler`` is given, rows in the sweep's Parquet layout in ``out`` (resumable,
+    as :func:`run`) or, without ``out``, only returned. Returns the DataFrame of the rows, in
+    the order of ``transfers``.
+
+    Without ``starts`` each transfer is one solve from the papers' guess (``ShapingProblem.solve``
+    with ``options``; the agents' behaviour-cloning data), or with ``solver="search"`` the
+    revolution search (:func:`shaping.strategies.revolutions.search`). With ``starts`` (a sequence of
+    :class:`shaping.strategies.multistart.Start`) each transfer gives one row per start, ``point_id =
+    transfer index x len(starts) + start index``, solved by
+    :func:`shaping.strategies.multistart.solve_start` with the iteration ``screen`` (the multistart oracle
+    and its labels)."""
+    import tempfile
+
+    from ..solvers.nlp import SolverOptions
+
+    require_extra(dask=client is not None or scheduler is not None or workers != 0)
+    batch = TransferBatch(tuple(transfers), method, tuple(orders), int(nodes), options or SolverOptions(),
+                          tuple(starts), solver, (int(screen[0]), float(screen[1])))
+    if solver not in ("solve", "search"):
+        raise ValueError(f"solver: 'solve' or 'search', got {solver!r}")
+    if not batch.transfers:
+        raise ValueError("transfers: the list is empty")
+    ids = list(range(len(batch.transfers)))
+    per = max(1, points_per_task // batch.rows_per_transfer)
+    all_tasks = [ids[i:i + per] for i in range(0, len(ids), per)]
+    tmp = None
+    if out is None:
+        tmp = tempfile.TemporaryDirectory()
+        out = Path(tmp.name) / "transfers"
+    out = Path(out)
+    try:
+        n_rows, k_rows = len(ids) * batch.rows_per_transfer, batch.rows_per_transfer
+        store = Store(out, "transfers", batch.fingerprint(), n_rows, len(all_tasks), resume)
+        done_before = sum(len(all_tasks[k]) * k_rows for k in store.done)
+        try:
+            _execute(_solve_transfers_task, batch, all_tasks, store, n_rows, done_before, progress, client, workers,
+                     scheduler, batch.fingerprint())
+        finally:
+            store.release()
+        return load(out)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+class _Progress:
+    """Points done, feasible so far, points per second and ETA (tqdm on stderr)."""
+
+    def __init__(self, total: int, done: int, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.feasible = 0
+        self.bar = tqdm(total=total, initial=done, unit="pt", disable=not enabled, file=sys.stderr,
+                        dynamic_ncols=True, desc="sweep")
+
+    def update(self, rows: list[dict]) -> None:
+        self.feasible += sum(1 for r in rows if r["success"])
+        self.bar.update(len(rows))
+        self.bar.set_postfix(feasible=self.feasible, refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
