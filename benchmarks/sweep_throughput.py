@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import markdown_table, median, update_section  # noqa: E402
 
 from shaping import load_scenario, sweep  # noqa: E402
-from shaping.solvers import graph_cache, nlp
+from shaping.solvers import graph_cache, nlp_graph
 
 TIMING = ["solve_time_s", "wall_time_s"]
 
@@ -156,7 +156,7 @@ def graphs(kind: str, work: Path) -> None:
         return
     if kind == "first":
         shutil.rmtree(work / "first", ignore_errors=True)
-        nlp._GRAPHS.clear()  # and this process's graphs, as in a new process
+        nlp_graph.GRAPHS.clear()  # and this process's graphs, as in a new process
     os.environ[graph_cache.ENV_DIR] = str(work / kind)
 
 

@@ -31,7 +31,7 @@ depend on the transfer (it enters as parameters), so this module keeps them as c
   MX graph names the CPU); the library evaluates the MX virtual machine's operations in the
   same order (the same iterations and bits on the sweep benchmark's 160 points; tests on a small
   problem). :func:`solver` says whether it loaded, so a long-lived process can switch to a
-  library that appeared after its build (:func:`shaping.solvers.nlp.refresh_compiled`, called by the
+  library that appeared after its build (:func:`shaping.solvers.nlp_graph.refresh_compiled`, called by the
   sweep's tasks).
 
 Where it lives: ``$SHAPING_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/lowthrust-shaping`` (by

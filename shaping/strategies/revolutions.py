@@ -15,7 +15,7 @@ returns the best feasible full solve with every class tried in ``n_rev_candidate
 With a thrust limit, the limit check (:meth:`ShapingProblem.limit_verdict`) runs once per
 problem before the search: one least-squares solve with the arrival azimuth free over every
 class the search may try, so its bound holds for all of them; when it shows the limit out of
-reach (by more than :data:`shaping.solvers.nlp.VERDICT_MARGIN`), the search ends there with the
+reach (by more than :data:`shaping.solvers.limit_check.VERDICT_MARGIN`), the search ends there with the
 multiple of a_max it needs
 (:func:`span_verdict`). When no screen is feasible, each class gets its own check
 (:func:`limit_verdicts`, :func:`out_of_reach` when every class is shown out of reach)

@@ -76,7 +76,7 @@ def point_transfer(cfg: SweepConfig, col: Column, tof: tuple[float, float]):
 
 def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
     """Solve the points of one task (runs on a worker): the rows to store."""
-    from ..solvers.nlp import refresh_compiled
+    from ..solvers.nlp_graph import refresh_compiled
     from ..strategies.revolutions import search
 
     refresh_compiled()  # a graph compiled since this worker built it (same results, faster)

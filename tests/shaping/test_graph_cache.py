@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from shaping import ShapingProblem, SolverOptions, Transfer, build_shape, get_body
-from shaping.solvers import graph_cache
-from shaping.solvers import nlp as nlp_module
+from shaping.solvers import graph_cache, nlp_graph
 
 pytestmark = pytest.mark.skipif(graph_cache.compiler() is None, reason="no C compiler")
 
@@ -28,7 +27,7 @@ def _problem() -> ShapingProblem:
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path))
     monkeypatch.setenv(graph_cache.ENV_MODE, "read")
-    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    monkeypatch.setattr(nlp_graph, "GRAPHS", {})
     return tmp_path
 
 
@@ -44,7 +43,7 @@ def test_compiled_graph_takes_the_same_ipopt_path(cache, monkeypatch):
     graph_cache._oracle(built.graph.nlp).save(str(spec))
     lib = graph_cache.compile_graph(spec, _lib_of(built), flags=("-O0",))
     assert lib.exists()
-    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    monkeypatch.setattr(nlp_graph, "GRAPHS", {})
     loaded_before = graph_cache.counts["loaded"]
     again = _problem()
     assert graph_cache.counts["loaded"] == loaded_before + 1
@@ -59,13 +58,13 @@ def test_off_mode_never_reads_and_a_bad_library_is_rebuilt(cache, monkeypatch):
     lib = _lib_of(p)
     lib.parent.mkdir(parents=True, exist_ok=True)
     lib.write_bytes(b"not a shared library")
-    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    monkeypatch.setattr(nlp_graph, "GRAPHS", {})
     before = dict(graph_cache.counts)
     q = _problem()  # a foreign file under the key: built as if it were not there
     assert graph_cache.counts["built"] == before["built"] + 1
     assert q.solve().success
     monkeypatch.setenv(graph_cache.ENV_MODE, "off")
-    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    monkeypatch.setattr(nlp_graph, "GRAPHS", {})
     _problem()
     assert graph_cache.counts["loaded"] == before["loaded"]
 
@@ -122,9 +121,9 @@ def test_compiled_mx_graph_takes_the_same_ipopt_path_and_is_picked_up_later(cach
     p = _mx_problem()
     assert not p.graph.compiled and p.graph.library is not None
     r_vm = p.solve()
-    assert nlp_module.refresh_compiled() == 0  # nothing compiled yet
+    assert nlp_graph.refresh_compiled() == 0  # nothing compiled yet
     graph_cache.compile_mx(p.graph.solver, p.graph.library, flags=("-O0",))
-    assert nlp_module.refresh_compiled() == 1 and p.graph.compiled  # the same graph object switches
+    assert nlp_graph.refresh_compiled() == 1 and p.graph.compiled  # the same graph object switches
     r_lib = _mx_problem().solve()
     assert r_lib.nit == r_vm.nit and r_lib.success
     assert r_lib.delta_v == r_vm.delta_v and np.array_equal(r_lib.x, r_vm.x)  # bit for bit
@@ -147,7 +146,7 @@ def test_mx_graph_compiled_at_the_shipped_flags_keeps_the_virtual_machines_bits(
     p = _mx_problem()
     r_vm = p.solve()
     graph_cache.compile_mx(p.graph.solver, p.graph.library)
-    assert nlp_module.refresh_compiled() == 1 and p.graph.compiled
+    assert nlp_graph.refresh_compiled() == 1 and p.graph.compiled
     r_lib = _mx_problem().solve()
     assert r_lib.nit == r_vm.nit and r_lib.success
     assert r_lib.delta_v == r_vm.delta_v and np.array_equal(r_lib.x, r_vm.x)
@@ -183,7 +182,7 @@ def test_a_damaged_library_is_removed_with_one_warning_and_the_solve_goes_on(cac
     assert graph_cache.checksum_file(lib).exists()
     data = lib.read_bytes()
     lib.write_bytes(data[: len(data) // 2])
-    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    monkeypatch.setattr(nlp_graph, "GRAPHS", {})
     with pytest.warns(RuntimeWarning, match="does not match its checksum") as record:
         again = _problem()
     assert len([w for w in record if "graph cache" in str(w.message)]) == 1
@@ -192,7 +191,7 @@ def test_a_damaged_library_is_removed_with_one_warning_and_the_solve_goes_on(cac
     assert r.success and r.nit == r_built.nit and r.delta_v == r_built.delta_v
     graph_cache._oracle(built.graph.nlp).save(str(spec))
     graph_cache.compile_graph(spec, lib, flags=("-O0",))
-    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    monkeypatch.setattr(nlp_graph, "GRAPHS", {})
     loaded = graph_cache.counts["loaded"]
     _problem()
     assert graph_cache.counts["loaded"] == loaded + 1

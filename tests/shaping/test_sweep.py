@@ -17,7 +17,7 @@ import pytest
 from shaping import sweep
 from shaping.config import ConfigError
 from shaping.ephem.epochs import iso_to_jd, jd_to_iso
-from shaping.solvers import graph_cache
+from shaping.solvers import graph_cache, nlp_graph
 from shaping.solvers import nlp as nlp_module
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -368,7 +368,7 @@ def test_tasks_switch_to_a_compiled_graph_with_the_same_rows(reference_run, tmp_
     cfg, _, df = reference_run
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "cache"))
     monkeypatch.setenv(graph_cache.ENV_MODE, "read")
-    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    monkeypatch.setattr(nlp_graph, "GRAPHS", {})
     sc = cfg.scenario.shape_config("bezier")
     col = sweep.columns(cfg)[0]
     p = nlp_module.ShapingProblem(sweep.point_transfer(cfg, col, cfg.tofs_days[0]),
@@ -378,7 +378,7 @@ def test_tasks_switch_to_a_compiled_graph_with_the_same_rows(reference_run, tmp_
     # what the background compile does, here and at -O0 (seconds); the next task picks it up
     graph_cache.compile_mx(p.graph.solver, p.graph.library, flags=("-O0",))
     out = sweep.run(cfg, tmp_path / "compiled", workers=0, progress=False, plots=False)
-    assert p.graph.compiled and all(g.compiled for g in nlp_module._GRAPHS.values())
+    assert p.graph.compiled and all(g.compiled for g in nlp_graph.GRAPHS.values())
     assert comparable(sweep.load(out)).equals(comparable(df))
 
 
@@ -386,7 +386,7 @@ def test_tasks_switch_to_a_compiled_graph_with_the_same_rows(reference_run, tmp_
 def test_the_sweep_schedules_one_compile_per_graph(tmp_path, monkeypatch):
     cfg = sweep.load_sweep(write(tmp_path, SMALL))
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "cache"))
-    monkeypatch.setattr(nlp_module, "_GRAPHS", {})
+    monkeypatch.setattr(nlp_graph, "GRAPHS", {})
     started, started_env, real = [], [], subprocess.Popen  # the detached compiles are recorded, not run
 
     def popen(cmd, **k):
@@ -403,11 +403,11 @@ def test_the_sweep_schedules_one_compile_per_graph(tmp_path, monkeypatch):
     assert started[0][-3] == "compile-c"
     assert started_env[0][graph_cache._ENV_PRIORITY] == "low"  # a small sweep: only idle cores
     lib = Path(started[0][-1])
-    graph = next(g for g in nlp_module._GRAPHS.values() if g.library == lib)
+    graph = next(g for g in nlp_graph.GRAPHS.values() if g.library == lib)
     graph_cache.compile_mx(graph.solver, lib, flags=("-O0",))  # what the child does
     lib.with_suffix(".lock").unlink()
     assert sweep.schedule_compiles(cfg) == 0  # compiled: nothing more to start
-    assert nlp_module.refresh_compiled() >= 1 and graph.compiled
+    assert nlp_graph.refresh_compiled() >= 1 and graph.compiled
     # another cache folder (a new machine's): the loaded solver writes no C, so the compile builds its own
     monkeypatch.setenv(graph_cache.ENV_DIR, str(tmp_path / "other"))
     assert sweep.schedule_compiles(cfg) == 1 and Path(started[1][-2]).stat().st_size > 100_000

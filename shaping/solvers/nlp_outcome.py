@@ -1,0 +1,160 @@
+"""How a shaping solve's end points are judged: the best of the runs, its status and message
+(physical, above the surface, resolved by its nodes, within the limit, converged), and a
+least-squares model's shapes flown (with the flown trim) before they count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core import budget
+from .result import ShapingResult
+from .status import IPOPT_CONVERGED as _CONVERGED
+from .status import TEXT as STATUS
+from .status import Status, within_limit
+
+
+def outcome(problem, runs, solve_time, nit, nfev, free) -> ShapingResult:
+    if not runs:
+        return ShapingResult(x=problem.x_paper.copy(), success=False, status=4,
+                             message=f"{STATUS[4]}: no start produced a point", fun=math.inf, nit=nit,
+                             nfev=nfev, maxcv=math.inf, delta_v=math.inf,
+                             tof=problem.x_paper[-1] * problem.units.TIME, n_rev=problem.boundary.n_rev,
+                             max_accel_ratio=None,
+                             max_accel_ratio_dense=None, peak_accel=math.inf, peak_accel_dense=math.inf,
+                             delta_v_dense=math.inf,
+                             solve_time=solve_time, setup_time=problem.setup_time, problem=problem,
+                             ipopt_status="none", radius_min=math.nan)
+    # Prefer points within the limit, then converged ones, then the lowest delta-V.
+    scored = []
+    # a least-squares model's points that do not fly to the target rank last
+    check_flight = problem.dynamics.residual_objective and len(runs) > 1
+    for i, (x, stats) in enumerate(runs):
+        ok, val = score(problem, x)
+        converged = stats.get("return_status") in _CONVERGED
+        grounded = check_flight and problem.evaluate(x)["physical"] and not flies(problem, x)
+        scored.append((grounded, not ok, not converged, val, i, x, stats))
+    scored.sort(key=lambda s: s[:5])
+    x, stats = scored[0][5], scored[0][6]
+    ev = problem.evaluate(x)
+    ipopt_status = str(stats.get("return_status", ""))
+    ratio = ev["max_accel_ratio"]
+    dense_peak, dense_dv, r_min = problem.dense_check(x) if ev["physical"] else (math.inf, math.inf, math.nan)
+    surface = problem.units.surface_du
+    below = surface > 0 and not r_min > surface
+    residual = problem.residual_max(x) if ev["physical"] else 0.0
+    dense_ratio = None if ratio is None else dense_peak / problem.transfer.max_accel
+    limit_ok = within_limit(ratio)
+    resolved = math.isfinite(dense_dv) and abs(dense_dv - ev["delta_v"]) <= RESOLUTION_TOL * max(dense_dv, 1.0)
+    if not ev["physical"]:
+        status, msg = 5, STATUS[5]
+    elif below:
+        status = 5
+        msg = (f"{STATUS[5]}: the trajectory goes below the central body's surface (lowest altitude "
+               f"{(r_min - surface) * problem.units.L / 1e3:.1f} km)")
+    elif not resolved:
+        status = 6
+        msg = (f"{STATUS[6]}: the nodes do not resolve the shape: delta-V is {ev['delta_v'] / 1e3:.4f} km/s "
+               f"on the nodes but {dense_dv / 1e3:.4f} km/s on a dense grid; use more nodes or lower orders")
+    elif ipopt_status == "User_Requested_Stop":
+        status = Status.TIME_LIMIT
+        msg = (f"{STATUS[Status.TIME_LIMIT]}: {budget.expiry_text()}; the last point, unconverged, needs "
+               f"{'n/a' if ratio is None else format(ratio, '.3f')} x a_max")
+    elif not limit_ok:
+        status = 2
+        msg = (f"{STATUS[2]}: {NO_LIMIT}: the best point found still needs {ratio:.3f} x a_max "
+               f"({ev['peak_accel']:.3e} m/s^2 against {problem.transfer.max_accel:.3e}); "
+               "raise the limit, lengthen the time of flight or change N_rev")
+    elif ipopt_status in ("Solve_Succeeded",):
+        status, msg = 0, f"{STATUS[0]}: {LIMIT_MET}"
+    elif ipopt_status in ("Solved_To_Acceptable_Level",):
+        status, msg = 1, f"{STATUS[1]}: {LIMIT_MET}"
+    elif ipopt_status == "Maximum_Iterations_Exceeded":
+        status, msg = 3, f"{STATUS[3]} ({problem.options.max_iter} iterations); the point meets the limit"
+    else:
+        status, msg = 4, f"{STATUS[4]}: IPOPT says {ipopt_status}"
+    T = float(x[-1])
+    n_used = problem.n_rev_flown(x)
+    if n_used != problem.boundary.n_rev and not problem.transfer.free_theta_f:
+        msg += f" (note: {n_used} revolutions flown at this T; {problem.boundary.n_rev} were set)"
+    maxcv = 0.0 if ratio is None else max(0.0, ev["peak_accel"] - problem.transfer.max_accel)
+    res = ShapingResult(
+        x=x, success=status in (0, 1), status=status, message=msg, fun=ev["delta_v"] / problem.units.V,
+        nit=nit, nfev=nfev, maxcv=maxcv, delta_v=ev["delta_v"], tof=T * problem.units.TIME, n_rev=n_used,
+        max_accel_ratio=ratio, max_accel_ratio_dense=dense_ratio, peak_accel=ev["peak_accel"],
+        delta_v_dense=dense_dv,
+        peak_accel_dense=dense_peak, solve_time=solve_time, setup_time=problem.setup_time,
+        problem=problem, ipopt_status=ipopt_status, radius_min=r_min * problem.units.L, residual_max=residual,
+    )
+    if problem.dynamics.residual_objective and status in (0, 1, 2, 3):
+        fly(problem, res)
+    return res
+
+
+def fly(problem, res: ShapingResult) -> None:
+    """Fly a least-squares shape as its model says (:func:`shaping.solvers.verify.verify`), with the
+    flown correction of :mod:`shaping.solvers.trim` where the shape converged within the limit (the
+    trim's thrust then is the result's); one that still misses the target by more than
+    ``VERIFY_TOL_DU`` becomes status 7 (the result keeps the verification)."""
+    from .verify import VERIFY_TOL_DU
+
+    v = flight(problem, res.x)
+    if res.status in (0, 1):
+        from .trim import trim
+
+        t = trim(res)
+        res["trim"] = {"applied": t["applied"], "miss_before_km": t["miss_before_km"], "flights": t["flights"],
+                       "peak_ratio": t["peak_ratio"], "shift": t.get("shift"), "reason": t["reason"],
+                       "delta_v_flown_km_s": t["delta_v_flown"] / 1e3 if "delta_v_flown" in t else None,
+                       "coefficients": [float(c) for c in t["coefficients"]]}
+        if t["applied"]:
+            res["thrust_trim"] = t["coefficients"]
+            v = t["verification"]
+    res["verification"] = v
+    tol_km = VERIFY_TOL_DU * problem.units.L / 1e3
+    if v.position_error_km > tol_km:
+        note = "" if res.status in (0, 1) else f" (and: {res.message})"
+        res["success"], res["status"] = False, 7
+        res["message"] = (f"{STATUS[7]}: the {problem.dynamics.name} equations hold only in least squares (largest "
+                          f"residual {res.residual_max:.2e} at the nodes); flown as the model says the shape "
+                          f"misses the target by {v.position_error_km:.4g} km (tolerance {tol_km:.4g} km); use "
+                          f"more Fourier terms and points{note}")
+
+
+def flight(problem, x):
+    """:func:`shaping.solvers.verify.verify` of decision vector ``x`` flown as the model says, once
+    per point (the start check, the ranking and the result ask for the same points)."""
+    from .verify import verify
+
+    cache = problem.__dict__.setdefault("_flights", {})
+    key = np.asarray(x, float).tobytes()
+    if key not in cache:
+        cache[key] = verify(ShapingResult(x=x, problem=problem, tof=float(x[-1]) * problem.units.TIME))
+    return cache[key]
+
+
+def flies(problem, x) -> bool:
+    """Whether ``x`` flown as the model says meets the target within ``VERIFY_TOL_DU``."""
+    from .verify import VERIFY_TOL_DU
+
+    return flight(problem, x).position_error_km <= VERIFY_TOL_DU * problem.units.L / 1e3
+
+
+def score(problem, x) -> tuple[bool, float]:
+    ev = problem.evaluate(x)
+    ok = ev["physical"] and within_limit(ev["max_accel_ratio"])
+    return ok, ev["delta_v"] if ok else ev["peak_accel"]
+
+
+#: Largest relative gap between the node-quadrature and the dense-grid delta-V for a shape to
+#: count as resolved by its nodes (too few nodes let the coefficients zero the thrust at the
+#: nodes and do anything in between).
+RESOLUTION_TOL = 0.02
+
+
+NO_LIMIT = "the thrust-acceleration limit cannot be met"
+
+
+LIMIT_MET = "thrust limit met at the nodes"

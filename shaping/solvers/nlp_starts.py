@@ -1,0 +1,134 @@
+"""The starts of one shaping solve: the first start (the papers' guess or the caller's), the
+unconstrained least-squares optimum for a least-squares model, the limit check, the fallback
+starts at fractions of the time-of-flight range; then the re-solves on an arrival body's
+local model (DE421).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ..core import budget
+from ..core.constants import DAY
+from .limit_check import limit_verdict
+from .nlp_outcome import flies, outcome, score
+from .result import ShapingResult
+from .status import IPOPT_CONVERGED as _CONVERGED
+
+
+def solve_from_starts(problem, x0=None) -> ShapingResult:
+    if x0 is not None:
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (problem.n_x,):
+            raise ValueError(f"x0: expected {problem.n_x} entries [X_r, X_theta, X_z, T], got shape {x0.shape}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError("x0: contains NaN or infinite entries")
+    runs = []
+    totals = {"time": 0.0, "iter": 0, "eval": 0, "solves": 0}
+    free = problem.transfer.tof_free
+    lo, hi = problem.transfer.tof_bounds
+
+    def run(guess):
+        xf, stats, dt = problem._run(guess, None if free else guess[-1])
+        totals["solves"] += 1
+        totals["time"] += dt
+        totals["iter"] += int(stats.get("iter_count", 0))
+        totals["eval"] += int(stats.get("n_call_nlp_f", 0))
+        if xf is not None:
+            runs.append((xf, stats))
+        return xf, stats
+
+    checked = not problem.options.limit_check
+    if not checked and x0 is None and problem.a_max is not None:
+        ratio0 = problem.evaluate(problem.x_paper)["max_accel_ratio"]
+        if ratio0 is None or not ratio0 <= PRECHECK_RATIO:
+            checked = True
+            verdict = limit_verdict(problem, totals)
+            if verdict is not None:
+                verdict["n_solves"] = totals["solves"]
+                return verdict
+    xf, stats = run(problem.x_paper if x0 is None else x0)
+    good = xf is not None and score(problem, xf)[0] and stats.get("return_status") in _CONVERGED
+    if x0 is None and problem.dynamics.residual_objective and problem.a_max is not None \
+            and not (good and flies(problem, xf)):
+        # least squares with a limit (CFF) whose first point does not fly: the unconstrained
+        # least-squares optimum (UFF), itself when it meets the limit, else as the start of
+        # the constrained problem (Taheri 2014, section 2.4.3: "the UFF solution has the
+        # capability to be used as an initial guess for the CFF method")
+        xr, st_r = relaxed_optimum(problem, totals)
+        if xr is not None and score(problem, xr)[0]:
+            runs.append((xr, st_r))
+        elif xr is not None:
+            run(xr)
+    if not good and not checked and problem.a_max is not None:
+        verdict = limit_verdict(problem, totals)
+        if verdict is not None:
+            verdict["n_solves"] = totals["solves"]
+            return verdict
+    on_bound = xf is not None and problem.on_tof_bound(xf)
+    fractions = list(problem.options.tof_starts)
+    if free and (not good or on_bound):
+        fractions += [f for f in problem.options.fallback_starts if f not in fractions]
+    for f in fractions:
+        if budget.expired():
+            break
+        run(problem.cubic_guess(lo + f * (hi - lo)))
+    res = outcome(problem, runs, totals["time"], totals["iter"], totals["eval"], free)
+    res["n_solves"] = totals["solves"]  # IPOPT runs, the limit check's included
+    return res
+
+
+def recentre(problem, res: ShapingResult) -> ShapingResult:
+    """Solve again, from ``res``, on the arrival body's local model about the solved arrival
+    epoch when the body offers one (:meth:`shaping.ephem.de421.DE421Body.recentred`: the NLP's
+    arrival is then DE421's state, not the window fit's), until the epoch stays within the
+    model's tolerance; at most ``RECENTRE_MAX`` times. The result counts every solve's
+    iterations and time; a re-solve that fails keeps ``res`` and says so."""
+    problem = problem
+    for _ in range(RECENTRE_MAX):
+        if not res.success:
+            return res
+        body = problem.transfer.arrival.recentred(problem.transfer.departure_jd + res.tof / DAY)
+        if body is None:
+            return res
+        t0 = time.perf_counter()
+        problem = type(problem)(replace(problem.transfer, arrival=body), problem.shape, problem.options,
+                                 tof_ref=problem.boundary.tof_ref)
+        new = solve_from_starts(problem, res.x)
+        setup = time.perf_counter() - t0 - new.solve_time
+        if not new.success:
+            res["message"] += (f"; the re-solve on DE421's state at the arrival epoch failed ({new.message}): "
+                               "the arrival is the window fit's")
+            return res
+        for key in ("nit", "nfev", "n_solves"):
+            new[key] = new[key] + res[key]
+        new["solve_time"] += res.solve_time
+        new["setup_time"] = res.setup_time + setup
+        res = new
+    return res
+
+
+def relaxed_optimum(problem, totals: dict):
+    """The optimum of :meth:`relaxed` from the papers' guess and IPOPT's statistics (the
+    point None unless it converged)."""
+    rel = problem.relaxed()
+    xr, st, dt = rel._run(rel.x_paper, None if problem.transfer.tof_free else rel.x_paper[-1])
+    totals["solves"] += 1
+    totals["time"] += dt
+    totals["iter"] += int(st.get("iter_count", 0))
+    totals["eval"] += int(st.get("n_call_nlp_f", 0))
+    return (xr, st) if xr is not None and st.get("return_status") in _CONVERGED else (None, st)
+
+
+#: Peak |a| / a_max of the papers' guess above which a solve checks, by one solve with the
+#: limit removed, whether the limit can be met at all before its first start (below it, the
+#: check runs only when the first start fails; :meth:`ShapingProblem.solve`).
+PRECHECK_RATIO = 1000.0
+
+
+#: Most re-solves on an arrival body's local model (:meth:`ShapingProblem._recentre`; DE421
+#: needs one or two).
+RECENTRE_MAX = 4
