@@ -11,7 +11,8 @@ from scipy.special import roots_legendre
 from shaping import FixedState, KeplerianBody, Transfer, get_body, load_scenario, verify
 from shaping.core.constants import AU, DAY
 from shaping.models import HELIOCENTRIC as _U
-from shaping.solvers.refine import GPMProblem, RefineOptions, Spacecraft, differentiation_matrix, lagrange_interpolate
+from shaping.solvers.gpm_collocation import differentiation_matrix, lagrange_interpolate
+from shaping.solvers.refine import GPMProblem, RefineOptions, Spacecraft
 from tests.rounding import ROUNDING_SENSITIVE  # noqa: E402
 
 # Fan et al. 2020, Table 1 (GPM row): 5.674 km/s at 889.11 days; "within 0.5% counts" (issue 3)
