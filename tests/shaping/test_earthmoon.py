@@ -19,28 +19,43 @@ from shaping.missions.earthmoon import (
     EarthMoonCase,
     Outer,
     PhaseShape,
-    _coast_stm,
-    _escape_head,
-    _polish,
-    _solve_windows,
-    _verified,
-    _window_cuts,
     arc_need,
     builtin_cases,
+    coast_stm,
+    escape_head,
     jacobi_time,
     legs,
     load_case,
     phase_problems,
+    polish_point,
     screen,
     shape_ladder,
     solve,
     solve_inner,
+    solve_windows,
     tide_ratio,
+    verified_phase,
+    window_cuts,
 )
 from shaping.missions.perkins import mean_path, nondimensional_acceleration, ramp_turns_for, spiral
 from shaping.models import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON
 from shaping.models.cr3bp import EARTH_MOON
 from shaping.solvers.verify import SPLIT_TOL, PiecewiseThrust, verify
+
+
+def patch_everywhere(monkeypatch, name: str, value) -> None:
+    """Replace ``name`` in every module of the Earth-Moon package that holds it (each module looks
+    its collaborators up in its own namespace)."""
+    import importlib
+
+    import shaping.missions.earthmoon as pkg
+
+    mods = [pkg, *(importlib.import_module(f"{pkg.__name__}.{m}") for m in ("case", "spirals", "phases", "inner",
+                                                                          "phasing", "outer"))]
+    hit = [m for m in mods if hasattr(m, name)]
+    assert hit, name
+    for m in hit:
+        monkeypatch.setattr(m, name, value)
 
 
 def test_the_four_cases_of_table_5_6_are_built_in():
@@ -151,7 +166,7 @@ def test_the_tide_a_spiral_must_follow_is_the_other_primarys_differential_pull()
 
 
 def test_the_coasting_arcs_transition_matrix_is_its_flights_derivative():
-    """_coast_stm's Phi against central differences of the coast itself, and the model's
+    """coast_stm's Phi against central differences of the coast itself, and the model's
     gravity Jacobian against differences of its forward equations (both primaries)."""
     for model in (CR3BP_EARTH, CR3BP_MOON):
         u, (x, y), h = model.units, (0.7, 0.3), 1e-6
@@ -162,9 +177,9 @@ def test_the_coasting_arcs_transition_matrix_is_its_flights_derivative():
         num = np.column_stack([(acc(x + h, y) - acc(x - h, y)) / (2 * h), (acc(x, y + h) - acc(x, y - h)) / (2 * h)])
         np.testing.assert_allclose(model.gravity_jacobian(x, y), num, atol=1e-8)
     s0, times = np.array([0.6, 0.2, 0.1, 0.5]), np.linspace(0.0, 2.0, 21)
-    X, Phi = _coast_stm(CR3BP_EARTH_FREE, s0, times)
-    num = np.column_stack([(_coast_stm(CR3BP_EARTH_FREE, s0 + d, times)[0][-1]
-                            - _coast_stm(CR3BP_EARTH_FREE, s0 - d, times)[0][-1]) / 2e-7 for d in 1e-7 * np.eye(4)])
+    X, Phi = coast_stm(CR3BP_EARTH_FREE, s0, times)
+    num = np.column_stack([(coast_stm(CR3BP_EARTH_FREE, s0 + d, times)[0][-1]
+                            - coast_stm(CR3BP_EARTH_FREE, s0 - d, times)[0][-1]) / 2e-7 for d in 1e-7 * np.eye(4)])
     np.testing.assert_allclose(Phi[-1], num, atol=1e-6 * np.abs(Phi[-1]).max())
 
 
@@ -172,7 +187,7 @@ def test_the_arcs_linearised_need_is_nothing_on_the_coast_and_linear_off_it():
     """arc_need: a target on the coasting arc needs no thrust; a small displacement needs
     thrust in proportion (the minimum-energy steering is linear in it) and less with time."""
     s0, T = np.array([0.6, 0.2, 0.1, 0.5]), 2.0
-    X, _ = _coast_stm(CR3BP_EARTH_FREE, s0, np.linspace(0.0, T, 11))
+    X, _ = coast_stm(CR3BP_EARTH_FREE, s0, np.linspace(0.0, T, 11))
     d = np.array([1e-3, -2e-3, 1e-3, 0.0])
     need = arc_need(s0, [X[-1], X[-1] + d, X[-1] + 2 * d], [T / 2, T], limit=1e-3)
     assert need[1, 0] == pytest.approx(0.0, abs=1e-9)
@@ -223,7 +238,7 @@ def test_the_jacobi_time_sends_only_low_limits_to_the_screen():
 
 
 def test_an_arc_at_the_iteration_limit_within_every_constraint_is_kept():
-    """_verified: the free intermediate arc at IPOPT's iteration limit that meets the limit and
+    """verified_phase: the free intermediate arc at IPOPT's iteration limit that meets the limit and
     flies to its end counts (its delta-V marked not converged); one that misses it does not."""
     c = load_case("earth-moon-1")
     te, tc = c.escape_times()
@@ -233,11 +248,11 @@ def test_an_arc_at_the_iteration_limit_within_every_constraint_is_kept():
     assert res.success
     capped = copy.copy(res)
     capped["success"], capped["status"], capped["message"] = False, 3, "iteration limit reached"
-    out = _verified(capped, c.verify_tol_km)
+    out = verified_phase(capped, c.verify_tol_km)
     assert out.success and "not converged" in out.message
     far = copy.copy(capped)
     far["success"], far["status"] = False, 3
-    assert not _verified(far, 1e-9).success  # misses its end at this tolerance
+    assert not verified_phase(far, 1e-9).success  # misses its end at this tolerance
 
 
 def test_richer_shapes_come_after_the_tables():
@@ -277,7 +292,7 @@ def test_a_phase_meets_the_limit_on_the_dense_grid():
 
 
 def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
-    """Case 1's capture (2 turns) cut into one-turn windows (`_solve_windows`, the rung of
+    """Case 1's capture (2 turns) cut into one-turn windows (`solve_windows`, the rung of
     spirals under a strong tide: case 4's capture, docs/conventions.md): every window flies
     within the limit on its dense grid; together they take the phase's time and turns, and the
     summary and the plots read them as one phase."""
@@ -287,11 +302,11 @@ def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
     te, tc = c.escape_times()
     o = Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY)
     lg = legs(c, o)
-    cuts = _window_cuts(lg.flown_c, WINDOW_TURNS)
+    cuts = window_cuts(lg.flown_c, WINDOW_TURNS)
     turns = np.abs(lg.flown_c[4][cuts] - lg.flown_c[4][0]) / (2 * math.pi)
     assert cuts[0] == 0 and cuts[-1] == lg.flown_c[0].size - 1 and np.all(np.diff(cuts) > 0)
     assert np.diff(turns) == pytest.approx(np.full(len(cuts) - 1, turns[-1] / (len(cuts) - 1)), abs=0.02)
-    w = _solve_windows(c, o, "capture", lg)
+    w = solve_windows(c, o, "capture", lg)
     assert w.success, w.message
     assert len(w.pieces()) == len(cuts) - 1 == 3  # 2.1 turns in windows of about one
     assert w.tof == pytest.approx(o.T_c, rel=1e-12)
@@ -305,11 +320,10 @@ def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
 
 
 def test_a_sparsely_sampled_spiral_is_flown_again_for_its_windows(monkeypatch):
-    """_solve_windows flies a spiral again, denser, when its samples are too few for a window's
+    """solve_windows flies a spiral again, denser, when its samples are too few for a window's
     fit (WINDOW_SAMPLES per turn): case 1's escape, 12 turns on the legs' 112 samples (case 4's
     escape has 10 per turn; its first window failed so, docs/conventions.md). The denser flight
     is the same flight: the same end state."""
-    import shaping.missions.earthmoon as em
 
     c = load_case("earth-moon-1")
     te, tc = c.escape_times()
@@ -323,18 +337,18 @@ def test_a_sparsely_sampled_spiral_is_flown_again_for_its_windows(monkeypatch):
         calls.append(samples)
         return legs(case, outer, samples)
 
-    monkeypatch.setattr(em, "legs", spy)
-    _solve_windows(c, o, "escape", lg)
+    patch_everywhere(monkeypatch, "legs", spy)
+    solve_windows(c, o, "escape", lg)
     assert len(calls) == 1 and calls[0] >= WINDOW_SAMPLES * turns
     dense = legs(c, o, samples=calls[0])
     np.testing.assert_allclose(dense.escape[1], lg.escape[1], rtol=0, atol=1e-12)
     calls.clear()
-    _solve_windows(c, o, "capture", legs(c, o))  # 2 turns on 2000 samples: flown once only
+    solve_windows(c, o, "capture", legs(c, o))  # 2 turns on 2000 samples: flown once only
     assert calls == []
 
 
 def test_the_escapes_quiet_turns_are_its_head():
-    """_escape_head: the windows whose far end feels the Moon's tide below HEAD_TIDE x the limit
+    """escape_head: the windows whose far end feels the Moon's tide below HEAD_TIDE x the limit
     (case 4: r below about 0.26 of the Earth-Moon distance) merge into one head; none when
     fewer than two windows are quiet."""
     c = load_case("earth-moon-4")
@@ -344,10 +358,10 @@ def test_the_escapes_quiet_turns_are_its_head():
     cuts = list(range(0, 601, 50))
     tide = (MU_MOON / (d - r) ** 2 - MU_MOON / d**2) / c.max_accel
     quiet = int(np.argmax(tide >= HEAD_TIDE))
-    k = _escape_head(c, polar, cuts)
+    k = escape_head(c, polar, cuts)
     assert cuts[k] <= quiet < cuts[k + 1] and 0.25 < r[quiet] / d < 0.27
-    assert _escape_head(c, (None, np.full(601, 0.9 * d)), cuts) == 0  # nothing quiet
-    assert _escape_head(c, (None, np.full(601, 0.01 * d)), cuts) == len(cuts) - 1  # all quiet
+    assert escape_head(c, (None, np.full(601, 0.9 * d)), cuts) == 0  # nothing quiet
+    assert escape_head(c, (None, np.full(601, 0.01 * d)), cuts) == len(cuts) - 1  # all quiet
 
 
 class _Phase:
@@ -380,21 +394,20 @@ def test_the_local_descent_shortens_each_time_to_where_the_points_stop_flying():
 
     start = run(Outer(0.8 * te, 0.8 * tc, math.radians(330.0), 7.0 * DAY))
     seen.clear()
-    best = _polish(case, start, run, te, tc, 200)
+    best = polish_point(case, start, run, te, tc, 200)
     assert 0 < len(seen) < 200
     assert math.degrees(best.outer.fc(case)) % 360.0 == pytest.approx(0.0, abs=1e-9)
     assert 4.3 * DAY <= best.outer.T_m < (4.3 + 0.25) * DAY
     assert 0.72 <= best.outer.T_e / te < 0.72 + 0.025
     assert best.outer.T_c / tc == pytest.approx(min(GRID_FRACTIONS))
     seen.clear()
-    _polish(case, start, run, te, tc, 3)
+    polish_point(case, start, run, te, tc, 3)
     assert len(seen) == 3
 
 
 def test_the_outer_level_says_where_it_is(monkeypatch):
     """solve(progress=...): one line per outer point (its variables, its outcome) and per stage,
     on a made-up feasibility map (T_m >= 5 d flies); a progress that cannot be called is named."""
-    import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-1")
     te, tc = case.escape_times()
@@ -404,9 +417,9 @@ def test_the_outer_level_says_where_it_is(monkeypatch):
         p.message, p.time = "made up", 0.0
         return p
 
-    monkeypatch.setattr(em, "solve_inner", fake)
-    monkeypatch.setattr(em, "densify", lambda point, *a, **k: point)
-    monkeypatch.setattr(em, "jacobi_time", lambda *a, **k: 0.0)
+    patch_everywhere(monkeypatch, "solve_inner", fake)
+    patch_everywhere(monkeypatch, "densify", lambda point, *a, **k: point)
+    patch_everywhere(monkeypatch, "jacobi_time", lambda *a, **k: 0.0)
     lines = []
     best = solve(case, progress=lines.append, polish=4, flights=())
     assert best.success
@@ -425,7 +438,6 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
     (seconds) before the spirals (minutes): a candidate whose arc does not fly has no spiral
     solved and is never solved in full, in the screen and in the descent, and the message counts
     them (a made-up map: arcs fly at T_m >= 7 d)."""
-    import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-1")
     te, tc = case.escape_times()
@@ -438,10 +450,10 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
         p.message, p.time = "made up", 0.0
         return p
 
-    monkeypatch.setattr(em, "solve_inner", fake)
-    monkeypatch.setattr(em, "densify", lambda point, *a, **k: point)
-    monkeypatch.setattr(em, "jacobi_time", lambda *a, **k: 1e9)
-    monkeypatch.setattr(em, "screen", lambda *a, **k: cands)
+    patch_everywhere(monkeypatch, "solve_inner", fake)
+    patch_everywhere(monkeypatch, "densify", lambda point, *a, **k: point)
+    patch_everywhere(monkeypatch, "jacobi_time", lambda *a, **k: 1e9)
+    patch_everywhere(monkeypatch, "screen", lambda *a, **k: cands)
     solved = []
 
     def phase(c, o, name, lg, options=None, start=0, dense=False, windows_first=False):
@@ -449,8 +461,8 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
         assert windows_first  # the screen's regime: the spirals' windows first
         return _Res(success=name != "intermediate" or o.T_m >= 7.0 * DAY - 1e-6, tof=o.T_m, status=5)
 
-    monkeypatch.setattr(em, "_solve_phase", phase)
-    monkeypatch.setattr(em, "legs", lambda c, o: None)
+    patch_everywhere(monkeypatch, "solve_phase", phase)
+    patch_everywhere(monkeypatch, "legs", lambda c, o: None)
     best = solve(case, flights=())
     assert best.success and full[0] is cands[2][1]
     assert all(o.T_m >= 7.0 * DAY - 1e-6 for o in full)  # the descent's shorter arcs too
@@ -466,25 +478,26 @@ class _Res(dict):
 
 
 def test_under_a_tide_windows_come_first_where_asked(monkeypatch):
-    """_solve_phase under a strong tide: an escape tries its windows only; a capture its ladder
+    """solve_phase under a strong tide: an escape tries its windows only; a capture its ladder
     first, and its windows first with ``windows_first`` (the screen's regime), the ladder after
     they fail; the windows are never solved twice."""
     import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-4")
     calls = []
-    monkeypatch.setattr(em, "tide_ratio", lambda c, name, lg: ("moon", 1.0))
-    monkeypatch.setattr(em, "_turns", lambda name, lg: 10.0)
-    monkeypatch.setattr(em, "_solve_windows",
+    patch_everywhere(monkeypatch, "tide_ratio", lambda c, name, lg: ("moon", 1.0))
+    patch_everywhere(monkeypatch, "_turns", lambda name, lg: 10.0)
+    patch_everywhere(monkeypatch, "solve_windows",
                         lambda *a, **k: calls.append("windows") or _Res(success=False, message="w"))
-    monkeypatch.setattr(em, "_phase", lambda *a, **k: (None, None))
-    monkeypatch.setattr(em, "_solved", lambda *a, **k: calls.append("ladder") or _Res(success=False, message="l"))
+    patch_everywhere(monkeypatch, "phase_problem", lambda *a, **k: (None, None))
+    patch_everywhere(monkeypatch, "solved_phase",
+                     lambda *a, **k: calls.append("ladder") or _Res(success=False, message="l"))
     rungs = len(shape_ladder(case.capture))
     for name, first, expect in (("escape", False, ["windows"]), ("escape", True, ["windows"]),
                                 ("capture", False, ["ladder"] * rungs + ["windows"]),
                                 ("capture", True, ["windows"] + ["ladder"] * rungs)):
         calls.clear()
-        r = em._solve_phase(case, None, name, None, windows_first=first)
+        r = em.phases.solve_phase(case, None, name, None, windows_first=first)
         assert calls == expect, (name, first)
         assert not r.success and "tide" in r.message
 
@@ -497,37 +510,38 @@ def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
 
     case = load_case("earth-moon-4")
     asked = []
-    monkeypatch.setattr(em, "_phase", lambda c, o, name, ps, lg, options=None, max_accel=None: (max_accel, None))
-    monkeypatch.setattr(em, "_solved", lambda c, a, x0: asked.append((a, x0)) or _Res(
+    patch_everywhere(monkeypatch, "phase_problem",
+                     lambda c, o, name, ps, lg, options=None, max_accel=None: (max_accel, None))
+    patch_everywhere(monkeypatch, "solved_phase", lambda c, a, x0: asked.append((a, x0)) or _Res(
         success=True, message="ok", limit_factor=a / c.max_accel))
     near = _Res(success=False, status=2, max_accel_ratio=1.0004, x="x", message="needs 1.000 x")
-    again = em._near_miss(case, None, near, None)
+    again = em.phasing._near_miss(case, None, near, None)
     assert again.success and "solved again" in again.message
-    assert asked == [(pytest.approx(case.max_accel * em.ARC_LIMIT), "x")]
-    for res in (_Res(success=False, status=2, max_accel_ratio=em.ARC_NEAR * 1.01, x="x"),
+    assert asked == [(pytest.approx(case.max_accel * em.phasing.ARC_LIMIT), "x")]
+    for res in (_Res(success=False, status=2, max_accel_ratio=em.phasing.ARC_NEAR * 1.01, x="x"),
                 _Res(success=True, status=0, max_accel_ratio=0.99, x="x"),
                 _Res(success=False, status=5, max_accel_ratio=1.0004, x="x")):
-        assert em._near_miss(case, None, res, None) is res
+        assert em.phasing._near_miss(case, None, res, None) is res
 
 
 def test_the_phase_cache_reads_one_direction_as_one_key():
-    """_phase_keys: an angle written as 195 deg or -165 deg (the descent wraps the angles it
+    """phase_keys: an angle written as 195 deg or -165 deg (the descent wraps the angles it
     keeps) and an unset theta_f,c against the case's 270 deg are the same phases (case 4's
     descent solved its capture again at -165 deg, where it did not fly; docs/conventions.md)."""
     import shaping.missions.earthmoon as em
 
     c = load_case("earth-moon-4")
-    a = em._phase_keys(Outer(1.0, 2.0, math.radians(-53.059), 3.0, math.radians(195.0)), c)
-    b = em._phase_keys(Outer(1.0, 2.0, math.radians(306.941), 3.0, math.radians(-165.0)), c)
+    a = em.phase_keys(Outer(1.0, 2.0, math.radians(-53.059), 3.0, math.radians(195.0)), c)
+    b = em.phase_keys(Outer(1.0, 2.0, math.radians(306.941), 3.0, math.radians(-165.0)), c)
     assert a == b
-    assert em._phase_keys(Outer(1.0, 2.0, math.pi, 3.0), c) == em._phase_keys(
+    assert em.phase_keys(Outer(1.0, 2.0, math.pi, 3.0), c) == em.phase_keys(
         Outer(1.0, 2.0, -math.pi, 3.0, math.radians(-90.0)), c)
-    assert em._phase_keys(Outer(1.0, 2.0, 1.0, 3.0, 2.0), c)["capture"] != em._phase_keys(
+    assert em.phase_keys(Outer(1.0, 2.0, 1.0, 3.0, 2.0), c)["capture"] != em.phase_keys(
         Outer(1.0, 2.0, 1.0, 3.0, 2.001), c)["capture"]
 
 
 def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
-    """_solve_windows: an escape head that flies on none of the ladder's shapes (`_fly_head`
+    """solve_windows: an escape head that flies on none of the ladder's shapes (`_fly_head`
     None) is tried again a window shorter, up to HEAD_BACKOFF times and never below two
     windows; the windows go on from the end of the head that flew, or from the start when none
     did (case 4 in `solve`: 705 and 704 windows flew on no shape, 703 did; docs/conventions.md)."""
@@ -535,24 +549,25 @@ def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
 
     case = load_case("earth-moon-4")
     th = np.linspace(0.0, 10 * 2 * math.pi, 1001)
-    monkeypatch.setattr(em, "_flown", lambda name, lg: (th, None, None, None, th))
-    monkeypatch.setattr(em, "_turns", lambda name, lg: th[-1])
-    monkeypatch.setattr(em, "_phase", lambda *a, **k: (None, None))
-    monkeypatch.setattr(em, "_solved", lambda *a, **k: _Res(success=True, tof=1.0, delta_v=1.0, message="ok"))
-    monkeypatch.setattr(em, "_within_dense", lambda c, o, name, res, lg, options=None: res)
-    cuts = em._window_cuts((th, None, None, None, th), em.WINDOW_TURNS)
+    patch_everywhere(monkeypatch, "_flown", lambda name, lg: (th, None, None, None, th))
+    patch_everywhere(monkeypatch, "_turns", lambda name, lg: th[-1])
+    patch_everywhere(monkeypatch, "phase_problem", lambda *a, **k: (None, None))
+    patch_everywhere(monkeypatch, "solved_phase",
+                     lambda *a, **k: _Res(success=True, tof=1.0, delta_v=1.0, message="ok"))
+    patch_everywhere(monkeypatch, "within_dense", lambda c, o, name, res, lg, options=None: res)
+    cuts = em.window_cuts((th, None, None, None, th), em.WINDOW_TURNS)
     for head, flies, asked, pieces in ((6, 4, [6, 5, 4], 1 + 10 - 4), (6, None, [6, 5, 4], 10),
                                        (3, None, [3, 2], 10), (0, None, [], 10)):
         ends = []
-        monkeypatch.setattr(em, "_escape_head", lambda c, polar, cs, head=head: head)
+        patch_everywhere(monkeypatch, "escape_head", lambda c, polar, cs, head=head: head)
 
         def fly(c, o, lg, options, end, flies=flies, ends=ends):
             ends.append(end)
             ok = flies is not None and end == cuts[flies]
             return _Res(success=True, tof=1.0, delta_v=1.0, message="head") if ok else None
 
-        monkeypatch.setattr(em, "_fly_head", fly)
-        w = em._solve_windows(case, None, "escape", None)
+        patch_everywhere(monkeypatch, "_fly_head", fly)
+        w = em.solve_windows(case, None, "escape", None)
         assert ends == [cuts[k] for k in asked], head
         assert w.success and len(w.pieces()) == pieces
         assert ("a head of 4 turns" in w.message) == (flies is not None)

@@ -1,0 +1,347 @@
+"""The outer level over T_e, T_m, T_c and the final angles (grid, differential evolution or the
+phasing screen, then a local descent), and the continuous flight that makes the best point's
+phases one trajectory."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ...core.constants import DAY
+from ...models.cr3bp import (
+    EARTH_MOON,
+)
+from ...solvers.cr3bp_flight import FlightGuess, FlightResult
+from ...solvers.cr3bp_flight import Target as FlightTarget
+from ...solvers.cr3bp_flight import solve as solve_flight
+from .case import (
+    GRID_FRACTIONS,
+    GRID_THETA_FE,
+    GRID_TM_DAYS,
+    PHASES,
+    PROBLEMS,
+    TWO_PI,
+    EarthMoonCase,
+    Outer,
+    phase_keys,
+    wrap_angle,
+)
+from .inner import EarthMoonResult, densify, solve_inner
+from .phasing import (
+    RULE_OUT_ORDER,
+    SCREEN_ANGLES,
+    SCREEN_ARCS,
+    SCREEN_NEED,
+    SCREEN_TRIES,
+    jacobi_time,
+    ruled_out,
+    screen,
+)
+
+#: The local descent after the grid (``polish``): from the best feasible point, each time in
+#: turn (T_m, then the escape's and the capture's fraction of their escape times) is shortened
+#: by its step; the shorter point is tried at the current angles, then with theta_f,c moved by
+#: +-90 deg and theta_f,e by +-30 deg (``POLISH_ANGLES``: offsets in deg), and the first
+#: feasible one is kept; a time none of them flies has its step halved, down to its last step.
+#: It spends as many outer points as the global stage did (at least ``POLISH_MIN``, at most
+#: ``solve``'s ``polish``, default ``POLISH_TRIALS``): each costs a few seconds (an
+#: intermediate arc the limit rules out takes 3-8 s to say so), and the descent should cost
+#: about what the search did. Times stay within ``case.tm_days`` and ``min(GRID_FRACTIONS)``..1
+#: of the escape times.
+POLISH_STEPS = (("T_m", 1.0 * DAY, 0.25 * DAY), ("f_e", 0.1, 0.025), ("f_c", 0.1, 0.025))
+
+
+POLISH_ANGLES = ((0.0, 0.0), (0.0, 90.0), (0.0, -90.0), (30.0, 0.0), (-30.0, 0.0))
+
+
+POLISH_TRIALS = 30
+
+
+POLISH_MIN = 4
+
+
+def polish_point(case: EarthMoonCase, best: EarthMoonResult, run, te: float, tc: float, trials: int) -> EarthMoonResult:
+    """Compass descent on the total time from the feasible point ``best`` (``POLISH_STEPS``);
+    ``run`` solves one outer point (and records it; None: ruled out without a full solve).
+    Returns the shortest feasible point met."""
+    o = best.outer
+    x = {"T_m": best.phases["intermediate"].tof, "f_e": o.T_e / te, "f_c": o.T_c / tc}
+    low = {"T_m": case.tm_days[0] * DAY, "f_e": min(GRID_FRACTIONS), "f_c": min(GRID_FRACTIONS)}
+    step = {k: s0 for k, s0, _ in POLISH_STEPS}
+    last = {k: m for k, _, m in POLISH_STEPS}
+    angles = (o.theta_fe, o.fc(case))
+    used = 0
+    while used < trials and any(step[k] >= last[k] * (1 - 1e-9) for k in step):
+        for k in step:
+            if step[k] < last[k] * (1 - 1e-9) or used >= trials:
+                continue
+            v = max(x[k] - step[k], low[k])
+            if v >= x[k] * (1 - 1e-12):  # at its bound already
+                step[k] = 0.0
+                continue
+            trial = {**x, k: v}
+            for d_fe, d_fc in POLISH_ANGLES:
+                if used >= trials:
+                    break
+                th = (wrap_angle(angles[0] + math.radians(d_fe)), wrap_angle(angles[1] + math.radians(d_fc)))
+                r = run(Outer(trial["f_e"] * te, trial["f_c"] * tc, th[0], trial["T_m"], th[1]))
+                used += 1
+                if r is not None and r.success and r.tof_days < best.tof_days:
+                    best, x, angles = r, trial, th
+                    break
+            else:
+                step[k] *= 0.5
+    return best
+
+
+def _describe(case: EarthMoonCase, outer: Outer) -> str:
+    """An outer point in words (the progress lines)."""
+    te, tc = case.escape_times()
+    tm = "free" if outer.T_m is None else f"{outer.T_m / DAY:g} d"
+    return (f"T_e {outer.T_e / te:.3g} TE, T_c {outer.T_c / tc:.3g} TE, theta_f,e {math.degrees(outer.theta_fe):.1f}, "
+            f"theta_f,c {math.degrees(outer.fc(case)):.1f} deg, T_m {tm}")
+
+
+def _merit(r: EarthMoonResult) -> float:
+    """Total time of flight (days) of a feasible point; infeasible ones rank after every
+    feasible one by how many phases fail."""
+    return r.tof_days if r.success else 1e3 * (1 + sum(not p.success for p in r.phases.values()))
+
+
+def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None, maxiter: int = 10,
+          popsize: int = 4, polish: int = POLISH_TRIALS, progress=None,
+          flights: tuple[str, ...] = ("free-steering",)) -> EarthMoonResult:
+    """The outer level: choose T_e, T_m, T_c and theta_f,e (and theta_f,c for ``"de"``) for the shortest
+    total time of flight with every phase feasible.
+
+    ``"grid"`` (default): a deterministic multistart: the spirals at ``GRID_FRACTIONS`` of their
+    escape times (the next fraction only when no point of the previous one flies), theta_f,e on
+    ``GRID_THETA_FE`` and for each the intermediate's time on ``GRID_TM_DAYS`` (within
+    ``case.tm_days``), shortest first, up to the first that flies (the spirals' phases are
+    solved once per angle and time, not per T_m). ``"de"``: scipy's differential evolution over
+    (T_e / TE_e, T_c / TE_c, theta_f,e, T_m, theta_f,c) within eq. (5.26)'s bounds and section
+    5.6.2's angles (population ``popsize`` x 5, ``maxiter`` generations, ``seed``), the dissertation's
+    genetic algorithm with exact-derivative inner solves; theta_f,c stays the case's on the
+    grid and is a fifth variable (0-360 deg) of the evolution.
+
+    ``"screen"``: the outer points of :func:`screen` (the spirals near escape, phased so the arc
+    between them is nearly natural), best first, each ruled out at its first phase that does not
+    fly (:func:`ruled_out`: the arc, the capture, the escape, the spirals' windows first; the
+    descent's points too), up to ``SCREEN_ARCS`` candidates, ``SCREEN_TRIES`` points whose
+    phases all fly, or the first feasible one. ``"grid"`` turns to it by itself where the arc
+    cannot make up the spirals' energy at the grid's first fraction (:func:`jacobi_time` longer
+    than ``case.tm_days``' upper end: case 4 at 16.6 d, cases 1-3 at 0.18-6.8 d); the screen
+    falls back to the grid if no pair passes.
+
+    Each is followed by the local descent :func:`polish_point` from its best feasible point (as
+    many outer points as the search used, at least ``POLISH_MIN`` and at most ``polish``; 0:
+    none).
+
+    ``progress``: called with one line of text per stage and per outer point solved (the
+    command prints them on stderr: case 4 takes about an hour).
+
+    ``flights``: the problems of :data:`PROBLEMS` whose continuous flight (:func:`continuous`)
+    follows from the best point when its phases fly (none: the phases alone)."""
+    if method not in ("grid", "de", "screen"):
+        raise ValueError(f"method: expected 'grid', 'de' or 'screen', got {method!r}")
+    if isinstance(polish, bool) or not isinstance(polish, int) or polish < 0:
+        raise ValueError(f"polish: expected a number of outer points >= 0, got {polish!r}")
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress: expected a callable taking one line of text or None, got {progress!r}")
+    unknown = [f for f in flights if f not in PROBLEMS]
+    if unknown:
+        raise ValueError(f"flights: unknown problem {unknown[0]!r}; choose from {', '.join(PROBLEMS)}")
+    t0 = time.perf_counter()
+    te, tc = case.escape_times()
+    cache: dict = {}
+    evaluated: list[EarthMoonResult] = []
+
+    def say(text: str) -> None:
+        if progress is not None:
+            progress(f"[{time.perf_counter() - t0:7.1f} s] {text}")
+
+    arc_first = False  # the screen's regime: one phase at a time, the arc first (:func:`ruled_out`)
+    rejected = []
+
+    def run(outer: Outer) -> EarthMoonResult | None:
+        t1 = time.perf_counter()
+        failed, lg = ruled_out(case, outer, options, cache) if arc_first else (None, None)
+        if failed is not None:
+            rejected.append(outer)
+            later = RULE_OUT_ORDER[RULE_OUT_ORDER.index(failed) + 1:]
+            skipped = " and ".join(n for n in later if phase_keys(outer, case)[n] not in cache)
+            say(f"outer point ({_describe(case, outer)}): its {failed} does not fly"
+                + (f"; {skipped} not solved" if skipped else "") + f" ({time.perf_counter() - t1:.0f} s)")
+            return None
+        try:
+            r = solve_inner(case, outer, options, cache, dense=False, windows_first=arc_first, lg=lg)
+        except ValueError as exc:  # an outer point whose phases cannot be set up
+            raise ValueError(f"outer point {outer}: {exc}") from exc
+        evaluated.append(r)
+        say(f"outer point {len(evaluated)} ({_describe(case, outer)}): "
+            + (f"feasible, {r.tof_days:.3f} d" if r.success else
+               "infeasible in " + ", ".join(k for k in PHASES if not r.phases[k].success))
+            + f" ({time.perf_counter() - t1:.0f} s)")
+        return r
+
+    if method == "grid" and jacobi_time(case, GRID_FRACTIONS[0]) > case.tm_days[1] * DAY:
+        method = "screen"  # the grid's spirals end too deep in their wells for any arc of the range
+    if method == "screen":
+        say(f"screen: the spirals from {SCREEN_ANGLES} angles each, paired by arc_need")
+        found = screen(case)
+        say(f"screen: {len(found)} candidates within {SCREEN_NEED:g}"
+            + (f", the best need {found[0][0]:.2f}" if found else "")
+            + f"; up to {SCREEN_ARCS} arcs, up to {SCREEN_TRIES} points in full")
+        arc_first = True
+        for _, outer in found[:SCREEN_ARCS]:
+            r = run(outer)
+            if (r is not None and r.success) or len(evaluated) >= SCREEN_TRIES:
+                break
+        arc_first = bool(found)  # the descent too (case 4: a spiral costs minutes, its arc seconds)
+        if found and not evaluated:  # no candidate's arc flies: the best one in full, to say why
+            arc_first = False
+            run(found[0][1])
+            arc_first = True
+        if not evaluated:  # no pair within SCREEN_NEED: the grid as usual
+            method = "grid"
+    if method == "grid":
+        lo_m, hi_m = case.tm_days
+        times = [t for t in GRID_TM_DAYS if lo_m <= t <= hi_m] or [lo_m]
+        for f in GRID_FRACTIONS:
+            if any(r.success for r in evaluated):
+                break
+            for th in GRID_THETA_FE:
+                for tm in times:
+                    r = run(Outer(f * te, f * tc, math.radians(th), tm * DAY))
+                    if r.success or not (r.phases["escape"].success and r.phases["capture"].success):
+                        break
+                if r.success and tm == times[0]:  # no angle of this fraction is shorter: the descent goes on
+                    break
+    elif method == "de":
+        from scipy.optimize import differential_evolution
+
+        lo_m, hi_m = case.tm_days
+
+        def merit(v):
+            return _merit(run(Outer(v[0] * te, v[1] * tc, math.radians(v[2]), v[3] * DAY, math.radians(v[4]))))
+
+        differential_evolution(merit, [(0.8, 1.0), (0.8, 1.0), (180.0, 360.0), (lo_m, hi_m), (0.0, 360.0)],
+                               seed=seed, maxiter=maxiter, popsize=popsize, polish=False, tol=0.0, atol=0.0)
+    start = min(evaluated, key=_merit)
+    if polish and start.success:
+        say(f"descent from {start.tof_days:.3f} d")
+        polish_point(case, start, run, te, tc, min(polish, max(POLISH_MIN, len(evaluated) + len(rejected))))
+    # the best points within the limit between their nodes too: the first that stays feasible
+    ranked = sorted(evaluated, key=_merit)
+    say("the best points on the dense grid")
+    best, dropped = None, 0
+    for r in ranked:
+        if not r.success:
+            break
+        d = densify(r, options, cache)
+        if d.success:
+            best = d
+            break
+        dropped += 1
+    if best is None:
+        best = ranked[0] if not ranked[0].success else densify(ranked[0], options, cache)
+    best.time = time.perf_counter() - t0
+    best.evaluations = len(evaluated)
+    feasible = sum(r.success for r in evaluated) - dropped
+    note = f" ({dropped} more met the limit at the nodes only)" if dropped else ""
+    if rejected:
+        note += f" ({len(rejected)} more ruled out phase by phase before a full solve)"
+    best.message = (f"{method}: {feasible} of {len(evaluated)} outer points feasible{note}; "
+                    f"best: {best.message}")
+    if best.phases_success and flights:
+        guess = flight_guess(best)
+        if len(guess.controls) > FLIGHT_MAX_INTERVALS:  # cases 3-4: tens of thousands of intervals
+            best.message += (f"; no continuous flight: its mesh would have {len(guess.controls)} intervals (at most "
+                             f"{FLIGHT_MAX_INTERVALS})")
+            say(best.message)
+            flights = ()
+        for name in flights:
+            say(f"the phases as one continuous flight: {name} ({PROBLEMS[name][0]} thrust)")
+            best.flights[name] = continuous(best, name, progress=say)
+            say(f"{name}: {best.flights[name].message}")
+        best.time = time.perf_counter() - t0
+    return best
+
+
+#: Intervals of the continuous flight per turn about the nearer primary (and the fewest per phase).
+FLIGHT_PER_TURN = 40
+
+
+FLIGHT_MIN_INTERVALS = 30
+
+
+#: The largest mesh the continuous flight is tried on (case 1: 652 intervals, 74-107 s; case 2:
+#: 289, 418 s; cases 3-4, whose spirals turn hundreds of times, would need 10,000-30,000).
+FLIGHT_MAX_INTERVALS = 5000
+
+
+def _pieces(res) -> list:
+    return res.pieces() if hasattr(res, "pieces") else [res]
+
+
+def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
+                 per_turn: int = FLIGHT_PER_TURN) -> FlightGuess:
+    """The phases of ``point`` as the start of :func:`shaping.solvers.cr3bp_flight.solve`: each phase
+    (each window) flown from its own start, sampled on intervals of at most 1 / ``per_turn`` of a
+    turn about either primary (at least ``FLIGHT_MIN_INTERVALS`` per phase), states in the
+    Earth-centred rotating frame, the flown thrust at each interval's midpoint; the phases'
+    duration bounds those of ``problem`` (:data:`PROBLEMS`)."""
+    from ...solvers.verify import fly
+
+    if problem not in PROBLEMS:
+        raise ValueError(f"problem: expected one of {', '.join(PROBLEMS)}, got {problem!r}")
+    u = EARTH_MOON
+    case = point.case
+    te, tc = case.escape_times()
+    fractions = PROBLEMS[problem][1] or (min(GRID_FRACTIONS), 1.0)
+    bounds = [(fractions[0] * te, fractions[1] * te), (case.tm_days[0] * DAY, case.tm_days[1] * DAY),
+              (fractions[0] * tc, fractions[1] * tc)]
+    times, states, controls, phases = [0.0], [], [], []
+    offset = 0.0
+    for p, name in enumerate(PHASES):
+        edges_p = []
+        for piece in _pieces(point.phases[name]):
+            fl = fly(piece, dense=True)
+            moon = piece.problem.dynamics.primary == "moon"
+            T = float(piece.tof)
+            t = np.linspace(0.0, T, 4001)
+            y = fl.state(t)
+            xy = y[:, :2] / u.L + (np.array([1.0, 0.0]) if moon else 0.0)
+            activity = (np.abs(np.diff(np.unwrap(np.arctan2(xy[:, 1], xy[:, 0]))))
+                        + np.abs(np.diff(np.unwrap(np.arctan2(xy[:, 1], xy[:, 0] - 1.0)))))
+            total = np.concatenate([[0.0], np.cumsum(activity)])
+            k = max(int(math.ceil(total[-1] / (TWO_PI / per_turn))), 1)
+            cuts = np.interp(np.linspace(0.0, total[-1], k + 1), total, t)
+            edges_p.append((offset, cuts, fl, moon))
+            offset += T
+        n_p = sum(len(c) - 1 for _, c, _, _ in edges_p)
+        refine = max(1, int(math.ceil(FLIGHT_MIN_INTERVALS / n_p)))
+        for start, cuts, fl, moon in edges_p:
+            fine = np.interp(np.linspace(0, len(cuts) - 1, refine * (len(cuts) - 1) + 1), np.arange(len(cuts)), cuts)
+            shift = np.array([1.0, 0.0, 0.0, 0.0]) if moon else 0.0
+            y = fl.state(fine)
+            edge_states = np.column_stack([y[:, 0] / u.L, y[:, 1] / u.L, y[:, 3] / u.V, y[:, 4] / u.V]) + shift
+            mid = 0.5 * (fine[:-1] + fine[1:])
+            a = fl.thrust(mid)[:, :2] / u.A
+            if not states:
+                states.append(edge_states[0])
+            states.extend(edge_states[1:])
+            controls.extend(a)
+            phases.extend([p] * (len(fine) - 1))
+            times.extend(start + fine[1:])
+    return FlightGuess(np.array(times), np.array(states), np.array(controls), np.array(phases), bounds)
+
+
+def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=None) -> FlightResult:
+    """The phases of ``point`` made one trajectory (:func:`shaping.solvers.cr3bp_flight.solve` from
+    :func:`flight_guess`) for ``problem`` (:data:`PROBLEMS`)."""
+    case = point.case
+    target = FlightTarget(case.r_initial, case.r_final, case.max_accel, case.prograde)
+    return solve_flight(target, flight_guess(point, problem), PROBLEMS[problem][0], progress=progress)

@@ -1,0 +1,469 @@
+"""The three phases as shaping problems of the CR3BP models: their problems, the ladder of richer
+shapes, a spiral under a strong tide solved in windows of about one turn (``WindowedPhase``),
+the escape's quiet head, each phase verified by its own flight, the limit on the dense grid."""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ...core.constants import DAY, MU_EARTH, MU_MOON
+from ...ephem.ephemeris import FixedState
+from ...models.cr3bp import (
+    CR3BP_EARTH,
+    CR3BP_EARTH_FREE,
+    CR3BP_MOON,
+    EARTH_MOON,
+    EARTH_MOON_LUNAR,
+)
+from .case import EPOCH, PHASES, TWO_PI, EarthMoonCase, Outer, PhaseShape, logger
+from .spirals import Legs, legs, polar_fit, polar_to_cartesian, revolutions_of
+
+
+def phase_problem(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, lg: Legs, options=None,
+           max_accel: float | None = None, window: tuple[int, int] | None = None):
+    """One phase as a shape NLP of its CR3BP model on the shape ``ps`` (the limit
+    ``max_accel``, default the case's) and its first guess ``x0`` (None: the papers' cubic);
+    ``window``: only the spiral's flight between those two samples (:func:`solve_windows`)."""
+    from ...shapes.boundary import Transfer
+    from ...solvers.nlp import ShapingProblem, SolverOptions, build_shape
+
+    opts = options or SolverOptions(max_iter=1000, limit_check=False)
+    if name == "escape":
+        ends, dyn, units, tof, n_rev, nmax, samples = (lg.escape, CR3BP_EARTH, EARTH_MOON, (outer.T_e / DAY,) * 2,
+                                                       revolutions_of(lg.turns_e), case.n_rev_max()[0], lg.samples_e)
+    elif name == "capture":
+        ends, dyn, units, tof, n_rev, nmax, samples = (lg.capture, CR3BP_MOON, EARTH_MOON_LUNAR,
+                                                       (outer.T_c / DAY,) * 2, revolutions_of(lg.turns_c),
+                                                       case.n_rev_max()[1], lg.samples_c)
+    else:
+        ends, units, n_rev, nmax, samples = lg.intermediate, EARTH_MOON, 0, 0, None
+        dyn = CR3BP_EARTH_FREE if case.intermediate_steering == "free" else CR3BP_EARTH
+        tof = case.tm_days if outer.T_m is None else (outer.T_m / DAY,) * 2
+    if window is not None:
+        ends, tof, n_rev, nmax, samples = _window(lg, name, units, window)
+    a, b = ends
+    tr = Transfer(FixedState(f"{name} start", tuple(a[:3]), tuple(a[3:]), units),
+                  FixedState(f"{name} end", tuple(b[:3]), tuple(b[3:]), units), EPOCH, tof, n_rev,
+                  case.max_accel if max_accel is None else max_accel, name=f"{case.name} {name}", dynamics=dyn)
+    nodes = ps.nodes(nmax)
+    prob = ShapingProblem(tr, build_shape("fourier", (ps.n_r, ps.n_theta), nodes),
+                          replace(opts, n_app=max(opts.n_app, 2 * nodes)))
+    x0 = None
+    if samples is not None:  # the boundary-forced fit of the spiral (section 5.7.1)
+        tau, (r_s, th_s, weights) = samples
+        T = tof[0] * DAY / units.TIME
+        cond = prob.boundary.tau_conditions(T)
+        th_s = (th_s[0] - th_s[0][0] + float(cond[1][0]),) + th_s[1:]
+        x0 = np.concatenate([prob.shape.fit(tau, [r_s, th_s], cond, weights), [T]])
+    return prob, x0
+
+
+def _window(lg: Legs, name: str, units, window: tuple[int, int]):
+    """A spiral's flight between samples ``window``: its end states (the phase's own at the
+    phase's ends), time (days, fixed), turns, nodes' turns and first-guess samples."""
+    polar = _flown(name, lg)
+    if polar is None:
+        raise ValueError("window: the spirals' windows need their CR3BP flights (spirals_in = 'cr3bp')")
+    t, r, rd, rdd, th, thd, thdd = polar
+    i, j = window
+    phase = lg.escape if name == "escape" else lg.capture
+    a = phase[0] if i == 0 else polar_to_cartesian(r[i], th[i], rd[i], thd[i], units)
+    b = phase[1] if j == len(t) - 1 else polar_to_cartesian(r[j], th[j], rd[j], thd[j], units)
+    span = slice(i, j + 1)
+    T_s = float(t[j] - t[i])
+    samples = polar_fit(tuple(v[span] for v in polar), T_s, units)
+    n_rev = revolutions_of(float(th[j] - th[i]))
+    return (a, b), (T_s / DAY,) * 2, n_rev, abs(n_rev), samples
+
+
+def phase_problems(case: EarthMoonCase, outer: Outer, options=None) -> dict:
+    """The three phases as shape NLPs of the CR3BP models on the case's shapes, each with its
+    first guess: ``{phase: (problem, x0)}`` (``x0`` None: the papers' cubic, section 5.7.2)."""
+    lg = legs(case, outer)
+    return {name: phase_problem(case, outer, name, getattr(case, name), lg, options) for name in PHASES}
+
+
+#: A spiral phase whose shape fails (its NLP, its flight in the CR3BP, or the limit on the dense
+#: grid) is solved again on richer shapes, in this order: (more Fourier terms per coordinate,
+#: nodes x the table's) (docs/conventions.md, "Earth-Moon CR3BP": the table's shapes of case 3
+#: fly, or meet the limit between the nodes, only so).
+LADDER = ((0, 2.5), (2, 2.5), (4, 2.5), (6, 6.25))
+
+
+def shape_ladder(ps: PhaseShape) -> list[PhaseShape]:
+    """The shapes a spiral phase tries, the case's own first (:data:`LADDER`)."""
+    out = [ps]
+    for k, f in LADDER:
+        nodes = {"ppr": ps.ppr * f} if ps.ppr is not None else {"points": int(math.ceil(ps.points * f))}
+        out.append(replace(ps, n_r=ps.n_r + k, n_theta=ps.n_theta + k, **nodes))
+    return out
+
+
+#: A phase whose thrust exceeds the limit between its nodes (on the dense grid) is solved again,
+#: from its solution, with the NLP's limit lowered by twice the excess and ``DENSE_MARGIN`` more
+#: (the excess moves with the shape): at most ``DENSE_PASSES`` times.
+DENSE_PASSES = 4
+
+
+DENSE_MARGIN = 1e-4
+
+
+def _true_ratios(res, limit: float):
+    """``res``'s peak ratios against ``limit`` (m/s^2), the case's, whatever limit its NLP had."""
+    res["limit_factor"] = res.problem.transfer.max_accel / limit
+    if res.get("peak_accel") is not None and math.isfinite(res.peak_accel):
+        res["max_accel_ratio"] = res.peak_accel / limit
+    if res.get("peak_accel_dense") is not None and math.isfinite(res.peak_accel_dense):
+        res["max_accel_ratio_dense"] = res.peak_accel_dense / limit
+    return res
+
+
+def solved_phase(case: EarthMoonCase, prob, x0):
+    """``prob`` solved from ``x0``, flown (:func:`verified_phase`) and its peaks against the case's limit."""
+    return _true_ratios(verified_phase(prob.solve(x0), case.verify_tol_km), case.max_accel)
+
+
+def solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None, start: int = 0,
+                 dense: bool = False, windows_first: bool = False):
+    """A phase's shape solved and flown (:func:`verified_phase`; and within the limit on the dense
+    grid when ``dense``: :func:`within_dense`) on :func:`shape_ladder`'s shapes from rung
+    ``start`` for the spirals until one succeeds (the free intermediate arc flies exactly: its
+    own shape only). The result keeps ``shape``, ``rung`` and ``shapes_tried``.
+
+    A spiral that flies on none of them and whose far end feels the other primary's tide at
+    ``WINDOW_TIDE`` x the limit or more (:func:`tide_ratio`) is then solved in windows
+    (:func:`solve_windows`, rung ``len(shape_ladder(...))``): no single series follows the
+    swings the tide drives there. An escape under such a tide goes to its windows only (its
+    quiet head is solved on the ladder's shapes there, :func:`escape_head`), not to the ladder
+    on the whole spiral: case 4's escape at 0.9 TE failed on every rung in 31 minutes and flew as
+    a head and two windows in 4.5, and where its windows failed the ladder took 30 minutes more
+    to fail too. ``windows_first``: a capture under such a tide too tries its
+    windows before the ladder (the screen's regime, :func:`solve`: the spirals end near escape,
+    and case 4's captures flew in windows only, at 0.8 and 0.95 TE, their ladders failing in
+    5-6 minutes; case 3's at 0.9 TE flies on the ladder and not in windows, so the grid keeps
+    the ladder first)."""
+    shapes = [getattr(case, name)]
+    spiral = name != "intermediate"
+    if spiral or case.intermediate_steering == "tangential":
+        shapes = shape_ladder(shapes[0])
+    tidal = (spiral and case.spirals_in == "cr3bp" and start <= len(shapes)
+             and tide_ratio(case, name, lg)[1] >= WINDOW_TIDE)
+    windows = None
+    if tidal and start == 0 and (name == "escape" or windows_first):
+        # an escape under the Moon's tide: its quiet head on the ladder's shapes and the tidal
+        # turns in windows (case 4 at 0.9 TE: the whole spiral fails on every rung, 31 min)
+        windows = solve_windows(case, outer, name, lg, options)
+        windows["rung"], windows["shapes_tried"] = len(shapes), 1
+        if windows.success:
+            return windows
+        if name == "escape":
+            windows = copy.copy(windows)
+            windows["message"] += _tide_note(case, name, lg, "in windows (the ladder's shapes on the whole spiral "
+                                                             "are not tried under such a tide)")
+            return windows
+    first = None
+    for k in range(start, len(shapes)):
+        ps = shapes[k]
+        prob, x0 = phase_problem(case, outer, name, ps, lg, options)
+        res = solved_phase(case, prob, x0)
+        res["shape"], res["rung"] = ps, k
+        logger.debug("%s %s: %s", name, ps, res.message)
+        if dense:
+            res = within_dense(case, outer, name, res, lg, options)
+        if res.success:
+            res["shapes_tried"] = k + 1 + (windows is not None)
+            return res
+        first = first or res
+    if tidal and not (name == "escape" and start == 0):
+        res = windows or solve_windows(case, outer, name, lg, options)
+        res["rung"], res["shapes_tried"] = len(shapes), len(shapes) - start + 1
+        if res.success:
+            return res
+        first = copy.copy(first or res)
+        first["message"] += _tide_note(case, name, lg, "on the ladder's shapes nor in windows")
+        return first
+    if first is None:
+        return None
+    first["shapes_tried"] = len(shapes)
+    if spiral:
+        first = copy.copy(first)
+        first["message"] += _tide_note(case, name, lg, f"on any of the ladder's {len(shapes)} shapes")
+    return first
+
+
+def _tide_note(case: EarthMoonCase, name: str, lg: Legs, how: str) -> str:
+    other, ratio = tide_ratio(case, name, lg)
+    return (f"; the spiral does not fly {how}: the {other}'s tide at its far end is {ratio:.2f} x the limit over "
+            f"{abs(_turns(name, lg)) / TWO_PI:.0f} turns (docs/conventions.md, \"Earth-Moon CR3BP\")")
+
+
+#: The ladder's last rung for a spiral (:func:`solve_windows`): the CR3BP flight cut into
+#: windows of about ``WINDOW_TURNS`` turns, each a shape of ``WINDOW_SHAPE`` between the
+#: flight's states; a window that fails is solved first at ``WINDOW_LOOSE`` x the limit and
+#: then at the limit from there (docs/conventions.md, "Earth-Moon CR3BP": case 4's capture).
+WINDOW_TURNS = 1.0
+
+
+#: Windows after the ladder where the tide (:func:`tide_ratio`) is at least this: case 4's
+#: capture (0.52) flies so and on no single shape; case 3's (0.16-0.28) flies on the ladder's
+#: top rung (and did not in windows at 0.9 TE: windows come after the ladder).
+WINDOW_TIDE = 0.25
+
+
+WINDOW_SHAPE = PhaseShape(10, 10, points=60)
+
+
+WINDOW_LOOSE = 100.0
+
+
+#: The flight's samples per turn a window's first guess needs (its fit has some 30 coefficients):
+#: a spiral flown with fewer (case 4's escape: 10 per turn) is flown again for its windows.
+WINDOW_SAMPLES = 40
+
+
+@dataclass
+class WindowFlight:
+    """The worst of a windowed spiral's flights (each window flown from its own start)."""
+
+    position_error_km: float
+    velocity_error_m_s: float
+    window: int
+
+
+class WindowedPhase(dict):
+    """A spiral phase as consecutive windows (:func:`solve_windows`): each a
+    :class:`shaping.solvers.result.ShapingResult`; read as one phase (its time, delta-V and turns the
+    windows' sums, its peaks and flight errors their worst) by the summary, the plots and the
+    benchmark."""
+
+    def __init__(self, windows: list, turns: float, n_windows: int, head_turns: float = 0.0) -> None:
+        bad = next((w for w in windows if not w.success), None)
+        worst = max(range(len(windows)), key=lambda k: windows[k]["verification"].position_error_km
+                    if windows[k].get("verification") is not None else math.inf)
+        v = windows[worst].get("verification")
+        super().__init__(
+            windows=windows, success=bad is None and len(windows) == n_windows, status=0 if bad is None else bad.status,
+            message=((f"a head of {head_turns:.0f} turns and " if head_turns else "")
+                     + (f"{n_windows - bool(head_turns)} windows of about {WINDOW_TURNS:g} turn fly within the limit"
+                        if bad is None else f"piece {len(windows)} of {n_windows}: {bad.message}")),
+            tof=sum(w.tof for w in windows), n_rev=revolutions_of(turns), delta_v=sum(w.delta_v for w in windows),
+            max_accel_ratio=_worst(w.get("max_accel_ratio") for w in windows),
+            max_accel_ratio_dense=_worst(w.get("max_accel_ratio_dense") for w in windows),
+            peak_accel=_worst(w.get("peak_accel") for w in windows),
+            residual_max=_worst(w.get("residual_max") for w in windows),
+            verification=None if v is None else WindowFlight(
+                max(w["verification"].position_error_km for w in windows if w.get("verification") is not None),
+                max(w["verification"].velocity_error_m_s for w in windows if w.get("verification") is not None),
+                worst),
+            problem=windows[0].problem, shape=WINDOW_SHAPE, limit_factor=1.0, head_turns=head_turns)
+
+    def __getattr__(self, key):
+        try:
+            return self[key]
+        except KeyError as exc:
+            raise AttributeError(key) from exc
+
+    def pieces(self) -> list:
+        """The windows, in time order (what the plots draw)."""
+        return self["windows"]
+
+
+def _worst(values) -> float | None:
+    """The largest of the values that are numbers (None when there is none: a window that
+    failed before it had a peak)."""
+    nums = [float(v) for v in values if v is not None and math.isfinite(v)]
+    return max(nums) if nums else None
+
+
+def window_cuts(polar, turns_per_window: float) -> list[int]:
+    """Sample indices that cut a flight into windows of about ``turns_per_window`` turns."""
+    th = polar[4]
+    turns = np.abs(th - th[0]) / TWO_PI
+    k = max(1, int(math.ceil(turns[-1] / turns_per_window)))
+    cuts = sorted({0, len(th) - 1, *(int(np.searchsorted(turns, j * turns[-1] / k)) for j in range(1, k))})
+    return cuts
+
+
+def solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None):
+    """A spiral phase solved window by window (:data:`WINDOW_TURNS`), each within the limit on
+    its dense grid; stops at the first window that fails. None without the CR3BP flights."""
+    polar = _flown(name, lg)
+    if polar is None:
+        return None
+    turns = abs(_turns(name, lg)) / TWO_PI
+    if len(polar[0]) < WINDOW_SAMPLES * turns:  # too few samples for a window's fit: fly it again, denser
+        lg = legs(case, outer, samples=int(math.ceil(WINDOW_SAMPLES * turns)) + 1)
+        polar = _flown(name, lg)
+    cuts = window_cuts(polar, WINDOW_TURNS)
+    out = []
+    head = escape_head(case, polar, cuts) if name == "escape" else 0
+    # the escape's quiet turns as one piece, the windows after it; a window shorter when it does not fly
+    for k in range(head, max(head - HEAD_BACKOFF, 2) - 1, -1) if head else ():
+        res = _fly_head(case, outer, lg, options, cuts[k])
+        if res is not None:
+            out.append(res)
+            cuts = cuts[k:]
+            break
+    for i, j in zip(cuts[:-1], cuts[1:], strict=True):
+        prob, x0 = phase_problem(case, outer, name, WINDOW_SHAPE, lg, options, window=(i, j))
+        res = solved_phase(case, prob, x0)
+        if not res.success:  # IPOPT lost from the fit near a body: from the loose limit's solution
+            loose, _ = phase_problem(case, outer, name, WINDOW_SHAPE, lg, options, case.max_accel * WINDOW_LOOSE,
+                                     (i, j))
+            first = solved_phase(case, loose, x0)
+            if first.status in (0, 1, 2, 3):
+                again = solved_phase(case, prob, first.x)
+                res = again if again.success else res
+        res["shape"], res["window"] = WINDOW_SHAPE, (i, j)
+        res = within_dense(case, outer, name, res, lg, options)
+        out.append(res)
+        if not res.success:
+            break
+    head_turns = abs(float(polar[4][cuts[0]] - polar[4][0])) / TWO_PI  # 0 without a head
+    return WindowedPhase(out, _turns(name, lg), len(cuts) - 1 + (head_turns > 0), head_turns)
+
+
+#: The escape's turns where the Moon's tide stays below this fraction of the limit are one piece
+#: of its windowed flight (:func:`escape_head`).
+HEAD_TIDE = 0.05
+
+
+#: A head that meets the limit at its nodes but not between them, and does not solve again from
+#: its solution at the lowered limit, is solved from its fit at this fraction of the limit (case
+#: 4's: 1.0020 x on the dense grid; from its solution at 0.9959 x IPOPT failed, from the fit at
+#: 0.9959 x it missed by 3,614 km, from the fit at 0.99 x it flew, 0.991 x on the dense grid).
+HEAD_LIMIT = 0.99
+
+
+#: A head that flies on none of the ladder's shapes is tried again up to this many windows
+#: shorter, one at a time (:func:`solve_windows`): its last turn, at the ``HEAD_TIDE`` edge,
+#: decides. Case 4 at the screen's second candidate: 705 windows flew on no shape (the closest
+#: missed its end by 3,815 km); 704 and 703 met the limit at the nodes on the third (8/8 terms),
+#: and in `solve` the head of 703 flew (its dense grid, or from its fit at ``HEAD_LIMIT``:
+#: 0.9898 x, 9.4 km from its end).
+HEAD_BACKOFF = 2
+
+
+def _fly_head(case: EarthMoonCase, outer: Outer, lg: Legs, options, end: int):
+    """The escape's head, its flight's samples up to ``end``, on the ladder's shapes, cheapest
+    first: the first that flies within the limit on its dense grid (at the limit, or from the fit
+    at ``HEAD_LIMIT`` x the limit when it meets the limit at its nodes only); None when none does."""
+    for ps in shape_ladder(case.escape):
+        prob, x0 = phase_problem(case, outer, "escape", ps, lg, options, window=(0, end))
+        res = solved_phase(case, prob, x0)
+        res["shape"], res["window"] = ps, (0, end)
+        at_nodes = res.success
+        res = within_dense(case, outer, "escape", res, lg, options)
+        if at_nodes and not res.success:  # over the limit between the nodes: from the fit, a lower limit
+            tight, _ = phase_problem(case, outer, "escape", ps, lg, options, case.max_accel * HEAD_LIMIT, (0, end))
+            again = solved_phase(case, tight, x0)
+            again["shape"], again["window"] = ps, (0, end)
+            res = within_dense(case, outer, "escape", again, lg, options)
+        if res.success:
+            return res
+    return None
+
+
+def escape_head(case: EarthMoonCase, polar, cuts: list[int]) -> int:
+    """How many of the escape's windows (``cuts``) to merge into its head: those whose far
+    end feels the Moon's tide below ``HEAD_TIDE`` x the limit (the Moon's pull at the
+    sample's distance on the primaries' line less its pull at the Earth, as :func:`tide_ratio`).
+    A window there is a turn near the Earth, where the thrust is some 1e-4 of gravity or less:
+    a one-turn shape's error exceeds the limit (case 4's second window: 416 x), while the quiet
+    spiral flies on the ladder's shapes. 0: no head (fewer than two windows quiet)."""
+    tide = _tide(MU_MOON, np.asarray(polar[1], float)) / case.max_accel
+    quiet = int(np.argmax(tide >= HEAD_TIDE)) if np.any(tide >= HEAD_TIDE) else len(tide) - 1
+    k = int(np.searchsorted(cuts, quiet, side="right")) - 1  # the last cut within the quiet turns
+    return k if k >= 2 else 0
+
+
+def _turns(name: str, lg: Legs) -> float:
+    return lg.turns_e if name == "escape" else lg.turns_c
+
+
+def _flown(name: str, lg: Legs):
+    """A spiral's CR3BP flight samples (None for two-body spirals)."""
+    return lg.flown_e if name == "escape" else lg.flown_c
+
+
+def tide_ratio(case: EarthMoonCase, name: str, lg: Legs) -> tuple[str, float]:
+    """The other primary's tidal acceleration at a spiral's far end (the escape's end, the
+    capture's start) over the case's limit: the difference of its pull at the far end's
+    distance ``r`` on the primaries' line towards it and at the central body,
+    ``mu_other / (d - r)^2 - mu_other / d^2`` (about ``2 mu_other r / d^3`` for ``r << d``,
+    which understates it 5x for case 4's escape at 0.9 TE, r = 0.62 d);
+    the perturbation a tangential spiral's shape must follow (the captures at 0.8 TE: case 3
+    0.17, case 4 0.57). Infinite where the far end is as far as the other primary."""
+    state, other, mu = (lg.escape[1], "Moon", MU_MOON) if name == "escape" else (lg.capture[0], "Earth", MU_EARTH)
+    return other, float(_tide(mu, math.hypot(float(state[0]), float(state[1])) * EARTH_MOON.L)) / case.max_accel
+
+
+def _tide(mu: float, r):
+    """The pull (m/s^2) of a primary of ``mu`` at distance ``d - r`` on the primaries' line less
+    its pull at ``d`` (``r`` in m from the other primary; infinite from ``d`` on)."""
+    d = EARTH_MOON.L
+    r = np.asarray(r, float)
+    with np.errstate(divide="ignore"):
+        return np.where(r < d, mu / np.maximum(d - r, 0.0) ** 2 - mu / d**2, np.inf)
+
+
+def within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, options=None):
+    """``res`` solved again from its own solution with the NLP's limit lowered by its excess
+    on the dense grid until it meets the limit there (at most :data:`DENSE_PASSES` times); a
+    phase that still exceeds it is unsuccessful and says so."""
+    from ...solvers.status import within_limit
+
+    if not res.success or within_limit(res.get("max_accel_ratio_dense")):
+        return res
+    for _ in range(DENSE_PASSES):
+        ratio = res["max_accel_ratio_dense"]
+        a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - DENSE_MARGIN)
+        tight, _ = phase_problem(case, outer, name, res["shape"], lg, options, a_nlp, res.get("window"))
+        new = solved_phase(case, tight, res.x)
+        new["shape"], new["rung"], new["shapes_tried"] = res["shape"], res.get("rung", 0), res.get("shapes_tried", 1)
+        new["window"] = res.get("window")
+        logger.debug("%s %s at %.6g x the limit: %s", name, res["shape"], new["limit_factor"], new.message)
+        if not new.success:
+            res = _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({ratio:.4f} x a_max on "
+                                      f"the dense grid) and the phase does not solve with a lower limit "
+                                      f"({new['limit_factor']:.4f} x: {new.message})")
+            return res
+        res = new
+        if within_limit(res["max_accel_ratio_dense"]):
+            return res
+    return _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({res['max_accel_ratio_dense']:.4f} "
+                               f"x a_max on the dense grid after {DENSE_PASSES} passes with a lower limit)")
+
+
+def _unsuccessful(res, message: str):
+    """A copy of ``res`` marked unsuccessful (status 2, the limit not met) with ``message``."""
+    out = copy.copy(res)
+    out["success"], out["status"], out["message"] = False, 2, message
+    return out
+
+
+def verified_phase(res, tol_km: float):
+    """``res`` with its CR3BP flight (:func:`shaping.solvers.verify.verify`; a least-squares phase
+    already has it) and unsuccessful when the flight misses the phase's end (the next phase's
+    start, or the lunar orbit) by more than ``tol_km``."""
+    from ...solvers.verify import verify
+
+    if res.get("verification") is None and res.status in (0, 1, 2, 3):
+        res["verification"] = verify(res)
+    v = res.get("verification")
+    free = getattr(res.problem.dynamics, "steering", "") == "free"
+    if free and res.status == 3 and v is not None and v.position_error_km <= tol_km:
+        # the intermediate arc at the iteration limit within the limit and flying to its end:
+        # a trajectory within every constraint, its delta-V not converged (the case's merit
+        # is the time of flight; docs/conventions.md, "Earth-Moon CR3BP")
+        res["success"] = True
+        res["message"] += "; it flies within the limit: kept, its delta-V not converged"
+    if v is not None and v.position_error_km > tol_km and res.success:
+        res["success"], res["status"] = False, 7
+        res["message"] = (f"the flight misses the phase's end by {v.position_error_km:.4g} km "
+                          f"(tolerance {tol_km:.4g} km)")
+    return res
