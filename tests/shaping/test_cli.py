@@ -97,7 +97,7 @@ def test_solve_geocentric_planar_scenario_with_plots(tmp_path, capsys):
 
 
 def test_refine_table_names_the_revolutions_flown():
-    from shaping.cli import _refine_table
+    from shaping.tables import refine_table
 
     # a time-free refinement that started in class 1 and flies 2 revolutions (seen on a user's
     # Earth-Vesta transfer): the table says both, and that the class values are the starts'
@@ -108,7 +108,7 @@ def test_refine_table_names_the_revolutions_flown():
                "tof_days": 1480.1, "final_mass_kg": None, "iterations": 49, "solve_time_s": 0.3, "verify": ver,
                "route": "shape", "segments": 14, "nodes": 10, "n_rev": 2,
                "refine_candidates": [{"n_rev": 1, "delta_v_km_s": 10.81}, {"n_rev": 2, "delta_v_km_s": 12.07}]}
-    lines = _refine_table(payload).splitlines()
+    lines = refine_table(payload).splitlines()
     (flown,) = [ln for ln in lines if ln.startswith("N_rev (flown)")]
     assert flown.split()[-2:] == ["1", "2"]
     assert any(ln.startswith("classes refined (start)") and "1: 10.8100 km/s" in ln for ln in lines)
