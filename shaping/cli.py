@@ -99,17 +99,6 @@ def _shaping_payload(scenario, result) -> dict:
     return clean_json(payload)
 
 
-def solve_payload(scenario_name: str, method: str | None, n_rev: int | str | None = None,
-                  ephemeris: str | None = None) -> tuple[dict, object]:
-    """Solve a scenario (the revolution search with ``n_rev = "auto"``) and verify it; return
-    the JSON payload and the result."""
-    from .strategies.pipeline import shape
-
-    scenario = _load(scenario_name, n_rev, ephemeris)
-    result = shape(scenario, method)
-    return _shaping_payload(scenario, result), result
-
-
 def _graph_cache(args: argparse.Namespace) -> None:
     """Compiled NLP graphs (``shaping.solvers.graph_cache``): read when present; ``--compile-graphs``
     also compiles the ones built here in the background for later processes (minutes of one

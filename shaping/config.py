@@ -418,6 +418,8 @@ def _orders(value, where: str, coords: tuple[str, ...] = ("r", "theta", "z")) ->
     return tuple(out)
 
 
+# Long by design: one pass over the document's tables in order, each key checked where it is read, so
+# the error names the first bad field.
 def parse_scenario(data: dict, source: str = "", default_name: str = "scenario") -> Scenario:
     """Validate a parsed TOML document and build the :class:`Scenario`."""
     if not isinstance(data, dict):

@@ -113,11 +113,6 @@ class Body(ABC):
         pos, vel, _ = propagate_linear(self.linear_elements(self.ref_jd), _tu_since(jd, self.ref_jd, self.units), ops)
         return pos, vel
 
-    def mean_longitude(self, jd, ops: Ops = NUMPY):
-        """A reference longitude (rad), continuous in time, within pi of the body's cylindrical
-        azimuth for prograde orbits; it unwraps the azimuth smoothly (:mod:`shaping.shapes.boundary`)."""
-        return propagate_linear(self.linear_elements(self.ref_jd), _tu_since(jd, self.ref_jd, self.units), ops)[2]
-
     @property
     def ref_jd(self) -> float:
         return JD_J2000
@@ -261,9 +256,6 @@ class FixedState(Body):
     def state(self, jd, ops: Ops = NUMPY):
         zero = 0.0 * jd
         return tuple(p + zero for p in self.position), tuple(v + zero for v in self.velocity)
-
-    def mean_longitude(self, jd, ops: Ops = NUMPY):
-        return math.atan2(self.position[1], self.position[0]) + 0.0 * jd
 
 
 def _key(name: str) -> str:

@@ -18,7 +18,6 @@ from datetime import UTC, datetime, timedelta
 from ..core.constants import JD_J2000
 
 _JD_UNIX_EPOCH = 2440587.5
-SCALES = ("UTC", "TT", "TDB")
 _SCALE_SUFFIX = re.compile(r"\s+(UTC|TT|TDB)\s*$", re.IGNORECASE)
 
 

@@ -384,6 +384,8 @@ def fly(result: FlightResult, rtol: float = 1e-12):
     return y, defects, ((lowest_e * u.L - R_EARTH) / 1e3, (lowest_m * u.L - R_MOON) / 1e3)
 
 
+# Long by design: the mesh rounds and the tolerance retries share one transcription and its last
+# point.
 def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: int = 8,
           max_iter: int = 3000, progress=None) -> FlightResult:
     """Minimum time of flight from ``guess`` (see the module), then :func:`fly` and the mesh

@@ -18,8 +18,8 @@ from ..shapes.boundary import Transfer
 from .gpm_collocation import lagrange_interpolate
 from .gpm_graph import pack
 from .gpm_options import Guess
+from .status import SOLVED, Status, from_ipopt
 from .status import TEXT as STATUS
-from .status import Status, from_ipopt
 
 
 def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
@@ -31,7 +31,7 @@ def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
     st = str(stats.get("return_status", ""))
     status = from_ipopt(st)
     msg = STATUS[status] + (": " + INFEASIBLE if status == Status.INFEASIBLE else "")
-    msg += "" if status in (0, 1) else f" (IPOPT: {st}{'; ' + err if err else ''})"
+    msg += "" if status in SOLVED else f" (IPOPT: {st}{'; ' + err if err else ''})"
     umag = np.concatenate([np.linalg.norm(u, axis=1) for u in U])
     end = problem._end_state(X[-1])
     if problem.objective.name == "min-fuel":
@@ -50,7 +50,7 @@ def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
                                           for x, u in zip(X, U, strict=True)]))
         ratio = None if not math.isfinite(problem.u_limit) else float(np.max(peak)) / problem.u_limit
     n_rev = int(math.floor((float(end[1]) - float(X[0][0, 1])) / TWO_PI))
-    return RefineResult(success=status in (0, 1), status=status, message=msg, nit=int(stats.get("iter_count", 0)),
+    return RefineResult(success=status in SOLVED, status=status, message=msg, nit=int(stats.get("iter_count", 0)),
                         fun=dv / problem.units.V, x=w, delta_v=dv, tof=T * problem.units.TIME, final_mass=final_mass,
                         max_thrust=fmax,
                         max_accel_ratio=ratio, n_rev=n_rev, solve_time=solve_time, setup_time=setup,

@@ -16,7 +16,7 @@ from .nlp_outcome import NO_LIMIT, outcome
 from .result import ShapingResult
 from .status import IPOPT_CONVERGED as _CONVERGED
 from .status import TEXT as STATUS
-from .status import within_limit
+from .status import Status, within_limit
 
 
 def limit_bound(problem, classes: tuple[int, int] | None = None
@@ -101,8 +101,8 @@ def limit_verdict(problem, totals: dict | None = None, classes: tuple[int, int] 
             problem = type(problem)(replace(problem.transfer, n_rev=k), problem.shape, problem.options)
         where = f" in any revolution class from {classes[0]} to {classes[1]}"
     res = outcome(problem, [(x, stats)], totals["time"], totals["iter"], totals["eval"], problem.transfer.tof_free)
-    res["status"], res["success"] = 2, False
-    res["message"] = (f"{STATUS[2]}: {NO_LIMIT}: with the limit removed, no shape{where} flies a "
+    res["status"], res["success"] = Status.INFEASIBLE, False
+    res["message"] = (f"{STATUS[Status.INFEASIBLE]}: {NO_LIMIT}: with the limit removed, no shape{where} flies a "
                       f"root-mean-square thrust acceleration below {rms * problem.units.A:.3g} m/s^2 within "
                       f"the time-of-flight bounds, and a shape within the limit flies at most a_max = "
                       f"{problem.transfer.max_accel:.3g} m/s^2: the limit must be at least {need:.3g} x a_max; "

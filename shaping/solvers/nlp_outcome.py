@@ -11,15 +11,16 @@ import numpy as np
 
 from ..core import budget
 from .result import ShapingResult
+from .status import ENDED, SOLVED, Status, within_limit
 from .status import IPOPT_CONVERGED as _CONVERGED
 from .status import TEXT as STATUS
-from .status import Status, within_limit
 
 
 def outcome(problem, runs, solve_time, nit, nfev, free) -> ShapingResult:
     if not runs:
-        return ShapingResult(x=problem.x_paper.copy(), success=False, status=4,
-                             message=f"{STATUS[4]}: no start produced a point", fun=math.inf, nit=nit,
+        return ShapingResult(x=problem.x_paper.copy(), success=False, status=Status.SOLVER_FAILED,
+                             message=f"{STATUS[Status.SOLVER_FAILED]}: no start produced a point", fun=math.inf,
+                             nit=nit,
                              nfev=nfev, maxcv=math.inf, delta_v=math.inf,
                              tof=problem.x_paper[-1] * problem.units.TIME, n_rev=problem.boundary.n_rev,
                              max_accel_ratio=None,
@@ -49,46 +50,48 @@ def outcome(problem, runs, solve_time, nit, nfev, free) -> ShapingResult:
     limit_ok = within_limit(ratio)
     resolved = math.isfinite(dense_dv) and abs(dense_dv - ev["delta_v"]) <= RESOLUTION_TOL * max(dense_dv, 1.0)
     if not ev["physical"]:
-        status, msg = 5, STATUS[5]
+        status, msg = Status.INVALID_SHAPE, STATUS[Status.INVALID_SHAPE]
     elif below:
-        status = 5
-        msg = (f"{STATUS[5]}: the trajectory goes below the central body's surface (lowest altitude "
+        status = Status.INVALID_SHAPE
+        msg = (f"{STATUS[Status.INVALID_SHAPE]}: the trajectory goes below the central body's surface (lowest altitude "
                f"{(r_min - surface) * problem.units.L / 1e3:.1f} km)")
     elif not resolved:
-        status = 6
-        msg = (f"{STATUS[6]}: the nodes do not resolve the shape: delta-V is {ev['delta_v'] / 1e3:.4f} km/s "
+        status = Status.UNDER_RESOLVED
+        msg = (f"{STATUS[Status.UNDER_RESOLVED]}: the nodes do not resolve the shape: delta-V is "
+               f"{ev['delta_v'] / 1e3:.4f} km/s "
                f"on the nodes but {dense_dv / 1e3:.4f} km/s on a dense grid; use more nodes or lower orders")
     elif ipopt_status == "User_Requested_Stop":
         status = Status.TIME_LIMIT
         msg = (f"{STATUS[Status.TIME_LIMIT]}: {budget.expiry_text()}; the last point, unconverged, needs "
                f"{'n/a' if ratio is None else format(ratio, '.3f')} x a_max")
     elif not limit_ok:
-        status = 2
-        msg = (f"{STATUS[2]}: {NO_LIMIT}: the best point found still needs {ratio:.3f} x a_max "
+        status = Status.INFEASIBLE
+        msg = (f"{STATUS[Status.INFEASIBLE]}: {NO_LIMIT}: the best point found still needs {ratio:.3f} x a_max "
                f"({ev['peak_accel']:.3e} m/s^2 against {problem.transfer.max_accel:.3e}); "
                "raise the limit, lengthen the time of flight or change N_rev")
     elif ipopt_status in ("Solve_Succeeded",):
-        status, msg = 0, f"{STATUS[0]}: {LIMIT_MET}"
+        status, msg = Status.CONVERGED, f"{STATUS[Status.CONVERGED]}: {LIMIT_MET}"
     elif ipopt_status in ("Solved_To_Acceptable_Level",):
-        status, msg = 1, f"{STATUS[1]}: {LIMIT_MET}"
+        status, msg = Status.ACCEPTABLE, f"{STATUS[Status.ACCEPTABLE]}: {LIMIT_MET}"
     elif ipopt_status == "Maximum_Iterations_Exceeded":
-        status, msg = 3, f"{STATUS[3]} ({problem.options.max_iter} iterations); the point meets the limit"
+        status = Status.ITERATION_LIMIT
+        msg = f"{STATUS[status]} ({problem.options.max_iter} iterations); the point meets the limit"
     else:
-        status, msg = 4, f"{STATUS[4]}: IPOPT says {ipopt_status}"
+        status, msg = Status.SOLVER_FAILED, f"{STATUS[Status.SOLVER_FAILED]}: IPOPT says {ipopt_status}"
     T = float(x[-1])
     n_used = problem.n_rev_flown(x)
     if n_used != problem.boundary.n_rev and not problem.transfer.free_theta_f:
         msg += f" (note: {n_used} revolutions flown at this T; {problem.boundary.n_rev} were set)"
     maxcv = 0.0 if ratio is None else max(0.0, ev["peak_accel"] - problem.transfer.max_accel)
     res = ShapingResult(
-        x=x, success=status in (0, 1), status=status, message=msg, fun=ev["delta_v"] / problem.units.V,
+        x=x, success=status in SOLVED, status=status, message=msg, fun=ev["delta_v"] / problem.units.V,
         nit=nit, nfev=nfev, maxcv=maxcv, delta_v=ev["delta_v"], tof=T * problem.units.TIME, n_rev=n_used,
         max_accel_ratio=ratio, max_accel_ratio_dense=dense_ratio, peak_accel=ev["peak_accel"],
         delta_v_dense=dense_dv,
         peak_accel_dense=dense_peak, solve_time=solve_time, setup_time=problem.setup_time,
         problem=problem, ipopt_status=ipopt_status, radius_min=r_min * problem.units.L, residual_max=residual,
     )
-    if problem.dynamics.residual_objective and status in (0, 1, 2, 3):
+    if problem.dynamics.residual_objective and status in ENDED:
         fly(problem, res)
     return res
 
@@ -101,7 +104,7 @@ def fly(problem, res: ShapingResult) -> None:
     from .verify import VERIFY_TOL_DU
 
     v = flight(problem, res.x)
-    if res.status in (0, 1):
+    if res.status in SOLVED:
         from .trim import trim
 
         t = trim(res)
@@ -115,9 +118,10 @@ def fly(problem, res: ShapingResult) -> None:
     res["verification"] = v
     tol_km = VERIFY_TOL_DU * problem.units.L / 1e3
     if v.position_error_km > tol_km:
-        note = "" if res.status in (0, 1) else f" (and: {res.message})"
-        res["success"], res["status"] = False, 7
-        res["message"] = (f"{STATUS[7]}: the {problem.dynamics.name} equations hold only in least squares (largest "
+        note = "" if res.status in SOLVED else f" (and: {res.message})"
+        res["success"], res["status"] = False, Status.DYNAMICS_NOT_MET
+        res["message"] = (f"{STATUS[Status.DYNAMICS_NOT_MET]}: the {problem.dynamics.name} equations hold only in "
+                          "least squares (largest "
                           f"residual {res.residual_max:.2e} at the nodes); flown as the model says the shape "
                           f"misses the target by {v.position_error_km:.4g} km (tolerance {tol_km:.4g} km); use "
                           f"more Fourier terms and points{note}")

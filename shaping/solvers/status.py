@@ -27,6 +27,13 @@ class Status(IntEnum):
     TIME_LIMIT = 8
 
 
+#: The statuses of a converged point.
+SOLVED = (Status.CONVERGED, Status.ACCEPTABLE)
+
+#: The statuses of a point that ended where a forward flight can judge it: converged, over the
+#: limit, or at the iteration limit.
+ENDED = (Status.CONVERGED, Status.ACCEPTABLE, Status.INFEASIBLE, Status.ITERATION_LIMIT)
+
 #: The text each message starts with.
 TEXT: dict[int, str] = {
     Status.CONVERGED: "converged",

@@ -39,7 +39,7 @@ from ..config import Scenario
 from ..core import budget
 from ..solvers.refine import GPMProblem, Guess, RefineResult
 from ..solvers.result import ShapingResult
-from ..solvers.status import Status, time_limited
+from ..solvers.status import SOLVED, Status, time_limited
 from ..solvers.verify import segment_errors
 from .revolutions import search
 
@@ -188,7 +188,7 @@ def adapt_mesh(result: RefineResult) -> RefineResult:
         finer = current.problem.with_breaks(breaks)
         nxt = finer.solve(finer.guess_from_shaping(current, kind=current.guess_kind), fix_tof_first=False,
                           check=False)
-        if nxt.status not in (0, 1):
+        if nxt.status not in SOLVED:
             history.append(_mesh_row(nxt))
             break
         nxt = nxt.problem.recentre(nxt)
@@ -207,7 +207,7 @@ def adapt_mesh(result: RefineResult) -> RefineResult:
 def _objective(result: RefineResult) -> float:
     """Delta-V of a converged and verified refinement (min-fuel: the rocket equation's, so lower
     is a heavier final mass), infinite otherwise."""
-    return result.delta_v if result.status in (0, 1) and math.isfinite(result.delta_v) else math.inf
+    return result.delta_v if result.status in SOLVED and math.isfinite(result.delta_v) else math.inf
 
 
 def refinable(scenario: Scenario, shaped: ShapingResult) -> bool:
@@ -220,6 +220,7 @@ def refinable(scenario: Scenario, shaped: ShapingResult) -> bool:
             and (need is None or need <= UNREACHABLE))
 
 
+# Long by design: the class walk and the adaptive mesh share the cache of the classes refined.
 def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult | None = None) -> RefineResult:
     """Refine ``scenario`` by the GPM from ``source`` (``"bezier"``, ``"fourier"`` or
     ``"naive"``; default the scenario's shape method), with its ``[refine]`` settings;
@@ -275,7 +276,7 @@ def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult 
             result = result.problem.recentre(result)
         result["route"] = " + ".join(route)
         result["shaped"] = used if used is not None else shaped
-        if result.status in (0, 1):
+        if result.status in SOLVED:
             GPMProblem.check(result)
             if result.status == Status.UNDER_RESOLVED:  # a class is judged on a mesh that resolves it
                 result = adapt_mesh(result)
@@ -292,10 +293,10 @@ def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult 
                 k += step
     best_k = min(attempts, key=lambda k: (_objective(attempts[k]), k))
     best = attempts[best_k]
-    if best.status in (0, 1, Status.UNDER_RESOLVED) and "mesh_history" not in best and not budget.expired():
+    if best.status in (*SOLVED, Status.UNDER_RESOLVED) and "mesh_history" not in best and not budget.expired():
         best = adapt_mesh(best)
     best["refine_candidates"] = [
-        {"n_rev": k, "success": bool(r.status in (0, 1)), "delta_v_km_s": _objective(r) / 1e3
+        {"n_rev": k, "success": bool(r.status in SOLVED), "delta_v_km_s": _objective(r) / 1e3
          if math.isfinite(_objective(r)) else None, "final_mass_kg": r.final_mass, "iterations": int(r.nit),
          "route": r.route, "message": r.message}
         for k, r in sorted(attempts.items())]

@@ -35,7 +35,7 @@ from ..shapes.boundary import BoundaryModel, Transfer
 from ..shapes.shape import ShapeModel
 from ..solvers.nlp import ShapingProblem, SolverOptions
 from ..solvers.result import ShapingResult
-from ..solvers.status import time_limited
+from ..solvers.status import SOLVED, time_limited
 
 #: Consecutive dominated classes after which the walk stops in a direction.
 PATIENCE = 2
@@ -105,6 +105,8 @@ def span_verdict(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
     return verdict
 
 
+# Long by design: the screens, the full solves and the per-class checks share the caches of the
+# classes solved.
 def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None = None,
            classes: list[int] | None = None) -> ShapingResult:
     """Solve the plausible revolution classes of ``transfer`` (its ``n_rev`` is ignored) and
@@ -146,7 +148,7 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
             r = screened.get(k)
             # a screen that converged within the limit with T off its bounds is what the full
             # solve's first start would return, and it would try no fallback start: reuse it
-            settled = (r is not None and r.status in (0, 1) and not r.problem.on_tof_bound(r.x)
+            settled = (r is not None and r.status in SOLVED and not r.problem.on_tof_bound(r.x)
                        and not options.tof_starts and r.nit < screen_opts.max_iter)
             opts = full_opts if k in checked else options
             if not settled:

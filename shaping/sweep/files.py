@@ -165,6 +165,8 @@ def load_sweep(name_or_path: str | Path) -> SweepConfig:
     return parse_sweep(data, source=str(path), base_dir=path.parent)
 
 
+# Long by design: one pass over the sweep table's keys in order, each checked where it is read, so the
+# error names the first bad field.
 def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> SweepConfig:
     """Validate a parsed sweep document (see the module docstring)."""
     base_dir = base_dir or Path.cwd()

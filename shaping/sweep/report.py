@@ -103,6 +103,8 @@ def refine_best(out: str | Path, cfg: SweepConfig, k: int = 1, progress: bool = 
 
 
 # ---------------------------------------------------------------------------- plots
+# Long by design: one figure builder: the contour, the porkchop and the targets' panel share the
+# loaded rows and colour scales.
 def plot(out: str | Path) -> list[Path]:
     """Write the sweep's pictures into ``out``: the delta-V contour over departure date x TOF
     (best class per point, infeasible points marked; Taheri 2014 Figs. 4.1 / 4.6), the best

@@ -110,6 +110,8 @@ def _merit(r: EarthMoonResult) -> float:
     return r.tof_days if r.success else 1e3 * (1 + sum(not p.success for p in r.phases.values()))
 
 
+# Long by design: the grid, differential-evolution and screen outer levels share the run cache, the
+# progress and the polish.
 def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None, maxiter: int = 10,
           popsize: int = 4, polish: int = POLISH_TRIALS, progress=None,
           flights: tuple[str, ...] = ("free-steering",)) -> EarthMoonResult:

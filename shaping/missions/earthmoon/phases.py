@@ -19,6 +19,7 @@ from ...models.cr3bp import (
     EARTH_MOON,
     EARTH_MOON_LUNAR,
 )
+from ...solvers.status import ENDED, Status
 from .case import EPOCH, PHASES, TWO_PI, EarthMoonCase, Outer, PhaseShape, logger
 from .spirals import Legs, legs, polar_fit, polar_to_cartesian, revolutions_of
 
@@ -246,7 +247,8 @@ class WindowedPhase(dict):
                     if windows[k].get("verification") is not None else math.inf)
         v = windows[worst].get("verification")
         super().__init__(
-            windows=windows, success=bad is None and len(windows) == n_windows, status=0 if bad is None else bad.status,
+            windows=windows, success=bad is None and len(windows) == n_windows,
+            status=Status.CONVERGED if bad is None else bad.status,
             message=((f"a head of {head_turns:.0f} turns and " if head_turns else "")
                      + (f"{n_windows - bool(head_turns)} windows of about {WINDOW_TURNS:g} turn fly within the limit"
                         if bad is None else f"piece {len(windows)} of {n_windows}: {bad.message}")),
@@ -315,7 +317,7 @@ def solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, option
             loose, _ = phase_problem(case, outer, name, WINDOW_SHAPE, lg, options, case.max_accel * WINDOW_LOOSE,
                                      (i, j))
             first = solved_phase(case, loose, x0)
-            if first.status in (0, 1, 2, 3):
+            if first.status in ENDED:
                 again = solved_phase(case, prob, first.x)
                 res = again if again.success else res
         res["shape"], res["window"] = WINDOW_SHAPE, (i, j)
@@ -452,18 +454,18 @@ def verified_phase(res, tol_km: float):
     start, or the lunar orbit) by more than ``tol_km``."""
     from ...solvers.verify import verify
 
-    if res.get("verification") is None and res.status in (0, 1, 2, 3):
+    if res.get("verification") is None and res.status in ENDED:
         res["verification"] = verify(res)
     v = res.get("verification")
     free = getattr(res.problem.dynamics, "steering", "") == "free"
-    if free and res.status == 3 and v is not None and v.position_error_km <= tol_km:
+    if free and res.status == Status.ITERATION_LIMIT and v is not None and v.position_error_km <= tol_km:
         # the intermediate arc at the iteration limit within the limit and flying to its end:
         # a trajectory within every constraint, its delta-V not converged (the case's merit
         # is the time of flight; docs/conventions.md, "Earth-Moon CR3BP")
         res["success"] = True
         res["message"] += "; it flies within the limit: kept, its delta-V not converged"
     if v is not None and v.position_error_km > tol_km and res.success:
-        res["success"], res["status"] = False, 7
+        res["success"], res["status"] = False, Status.DYNAMICS_NOT_MET
         res["message"] = (f"the flight misses the phase's end by {v.position_error_km:.4g} km "
                           f"(tolerance {tol_km:.4g} km)")
     return res

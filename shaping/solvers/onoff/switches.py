@@ -10,6 +10,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from ..status import Status
 from ..verify import VERIFY_TOL_DU, verify
 from .options import DEFAULT_OPTIONS, OnOffOptions, OnOffResult
 from .relaxation import Shooting, dense_grid, pieces, relaxed, round_controls, structure
@@ -94,7 +95,8 @@ def _result(sh: Shooting, continuous, signs, dur, converged: bool, message: str,
     states, times, _ = dense_grid(sh.flow, signs, dur, [1] * len(signs), steps, sh.x0, None)
     solve_time = time.perf_counter() - t_start
     dv = sh.a_max * float(np.sum(burning * dur)) * u.V
-    res = OnOffResult(success=converged, status=0 if converged else 4, message=message,
+    res = OnOffResult(success=converged, status=Status.CONVERGED if converged else Status.SOLVER_FAILED,
+                      message=message,
                       signs=signs, edges=new_edges, delta_v=dv, tof=T * u.TIME, nit=nit,
                       solve_time=solve_time, continuous=continuous, problem=problem, states=states,
                       node_times=times, radius_min=float(np.min(np.hypot(states[:, 0], states[:, 1]))) * u.L)
@@ -102,11 +104,11 @@ def _result(sh: Shooting, continuous, signs, dur, converged: bool, message: str,
     miss = res.verification.position_error_km
     tol_km = VERIFY_TOL_DU * u.L / 1e3
     if res.success and miss > tol_km:
-        res.success, res.status = False, 7
+        res.success, res.status = False, Status.DYNAMICS_NOT_MET
         res.message = (f"the on/off trajectory misses the target by {miss:.4g} km when integrated (tolerance "
                        f"{tol_km:.4g} km)")
     elif res.success and res.radius_min < u.surface:
-        res.success, res.status = False, 5
+        res.success, res.status = False, Status.INVALID_SHAPE
         res.message = f"the on/off trajectory passes {(u.surface - res.radius_min) / 1e3:.1f} km below the surface"
     return res
 
