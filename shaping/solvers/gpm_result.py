@@ -6,7 +6,6 @@ re-solves on the bodies' local models (``recentre``).
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 from scipy.optimize import OptimizeResult
@@ -18,6 +17,7 @@ from ..shapes.boundary import Transfer
 from .gpm_collocation import lagrange_interpolate
 from .gpm_graph import pack
 from .gpm_options import Guess
+from .recentring import recentre_loop, recentred_transfer
 from .status import SOLVED, Status, from_ipopt
 from .status import TEXT as STATUS
 
@@ -60,34 +60,27 @@ def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
 
 def recentre(problem, res: RefineResult) -> RefineResult:
     """Solve again, from ``res``, with each body that offers a local model about its solved
-    epoch (:meth:`shaping.ephem.de421.DE421Body.recentred`) replaced by it, until the epochs stay
-    within the models' tolerance; at most ``RECENTRE_MAX`` times (as
-    :meth:`shaping.solvers.nlp.ShapingProblem._recentre`). Iterations and times add up; a re-solve
-    that fails keeps ``res`` and says so."""
-    problem = problem
-    for _ in range(RECENTRE_MAX):
-        tr = problem.transfer
-        ends = {}
-        for key, jd in (("departure", res.departure_jd), ("arrival", res.departure_jd + res.tof / DAY)):
-            body = getattr(tr, key).recentred(jd)
-            if body is not None:
-                ends[key] = body
-        if not ends:
-            return res
-        nxt = type(problem)(replace(tr, **ends), problem.options, problem.spacecraft,
-                         breaks=None if problem.phases is not None else problem.breaks, phases=problem.phases)
-        guess = Guess(res.T, tuple(res.X), tuple(res.U), res.guess_kind,
-                      None if res.durations is None else tuple(res.durations))
+    epoch replaced by it (:func:`shaping.solvers.recentring.recentre_loop`, as the shaping NLP
+    does for its arrival). Iterations and times add up; a re-solve that fails keeps ``res`` and
+    says so."""
+
+    def recentred(r):
+        return recentred_transfer(r.problem.transfer, {"departure": r.departure_jd,
+                                                       "arrival": r.departure_jd + r.tof / DAY})
+
+    def resolve(r, transfer):
+        p = r.problem
+        nxt = type(p)(transfer, p.options, p.spacecraft, breaks=None if p.phases is not None else p.breaks,
+                      phases=p.phases)
+        guess = Guess(r.T, tuple(r.X), tuple(r.U), r.guess_kind, None if r.durations is None else tuple(r.durations))
         new = nxt.solve(guess, fix_tof_first=False, check=False, recentre=False)
-        if not new.success:
-            res["message"] += (f"; the re-solve on DE421's states at the solved epochs failed ({new.message}): "
-                               "the ends are the window fit's")
-            return res
-        new["nit"] += res.nit
-        new["solve_time"] += res.solve_time
-        new["setup_time"] += res.setup_time
-        res, problem = new, nxt
-    return res
+        if new.success:
+            new["nit"] += r.nit
+            new["solve_time"] += r.solve_time
+            new["setup_time"] += r.setup_time
+        return new
+
+    return recentre_loop(res, recentred, resolve, ("states at the solved epochs", "the ends are the window fit's"))
 
 
 def unsolved(problem, guess, message: str, status: int = Status.INFEASIBLE) -> RefineResult:
@@ -115,8 +108,6 @@ def cylindrical_si(u) -> np.ndarray:
     return np.array([u.L, 1.0, u.L, u.V, 1.0 / u.TIME, u.V])
 
 
-#: Most re-solves on the bodies' local models (:meth:`GPMProblem._recentre`)
-RECENTRE_MAX = 4
 
 
 class RefineResult(OptimizeResult):

@@ -7,7 +7,6 @@ local model (DE421).
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -15,6 +14,7 @@ from ..core import budget
 from ..core.constants import DAY
 from .limit_check import limit_verdict
 from .nlp_outcome import flies, outcome, score
+from .recentring import recentre_loop, recentred_transfer
 from .result import ShapingResult
 from .status import IPOPT_CONVERGED as _CONVERGED
 
@@ -83,32 +83,27 @@ def solve_from_starts(problem, x0=None) -> ShapingResult:
 
 def recentre(problem, res: ShapingResult) -> ShapingResult:
     """Solve again, from ``res``, on the arrival body's local model about the solved arrival
-    epoch when the body offers one (:meth:`shaping.ephem.de421.DE421Body.recentred`: the NLP's
-    arrival is then DE421's state, not the window fit's), until the epoch stays within the
-    model's tolerance; at most ``RECENTRE_MAX`` times. The result counts every solve's
+    epoch when the body offers one (:func:`shaping.solvers.recentring.recentre_loop`: the NLP's
+    arrival is then DE421's state, not the window fit's). The result counts every solve's
     iterations and time; a re-solve that fails keeps ``res`` and says so."""
-    problem = problem
-    for _ in range(RECENTRE_MAX):
-        if not res.success:
-            return res
-        body = problem.transfer.arrival.recentred(problem.transfer.departure_jd + res.tof / DAY)
-        if body is None:
-            return res
+
+    def recentred(r):
+        tr = r.problem.transfer
+        return recentred_transfer(tr, {"arrival": tr.departure_jd + r.tof / DAY}) if r.success else None
+
+    def resolve(r, transfer):
         t0 = time.perf_counter()
-        problem = type(problem)(replace(problem.transfer, arrival=body), problem.shape, problem.options,
-                                 tof_ref=problem.boundary.tof_ref)
-        new = solve_from_starts(problem, res.x)
+        p = type(problem)(transfer, problem.shape, problem.options, tof_ref=problem.boundary.tof_ref)
+        new = solve_from_starts(p, r.x)
         setup = time.perf_counter() - t0 - new.solve_time
-        if not new.success:
-            res["message"] += (f"; the re-solve on DE421's state at the arrival epoch failed ({new.message}): "
-                               "the arrival is the window fit's")
-            return res
-        for key in ("nit", "nfev", "n_solves"):
-            new[key] = new[key] + res[key]
-        new["solve_time"] += res.solve_time
-        new["setup_time"] = res.setup_time + setup
-        res = new
-    return res
+        if new.success:
+            for key in ("nit", "nfev", "n_solves"):
+                new[key] = new[key] + r[key]
+            new["solve_time"] += r.solve_time
+            new["setup_time"] = r.setup_time + setup
+        return new
+
+    return recentre_loop(res, recentred, resolve, ("state at the arrival epoch", "the arrival is the window fit's"))
 
 
 def relaxed_optimum(problem, totals: dict):
@@ -129,6 +124,3 @@ def relaxed_optimum(problem, totals: dict):
 PRECHECK_RATIO = 1000.0
 
 
-#: Most re-solves on an arrival body's local model (:meth:`ShapingProblem._recentre`; DE421
-#: needs one or two).
-RECENTRE_MAX = 4
