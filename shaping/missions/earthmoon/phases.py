@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.optimize import OptimizeResult
 
 from ...core.constants import DAY, MU_EARTH, MU_MOON
 from ...ephem.ephemeris import FixedState
@@ -235,7 +236,7 @@ class WindowFlight:
     window: int
 
 
-class WindowedPhase(dict):
+class WindowedPhase(OptimizeResult):
     """A spiral phase as consecutive windows (:func:`solve_windows`): each a
     :class:`shaping.solvers.result.ShapingResult`; read as one phase (its time, delta-V and turns the
     windows' sums, its peaks and flight errors their worst) by the summary, the plots and the
@@ -262,12 +263,6 @@ class WindowedPhase(dict):
                 max(w["verification"].velocity_error_m_s for w in windows if w.get("verification") is not None),
                 worst),
             problem=windows[0].problem, shape=WINDOW_SHAPE, limit_factor=1.0, head_turns=head_turns)
-
-    def __getattr__(self, key):
-        try:
-            return self[key]
-        except KeyError as exc:
-            raise AttributeError(key) from exc
 
     def pieces(self) -> list:
         """The windows, in time order (what the plots draw)."""
