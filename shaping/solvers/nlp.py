@@ -15,13 +15,12 @@ from ..core.backend import NUMPY
 from ..core.constants import R_MIN
 from ..core.nodes import lgl_nodes
 from ..core.resources import check_memory
-from ..shapes.bezier import CUBIC
 from ..shapes.boundary import BoundaryModel, Transfer
 from ..shapes.families import family_spec, make_family
 from ..shapes.shape import ShapeModel
 from .limit_check import limit_bound, limit_verdict
 from .nlp_graph import graph_for
-from .nlp_starts import recentre, solve_from_starts
+from .nlp_starts import cubic_guess, recentre, solve_from_starts
 from .result import ShapingResult
 from .status import check_setup
 
@@ -243,36 +242,9 @@ class ShapingProblem:
         return self.cubic_guess(self.boundary.tof_ref)
 
     def cubic_guess(self, T: float) -> np.ndarray:
-        """The cubic Bezier of eqs. (18)-(19) of Fan et al. (equal to Taheri's cubic polynomial,
-        eq. (4.21)) at time of flight T, sampled at n_APP Lobatto points and fitted by least
-        squares with the boundary conditions forced (Taheri eq. (4.19)). Fourier z coefficients
-        start at zero, as Taheri section 4.3 does."""
-        cond = self.boundary.tau_conditions(T)
-        if self.transfer.free_theta_f:
-            # theta_f is free: the guess flies N_rev whole turns (theta_0 = 0, Taheri appendix B.2)
-            th = list(cond[1])
-            th[1] = self.boundary.departure[1] + 2.0 * math.pi * self.boundary.n_rev
-            cond = (cond[0], tuple(th), *cond[2:])
-        tau_app = lgl_nodes(self.options.n_app)[0]
-        cubic = CUBIC
-        samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
-        if self.options.guess != "cubic":
-            samples[0] = self._radius_profile(tau_app, cond, T)
-        spec = family_spec(self.shape.method)
-        samples = [q if spec.fitted(c) else None for q, c in zip(samples, self.shape.coordinates, strict=True)]
-        return np.concatenate([self.shape.fit(tau_app, samples, cond), [T]])
-
-    def _radius_profile(self, tau, cond, T: float) -> np.ndarray:
-        """The radius samples of a ``tanh`` or ``two-cubic`` first guess (:mod:`shaping.shapes.guesses`)."""
-        from ..shapes import guesses
-
-        o = self.options
-        if o.guess == "tanh":
-            return guesses.tanh_profile(tau, cond[0], T, o.guess_width)
-        r_m = o.guess_extreme
-        if r_m is None:
-            r_m = guesses.phasing_extreme(float(cond[0][0]), float(cond[1][1] - cond[1][0]), T)
-        return guesses.two_cubic_profile(tau, cond[0], o.guess_join, r_m)
+        """:func:`shaping.solvers.nlp_starts.cubic_guess` of this problem: the papers' cubic at
+        time of flight T."""
+        return cubic_guess(self, T)
 
     def _scales(self) -> tuple[np.ndarray, np.ndarray]:
         """Variable scales of the decision vector and of the auxiliary arrival state."""
@@ -434,9 +406,6 @@ class ShapingProblem:
             return self.boundary.n_rev_at(float(x[-1]))
         return int(math.floor((self.theta_f(x) - self.boundary.departure[1]) / (2.0 * math.pi)))
 
-
-
-
     def on_tof_bound(self, x) -> bool:
         """Whether a free time of flight ended on (within 0.1 % of the range of) a bound: the
         case in which :meth:`solve` tries its fallback starts."""
@@ -444,8 +413,6 @@ class ShapingProblem:
             return False
         lo, hi = self.transfer.tof_bounds
         return min(x[-1] - lo, hi - x[-1]) < 1e-3 * (hi - lo)
-
-
 
     def relaxed(self, radius_floor: float | None = None) -> ShapingProblem:
         """The same transfer and shape with the thrust limit removed (and, optionally, r kept

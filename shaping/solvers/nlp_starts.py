@@ -6,12 +6,16 @@ local model (DE421).
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
 from ..core import budget
 from ..core.constants import DAY
+from ..core.nodes import lgl_nodes
+from ..shapes.bezier import CUBIC
+from ..shapes.families import family_spec
 from .limit_check import limit_verdict
 from .nlp_outcome import flies, outcome, score
 from .recentring import recentre_loop, recentred_transfer
@@ -124,3 +128,35 @@ def relaxed_optimum(problem, totals: dict):
 PRECHECK_RATIO = 1000.0
 
 
+def cubic_guess(problem, T: float) -> np.ndarray:
+    """The cubic Bezier of eqs. (18)-(19) of Fan et al. (equal to Taheri's cubic polynomial,
+    eq. (4.21)) at time of flight T, sampled at n_APP Lobatto points and fitted by least
+    squares with the boundary conditions forced (Taheri eq. (4.19)). Fourier z coefficients
+    start at zero, as Taheri section 4.3 does."""
+    cond = problem.boundary.tau_conditions(T)
+    if problem.transfer.free_theta_f:
+        # theta_f is free: the guess flies N_rev whole turns (theta_0 = 0, Taheri appendix B.2)
+        th = list(cond[1])
+        th[1] = problem.boundary.departure[1] + 2.0 * math.pi * problem.boundary.n_rev
+        cond = (cond[0], tuple(th), *cond[2:])
+    tau_app = lgl_nodes(problem.options.n_app)[0]
+    cubic = CUBIC
+    samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
+    if problem.options.guess != "cubic":
+        samples[0] = radius_profile(problem, tau_app, cond, T)
+    spec = family_spec(problem.shape.method)
+    samples = [q if spec.fitted(c) else None for q, c in zip(samples, problem.shape.coordinates, strict=True)]
+    return np.concatenate([problem.shape.fit(tau_app, samples, cond), [T]])
+
+
+def radius_profile(problem, tau, cond, T: float) -> np.ndarray:
+    """The radius samples of a ``tanh`` or ``two-cubic`` first guess (:mod:`shaping.shapes.guesses`)."""
+    from ..shapes import guesses
+
+    o = problem.options
+    if o.guess == "tanh":
+        return guesses.tanh_profile(tau, cond[0], T, o.guess_width)
+    r_m = o.guess_extreme
+    if r_m is None:
+        r_m = guesses.phasing_extreme(float(cond[0][0]), float(cond[1][1] - cond[1][0]), T)
+    return guesses.two_cubic_profile(tau, cond[0], o.guess_join, r_m)
