@@ -101,6 +101,16 @@ def report(stage: str, detail: str = "") -> None:
         b.progress(f"[{b.elapsed():6.1f} s] {stage}" + (f": {detail}" if detail else ""))
 
 
+def best_so_far(values: dict[int, float]) -> str:
+    """``"; best so far class K, X km/s"`` for a progress line from class -> delta-V (m/s) of the
+    classes solved so far (non-finite values left out), or nothing while there is none."""
+    done = [(v, k) for k, v in values.items() if math.isfinite(v)]
+    if not done:
+        return ""
+    dv, k = min(done)
+    return f"; best so far class {k}, {dv / 1e3:.4f} km/s"
+
+
 def expiry_text() -> str:
     """The sentence a result stopped by the limit carries."""
     b = _CURRENT.get()

@@ -270,7 +270,8 @@ def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult 
             if shaped is None:
                 shaped = by_class[k] = sc.problem(source).solve()
         guess, route, used = _start(gpm, shaped)
-        budget.report("refine", f"revolution class {k} from the {' + '.join(route)}{_best_text(attempts)}")
+        so_far = budget.best_so_far({j: _objective(r) for j, r in attempts.items()})
+        budget.report("refine", f"revolution class {k} from the {' + '.join(route)}{so_far}")
         result = solve_with_homotopy(gpm, guess, route, used)
         if not budget.expired():  # DE421 bodies: onto their states at the solved epochs
             result = result.problem.recentre(result)
@@ -305,12 +306,3 @@ def refine(scenario: Scenario, source: str | None = None, shaped: ShapingResult 
     if budget.was_cut():
         best = time_limited(best)
     return best
-
-
-def _best_text(attempts: dict[int, RefineResult]) -> str:
-    """``"; best so far ..."`` for a progress line, or nothing while no class converged."""
-    done = [(_objective(r), k) for k, r in attempts.items() if math.isfinite(_objective(r))]
-    if not done:
-        return ""
-    dv, k = min(done)
-    return f"; best so far class {k}, {dv / 1e3:.4f} km/s"

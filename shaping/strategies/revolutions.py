@@ -139,7 +139,8 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
 
     def screen(k: int) -> ShapingResult:
         if k not in screened:
-            budget.report("shape", f"screen of revolution class {k}{_best_text(screened)}")
+            so_far = budget.best_so_far({j: value(r) for j, r in screened.items()})
+            budget.report("shape", f"screen of revolution class {k}{so_far}")
             screened[k] = ShapingProblem(replace(transfer, n_rev=k), shape, screen_opts).solve()
         return screened[k]
 
@@ -152,7 +153,8 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
                        and not options.tof_starts and r.nit < screen_opts.max_iter)
             opts = full_opts if k in checked else options
             if not settled:
-                budget.report("shape", f"full solve of revolution class {k}{_best_text(results)}")
+                so_far = budget.best_so_far({j: value(r) for j, r in results.items()})
+                budget.report("shape", f"full solve of revolution class {k}{so_far}")
             results[k] = r if settled else ShapingProblem(replace(transfer, n_rev=k), shape, opts).solve()
         return results[k]
 
@@ -225,12 +227,3 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     if budget.was_cut():
         best = time_limited(best)
     return best
-
-
-def _best_text(results: dict[int, ShapingResult]) -> str:
-    """``"; best so far ..."`` for a progress line, or nothing while no class is feasible."""
-    ok = [(r.delta_v, k) for k, r in results.items() if r.success]
-    if not ok:
-        return ""
-    dv, k = min(ok)
-    return f"; best so far class {k}, {dv / 1e3:.4f} km/s"

@@ -107,14 +107,21 @@ def _worker_count(client, workers: int | None, scheduler: str | None) -> int:
     return 1 if workers == 0 else (workers or os.cpu_count() or 1)
 
 
-def check_sweep_memory(cfg: SweepConfig, n_workers: int) -> None:
-    """Refuse a sweep whose workers would together build more NLP memory than the limit
-    (:func:`shaping.core.resources.check_memory`, each worker builds every method's graph)."""
-    from ..core.resources import check_memory
+def worker_memory(cfg: SweepConfig) -> float:
+    """The NLP memory (bytes) one worker builds: every method's graph of the sweep
+    (:func:`shaping.solvers.nlp.nlp_memory`)."""
     from ..solvers.nlp import nlp_memory
 
-    per = sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
-              for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
+    return sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
+               for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
+
+
+def check_sweep_memory(cfg: SweepConfig, n_workers: int) -> None:
+    """Refuse a sweep whose workers would together build more NLP memory than the limit
+    (:func:`shaping.core.resources.check_memory`)."""
+    from ..core.resources import check_memory
+
+    per = worker_memory(cfg)
     check_memory("--workers", n_workers * per, f"{n_workers} workers building the sweep's NLPs "
                                                f"({per / 1024.0**2:.0f} MB each)")
 
@@ -125,7 +132,6 @@ def estimate(cfg: SweepConfig, n_points: int, n_workers: int, samples: int = EST
     solve them, their median time per point times the points over the workers, and the workers'
     NLP memory. Points differ (an infeasible one costs several times a feasible one), so this
     is a guide, not a bound."""
-    from ..solvers.nlp import nlp_memory
     from ..strategies.revolutions import search
 
     cols = columns(cfg)
@@ -148,8 +154,7 @@ def estimate(cfg: SweepConfig, n_points: int, n_workers: int, samples: int = EST
         one()
         times.append(time.perf_counter() - t0)
     per_point = float(np.median(times))
-    memory = n_workers * sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
-                             for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
+    memory = n_workers * worker_memory(cfg)
     return {"points": int(n_points), "workers": int(n_workers), "samples": len(times), "per_point_s": per_point,
             "expected_s": per_point * n_points / n_workers, "memory_bytes": memory}
 
