@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from shaping import SolverOptions, Transfer
+from shaping import ShapeSpec, SolverOptions, Transfer
 from shaping.strategies.multistart import ORACLE_STARTS
 
 #: Solver settings of the prior, the oracle and every arm of the evaluation (the v2 environments'
 #: shape model; MX graphs, as the sweeps).
-METHOD, ORDERS, NODES, N_APP, MAX_ITER = "bezier", (12, 12, 8), 90, 300, 500
+SHAPE, N_APP, MAX_ITER = ShapeSpec("bezier", (12, 12, 8), 90), 300, 500
 #: A start is "good" when it reaches the oracle's best delta-V to this fraction.
 GOOD_TOL = 0.01
 #: Seeds: training problems from 0, held-out problems from agents.train.HELD_OUT_SEED0.
@@ -61,7 +61,7 @@ def observations(transfers) -> np.ndarray:
     from envs import TaskDistribution
     from envs.engine import Engine
 
-    eng = Engine(METHOD, ORDERS, NODES, N_APP, TaskDistribution(), 10.0, 1.0, 20.0, version=2)
+    eng = Engine(SHAPE, N_APP, TaskDistribution(), 10.0, 1.0, 20.0, version=2)
     b = eng.from_transfers(transfers)
     if b is None:
         raise ValueError("transfers: the prior reads problems with an orbiting target and a thrust limit")
@@ -74,7 +74,7 @@ def oracle_rows(transfers, out: str | Path | None = None, workers: int = 0, prog
     ``out``, resumable): a DataFrame with ``transfer`` and ``start_index`` columns."""
     from shaping.sweep import solve_transfers
 
-    df = solve_transfers(transfers, METHOD, ORDERS, NODES, solver_options(), out=out, workers=workers,
+    df = solve_transfers(transfers, SHAPE, solver_options(), out=out, workers=workers,
                          progress=progress, resume=resume, starts=ORACLE_STARTS, points_per_task=len(ORACLE_STARTS) * 4)
     n = len(ORACLE_STARTS)
     return df.assign(transfer=df["point_id"] // n, start_index=df["point_id"] % n)
@@ -227,7 +227,8 @@ def fit(obs: np.ndarray, labels: dict, hidden: int = 32, steps: int = 2000, lr: 
     info = {"hidden": hidden, "steps": steps, "lr": lr, "weight_decay": weight_decay, "seed": seed,
             "n_train": int(obs.shape[0]), "final_loss": float(loss.detach()),
             "starts": [s.label for s in ORACLE_STARTS],
-            "method": METHOD, "orders": list(ORDERS), "nodes": NODES, "n_app": N_APP, "max_iter": MAX_ITER}
+            "method": SHAPE.method, "orders": list(SHAPE.orders), "nodes": SHAPE.nodes, "n_app": N_APP,
+            "max_iter": MAX_ITER}
     return BasinPrior(net, mean, std, {**info, **(meta or {})})
 
 
@@ -306,7 +307,7 @@ def evaluate_arms(prior: BasinPrior, n: int, seed0: int, workers: int = 0, progr
     lab = label_arrays(odf, n)
     rows = {}
     for key, solver in (("fallback", "solve"), ("search", "search")):
-        df = solve_transfers(transfers, METHOD, ORDERS, NODES, solver_options(), out=sub(key), workers=workers,
+        df = solve_transfers(transfers, SHAPE, solver_options(), out=sub(key), workers=workers,
                              progress=progress, resume=cache is not None, solver=solver, points_per_task=4)
         rows[key] = [{"success": bool(r.success), "delta_v_km_s": float(r.delta_v_km_s) if r.success else None,
                       "iterations": int(r.iterations), "wall_time_s": float(r.wall_time_s),
@@ -320,7 +321,7 @@ def evaluate_arms(prior: BasinPrior, n: int, seed0: int, workers: int = 0, progr
     p = prediction["solvable"]
     return {"n": n, "seed0": seed0, "solvable_rate": float(lab["solvable"].mean()),
             "solvable_auc": _auc(p, lab["solvable"]), "arms": arms,
-            "settings": {"method": METHOD, "orders": list(ORDERS), "nodes": NODES, "n_app": N_APP,
+            "settings": {"method": SHAPE.method, "orders": list(SHAPE.orders), "nodes": SHAPE.nodes, "n_app": N_APP,
                          "max_iter": MAX_ITER, "graph": "mx", "screen": [60, 2.0],
                          "starts": [s.label for s in ORACLE_STARTS]}}
 

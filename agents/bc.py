@@ -32,13 +32,13 @@ def collect_optima(env: ShapingRendezvousEnv, seeds, progress: bool = True, max_
         obs.append(o)
         transfers.append(env.task.transfer)
     options = SolverOptions(n_app=env.n_app, max_iter=max_iter, fallback_starts=())
-    df = solve_transfers(transfers, env.method, env.orders, env.nodes, options, out=out, workers=workers,
+    df = solve_transfers(transfers, env.shape_spec, options, out=out, workers=workers,
                          progress=progress)
     keep, act, dv = [], [], []
     for row in df.itertuples():
         if not row.success:
             continue
-        task = ShapedTask(transfers[row.point_id], env.method, env.orders, env.nodes, env.n_app, max_iter=max_iter,
+        task = ShapedTask(transfers[row.point_id], env.shape_spec, env.n_app, max_iter=max_iter,
                           fallback=False, version=env.version)
         keep.append(obs[row.point_id])
         act.append(task.encode(task.base, np.asarray(row.x, dtype=float)))

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from envs import ShapedTask, reward
-from shaping import Transfer
+from shaping import ShapeSpec, Transfer
 
 #: The prior shipped with the package (Bezier 12/12/8 on 90 nodes, the default distribution).
 SHIPPED = "bezier"
@@ -53,7 +53,8 @@ class LearnedPrior:
 
     def task(self, transfer: Transfer) -> ShapedTask:
         m = self.meta
-        return ShapedTask(transfer, m["method"], m["orders"], m["nodes"], m["n_app"], self.max_iter, self.fallback)
+        return ShapedTask(transfer, ShapeSpec(m["method"], tuple(m["orders"]), m["nodes"]), m["n_app"], self.max_iter,
+                          self.fallback)
 
     def action(self, task: ShapedTask) -> np.ndarray:
         obs = task.observation()

@@ -25,6 +25,7 @@ from _report import markdown_table, update_section  # noqa: E402
 
 import envs  # noqa: E402
 from envs.rendezvous import ShapedTask  # noqa: E402
+from shaping import ShapeSpec  # noqa: E402
 
 
 def optima_actions(n: int, seed0: int) -> list[np.ndarray]:
@@ -33,7 +34,7 @@ def optima_actions(n: int, seed0: int) -> list[np.ndarray]:
     out = []
     for k in range(n):
         env.reset(seed=seed0 + k)
-        task = ShapedTask(env.task.transfer, env.method, env.orders, env.nodes, env.n_app, max_iter=500,
+        task = ShapedTask(env.task.transfer, env.shape_spec, env.n_app, max_iter=500,
                           fallback=False)
         r = task.base.solve()
         if r.success:
@@ -52,7 +53,7 @@ def main(argv=None) -> int:
     for version in (0, 1):
         inside = 0
         for transfer, x in optima:
-            task = ShapedTask(transfer, "bezier", (12, 12, 8), 90, 300, version=version)
+            task = ShapedTask(transfer, ShapeSpec("bezier", (12, 12, 8), 90), 300, version=version)
             inside += task.in_box(task.base, x)
         venv = envs.BatchedRendezvousEnv(num_envs=4096, version=version)
         venv.reset(seed=0)

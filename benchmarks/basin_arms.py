@@ -28,7 +28,7 @@ def box_and_floor(n: int, seed0: int, oracle_dir: Path) -> tuple[tuple[int, int]
     import numpy as np
 
     import envs
-    from agents.basin import N_APP, NODES, ORDERS, sample_transfers
+    from agents.basin import N_APP, SHAPE, sample_transfers
     from shaping.strategies.multistart import ORACLE_STARTS, best_rows
     from shaping.sweep import load
 
@@ -36,7 +36,7 @@ def box_and_floor(n: int, seed0: int, oracle_dir: Path) -> tuple[tuple[int, int]
     transfers = sample_transfers(n, seed0)
     inside = 0
     for t, row in zip(best.index, best.itertuples(), strict=True):
-        task = envs.ShapedTask(transfers[int(t)], "bezier", ORDERS, NODES, N_APP, version=2)
+        task = envs.ShapedTask(transfers[int(t)], SHAPE, N_APP, version=2)
         inside += task.in_box(task.problem(int(row.n_rev_set)), np.asarray(row.x, dtype=float))
     venv = envs.BatchedRendezvousEnv(num_envs=4096, version=2)
     venv.reset(seed=0)

@@ -63,7 +63,7 @@ def main(argv=None) -> int:
                     help="print the outer level's lines (a stage, an outer point) on stderr, as `shaping solve` does")
     args = ap.parse_args(argv)
     from shaping.core.constants import DAY
-    from shaping.missions.earthmoon import GRID_FRACTIONS, load_case, solve
+    from shaping.missions.earthmoon import SETTINGS, load_case, solve
 
     de_rows = []
     if "1" in args.cases.split(","):
@@ -122,10 +122,10 @@ def main(argv=None) -> int:
         "",
         "`python benchmarks/earth_moon.py` (one core, `OMP_NUM_THREADS=1`). `shaping.missions.earthmoon.solve` "
         "with the "
-        "default grid outer level: the spirals at " + ", then ".join(f"{f:g}" for f in GRID_FRACTIONS)
+        "default grid outer level: the spirals at " + ", then ".join(f"{f:g}" for f in SETTINGS.grid_fractions)
         + " of their escape times (the next only when nothing flies), theta_f,e every 30 deg "
         "from 180 to 360 (up to the first point that flies at the shortest T_m), T_m from 3 days up to the first "
-        "that flies, theta_f,c 270 deg; then the local descent from the best point (`_polish`: each time "
+        "that flies, theta_f,c 270 deg; then the local descent from the best point (`polish_point`: each time "
         "shortened in turn, theta_f,c +-90 deg and theta_f,e +-30 deg tried where the shorter point does not fly, "
         "as many outer points as the grid used, 4-30; where the arc cannot make up the spirals' energy at the "
         "grid's first fraction, `jacobi_time`, the phasing screen's candidates instead of the grid: case 4); "
@@ -138,9 +138,9 @@ def main(argv=None) -> int:
         "the runs in parentheses (whole solves, outer level included). Terms @ nodes: n_r / n_theta and the nodes of "
         "each phase; * where the table's shape failed and a richer one of `shape_ladder` was used; `x N windows`: "
         "the spiral flown as N windows of about one turn, each its own shape between states of the spiral's "
-        "CR3BP flight (where the other primary's tide reaches a quarter of the limit: `WINDOW_TIDE`); `head ... + "
-        "N x ... windows`: an escape's turns where the Moon's tide stays below `HEAD_TIDE` of the limit as one "
-        "shape of the ladder, the windows after it (`_escape_head`).",
+        "CR3BP flight (where the other primary's tide reaches a quarter of the limit: "
+        "`SETTINGS.window_tide`); `head ... + N x ... windows`: an escape's turns where the Moon's tide stays below "
+        "`SETTINGS.head_tide` of the limit as one shape of the ladder, the windows after it (`escape_head`).",
         "",
         markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "theta_f,e / theta_f,c [deg]",
                         "T_e [d]", "T_m [d]", "T_c [d]",

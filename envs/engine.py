@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shaping import KeplerianBody, Transfer, build_shape, get_body
+from shaping import KeplerianBody, ShapeSpec, Transfer, get_body
 from shaping.core.constants import DAY, JD_J2000, R_MIN
 from shaping.core.frames import cartesian_to_cylindrical
 from shaping.ephem.epochs import iso_to_jd
@@ -169,13 +169,13 @@ class Engine:
     (:class:`shaping.shapes.batch.BatchShape`), the action maps and the reward, over problems held as
     arrays (from the task distribution, :meth:`sample`, or from transfers, :meth:`from_transfers`)."""
 
-    def __init__(self, method: str, orders, nodes: int, n_app: int, task: TaskDistribution,
+    def __init__(self, shape: ShapeSpec, n_app: int, task: TaskDistribution,
                  dv_scale_km_s: float, penalty: float, invalid_reward: float, version: int = 0) -> None:
         if dv_scale_km_s <= 0 or penalty < 0 or invalid_reward <= 0:
             raise ValueError("dv_scale_km_s and invalid_reward must be > 0 and penalty >= 0")
         if version not in ACTION_MAPS:
             raise ValueError(f"version: expected one of {sorted(ACTION_MAPS)}, got {version!r}")
-        self.shape = build_shape(method, tuple(orders), int(nodes))
+        self.shape = shape.build()
         self.kernel = BatchShape(self.shape, int(n_app))
         self._hinv = [hinv for _, hinv in deviation_maps(self.shape)]
         self.version = version

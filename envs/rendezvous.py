@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from shaping import ShapingProblem, SolverOptions, Transfer, build_shape
+from shaping import ShapeSpec, ShapingProblem, SolverOptions, Transfer
 from shaping.models import HELIOCENTRIC as _U
 from shaping.shapes.families import family_spec
 
@@ -38,18 +38,19 @@ class ShapedTask:
     ----------
     transfer
         The problem (``n_rev = "auto"`` is resolved by eq. (5) of Fan et al.).
-    method, orders, nodes, n_app
-        The shape model (fixed per environment, so the action dimension is fixed).
+    shape, n_app
+        The shape (:class:`shaping.shapes.families.ShapeSpec`, fixed per environment, so the
+        action dimension is fixed) and the points of its time-of-flight guess.
     max_iter, fallback
         IPOPT iteration limit of the task's NLP solves, and whether they try the fallback starts.
     """
 
-    def __init__(self, transfer: Transfer, method: str, orders, nodes: int, n_app: int,
+    def __init__(self, transfer: Transfer, shape: ShapeSpec, n_app: int,
                  max_iter: int = 3000, fallback: bool = True, version: int = 0) -> None:
         self.action_map = ACTION_MAPS[version]
         self.version = version
         self.transfer = transfer
-        self.shape = build_shape(method, tuple(orders), nodes)
+        self.shape = shape.build()
         self.options = SolverOptions(n_app=n_app, max_iter=max_iter,
                                      **({} if fallback else {"fallback_starts": ()}))
         base = ShapingProblem(transfer, self.shape, self.options)
@@ -219,16 +220,28 @@ class ShapingRendezvousEnv(gym.Env):
         self.version = version
         if orders is None:
             orders = family_spec(method).default_orders
-        self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
+        self.shape_spec, self.n_app = ShapeSpec(method, tuple(orders), nodes), int(n_app)
         self.task_distribution = TaskDistribution.from_dict(task, version)
-        self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
-                             penalty, invalid_reward, version)
+        self.engine = Engine(self.shape_spec, self.n_app, self.task_distribution, dv_scale_km_s, penalty,
+                             invalid_reward, version)
         n_free = self.engine.shape.n_free
         self.observation_space = spaces.Box(-10.0, 10.0, (OBS_DIMS[version],), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (n_free + 2,), np.float32)
         self.transfer: Transfer | None = None
         self._task: ShapedTask | None = None
         self._batch = None
+
+    @property
+    def method(self) -> str:
+        return self.shape_spec.method
+
+    @property
+    def orders(self) -> tuple[int, ...]:
+        return self.shape_spec.orders
+
+    @property
+    def nodes(self) -> int:
+        return self.shape_spec.nodes
 
     @property
     def dv_scale(self) -> float:
@@ -244,7 +257,7 @@ class ShapingRendezvousEnv(gym.Env):
         return self.engine.invalid_reward
 
     def new_task(self, transfer: Transfer) -> ShapedTask:
-        return ShapedTask(transfer, self.method, self.orders, self.nodes, self.n_app, version=self.version)
+        return ShapedTask(transfer, self.shape_spec, self.n_app, version=self.version)
 
     #: Problems drawn per batch from the task distribution (the pool doubles from 1 after each
     #: seeded reset up to this, so a reset with a seed costs one draw).

@@ -21,7 +21,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from shaping.shapes.families import family_spec
+from shaping.shapes.families import ShapeSpec, family_spec
 
 from .engine import OBS_DIMS, Engine, checked_action, checked_options
 from .tasks import TaskDistribution
@@ -49,9 +49,10 @@ class BatchedRendezvousEnv(VectorEnv):
             raise ValueError(f"task.kind: the batched environment samples 'sampled' or 'window' tasks, "
                              f"got {self.task_distribution.kind!r}")
         self.num_envs = num_envs
-        self.method, self.orders, self.nodes, self.n_app = method, tuple(orders), int(nodes), int(n_app)
-        self.engine = Engine(method, self.orders, self.nodes, self.n_app, self.task_distribution, dv_scale_km_s,
-                             penalty, invalid_reward, version)
+        self.shape_spec, self.n_app = ShapeSpec(method, tuple(orders), nodes), int(n_app)
+        self.method, self.orders, self.nodes = self.shape_spec.method, self.shape_spec.orders, self.shape_spec.nodes
+        self.engine = Engine(self.shape_spec, self.n_app, self.task_distribution, dv_scale_km_s, penalty,
+                             invalid_reward, version)
         self.shape = self.engine.shape
         self.single_observation_space = spaces.Box(-10.0, 10.0, (OBS_DIMS[version],), np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.shape.n_free + 2,), np.float32)

@@ -21,9 +21,11 @@ from .config import ConfigError, Scenario, builtin_scenarios, load_scenario, par
 from .ephem.ephemeris import Body, FixedState, JPLPlanet, KeplerianBody, builtin_bodies, get_body
 from .models import HELIOCENTRIC, MODELS, TWO_BODY, TWO_BODY_PLANAR, Dynamics, Units, get_model
 from .shapes.boundary import BoundaryModel, Transfer
+from .shapes.families import ShapeSpec
 from .shapes.shape import ShapeModel
 from .solvers.nlp import ShapingProblem, SolverOptions, build_shape
 from .solvers.result import ShapingResult
+from .solvers.status import Result, Status
 from .solvers.verify import verify
 
 __all__ = [
@@ -42,8 +44,11 @@ __all__ = [
     "KeplerianBody",
     "Scenario",
     "ShapeModel",
+    "ShapeSpec",
     "ShapingProblem",
     "ShapingResult",
+    "Result",
+    "Status",
     "SolverOptions",
     "Transfer",
     "build_shape",

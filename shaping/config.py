@@ -70,8 +70,8 @@ from .core.resources import ResourceError, check_memory
 from .ephem.ephemeris import Body, FixedState, KeplerianBody, get_body
 from .ephem.epochs import iso_to_jd, j2000_days_to_jd, mjd2000_to_jd
 from .shapes.boundary import Transfer
-from .shapes.families import FAMILIES, METHODS
-from .solvers.nlp import ShapingProblem, SolverOptions, build_shape, nlp_memory
+from .shapes.families import FAMILIES, METHODS, ShapeSpec
+from .solvers.nlp import ShapingProblem, SolverOptions, nlp_memory
 from .solvers.refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
 
 _TOP_KEYS = {"name", "description", "expected_time_s", "transfer", "shape", "reference", "spacecraft", "refine"}
@@ -97,14 +97,25 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class ShapeConfig:
-    """Orders and discretisation of one shape method."""
+    """One shape method's settings: the shape itself (``spec``: method, orders, nodes) and how
+    its NLP is discretised and started."""
 
-    method: str
-    orders: tuple[int, ...]
-    nodes: int
+    spec: ShapeSpec
     n_app: int
     limit_nodes: int | None = None
     guess: dict = field(default_factory=dict)  # SolverOptions' guess keys given in [shape]
+
+    @property
+    def method(self) -> str:
+        return self.spec.method
+
+    @property
+    def orders(self) -> tuple[int, ...]:
+        return self.spec.orders
+
+    @property
+    def nodes(self) -> int:
+        return self.spec.nodes
 
     def options(self, **changes) -> SolverOptions:
         """The :class:`SolverOptions` of these settings."""
@@ -139,7 +150,7 @@ class Scenario:
     def problem(self, method: str | None = None, options: SolverOptions | None = None) -> ShapingProblem:
         """The :class:`ShapingProblem` of this scenario with ``method``'s shape settings."""
         sc = self.shape_config(method)
-        shape = build_shape(sc.method, sc.orders, sc.nodes, free_ends=("theta",) if self.transfer.free_theta_f else ())
+        shape = replace(sc.spec, free_ends=("theta",) if self.transfer.free_theta_f else ()).build()
         opts = options or sc.options()
         return ShapingProblem(self.transfer, shape, opts)
 
@@ -511,7 +522,8 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         if limit is not None:
             limit = _int(limit, f"{where}.limit_nodes", 3)
         try:  # before anything is built: a typo in the nodes must not take the machine's memory
-            check_memory(f"{where}.nodes", nlp_memory(m, orders, nodes, limit), f"the {m} NLP on {nodes} nodes")
+            check_memory(f"{where}.nodes", nlp_memory(ShapeSpec(m, orders, nodes), limit),
+                         f"the {m} NLP on {nodes} nodes")
         except ResourceError as exc:
             raise ConfigError(str(exc)) from None
         n_app = _int(merged.get("n_app", max(300, nodes + 1)), f"{where}.n_app", nodes + 1)
@@ -520,7 +532,7 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
             SolverOptions(n_app=n_app, **guess)
         except ValueError as exc:
             raise ConfigError(f"shape.{exc}") from exc
-        shapes[m] = ShapeConfig(m, orders, nodes, n_app, limit, guess)
+        shapes[m] = ShapeConfig(ShapeSpec(m, orders, nodes), n_app, limit, guess)
     if method not in shapes:
         raise ConfigError(f"shape.order: missing for the method {method!r}")
     ref = data.get("reference", {})

@@ -106,7 +106,7 @@ def plot_onoff(result, path: str | Path, title: str = "") -> Path:
     t = np.linspace(0.0, result.tof, 4001)
     tu, tname = _time(result.tof)
     fig, ax = plt.subplots(figsize=(9, 4.8))
-    st, T = cont._states(t)
+    st, T = cont.states_at(t)
     ax.plot(t / tu, problem.dynamics.thrust_magnitude(st, T, NUMPY) * problem.units.A / amax, color="tab:purple",
             lw=1.0, ls="--", label="continuous CFF T_a / T_a,max")
     ax.step(t / tu, result.thrust_magnitude(t) / amax, where="post", color="k", lw=1.6, label="on/off")
@@ -146,7 +146,7 @@ def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Pat
         ax.plot(x, a[:, k], lw=1.0, label=lab)
     ax.plot(x, np.linalg.norm(a, axis=1), color="k", lw=1.6, label="|a|")
     if hasattr(dyn, "thrust_magnitude"):
-        st, T = result._states(t)
+        st, T = result.states_at(t)
         ax.plot(x, dyn.thrust_magnitude(st, T, NUMPY) * problem.units.A * fac, color="tab:purple", lw=1.4, ls="--",
                 label="T_a (signed, eq. 2.11)")
     nodes_t = problem.shape.nodes * result.tof
@@ -247,7 +247,7 @@ def plot_earth_moon(result, out: str | Path) -> list[Path]:
         for p in pieces:
             tp = np.linspace(0.0, p.tof, max(50, 3000 // len(pieces)))
             if dyn.residual_objective:  # tangential: the signed T_a of eq. (5.10) / (5.12)
-                st, T = p._states(tp)
+                st, T = p.states_at(tp)
                 accs.append(dyn.thrust_magnitude(st, T, NUMPY) * p.problem.units.A)
             else:
                 accs.append(np.linalg.norm(p.thrust(tp), axis=1))

@@ -12,9 +12,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from ..core.nodes import lgl_nodes
 from .bezier import Bezier
 from .fourier import Fourier
-from .shape import ShapeFamily
+from .shape import COORDS, ShapeFamily, ShapeModel
 
 
 @dataclass(frozen=True)
@@ -51,3 +54,50 @@ def family_spec(method: str) -> FamilySpec:
 def make_family(method: str, order: int, free_end: bool = False) -> ShapeFamily:
     """A shape family by method name (``free_end``: its final value free)."""
     return family_spec(method).family(order, free_end=free_end)
+
+
+@dataclass(frozen=True)
+class ShapeSpec:
+    """Which shape a problem takes, as one value: the family (``method``), its order per shaped
+    coordinate (``orders``: r, theta, z; two for a planar model), the Lobatto ``nodes`` and the
+    coordinates whose final value is free (``free_ends``: ``("theta",)`` for an orbit raising).
+
+    The configuration, the sweeps, the environments and the memory checks pass it whole;
+    :meth:`build` gives its :class:`ShapeModel`. Invalid values raise ``ValueError`` naming
+    the field (the orders: when the family is built).
+    """
+
+    method: str
+    orders: tuple[int, ...]
+    nodes: int
+    free_ends: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        family_spec(self.method)
+        object.__setattr__(self, "orders", tuple(self.orders))
+        object.__setattr__(self, "free_ends", tuple(self.free_ends))
+        if not isinstance(self.nodes, (int, np.integer)) or isinstance(self.nodes, bool) or self.nodes < 3:
+            raise ValueError(f"nodes: need an integer >= 3, got {self.nodes!r}")
+        object.__setattr__(self, "nodes", int(self.nodes))
+        coords = COORDS[:len(self.orders)]
+        unknown = [q for q in self.free_ends if q not in coords]
+        if unknown:
+            raise ValueError(f"free_ends: no coordinate {unknown[0]!r}; choose from {', '.join(coords)}")
+
+    @property
+    def n_coef(self) -> int:
+        """Coefficients of the shape, fixed ones included (what its NLP's size grows with)."""
+        family = family_spec(self.method).family
+        return int(sum(family.n_coef_of(o) for o in self.orders))
+
+    def build(self) -> ShapeModel:
+        """The :class:`ShapeModel`: one family per coordinate and their matrices at the nodes."""
+        coords = COORDS[:len(self.orders)]
+        fams = tuple(make_family(self.method, o, free_end=q in self.free_ends)
+                     for o, q in zip(self.orders, coords, strict=True))
+        return ShapeModel(fams, lgl_nodes(self.nodes)[0])
+
+    @classmethod
+    def of(cls, shape: ShapeModel) -> ShapeSpec:
+        """The spec of a built shape model."""
+        return cls(shape.method, shape.orders, int(shape.nodes.size), shape.free_ends)

@@ -40,7 +40,7 @@ import functools
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -48,7 +48,7 @@ import numpy as np
 from ..core.backend import CASADI, NUMPY
 from ..core.constants import R_EARTH, R_MOON
 from ..models.cr3bp import CR3BP_EARTH, CR3BP_EARTH_FREE, EARTH_MOON, MU_RATIO
-from .status import ipopt_options
+from .status import Result, Status, from_ipopt, ipopt_options
 
 STEERINGS = ("free", "tangential")
 
@@ -111,26 +111,19 @@ class FlightGuess:
             raise ValueError("guess: phases must be 0, 1, ... in order with one duration range each")
 
 
-@dataclass
-class FlightResult:
+class FlightResult(Result):
     """A solved continuous flight and its verification."""
 
-    success: bool
-    message: str
-    steering: str
-    target: Target
-    times: np.ndarray
-    states: np.ndarray
-    controls: np.ndarray
-    phases: np.ndarray
-    names: tuple[str, ...]
-    durations: np.ndarray
-    substeps: int
-    iterations: int = 0
-    solve_time: float = 0.0
-    arrival: dict = field(default_factory=dict)
-    peak_ratio: float = math.nan
-    mesh: list = field(default_factory=list)
+    FIELDS = {
+        "steering": "'free' or 'tangential'", "target": "the lunar orbit aimed at (Target)",
+        "times": "interval edges (s from the start)", "states": "canonical rotating states at the edges",
+        "controls": "canonical controls per interval", "phases": "each interval's phase index",
+        "names": "the phases' names", "durations": "each phase's duration (s)",
+        "substeps": "RK4 substeps per interval", "iterations": "IPOPT iterations over the mesh rounds",
+        "solve_time": "wall-clock seconds", "arrival": "the flight's osculating lunar orbit at the end",
+        "peak_ratio": "peak |a| over the limit", "mesh": "one row per mesh round",
+    }
+    DEFAULTS = {"iterations": 0, "solve_time": 0.0, "peak_ratio": math.nan}
 
     @property
     def tof_days(self) -> float:
@@ -141,7 +134,8 @@ class FlightResult:
         return sample(self, jd_tdb, step)
 
     def summary(self) -> dict:
-        return {"success": bool(self.success), "message": self.message, "steering": self.steering,
+        return {"success": bool(self.success), "status": int(self.status), "message": self.message,
+                "steering": self.steering,
                 "tof_days": self.tof_days,
                 "phase_days": {n: float(d) / 86400.0 for n, d in zip(self.names, self.durations, strict=True)},
                 "intervals": int(len(self.controls)), "substeps": int(self.substeps),
@@ -429,8 +423,10 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
         states, controls, durations, th0 = tr.unpack(np.asarray(sol["x"]).ravel())
         times = np.concatenate([[0.0], np.cumsum(durations[phases] * fractions)])
         ok = bool(stats.get("success"))
-        result = FlightResult(False, "", steering, target, times, states, controls, phases, guess.names,
-                              durations, substeps, iterations)
+        result = FlightResult(success=False, status=from_ipopt(stats.get("return_status")), message="",
+                              steering=steering, target=target, times=times, states=states, controls=controls,
+                              phases=phases, names=guess.names, durations=durations, substeps=substeps,
+                              iterations=iterations, arrival={}, mesh=[])
         end, defects, lowest = fly(result)
         arrival = osculating_lunar(end)
         arrival["radius_error_km"] = arrival["radius_km"] - target.r_final / 1e3
@@ -453,7 +449,7 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
             result.message = f"the continuous flight's NLP did not converge ({stats.get('return_status')})"
             break
         if flies and result.peak_ratio <= 1.0 + 1e-6:
-            result.success = True
+            result.success, result.status = True, Status.CONVERGED
             result.message = (f"one continuous flight from the initial orbit reaches the lunar orbit: radius off by "
                               f"{arrival['radius_error_km']:.3g} km, e = {arrival['eccentricity']:.2g}, periapsis "
                               f"{arrival['periapsis_alt_km']:.1f} km")
@@ -462,6 +458,7 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
         order = np.argsort(defects)[::-1]
         split = set(order[:max(1, int(SPLIT_SHARE * len(defects)))].tolist())
         fractions, phases, states, controls = _split(fractions, phases, states, controls, split, result)
+        result.status = Status.UNDER_RESOLVED
         result.message = (f"the continuous flight misses the lunar orbit: radius off by "
                           f"{arrival['radius_error_km']:.3g} km, e = {arrival['eccentricity']:.2g}")
     result.mesh = mesh

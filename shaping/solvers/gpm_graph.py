@@ -94,12 +94,12 @@ def build(problem, u_ref: float) -> None:
         ubg.append(np.array([hi / problem.T_ref]))
     f = problem.objective.cost(obj, final)
     wvars = problem.layout.variables(Xv, Uv, Sv, Ts, dts)
-    problem._graph = {
+    problem.built = {
         "solver": graph_cache.nlpsol("gpm", {"x": wvars, "p": turns, "f": f, "g": ca.vertcat(*g)},
                                      ipopt_options(problem.options.tol, problem.options.max_iter)),
         "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg), "component_rows": comp_rows,
     }
-    problem._u_ref = u_ref
+    problem.u_ref = u_ref
 
 
 def pack(problem, guess: Guess, u_ref: float, limit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import OptimizeResult
 
 from ..core.constants import DAY
 from ..core.frames import cylindrical_to_cartesian, cylindrical_vector_to_cartesian
@@ -18,13 +17,13 @@ from .gpm_collocation import lagrange_interpolate
 from .gpm_graph import pack
 from .gpm_options import Guess
 from .recentring import recentre_loop, recentred_transfer
-from .status import SOLVED, Status, from_ipopt
+from .status import SOLVED, Result, Status, from_ipopt
 from .status import TEXT as STATUS
 
 
 def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
     X, U, Ts, dts = problem.layout.unpack(w)
-    U = [u * problem._u_ref for u in U]
+    U = [u * problem.u_ref for u in U]
     durations = [d * problem.T_ref for d in Ts]
     T = durations[0] if problem.phases is None else float(sum(durations))
     jd0 = problem.transfer.departure_jd + dts * problem.units.TIME / DAY
@@ -33,7 +32,7 @@ def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
     msg = STATUS[status] + (": " + INFEASIBLE if status == Status.INFEASIBLE else "")
     msg += "" if status in SOLVED else f" (IPOPT: {st}{'; ' + err if err else ''})"
     umag = np.concatenate([np.linalg.norm(u, axis=1) for u in U])
-    end = problem._end_state(X[-1])
+    end = problem.end_state(X[-1])
     if problem.objective.name == "min-fuel":
         mf = float(end[6])
         final_mass = mf * problem.spacecraft.mass_kg
@@ -87,11 +86,11 @@ def unsolved(problem, guess, message: str, status: int = Status.INFEASIBLE) -> R
     """An unsuccessful result that says why, at ``guess``, without running IPOPT (the
     pipeline's answer to a limit shown out of reach before any GPM solve)."""
     guess = Guess.of(guess)
-    limit = problem._limit(guess)
+    limit = problem.limit_of(guess)
     problem.u_limit = limit
-    problem._u_ref = limit if math.isfinite(limit) else 1.0
-    problem._graph = None
-    w0, _, _ = pack(problem, guess, problem._u_ref, limit)
+    problem.u_ref = limit if math.isfinite(limit) else 1.0
+    problem.built = None
+    w0, _, _ = pack(problem, guess, problem.u_ref, limit)
     res = result_of(problem, w0, {"return_status": "not solved", "iter_count": 0}, 0.0, problem.setup_time,
                        guess.kind, None)
     detail = f"{INFEASIBLE}: " if status == Status.INFEASIBLE else ""
@@ -110,7 +109,7 @@ def cylindrical_si(u) -> np.ndarray:
 
 
 
-class RefineResult(OptimizeResult):
+class RefineResult(Result):
     """Outcome of :meth:`GPMProblem.solve`, in the style of :class:`shaping.ShapingResult`.
 
     Attributes: ``success, status, message, nit, fun, delta_v`` (m/s; min-fuel: the rocket
@@ -121,6 +120,22 @@ class RefineResult(OptimizeResult):
     segment. Sampling methods take times in seconds from departure and use the Lagrange
     interpolants of each segment.
     """
+
+    FIELDS = {
+        "x": "IPOPT's point (the packed decision vector)", "fun": "the objective (canonical)",
+        "nit": "IPOPT iterations", "delta_v": "m/s (min-fuel: the rocket equation's)", "tof": "time of flight (s)",
+        "final_mass": "kg (min-fuel; None for min-dv)", "max_thrust": "peak thrust (N, min-fuel)",
+        "max_accel_ratio": "min-dv: peak |u| (or inertial component) / a_max", "n_rev": "whole revolutions flown",
+        "solve_time": "seconds in IPOPT", "setup_time": "seconds building the problem",
+        "departure_jd": "departure (JD, TDB)", "X": "canonical states per segment", "U": "controls per segment",
+        "T": "canonical time of flight", "problem": "the GPMProblem solved", "guess_kind": "where the guess came from",
+        "durations": "each phase's duration (canonical; phased problems)",
+        "verification": "the forward flight (shaping.solvers.verify)",
+        # set by the refinement pipeline (shaping.strategies.pipeline)
+        "mesh_history": "one row per mesh round", "route": "the stages that led here, joined by ' + '",
+        "shaped": "the shaping result the refinement started from",
+        "refine_candidates": "one row per revolution class refined", "n_rev_candidates": "the shape search's rows",
+    }
 
     def _segment(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float)) / self.problem.units.TIME

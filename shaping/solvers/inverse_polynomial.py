@@ -35,6 +35,7 @@ import numpy as np
 
 from ..core.frames import cylindrical_to_cartesian, cylindrical_vector_to_cartesian
 from ..shapes.boundary import Transfer
+from .status import Result, Status
 
 #: Quadrature points over the transfer angle (Simpson; the sampling interpolates on them).
 GRID = 20001
@@ -123,14 +124,27 @@ def time_of_flight(c: np.ndarray, psi: float, mu: float = 1.0, points: int = GRI
     return float(simpson(1.0 / p["thd"], x=th))
 
 
-class IPResult:
+class IPResult(Result):
     """An inverse-polynomial trajectory: its numbers and its sampling in SI (the interface
     :func:`shaping.solvers.verify.verify` and the plots read)."""
+
+    FIELDS = {
+        "transfer": "the transfer solved", "degree": "6 (time free) or 7 (time of flight met)",
+        "coef": "the polynomial's coefficients of 1/r in theta", "bc": "the boundary conditions (IPBoundary)",
+        "theta_i": "the departure azimuth (rad)", "iterations": "the time-of-flight root search's evaluations",
+        "solve_time": "wall-clock seconds", "flyable": "whether r > 0 and 1/r + (1/r)'' > 0 on the way",
+        "delta_v": "m/s", "peak_accel": "largest |a| (m/s^2)", "radius_min": "smallest radius (m)",
+        "T": "canonical time of flight", "tof": "time of flight (s)", "departure_jd": "departure (JD, TDB)",
+        "max_accel_ratio": "peak |a| over the limit (None without one)",
+        "below_surface": "whether the path dips below the central body's surface",
+        "verification": "the forward flight (shaping.solvers.verify), when flown",
+    }
 
     problem = None
 
     def __init__(self, transfer: Transfer, degree: int, coef: np.ndarray, bc: IPBoundary, theta_i: float,
                  success: bool, message: str, iterations: int, solve_time: float) -> None:
+        super().__init__(status=Status.CONVERGED if success else Status.SOLVER_FAILED)
         self.transfer, self.degree, self.coef, self.bc = transfer, degree, coef, bc
         self.theta_i = theta_i
         self.success, self.message, self.iterations, self.solve_time = success, message, iterations, solve_time
@@ -192,7 +206,8 @@ class IPResult:
         return np.array([*(q * u.L for q in pos), *(v * u.V for v in vel)], dtype=float)
 
     def summary(self) -> dict:
-        return {"method": f"inverse-polynomial-{self.degree}", "success": self.success, "message": self.message,
+        return {"method": f"inverse-polynomial-{self.degree}", "success": self.success, "status": int(self.status),
+                "message": self.message,
                 "delta_v_km_s": self.delta_v / 1e3, "tof_s": self.tof, "tof_days": self.tof / 86400.0,
                 "peak_accel_m_s2": self.peak_accel, "max_accel_ratio": self.max_accel_ratio,
                 "radius_min_km": self.radius_min / 1e3, "below_surface": self.below_surface,
@@ -282,13 +297,14 @@ def _verdict(res: IPResult) -> IPResult:
     """Unsuccessful with the reason when the shape cannot be flown, dips below the surface or
     breaks the limit."""
     if not res.flyable:
-        res.success, res.message = False, "the shape is not flyable (1/r + (1/r)'' <= 0 or r <= 0 on the way)"
+        res.success, res.status = False, Status.INVALID_SHAPE
+        res.message = "the shape is not flyable (1/r + (1/r)'' <= 0 or r <= 0 on the way)"
     elif res.below_surface:
-        res.success = False
+        res.success, res.status = False, Status.INVALID_SHAPE
         res.message = (f"the trajectory goes below the central body's surface (lowest altitude "
                        f"{(res.radius_min - res.transfer.units.surface) / 1e3:.1f} km)")
     elif res.max_accel_ratio is not None and res.max_accel_ratio > 1.0 + 1e-6:
-        res.success = False
+        res.success, res.status = False, Status.INFEASIBLE
         res.message = f"the limit is not met: the shape peaks at {res.max_accel_ratio:.3f} x a_max"
     return res
 

@@ -31,10 +31,10 @@ def limit_bound(problem, classes: tuple[int, int] | None = None
     objective (no slacks), so the solve takes a few dozen iterations, and it bounds the
     delta-V check's ``(integral |a| dt) / (a_max T)`` from above (Cauchy-Schwarz): it is the
     tighter test. ``classes = (k_lo, k_hi)`` frees the arrival azimuth over those revolution
-    classes (:meth:`_run`), so one solve bounds every class between them; ``x`` is then the
+    classes (:meth:`run`), so one solve bounds every class between them; ``x`` is then the
     point of the class its azimuth ended nearest (``stats["theta_shift"]`` the shift)."""
     free = problem.transfer.tof_free
-    lbx, ubx = problem._bounds(None if free else problem.x_paper[-1])
+    lbx, ubx = problem.bounds(None if free else problem.x_paper[-1])
     n = problem.n_x
     lbx, ubx = lbx[:n + 6], ubx[:n + 6]
     lbg, ubg = problem.graph.bound_rows(problem.r_floor)
@@ -45,7 +45,7 @@ def limit_bound(problem, classes: tuple[int, int] | None = None
     solver = problem.graph.bound_solver
     t0 = time.perf_counter()
     try:
-        sol = solver(x0=np.concatenate([xs0, arr0]), p=problem._p, lbx=lbx, ubx=ubx,
+        sol = solver(x0=np.concatenate([xs0, arr0]), p=problem.params, lbx=lbx, ubx=ubx,
                                       lbg=lbg, ubg=ubg)
         stats = dict(solver.stats())
     except RuntimeError as exc:  # CasADi raises on NaN in evaluation, among others

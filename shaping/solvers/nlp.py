@@ -16,11 +16,11 @@ from ..core.constants import R_MIN
 from ..core.nodes import lgl_nodes
 from ..core.resources import check_memory
 from ..shapes.boundary import BoundaryModel, Transfer
-from ..shapes.families import family_spec, make_family
+from ..shapes.families import ShapeSpec
 from ..shapes.shape import ShapeModel
 from .limit_check import limit_bound, limit_verdict
 from .nlp_graph import graph_for
-from .nlp_starts import cubic_guess, recentre, solve_from_starts
+from .nlp_starts import DEFAULT_STARTS, Starts, cubic_guess
 from .result import ShapingResult
 from .status import check_setup
 
@@ -150,30 +150,21 @@ NLP_BYTES_PER_NODE_COEF = 20e3
 NLP_BYTES_PER_NODE_COEF2 = 200.0
 
 
-def nlp_memory(method: str, orders, nodes: int, limit_nodes: int | None = None) -> float:
-    """The memory (bytes) that building the shaping NLP of this shape would take, from its
+def nlp_memory(spec: ShapeSpec, limit_nodes: int | None = None) -> float:
+    """The memory (bytes) that building the shaping NLP of shape ``spec`` would take, from its
     sizes alone (nothing is built): the nodes and the extra limit points, times the shape's
     coefficients."""
-    family = family_spec(method).family
-    n_coef = sum(family.n_coef_of(o) for o in orders)
-    points = int(nodes) + int(limit_nodes or 0)
+    n_coef = spec.n_coef
+    points = int(spec.nodes) + int(limit_nodes or 0)
     return points * (NLP_BYTES_PER_NODE_COEF * n_coef + NLP_BYTES_PER_NODE_COEF2 * n_coef**2)
 
 
 def build_shape(method: str, orders, nodes: int, free_ends: tuple[str, ...] = ()) -> ShapeModel:
     """A :class:`ShapeModel` of ``method`` with ``orders = (n_r, n_theta, n_z)`` at ``nodes``
     Lobatto points (two orders: the planar model's r and theta); ``free_ends`` names the
-    coordinates whose final value is free (``("theta",)`` for an orbit-raising transfer)."""
-    if not isinstance(nodes, int) or isinstance(nodes, bool) or nodes < 3:
-        raise ValueError(f"nodes: need an integer >= 3, got {nodes!r}")
-    from ..shapes.shape import COORDS
-
-    coords = COORDS[:len(tuple(orders))]
-    unknown = [q for q in free_ends if q not in coords]
-    if unknown:
-        raise ValueError(f"free_ends: no coordinate {unknown[0]!r}; choose from {', '.join(coords)}")
-    fams = tuple(make_family(method, o, free_end=q in free_ends) for o, q in zip(orders, coords, strict=True))
-    return ShapeModel(fams, lgl_nodes(nodes)[0])
+    coordinates whose final value is free (``("theta",)`` for an orbit-raising transfer).
+    The same as ``ShapeSpec(method, orders, nodes, free_ends).build()``."""
+    return ShapeSpec(method, orders, nodes, free_ends).build()
 
 
 class ShapingProblem:
@@ -219,7 +210,7 @@ class ShapingProblem:
                              f"free ends {shape.free_ends or 'none'}; build it with build_shape(..., free_ends="
                              f"{wanted})")
         m = shape.nodes.size
-        check_memory("shape.nodes", nlp_memory(shape.method, shape.orders, m, self.options.limit_nodes),
+        check_memory("shape.nodes", nlp_memory(ShapeSpec.of(shape), self.options.limit_nodes),
                      f"the shaping NLP on {m} nodes")
         tau, w = lgl_nodes(m)
         if not np.allclose(tau, shape.nodes):
@@ -280,7 +271,7 @@ class ShapingProblem:
             st = self.shape.states(self.boundary.tau_conditions(T), self.x_paper[:-1])
             a0 = np.sqrt(sum(c**2 for c in self.dynamics.control(st, T, NUMPY)))
             self.a_ref = max(float(np.max(a0)), 1e-6)
-        self._p = self.parameters()
+        self.params = self.parameters()
         # the guard: the central body's surface where the units have one (R_MIN is heliocentric,
         # 0.1 AU: in the Earth-Moon units' 384,400 km it would forbid every low orbit)
         guard = self.units.surface_du if self.units.surface > 0 else R_MIN
@@ -289,7 +280,7 @@ class ShapingProblem:
 
     def _accel_norm(self, x) -> np.ndarray:
         n = len(self.dynamics.controls)
-        return np.sqrt(sum(np.asarray(v).ravel() ** 2 for v in self.graph.eval_fn(x / self.scale, self._p)[:n]))
+        return np.sqrt(sum(np.asarray(v).ravel() ** 2 for v in self.graph.eval_fn(x / self.scale, self.params)[:n]))
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, x) -> dict:
@@ -302,7 +293,7 @@ class ShapingProblem:
             raise ValueError(f"x: expected {self.n_x} entries [X_r, X_theta, X_z, T], got shape {x.shape}")
         if not np.all(np.isfinite(x)):
             raise ValueError("x: contains NaN or infinite entries")
-        *acc, r, dv = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self._p))
+        *acc, r, dv = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self.params))
         u = self.units
         a = np.sqrt(sum(c**2 for c in acc)) * u.A
         physical = bool(np.all(r > 0.0) and np.all(np.isfinite(a)) and x[-1] > 0)
@@ -325,7 +316,7 @@ class ShapingProblem:
         return float(np.max(a)) * self.units.A, float(simpson(a, x=tau)) * T * self.units.V, r_min
 
     # ------------------------------------------------------------------ solving
-    def _bounds(self, T_fixed: float | None):
+    def bounds(self, T_fixed: float | None):
         lo, hi = self.transfer.tof_bounds
         if T_fixed is not None:
             lo = hi = T_fixed
@@ -338,8 +329,8 @@ class ShapingProblem:
             ubx[n + 6:] = 1.0
         return lbx, ubx
 
-    def _run(self, x0: np.ndarray, T_fixed: float | None):
-        lbx, ubx = self._bounds(T_fixed)
+    def run(self, x0: np.ndarray, T_fixed: float | None):
+        lbx, ubx = self.bounds(T_fixed)
         lbg, ubg = self._lbg, self._ubg
         xs0 = np.clip(x0 / self.scale, lbx[: self.n_x], ubx[: self.n_x])
         x0 = xs0 * self.scale
@@ -350,7 +341,7 @@ class ShapingProblem:
         w0 = np.concatenate([xs0, arr0, sig0])
         t0 = time.perf_counter()
         try:
-            sol = self.graph.solver(x0=w0, p=self._p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            sol = self.graph.solver(x0=w0, p=self.params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             stats = self.graph.solver.stats()
             check_setup(stats, self.options.ipopt)
         except RuntimeError as exc:  # CasADi raises on NaN in evaluation, among others
@@ -359,13 +350,15 @@ class ShapingProblem:
         x = np.asarray(sol["x"]).ravel()[: self.n_x] * self.scale
         return x, stats, time.perf_counter() - t0
 
-    def solve(self, x0=None) -> ShapingResult:
-        """Solve from ``x0`` (decision vector, canonical units) or from the papers' guess.
+    def solve(self, x0=None, starts: Starts | None = None) -> ShapingResult:
+        """Solve from ``x0`` (decision vector, canonical units) or from the papers' guess, with
+        the steps of ``starts`` (:class:`shaping.solvers.nlp_starts.Starts`; default
+        :data:`~shaping.solvers.nlp_starts.DEFAULT_STARTS`):
 
-        The first start is ``x0`` or the papers' guess, with T free when the transfer allows it.
+        the first start is ``x0`` or the papers' guess, with T free when the transfer allows it.
         With a limit, a solve without it first shows whether the limit can be met at all (the
         integral of |a| is at most a_max T_max): before the first start when the papers' guess
-        needs more than ``PRECHECK_RATIO`` x a_max, otherwise when the first start fails; an
+        needs more than ``LimitPrecheck.ratio`` x a_max, otherwise when the first start fails; an
         unreachable limit returns at once, unsuccessful, with the multiple of a_max needed.
         When that start does not converge to a point within the limit, or (time free) ends with T
         on a bound, the cubic guess is redone at the times of ``SolverOptions.fallback_starts``
@@ -373,11 +366,9 @@ class ShapingProblem:
         converged feasible point wins. ``SolverOptions.tof_starts`` adds such starts always.
         Everything is deterministic: the same problem gives the same answer run after run.
         An arrival body with a local model (DE421) is then put on its true state at the solved
-        epoch (:meth:`_recentre`).
+        epoch (:func:`shaping.solvers.nlp_starts.recentre`).
         """
-        return recentre(self, solve_from_starts(self, x0))
-
-
+        return (starts or DEFAULT_STARTS).solve(self, x0)
 
     # ------------------------------------------------------------------ the limit check
     def limit_bound(self, classes: tuple[int, int] | None = None):

@@ -148,8 +148,8 @@ class GPMProblem:
             self.thrust_unit = spacecraft.mass_kg * self.units.A  # N per canonical thrust unit
             self.c = spacecraft.isp_s * G0 / self.units.V
         self.setup_time = time.perf_counter() - t0
-        self._graph = None
-        self._u_ref = None
+        self.built = None  # the NLP built for a control scale (gpm_graph.build): solver, bounds, rows
+        self.u_ref = None  # that control scale
         self.eps = EPS
 
     # ------------------------------------------------------------------ guesses
@@ -198,7 +198,7 @@ class GPMProblem:
         return naive_guess(self)
 
     # ------------------------------------------------------------------ the NLP
-    def _limit(self, guess: Guess) -> float:
+    def limit_of(self, guess: Guess) -> float:
         """The control bound in canonical units: a_max (min-dv) or F_max (min-fuel)."""
         return self.objective.limit(self, guess)
 
@@ -215,7 +215,7 @@ class GPMProblem:
         """The 2 pi K of the revolution class a guess flies: its final azimuth against the
         target's continuous azimuth at the guess's T."""
         X, T = (guess.X, guess.T) if isinstance(guess, Guess) else (guess["X"], guess["T"])
-        th_end = float(self._end_state(X[-1])[1])
+        th_end = float(self.end_state(X[-1])[1])
         base = float(arrival_cylindrical(self.boundary.kind, self.boundary.target, 0.0, T)[1])
         return TWO_PI * round((th_end - base) / TWO_PI)
 
@@ -237,16 +237,16 @@ class GPMProblem:
         guess = Guess.of(guess)
         if len(guess.X) != self.K or len(guess.U) != self.K:
             raise ValueError(f"guess: expected {self.K} segments of X and U")
-        limit = self._limit(guess)
+        limit = self.limit_of(guess)
         u_ref = limit if math.isfinite(limit) else max(1e-3, max(float(np.max(np.abs(u))) for u in guess.U))
         self.u_limit = limit  # read by _build (component rows) and _result
-        if self._graph is None or self._u_ref != u_ref:
+        if self.built is None or self.u_ref != u_ref:
             build(self, u_ref)
         w0, lbx, ubx = pack(self, guess, u_ref, limit * limit_scale)
-        lbg, ubg = self._graph["lbg"], self._graph["ubg"]
-        if limit_scale != 1.0 and self._graph["component_rows"]:
+        lbg, ubg = self.built["lbg"], self.built["ubg"]
+        if limit_scale != 1.0 and self.built["component_rows"]:
             lbg, ubg = lbg.copy(), ubg.copy()
-            for start, n in self._graph["component_rows"]:
+            for start, n in self.built["component_rows"]:
                 lbg[start:start + n] *= limit_scale
                 ubg[start:start + n] *= limit_scale
         turns = self.turns_of(guess)
@@ -262,8 +262,8 @@ class GPMProblem:
         nit, err = 0, None
         for k, (x0, lo, hi) in enumerate(stages):
             try:
-                sol = self._graph["solver"](x0=x0, p=turns, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
-                stats = self._graph["solver"].stats()
+                sol = self.built["solver"](x0=x0, p=turns, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
+                stats = self.built["solver"].stats()
                 wopt, err = np.asarray(sol["x"]).ravel(), None
             except RuntimeError as exc:
                 stats, wopt, err = {"return_status": "evaluation error", "iter_count": 0}, x0, str(exc).splitlines()[0]
@@ -311,7 +311,7 @@ class GPMProblem:
         return GPMProblem(self.transfer, self.options, self.spacecraft, breaks=breaks)
 
 
-    def _end_state(self, X):
+    def end_state(self, X):
         """Gauss-quadrature end state of a segment from its state points (numpy): X_0 + w^T D X."""
         X = np.asarray(X, dtype=float)
         return X[0] + self.mesh.w @ (self.mesh.D @ X)

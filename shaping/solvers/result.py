@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import OptimizeResult
 
 from ..core.backend import NUMPY
 from ..core.constants import DAY
 from ..core.frames import cylindrical_to_cartesian
 from .status import TEXT as STATUS  # noqa: F401  (the one table of outcomes, re-exported)
+from .status import Result
 
 
 class OfProblem:
@@ -23,7 +23,7 @@ class OfProblem:
         return self.problem.transfer.departure_jd
 
 
-class ShapingResult(OfProblem, OptimizeResult):
+class ShapingResult(OfProblem, Result):
     """Outcome of :meth:`shaping.solvers.nlp.ShapingProblem.solve`.
 
     Attributes (besides ``x, success, status, message, fun, nit, nfev, maxcv``)
@@ -50,6 +50,27 @@ class ShapingResult(OfProblem, OptimizeResult):
     departure, anywhere in [0, tof].
     """
 
+    FIELDS = {
+        "x": "the decision vector [X_r, X_theta, X_z, T] (canonical)",
+        "fun": "the objective at x (canonical delta-V)", "nit": "IPOPT iterations (all starts)",
+        "nfev": "objective evaluations", "maxcv": "the peak |a| above the limit (m/s^2; 0 within it)",
+        "delta_v": "m/s on the nodes", "delta_v_dense": "m/s on the dense grid", "tof": "time of flight (s)",
+        "n_rev": "whole revolutions flown", "max_accel_ratio": "peak |a| / a_max on the nodes (None: no limit)",
+        "max_accel_ratio_dense": "peak |a| / a_max on the dense grid", "peak_accel": "peak |a| on the nodes (m/s^2)",
+        "peak_accel_dense": "peak |a| on the dense grid (m/s^2)", "radius_min": "smallest radius (m)",
+        "residual_max": "a least-squares model's largest residual at the nodes",
+        "solve_time": "seconds in IPOPT", "setup_time": "seconds building the problem",
+        "problem": "the ShapingProblem solved", "ipopt_status": "IPOPT's return status of the best run",
+        "n_solves": "IPOPT runs (the limit check's included)",
+        "verification": "the forward flight (shaping.solvers.verify)",
+        "trim": "the flown trim's report (least-squares models)", "thrust_trim": "the trim's coefficients, applied",
+        "limit_multiple_needed": "an infeasible problem: the multiple of a_max that the relaxed optimum needs",
+        # set by the revolution search (shaping.strategies.revolutions)
+        "n_rev_candidates": "one row per revolution class screened or solved",
+        "class_results": "revolution class -> its result", "n_rev_class": "the class chosen",
+        "search_iterations": "IPOPT iterations over the search",
+    }
+
     #: The fields :meth:`__repr__` shows (the problem, the decision vector and nested results are
     #: left out: scipy's repr cannot print a dict keyed by revolution class).
     REPR_KEYS = ("success", "status", "message", "delta_v", "tof", "n_rev", "max_accel_ratio", "peak_accel",
@@ -57,10 +78,10 @@ class ShapingResult(OfProblem, OptimizeResult):
 
     def __repr__(self) -> str:
         shown = [k for k in self.REPR_KEYS if k in self]
-        width = max(map(len, shown)) + 1
+        width = max(map(len, shown), default=0) + 1
         return "\n".join(f"{k.rjust(width)}: {self[k]!r}" for k in shown)
 
-    def _states(self, t):
+    def states_at(self, t):
         problem = self.problem
         t = np.atleast_1d(np.asarray(t, dtype=float))
         T = float(self.x[-1])
@@ -76,14 +97,14 @@ class ShapingResult(OfProblem, OptimizeResult):
 
     def cylindrical(self, t) -> np.ndarray:
         """``[r, theta, z, r_dot, theta_dot, z_dot]`` at times ``t`` (m, rad, m/s, rad/s)."""
-        st, T = self._states(t)
+        st, T = self.states_at(t)
         u = self.problem.units
         z, z1 = self._z(st)
         return np.column_stack([st.r * u.L, st.th, z * u.L, st.r1 / T * u.V, st.th1 / (T * u.TIME), z1 / T * u.V])
 
     def state(self, t) -> np.ndarray:
         """Cartesian ``[x, y, z, vx, vy, vz]`` at times ``t`` (m, m/s), ecliptic J2000."""
-        st, T = self._states(t)
+        st, T = self.states_at(t)
         u = self.problem.units
         z, z1 = self._z(st)
         pos, vel = cylindrical_to_cartesian(st.r, st.th, z, st.r1 / T, st.th1 / T, z1 / T)
@@ -100,7 +121,7 @@ class ShapingResult(OfProblem, OptimizeResult):
     def thrust_cylindrical(self, t) -> np.ndarray:
         """Thrust acceleration in the model's components (``[a_r, a_theta, a_z]``, m/s^2) at
         times ``t``."""
-        st, T = self._states(t)
+        st, T = self.states_at(t)
         return np.column_stack(self.problem.dynamics.control(st, T, NUMPY)) * self.problem.units.A
 
     def thrust(self, t) -> np.ndarray:
@@ -114,7 +135,7 @@ class ShapingResult(OfProblem, OptimizeResult):
 
     def shape_thrust(self, t) -> np.ndarray:
         """Cartesian thrust acceleration (m/s^2) of the shape itself at times ``t``."""
-        st, T = self._states(t)
+        st, T = self.states_at(t)
         dyn = self.problem.dynamics
         a = dyn.control(st, T, NUMPY)
         return np.column_stack(dyn.control_cartesian(st, a, NUMPY)) * self.problem.units.A

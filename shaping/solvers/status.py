@@ -1,5 +1,6 @@
-"""One table of outcomes for every solve (shaping NLP, GPM refinement, sweeps), the IPOPT
-options both NLPs start from, and the limit test they share.
+"""One table of outcomes for every solve (shaping NLP, GPM refinement, sweeps), the one result
+contract every result derives from (:class:`Result`), the IPOPT options both NLPs start from, and
+the limit test they share.
 
 A result's ``status`` is a :class:`Status` (an ``int``, so JSON keeps the number); its
 ``message`` starts with :data:`TEXT` of that code and adds the numbers of the case.
@@ -8,7 +9,11 @@ A result's ``status`` is a :class:`Status` (an ``int``, so JSON keeps the number
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
 from enum import IntEnum
+from typing import ClassVar
+
+from scipy.optimize import OptimizeResult
 
 from ..core import budget
 
@@ -25,6 +30,62 @@ class Status(IntEnum):
     UNDER_RESOLVED = 6
     DYNAMICS_NOT_MET = 7
     TIME_LIMIT = 8
+
+
+class Result(OptimizeResult):
+    """The one result contract: a :class:`scipy.optimize.OptimizeResult` whose keys are declared.
+
+    Each subclass lists its fields in ``FIELDS`` (name: meaning); a result holds only the
+    fields its class and its bases declare, at construction or later, and a ``status`` is
+    always a :class:`Status` member. Setting an undeclared name raises ``KeyError`` naming the
+    class, so no key is bolted on unannounced. Names starting with ``_`` are the object's own
+    caches, kept beside the fields (never in them). ``DEFAULTS`` fills fields a constructor
+    leaves out.
+    """
+
+    FIELDS: ClassVar[Mapping[str, str]] = {
+        "success": "whether the result meets everything its problem asks",
+        "status": "the outcome code (a Status member)",
+        "message": "the outcome in words, starting with the status's text",
+    }
+    DEFAULTS: ClassVar[Mapping[str, object]] = {}
+    #: Every field name this class accepts (its own ``FIELDS`` and its bases').
+    DECLARED: ClassVar[frozenset[str]] = frozenset(FIELDS)
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.DECLARED = frozenset(k for c in cls.__mro__ for k in vars(c).get("FIELDS", {}))
+
+    def __init__(self, *args, **kwargs) -> None:
+        values = {**type(self).DEFAULTS, **dict(*args, **kwargs)}
+        for key, value in values.items():
+            self._check(key, value)
+        super().__init__(values)
+
+    def _check(self, key: str, value) -> None:
+        if key not in type(self).DECLARED:
+            raise KeyError(f"{type(self).__name__} has no field {key!r} (declared: {sorted(type(self).DECLARED)})")
+        if key == "status" and not isinstance(value, Status):
+            raise TypeError(f"{type(self).__name__}.status must be a Status member, got {value!r}")
+
+    def __setitem__(self, key: str, value) -> None:
+        self._check(key, value)
+        super().__setitem__(key, value)
+
+    def __setattr__(self, key: str, value) -> None:
+        if key.startswith("_"):
+            object.__setattr__(self, key, value)
+        else:
+            self[key] = value
+
+    def update(self, *args, **kwargs) -> None:
+        for key, value in dict(*args, **kwargs).items():
+            self[key] = value
+
+    def setdefault(self, key: str, default=None):
+        if key not in self:
+            self[key] = default
+        return self[key]
 
 
 #: The statuses of a converged point.

@@ -114,7 +114,7 @@ def solve_with_homotopy(gpm: GPMProblem, guess: Guess, route: list[str],
     result = gpm.solve(guess, check=False)
     if result.success or budget.expired():
         return result
-    limit = gpm._limit(guess)
+    limit = gpm.limit_of(guess)
     peak = gpm.peak_control(guess)
     if math.isfinite(limit) and peak > limit * (1.0 + 1e-6):
         ratio = peak / limit

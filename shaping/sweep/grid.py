@@ -11,6 +11,7 @@ from dataclasses import dataclass, replace
 
 from ..core.constants import DAY
 from ..ephem.epochs import jd_to_iso
+from ..shapes.families import ShapeSpec
 from ..strategies.starts import solve_point
 from .files import SweepConfig
 
@@ -61,12 +62,10 @@ def point_options(cfg: SweepConfig, method: str, max_iter: int):
 
 
 @functools.lru_cache(maxsize=32)
-def shape_model(method: str, orders: tuple[int, ...], nodes: int):
-    """The shape model of a method, orders and node count, built once per process (its basis
-    matrices at the nodes and at the dense check's grid are then computed once, not per task)."""
-    from ..solvers.nlp import build_shape
-
-    return build_shape(method, orders, nodes)
+def shape_model(spec: ShapeSpec):
+    """The shape model of ``spec``, built once per process (its basis matrices at the nodes and
+    at the dense check's grid are then computed once, not per task)."""
+    return spec.build()
 
 
 def point_transfer(cfg: SweepConfig, col: Column, tof: tuple[float, float]):
@@ -85,7 +84,7 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
     for col in task:
         if col.method not in models:
             sc = cfg.scenario.shape_config(col.method)
-            models[col.method] = (shape_model(col.method, tuple(sc.orders), sc.nodes),
+            models[col.method] = (shape_model(sc.spec),
                                   point_options(cfg, col.method, cfg.max_iter))
         shape, opts = models[col.method]
         target = cfg.targets[col.target]

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import budget
+from ..shapes.families import ShapeSpec
 from ..strategies.starts import solve_point
 from .files import SweepConfig, body_key, load_sweep
 from .grid import columns, point_options, point_transfer, result_row, shape_model, solve_task, tasks
@@ -112,7 +113,7 @@ def worker_memory(cfg: SweepConfig) -> float:
     (:func:`shaping.solvers.nlp.nlp_memory`)."""
     from ..solvers.nlp import nlp_memory
 
-    return sum(nlp_memory(m, tuple(sc.orders), sc.nodes, sc.limit_nodes)
+    return sum(nlp_memory(sc.spec, sc.limit_nodes)
                for m in cfg.methods for sc in [cfg.scenario.shape_config(m)])
 
 
@@ -141,7 +142,7 @@ def estimate(cfg: SweepConfig, n_points: int, n_workers: int, samples: int = EST
     for i in picks:
         col = cols[i]
         sc = cfg.scenario.shape_config(col.method)
-        shape, opts = shape_model(col.method, tuple(sc.orders), sc.nodes), point_options(cfg, col.method, cfg.max_iter)
+        shape, opts = shape_model(sc.spec), point_options(cfg, col.method, cfg.max_iter)
         tr = point_transfer(cfg, col, tof)
 
         def one(tr=tr, shape=shape, opts=opts, auto=col.n_rev == "auto"):
@@ -198,7 +199,7 @@ def schedule_compiles(cfg: SweepConfig) -> int:
         tr = point_transfer(cfg, col, cfg.tofs_days[0])
         if col.n_rev == "auto":
             tr = replace(tr, n_rev=0)
-        g = ShapingProblem(tr, shape_model(col.method, tuple(sc.orders), sc.nodes),
+        g = ShapingProblem(tr, shape_model(sc.spec),
                            point_options(cfg, col.method, cfg.max_iter)).graph
         if id(g) in graphs:
             continue
@@ -318,9 +319,7 @@ class TransferBatch:
     """A list of transfers to solve with one shape model and options (:func:`solve_transfers`)."""
 
     transfers: tuple
-    method: str
-    orders: tuple[int, int, int]
-    nodes: int
+    shape: ShapeSpec
     options: object  # shaping.solvers.nlp.SolverOptions
     starts: tuple = ()  # shaping.strategies.multistart.Start per row of a transfer; () = one solve (papers' guess)
     solver: str = "solve"  # without starts: "solve" (ShapingProblem.solve) or "search" (the revolution search)
@@ -331,7 +330,7 @@ class TransferBatch:
         return max(1, len(self.starts))
 
     def fingerprint(self) -> str:
-        desc = [self.method, list(self.orders), self.nodes, self.options.fingerprint(), self.solver,
+        desc = [self.shape.method, list(self.shape.orders), self.shape.nodes, self.options.fingerprint(), self.solver,
                 [repr(s) for s in self.starts],
                 list(self.screen) if self.starts else None]
         for tr in self.transfers:
@@ -343,7 +342,7 @@ class TransferBatch:
 def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
     from ..solvers.nlp import ShapingProblem
 
-    shape = shape_model(batch.method, tuple(batch.orders), batch.nodes)
+    shape = shape_model(batch.shape)
     rows = []
     for i in ids:
         tr = batch.transfers[i]
@@ -357,7 +356,7 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
             else:
                 res = ShapingProblem(tr, shape, batch.options).solve()
                 iters = res.nit
-            rows.append(result_row(i, tr.arrival.name, batch.method, tr.max_accel, tr.n_rev, tr.departure_jd,
+            rows.append(result_row(i, tr.arrival.name, batch.shape.method, tr.max_accel, tr.n_rev, tr.departure_jd,
                                    tr.tof_days, res, batch.solver if batch.solver == "search" else "paper", iters,
                                    time.perf_counter() - t0))
             continue
@@ -372,13 +371,13 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
                 continue
             t0 = time.perf_counter()
             res, n_rev, iters = solve_start(tr, shape, batch.options, start, *batch.screen)
-            rows.append(result_row(i * len(batch.starts) + j, tr.arrival.name, batch.method, tr.max_accel, n_rev,
+            rows.append(result_row(i * len(batch.starts) + j, tr.arrival.name, batch.shape.method, tr.max_accel, n_rev,
                              tr.departure_jd, tr.tof_days, res, start.label, iters, time.perf_counter() - t0))
             done[key] = rows[-1]
     return rows
 
 
-def solve_transfers(transfers, method: str, orders, nodes: int, options=None, out: str | Path | None = None,
+def solve_transfers(transfers, shape: ShapeSpec, options=None, out: str | Path | None = None,
                     client=None, workers: int | None = 0, scheduler: str | None = None, resume: bool = False,
                     points_per_task: int = 16, progress: bool = True, starts=(), screen=(60, 2.0),
                     solver: str = "solve"):
@@ -399,7 +398,9 @@ def solve_transfers(transfers, method: str, orders, nodes: int, options=None, ou
     from ..solvers.nlp import SolverOptions
 
     require_extra(dask=client is not None or scheduler is not None or workers != 0)
-    batch = TransferBatch(tuple(transfers), method, tuple(orders), int(nodes), options or SolverOptions(),
+    if not isinstance(shape, ShapeSpec):
+        raise TypeError(f"shape: expected a ShapeSpec (method, orders, nodes), got {shape!r}")
+    batch = TransferBatch(tuple(transfers), shape, options or SolverOptions(),
                           tuple(starts), solver, (int(screen[0]), float(screen[1])))
     if solver not in ("solve", "search"):
         raise ValueError(f"solver: 'solve' or 'search', got {solver!r}")

@@ -12,7 +12,7 @@ import pytest
 
 from agents import basin
 from agents.cli import main as rl_main
-from shaping import load_scenario
+from shaping import ShapeSpec, load_scenario
 from shaping.solvers.nlp import SolverOptions
 from shaping.strategies.multistart import ORACLE_STARTS, Start, eq5_n_rev
 from shaping.sweep import solve_transfers
@@ -32,7 +32,7 @@ def test_multistart_rows_through_the_sweep_runner():
     tr = replace(load_scenario("earth-mars").transfer, tof_days=(150.0, 250.0))
     assert eq5_n_rev(tr) == 0
     starts = (Start(0, None), Start(-1, 0.5), Start(0, 0.5))
-    df = solve_transfers([tr], "bezier", (8, 8, 6), 24, SolverOptions(n_app=80, max_iter=200, graph="mx"),
+    df = solve_transfers([tr], ShapeSpec("bezier", (8, 8, 6), 24), SolverOptions(n_app=80, max_iter=200, graph="mx"),
                          workers=0, progress=False, starts=starts)
     assert list(df["point_id"]) == [0, 1, 2] and list(df["start"]) == ["paper", "-1@0.5", "+0@0.5"]
     a, b = df.iloc[1], df.iloc[2]

@@ -10,7 +10,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import envs
 from envs import ShapedTask, TaskDistribution
-from shaping import load_scenario
+from shaping import ShapeSpec, load_scenario
 
 SMALL = {"orders": (6, 6, 5), "nodes": 30, "n_app": 100}
 
@@ -100,7 +100,8 @@ def test_task_distributions():
 
 
 def test_small_task_decode_encode_round_trip():
-    task = ShapedTask(load_scenario("earth-mars").transfer, "bezier", **SMALL)
+    task = ShapedTask(load_scenario("earth-mars").transfer, ShapeSpec("bezier", SMALL["orders"], SMALL["nodes"]),
+                      SMALL["n_app"])
     a = np.random.default_rng(1).uniform(-0.5, 0.5, task.action_dim)
     a[-1] = 0.0
     p, x = task.decode(a)

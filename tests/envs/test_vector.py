@@ -9,6 +9,7 @@ import pytest
 
 import envs
 from envs.vector import BatchedRendezvousEnv
+from shaping import ShapeSpec
 
 #: Relative agreement of the numpy kernel with ShapingProblem.evaluate (CasADi graph).
 MATCH_RTOL = 1e-10
@@ -39,7 +40,7 @@ def test_batched_kernel_matches_the_casadi_evaluation(method):
     compared = 0
     for i in range(venv.num_envs):
         tr = venv.engine.transfer(venv._batch, i)
-        task = envs.ShapedTask(tr, method, venv.orders, venv.nodes, venv.n_app)
+        task = envs.ShapedTask(tr, venv.shape_spec, venv.n_app)
         np.testing.assert_allclose(obs[i], task.observation(), rtol=1e-5, atol=1e-5)
         problem, x = task.decode(actions[i])
         ref = problem.evaluate(x)
@@ -141,7 +142,8 @@ def test_v1_physical_reward_is_the_log_of_delta_v():
 def test_decode_encode_round_trip_per_version(version):
     from shaping import load_scenario
 
-    task = envs.ShapedTask(load_scenario("earth-mars").transfer, "bezier", (6, 6, 5), 20, 100, version=version)
+    task = envs.ShapedTask(load_scenario("earth-mars").transfer, ShapeSpec("bezier", (6, 6, 5), 20), 100,
+                           version=version)
     a = np.random.default_rng(1).uniform(-0.9, 0.9, task.action_dim)
     a[-1] = 0.0
     p, x = task.decode(a)

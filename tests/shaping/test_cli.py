@@ -135,10 +135,12 @@ def test_solve_goes_on_to_the_refinement_only_where_it_can_help():
     did not show the limit out of reach (shaping.strategies.pipeline.refinable)."""
     from shaping.config import load_scenario
     from shaping.solvers.result import ShapingResult
+    from shaping.solvers.status import Status
     from shaping.strategies.pipeline import UNREACHABLE, refinable
 
     jiang = load_scenario("jiang-earth-venus-2rev")
-    failed = ShapingResult(success=False, status=5)
+    failed = ShapingResult(success=False, status=Status.INVALID_SHAPE)
     assert refinable(jiang, failed)
-    assert not refinable(jiang, ShapingResult(success=False, status=2, limit_multiple_needed=2 * UNREACHABLE))
+    assert not refinable(jiang, ShapingResult(success=False, status=Status.INFEASIBLE,
+                                              limit_multiple_needed=2 * UNREACHABLE))
     assert not refinable(load_scenario("leo-phasing-90"), failed)  # planar tangential: no GPM of that model

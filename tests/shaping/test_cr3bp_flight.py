@@ -11,6 +11,7 @@ import pytest
 from shaping.core.constants import R_MOON
 from shaping.models.cr3bp import CR3BP_EARTH_FREE, EARTH_MOON, circular_orbit_state, jacobi
 from shaping.solvers import cr3bp_flight as cf
+from shaping.solvers.status import Status
 
 
 def test_the_canonical_equations_are_the_models_own():
@@ -66,8 +67,10 @@ def test_the_lunar_orbit_reads_back_from_its_state():
     assert not cf.osculating_lunar(np.array([retro[0] + 1.0, retro[1], retro[3], retro[4]]))["prograde"]
     x0 = circular_orbit_state(20000e3, 0.0)[[0, 1, 3, 4]]
     times = np.linspace(0.0, 0.5, 11) * EARTH_MOON.TIME
-    res = cf.FlightResult(False, "", "free", cf.Target(6693e3, r, 1e-2), times, np.tile(x0, (11, 1)),
-                          np.zeros((10, 2)), np.zeros(10, int), ("arc",), np.array([times[-1]]), 8)
+    res = cf.FlightResult(success=False, status=Status.SOLVER_FAILED, message="", steering="free",
+                          target=cf.Target(6693e3, r, 1e-2), times=times, states=np.tile(x0, (11, 1)),
+                          controls=np.zeros((10, 2)), phases=np.zeros(10, int), names=("arc",),
+                          durations=np.array([times[-1]]), substeps=8)
     end, defects, lowest = cf.fly(res)
     full = lambda s: np.array([s[0], s[1], 0.0, s[2], s[3], 0.0])  # noqa: E731
     assert jacobi(full(end)) == pytest.approx(jacobi(full(x0)), rel=1e-10)

@@ -81,14 +81,14 @@ def test_de421_nlp_derivatives_are_exact(de421_result):
     T = de421_result.x[-1]
     y = np.array([float(v) for v in pb.boundary.arrival_state(T)]) / pb.y_scale
     w = np.concatenate([de421_result.x / pb.scale, y, np.full(x.shape[0] - pb.n_x - 6, 0.5)])
-    grad, jac = (np.array(v) for v in J(w, pb._p))
+    grad, jac = (np.array(v) for v in J(w, pb.params))
     fd_f, fd_g = np.zeros(w.size), np.zeros(jac.shape)
     for k in range(w.size):
         h = 1e-6 * max(1.0, abs(w[k]))
         up, dn = w.copy(), w.copy()
         up[k] += h
         dn[k] -= h
-        (fu, gu), (fd, gd) = ([np.array(v).ravel() for v in F(z, pb._p)] for z in (up, dn))
+        (fu, gu), (fd, gd) = ([np.array(v).ravel() for v in F(z, pb.params)] for z in (up, dn))
         fd_f[k], fd_g[:, k] = (fu[0] - fd[0]) / (2 * h), (gu - gd) / (2 * h)
     assert np.max(np.abs(grad.ravel() - fd_f)) <= 1e-7 * np.max(np.abs(fd_f))  # measured 9e-11
     assert np.max(np.abs(jac - fd_g)) <= 1e-7 * np.max(np.abs(fd_g))  # measured 6e-10

@@ -12,10 +12,7 @@ import pytest
 from shaping import ConfigError
 from shaping.core.constants import DAY, MU_EARTH, MU_MOON, R_EARTH
 from shaping.missions.earthmoon import (
-    GRID_FRACTIONS,
-    HEAD_TIDE,
-    WINDOW_SAMPLES,
-    WINDOW_TURNS,
+    SETTINGS,
     EarthMoonCase,
     Outer,
     PhaseShape,
@@ -40,6 +37,7 @@ from shaping.missions.earthmoon import (
 from shaping.missions.perkins import mean_path, nondimensional_acceleration, ramp_turns_for, spiral
 from shaping.models import CR3BP_EARTH, CR3BP_EARTH_FREE, CR3BP_MOON
 from shaping.models.cr3bp import EARTH_MOON
+from shaping.solvers.status import Status
 from shaping.solvers.verify import SPLIT_TOL, PiecewiseThrust, verify
 
 
@@ -228,7 +226,7 @@ def test_the_jacobi_time_sends_only_low_limits_to_the_screen():
 
     for name in ("earth-moon-1", "earth-moon-2"):
         c = load_case(name)
-        assert 0 < jacobi_time(c, GRID_FRACTIONS[0]) < 0.5 * c.tm_days[1] * DAY
+        assert 0 < jacobi_time(c, SETTINGS.grid_fractions[0]) < 0.5 * c.tm_days[1] * DAY
     c = load_case("earth-moon-1")
     te, tc = c.escape_times()
     xe, xm = legs(c, Outer(0.8 * te, 0.8 * tc, math.pi)).intermediate
@@ -247,11 +245,11 @@ def test_an_arc_at_the_iteration_limit_within_every_constraint_is_kept():
     res = prob.solve(x0)
     assert res.success
     capped = copy.copy(res)
-    capped["success"], capped["status"], capped["message"] = False, 3, "iteration limit reached"
+    capped["success"], capped["status"], capped["message"] = False, Status.ITERATION_LIMIT, "iteration limit reached"
     out = verified_phase(capped, c.verify_tol_km)
     assert out.success and "not converged" in out.message
     far = copy.copy(capped)
-    far["success"], far["status"] = False, 3
+    far["success"], far["status"] = False, Status.ITERATION_LIMIT
     assert not verified_phase(far, 1e-9).success  # misses its end at this tolerance
 
 
@@ -302,7 +300,7 @@ def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
     te, tc = c.escape_times()
     o = Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY)
     lg = legs(c, o)
-    cuts = window_cuts(lg.flown_c, WINDOW_TURNS)
+    cuts = window_cuts(lg.flown_c, SETTINGS.window_turns)
     turns = np.abs(lg.flown_c[4][cuts] - lg.flown_c[4][0]) / (2 * math.pi)
     assert cuts[0] == 0 and cuts[-1] == lg.flown_c[0].size - 1 and np.all(np.diff(cuts) > 0)
     assert np.diff(turns) == pytest.approx(np.full(len(cuts) - 1, turns[-1] / (len(cuts) - 1)), abs=0.02)
@@ -321,7 +319,7 @@ def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
 
 def test_a_sparsely_sampled_spiral_is_flown_again_for_its_windows(monkeypatch):
     """solve_windows flies a spiral again, denser, when its samples are too few for a window's
-    fit (WINDOW_SAMPLES per turn): case 1's escape, 12 turns on the legs' 112 samples (case 4's
+    fit (SETTINGS.window_samples per turn): case 1's escape, 12 turns on the legs' 112 samples (case 4's
     escape has 10 per turn; its first window failed so, docs/conventions.md). The denser flight
     is the same flight: the same end state."""
 
@@ -330,7 +328,7 @@ def test_a_sparsely_sampled_spiral_is_flown_again_for_its_windows(monkeypatch):
     o = Outer(0.8 * te, 0.8 * tc, math.radians(180.0), 3.0 * DAY)
     lg = legs(c, o, samples=50)
     turns = abs(lg.turns_e) / (2 * math.pi)
-    assert lg.flown_e[0].size < WINDOW_SAMPLES * turns
+    assert lg.flown_e[0].size < SETTINGS.window_samples * turns
     calls = []
 
     def spy(case, outer, samples=2000):
@@ -339,7 +337,7 @@ def test_a_sparsely_sampled_spiral_is_flown_again_for_its_windows(monkeypatch):
 
     patch_everywhere(monkeypatch, "legs", spy)
     solve_windows(c, o, "escape", lg)
-    assert len(calls) == 1 and calls[0] >= WINDOW_SAMPLES * turns
+    assert len(calls) == 1 and calls[0] >= SETTINGS.window_samples * turns
     dense = legs(c, o, samples=calls[0])
     np.testing.assert_allclose(dense.escape[1], lg.escape[1], rtol=0, atol=1e-12)
     calls.clear()
@@ -348,7 +346,7 @@ def test_a_sparsely_sampled_spiral_is_flown_again_for_its_windows(monkeypatch):
 
 
 def test_the_escapes_quiet_turns_are_its_head():
-    """escape_head: the windows whose far end feels the Moon's tide below HEAD_TIDE x the limit
+    """escape_head: the windows whose far end feels the Moon's tide below SETTINGS.head_tide x the limit
     (case 4: r below about 0.26 of the Earth-Moon distance) merge into one head; none when
     fewer than two windows are quiet."""
     c = load_case("earth-moon-4")
@@ -357,7 +355,7 @@ def test_the_escapes_quiet_turns_are_its_head():
     polar = (None, r)
     cuts = list(range(0, 601, 50))
     tide = (MU_MOON / (d - r) ** 2 - MU_MOON / d**2) / c.max_accel
-    quiet = int(np.argmax(tide >= HEAD_TIDE))
+    quiet = int(np.argmax(tide >= SETTINGS.head_tide))
     k = escape_head(c, polar, cuts)
     assert cuts[k] <= quiet < cuts[k + 1] and 0.25 < r[quiet] / d < 0.27
     assert escape_head(c, (None, np.full(601, 0.9 * d)), cuts) == 0  # nothing quiet
@@ -399,7 +397,7 @@ def test_the_local_descent_shortens_each_time_to_where_the_points_stop_flying():
     assert math.degrees(best.outer.fc(case)) % 360.0 == pytest.approx(0.0, abs=1e-9)
     assert 4.3 * DAY <= best.outer.T_m < (4.3 + 0.25) * DAY
     assert 0.72 <= best.outer.T_e / te < 0.72 + 0.025
-    assert best.outer.T_c / tc == pytest.approx(min(GRID_FRACTIONS))
+    assert best.outer.T_c / tc == pytest.approx(min(SETTINGS.grid_fractions))
     seen.clear()
     polish_point(case, start, run, te, tc, 3)
     assert len(seen) == 3
@@ -459,7 +457,7 @@ def test_the_screens_candidates_are_chosen_by_their_arc_before_their_spirals(mon
     def phase(c, o, name, lg, options=None, start=0, dense=False, windows_first=False):
         solved.append((name, o))
         assert windows_first  # the screen's regime: the spirals' windows first
-        return _Res(success=name != "intermediate" or o.T_m >= 7.0 * DAY - 1e-6, tof=o.T_m, status=5)
+        return _Res(success=name != "intermediate" or o.T_m >= 7.0 * DAY - 1e-6, tof=o.T_m, status=Status.INVALID_SHAPE)
 
     patch_everywhere(monkeypatch, "solve_phase", phase)
     patch_everywhere(monkeypatch, "legs", lambda c, o: None)
@@ -503,8 +501,8 @@ def test_under_a_tide_windows_come_first_where_asked(monkeypatch):
 
 
 def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
-    """_near_miss: a free arc IPOPT leaves infeasible within ARC_NEAR x the limit is solved
-    again from its point at ARC_LIMIT x the limit; farther off, or feasible, it is left as it
+    """_near_miss: a free arc IPOPT leaves infeasible within SETTINGS.arc_near x the limit is solved
+    again from its point at SETTINGS.arc_limit x the limit; farther off, or feasible, it is left as it
     is."""
     import shaping.missions.earthmoon as em
 
@@ -514,13 +512,13 @@ def test_an_arc_just_over_the_limit_is_solved_again_below_it(monkeypatch):
                      lambda c, o, name, ps, lg, options=None, max_accel=None: (max_accel, None))
     patch_everywhere(monkeypatch, "solved_phase", lambda c, a, x0: asked.append((a, x0)) or _Res(
         success=True, message="ok", limit_factor=a / c.max_accel))
-    near = _Res(success=False, status=2, max_accel_ratio=1.0004, x="x", message="needs 1.000 x")
+    near = _Res(success=False, status=Status.INFEASIBLE, max_accel_ratio=1.0004, x="x", message="needs 1.000 x")
     again = em.phasing._near_miss(case, None, near, None)
     assert again.success and "solved again" in again.message
-    assert asked == [(pytest.approx(case.max_accel * em.phasing.ARC_LIMIT), "x")]
-    for res in (_Res(success=False, status=2, max_accel_ratio=em.phasing.ARC_NEAR * 1.01, x="x"),
-                _Res(success=True, status=0, max_accel_ratio=0.99, x="x"),
-                _Res(success=False, status=5, max_accel_ratio=1.0004, x="x")):
+    assert asked == [(pytest.approx(case.max_accel * em.SETTINGS.arc_limit), "x")]
+    for res in (_Res(success=False, status=Status.INFEASIBLE, max_accel_ratio=em.SETTINGS.arc_near * 1.01, x="x"),
+                _Res(success=True, status=Status.CONVERGED, max_accel_ratio=0.99, x="x"),
+                _Res(success=False, status=Status.INVALID_SHAPE, max_accel_ratio=1.0004, x="x")):
         assert em.phasing._near_miss(case, None, res, None) is res
 
 
@@ -542,7 +540,7 @@ def test_the_phase_cache_reads_one_direction_as_one_key():
 
 def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
     """solve_windows: an escape head that flies on none of the ladder's shapes (`_fly_head`
-    None) is tried again a window shorter, up to HEAD_BACKOFF times and never below two
+    None) is tried again a window shorter, up to SETTINGS.head_backoff times and never below two
     windows; the windows go on from the end of the head that flew, or from the start when none
     did (case 4 in `solve`: 705 and 704 windows flew on no shape, 703 did; docs/conventions.md)."""
     import shaping.missions.earthmoon as em
@@ -555,7 +553,7 @@ def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
     patch_everywhere(monkeypatch, "solved_phase",
                      lambda *a, **k: _Res(success=True, tof=1.0, delta_v=1.0, message="ok"))
     patch_everywhere(monkeypatch, "within_dense", lambda c, o, name, res, lg, options=None: res)
-    cuts = em.window_cuts((th, None, None, None, th), em.WINDOW_TURNS)
+    cuts = em.window_cuts((th, None, None, None, th), em.SETTINGS.window_turns)
     for head, flies, asked, pieces in ((6, 4, [6, 5, 4], 1 + 10 - 4), (6, None, [6, 5, 4], 10),
                                        (3, None, [3, 2], 10), (0, None, [], 10)):
         ends = []

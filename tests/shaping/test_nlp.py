@@ -41,13 +41,13 @@ def test_nlp_derivatives_match_finite_differences():
                         np.array([float(v) for v in p.boundary.arrival_state(p.x_paper[-1])]) / p.y_scale,
                         rng.uniform(0.2, 1.0, p.shape.nodes.size)])
     w[: p.n_x] *= 1 + 0.01 * rng.normal(size=p.n_x)
-    gf, Jg = (np.array(v) for v in J(w, p._p))
+    gf, Jg = (np.array(v) for v in J(w, p.params))
     h = 1e-7
     for k in range(w.size):
         e = np.zeros_like(w)
         e[k] = h
-        fp, gp = (np.array(v).ravel() for v in f(w + e, p._p))
-        fm, gm = (np.array(v).ravel() for v in f(w - e, p._p))
+        fp, gp = (np.array(v).ravel() for v in f(w + e, p.params))
+        fm, gm = (np.array(v).ravel() for v in f(w - e, p.params))
         assert (fp - fm)[0] / (2 * h) == pytest.approx(gf[k, 0], rel=1e-5, abs=1e-8)
         np.testing.assert_allclose((gp - gm) / (2 * h), Jg[:, k], rtol=1e-5, atol=1e-6)
 
@@ -179,7 +179,7 @@ def test_span_bound_is_below_every_class_bound_and_the_delta_v_test():
         own, _, _, _ = q.limit_bound()
         assert own >= span * (1.0 - 1e-6), k
     rel = p.relaxed()
-    x, st, _ = rel._run(rel.x_paper, None)
+    x, st, _ = rel.run(rel.x_paper, None)
     dv = rel.evaluate(x)["delta_v"] / p.units.V  # canonical
     own, _, _, _ = p.limit_bound()
     assert own >= dv / (tr.tof_days[1] * DAY / p.units.TIME) * (1.0 - 1e-6)

@@ -108,7 +108,7 @@ def test_relaxed_route_when_the_limited_shape_fails():
     floor = 0.5 * min(bm.departure[0], float(bm.arrival_state(bm.tof_ref)[0]))
     st = used.cylindrical(np.linspace(0.0, used.tof, 400))
     assert st[:, 0].min() / 1.495978707e11 >= floor * (1 - 1e-3)  # the floor holds (nodes; dense within 0.1 %)
-    assert gpm.peak_control(guess) > gpm._limit(guess)  # the GPM, not the guess, enforces the limit
+    assert gpm.peak_control(guess) > gpm.limit_of(guess)  # the GPM, not the guess, enforces the limit
 
 
 def test_split_breaks_halves_the_worst_segments():
@@ -214,7 +214,7 @@ def test_limit_homotopy_step_loosens_the_bound_but_reports_the_real_limit():
     assert 1.0 + 1e-3 < loose.max_accel_ratio <= 1.5 * (1 + 1e-6)  # ratio against the real limit
     # controls scaled into the real limit, T free at once (held at the looser optimum's shorter T, the
     # tighter problem has no solution)
-    tight = gpm.solve(as_guess(loose, bound=gpm._limit(guess)), fix_tof_first=False)
+    tight = gpm.solve(as_guess(loose, bound=gpm.limit_of(guess)), fix_tof_first=False)
     assert tight.success and tight.max_accel_ratio <= 1 + 1e-6
     assert tight.delta_v > loose.delta_v
     with pytest.raises(ValueError, match="limit_scale"):

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from shaping import ShapingProblem, build_shape, load_scenario
+from shaping import ShapeSpec, ShapingProblem, build_shape, load_scenario
 from shaping.config import ConfigError, parse_scenario
 from shaping.core.resources import ENV_LIMIT, ResourceError, memory_limit
 from shaping.solvers.nlp import nlp_memory
@@ -30,7 +30,7 @@ def _earth_mars_doc(nodes: int) -> dict:
 
 
 def test_the_estimate_bounds_a_measured_build_without_overshooting_it_much():
-    est = nlp_memory("bezier", (12, 12, 8), 90) / 1024**2
+    est = nlp_memory(ShapeSpec("bezier", (12, 12, 8), 90)) / 1024**2
     assert EARTH_MARS_BUILD_MB <= est <= 1.6 * EARTH_MARS_BUILD_MB
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shaping import sweep
+from shaping import ShapeSpec, sweep
 from shaping.config import ConfigError
 from shaping.ephem.epochs import iso_to_jd, jd_to_iso
 from shaping.solvers import graph_cache, nlp_graph
@@ -312,7 +312,7 @@ def test_solve_transfers_runs_a_list_on_the_runner(tmp_path):
     base = load_scenario("earth-mars").transfer
     transfers = [replace(base, departure_jd=base.departure_jd + d) for d in (0.0, 10.0, 20.0)]
     opts = SolverOptions(n_app=100, max_iter=300, fallback_starts=())
-    df = sweep.solve_transfers(transfers, "bezier", (6, 6, 5), 30, opts, out=tmp_path / "t", progress=False,
+    df = sweep.solve_transfers(transfers, ShapeSpec("bezier", (6, 6, 5), 30), opts, out=tmp_path / "t", progress=False,
                                points_per_task=2)
     direct = [ShapingProblem(t, build_shape("bezier", (6, 6, 5), 30), opts).solve() for t in transfers]
     assert list(df["point_id"]) == [0, 1, 2]
@@ -320,14 +320,14 @@ def test_solve_transfers_runs_a_list_on_the_runner(tmp_path):
         assert row.success == r.success and row.iterations == r.nit
         np.testing.assert_allclose(row.x, r.x, rtol=1e-12)
     # stored: a second call resumes and solves nothing; another list in that folder is refused
-    again = sweep.solve_transfers(transfers, "bezier", (6, 6, 5), 30, opts, out=tmp_path / "t", progress=False,
-                                  points_per_task=2, resume=True)
+    small = ShapeSpec("bezier", (6, 6, 5), 30)
+    again = sweep.solve_transfers(transfers, small, opts, out=tmp_path / "t", progress=False, points_per_task=2,
+                                  resume=True)
     assert comparable(again).equals(comparable(df))
     with pytest.raises(sweep.SweepStoreError, match="another sweep"):
-        sweep.solve_transfers(transfers[:2], "bezier", (6, 6, 5), 30, opts, out=tmp_path / "t", progress=False,
-                              resume=True)
+        sweep.solve_transfers(transfers[:2], small, opts, out=tmp_path / "t", progress=False, resume=True)
     with pytest.raises(ValueError, match="transfers"):
-        sweep.solve_transfers([], "bezier", (6, 6, 5), 30)
+        sweep.solve_transfers([], ShapeSpec("bezier", (6, 6, 5), 30))
 
 
 def test_missing_extra_is_a_clear_error(monkeypatch, capsys):

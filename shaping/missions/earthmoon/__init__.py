@@ -29,9 +29,6 @@ depend on when it starts); the outer level chooses the rest (:func:`solve`).
 
 from .case import (
     EPOCH,
-    GRID_FRACTIONS,
-    GRID_THETA_FE,
-    GRID_TM_DAYS,
     PHASES,
     PROBLEMS,
     EarthMoonCase,
@@ -45,9 +42,6 @@ from .case import (
 from .inner import EarthMoonResult, densify, solve_inner
 from .outer import continuous, flight_guess, polish_point, solve
 from .phases import (
-    HEAD_TIDE,
-    WINDOW_SAMPLES,
-    WINDOW_TURNS,
     WindowedPhase,
     escape_head,
     phase_problems,
@@ -58,13 +52,14 @@ from .phases import (
     window_cuts,
 )
 from .phasing import arc_need, coast_stm, jacobi_time, screen
+from .settings import SETTINGS, EarthMoonSettings
 from .spirals import Legs, legs
 
 __all__ = [
     "phase_keys",
-    "EPOCH", "GRID_FRACTIONS", "GRID_THETA_FE", "GRID_TM_DAYS", "PHASES", "PROBLEMS", "EarthMoonCase",
+    "EPOCH", "SETTINGS", "EarthMoonSettings", "PHASES", "PROBLEMS", "EarthMoonCase",
     "Outer", "PhaseShape", "builtin_cases", "is_case", "load_case", "EarthMoonResult", "densify",
-    "solve_inner", "continuous", "flight_guess", "solve", "HEAD_TIDE", "WINDOW_SAMPLES", "WINDOW_TURNS",
+    "solve_inner", "continuous", "flight_guess", "solve",
     "WindowedPhase", "phase_problems", "shape_ladder", "tide_ratio", "arc_need", "jacobi_time", "screen",
     "Legs", "legs", "coast_stm", "escape_head", "polish_point", "solve_windows", "verified_phase",
     "window_cuts",

@@ -13,6 +13,7 @@ from ...models.cr3bp import (
     EARTH_MOON,
 )
 from ..perkins import nondimensional_acceleration, spiral
+from .settings import SETTINGS
 
 TWO_PI = 2.0 * math.pi
 
@@ -26,10 +27,6 @@ OMEGA = 1.0 / EARTH_MOON.TIME
 
 #: The reference epoch of the phases' transfers (the CR3BP is autonomous; it only labels).
 EPOCH = 2451545.0
-
-
-#: The fewest nodes a phase takes per free Fourier coefficient (:meth:`PhaseShape.nodes`).
-NODES_PER_FREE = 2
 
 
 @dataclass(frozen=True)
@@ -58,11 +55,11 @@ class PhaseShape:
         return 2 * (self.n_r + self.n_theta) - 6
 
     def nodes(self, n_rev_max: int) -> int:
-        """Eq. (5.19)'s points, and never fewer than ``NODES_PER_FREE`` per free coefficient:
+        """Eq. (5.19)'s points, and never fewer than ``SETTINGS.nodes_per_free`` per free coefficient:
         with fewer nodes than coefficients (the dissertation's intermediate arcs: 20 points for
         34 coefficients) the equations hold at the nodes and nowhere between them."""
         m = int(self.points) if self.points is not None else int(round((n_rev_max + 1) * self.ppr))
-        return max(m, NODES_PER_FREE * self.n_free)
+        return max(m, SETTINGS.nodes_per_free * self.n_free)
 
 
 @dataclass(frozen=True)
@@ -189,21 +186,6 @@ def phase_keys(outer: Outer, case: EarthMoonCase) -> dict:
     fe, fc = _angle_key(outer.theta_fe), _angle_key(outer.fc(case))
     return {"escape": ("escape", outer.T_e, fe), "capture": ("capture", outer.T_c, fc),
             "intermediate": ("intermediate", outer.T_e, fe, outer.T_m, outer.T_c, fc)}
-
-
-#: The outer level's grid (``method="grid"``): the escape's final polar angle (deg; the range
-#: of section 5.6.2) and the spirals' times as fractions of their escape times: eq. (5.26)'s
-#: lower bound 0.8 first (the shortest spirals it allows: the merit is the total time), 0.9 when
-#: nothing flies there, below the range only when nothing flies in it (the dissertation's own
-#: case 2 has T_e at 0.71 of this TE).
-GRID_THETA_FE = tuple(range(180, 361, 30))
-
-
-GRID_FRACTIONS = (0.8, 0.9, 0.7, 0.6)
-
-
-#: The intermediate arc's times (days) the grid tries, shortest first, within the case's range.
-GRID_TM_DAYS = (3.0, 4.0, 5.0, 7.0, 10.0)
 
 
 def _case_dir():

@@ -5,39 +5,42 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 from ...core.constants import DAY
-from .case import GRID_FRACTIONS, PHASES, PROBLEMS, EarthMoonCase, Outer, phase_keys
+from ...solvers.status import Result, Status
+from .case import PHASES, PROBLEMS, EarthMoonCase, Outer, phase_keys
 from .phases import solve_phase, within_dense
+from .settings import SETTINGS
 from .spirals import Legs, legs
 
 
-@dataclass
-class EarthMoonResult:
+class EarthMoonResult(Result):
     """The three phases' results (:class:`shaping.solvers.result.ShapingResult`, each flown in the
-    CR3BP) and the outer level's point."""
+    CR3BP) and the outer level's point; ``success`` when every phase flies and (once the
+    continuous flights are solved, :meth:`add_flight`) the free-steering one reaches the target
+    orbit."""
 
-    case: EarthMoonCase
-    outer: Outer
-    phases: dict
-    time: float
-    evaluations: int = 1
-    message: str = ""
-    flights: dict = field(default_factory=dict)
-    """Per problem of :data:`PROBLEMS` solved, the phases made one continuous flight
-    (:func:`continuous`)."""
+    FIELDS = {
+        "case": "the Earth-Moon case (EarthMoonCase)", "outer": "the outer level's point (Outer)",
+        "phases": "phase name -> its ShapingResult (or WindowedPhase)", "time": "wall-clock seconds",
+        "evaluations": "outer points solved", "phases_success": "whether every phase flies within the limit",
+        "flights": "per problem of PROBLEMS solved, the phases made one continuous flight (FlightResult)",
+    }
+    DEFAULTS = {"evaluations": 1, "message": ""}
 
-    @property
-    def phases_success(self) -> bool:
-        return all(r.success for r in self.phases.values())
+    def __init__(self, case: EarthMoonCase, outer: Outer, phases: dict, time: float, **fields) -> None:
+        failed = next((phases[k] for k in PHASES if k in phases and not phases[k].success), None)
+        super().__init__(case=case, outer=outer, phases=phases, time=time, flights={},
+                         phases_success=failed is None, success=failed is None,
+                         status=Status.CONVERGED if failed is None else failed.status, **fields)
 
-    @property
-    def success(self) -> bool:
-        """Every phase flies, and (when the continuous flights were solved) the free-steering
-        one reaches the target orbit."""
-        main = self.flights.get("free-steering")
-        return self.phases_success and (main is None or main.success)
+    def add_flight(self, name: str, flight) -> None:
+        """Keep the continuous flight of problem ``name``; the free-steering one decides
+        ``success``."""
+        self.flights[name] = flight
+        if name == "free-steering":
+            self.success = self.phases_success and flight.success
+            self.status = flight.status if self.phases_success else self.status
 
     @property
     def tof_days(self) -> float:
@@ -62,10 +65,10 @@ class EarthMoonResult:
         for name, f in self.flights.items():
             row = f.summary()
             row["steering"] = PROBLEMS[name][0]
-            row["spiral_bounds_te"] = list(PROBLEMS[name][1] or (min(GRID_FRACTIONS), 1.0))
+            row["spiral_bounds_te"] = list(PROBLEMS[name][1] or (min(SETTINGS.grid_fractions), 1.0))
             row["reference_tof_days"] = ref
             flights[name] = row
-        return {"case": self.case.name, "success": self.success, "message": self.message,
+        return {"case": self.case.name, "success": self.success, "status": int(self.status), "message": self.message,
                 "phases_success": self.phases_success, "continuous": flights,
                 "tof_days": self.tof_days, "T_e_days": self.outer.T_e / DAY, "T_c_days": self.outer.T_c / DAY,
                 "theta_fe_deg": math.degrees(self.outer.theta_fe) % 360.0,

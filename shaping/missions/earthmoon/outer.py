@@ -17,9 +17,6 @@ from ...solvers.cr3bp_flight import FlightGuess, FlightResult
 from ...solvers.cr3bp_flight import Target as FlightTarget
 from ...solvers.cr3bp_flight import solve as solve_flight
 from .case import (
-    GRID_FRACTIONS,
-    GRID_THETA_FE,
-    GRID_TM_DAYS,
     PHASES,
     PROBLEMS,
     TWO_PI,
@@ -30,47 +27,22 @@ from .case import (
 )
 from .inner import EarthMoonResult, densify, solve_inner
 from .phasing import (
-    RULE_OUT_ORDER,
-    SCREEN_ANGLES,
-    SCREEN_ARCS,
-    SCREEN_NEED,
-    SCREEN_TRIES,
     jacobi_time,
     ruled_out,
     screen,
 )
-
-#: The local descent after the grid (``polish``): from the best feasible point, each time in
-#: turn (T_m, then the escape's and the capture's fraction of their escape times) is shortened
-#: by its step; the shorter point is tried at the current angles, then with theta_f,c moved by
-#: +-90 deg and theta_f,e by +-30 deg (``POLISH_ANGLES``: offsets in deg), and the first
-#: feasible one is kept; a time none of them flies has its step halved, down to its last step.
-#: It spends as many outer points as the global stage did (at least ``POLISH_MIN``, at most
-#: ``solve``'s ``polish``, default ``POLISH_TRIALS``): each costs a few seconds (an
-#: intermediate arc the limit rules out takes 3-8 s to say so), and the descent should cost
-#: about what the search did. Times stay within ``case.tm_days`` and ``min(GRID_FRACTIONS)``..1
-#: of the escape times.
-POLISH_STEPS = (("T_m", 1.0 * DAY, 0.25 * DAY), ("f_e", 0.1, 0.025), ("f_c", 0.1, 0.025))
-
-
-POLISH_ANGLES = ((0.0, 0.0), (0.0, 90.0), (0.0, -90.0), (30.0, 0.0), (-30.0, 0.0))
-
-
-POLISH_TRIALS = 30
-
-
-POLISH_MIN = 4
+from .settings import SETTINGS
 
 
 def polish_point(case: EarthMoonCase, best: EarthMoonResult, run, te: float, tc: float, trials: int) -> EarthMoonResult:
-    """Compass descent on the total time from the feasible point ``best`` (``POLISH_STEPS``);
+    """Compass descent on the total time from the feasible point ``best`` (``SETTINGS.polish_steps``);
     ``run`` solves one outer point (and records it; None: ruled out without a full solve).
     Returns the shortest feasible point met."""
     o = best.outer
     x = {"T_m": best.phases["intermediate"].tof, "f_e": o.T_e / te, "f_c": o.T_c / tc}
-    low = {"T_m": case.tm_days[0] * DAY, "f_e": min(GRID_FRACTIONS), "f_c": min(GRID_FRACTIONS)}
-    step = {k: s0 for k, s0, _ in POLISH_STEPS}
-    last = {k: m for k, _, m in POLISH_STEPS}
+    low = {"T_m": case.tm_days[0] * DAY, "f_e": min(SETTINGS.grid_fractions), "f_c": min(SETTINGS.grid_fractions)}
+    step = {k: s0 for k, s0, _ in SETTINGS.polish_steps}
+    last = {k: m for k, _, m in SETTINGS.polish_steps}
     angles = (o.theta_fe, o.fc(case))
     used = 0
     while used < trials and any(step[k] >= last[k] * (1 - 1e-9) for k in step):
@@ -82,7 +54,7 @@ def polish_point(case: EarthMoonCase, best: EarthMoonResult, run, te: float, tc:
                 step[k] = 0.0
                 continue
             trial = {**x, k: v}
-            for d_fe, d_fc in POLISH_ANGLES:
+            for d_fe, d_fc in SETTINGS.polish_angles:
                 if used >= trials:
                     break
                 th = (wrap_angle(angles[0] + math.radians(d_fe)), wrap_angle(angles[1] + math.radians(d_fc)))
@@ -113,14 +85,14 @@ def _merit(r: EarthMoonResult) -> float:
 # Long by design: the grid, differential-evolution and screen outer levels share the run cache, the
 # progress and the polish.
 def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None, maxiter: int = 10,
-          popsize: int = 4, polish: int = POLISH_TRIALS, progress=None,
+          popsize: int = 4, polish: int = SETTINGS.polish_trials, progress=None,
           flights: tuple[str, ...] = ("free-steering",)) -> EarthMoonResult:
     """The outer level: choose T_e, T_m, T_c and theta_f,e (and theta_f,c for ``"de"``) for the shortest
     total time of flight with every phase feasible.
 
-    ``"grid"`` (default): a deterministic multistart: the spirals at ``GRID_FRACTIONS`` of their
+    ``"grid"`` (default): a deterministic multistart: the spirals at ``SETTINGS.grid_fractions`` of their
     escape times (the next fraction only when no point of the previous one flies), theta_f,e on
-    ``GRID_THETA_FE`` and for each the intermediate's time on ``GRID_TM_DAYS`` (within
+    ``SETTINGS.grid_theta_fe`` and for each the intermediate's time on ``SETTINGS.grid_tm_days`` (within
     ``case.tm_days``), shortest first, up to the first that flies (the spirals' phases are
     solved once per angle and time, not per T_m). ``"de"``: scipy's differential evolution over
     (T_e / TE_e, T_c / TE_c, theta_f,e, T_m, theta_f,c) within eq. (5.26)'s bounds and section
@@ -131,14 +103,14 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     ``"screen"``: the outer points of :func:`screen` (the spirals near escape, phased so the arc
     between them is nearly natural), best first, each ruled out at its first phase that does not
     fly (:func:`ruled_out`: the arc, the capture, the escape, the spirals' windows first; the
-    descent's points too), up to ``SCREEN_ARCS`` candidates, ``SCREEN_TRIES`` points whose
+    descent's points too), up to ``SETTINGS.screen_arcs`` candidates, ``SETTINGS.screen_tries`` points whose
     phases all fly, or the first feasible one. ``"grid"`` turns to it by itself where the arc
     cannot make up the spirals' energy at the grid's first fraction (:func:`jacobi_time` longer
     than ``case.tm_days``' upper end: case 4 at 16.6 d, cases 1-3 at 0.18-6.8 d); the screen
     falls back to the grid if no pair passes.
 
     Each is followed by the local descent :func:`polish_point` from its best feasible point (as
-    many outer points as the search used, at least ``POLISH_MIN`` and at most ``polish``; 0:
+    many outer points as the search used, at least ``SETTINGS.polish_min`` and at most ``polish``; 0:
     none).
 
     ``progress``: called with one line of text per stage and per outer point solved (the
@@ -172,7 +144,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
         failed, lg = ruled_out(case, outer, options, cache) if arc_first else (None, None)
         if failed is not None:
             rejected.append(outer)
-            later = RULE_OUT_ORDER[RULE_OUT_ORDER.index(failed) + 1:]
+            later = SETTINGS.rule_out_order[SETTINGS.rule_out_order.index(failed) + 1:]
             skipped = " and ".join(n for n in later if phase_keys(outer, case)[n] not in cache)
             say(f"outer point ({_describe(case, outer)}): its {failed} does not fly"
                 + (f"; {skipped} not solved" if skipped else "") + f" ({time.perf_counter() - t1:.0f} s)")
@@ -188,33 +160,33 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
             + f" ({time.perf_counter() - t1:.0f} s)")
         return r
 
-    if method == "grid" and jacobi_time(case, GRID_FRACTIONS[0]) > case.tm_days[1] * DAY:
+    if method == "grid" and jacobi_time(case, SETTINGS.grid_fractions[0]) > case.tm_days[1] * DAY:
         method = "screen"  # the grid's spirals end too deep in their wells for any arc of the range
     if method == "screen":
-        say(f"screen: the spirals from {SCREEN_ANGLES} angles each, paired by arc_need")
+        say(f"screen: the spirals from {SETTINGS.screen_angles} angles each, paired by arc_need")
         found = screen(case)
-        say(f"screen: {len(found)} candidates within {SCREEN_NEED:g}"
+        say(f"screen: {len(found)} candidates within {SETTINGS.screen_need:g}"
             + (f", the best need {found[0][0]:.2f}" if found else "")
-            + f"; up to {SCREEN_ARCS} arcs, up to {SCREEN_TRIES} points in full")
+            + f"; up to {SETTINGS.screen_arcs} arcs, up to {SETTINGS.screen_tries} points in full")
         arc_first = True
-        for _, outer in found[:SCREEN_ARCS]:
+        for _, outer in found[:SETTINGS.screen_arcs]:
             r = run(outer)
-            if (r is not None and r.success) or len(evaluated) >= SCREEN_TRIES:
+            if (r is not None and r.success) or len(evaluated) >= SETTINGS.screen_tries:
                 break
         arc_first = bool(found)  # the descent too (case 4: a spiral costs minutes, its arc seconds)
         if found and not evaluated:  # no candidate's arc flies: the best one in full, to say why
             arc_first = False
             run(found[0][1])
             arc_first = True
-        if not evaluated:  # no pair within SCREEN_NEED: the grid as usual
+        if not evaluated:  # no pair within SETTINGS.screen_need: the grid as usual
             method = "grid"
     if method == "grid":
         lo_m, hi_m = case.tm_days
-        times = [t for t in GRID_TM_DAYS if lo_m <= t <= hi_m] or [lo_m]
-        for f in GRID_FRACTIONS:
+        times = [t for t in SETTINGS.grid_tm_days if lo_m <= t <= hi_m] or [lo_m]
+        for f in SETTINGS.grid_fractions:
             if any(r.success for r in evaluated):
                 break
-            for th in GRID_THETA_FE:
+            for th in SETTINGS.grid_theta_fe:
                 for tm in times:
                     r = run(Outer(f * te, f * tc, math.radians(th), tm * DAY))
                     if r.success or not (r.phases["escape"].success and r.phases["capture"].success):
@@ -234,7 +206,7 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     start = min(evaluated, key=_merit)
     if polish and start.success:
         say(f"descent from {start.tof_days:.3f} d")
-        polish_point(case, start, run, te, tc, min(polish, max(POLISH_MIN, len(evaluated) + len(rejected))))
+        polish_point(case, start, run, te, tc, min(polish, max(SETTINGS.polish_min, len(evaluated) + len(rejected))))
     # the best points within the limit between their nodes too: the first that stays feasible
     ranked = sorted(evaluated, key=_merit)
     say("the best points on the dense grid")
@@ -259,29 +231,17 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
                     f"best: {best.message}")
     if best.phases_success and flights:
         guess = flight_guess(best)
-        if len(guess.controls) > FLIGHT_MAX_INTERVALS:  # cases 3-4: tens of thousands of intervals
+        if len(guess.controls) > SETTINGS.flight_max_intervals:  # cases 3-4: tens of thousands of intervals
             best.message += (f"; no continuous flight: its mesh would have {len(guess.controls)} intervals (at most "
-                             f"{FLIGHT_MAX_INTERVALS})")
+                             f"{SETTINGS.flight_max_intervals})")
             say(best.message)
             flights = ()
         for name in flights:
             say(f"the phases as one continuous flight: {name} ({PROBLEMS[name][0]} thrust)")
-            best.flights[name] = continuous(best, name, progress=say)
+            best.add_flight(name, continuous(best, name, progress=say))
             say(f"{name}: {best.flights[name].message}")
         best.time = time.perf_counter() - t0
     return best
-
-
-#: Intervals of the continuous flight per turn about the nearer primary (and the fewest per phase).
-FLIGHT_PER_TURN = 40
-
-
-FLIGHT_MIN_INTERVALS = 30
-
-
-#: The largest mesh the continuous flight is tried on (case 1: 652 intervals, 74-107 s; case 2:
-#: 289, 418 s; cases 3-4, whose spirals turn hundreds of times, would need 10,000-30,000).
-FLIGHT_MAX_INTERVALS = 5000
 
 
 def _pieces(res) -> list:
@@ -289,10 +249,10 @@ def _pieces(res) -> list:
 
 
 def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
-                 per_turn: int = FLIGHT_PER_TURN) -> FlightGuess:
+                 per_turn: int = SETTINGS.flight_per_turn) -> FlightGuess:
     """The phases of ``point`` as the start of :func:`shaping.solvers.cr3bp_flight.solve`: each phase
     (each window) flown from its own start, sampled on intervals of at most 1 / ``per_turn`` of a
-    turn about either primary (at least ``FLIGHT_MIN_INTERVALS`` per phase), states in the
+    turn about either primary (at least ``SETTINGS.flight_min_intervals`` per phase), states in the
     Earth-centred rotating frame, the flown thrust at each interval's midpoint; the phases'
     duration bounds those of ``problem`` (:data:`PROBLEMS`)."""
     from ...solvers.verify import fly
@@ -302,7 +262,7 @@ def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
     u = EARTH_MOON
     case = point.case
     te, tc = case.escape_times()
-    fractions = PROBLEMS[problem][1] or (min(GRID_FRACTIONS), 1.0)
+    fractions = PROBLEMS[problem][1] or (min(SETTINGS.grid_fractions), 1.0)
     bounds = [(fractions[0] * te, fractions[1] * te), (case.tm_days[0] * DAY, case.tm_days[1] * DAY),
               (fractions[0] * tc, fractions[1] * tc)]
     times, states, controls, phases = [0.0], [], [], []
@@ -324,7 +284,7 @@ def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
             edges_p.append((offset, cuts, fl, moon))
             offset += T
         n_p = sum(len(c) - 1 for _, c, _, _ in edges_p)
-        refine = max(1, int(math.ceil(FLIGHT_MIN_INTERVALS / n_p)))
+        refine = max(1, int(math.ceil(SETTINGS.flight_min_intervals / n_p)))
         for start, cuts, fl, moon in edges_p:
             fine = np.interp(np.linspace(0, len(cuts) - 1, refine * (len(cuts) - 1) + 1), np.arange(len(cuts)), cuts)
             shift = np.array([1.0, 0.0, 0.0, 0.0]) if moon else 0.0

@@ -9,7 +9,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import OptimizeResult
 
 from ...core.constants import DAY, MU_EARTH, MU_MOON
 from ...ephem.ephemeris import FixedState
@@ -20,8 +19,10 @@ from ...models.cr3bp import (
     EARTH_MOON,
     EARTH_MOON_LUNAR,
 )
-from ...solvers.status import ENDED, Status
+from ...solvers.result import ShapingResult
+from ...solvers.status import ENDED, Result, Status
 from .case import EPOCH, PHASES, TWO_PI, EarthMoonCase, Outer, PhaseShape, logger
+from .settings import SETTINGS
 from .spirals import Legs, legs, polar_fit, polar_to_cartesian, revolutions_of
 
 
@@ -89,29 +90,23 @@ def phase_problems(case: EarthMoonCase, outer: Outer, options=None) -> dict:
     return {name: phase_problem(case, outer, name, getattr(case, name), lg, options) for name in PHASES}
 
 
-#: A spiral phase whose shape fails (its NLP, its flight in the CR3BP, or the limit on the dense
-#: grid) is solved again on richer shapes, in this order: (more Fourier terms per coordinate,
-#: nodes x the table's) (docs/conventions.md, "Earth-Moon CR3BP": the table's shapes of case 3
-#: fly, or meet the limit between the nodes, only so).
-LADDER = ((0, 2.5), (2, 2.5), (4, 2.5), (6, 6.25))
-
-
 def shape_ladder(ps: PhaseShape) -> list[PhaseShape]:
-    """The shapes a spiral phase tries, the case's own first (:data:`LADDER`)."""
+    """The shapes a spiral phase tries, the case's own first (:data:`SETTINGS.ladder`)."""
     out = [ps]
-    for k, f in LADDER:
+    for k, f in SETTINGS.ladder:
         nodes = {"ppr": ps.ppr * f} if ps.ppr is not None else {"points": int(math.ceil(ps.points * f))}
         out.append(replace(ps, n_r=ps.n_r + k, n_theta=ps.n_theta + k, **nodes))
     return out
 
 
-#: A phase whose thrust exceeds the limit between its nodes (on the dense grid) is solved again,
-#: from its solution, with the NLP's limit lowered by twice the excess and ``DENSE_MARGIN`` more
-#: (the excess moves with the shape): at most ``DENSE_PASSES`` times.
-DENSE_PASSES = 4
+class PhaseResult(ShapingResult):
+    """One phase's shaping result, with the Earth-Moon solver's fields."""
 
-
-DENSE_MARGIN = 1e-4
+    FIELDS = {
+        "shape": "the PhaseShape solved", "rung": "its rung of shape_ladder",
+        "window": "the flight's sample range (i, j) a window or head spans (None: the whole phase)",
+        "shapes_tried": "shapes solved before this one flew", "limit_factor": "the NLP's limit over the case's",
+    }
 
 
 def _true_ratios(res, limit: float):
@@ -126,7 +121,7 @@ def _true_ratios(res, limit: float):
 
 def solved_phase(case: EarthMoonCase, prob, x0):
     """``prob`` solved from ``x0``, flown (:func:`verified_phase`) and its peaks against the case's limit."""
-    return _true_ratios(verified_phase(prob.solve(x0), case.verify_tol_km), case.max_accel)
+    return _true_ratios(verified_phase(PhaseResult(prob.solve(x0)), case.verify_tol_km), case.max_accel)
 
 
 def solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None, start: int = 0,
@@ -137,23 +132,19 @@ def solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=
     own shape only). The result keeps ``shape``, ``rung`` and ``shapes_tried``.
 
     A spiral that flies on none of them and whose far end feels the other primary's tide at
-    ``WINDOW_TIDE`` x the limit or more (:func:`tide_ratio`) is then solved in windows
+    ``SETTINGS.window_tide`` x the limit or more (:func:`tide_ratio`) is then solved in windows
     (:func:`solve_windows`, rung ``len(shape_ladder(...))``): no single series follows the
     swings the tide drives there. An escape under such a tide goes to its windows only (its
-    quiet head is solved on the ladder's shapes there, :func:`escape_head`), not to the ladder
-    on the whole spiral: case 4's escape at 0.9 TE failed on every rung in 31 minutes and flew as
-    a head and two windows in 4.5, and where its windows failed the ladder took 30 minutes more
-    to fail too. ``windows_first``: a capture under such a tide too tries its
-    windows before the ladder (the screen's regime, :func:`solve`: the spirals end near escape,
-    and case 4's captures flew in windows only, at 0.8 and 0.95 TE, their ladders failing in
-    5-6 minutes; case 3's at 0.9 TE flies on the ladder and not in windows, so the grid keeps
-    the ladder first)."""
+    quiet head is solved on the ladder's shapes there, :func:`escape_head`): the ladder on the
+    whole spiral fails there, and costs more than the windows. ``windows_first``: a capture
+    under such a tide tries its windows before the ladder too (the screen's regime,
+    :func:`solve`, where the spirals end near escape)."""
     shapes = [getattr(case, name)]
     spiral = name != "intermediate"
     if spiral or case.intermediate_steering == "tangential":
         shapes = shape_ladder(shapes[0])
     tidal = (spiral and case.spirals_in == "cr3bp" and start <= len(shapes)
-             and tide_ratio(case, name, lg)[1] >= WINDOW_TIDE)
+             and tide_ratio(case, name, lg)[1] >= SETTINGS.window_tide)
     windows = None
     if tidal and start == 0 and (name == "escape" or windows_first):
         # an escape under the Moon's tide: its quiet head on the ladder's shapes and the tidal
@@ -203,28 +194,10 @@ def _tide_note(case: EarthMoonCase, name: str, lg: Legs, how: str) -> str:
             f"{abs(_turns(name, lg)) / TWO_PI:.0f} turns (docs/conventions.md, \"Earth-Moon CR3BP\")")
 
 
-#: The ladder's last rung for a spiral (:func:`solve_windows`): the CR3BP flight cut into
-#: windows of about ``WINDOW_TURNS`` turns, each a shape of ``WINDOW_SHAPE`` between the
-#: flight's states; a window that fails is solved first at ``WINDOW_LOOSE`` x the limit and
-#: then at the limit from there (docs/conventions.md, "Earth-Moon CR3BP": case 4's capture).
-WINDOW_TURNS = 1.0
-
-
-#: Windows after the ladder where the tide (:func:`tide_ratio`) is at least this: case 4's
-#: capture (0.52) flies so and on no single shape; case 3's (0.16-0.28) flies on the ladder's
-#: top rung (and did not in windows at 0.9 TE: windows come after the ladder).
-WINDOW_TIDE = 0.25
-
-
-WINDOW_SHAPE = PhaseShape(10, 10, points=60)
-
-
-WINDOW_LOOSE = 100.0
-
-
-#: The flight's samples per turn a window's first guess needs (its fit has some 30 coefficients):
-#: a spiral flown with fewer (case 4's escape: 10 per turn) is flown again for its windows.
-WINDOW_SAMPLES = 40
+def window_shape() -> PhaseShape:
+    """The shape of one spiral window (:attr:`EarthMoonSettings.window_shape`)."""
+    n_r, n_theta, points = SETTINGS.window_shape
+    return PhaseShape(n_r, n_theta, points=points)
 
 
 @dataclass
@@ -236,11 +209,22 @@ class WindowFlight:
     window: int
 
 
-class WindowedPhase(OptimizeResult):
+class WindowedPhase(Result):
     """A spiral phase as consecutive windows (:func:`solve_windows`): each a
     :class:`shaping.solvers.result.ShapingResult`; read as one phase (its time, delta-V and turns the
     windows' sums, its peaks and flight errors their worst) by the summary, the plots and the
     benchmark."""
+
+    FIELDS = {
+        "windows": "the pieces (PhaseResult), in time order", "tof": "time of flight (s, their sum)",
+        "n_rev": "whole revolutions of the spiral", "delta_v": "m/s (their sum)",
+        "max_accel_ratio": "the worst on the nodes", "max_accel_ratio_dense": "the worst on the dense grid",
+        "peak_accel": "the worst peak |a| (m/s^2)", "residual_max": "the worst residual",
+        "verification": "the worst window's flight (WindowFlight)", "problem": "the first window's problem",
+        "shape": "the windows' PhaseShape", "limit_factor": "1: each window at the case's limit",
+        "head_turns": "turns of the escape's head (0: none)", "rung": "its rung (past shape_ladder's)",
+        "shapes_tried": "shapes solved before this one flew",
+    }
 
     def __init__(self, windows: list, turns: float, n_windows: int, head_turns: float = 0.0) -> None:
         bad = next((w for w in windows if not w.success), None)
@@ -251,7 +235,8 @@ class WindowedPhase(OptimizeResult):
             windows=windows, success=bad is None and len(windows) == n_windows,
             status=Status.CONVERGED if bad is None else bad.status,
             message=((f"a head of {head_turns:.0f} turns and " if head_turns else "")
-                     + (f"{n_windows - bool(head_turns)} windows of about {WINDOW_TURNS:g} turn fly within the limit"
+                     + (f"{n_windows - bool(head_turns)} windows of about {SETTINGS.window_turns:g} turn fly "
+                        "within the limit"
                         if bad is None else f"piece {len(windows)} of {n_windows}: {bad.message}")),
             tof=sum(w.tof for w in windows), n_rev=revolutions_of(turns), delta_v=sum(w.delta_v for w in windows),
             max_accel_ratio=_worst(w.get("max_accel_ratio") for w in windows),
@@ -262,7 +247,7 @@ class WindowedPhase(OptimizeResult):
                 max(w["verification"].position_error_km for w in windows if w.get("verification") is not None),
                 max(w["verification"].velocity_error_m_s for w in windows if w.get("verification") is not None),
                 worst),
-            problem=windows[0].problem, shape=WINDOW_SHAPE, limit_factor=1.0, head_turns=head_turns)
+            problem=windows[0].problem, shape=window_shape(), limit_factor=1.0, head_turns=head_turns)
 
     def pieces(self) -> list:
         """The windows, in time order (what the plots draw)."""
@@ -286,36 +271,37 @@ def window_cuts(polar, turns_per_window: float) -> list[int]:
 
 
 def solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=None):
-    """A spiral phase solved window by window (:data:`WINDOW_TURNS`), each within the limit on
+    """A spiral phase solved window by window (:data:`SETTINGS.window_turns`), each within the limit on
     its dense grid; stops at the first window that fails. None without the CR3BP flights."""
     polar = _flown(name, lg)
     if polar is None:
         return None
     turns = abs(_turns(name, lg)) / TWO_PI
-    if len(polar[0]) < WINDOW_SAMPLES * turns:  # too few samples for a window's fit: fly it again, denser
-        lg = legs(case, outer, samples=int(math.ceil(WINDOW_SAMPLES * turns)) + 1)
+    if len(polar[0]) < SETTINGS.window_samples * turns:  # too few samples for a window's fit: fly it again, denser
+        lg = legs(case, outer, samples=int(math.ceil(SETTINGS.window_samples * turns)) + 1)
         polar = _flown(name, lg)
-    cuts = window_cuts(polar, WINDOW_TURNS)
+    cuts = window_cuts(polar, SETTINGS.window_turns)
     out = []
     head = escape_head(case, polar, cuts) if name == "escape" else 0
     # the escape's quiet turns as one piece, the windows after it; a window shorter when it does not fly
-    for k in range(head, max(head - HEAD_BACKOFF, 2) - 1, -1) if head else ():
+    for k in range(head, max(head - SETTINGS.head_backoff, 2) - 1, -1) if head else ():
         res = _fly_head(case, outer, lg, options, cuts[k])
         if res is not None:
             out.append(res)
             cuts = cuts[k:]
             break
     for i, j in zip(cuts[:-1], cuts[1:], strict=True):
-        prob, x0 = phase_problem(case, outer, name, WINDOW_SHAPE, lg, options, window=(i, j))
+        prob, x0 = phase_problem(case, outer, name, window_shape(), lg, options, window=(i, j))
         res = solved_phase(case, prob, x0)
         if not res.success:  # IPOPT lost from the fit near a body: from the loose limit's solution
-            loose, _ = phase_problem(case, outer, name, WINDOW_SHAPE, lg, options, case.max_accel * WINDOW_LOOSE,
+            loose, _ = phase_problem(case, outer, name, window_shape(), lg, options,
+                                     case.max_accel * SETTINGS.window_loose,
                                      (i, j))
             first = solved_phase(case, loose, x0)
             if first.status in ENDED:
                 again = solved_phase(case, prob, first.x)
                 res = again if again.success else res
-        res["shape"], res["window"] = WINDOW_SHAPE, (i, j)
+        res["shape"], res["window"] = window_shape(), (i, j)
         res = within_dense(case, outer, name, res, lg, options)
         out.append(res)
         if not res.success:
@@ -324,31 +310,10 @@ def solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, option
     return WindowedPhase(out, _turns(name, lg), len(cuts) - 1 + (head_turns > 0), head_turns)
 
 
-#: The escape's turns where the Moon's tide stays below this fraction of the limit are one piece
-#: of its windowed flight (:func:`escape_head`).
-HEAD_TIDE = 0.05
-
-
-#: A head that meets the limit at its nodes but not between them, and does not solve again from
-#: its solution at the lowered limit, is solved from its fit at this fraction of the limit (case
-#: 4's: 1.0020 x on the dense grid; from its solution at 0.9959 x IPOPT failed, from the fit at
-#: 0.9959 x it missed by 3,614 km, from the fit at 0.99 x it flew, 0.991 x on the dense grid).
-HEAD_LIMIT = 0.99
-
-
-#: A head that flies on none of the ladder's shapes is tried again up to this many windows
-#: shorter, one at a time (:func:`solve_windows`): its last turn, at the ``HEAD_TIDE`` edge,
-#: decides. Case 4 at the screen's second candidate: 705 windows flew on no shape (the closest
-#: missed its end by 3,815 km); 704 and 703 met the limit at the nodes on the third (8/8 terms),
-#: and in `solve` the head of 703 flew (its dense grid, or from its fit at ``HEAD_LIMIT``:
-#: 0.9898 x, 9.4 km from its end).
-HEAD_BACKOFF = 2
-
-
 def _fly_head(case: EarthMoonCase, outer: Outer, lg: Legs, options, end: int):
     """The escape's head, its flight's samples up to ``end``, on the ladder's shapes, cheapest
     first: the first that flies within the limit on its dense grid (at the limit, or from the fit
-    at ``HEAD_LIMIT`` x the limit when it meets the limit at its nodes only); None when none does."""
+    at ``SETTINGS.head_limit`` x the limit when it meets the limit at its nodes only); None when none does."""
     for ps in shape_ladder(case.escape):
         prob, x0 = phase_problem(case, outer, "escape", ps, lg, options, window=(0, end))
         res = solved_phase(case, prob, x0)
@@ -356,7 +321,8 @@ def _fly_head(case: EarthMoonCase, outer: Outer, lg: Legs, options, end: int):
         at_nodes = res.success
         res = within_dense(case, outer, "escape", res, lg, options)
         if at_nodes and not res.success:  # over the limit between the nodes: from the fit, a lower limit
-            tight, _ = phase_problem(case, outer, "escape", ps, lg, options, case.max_accel * HEAD_LIMIT, (0, end))
+            tight, _ = phase_problem(case, outer, "escape", ps, lg, options, case.max_accel * SETTINGS.head_limit,
+                                     (0, end))
             again = solved_phase(case, tight, x0)
             again["shape"], again["window"] = ps, (0, end)
             res = within_dense(case, outer, "escape", again, lg, options)
@@ -367,13 +333,13 @@ def _fly_head(case: EarthMoonCase, outer: Outer, lg: Legs, options, end: int):
 
 def escape_head(case: EarthMoonCase, polar, cuts: list[int]) -> int:
     """How many of the escape's windows (``cuts``) to merge into its head: those whose far
-    end feels the Moon's tide below ``HEAD_TIDE`` x the limit (the Moon's pull at the
+    end feels the Moon's tide below ``SETTINGS.head_tide`` x the limit (the Moon's pull at the
     sample's distance on the primaries' line less its pull at the Earth, as :func:`tide_ratio`).
     A window there is a turn near the Earth, where the thrust is some 1e-4 of gravity or less:
     a one-turn shape's error exceeds the limit (case 4's second window: 416 x), while the quiet
     spiral flies on the ladder's shapes. 0: no head (fewer than two windows quiet)."""
     tide = _tide(MU_MOON, np.asarray(polar[1], float)) / case.max_accel
-    quiet = int(np.argmax(tide >= HEAD_TIDE)) if np.any(tide >= HEAD_TIDE) else len(tide) - 1
+    quiet = int(np.argmax(tide >= SETTINGS.head_tide)) if np.any(tide >= SETTINGS.head_tide) else len(tide) - 1
     k = int(np.searchsorted(cuts, quiet, side="right")) - 1  # the last cut within the quiet turns
     return k if k >= 2 else 0
 
@@ -410,15 +376,15 @@ def _tide(mu: float, r):
 
 def within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, options=None):
     """``res`` solved again from its own solution with the NLP's limit lowered by its excess
-    on the dense grid until it meets the limit there (at most :data:`DENSE_PASSES` times); a
+    on the dense grid until it meets the limit there (at most :data:`SETTINGS.dense_passes` times); a
     phase that still exceeds it is unsuccessful and says so."""
     from ...solvers.status import within_limit
 
     if not res.success or within_limit(res.get("max_accel_ratio_dense")):
         return res
-    for _ in range(DENSE_PASSES):
+    for _ in range(SETTINGS.dense_passes):
         ratio = res["max_accel_ratio_dense"]
-        a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - DENSE_MARGIN)
+        a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - SETTINGS.dense_margin)
         tight, _ = phase_problem(case, outer, name, res["shape"], lg, options, a_nlp, res.get("window"))
         new = solved_phase(case, tight, res.x)
         new["shape"], new["rung"], new["shapes_tried"] = res["shape"], res.get("rung", 0), res.get("shapes_tried", 1)
@@ -433,7 +399,7 @@ def within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, op
         if within_limit(res["max_accel_ratio_dense"]):
             return res
     return _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({res['max_accel_ratio_dense']:.4f} "
-                               f"x a_max on the dense grid after {DENSE_PASSES} passes with a lower limit)")
+                               f"x a_max on the dense grid after {SETTINGS.dense_passes} passes with a lower limit)")
 
 
 def _unsuccessful(res, message: str):

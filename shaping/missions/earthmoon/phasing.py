@@ -16,34 +16,23 @@ from ...models.cr3bp import (
     EARTH_MOON,
     circular_orbit_state,
 )
-from .case import GRID_TM_DAYS, TWO_PI, EarthMoonCase, Outer, phase_keys, wrap_angle
+from ...solvers.status import Status
+from .case import TWO_PI, EarthMoonCase, Outer, phase_keys, wrap_angle
 from .phases import phase_problem, solve_phase, solved_phase
-from .spirals import SAMPLES_PER_REV, Legs, capture_flight, escape_thrust, flown_spiral, legs, polar_to_cartesian
-
-#: The order in which :func:`ruled_out` solves a point's phases: cheapest first.
-RULE_OUT_ORDER = ("intermediate", "capture", "escape")
-
-
-#: An intermediate arc that IPOPT leaves within ``ARC_NEAR`` x the limit (status 2) is solved
-#: again from that point at ``ARC_LIMIT`` x the limit (:func:`ruled_out`): case 4's arc at the
-#: screen's second candidate ended at 1.00034 x, the same point to four digits in theta_f,e
-#: having met the limit (1.00000002) elsewhere; from its point at the limit lowered by its
-#: excess (0.99932 x) IPOPT ended at 0.99922 x, status 2 again; at 0.99 x it met that limit
-#: (status 3, kept as the arcs at the iteration limit are).
-ARC_NEAR = 1.01
-
-
-ARC_LIMIT = 0.99
+from .settings import SETTINGS
+from .spirals import Legs, capture_flight, escape_thrust, flown_spiral, legs, polar_to_cartesian
 
 
 def _near_miss(case: EarthMoonCase, outer: Outer, res, lg: Legs, options=None):
-    """The free arc ``res`` solved again from its own point at ``ARC_LIMIT`` x the limit when
-    IPOPT left it infeasible within ``ARC_NEAR`` x the limit; ``res`` itself otherwise, or when
+    """The free arc ``res`` solved again from its own point at ``SETTINGS.arc_limit`` x the limit when
+    IPOPT left it infeasible within ``SETTINGS.arc_near`` x the limit; ``res`` itself otherwise, or when
     that solve does not fly either."""
     ratio = res.get("max_accel_ratio")
-    if res.success or res.status != 2 or ratio is None or not 1.0 < ratio <= ARC_NEAR or res.get("x") is None:
+    if (res.success or res.status != Status.INFEASIBLE or ratio is None or not 1.0 < ratio <= SETTINGS.arc_near
+            or res.get("x") is None):
         return res
-    tight, _ = phase_problem(case, outer, "intermediate", case.intermediate, lg, options, case.max_accel * ARC_LIMIT)
+    tight, _ = phase_problem(case, outer, "intermediate", case.intermediate, lg, options,
+                             case.max_accel * SETTINGS.arc_limit)
     again = solved_phase(case, tight, res.x)
     if not again.success:
         return res
@@ -60,7 +49,7 @@ def ruled_out(case: EarthMoonCase, outer: Outer, options, cache: dict) -> tuple[
     when all three fly. Also the point's :func:`legs` when they were computed (None when every
     phase came from the cache), so that its full solve does not fly them again."""
     keys, lg = phase_keys(outer, case), None
-    for name in RULE_OUT_ORDER:
+    for name in SETTINGS.rule_out_order:
         if keys[name] not in cache:
             lg = lg or legs(case, outer)
             res = solve_phase(case, outer, name, lg, options, windows_first=True)
@@ -94,10 +83,6 @@ def coast_stm(model, state, times):
     return sol.y[:4].T, sol.y[4:].T.reshape(-1, 4, 4)
 
 
-#: Samples per canonical time unit of :func:`arc_need`'s Gramian quadrature.
-NEED_SAMPLES = 100
-
-
 def arc_need(start, targets, times, limit: float, model=CR3BP_EARTH_FREE) -> np.ndarray:
     """The thrust an intermediate arc needs, linearised: for each of ``times`` (canonical) and
     each row of ``targets`` (planar canonical states ``x, y, vx, vy``, Earth-centred), the
@@ -106,7 +91,7 @@ def arc_need(start, targets, times, limit: float, model=CR3BP_EARTH_FREE) -> np.
     coast fails.
 
     The steering ``u(t) = B^T Phi(T, t)^T W^-1 d`` with ``d`` the target less the coast's state
-    at ``T`` and ``W`` the controllability Gramian (trapezoidal rule on ``NEED_SAMPLES``
+    at ``T`` and ``W`` the controllability Gramian (trapezoidal rule on ``SETTINGS.need_samples``
     samples per time unit). It ranks the outer points by how nearly the escape's end and the
     capture's start lie on one natural arc (:func:`screen`); it is a linearisation, not a
     bound: at the top of case 4's ranking the full solve's arcs needed 0.6-1.0 of it (2.23 ->
@@ -114,7 +99,7 @@ def arc_need(start, targets, times, limit: float, model=CR3BP_EARTH_FREE) -> np.
     thrust bends the arc far from its coast (case 1) it is far off."""
     times = np.asarray(times, float)
     targets = np.atleast_2d(np.asarray(targets, float))
-    grid = np.union1d(np.linspace(0.0, times.max(), max(2, int(NEED_SAMPLES * times.max()) + 1)), times)
+    grid = np.union1d(np.linspace(0.0, times.max(), max(2, int(SETTINGS.need_samples * times.max()) + 1)), times)
     out = np.full((times.size, targets.shape[0]), np.inf)
     flight = coast_stm(model, start, grid)
     if flight is None:
@@ -135,27 +120,6 @@ def arc_need(start, targets, times, limit: float, model=CR3BP_EARTH_FREE) -> np.
     return out
 
 
-#: The phasing screen (:func:`screen`): start angles of the escape and final angles of the
-#: capture (each every 360 / ``SCREEN_ANGLES`` deg), the spirals' fractions of their escape
-#: times, and the linearised need (:func:`arc_need`) a candidate may have.
-SCREEN_ANGLES = 24
-
-
-SCREEN_FRACTIONS = (0.86, 0.88, 0.9, 0.92, 0.95, 1.0)
-
-
-SCREEN_NEED = 1.5
-
-
-#: The candidates the outer level solves in full, best need first (``method="screen"``), and
-#: the candidates whose intermediate arc it solves first to choose them (the arc decides there:
-#: it costs some 30-60 s on case 4, a spiral 5-30 minutes).
-SCREEN_TRIES = 6
-
-
-SCREEN_ARCS = 24
-
-
 def _planar(polar, i: int, shift: float = 0.0) -> np.ndarray:
     """Sample ``i`` of a flight's polar samples (SI) as a planar canonical state ``x, y, vx, vy``
     (``shift``: added to x, the Moon-centred state moved to the Earth-centred frame)."""
@@ -165,13 +129,13 @@ def _planar(polar, i: int, shift: float = 0.0) -> np.ndarray:
     return x
 
 
-def screen(case: EarthMoonCase, angles: int = SCREEN_ANGLES, fractions=SCREEN_FRACTIONS, tm_days=None,
-           need: float = SCREEN_NEED) -> list[tuple[float, Outer]]:
+def screen(case: EarthMoonCase, angles: int = SETTINGS.screen_angles, fractions=SETTINGS.screen_fractions, tm_days=None,
+           need: float = SETTINGS.screen_need) -> list[tuple[float, Outer]]:
     """Outer points whose escape end and capture start lie nearly on one natural arc: the
     escape flown in the CR3BP from ``angles`` start angles and the capture backwards from
     ``angles`` final angles (each once, to its longest fraction: the thrust does not depend on
     the phase's time), their states at ``fractions`` of the escape times paired, and each pair
-    and intermediate time (``GRID_TM_DAYS`` within ``case.tm_days``, or ``tm_days``) ranked by
+    and intermediate time (``SETTINGS.grid_tm_days`` within ``case.tm_days``, or ``tm_days``) ranked by
     :func:`arc_need`. Returns ``(need, Outer)`` with a need of at most ``need``, smallest first;
     theta_f,e is the flight's own end angle (the inner level's secant finds its start again).
 
@@ -185,10 +149,10 @@ def screen(case: EarthMoonCase, angles: int = SCREEN_ANGLES, fractions=SCREEN_FR
     if not fr or not all(0.0 < f <= 1.0 for f in fr):
         raise ValueError(f"fractions: expected fractions of the escape times in (0, 1], got {fractions!r}")
     lo_m, hi_m = case.tm_days
-    days = [t for t in (tm_days or GRID_TM_DAYS) if lo_m <= t <= hi_m] or [lo_m]
+    days = [t for t in (tm_days or SETTINGS.grid_tm_days) if lo_m <= t <= hi_m] or [lo_m]
     te, tc = case.escape_times()
     acc = case.margin * case.max_accel
-    n = max(2000, int(SAMPLES_PER_REV * sum(case.n_rev_max())))
+    n = max(2000, int(SETTINGS.samples_per_rev * sum(case.n_rev_max())))
     _, magnitude = escape_thrust(case.r_initial, acc)
     escapes = []  # (fraction, start angle, end angle, state)
     for k in range(angles):

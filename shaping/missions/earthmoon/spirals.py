@@ -20,6 +20,7 @@ from ...models.cr3bp import (
 )
 from ..perkins import nondimensional_acceleration, spiral
 from .case import OMEGA, TWO_PI, EarthMoonCase, Outer, wrap_angle
+from .settings import SETTINGS
 
 
 def polar_to_cartesian(r_m, theta, r_dot, theta_dot, units) -> np.ndarray:
@@ -73,29 +74,6 @@ def _spiral_rates(p: dict, mu: float, accel: float) -> tuple:
     return rdd, phid, phidd
 
 
-#: DOP853's relative tolerance for the spirals flown in the CR3BP (:func:`flown_spiral`).
-SPIRAL_RTOL = 1e-10
-
-
-#: The escape spiral's end angle (rad) within this of theta_f,e (4 m at the Moon's distance; the
-#: flights' own rounding over 1,600 rad of turning is about 1e-9),
-#: in at most this many flights.
-ANGLE_TOL = 1e-8
-
-
-ANGLE_ITERATIONS = 8
-
-
-#: ... or, after those flights, within this fraction of the spiral's turning (10x the flights'
-#: relative tolerance): case 4's 704 turns (4,424 rad) stall at a miss of 1.2e-7 rad, their
-#: rounding, where cases 1-3 reach ANGLE_TOL.
-ANGLE_NOISE = 10 * SPIRAL_RTOL
-
-
-#: Samples per revolution of a flown spiral handed to the shape's fit (at least ``samples``).
-SAMPLES_PER_REV = 8
-
-
 def flown_spiral(model, y_start, t_span, magnitude, sign: float, samples: int, times=None):
     """Fly a tangential-thrust spiral in the CR3BP ``model`` (its own forward equations) from
     ``y_start`` (canonical rotating Cartesian about the model's primary) over ``t_span`` (s; a
@@ -122,7 +100,7 @@ def flown_spiral(model, y_start, t_span, magnitude, sign: float, samples: int, t
 
     y0 = np.asarray(y_start, float) * scale
     t = np.linspace(min(t_span), max(t_span), samples) if times is None else np.asarray(times, float)
-    sol = solve_ivp(rhs, t_span, y0, method="DOP853", rtol=SPIRAL_RTOL, atol=np.array([1e-3] * 3 + [1e-9] * 3),
+    sol = solve_ivp(rhs, t_span, y0, method="DOP853", rtol=SETTINGS.spiral_rtol, atol=np.array([1e-3] * 3 + [1e-9] * 3),
                     t_eval=t if t_span[1] > t_span[0] else t[::-1])
     if sol.status != 0:
         raise ValueError(f"the spiral's flight in the CR3BP failed: {sol.message}")
@@ -161,22 +139,22 @@ def _escape_flight(r0: float, accel: float, T: float, theta_fe: float, samples: 
     p = sp.states(r0, MU_EARTH, np.array([T]))
     th0 = theta_fe - float(p["angle"][0] - OMEGA * T)  # the two-body spiral's start
     slope, last = 1.0, None
-    for _ in range(ANGLE_ITERATIONS):
+    for _ in range(SETTINGS.angle_iterations):
         end, polar = flown_spiral(CR3BP_EARTH, circular_orbit_state(r0, th0, "earth"), (0.0, T), magnitude, 1.0,
                                    samples)
         miss = wrap_angle(math.atan2(end[1], end[0]) - theta_fe)
-        if abs(miss) < ANGLE_TOL:
+        if abs(miss) < SETTINGS.angle_tol:
             break
         if last is not None and last[1] != miss:
             slope = (miss - last[1]) / (th0 - last[0])
         last = (th0, miss)
         th0 -= miss / slope
     else:
-        if abs(miss) <= ANGLE_NOISE * abs(float(polar[4][-1] - polar[4][0])):
+        if abs(miss) <= SETTINGS.angle_noise * abs(float(polar[4][-1] - polar[4][0])):
             return circular_orbit_state(r0, last[0], "earth"), end, polar  # the last flight's start: its rounding
         raise ValueError(f"theta_fe: the escape spiral flown in the CR3BP does not end at "
                          f"{math.degrees(theta_fe):.6g} deg "
-                         f"within {ANGLE_ITERATIONS} flights (last miss {miss:.3g} rad)")
+                         f"within {SETTINGS.angle_iterations} flights (last miss {miss:.3g} rad)")
     return circular_orbit_state(r0, th0, "earth"), end, polar
 
 
@@ -220,7 +198,7 @@ def legs(case: EarthMoonCase, outer: Outer, samples: int = 2000) -> Legs:
     acc = case.margin * case.max_accel
     pe = pc = None
     if case.spirals_in == "cr3bp":
-        n = max(samples, int(SAMPLES_PER_REV * sum(case.n_rev_max())))
+        n = max(samples, int(SETTINGS.samples_per_rev * sum(case.n_rev_max())))
         start_e, end_e, pe = _escape_flight(case.r_initial, acc, float(outer.T_e), float(outer.theta_fe), n)
         start_c, end_c, pc = capture_flight(case.r_final, acc, float(outer.T_c), outer.fc(case),
                                              bool(case.prograde), n)

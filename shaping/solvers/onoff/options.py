@@ -4,11 +4,12 @@ thrust, the verification)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..result import OfProblem
+from ..status import Result
 
 
 @dataclass(frozen=True)
@@ -75,25 +76,19 @@ class OnOffOptions:
 DEFAULT_OPTIONS = OnOffOptions()
 
 
-@dataclass
-class OnOffResult(OfProblem):
+class OnOffResult(OfProblem, Result):
     """An on/off tangential-thrust trajectory: interval values, durations and its verification."""
 
-    success: bool
-    status: int
-    message: str
-    signs: list[int]
-    edges: np.ndarray  # canonical time, from 0 to T
-    delta_v: float  # m/s
-    tof: float  # s
-    nit: int
-    solve_time: float  # s: structure, NLP build and IPOPT
-    continuous: object
-    problem: object
-    verification: object = None
-    states: np.ndarray = field(default=None, repr=False)  # canonical [x, y, vx, vy] at the Runge-Kutta steps
-    node_times: np.ndarray = field(default=None, repr=False)
-    radius_min: float = math.nan  # m, at the Runge-Kutta steps
+    FIELDS = {
+        "signs": "each interval's value (+1, 0, -1)", "edges": "interval edges (canonical time, 0 to T)",
+        "delta_v": "m/s", "tof": "time of flight (s)", "nit": "IPOPT iterations",
+        "solve_time": "wall-clock seconds: structure, NLP build and IPOPT",
+        "continuous": "the relaxed (continuous) solution the switches start from",
+        "problem": "the on/off problem", "verification": "the forward flight (shaping.solvers.verify)",
+        "states": "canonical [x, y, vx, vy] at the Runge-Kutta steps", "node_times": "their canonical times",
+        "radius_min": "smallest radius at the Runge-Kutta steps (m)",
+    }
+    DEFAULTS = {"verification": None, "states": None, "node_times": None, "radius_min": math.nan}
 
     def switch_edges(self) -> list[float]:
         """Interval edges in canonical time (the pieces :func:`shaping.solvers.verify.verify` restarts at)."""
