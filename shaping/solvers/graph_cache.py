@@ -325,6 +325,31 @@ def _compile_c(source: Path, lib: Path, flags: tuple[str, ...], fallback: tuple[
     return lib
 
 
+def compiled_function(fn: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> Path | None:
+    """A shared library of ``fn``'s C code (CasADi's calling convention, symbol ``fn.name()``),
+    compiled once into the cache folder under a key of its serialised form; None without a C
+    compiler or when the compile fails (the caller evaluates ``fn`` itself)."""
+    if compiler() is None:
+        return None
+    key = hashlib.sha256(fn.serialize().encode() + " ".join(flags).encode()).hexdigest()[:24]
+    lib = cache_dir() / f"{fn.name()}-{key}.so"
+    if lib.exists() and verified(lib):
+        return lib
+    try:
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=f".{lib.stem}-", dir=lib.parent))
+        with _CWD:  # CasADi writes into the working folder and wants a bare file name
+            cwd = os.getcwd()
+            os.chdir(work)
+            try:
+                fn.generate("nlp.c")
+            finally:
+                os.chdir(cwd)
+        return _compile_c(work / "nlp.c", lib, flags)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
 def compile_graph(spec: Path, lib: Path, flags: tuple[str, ...] = COMPILE_FLAGS) -> Path:
     """Rebuild the solver of a saved SX oracle, generate its C code and compile it to ``lib``."""
     oracle = ca.Function.load(str(spec))

@@ -23,7 +23,7 @@ _SWEEP_TOP = {"name", "description", "scenario", "sweep"}
 
 
 _SWEEP_KEYS = {"departure", "tof_days", "n_rev", "targets", "catalogue", "methods", "max_accel_m_s2", "max_iter",
-               "points_per_task", "continuation", "screen_iter", "screen_ratio", "ipopt"}
+               "points_per_task", "continuation", "screen_iter", "screen_ratio", "ipopt", "solver"}
 
 
 #: Largest grid a sweep file may define (a guard against a mistyped step).
@@ -62,6 +62,10 @@ class SweepConfig:
     #: IPOPT options of every solve, ``(name, value)`` pairs: :data:`SWEEP_IPOPT` updated by the
     #: file's ``[sweep.ipopt]`` table
     ipopt: tuple = tuple(sorted(SWEEP_IPOPT.items()))
+    #: ``"batch"``: the points the batched interior-point method poses are solved together
+    #: (:mod:`shaping.solvers.batch_nlp`), IPOPT for the rest and for the unconverged points
+    #: within the screen's ratio; ``"ipopt"``: every point by IPOPT
+    solver: str = "batch"
 
     @property
     def ipopt_options(self) -> dict:
@@ -87,6 +91,7 @@ class SweepConfig:
             "max_iter": self.max_iter, "points_per_task": self.points_per_task, "continuation": self.continuation,
             "screen": [self.screen_iter, self.screen_ratio],
             "ipopt": self.ipopt_options,  # the solver's settings move the rows: a resume must not mix them
+            "solver": self.solver,
         }
         return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -263,10 +268,13 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
             check_ipopt(ipopt)
         except ValueError as exc:
             raise ConfigError(f"sweep.{exc}") from None
+    solver = sw.get("solver", "batch")
+    if solver not in ("batch", "ipopt"):
+        raise ConfigError(f"sweep.solver: expected 'batch' or 'ipopt', got {solver!r}")
     cfg = SweepConfig(str(data.get("name", Path(source).stem or "sweep")), scenario, tuple(deps), tuple(tofs),
                       tuple(n_revs), tuple(targets), tuple(methods), tuple(limits), max_iter, ppt, cont,
                       min(screen_iter, max_iter), screen_ratio, str(data.get("description", "")), source, catalogue,
-                      tuple(sorted(ipopt.items())))
+                      tuple(sorted(ipopt.items())), solver)
     if cfg.n_points > MAX_POINTS:
         raise ConfigError(f"sweep: {cfg.n_points} points exceed {MAX_POINTS}; coarsen the grid")
     # every (target, TOF) must make a valid transfer: fail here, not in a worker

@@ -45,10 +45,18 @@ def columns(cfg: SweepConfig) -> list[Column]:
 def tasks(cfg: SweepConfig) -> list[list[Column]]:
     """Columns grouped into tasks of about ``points_per_task`` points (whole columns, in order:
     deterministic, so a resumed sweep rebuilds the same tasks)."""
-    ppt = cfg.points_per_task or max(1, min(64, cfg.n_points // 32))
+    # the batched solver wants many points per call; IPOPT's tasks stay small for the balance
+    if cfg.solver == "batch":
+        ppt = cfg.points_per_task or max(1, min(BATCH_POINTS, max(64, cfg.n_points // 8)))
+    else:
+        ppt = cfg.points_per_task or max(1, min(64, cfg.n_points // 32))
     per = max(1, ppt // len(cfg.tofs_days))
     cols = columns(cfg)
     return [cols[i:i + per] for i in range(0, len(cols), per)]
+
+
+#: Points per task for the batched solver (one batch per task).
+BATCH_POINTS = 512
 
 
 def point_options(cfg: SweepConfig, method: str, max_iter: int):
@@ -81,32 +89,81 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
     refresh_compiled()  # a graph compiled since this worker built it (same results, faster)
     rows = []
     models: dict[str, tuple] = {}  # per method: the shape model (one per process) and the options
+    batched = batch_results(cfg, task, models) if cfg.solver == "batch" else {}
     for col in task:
-        if col.method not in models:
-            sc = cfg.scenario.shape_config(col.method)
-            models[col.method] = (shape_model(sc.spec),
-                                  point_options(cfg, col.method, cfg.max_iter))
-        shape, opts = models[col.method]
+        shape, opts = _model(cfg, col.method, models)
         target = cfg.targets[col.target]
         prev = None
         for i, tof in enumerate(cfg.tofs_days):
             t0 = time.perf_counter()
             tr = point_transfer(cfg, col, tof)
-            if col.n_rev == "auto":
+            got = batched.get(col.first_id + i)
+            if got is not None and (got.success or not promising(got)):
+                res, start, iters = got, "batch", int(got.nit)
+                wall = float(got.solve_time) + time.perf_counter() - t0
+            elif col.n_rev == "auto":
                 res, start = search(tr, shape, opts), "revolution search"
                 iters = res["search_iterations"]
+                wall = time.perf_counter() - t0
             else:
-                starts = []
+                starts = [] if got is None else [("batch", got.x)]  # the batch's end, within the limit
                 if prev is not None and tof[0] == tof[1] and cfg.continuation:
                     x0 = prev.copy()
                     x0[-1] = tof[0] * DAY / tr.units.TIME
                     starts.append(("neighbour", x0))
                 starts.append(("paper", None))
                 res, start, iters = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)
-                prev = res.x if res.success else None
+                if got is not None:  # the batch's work counts too
+                    iters += int(got.nit)
+                wall = time.perf_counter() - t0
+            prev = res.x if res.success else None
             rows.append(result_row(col.first_id + i, target.name, col.method, col.limit, col.n_rev, col.departure_jd,
-                                   tof, res, start, iters, time.perf_counter() - t0))
+                                   tof, res, start, iters, wall))
     return rows
+
+
+def _model(cfg: SweepConfig, method: str, models: dict):
+    if method not in models:
+        sc = cfg.scenario.shape_config(method)
+        models[method] = (shape_model(sc.spec), point_options(cfg, method, cfg.max_iter))
+    return models[method]
+
+
+#: An unconverged batch point this close to the limit (peak / a_max) goes to IPOPT: where the
+#: batch's line search stalls near an optimum, IPOPT's restoration phase finishes it.
+BATCH_RETRY_RATIO = 1.05
+
+
+def promising(res) -> bool:
+    """Whether an unconverged batch point is worth IPOPT's solve: physical and within
+    :data:`BATCH_RETRY_RATIO` x a_max."""
+    ratio = res.get("max_accel_ratio")
+    return math.isfinite(res.delta_v) and (ratio is None or ratio <= BATCH_RETRY_RATIO)
+
+
+def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
+    """The task's points that the batched solver poses (fixed revolutions and time of flight),
+    solved together per method: point id -> result."""
+    from ..solvers.batch_nlp import solve_batch, supported
+    from ..solvers.nlp import ShapingProblem
+
+    out = {}
+    for method in sorted({c.method for c in task}):
+        shape, opts = _model(cfg, method, models)
+        ids, problems = [], []
+        for col in task:
+            if col.method != method or col.n_rev == "auto":
+                continue
+            for i, tof in enumerate(cfg.tofs_days):
+                if tof[0] != tof[1]:
+                    continue
+                p = ShapingProblem(point_transfer(cfg, col, tof), shape, opts)
+                if supported(p) is None:
+                    ids.append(col.first_id + i)
+                    problems.append(p)
+        if problems:
+            out.update(zip(ids, solve_batch(problems), strict=True))
+    return out
 
 
 def finite(v) -> float | None:

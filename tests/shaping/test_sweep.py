@@ -147,15 +147,22 @@ def test_every_point_stored_once_with_a_reason(reference_run):
     ok = df[df["success"]]
     assert (ok["max_accel_ratio"] <= 1 + 1e-6).all()
     assert ok["delta_v_km_s"].between(5.5, 6.5).all()
-    assert set(df["start"]) <= {"neighbour", "paper"}
+    assert set(df["start"]) <= {"batch", "neighbour", "paper"}
     assert (df.loc[~df["success"], "message"].str.len() > 0).all()
     assert {"contour.png", "porkchop.png"} <= {p.name for p in out.iterdir()}
 
 
-def test_continuation_starts_from_the_neighbour(reference_run):
-    _, _, df = reference_run
-    second = df[df["tof_min_days"] > 850]
+def test_continuation_starts_from_the_neighbour(reference_run, tmp_path):
+    """With IPOPT as the sweep's solver a column's points start from their solved neighbour
+    (the batch solves them together from the papers' guess), to the same feasible points."""
+    from dataclasses import replace
+
+    cfg, _, df = reference_run
+    ipopt = sweep.load(sweep.run(replace(cfg, solver="ipopt"), tmp_path / "ipopt", workers=0, progress=False,
+                                 plots=False))
+    second = ipopt[ipopt["tof_min_days"] > 850]
     assert (second["start"] == "neighbour").any()
+    assert list(ipopt["success"]) == list(df["success"])
 
 
 def test_refuses_to_overwrite_and_resumes(reference_run, tmp_path):

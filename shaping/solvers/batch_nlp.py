@@ -1,0 +1,474 @@
+"""The shaping NLP of many transfers solved at once: a primal-dual interior-point method over
+arrays of problems (:func:`solve_batch`).
+
+The problem is the one :class:`shaping.solvers.nlp.ShapingProblem` hands IPOPT, at a fixed time
+of flight: the free coefficients ``xs`` (scaled as the problem scales them) and the slacks
+``sigma`` (|a| / a_ref at the nodes), minimise ``T a_ref sum_k w_k sigma_k`` subject to
+``|a_k|^2 / a_ref^2 - sigma_k^2 <= 0`` and ``0 <= sigma_k <= 1`` (the limit). The auxiliary
+arrival variables of the IPOPT graph are not needed: at a fixed time the arrival is a number.
+
+Structure, not a sparse solver per point: the thrust at node k depends on the shaped states at
+that node only, ``u_k = G_k b + H_k X`` (value and two tau-derivatives of each coordinate, the
+shape model's own blocks), so the derivatives are the dynamics' own (``transfer.dynamics.control``
+written once, differentiated by CasADi at one node, evaluated over every node of every problem
+at once) chained with the shape's matrices. The Newton system is condensed onto the free
+coefficients (the slacks, the constraint slacks and the bound multipliers eliminated: they are
+diagonal), one dense ``n x n`` system per problem, solved for every problem at once
+(``numpy.linalg``). Each problem keeps its own barrier parameter, step, merit and status;
+finished problems drop out of the arrays.
+
+A point the method does not converge is left to IPOPT by the caller (:func:`solve_batch` returns
+its status); the outcome of every point is judged by the same :func:`shaping.solvers.nlp_outcome.outcome`
+as a single solve, so results have the same fields and status meanings.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import casadi as ca
+import numpy as np
+
+from ..core.backend import CASADI, NUMPY
+from ..shapes.shape import ShapedStates, ShapeModel
+from . import graph_cache
+from .nlp_outcome import outcome
+
+#: Barrier and step settings (IPOPT's defaults where IPOPT has one).
+MU_INIT = 0.1
+KAPPA_MU, THETA_MU, KAPPA_EPS = 0.2, 1.5, 10.0
+TAU_MIN = 0.99
+BOUND_PUSH = 1e-2
+ARMIJO = 1e-4
+GAMMA_TH, GAMMA_PH, S_PHI, S_THETA = 1e-5, 1e-8, 2.3, 1.1
+FILTER = 64
+#: IPOPT's acceptable level: this error for this many iterations in a row ends a solve.
+ACCEPTABLE_TOL, ACCEPTABLE_ITER = 1e-6, 15
+#: Nodes per call of the compiled node function.
+CHUNK = 2048
+BACKTRACKS = 30
+S_MAX = 100.0
+
+
+def supported(problem) -> str | None:
+    """Why ``problem`` is not one the batch solves (None: it is): a fixed time of flight, a
+    limit, a model with the thrust free in direction, no extra limit points, no radius rows."""
+    if problem.transfer.tof_free:
+        return "the time of flight is free"
+    if problem.a_max is None:
+        return "no thrust limit"
+    if problem.dynamics.residual_objective or problem.graph.residual_rows:
+        return "the model constrains the thrust's direction"
+    if problem.options.limit_nodes:
+        return "limit_nodes is set"
+    if problem.graph.guard_rows:
+        return "the radius guard rows (a Fourier shape)"
+    return None
+
+
+@functools.lru_cache(maxsize=16)
+def _node_function(dynamics, coordinates: tuple[str, ...]) -> ca.Function:
+    """|a|^2 at one node from its shaped states ``u`` (value, first and second tau-derivative per
+    coordinate) and T, with its gradient and Hessian in ``u``: the model's own ``control``."""
+    nu = 3 * len(coordinates)
+    u = ca.SX.sym("u", nu)
+    T = ca.SX.sym("T")
+    st = ShapedStates(coordinates, [u[i] for i in range(nu)])
+    a = dynamics.control(st, T, CASADI)
+    psi = sum(c * c for c in a[1:]) + a[0] * a[0]
+    H, g = ca.hessian(psi, u)
+    return ca.Function("node_psi", [u, T], [psi, ca.densify(g), ca.densify(H)])
+
+
+class _Nodes:
+    """The node function over many nodes at once: CasADi's ``map`` of it compiled to C and called
+    on numpy's memory (no copies), in chunks of :data:`CHUNK` nodes; without a compiler,
+    CasADi's own evaluation."""
+
+    def __init__(self, fn: ca.Function, nu: int) -> None:
+        self.nu = nu
+        self.mapped = fn.map(CHUNK, "serial")
+        self._c = None
+        ins = self.mapped.mx_in()
+        lib = graph_cache.compiled_function(ca.Function("batch_node_psi", ins, self.mapped.call(ins)))
+        if lib is not None:
+            import ctypes
+
+            dll = ctypes.CDLL(str(lib))
+            f = dll.batch_node_psi
+            work = dll.batch_node_psi_work
+            n = [ctypes.c_longlong() for _ in range(4)]
+            work(*(ctypes.byref(v) for v in n))
+            self._arg = (ctypes.c_void_p * max(1, n[0].value))()
+            self._res = (ctypes.c_void_p * max(1, n[1].value))()
+            self._iw = (ctypes.c_longlong * max(1, n[2].value))()
+            self._w = (ctypes.c_double * max(1, n[3].value))()
+            self._c, self._dll = f, dll
+
+    def __call__(self, u: np.ndarray, T: np.ndarray):
+        """psi (N,), gradient (N, nu) and Hessian (N, nu, nu) at the nodes ``u`` (N, nu)."""
+        N, nu = u.shape
+        n_chunks = -(-N // CHUNK)
+        pad = n_chunks * CHUNK
+        U = np.zeros((pad, nu))
+        U[:N] = u
+        U[N:, 0] = 1.0  # padding nodes: a harmless physical point
+        Tp = np.ones(pad)
+        Tp[:N] = T
+        psi, g, H = np.empty(pad), np.empty((pad, nu)), np.empty((pad, nu, nu))
+        for c in range(n_chunks):
+            sl = slice(c * CHUNK, (c + 1) * CHUNK)
+            if self._c is not None:
+                blocks = (U[sl], Tp[sl], psi[sl], g[sl], H[sl])
+                self._arg[0], self._arg[1] = blocks[0].ctypes.data, blocks[1].ctypes.data
+                self._res[0], self._res[1], self._res[2] = (b.ctypes.data for b in blocks[2:])
+                if self._c(self._arg, self._res, self._iw, self._w, 0):
+                    raise RuntimeError("the compiled node function failed")
+            else:
+                out = self.mapped(U[sl].T, Tp[sl][None, :])
+                psi[sl] = np.asarray(out[0]).ravel()
+                g[sl] = np.asarray(out[1]).T
+                H[sl] = np.asarray(out[2]).reshape(nu, CHUNK, nu).transpose(1, 2, 0)
+        return psi[:N], g[:N], H[:N]
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled_nodes(dynamics, coordinates: tuple[str, ...]) -> _Nodes:
+    return _Nodes(_node_function(dynamics, coordinates), 3 * len(coordinates))
+
+
+class _Maps:
+    """A shape model's node maps: ``u_k = U0_k + H_k X`` with ``H`` of shape (m, nu, n_free)."""
+
+    def __init__(self, shape: ShapeModel) -> None:
+        m, n = shape.nodes.size, shape.n_free
+        nc = len(shape.coordinates)
+        self.m, self.n, self.nu = m, n, 3 * nc
+        H = np.zeros((m, 3 * nc, n))
+        self.G = []
+        start = 0
+        for q, blk in enumerate(shape._blocks):
+            size = shape.sizes[q]
+            for d in range(3):
+                H[:, 3 * q + d, start:start + size] = blk.H[d]
+            self.G.append(np.stack(blk.G, axis=1))  # (m, 3, 4)
+            start += size
+        self.H = H
+        self.Hflat = np.ascontiguousarray(H.reshape(m * 3 * nc, n))
+
+    def offsets(self, cond: np.ndarray) -> np.ndarray:
+        """``U0`` (B, m, nu) from the conditions (B, n_coord, 4)."""
+        return np.concatenate([np.einsum("kdj,bj->bkd", G, cond[:, q, :]) for q, G in enumerate(self.G)], axis=2)
+
+
+@functools.lru_cache(maxsize=16)
+def _maps(shape: ShapeModel) -> _Maps:
+    return _Maps(shape)
+
+
+class _Evaluator:
+    """|a|^2 / a_ref^2 at every node of every problem, with derivatives in ``xs`` on request."""
+
+    def __init__(self, shape: ShapeModel, dynamics) -> None:
+        self.maps = _maps(shape)
+        self.fn = _node_function(dynamics, tuple(shape.coordinates))
+        self.dynamics = dynamics
+        self.coordinates = tuple(shape.coordinates)
+        self.nodes = _compiled_nodes(dynamics, self.coordinates)
+
+    def values(self, U0, X, T, inv_a2):
+        """psi (B, m) and whether each problem's shape is physical (r > 0, finite)."""
+        u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
+        nu = self.maps.nu
+        st = ShapedStates(self.coordinates, [u[:, :, i] for i in range(nu)])
+        with np.errstate(all="ignore"):
+            a = self.dynamics.control(st, T[:, None], NUMPY)
+            psi = sum(c * c for c in a) * inv_a2[:, None]
+        ok = np.all(st.r > 0, axis=1) & np.all(np.isfinite(psi), axis=1)
+        return psi, ok
+
+    def derivatives(self, U0, X, T, inv_a2):
+        """psi (B, m), its gradient (B, m, nu) and Hessian (B, m, nu, nu) in ``u``."""
+        B, m, nu = X.shape[0], self.maps.m, self.maps.nu
+        u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
+        psi, g, H = self.nodes(u.reshape(B * m, nu), np.repeat(T, m))
+        s = np.repeat(inv_a2, m)
+        psi = psi * s
+        g = (g * s[:, None]).reshape(B, m, nu)
+        H = (H * s[:, None, None]).reshape(B, m, nu, nu)
+        return psi.reshape(B, m), g, H
+
+
+def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last):
+    """The Newton step condensed onto X: the constraint rows eliminated (pivots -t/lam), then
+    the slacks (pivots ``P = d_s + 4 sigma^2 lam / t``, positive for the right inertia); the
+    condensed matrix must be positive definite, else the Hessian is regularised by ``delta``
+    (IPOPT's inertia correction, from a third of the last one). Returns ``dX, dlam, dsigma``,
+    the problems without a step and the ``delta`` used."""
+    b, n = r_x.shape
+    m = sg.shape[1]
+    q = la / ta
+    delta = np.zeros(b)
+    dX, dl, ds = np.zeros((b, n)), np.zeros((b, m)), np.zeros((b, m))
+    no_step = np.ones(b, dtype=bool)
+    for _ in range(20):
+        k = np.flatnonzero(no_step)
+        dsr = d_s[k] + delta[k, None]
+        P = dsr + 4.0 * sg[k] ** 2 * q[k]
+        Jk, qk = J[k], q[k]
+        K = W[k] + np.matmul(Jk.transpose(0, 2, 1), Jk * (qk * dsr / P)[:, :, None]) + delta[k, None, None] * np.eye(n)
+        good = (P.min(1) > 0) & _positive_definite(K)
+        if good.any():
+            g_ = np.flatnonzero(good)
+            kk = k[g_]
+            w_ = (qk[g_] / P[g_]) * (dsr[g_] * rho_c[kk] + 2.0 * sg[kk] * rhs_s[kk])
+            rhs = -r_x[kk] + np.matmul(w_[:, None, :], Jk[g_])[:, 0, :]
+            dX[kk] = np.linalg.solve(K[g_], rhs[:, :, None])[:, :, 0]
+            JdX = np.matmul(Jk[g_], dX[kk][:, :, None])[:, :, 0]
+            ds[kk] = (rhs_s[kk] + 2.0 * sg[kk] * qk[g_] * (JdX - rho_c[kk])) / P[g_]
+            dl[kk] = qk[g_] * (JdX - 2.0 * sg[kk] * ds[kk] - rho_c[kk])
+            no_step[kk] = False
+        if not no_step.any():
+            break
+        delta = np.where(no_step, np.maximum(np.maximum(1e-4, delta_last / 3.0), 8.0 * delta), delta)
+    return dX, dl, ds, no_step, delta
+
+
+def _max_step(v, dv, tau):
+    """The largest step in (0, 1] that keeps ``v + alpha dv >= (1 - tau) v`` (fraction to the boundary)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(dv < 0, -tau * v / dv, np.inf)
+    return np.minimum(1.0, r.min(1))
+
+
+def _barrier(cs, mu, t, s):
+    """The barrier objective: the slacks' cost and the logarithmic barriers of t, s and 1 - s."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (cs * s).sum(1) - mu * (np.log(t).sum(1) + np.log(s).sum(1) + np.log(1.0 - s).sum(1))
+
+
+def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_iter: int):
+    # Long by design: one iteration of every problem at once (errors, barrier update, step, filter search, update)
+    """The interior-point iterations over every problem at once. ``X0`` the scaled free
+    coefficients (B, n), the solver's variables (the free coefficients are ``X0 * scale``),
+    ``cs`` the objective's slack coefficients (B, m). Returns the final scaled ``X`` (B, n), the
+    iterations and a status per problem (0 converged, 3 iteration limit, 4 failed: no
+    acceptable step or a non-physical point)."""
+    B, n = X0.shape
+    maps = ev.maps
+    m = maps.m
+    X = X0.copy()
+    psi, ok = ev.values(U0, X * scale, T, inv_a2)
+    sig = np.clip(np.sqrt(np.maximum(psi, 0.0)), 0.0, 1.0)
+    sig = np.clip(sig, BOUND_PUSH, 1.0 - BOUND_PUSH)
+    c = psi - sig * sig
+    t = np.maximum(-c, BOUND_PUSH * np.maximum(1.0, np.abs(c)))
+    mu = np.full(B, MU_INIT)
+    lam = mu[:, None] / t
+    zl = mu[:, None] / sig
+    zu = mu[:, None] / (1.0 - sig)
+    f_th = np.full((B, FILTER), -np.inf)  # each problem's filter: (theta, phi) pairs, -inf empty
+    f_ph = np.zeros((B, FILTER))
+    f_next = np.zeros(B, dtype=int)
+    delta_last = np.zeros(B)
+    acc_count = np.zeros(B, dtype=int)
+    last_err = np.full(B, np.inf)
+    status = np.where(ok, -1, 4)
+    iters = np.zeros(B, dtype=int)
+    active = np.flatnonzero(status < 0)
+    for it in range(max_iter + 1):
+        if active.size == 0:
+            break
+        a = active
+        Xa, Ta, s2, sc = X[a], T[a], inv_a2[a], scale[a]
+        psi, g, Hu = ev.derivatives(U0[a], Xa * sc, Ta, s2)
+        J = _per_node(g[:, :, None, :], maps.H)[:, :, 0, :] * sc[:, None, :]  # (b, m, n), scaled variables
+        sg, ta, la, zla, zua, mua, ca_ = sig[a], t[a], lam[a], zl[a], zu[a], mu[a], cs[a]
+        c = psi - sg * sg
+        r_x = np.matmul(la[:, None, :], J)[:, 0, :]
+        r_s = ca_ - 2.0 * la * sg - zla + zua
+        r_c = c + ta
+        # the errors (IPOPT's scaled optimality error)
+        s_d = np.maximum(S_MAX, (np.abs(la).sum(1) + zla.sum(1) + zua.sum(1)) / (3 * m)) / S_MAX
+        dual = np.maximum(np.abs(r_x).max(1), np.abs(r_s).max(1)) / s_d
+        prim = np.abs(r_c).max(1)
+        comp0 = np.maximum.reduce([np.abs(la * ta).max(1), np.abs(zla * sg).max(1), np.abs(zua * (1 - sg)).max(1)])
+        err0 = np.maximum.reduce([dual, prim, comp0 / s_d])
+        done = err0 <= tol
+        near = err0 <= ACCEPTABLE_TOL
+        acc_count[a] = np.where(near, acc_count[a] + 1, 0)
+        last_err[a] = err0
+        enough = ~done & (acc_count[a] >= ACCEPTABLE_ITER)
+        status[a[enough]] = 1
+        done = done | enough
+        status[a[done & (status[a] < 0)]] = 0
+        if it == max_iter:
+            status[a[~done]] = 3
+            break
+        # the barrier parameter: down while the barrier problem is solved to its own tolerance
+        for _ in range(4):
+            compm = np.maximum.reduce([np.abs(la * ta - mua[:, None]).max(1), np.abs(zla * sg - mua[:, None]).max(1),
+                                       np.abs(zua * (1 - sg) - mua[:, None]).max(1)])
+            errm = np.maximum.reduce([dual, prim, compm / s_d])
+            down = (errm <= KAPPA_EPS * mua) & (mua > tol / 10)
+            if not down.any():
+                break
+            mua = np.where(down, np.maximum(tol / 10, np.minimum(KAPPA_MU * mua, mua ** THETA_MU)), mua)
+        keep = ~done
+        if not keep.any():
+            active = a[keep]
+            continue
+        a, J, g, Hu, psi, c = a[keep], J[keep], g[keep], Hu[keep], psi[keep], c[keep]
+        sg, ta, la, zla, zua, mua, ca_, r_x, Xa, sc = (v[keep] for v in (sg, ta, la, zla, zua, mua, ca_, r_x, Xa, sc))
+        reset = mua != mu[a]  # a new barrier problem: its filter starts empty
+        f_th[a[reset]], f_ph[a[reset]] = -np.inf, 0.0
+        mu[a] = mua
+        # the Hessian of the Lagrangian in X: sum_k lam_k H_k^T (d2 psi_k) H_k
+        A = Hu * la[:, :, None, None]
+        Y = _per_node(A, maps.H)  # (b, m, nu, n)
+        W = np.matmul(maps.Hflat.T[None], Y.reshape(a.size, m * maps.nu, n)) * sc[:, :, None] * sc[:, None, :]
+        d_s = -2.0 * la + zla / sg + zua / (1.0 - sg)
+        rhs_s = -ca_ + 2.0 * la * sg + mua[:, None] / sg - mua[:, None] / (1.0 - sg)
+        rho_c = -c - mua[:, None] / la
+        dX, dl, ds, no_step, delta = _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last[a])
+        delta_last[a] = np.where(delta > 0, delta, delta_last[a])
+        dt = (mua[:, None] - la * ta - ta * dl) / la
+        dzl = (mua[:, None] - zla * sg - zla * ds) / sg
+        dzu = (mua[:, None] - zua * (1.0 - sg) + zua * ds) / (1.0 - sg)
+        tau = np.maximum(TAU_MIN, 1.0 - mua)[:, None]
+        a_p = np.minimum.reduce([_max_step(ta, dt, tau), _max_step(sg, ds, tau), _max_step(1.0 - sg, -ds, tau)])
+        a_d = np.minimum.reduce([_max_step(la, dl, tau), _max_step(zla, dzl, tau), _max_step(zua, dzu, tau)])
+        # IPOPT's filter line search (Waechter and Biegler 2006): the barrier objective phi and
+        # the infeasibility theta = ||c + t||_1, each trial point acceptable to the filter and
+        # either an Armijo decrease of phi (a step that mainly optimises) or a sufficient
+        # decrease of theta or phi; the filter gains the point of every step of the second kind
+
+        th0 = np.abs(c + ta).sum(1)
+        ph0 = _barrier(ca_, mua, ta, sg)
+        dphi = (ca_ * ds).sum(1) - mua * ((dt / ta).sum(1) + (ds / sg).sum(1) - (ds / (1.0 - sg)).sum(1))
+        th_max = 1e4 * np.maximum(1.0, th0)
+        th_min = 1e-4 * np.maximum(1.0, th0)
+        fa_th, fa_ph = f_th[a], f_ph[a]
+        alpha = a_p.copy()
+        accepted = np.zeros(a.size, dtype=bool)
+        f_type = np.zeros(a.size, dtype=bool)
+        for _ in range(BACKTRACKS):
+            todo = ~accepted & ~no_step
+            if not todo.any():
+                break
+            i = np.flatnonzero(todo)
+            al = alpha[i, None]
+            st_, tt_ = sg[i] + al * ds[i], ta[i] + al * dt[i]
+            pt, okt = ev.values(U0[a[i]], (Xa[i] + al * dX[i]) * sc[i], T[a[i]], inv_a2[a[i]])
+            tht = np.abs(pt - st_ * st_ + tt_).sum(1)
+            pht = _barrier(ca_[i], mua[i], tt_, st_)
+            fin = okt & np.isfinite(pht) & np.isfinite(tht) & (tht <= th_max[i])
+            in_filter = np.any((tht[:, None] >= (1 - GAMMA_TH) * fa_th[i])
+                               & (pht[:, None] >= fa_ph[i] - GAMMA_PH * fa_th[i]), axis=1)
+            switch = (dphi[i] < 0) & (alpha[i] * np.maximum(-dphi[i], 0.0) ** S_PHI > th0[i] ** S_THETA) \
+                & (th0[i] <= th_min[i])
+            armijo = pht <= ph0[i] + ARMIJO * alpha[i] * dphi[i] + 1e-14 * np.abs(ph0[i])
+            decrease = (tht <= (1 - GAMMA_TH) * th0[i]) | (pht <= ph0[i] - GAMMA_PH * th0[i])
+            ok_f = fin & ~in_filter & switch & armijo
+            ok_h = fin & ~in_filter & ~switch & decrease
+            accepted[i] = ok_f | ok_h
+            f_type[i] = ok_f
+            alpha[i] = np.where(accepted[i], alpha[i], 0.5 * alpha[i])
+        grow = accepted & ~f_type  # the filter keeps the point of an h-type step
+        if grow.any():
+            rows = a[grow]
+            slot = f_next[rows] % FILTER
+            f_th[rows, slot] = (1 - GAMMA_TH) * th0[grow]
+            f_ph[rows, slot] = ph0[grow] - GAMMA_PH * th0[grow]
+            f_next[rows] += 1
+        failed = ~accepted | no_step
+        alpha = np.where(failed, 0.0, alpha)
+        al = alpha[:, None]
+        X[a] = Xa + al * dX
+        sig[a] = sg + al * ds
+        t[a] = ta + al * dt
+        ad = np.where(failed, 0.0, np.minimum(a_d, 1.0))[:, None]
+        lam[a] = la + ad * dl
+        zl[a] = zla + ad * dzl
+        zu[a] = zua + ad * dzu
+        # keep the bound multipliers near their barrier values (IPOPT's kappa_Sigma safeguard)
+        k_s = 1e10
+        zl[a] = np.clip(zl[a], mua[:, None] / (k_s * sig[a]), k_s * mua[:, None] / sig[a])
+        zu[a] = np.clip(zu[a], mua[:, None] / (k_s * (1 - sig[a])), k_s * mua[:, None] / (1 - sig[a]))
+        lam[a] = np.clip(lam[a], mua[:, None] / (k_s * t[a]), k_s * mua[:, None] / t[a])
+        iters[a] += 1
+        # a step that finds no acceptable point ends the problem: acceptable where its last
+        # point was (IPOPT's acceptable level), else failed
+        status[a[failed]] = np.where(last_err[a[failed]] <= ACCEPTABLE_TOL, 1, 4)
+        active = a[~failed]
+    return X, iters, status
+
+
+def _per_node(A: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """``A[b, k] @ H[k]`` for every problem b and node k: one matrix product per node over the
+    whole batch. ``A`` (B, m, r, nu), ``H`` (m, nu, n) -> (B, m, r, n)."""
+    B, m, r, nu = A.shape
+    out = np.empty((B, m, r, H.shape[2]))
+    for k in range(m):
+        out[:, k] = (A[:, k].reshape(B * r, nu) @ H[k]).reshape(B, r, -1)
+    return out
+
+
+def _positive_definite(K: np.ndarray) -> np.ndarray:
+    """Whether each matrix of the stack is positive definite: one Cholesky of the whole stack,
+    and where that fails somewhere, the smallest eigenvalue of each."""
+    try:
+        np.linalg.cholesky(K)
+        return np.ones(K.shape[0], dtype=bool)
+    except np.linalg.LinAlgError:
+        scale = np.abs(np.diagonal(K, axis1=1, axis2=2)).max(1)
+        return np.linalg.eigvalsh(K)[:, 0] > 1e-12 * np.maximum(scale, 1e-300)
+
+
+def solve_batch(problems, tol: float | None = None, max_iter: int | None = None) -> list:
+    """Solve ``problems`` (:class:`ShapingProblem` s of one shape model and model of motion, each
+    at a fixed time of flight from its papers' guess) at once.
+
+    Returns one entry per problem: the :class:`shaping.solvers.result.ShapingResult` of the
+    batch's end point, judged by :func:`shaping.solvers.nlp_outcome.outcome` as a single solve's
+    (``ipopt_status`` says how the batch ended: IPOPT's names, ``Restoration_Failed`` where no
+    step was acceptable); None for a problem the batch does not pose (:func:`supported`). The
+    caller solves again with IPOPT what it wants to (:func:`shaping.sweep.grid.solve_task`:
+    the unconverged points within the screen's ratio)."""
+    problems = list(problems)
+    out = [None] * len(problems)
+    idx = [i for i, p in enumerate(problems) if supported(p) is None]
+    if not idx:
+        return out
+    shape, dyn = problems[idx[0]].shape, problems[idx[0]].dynamics
+    if any(problems[i].shape is not shape or problems[i].dynamics != dyn for i in idx):
+        raise ValueError("problems: a batch shares one shape model and one model of motion")
+    t0 = time.perf_counter()
+    ev = _Evaluator(shape, dyn)
+    ps = [problems[i] for i in idx]
+    T = np.array([float(p.x_paper[-1]) for p in ps])
+    cond = np.stack([np.asarray(p.boundary.tau_conditions(t), dtype=float) for p, t in zip(ps, T, strict=True)])
+    U0 = ev.maps.offsets(cond)
+    scale = np.stack([p.scale[:-1] for p in ps])
+    X0 = np.stack([p.x_paper[:-1] for p in ps])
+    a_ref = np.array([p.a_ref for p in ps])
+    inv_a2 = 1.0 / a_ref**2
+    cs = (T * a_ref)[:, None] * np.asarray(ps[0].weights)[None, :]
+    tol = ps[0].options.tol if tol is None else tol
+    max_iter = ps[0].options.max_iter if max_iter is None else max_iter
+    Xs, iters, status = _solve_arrays(ev, U0, X0 / scale, scale, T, cs, inv_a2, tol, max_iter)
+    elapsed = (time.perf_counter() - t0) / len(ps)
+    names = {0: "Solve_Succeeded", 1: "Solved_To_Acceptable_Level", 3: "Maximum_Iterations_Exceeded",
+             4: "Restoration_Failed"}
+    for j, (i, p) in enumerate(zip(idx, ps, strict=True)):
+        x = np.concatenate([Xs[j] * scale[j], [T[j]]])
+        if not np.all(np.isfinite(x)):
+            x = p.x_paper.copy()
+        stats = {"return_status": names[int(status[j])], "iter_count": int(iters[j])}
+        out[i] = outcome(p, [(x, stats)], elapsed, int(iters[j]), int(iters[j]), False)
+        out[i]["n_solves"] = 1
+    return out
+
+
+__all__ = ["solve_batch", "supported"]

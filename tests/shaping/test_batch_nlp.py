@@ -1,0 +1,116 @@
+"""The batched interior-point method (shaping.solvers.batch_nlp) against IPOPT on the same
+problems, its scope, and the sweep's batch path."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from shaping import ShapingProblem, build_shape, load_scenario
+from shaping.config import ConfigError
+from shaping.models import TWO_BODY
+from shaping.solvers import batch_nlp
+from shaping.solvers.nlp import SolverOptions
+
+#: The sweep's settings (shaping.sweep.grid.point_options): fixed TOF, no limit check, MX graph.
+OPTS = SolverOptions(n_app=300, max_iter=300, limit_check=False, graph="mx", fallback_starts=(), tof_starts=())
+
+
+def _problems(shape, points):
+    sc = load_scenario("earth-mars-ffs")
+    return [ShapingProblem(replace(sc.transfer, tof_days=(tof, tof), departure_jd=sc.transfer.departure_jd + dep,
+                                   n_rev=n), shape, OPTS) for dep, tof, n in points]
+
+
+def test_the_batch_meets_ipopt_on_the_points_both_solve():
+    """Earth-Mars (the earth-mars-ffs scenario, Bezier 12/12/8 on 40 nodes, a_max 1.5e-4 m/s^2)
+    at fixed times of flight: where IPOPT converges within the limit the batch does too, to the
+    same delta-V (relative 1e-5: each stops at its own tolerance, 1e-9, of the same NLP); an infeasible
+    point is infeasible both ways."""
+    shape = build_shape("bezier", (12, 12, 8), 40)
+    points = [(0, 700.0, 1), (0, 950.0, 1), (100, 950.0, 1), (200, 700.0, 1), (200, 1200.0, 1), (0, 700.0, 3)]
+    probs = _problems(shape, points)
+    ref = [p.solve() for p in probs]
+    got = batch_nlp.solve_batch(probs)
+    assert sum(r.success for r in ref) >= 4
+    for r, b in zip(ref, got, strict=True):
+        assert b is not None and type(b) is type(r)
+        if r.success:
+            assert b.success, b.message
+            assert b.delta_v == pytest.approx(r.delta_v, rel=1e-5)
+            assert b.max_accel_ratio_dense == pytest.approx(r.max_accel_ratio_dense, rel=1e-4)
+        else:
+            assert not b.success
+        assert b.ipopt_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Maximum_Iterations_Exceeded",
+                                  "Restoration_Failed")
+
+
+def test_what_the_batch_does_not_pose_is_left_to_ipopt():
+    shape = build_shape("bezier", (8, 8, 6), 30)
+    sc = load_scenario("earth-mars-ffs")
+    free = ShapingProblem(sc.transfer if sc.transfer.tof_free else replace(sc.transfer, tof_days=(800.0, 1000.0)),
+                          shape, OPTS)
+    assert "free" in batch_nlp.supported(free)
+    fixed = replace(sc.transfer, tof_days=(950.0, 950.0))
+    assert "limit" in batch_nlp.supported(ShapingProblem(replace(fixed, max_accel=None), shape, OPTS))
+    fourier = ShapingProblem(fixed, build_shape("fourier", (6, 6, 4), 40), OPTS)
+    assert "radius" in batch_nlp.supported(fourier)
+    assert batch_nlp.supported(ShapingProblem(fixed, shape, OPTS)) is None
+    out = batch_nlp.solve_batch([free, ShapingProblem(fixed, shape, OPTS)])
+    assert out[0] is None and out[1] is not None
+    with pytest.raises(ValueError, match="one shape model"):
+        batch_nlp.solve_batch([ShapingProblem(fixed, shape, OPTS),
+                               ShapingProblem(fixed, build_shape("bezier", (8, 8, 6), 30), OPTS)])
+
+
+def test_the_compiled_node_function_equals_casadis_own():
+    nodes = batch_nlp._compiled_nodes(TWO_BODY, ("r", "theta", "z"))
+    u = np.random.default_rng(3).uniform(0.5, 1.5, (7, 9))
+    T = np.full(7, 12.0)
+    first = nodes(u, T)
+    compiled, nodes._c = nodes._c, None
+    try:
+        second = nodes(u, T)
+    finally:
+        nodes._c = compiled
+    for a, b in zip(first, second, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
+
+
+def test_a_sweep_by_the_batch_stores_the_points_ipopt_does(tmp_path):
+    """A small Earth-Mars grid (3 departures x 4 TOFs x 2 classes) both ways: the same feasible
+    points, the same delta-V to 1e-5."""
+    from shaping import sweep
+
+    text = """
+name = "tiny"
+scenario = "earth-mars-ffs"
+[sweep]
+departure = {start = "2015-04-01 TDB", stop = "2015-06-01 TDB", step_days = 30}
+tof_days = {start = 700, stop = 850, step = 50}
+n_rev = [1, 2]
+methods = ["bezier"]
+max_iter = 300
+"""
+    (tmp_path / "b.toml").write_text(text)
+    (tmp_path / "i.toml").write_text(text.replace("max_iter = 300", 'max_iter = 300\nsolver = "ipopt"'))
+    kw = {"workers": 0, "progress": False, "plots": False, "compile_graphs": False}
+    b = sweep.load(sweep.run(tmp_path / "b.toml", out=tmp_path / "ob", **kw)).set_index("point_id")
+    i = sweep.load(sweep.run(tmp_path / "i.toml", out=tmp_path / "oi", **kw)).set_index("point_id")
+    assert i.success.sum() >= 4
+    assert (b.success == i.success).all()
+    ok = i.success
+    np.testing.assert_allclose(b.delta_v_km_s[ok], i.delta_v_km_s[ok], rtol=1e-5)
+    assert set(b.start) <= {"batch", "paper", "neighbour"} and "batch" in set(b.start)
+
+
+def test_a_bad_solver_name_is_named(tmp_path):
+    from shaping.sweep import load_sweep
+
+    f = tmp_path / "s.toml"
+    f.write_text('scenario = "earth-mars-ffs"\n[sweep]\ndeparture = {start = "2015-01-01 TDB", stop = "2015-02-01 TDB",'
+                 ' step_days = 30}\ntof_days = [800]\nn_rev = [1]\nsolver = "gurobi"\n')
+    with pytest.raises(ConfigError, match="sweep.solver"):
+        load_sweep(f)
