@@ -426,9 +426,20 @@ def _positive_definite(K: np.ndarray) -> np.ndarray:
         return np.linalg.eigvalsh(K)[:, 0] > 1e-12 * np.maximum(scale, 1e-300)
 
 
-def solve_batch(problems, tol: float | None = None, max_iter: int | None = None) -> list:
+def _start(problem, x0) -> np.ndarray:
+    """The free coefficients a problem starts from: ``x0``'s (checked) or the papers' guess."""
+    if x0 is None:
+        return problem.x_paper[:-1]
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (problem.n_x,) or not np.all(np.isfinite(x0)):
+        raise ValueError(f"x0s: expected {problem.n_x} finite entries [X_r, X_theta, X_z, T], got {x0.shape}")
+    return x0[:-1]
+
+
+def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | None = None) -> list:
     """Solve ``problems`` (:class:`ShapingProblem` s of one shape model and model of motion, each
-    at a fixed time of flight from its papers' guess) at once.
+    at a fixed time of flight) at once, each from its ``x0s`` entry (a decision vector; None or
+    no ``x0s``: its papers' guess).
 
     Returns one entry per problem: the :class:`shaping.solvers.result.ShapingResult` of the
     batch's end point, judged by :func:`shaping.solvers.nlp_outcome.outcome` as a single solve's
@@ -451,7 +462,10 @@ def solve_batch(problems, tol: float | None = None, max_iter: int | None = None)
     cond = np.stack([np.asarray(p.boundary.tau_conditions(t), dtype=float) for p, t in zip(ps, T, strict=True)])
     U0 = ev.maps.offsets(cond)
     scale = np.stack([p.scale[:-1] for p in ps])
-    X0 = np.stack([p.x_paper[:-1] for p in ps])
+    starts = [None] * len(problems) if x0s is None else list(x0s)
+    if len(starts) != len(problems):
+        raise ValueError(f"x0s: expected one start per problem ({len(problems)}), got {len(starts)}")
+    X0 = np.stack([_start(p, starts[i]) for i, p in zip(idx, ps, strict=True)])
     a_ref = np.array([p.a_ref for p in ps])
     inv_a2 = 1.0 / a_ref**2
     cs = (T * a_ref)[:, None] * np.asarray(ps[0].weights)[None, :]

@@ -9,6 +9,8 @@ import math
 import time
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from ..core.constants import DAY
 from ..ephem.epochs import jd_to_iso
 from ..shapes.families import ShapeSpec
@@ -141,6 +143,15 @@ def promising(res) -> bool:
     return math.isfinite(res.delta_v) and (ratio is None or ratio <= BATCH_RETRY_RATIO)
 
 
+#: Rounds of the batched continuation (each: the unsolved points beside a solved one).
+CONTINUATION_ROUNDS = 4
+
+
+def _same_column(task: list[Column], a: int, b: int, n: int) -> bool:
+    """Whether point ids ``a`` and ``b`` lie in the same column of ``task`` (``n`` points each)."""
+    return any(c.first_id <= a and b < c.first_id + n for c in task)
+
+
 def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
     """The task's points that the batched solver poses (fixed revolutions and time of flight),
     solved together per method: point id -> result."""
@@ -161,8 +172,28 @@ def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
                 if supported(p) is None:
                     ids.append(col.first_id + i)
                     problems.append(p)
-        if problems:
-            out.update(zip(ids, solve_batch(problems), strict=True))
+        if not problems:
+            continue
+        got = dict(zip(ids, solve_batch(problems), strict=True))
+        # the sweep's continuation, batched: a point the batch left unsolved starts again from
+        # its solved neighbour in the column (the previous time of flight), while that solves more
+        by_id = dict(zip(ids, problems, strict=True))
+        for _ in range(CONTINUATION_ROUNDS if cfg.continuation else 0):
+            again = [(pid, got[pid - 1].x) for pid in ids
+                     if not got[pid].success and pid - 1 in got and got[pid - 1].success
+                     and _same_column(task, pid - 1, pid, len(cfg.tofs_days))]
+            if not again:
+                break
+            retry = solve_batch([by_id[pid] for pid, _ in again],
+                                [np.concatenate([x[:-1], [by_id[pid].x_paper[-1]]]) for pid, x in again])
+            solved = 0
+            for (pid, _), r in zip(again, retry, strict=True):
+                if r.success:
+                    r["nit"] = int(r.nit) + int(got[pid].nit)
+                    got[pid], solved = r, solved + 1
+            if not solved:
+                break
+        out.update(got)
     return out
 
 
