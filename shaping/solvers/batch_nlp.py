@@ -25,6 +25,7 @@ as a single solve, so results have the same fields and status meanings.
 from __future__ import annotations
 
 import functools
+import math
 import time
 
 import casadi as ca
@@ -34,6 +35,8 @@ from ..core.backend import CASADI, NUMPY
 from ..shapes.shape import ShapedStates, ShapeModel
 from . import graph_cache
 from .nlp_outcome import outcome
+from .status import TEXT as STATUS
+from .status import Status
 
 #: Barrier and step settings (IPOPT's defaults where IPOPT has one).
 MU_INIT = 0.1
@@ -432,7 +435,7 @@ def _start(problem, x0) -> np.ndarray:
         return problem.x_paper[:-1]
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (problem.n_x,) or not np.all(np.isfinite(x0)):
-        raise ValueError(f"x0s: expected {problem.n_x} finite entries [X_r, X_theta, X_z, T], got {x0.shape}")
+        raise ValueError(f"x0s: expected {problem.n_x} finite entries [X_r, X_theta, X_z, T]")
     return x0[:-1]
 
 
@@ -446,7 +449,9 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     (``ipopt_status`` says how the batch ended: IPOPT's names, ``Restoration_Failed`` where no
     step was acceptable); None for a problem the batch does not pose (:func:`supported`). The
     caller solves again with IPOPT what it wants to (:func:`shaping.sweep.grid.solve_task`:
-    the unconverged points within the screen's ratio)."""
+    the unconverged points within the screen's ratio). A problem whose start or boundary
+    conditions are not finite numbers gets an unsuccessful result whose message names it
+    (``problem i: ...``); the rest of the batch solves."""
     problems = list(problems)
     out = [None] * len(problems)
     idx = [i for i, p in enumerate(problems) if supported(p) is None]
@@ -455,17 +460,36 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     shape, dyn = problems[idx[0]].shape, problems[idx[0]].dynamics
     if any(problems[i].shape is not shape or problems[i].dynamics != dyn for i in idx):
         raise ValueError("problems: a batch shares one shape model and one model of motion")
-    t0 = time.perf_counter()
-    ev = _Evaluator(shape, dyn)
-    ps = [problems[i] for i in idx]
-    T = np.array([float(p.x_paper[-1]) for p in ps])
-    cond = np.stack([np.asarray(p.boundary.tau_conditions(t), dtype=float) for p, t in zip(ps, T, strict=True)])
-    U0 = ev.maps.offsets(cond)
-    scale = np.stack([p.scale[:-1] for p in ps])
     starts = [None] * len(problems) if x0s is None else list(x0s)
     if len(starts) != len(problems):
         raise ValueError(f"x0s: expected one start per problem ({len(problems)}), got {len(starts)}")
-    X0 = np.stack([_start(p, starts[i]) for i, p in zip(idx, ps, strict=True)])
+    t0 = time.perf_counter()
+    ev = _Evaluator(shape, dyn)
+    # each problem's numbers, checked one by one: a bad one is refused alone, the rest solve
+    good, rows = [], []
+    for i in idx:
+        p = problems[i]
+        try:
+            T_i = float(p.x_paper[-1])
+            cond_i = np.asarray(p.boundary.tau_conditions(T_i), dtype=float)
+            if not (np.all(np.isfinite(cond_i)) and math.isfinite(T_i) and T_i > 0):
+                raise ValueError("the boundary conditions or the time of flight are not finite numbers")
+            X0_i = _start(p, starts[i])
+        except ValueError as exc:
+            out[i] = outcome(p, [], 0.0, 0, 0, False)
+            out[i]["message"] = f"{STATUS[Status.SOLVER_FAILED]}: problem {i}: {exc}"
+            continue
+        good.append(i)
+        rows.append((T_i, cond_i, X0_i))
+    if not good:
+        return out
+    idx = good
+    ps = [problems[i] for i in idx]
+    T = np.array([r[0] for r in rows])
+    cond = np.stack([r[1] for r in rows])
+    U0 = ev.maps.offsets(cond)
+    scale = np.stack([p.scale[:-1] for p in ps])
+    X0 = np.stack([r[2] for r in rows])
     a_ref = np.array([p.a_ref for p in ps])
     inv_a2 = 1.0 / a_ref**2
     cs = (T * a_ref)[:, None] * np.asarray(ps[0].weights)[None, :]

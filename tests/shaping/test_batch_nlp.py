@@ -114,3 +114,16 @@ def test_a_bad_solver_name_is_named(tmp_path):
                  ' step_days = 30}\ntof_days = [800]\nn_rev = [1]\nsolver = "gurobi"\n')
     with pytest.raises(ConfigError, match="sweep.solver"):
         load_sweep(f)
+
+
+def test_a_bad_start_is_refused_alone():
+    """A start with a NaN, or of the wrong length, fails its own problem with a message naming
+    it; the other problems of the batch solve."""
+    shape = build_shape("bezier", (12, 12, 8), 40)
+    probs = _problems(shape, [(0, 950.0, 1), (0, 950.0, 1), (0, 950.0, 1)])
+    nan = probs[1].x_paper.copy()
+    nan[3] = np.nan
+    out = batch_nlp.solve_batch(probs, [None, nan, probs[2].x_paper[:-2]])
+    assert out[0].success
+    for i in (1, 2):
+        assert not out[i].success and f"problem {i}: x0s" in out[i].message

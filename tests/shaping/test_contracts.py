@@ -87,16 +87,16 @@ def test_the_shape_travels_as_one_value():
 
 def test_the_starts_are_steps_a_caller_composes():
     """One IPOPT run from the papers' guess is the default's first run; the default is what
-    solve() uses (Earth-Mars, Bezier 8/8/6 on 30 nodes)."""
+    solve() uses. Earth-Mars, Bezier 8/8/6 on 30 nodes: the first start converges within the
+    limit (5780.348 m/s, 372 iterations on this machine), so the default makes that one run."""
     tr = load_scenario("earth-mars").transfer
     p = ShapingProblem(tr, build_shape("bezier", (8, 8, 6), 30), SolverOptions(n_app=100))
     one = p.solve(starts=Starts((FirstStart(),), recentre=False))
-    assert one["n_solves"] == 1
     default = p.solve()
     again = p.solve(starts=DEFAULT_STARTS)
-    assert default.delta_v == again.delta_v and default.nit == again.nit
-    if default["n_solves"] == 1:  # the first start converged within the limit: the same run
-        assert one.delta_v == default.delta_v
+    assert one["n_solves"] == default["n_solves"] == 1
+    assert one.delta_v == default.delta_v == again.delta_v and one.nit == default.nit == again.nit
+    assert default.success and default.delta_v == pytest.approx(5780.348, abs=0.05)
 
 
 def test_the_earth_moon_settings_are_one_checked_dataclass():
