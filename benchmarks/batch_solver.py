@@ -1,11 +1,12 @@
 """The batched interior-point solver beside IPOPT on the Bezier Earth-Mars window.
 
-Runs ``shaping sweep`` twice as a user would, whole process, one core each (``--workers 0``,
+Runs ``shaping sweep`` as a user would, whole process, one core each (``--workers 0``,
 ``OMP_NUM_THREADS=1``): the window of ``configs/sweeps/earth-mars-window.toml`` with the
-scenario's Bezier shape (12/12/8 on 40 nodes), once with ``solver = "batch"`` (the default) and
-once with ``solver = "ipopt"``; then compares the stored rows point by point: IPOPT's feasible
-points the batch loses (each listed), the median and largest delta-V difference where both
-are feasible, the best point of the window, and the points per second of each.
+scenario's Bezier shape (12/12/8 on 40 nodes), once with ``solver = "batch"`` (the default),
+once with ``solver = "ipopt"``, then the batch once more on 2 workers; compares the stored rows
+point by point: IPOPT's feasible points the batch loses (each listed), the median and largest
+delta-V difference where both are feasible, the best point of the window, and the points per
+second of each.
 
     python benchmarks/batch_solver.py [--departures N] [--no-write]
 
@@ -48,10 +49,10 @@ def sweep_file(folder: Path, solver: str, departures: int | None) -> Path:
     return path
 
 
-def run(path: Path, out: Path) -> tuple[float, pd.DataFrame]:
+def run(path: Path, out: Path, workers: int = 0) -> tuple[float, pd.DataFrame]:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     t0 = time.perf_counter()
-    subprocess.run(["shaping", "sweep", str(path), "--out", str(out), "--workers", "0", "--no-plots",
+    subprocess.run(["shaping", "sweep", str(path), "--out", str(out), "--workers", str(workers), "--no-plots",
                     "--no-progress"], check=True, env=env, stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
     rows = pd.concat([pd.read_parquet(f) for f in sorted(glob.glob(str(out / "*.parquet")))]).set_index("point_id")
@@ -66,6 +67,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         res = {s: run(sweep_file(tmp, s, args.departures), tmp / s) for s in ("batch", "ipopt")}
+        w2, b2 = run(sweep_file(tmp, "batch", args.departures), tmp / "batch-2", workers=2)
     (wb, b), (wi, i) = res["batch"], res["ipopt"]
     n = len(i)
     lost = i.index[i.success & ~b.success]
@@ -93,7 +95,10 @@ def main() -> None:
         "coefficients, exact derivatives of the model's own `control` through a compiled node function); IPOPT "
         "finishes the unconverged points within 1.05 x a_max. Differences: where both are feasible.", "",
         table, "",
-        f"Rows by start in the batch run: {starts}. IPOPT-feasible points the batch run lost: {lost_text}.",
+        f"Rows by start in the batch run: {starts}. IPOPT-feasible points the batch run lost: {lost_text}.", "",
+        f"The batch on 2 workers (`--workers 2`, a local Dask cluster): {w2:.1f} s whole process, "
+        f"{n / w2:.1f} points/s, {wb / w2:.2f} x one worker; {int(b2.success.sum())} feasible "
+        f"({'the same points' if (b2.success == b.success).all() else 'other points than one worker'}).",
     ])
     print(body)
     if not args.no_write:
