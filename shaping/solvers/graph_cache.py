@@ -288,16 +288,19 @@ def schedule(nlp: dict, lib: Path, built: ca.Function | None = None, low_priorit
     return True
 
 
-def _write_c(built: ca.Function, lib: Path) -> Path:
-    """Write the C code of a solver (its functions and dependencies) into a fresh work folder
-    beside ``lib``; returns the file."""
+def _write_c(built: ca.Function, lib: Path, dependencies: bool = True) -> Path:
+    """Write the C code of a solver (its functions and dependencies; ``dependencies=False``:
+    of a plain function itself) into a fresh work folder beside ``lib``; returns the file."""
     lib.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{lib.stem}-", dir=lib.parent))
     with _CWD:  # CasADi writes into the working folder and wants a bare file name
         cwd = os.getcwd()
         os.chdir(work)
         try:
-            built.generate_dependencies("nlp.c")
+            if dependencies:
+                built.generate_dependencies("nlp.c")
+            else:
+                built.generate("nlp.c")
         finally:
             os.chdir(cwd)
     return work / "nlp.c"
@@ -336,16 +339,7 @@ def compiled_function(fn: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> Pat
     if lib.exists() and verified(lib):
         return lib
     try:
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        work = Path(tempfile.mkdtemp(prefix=f".{lib.stem}-", dir=lib.parent))
-        with _CWD:  # CasADi writes into the working folder and wants a bare file name
-            cwd = os.getcwd()
-            os.chdir(work)
-            try:
-                fn.generate("nlp.c")
-            finally:
-                os.chdir(cwd)
-        return _compile_c(work / "nlp.c", lib, flags)
+        return _compile_c(_write_c(fn, lib, dependencies=False), lib, flags)
     except (OSError, subprocess.CalledProcessError):
         return None
 
