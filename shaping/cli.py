@@ -91,6 +91,10 @@ def _shaping_payload(scenario, result) -> dict:
         ends = endpoints_km(result)
         if ends:  # solved on DE421: the shape's ends against DE421's states
             payload["verify"]["de421_endpoints"] = ends
+        if scenario.transfer.power is not None:
+            from .solvers.verify import power_check
+
+            payload["verify"]["power"] = power_check(result)
     else:
         payload["verify"] = {"position_error_km": None, "velocity_error_m_s": None}
     ref = scenario.reference.get(result.problem.shape.method)
@@ -350,6 +354,10 @@ def refine_payload(scenario_name: str, source: str, problem: str | None, nodes: 
         ends = endpoints_km(refined)
         if ends:  # refined on DE421: the trajectory's ends against DE421's states
             payload["verify"]["de421_endpoints"] = ends
+        if refined.transfer.power is not None:
+            from .solvers.verify import power_check
+
+            payload["verify"]["power"] = power_check(refined)
     ref = (scenario.reference.get("gpm" if scenario.refine.problem == "min-dv" else "gpops")
            or scenario.reference.get("gpm") or scenario.reference.get("indirect"))
     if ref:

@@ -11,6 +11,9 @@ time with errors that name the key.
     tof_days = [500, 1500]               # a number: fixed; [min, max]: free
     n_rev = 1                            # whole revolutions, or "auto" (eq. (5) of Fan et al.)
     max_accel_m_s2 = 1.5e-4              # omitted: unconstrained
+    departure_c3_max_km2_s2 = 4.0        # optional: a launch C3 (direction free), or
+                                         # departure_vinf_km_s = [vx, vy, vz] (fixed, ecliptic J2000)
+    arrival_vinf_max_km_s = 1.0          # optional: an arrival excess bound, or arrival_vinf_km_s
     [shape]
     method = "bezier"
     order = {r = 12, theta = 12, z = 8}
@@ -25,6 +28,12 @@ time with errors that name the key.
     bound = "magnitude"                  # or "components": each inertial component <= the limit
     mesh_tol_km = 5.0                    # adaptive mesh: arrival error to reach (rounds, max_segments)
     [spacecraft]                         # optional: mass_kg, isp_s, max_thrust_n
+    power_1au_kw = 10.0                  # optional: a solar-electric thruster (shaping.core.power)
+    power_law = "inverse-square"         # or "solar-array" with array_coefficients = [c1, ..., c5]
+    power_max_kw = 7.36                  # optional cap; bus_power_kw (0) is taken first
+    thruster = "next"                    # "constant" (efficiency, isp_s), "polynomial"
+                                         # (thrust_coefficients_n, mass_flow_coefficients_kg_s: P in kW)
+    throttle_kw = [0.64, 7.36]           # the thruster's input-power range (the fit's by default)
     [shape.fourier]                      # per-method overrides of order / nodes / n_app
     order = {r = 6, theta = 6, z = 4}
 
@@ -69,18 +78,24 @@ from .core.constants import AU
 from .core.resources import ResourceError, check_memory
 from .ephem.ephemeris import Body, FixedState, KeplerianBody, get_body
 from .ephem.epochs import iso_to_jd, j2000_days_to_jd, mjd2000_to_jd
-from .shapes.boundary import Transfer
+from .shapes.boundary import Excess, Transfer
 from .shapes.families import FAMILIES, METHODS, ShapeSpec
 from .solvers.nlp import ShapingProblem, SolverOptions, nlp_memory
 from .solvers.refine import BOUNDS, PROBLEMS, GPMProblem, RefineOptions, Spacecraft
 
 _TOP_KEYS = {"name", "description", "expected_time_s", "transfer", "shape", "reference", "spacecraft", "refine"}
-_SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n"}
+_SPACECRAFT_KEYS = {"mass_kg", "isp_s", "max_thrust_n", "power_1au_kw", "power_law", "array_coefficients",
+                    "power_max_kw", "bus_power_kw", "thruster", "efficiency", "throttle_kw",
+                    "thrust_coefficients_n", "mass_flow_coefficients_kg_s"}
+_POWER_KEYS = _SPACECRAFT_KEYS - {"mass_kg", "isp_s", "max_thrust_n"}
+#: ``[spacecraft] thruster`` values: a model, or a published fit by name (shaping.core.power).
+THRUSTERS = ("constant", "polynomial", "next")
 _REFINE_KEYS = {"nodes", "segments", "problem", "departure_window_days", "bound", "mesh_tol_km", "mesh_rounds",
                 "max_segments"}
 _TRANSFER_KEYS = {"departure", "arrival", "departure_date", "departure_jd", "departure_mjd2000", "departure_j2000_days",
                   "tof_days", "tof_s", "tof_tu", "n_rev", "max_accel_m_s2", "max_accel_du_tu2", "model",
-                  "central_body", "theta_f", "ephemeris"}
+                  "central_body", "theta_f", "ephemeris", "departure_vinf_km_s", "departure_c3_max_km2_s2",
+                  "arrival_vinf_km_s", "arrival_vinf_max_km_s"}
 _GUESS_KEYS = {"guess", "guess_width", "guess_join", "guess_extreme"}
 _SHAPE_KEYS = {"method", "order", "nodes", "n_app", "limit_nodes", *_GUESS_KEYS, *METHODS}
 _METHOD_KEYS = {"order", "nodes", "n_app", "limit_nodes"}
@@ -417,6 +432,29 @@ def _tof(tr: dict, units) -> tuple[float, float]:
     return lo * per_day, hi * per_day
 
 
+_EXCESS_KEYS = {"departure": ("departure_vinf_km_s", "departure_c3_max_km2_s2"),
+                "arrival": ("arrival_vinf_km_s", "arrival_vinf_max_km_s")}
+
+
+def _excess(tr: dict, end: str) -> Excess | None:
+    """The hyperbolic excess of one end from ``[transfer]``: a fixed vector (km/s) or a bound
+    (a C3 in km^2/s^2 at departure, a speed in km/s at arrival)."""
+    fixed, bound = _EXCESS_KEYS[end]
+    if fixed in tr and bound in tr:
+        raise ConfigError(f"transfer.{bound}: give {fixed} or {bound}, not both")
+    if fixed in tr:
+        v = tr[fixed]
+        if not isinstance(v, list) or len(v) != 3:
+            raise ConfigError(f"transfer.{fixed}: expected [vx, vy, vz] in km/s, got {v!r}")
+        return Excess(vector=tuple(1e3 * number(c, f"transfer.{fixed}[{i}]") for i, c in enumerate(v)))
+    if bound in tr:
+        value = number(tr[bound], f"transfer.{bound}")
+        if value < 0.0:
+            raise ConfigError(f"transfer.{bound}: must be >= 0, got {value!r}")
+        return Excess(max_speed=1e3 * (math.sqrt(value) if bound.endswith("c3_max_km2_s2") else value))
+    return None
+
+
 def _orders(value, where: str, coords: tuple[str, ...] = ("r", "theta", "z")) -> tuple[int, ...]:
     if not isinstance(value, dict):
         raise ConfigError(f"{where}: expected a table {{{', '.join(c + ' = ..' for c in coords)}}}, got {value!r}")
@@ -486,9 +524,11 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
         amax = number(tr[given[0]], f"transfer.{given[0]}", positive=True)
         if given[0] == "max_accel_du_tu2":
             amax *= units.A
+    excess = {end: _excess(tr, end) for end in ("departure", "arrival")}
     try:
         transfer = Transfer(dep, arr, jd0, (lo, hi), n_rev, amax, name=name, dynamics=model,
-                            free_theta_f=theta_f == "free")
+                            free_theta_f=theta_f == "free", departure_vinf=excess["departure"],
+                            arrival_vinf=excess["arrival"])
     except ValueError as exc:
         raise ConfigError(f"transfer.{exc}") from exc
     ephemeris = _choice(tr.get("ephemeris", "approx"), EPHEMERIDES, "transfer.ephemeris", "ephemeris")
@@ -541,11 +581,27 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     spacecraft = None
     if "spacecraft" in data:
         sp = subtable(data, "spacecraft", _SPACECRAFT_KEYS, required=True)
-        for k in ("mass_kg", "isp_s"):
+        power = _power(sp)
+        for k in ("mass_kg",) if power is not None else ("mass_kg", "isp_s"):
             if k not in sp:
                 raise ConfigError(f"spacecraft.{k}: missing")
-        vals = {k: number(sp[k], f"spacecraft.{k}", positive=True) for k in _SPACECRAFT_KEYS if k in sp}
-        spacecraft = Spacecraft(vals["mass_kg"], vals["isp_s"], vals.get("max_thrust_n"))
+        vals = {k: number(sp[k], f"spacecraft.{k}", positive=True) for k in ("mass_kg", "isp_s", "max_thrust_n")
+                if k in sp}
+        if power is None:
+            spacecraft = Spacecraft(vals["mass_kg"], vals["isp_s"], vals.get("max_thrust_n"))
+        else:
+            if "max_thrust_n" in sp:
+                raise ConfigError("spacecraft.max_thrust_n: the power-limited thruster sets the thrust; give none")
+            if "max_accel_m_s2" in tr or "max_accel_du_tu2" in tr:
+                raise ConfigError("transfer.max_accel_m_s2: the power-limited thruster of [spacecraft] sets the "
+                                  "limit; give none")
+            limit = _power_limit(power, vals["mass_kg"])
+            top = limit.thruster.throttle_kw[1]
+            spacecraft = Spacecraft(vals["mass_kg"], float(limit.thruster.isp(top)), limit.max_thrust_n)
+            try:
+                transfer = replace(transfer, power=limit)
+            except ValueError as exc:
+                raise ConfigError(f"spacecraft.{exc}") from exc
     rf = subtable(data, "refine", _REFINE_KEYS, required=False)
     # only the keys given: every default is RefineOptions' own
     opts: dict = {}
@@ -569,6 +625,78 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
     refine = RefineOptions(**opts)
     return Scenario(name, transfer, shapes, method, data.get("description", ""), ref, source, spacecraft, refine,
                     expected_time(data))
+
+
+def _power(sp: dict) -> dict | None:
+    """The power keys of ``[spacecraft]`` checked for what they need (None: no power model)."""
+    given = {k: sp[k] for k in _POWER_KEYS if k in sp}
+    if not given:
+        return None
+    if "power_1au_kw" not in given:
+        raise ConfigError(f"spacecraft.{sorted(given)[0]}: a power model needs spacecraft.power_1au_kw (the array's "
+                          "power at 1 AU)")
+    if "thruster" not in given:
+        raise ConfigError(f"spacecraft.thruster: a power model needs a thruster ({', '.join(THRUSTERS)})")
+    _choice(given["thruster"], THRUSTERS, "spacecraft.thruster", "thruster")
+    return given
+
+
+def _numbers(value, key: str, n: int | None = None) -> tuple[float, ...]:
+    if not isinstance(value, list) or (n is not None and len(value) != n) or not value:
+        raise ConfigError(f"{key}: expected a list of {n or 'one or more'} numbers, got {value!r}")
+    return tuple(number(v, f"{key}[{i}]") for i, v in enumerate(value))
+
+
+def _power_limit(sp: dict, mass_kg: float):
+    """The :class:`shaping.core.power.PowerLimit` of ``[spacecraft]``'s power keys."""
+    from .core import power as pw
+
+    where = "spacecraft"
+    try:
+        law = _choice(sp.get("power_law", "inverse-square"), pw.LAWS, f"{where}.power_law", "power law")
+        coef = pw.INVERSE_SQUARE
+        if "array_coefficients" in sp:
+            coef = _numbers(sp["array_coefficients"], f"{where}.array_coefficients", 5)
+        elif law == "solar-array":
+            coef = pw.GMAT_ARRAY
+        array = pw.SolarArray(number(sp["power_1au_kw"], f"{where}.power_1au_kw", positive=True), law, coef,
+                              None if "power_max_kw" not in sp else number(sp["power_max_kw"], f"{where}.power_max_kw",
+                                                                           positive=True),
+                              number(sp.get("bus_power_kw", 0.0), f"{where}.bus_power_kw"))
+        kind = sp["thruster"]
+        throttle = None
+        if "throttle_kw" in sp:
+            throttle = _numbers(sp["throttle_kw"], f"{where}.throttle_kw", 2)
+        if kind == "next":
+            for k in ("efficiency", "thrust_coefficients_n", "mass_flow_coefficients_kg_s"):
+                if k in sp:
+                    raise ConfigError(f"{where}.{k}: the NEXT fit has its own; give none")
+            thruster = pw.Thruster(throttle or pw.NEXT_THROTTLE_KW, "polynomial",
+                                   thrust_coefficients=pw.NEXT_THRUST, mass_flow_coefficients=pw.NEXT_MASS_FLOW,
+                                   source="NEXT (GMAT ElectricThruster ThrustMassPolynomial)")
+        else:
+            if throttle is None:
+                raise ConfigError(f"{where}.throttle_kw: missing; give the thruster's [p_min, p_max] in kW")
+            if kind == "constant":
+                for k in ("efficiency", "isp_s"):
+                    if k not in sp:
+                        raise ConfigError(f"{where}.{k}: the constant thruster needs it")
+                thruster = pw.Thruster(throttle, "constant", number(sp["efficiency"], f"{where}.efficiency"),
+                                       number(sp["isp_s"], f"{where}.isp_s", positive=True))
+            else:
+                for k in ("thrust_coefficients_n", "mass_flow_coefficients_kg_s"):
+                    if k not in sp:
+                        raise ConfigError(f"{where}.{k}: the polynomial thruster needs it")
+                thruster = pw.Thruster(throttle, "polynomial",
+                                       thrust_coefficients=_numbers(sp["thrust_coefficients_n"],
+                                                                    f"{where}.thrust_coefficients_n"),
+                                       mass_flow_coefficients=_numbers(sp["mass_flow_coefficients_kg_s"],
+                                                                       f"{where}.mass_flow_coefficients_kg_s"))
+        return pw.PowerLimit(array, thruster, mass_kg)
+    except ValueError as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"{where}.{exc}") from exc
 
 
 def expected_time(data: dict) -> float | None:

@@ -152,7 +152,12 @@ def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Pat
     nodes_t = problem.shape.nodes * result.tof
     ax.plot(nodes_t / tu, np.linalg.norm(result.thrust_cylindrical(nodes_t), axis=1) * fac, "k.", ms=3,
             label="nodes")
-    if amax is not None:
+    power = problem.transfer.power
+    if power is not None:  # the limit falls with distance from the Sun; the array's power beside it
+        st, _ = result.states_at(t)
+        ax.plot(x, problem.limit_at(st) * fac, color="tab:red", ls="--", lw=1.0, label="limit (thruster at m0)")
+        _power_axis(ax, x, power, np.linalg.norm(result.state(t)[:, :3], axis=1) / AU)
+    elif amax is not None:
         ax.axhline(amax * fac, color="tab:red", ls="--", lw=1.0, label="a_max")
         if hasattr(dyn, "thrust_magnitude"):
             ax.axhline(-amax * fac, color="tab:red", ls="--", lw=1.0)
@@ -162,6 +167,15 @@ def plot_thrust(result: ShapingResult, path: str | Path, title: str = "") -> Pat
     ax.legend(fontsize=8, ncol=3)
     ax.set_title(title or f"{problem.transfer.name}: {problem.shape.method} thrust profile")
     return _finish(plt, fig, path)
+
+
+def _power_axis(ax, x, power, R_au) -> None:
+    """The array's power for the thruster (kW) against ``x`` on a right-hand axis."""
+    ax2 = ax.twinx()
+    ax2.plot(x, power.array.power(R_au), color="tab:orange", lw=1.0, ls=":", label="array power")
+    ax2.set_ylabel("power for the thruster [kW]")
+    ax2.set_ylim(bottom=0.0)
+    ax2.legend(fontsize=8, loc="lower right")
 
 
 def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
@@ -184,7 +198,14 @@ def plot_refined(refined, shaped, path: str | Path, title: str = "") -> Path:
     tn = refined.control_times()
     ax2.plot(tn / DAY, np.linalg.norm(refined.thrust(tn), axis=1) * 1e4, ".", color="tab:red", ms=3,
              label="GPM nodes (between them: Lagrange interpolant)")
-    if tr.max_accel is not None and refined.problem.options.problem == "min-dv":
+    if tr.power is not None:  # the thrust the array gives at the flown distance over the mass then
+        t = np.linspace(0.0, refined.tof, 1500)
+        R = np.linalg.norm(refined.state(t)[:, :3], axis=1) / AU
+        m = refined.mass(t)
+        ax2.plot(t / DAY, tr.power.thrust(R) / (tr.power.mass_kg if m is None else m) * 1e4, color="tab:gray",
+                 ls=":", lw=1.0, label="limit (array and thruster)")
+        _power_axis(ax2, t / DAY, tr.power, R)
+    elif tr.max_accel is not None and refined.problem.options.problem == "min-dv":
         ax2.axhline(tr.max_accel * 1e4, color="tab:gray", ls=":", lw=1.0, label="a_max")
     ax1.set_aspect("equal")
     ax1.set_xlabel("x [AU]")

@@ -27,12 +27,16 @@ class Ops:
     floor: Any
     sign: Any
     symbolic: bool
+    fmin: Any = None
+    fmax: Any = None
+    where: Any = None
+    """``where(condition, a, b)``: ``a`` where the condition holds, ``b`` elsewhere."""
 
 
-NUMPY = Ops("numpy", np.sin, np.cos, np.sqrt, np.arctan2, np.floor, np.sign, False)
+NUMPY = Ops("numpy", np.sin, np.cos, np.sqrt, np.arctan2, np.floor, np.sign, False, np.fmin, np.fmax, np.where)
 #: Python floats through the ``math`` module: a tenth of numpy's per-call cost on one value
 #: (the one-problem environment's boundary conditions); not used by the NLP's own evaluations.
 MATH = Ops("math", math.sin, math.cos, math.sqrt, math.atan2, math.floor, lambda v: math.copysign(1.0, v) if v else 0.0,
-           False)
-CASADI = Ops("casadi", ca.sin, ca.cos, ca.sqrt, ca.atan2, ca.floor, ca.sign, True)
+           False, min, max, lambda c, a, b: a if c else b)
+CASADI = Ops("casadi", ca.sin, ca.cos, ca.sqrt, ca.atan2, ca.floor, ca.sign, True, ca.fmin, ca.fmax, ca.if_else)
 

@@ -24,6 +24,7 @@ from ..core.backend import NUMPY, Ops
 from ..core.constants import DAY
 from ..core.frames import cartesian_to_cylindrical
 from ..core.kepler import TWO_PI, wrap_pi
+from ..core.power import PowerLimit
 from ..ephem.ephemeris import Body, propagate_linear
 from ..models import TWO_BODY, Dynamics
 
@@ -32,6 +33,81 @@ from ..models import TWO_BODY, Dynamics
 #: underflows.
 TOF_MAX_DAYS = 1e6
 TOF_MIN_DAYS = 1e-6
+
+
+@dataclass(frozen=True)
+class Excess:
+    """A hyperbolic excess velocity at one end of a transfer (m/s, the problem's inertial axes:
+    ecliptic J2000 for heliocentric transfers): the spacecraft leaves (or meets) the body with
+    the body's velocity plus this vector.
+
+    Either ``vector`` (fixed) or ``max_speed`` (the magnitude bounded, the direction free: a
+    launch C3 of ``max_speed^2``, or an arrival v-infinity a capture or flyby can take).
+    """
+
+    vector: tuple[float, float, float] | None = None
+    max_speed: float | None = None
+
+    def __post_init__(self) -> None:
+        if (self.vector is None) == (self.max_speed is None):
+            raise ValueError("vinf: give a fixed vector or a maximum speed, not both and not neither")
+        if self.vector is not None:
+            try:
+                v = tuple(float(c) for c in self.vector)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"vinf: expected three numbers [vx, vy, vz], got {self.vector!r}") from exc
+            if len(v) != 3 or not all(math.isfinite(c) for c in v):
+                raise ValueError(f"vinf: expected three finite numbers [vx, vy, vz], got {self.vector!r}")
+            object.__setattr__(self, "vector", v)
+        elif isinstance(self.max_speed, bool) or not _finite(self.max_speed) or self.max_speed < 0.0:
+            raise ValueError(f"vinf_max: must be a finite number >= 0 (m/s), got {self.max_speed!r}")
+        elif self.max_speed == 0.0:  # no excess allowed: the fixed zero vector
+            object.__setattr__(self, "vector", (0.0, 0.0, 0.0))
+            object.__setattr__(self, "max_speed", None)
+
+    @property
+    def free(self) -> bool:
+        """Whether the direction (and magnitude up to the bound) is an NLP variable's."""
+        return self.vector is None
+
+    @property
+    def speed_bound(self) -> float:
+        """The largest magnitude (m/s): the bound, or the fixed vector's length."""
+        return float(self.max_speed) if self.free else float(math.hypot(*self.vector))
+
+    @property
+    def c3(self) -> float:
+        """The largest C3 (km^2/s^2)."""
+        return (self.speed_bound / 1e3) ** 2
+
+
+#: An excess speed within this fraction of its bound is reported as on the bound.
+AT_BOUND_RTOL = 1e-4
+
+
+def excess_report(transfer, vinf: dict) -> dict:
+    """The JSON-ready report of a solved excess (``vinf`` in m/s per end, as the results'
+    ``vinf``): per end with one, the vector and speed (km/s), the bound and whether the speed
+    sits on it; the departure's C3 (km^2/s^2). Empty for a rendezvous."""
+    out = {}
+    for end in transfer.excess_ends:
+        ex = transfer.excess(end)
+        v = np.asarray(vinf[end], dtype=float) / 1e3
+        speed = float(np.linalg.norm(v))
+        out[f"vinf_{end}"] = {"vector_km_s": [float(c) for c in v], "speed_km_s": speed,
+                              "bound_km_s": ex.speed_bound / 1e3 if ex.free else None,
+                              "at_bound": bool(ex.free and speed >= (1.0 - AT_BOUND_RTOL) * ex.speed_bound / 1e3)}
+        if end == "departure":
+            out["c3_km2_s2"] = speed * speed
+    return out
+
+
+def add_excess(state, v, ops: Ops = NUMPY):
+    """The cylindrical state ``(r, theta, z, r_dot, theta_dot, z_dot)`` with the Cartesian
+    velocity ``v = (vx, vy, vz)`` added (the same units; numbers or symbols)."""
+    r, th, z, rd, thd, zd = (state[k] for k in range(6))
+    c, s = ops.cos(th), ops.sin(th)
+    return r, th, z, rd + v[0] * c + v[1] * s, thd + (v[1] * c - v[0] * s) / r, zd + v[2]
 
 
 def hohmann_tof_estimate(r1: float, r2: float, max_accel: float) -> float:
@@ -79,6 +155,13 @@ class Transfer:
         Leave the final polar angle free (an orbit-raising transfer onto the arrival body's
         circular, uninclined orbit: Taheri 2014, section 2.4.3 and appendix B.2). The shape's
         theta family must then have a free end (:func:`shaping.solvers.nlp.build_shape`).
+    departure_vinf, arrival_vinf
+        :class:`Excess` at either end (``None``: the body's velocity, a rendezvous). The shaping
+        NLP carries three variables per end given (equal bounds when the vector is fixed).
+    power
+        A solar-electric spacecraft (:class:`shaping.core.power.PowerLimit`): the limit is then
+        the acceleration its thruster gives at each point's distance from the Sun at the
+        initial mass, and ``max_accel`` (set from it) the most it gives anywhere.
     """
 
     departure: Body
@@ -90,6 +173,9 @@ class Transfer:
     name: str = "transfer"
     dynamics: Dynamics = TWO_BODY
     free_theta_f: bool = False
+    departure_vinf: Excess | None = None
+    arrival_vinf: Excess | None = None
+    power: PowerLimit | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.dynamics, Dynamics):
@@ -130,6 +216,17 @@ class Transfer:
         if self.n_rev != "auto" and (isinstance(self.n_rev, bool) or not isinstance(self.n_rev, int)
                                      or (self.n_rev < 0 and not self.dynamics.clockwise)):
             raise ValueError(f"n_rev: expected a whole number >= 0 or 'auto', got {self.n_rev!r}")
+        if self.power is not None:
+            if not isinstance(self.power, PowerLimit):
+                raise ValueError(f"power: expected a PowerLimit, got {self.power!r}")
+            if self.dynamics.coordinates != ("r", "theta", "z") or self.units.surface > 0:
+                raise ValueError(f"power: a solar-electric thruster needs the heliocentric 3D model, not "
+                                 f"{self.dynamics.name!r} in {self.units.name}")
+            peak = self.power.max_accel
+            if self.max_accel is not None and not math.isclose(self.max_accel, peak, rel_tol=1e-12):
+                raise ValueError(f"max_accel_m_s2: the power-limited thruster sets the limit ({peak:.6g} m/s^2 at "
+                                 f"most); give no max_accel_m_s2")
+            object.__setattr__(self, "max_accel", peak)
         if self.max_accel is not None:
             if not _finite(self.max_accel) or self.max_accel <= 0.0:
                 raise ValueError(f"max_accel_m_s2: must be a finite number > 0, got {self.max_accel!r}")
@@ -143,6 +240,31 @@ class Transfer:
             if e is None or e > 1e-9 or (not planar and abs(inc) > 1e-9):
                 raise ValueError(f"theta_f: a free final angle needs a circular{'' if planar else ', uninclined'} "
                                  f"arrival orbit given by elements, got {self.arrival!r}")
+
+        for key in ("departure_vinf", "arrival_vinf"):
+            ex = getattr(self, key)
+            if ex is None:
+                continue
+            if not isinstance(ex, Excess):
+                raise ValueError(f"{key}: expected an Excess, got {ex!r}")
+            if self.dynamics.coordinates != ("r", "theta", "z") or self.units.surface > 0:
+                raise ValueError(f"{key}: a hyperbolic excess needs the heliocentric 3D model, not "
+                                 f"{self.dynamics.name!r} in {self.units.name}")
+            if self.free_theta_f:
+                raise ValueError(f"{key}: a hyperbolic excess needs a rendezvous (a fixed theta_f)")
+
+    @property
+    def excess_ends(self) -> tuple[str, ...]:
+        """The ends with a hyperbolic excess, in order (``"departure"``, ``"arrival"``)."""
+        return tuple(k for k in ("departure", "arrival") if getattr(self, f"{k}_vinf") is not None)
+
+    def excess_body(self, end: str) -> Body:
+        """The body at ``end`` (``"departure"`` or ``"arrival"``)."""
+        return getattr(self, end)
+
+    def excess(self, end: str) -> Excess | None:
+        """The :class:`Excess` of ``end`` (``"departure"`` or ``"arrival"``), or None."""
+        return getattr(self, f"{end}_vinf")
 
     @property
     def tof_free(self) -> bool:
@@ -294,9 +416,27 @@ class BoundaryModel:
         theta_f = float(self.arrival_state(T)[1])
         return int(math.floor((theta_f - self.departure[1]) / TWO_PI))
 
-    def tau_conditions(self, T, ops: Ops = NUMPY, arrival=None):
+    def tau_conditions(self, T, ops: Ops = NUMPY, arrival=None, excess=None):
         """For each shaped coordinate of the model (r, theta, z for the 3D one) the four
         conditions ``[q(0), q(1), q'(0), q'(1)]`` in scaled time (eq. (4): q' = T dq/dt).
-        ``arrival`` overrides the arrival state (the NLP passes its auxiliary variables here)."""
-        return conditions(self.transfer.dynamics, self.departure,
-                          self.arrival_state(T, ops) if arrival is None else arrival, T)
+        ``arrival`` overrides the arrival state (the NLP passes its auxiliary variables here);
+        ``excess`` holds the Cartesian hyperbolic excess of each end in
+        :attr:`Transfer.excess_ends` (three canonical components each), added to that end's
+        velocity."""
+        dep = self.departure
+        arr = self.arrival_state(T, ops) if arrival is None else arrival
+        dep, arr = self.with_excess(dep, arr, excess, ops)
+        return conditions(self.transfer.dynamics, dep, arr, T)
+
+    def with_excess(self, dep, arr, excess, ops: Ops = NUMPY):
+        """The departure and arrival cylindrical states with the ends' excess added (``excess``
+        as in :meth:`tau_conditions`; None or empty: unchanged)."""
+        if excess is None or not self.transfer.excess_ends:
+            return dep, arr
+        for k, end in enumerate(self.transfer.excess_ends):
+            v = [excess[3 * k + i] for i in range(3)]
+            if end == "departure":
+                dep = add_excess(dep, v, ops)
+            else:
+                arr = add_excess(arr, v, ops)
+        return dep, arr

@@ -65,6 +65,8 @@ def supported(problem) -> str | None:
         return "the model constrains the thrust's direction"
     if problem.options.limit_nodes:
         return "limit_nodes is set"
+    if problem.n_v:
+        return "a hyperbolic excess at an end"
     if problem.graph.guard_rows:
         return "the radius guard rows (a Fourier shape)"
     return None

@@ -13,9 +13,11 @@ from ..core.backend import CASADI
 from ..core.constants import DAY
 from ..core.frames import cartesian_to_cylindrical, cylindrical_vector_to_cartesian
 from ..core.kepler import wrap_pi
-from ..shapes.boundary import arrival_cylindrical
+from ..shapes.boundary import add_excess, arrival_cylindrical
 from ..shapes.shape import ShapedStates
 from . import graph_cache
+from .gpm_collocation import lagrange_interpolate
+from .gpm_objectives import sun_distance
 from .gpm_options import Guess
 from .status import ipopt_options
 
@@ -38,6 +40,8 @@ def build(problem, u_ref: float) -> None:
     arr = arrival_cylindrical(problem.boundary.kind, problem.boundary.target, turns, T + dts, CASADI)
     D = ca.DM(mesh.D)
     w = ca.DM(mesh.w)
+    if problem.transfer.power is not None:
+        law_u, law_x = (ca.DM(m) for m in law_matrices(mesh, N))
     g, lbg, ubg = [], [], []
     comp_rows = []
 
@@ -47,7 +51,24 @@ def build(problem, u_ref: float) -> None:
         lbg.append(np.zeros(n))
         ubg.append(np.zeros(n))
 
-    eq(Xv[0][0, :6].T - ca.vertcat(*dep))
+    def end_rows(state, body, end):
+        """The spacecraft's ``state`` (a 1 x 6 row) at ``end`` against the body's: equal, or
+        with the end's hyperbolic excess (fixed: added to the body's velocity; bounded: the
+        positions equal and |v - v_body| within the bound, a row in units of the bound)."""
+        ex = problem.transfer.excess(end)
+        if ex is None:
+            eq(state.T - ca.vertcat(*body))
+        elif not ex.free:
+            eq(state.T - ca.vertcat(*add_excess(body, [c / problem.units.V for c in ex.vector], CASADI)))
+        else:
+            eq(state[0, :3].T - ca.vertcat(*body[:3]))
+            d = [state[0, 3 + i] - body[3 + i] for i in range(3)]
+            vmax = ex.max_speed / problem.units.V
+            g.append((d[0] * d[0] + (body[0] * d[1]) ** 2 + d[2] * d[2]) / vmax**2)
+            lbg.append(np.array([-np.inf]))
+            ubg.append(np.array([1.0]))
+
+    end_rows(Xv[0][0, :6], dep, "departure")
     for row in problem.objective.initial_rows(Xv[0]):
         eq(row)
     obj = 0
@@ -67,13 +88,25 @@ def build(problem, u_ref: float) -> None:
                                                       q[:, 2], qd[:, 2], qdd[:, 2]])
         need = ca.horzcat(*problem.dynamics.control(st, 1.0, CASADI))
         eq(h / 2 * (need - problem.objective.acceleration(U, X)))
-        for row in problem.objective.segment_rows(DX, S, h, problem):
+        for row in problem.objective.segment_rows(DX, S, h, problem, X):
             eq(row)
+        if problem.transfer.power is not None:  # s <= the thrust the array gives at each point
+            top = 0.0 if math.isfinite(problem.u_limit) else np.inf
+            g.append(Sv[k] - problem.objective.power_limit(problem, sun_distance(problem, X[1:, :])) / u_ref)
+            lbg.append(np.full(N, -np.inf))
+            ubg.append(np.full(N, top))
+            # and the control's interpolant within the law between the LG points (the flight flies
+            # the interpolant: a bang-bang switch inside a segment would otherwise overshoot)
+            Ud = ca.mtimes(law_u, Uv[k])
+            lim = problem.objective.power_limit(problem, sun_distance(problem, ca.mtimes(law_x, X))) / u_ref
+            g.append(ca.sum2(Ud * Ud) - lim * lim)
+            lbg.append(np.full(law_u.shape[0], -np.inf))
+            ubg.append(np.full(law_u.shape[0], top))
         end = X[0, :] + ca.mtimes(w.T, DX)
         if k + 1 < K:
             eq(Xv[k + 1][0, :] - end)
         else:
-            eq(end[:6].T - ca.vertcat(*arr))
+            end_rows(end[:6], arr, "arrival")
             final = end
         g.append(ca.sqrt(ca.sum2(Uv[k] * Uv[k]) + problem.eps**2) - Sv[k])
         lbg.append(np.full(N, -np.inf))
@@ -100,6 +133,19 @@ def build(problem, u_ref: float) -> None:
         "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg), "component_rows": comp_rows,
     }
     problem.u_ref = u_ref
+
+
+#: A power-limited thruster's law is also enforced on the control's interpolant at this many
+#: evenly spaced points per LG point of a segment (ends included).
+LAW_POINTS_PER_NODE = 3
+
+
+def law_matrices(mesh, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lagrange interpolation matrices from a segment's LG controls and from its state points to
+    ``LAW_POINTS_PER_NODE * N`` evenly spaced points of the segment."""
+    tau = np.linspace(-1.0, 1.0, LAW_POINTS_PER_NODE * N)
+    return (lagrange_interpolate(mesh.tau, np.eye(N), tau),
+            lagrange_interpolate(mesh.state_points, np.eye(N + 1), tau))
 
 
 def pack(problem, guess: Guess, u_ref: float, limit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -9,6 +9,14 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..core.backend import CASADI
+from ..core.constants import AU
+
+
+def sun_distance(gpm, X):
+    """Distance from the Sun (AU) of cylindrical states ``X`` (rows; CasADi or numpy)."""
+    return (X[:, 0] * X[:, 0] + X[:, 2] * X[:, 2]) ** 0.5 * (gpm.units.L / AU)
+
 
 class Objective:
     """What an objective owns in the transcription: the state size (the mass is a seventh state
@@ -33,8 +41,12 @@ class Objective:
         """Thrust acceleration (canonical) from interpolated controls and states (numpy)."""
         return u
 
-    def segment_rows(self, DX, S, h, gpm) -> list:
+    def segment_rows(self, DX, S, h, gpm, X=None) -> list:
         return []
+
+    def power_limit(self, gpm, R_au, ops=CASADI):
+        """The control bound (canonical) a power-limited thruster gives at ``R_au``."""
+        return gpm.transfer.power.accel(R_au, ops) / gpm.units.A
 
     def cost(self, integral, end):
         return integral
@@ -72,8 +84,16 @@ class MinFuel(Objective):
     def thrust_of(self, u: np.ndarray, x: np.ndarray) -> np.ndarray:
         return u / x[:, 6:7]
 
-    def segment_rows(self, DX, S, h, gpm) -> list:
-        return [DX[:, 6] + h / 2 * S / gpm.c]
+    def segment_rows(self, DX, S, h, gpm, X=None) -> list:
+        """m' = -s / c: c the exhaust velocity, constant or (a power-limited thruster) the one
+        at each point's distance from the Sun (the thruster duty-cycled at its operating power)."""
+        if gpm.transfer.power is None:
+            return [DX[:, 6] + h / 2 * S / gpm.c]
+        c = gpm.transfer.power.exhaust_velocity(sun_distance(gpm, X[1:, :]), CASADI) / gpm.units.V
+        return [DX[:, 6] + h / 2 * S / c]
+
+    def power_limit(self, gpm, R_au, ops=CASADI):
+        return gpm.transfer.power.thrust(R_au, ops) / gpm.thrust_unit
 
     def cost(self, integral, end):
         return -end[6]
@@ -82,6 +102,8 @@ class MinFuel(Objective):
         lbx[start + 6 * (N + 1):start + 7 * (N + 1)] = 1e-3
 
     def limit(self, gpm, guess) -> float:
+        if gpm.transfer.power is not None:
+            return gpm.transfer.power.max_thrust_n / gpm.thrust_unit
         if gpm.spacecraft.max_thrust_n is not None:
             return gpm.spacecraft.max_thrust_n / gpm.thrust_unit
         if guess.kind == "naive":

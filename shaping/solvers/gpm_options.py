@@ -24,6 +24,10 @@ BOUNDS = ("magnitude", "components")
 EPS = 1e-3
 
 
+#: The smoothing with a power-limited thruster (:attr:`GPMProblem.eps`).
+POWER_EPS = 1e-3
+
+
 #: Starting mesh when none is given: segments per revolution (plus one) of the transfer's class,
 #: and the fewest segments.
 SEGMENTS_PER_REV = 4

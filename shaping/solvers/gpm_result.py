@@ -9,12 +9,14 @@ import math
 
 import numpy as np
 
+from ..core.backend import NUMPY
 from ..core.constants import DAY
 from ..core.frames import cylindrical_to_cartesian, cylindrical_vector_to_cartesian
 from ..core.kepler import TWO_PI
-from ..shapes.boundary import Transfer
+from ..shapes.boundary import Transfer, excess_report
 from .gpm_collocation import lagrange_interpolate
 from .gpm_graph import pack
+from .gpm_objectives import sun_distance
 from .gpm_options import Guess
 from .recentring import recentre_loop, recentred_transfer
 from .status import SOLVED, Result, Status, from_ipopt
@@ -33,10 +35,16 @@ def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
     msg += "" if status in SOLVED else f" (IPOPT: {st}{'; ' + err if err else ''})"
     umag = np.concatenate([np.linalg.norm(u, axis=1) for u in U])
     end = problem.end_state(X[-1])
+    power = problem.transfer.power
     if problem.objective.name == "min-fuel":
         mf = float(end[6])
         final_mass = mf * problem.spacecraft.mass_kg
-        dv = problem.c * problem.units.V * math.log(1.0 / mf) if mf > 0 else math.inf
+        if power is None:
+            dv = problem.c * problem.units.V * math.log(1.0 / mf) if mf > 0 else math.inf
+        else:  # the exhaust velocity varies: the delta-V is the integral of |F| / m
+            edges = problem.edges(T, durations)
+            dv = float(sum((edges[k + 1] - edges[k]) / 2 * problem.mesh.w @ (np.linalg.norm(u, axis=1) / x[1:, 6])
+                           for k, (u, x) in enumerate(zip(U, X, strict=True)))) * problem.units.V
         ratio, fmax = None, float(np.max(umag)) * problem.thrust_unit
     else:
         final_mass, fmax = None, None
@@ -48,6 +56,12 @@ def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
             peak = np.abs(np.concatenate([np.column_stack(cylindrical_vector_to_cartesian(x[1:, 1], *u.T))
                                           for x, u in zip(X, U, strict=True)]))
         ratio = None if not math.isfinite(problem.u_limit) else float(np.max(peak)) / problem.u_limit
+    if power is not None and math.isfinite(problem.u_limit):  # against the law at each LG point
+        lim = np.concatenate([problem.objective.power_limit(problem, sun_distance(problem, x[1:]), NUMPY)
+                              for x in X])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = np.where(lim > 0.0, umag / np.where(lim > 0.0, lim, 1.0), np.where(umag > 1e-12, np.inf, 0.0))
+        ratio = float(np.max(q))
     n_rev = int(math.floor((float(end[1]) - float(X[0][0, 1])) / TWO_PI))
     return RefineResult(success=status in SOLVED, status=status, message=msg, nit=int(stats.get("iter_count", 0)),
                         fun=dv / problem.units.V, x=w, delta_v=dv, tof=T * problem.units.TIME, final_mass=final_mass,
@@ -134,8 +148,22 @@ class RefineResult(Result):
         # set by the refinement pipeline (shaping.strategies.pipeline)
         "mesh_history": "one row per mesh round", "route": "the stages that led here, joined by ' + '",
         "shaped": "the shaping result the refinement started from",
+        "power_check": "a power-limited thruster's flight of the thrust law (shaping.solvers.verify.power_check)",
         "refine_candidates": "one row per revolution class refined", "n_rev_candidates": "the shape search's rows",
     }
+
+    @property
+    def vinf(self) -> dict:
+        """Each end's hyperbolic excess (m/s, Cartesian): the trajectory's velocity at the end
+        less the body's (``{"departure": v, "arrival": v}``; zeros at an end without one)."""
+        tr, u = self.transfer, self.problem.units
+        jds = {"departure": self.departure_jd, "arrival": self.departure_jd + self.tof / DAY}
+        ends = {"departure": np.asarray(self.X[0][0, :6], float), "arrival": self.problem.end_state(self.X[-1])[:6]}
+        out = {"departure": np.zeros(3), "arrival": np.zeros(3)}
+        for end in tr.excess_ends:
+            _, vel = cylindrical_to_cartesian(*ends[end])
+            out[end] = np.asarray(vel, float) * u.V - tr.excess_body(end).state_si(jds[end])[3:]
+        return out
 
     def _segment(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float)) / self.problem.units.TIME
@@ -223,6 +251,7 @@ class RefineResult(Result):
             "segments": self.problem.K, "bound": self.problem.options.bound,
             "mesh_breaks": [float(e) / float(self.T) for e in self.edges()],
             "warm_start": self.guess_kind,
+            **excess_report(self.transfer, self.vinf),
             **({"phases": [{"duration_days": d * self.problem.units.TIME / DAY, "segments": p.segments,
                             "coast": p.coast} for p, d in zip(self.problem.phases, self["durations"], strict=True)]}
                if self.get("durations") is not None else {}),

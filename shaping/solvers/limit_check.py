@@ -76,7 +76,7 @@ def limit_verdict(problem, totals: dict | None = None, classes: tuple[int, int] 
     if totals is None:
         totals = {"time": 0.0, "iter": 0, "eval": 0, "solves": 0}
     T = float(problem.x_paper[-1])
-    st = problem.shape.states(problem.boundary.tau_conditions(T), problem.x_paper[:-1])
+    st = problem.shape.states(problem.conditions(problem.x_paper), problem.coefficients(problem.x_paper))
     a2 = sum(np.asarray(c, float) ** 2 for c in problem.dynamics.control(st, T, NUMPY))
     guess = math.sqrt(float(np.dot(problem.weights, a2) / np.sum(problem.weights)))
     if math.isfinite(guess) and within_limit(guess / problem.a_max):

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..core.backend import NUMPY
-from ..core.constants import R_MIN
+from ..core.constants import AU, R_MIN
 from ..core.nodes import lgl_nodes
 from ..core.resources import check_memory
 from ..shapes.boundary import BoundaryModel, Transfer
@@ -172,10 +172,12 @@ class ShapingProblem:
 
     Decision vector (canonical units: DU, rad, TU)::
 
-        x = [X_r, X_theta, X_z, T]
+        x = [X_r, X_theta, X_z, v_inf, T]
 
-    with ``X_q`` the free coefficients of coordinate q (see :class:`shaping.shapes.shape.ShapeModel`)
-    and ``T`` the time of flight. IPOPT sees ``w = [x / scale, sigma]``: ``scale`` is
+    with ``X_q`` the free coefficients of coordinate q (see :class:`shaping.shapes.shape.ShapeModel`),
+    ``v_inf`` the Cartesian hyperbolic excess of each end with one (:attr:`Transfer.excess_ends`,
+    three entries each; none for a rendezvous; a fixed vector has equal bounds, a bounded one
+    the row ``|v_inf|^2 <= v_max^2``) and ``T`` the time of flight. IPOPT sees ``w = [x / scale, sigma]``: ``scale`` is
     :attr:`scale` (1 DU for r, the arrival azimuth for theta, the larger |z| boundary value for
     z, the reference time of flight for T) and ``sigma`` are slacks, ``s_k = a_ref sigma_k``,
     of the exact smooth form of min T sum_k w_k |a_k|: ``a_k^2 <= s_k^2``, ``0 <= s_k <= a_max``.
@@ -219,7 +221,9 @@ class ShapingProblem:
             raise ValueError(f"n_app: must exceed the number of nodes ({m}), got {self.options.n_app}")
         self.weights = w
         self.boundary = BoundaryModel(transfer, tof_ref)
-        self.n_x = shape.n_free + 1
+        #: hyperbolic-excess variables (3 per end with one)
+        self.n_v = 3 * len(transfer.excess_ends)
+        self.n_x = shape.n_free + self.n_v + 1
         self.a_max = transfer.max_accel_canonical
         self.x_paper = self.paper_initial_guess()
         self.scale, self.y_scale = self._scales()
@@ -245,9 +249,41 @@ class ShapingProblem:
         s_z = max(0.01, abs(d[2]), abs(float(a[2])))
         by_name = {"r": 1.0, "theta": s_th, "z": s_z}
         parts = [np.full(n, by_name.get(q, 1.0)) for n, q in zip(self.shape.sizes, self.shape.coordinates, strict=True)]
+        for end in self.transfer.excess_ends:  # the excess in units of its bound (at least 0.1 km/s)
+            parts.append(np.full(3, max(self.transfer.excess(end).speed_bound, 100.0) / self.units.V))
         floors = np.array([1.0, 1.0, 0.01, 0.01, 0.1, 0.01])
         y_scale = np.maximum(np.abs(np.array([float(v) for v in a])), floors)
         return np.concatenate([*parts, [self.boundary.tof_ref]]), y_scale
+
+    # ------------------------------------------------------------------ the decision vector
+    def coefficients(self, x) -> np.ndarray:
+        """The free shape coefficients ``[X_r, X_theta, X_z]`` of decision vector ``x``."""
+        return np.asarray(x)[: self.shape.n_free]
+
+    def excess(self, x) -> np.ndarray:
+        """The hyperbolic-excess variables of ``x`` (canonical, 3 per end with one; empty)."""
+        return np.asarray(x)[self.shape.n_free: self.shape.n_free + self.n_v]
+
+    def conditions(self, x):
+        """The boundary conditions of decision vector ``x`` (:meth:`BoundaryModel.tau_conditions`
+        at its T, with its excess)."""
+        return self.boundary.tau_conditions(float(x[-1]), excess=self.excess(x) if self.n_v else None)
+
+    def excess_si(self, x) -> dict:
+        """``{"departure": v, "arrival": v}``: each end's hyperbolic excess of ``x`` (m/s,
+        Cartesian; zeros at an end without one)."""
+        out = {"departure": np.zeros(3), "arrival": np.zeros(3)}
+        v = self.excess(x) * self.units.V
+        for k, end in enumerate(self.transfer.excess_ends):
+            out[end] = np.array(v[3 * k:3 * k + 3], dtype=float)
+        return out
+
+    def excess_start(self) -> np.ndarray:
+        """The excess of the first start (canonical): a fixed vector as given, a bounded one at
+        zero."""
+        parts = [np.zeros(3) if self.transfer.excess(e).free else np.asarray(self.transfer.excess(e).vector)
+                 / self.units.V for e in self.transfer.excess_ends]
+        return np.concatenate(parts) if parts else np.zeros(0)
 
     # ------------------------------------------------------------------ the graph
     def parameters(self) -> np.ndarray:
@@ -261,14 +297,15 @@ class ShapingProblem:
         key = (self.shape.method, self.shape.orders, self.shape.free_ends, self.shape.nodes.size,
                self.options.limit_nodes, self.boundary.kind, tuple(sorted(self.options.ipopt.items())),
                self.options.tol, self.options.max_iter, self.options.radius_floor is not None, self.options.graph,
-               self.dynamics)
-        self.graph = graph_for(key, self.shape, self.boundary.kind, self.weights, self.options, self.dynamics)
+               self.dynamics, *self.excess_key(), *((self.transfer.power,) if self.transfer.power else ()))
+        self.graph = graph_for(key, self.shape, self.boundary.kind, self.weights, self.options, self.dynamics,
+                               self.excess_key(), self.transfer.power)
         # Slack scale: a_max, or (unconstrained) the initial guess's peak |a| on the nodes.
         if self.a_max is not None:
             self.a_ref = self.a_max
         else:
             T = float(self.x_paper[-1])
-            st = self.shape.states(self.boundary.tau_conditions(T), self.x_paper[:-1])
+            st = self.shape.states(self.conditions(self.x_paper), self.coefficients(self.x_paper))
             a0 = np.sqrt(sum(c**2 for c in self.dynamics.control(st, T, NUMPY)))
             self.a_ref = max(float(np.max(a0)), 1e-6)
         self.params = self.parameters()
@@ -276,7 +313,24 @@ class ShapingProblem:
         # 0.1 AU: in the Earth-Moon units' 384,400 km it would forbid every low orbit)
         guard = self.units.surface_du if self.units.surface > 0 else R_MIN
         self.r_floor = max(guard, self.options.radius_floor or 0.0)
-        self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None, self.r_floor)
+        self._lbg, self._ubg = self.graph.constraint_bounds(self.a_max is not None, self.r_floor,
+                                                            self.excess_rows())
+
+    def excess_key(self) -> tuple:
+        """What the graph needs of the ends' excess: which ends have one, and which of them
+        are bounded (a row each); empty for a rendezvous, so its graph is the one without."""
+        ends = self.transfer.excess_ends
+        return (ends, tuple(self.transfer.excess(e).free for e in ends)) if ends else ()
+
+    def excess_rows(self) -> list[float]:
+        """Upper bounds of the bounded ends' rows ``sum (v / scale)^2`` (in order)."""
+        out = []
+        for k, end in enumerate(self.transfer.excess_ends):
+            ex = self.transfer.excess(end)
+            if ex.free:
+                s = self.scale[self.shape.n_free + 3 * k]
+                out.append((ex.max_speed / self.units.V / s) ** 2)
+        return out
 
     def _accel_norm(self, x) -> np.ndarray:
         n = len(self.dynamics.controls)
@@ -290,7 +344,7 @@ class ShapingProblem:
         (``r``, DU)."""
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n_x,):
-            raise ValueError(f"x: expected {self.n_x} entries [X_r, X_theta, X_z, T], got shape {x.shape}")
+            raise ValueError(f"x: expected {self.n_x} entries [X_r, X_theta, X_z, v_inf, T], got shape {x.shape}")
         if not np.all(np.isfinite(x)):
             raise ValueError("x: contains NaN or infinite entries")
         *acc, r, dv = (np.asarray(v).ravel() for v in self.graph.eval_fn(x / self.scale, self.params))
@@ -298,22 +352,44 @@ class ShapingProblem:
         a = np.sqrt(sum(c**2 for c in acc)) * u.A
         physical = bool(np.all(r > 0.0) and np.all(np.isfinite(a)) and x[-1] > 0)
         peak = float(np.max(a)) if physical else math.inf
-        ratio = None if self.transfer.max_accel is None else peak / self.transfer.max_accel
+        if self.transfer.power is not None and physical:
+            ratio = self.limit_ratio(a, self.shape.states(self.conditions(x), self.coefficients(x)))
+        else:
+            ratio = None if self.transfer.max_accel is None else peak / self.transfer.max_accel
         return {"accel": a, "delta_v": float(dv[0]) * u.V if physical else math.inf,
                 "tof_days": x[-1] * u.TIME / 86400.0, "peak_accel": peak, "max_accel_ratio": ratio,
                 "physical": physical, "r": r}
 
-    def dense_check(self, x, points: int = DENSE_POINTS) -> tuple[float, float, float]:
-        """Peak |a| (m/s^2), delta-V (m/s, Simpson's rule) and the smallest radius (DU) on
-        ``points`` evenly spaced scaled times: what the nodes do not see."""
+    def limit_ratio(self, a, st) -> float:
+        """The largest ratio of |a| (m/s^2, at shaped points ``st``) to the limit there: a_max,
+        or a power-limited thruster's acceleration at each point's distance from the Sun."""
+        if self.transfer.power is None:
+            return float(np.max(a)) / self.transfer.max_accel
+        lim = self.limit_at(st)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = np.where(lim > 0.0, a / np.where(lim > 0.0, lim, 1.0), np.where(a > 0.0, np.inf, 0.0))
+        return float(np.max(q))
+
+    def limit_at(self, st) -> np.ndarray:
+        """The thrust-acceleration limit (m/s^2) at shaped points ``st``."""
+        if self.transfer.power is None:
+            return np.full(np.shape(st.r), self.transfer.max_accel)
+        z = st.z if hasattr(st, "z") else 0.0 * st.r
+        return self.transfer.power.accel(np.hypot(st.r, z) * self.units.L / AU)
+
+    def dense_check(self, x, points: int = DENSE_POINTS) -> tuple[float, float, float, float | None]:
+        """Peak |a| (m/s^2), delta-V (m/s, Simpson's rule), the smallest radius (DU) and the
+        peak ratio to the limit (None without one) on ``points`` evenly spaced scaled times:
+        what the nodes do not see."""
         from scipy.integrate import simpson
 
         tau = np.linspace(0.0, 1.0, points)
         T = float(x[-1])
-        st = self.shape.states(self.boundary.tau_conditions(T), x[:-1], tau)
+        st = self.shape.states(self.conditions(x), self.coefficients(x), tau)
         a = np.sqrt(sum(c**2 for c in self.dynamics.control(st, T, NUMPY)))
         r_min = float(np.min(self.dynamics.radius(st)))
-        return float(np.max(a)) * self.units.A, float(simpson(a, x=tau)) * T * self.units.V, r_min
+        ratio = None if self.transfer.max_accel is None else self.limit_ratio(a * self.units.A, st)
+        return float(np.max(a)) * self.units.A, float(simpson(a, x=tau)) * T * self.units.V, r_min, ratio
 
     # ------------------------------------------------------------------ solving
     def bounds(self, T_fixed: float | None):
@@ -324,6 +400,15 @@ class ShapingProblem:
         lbx = np.full(n + 6 + m, -np.inf)
         ubx = np.full_like(lbx, np.inf)
         lbx[n - 1], ubx[n - 1] = lo / self.scale[-1], hi / self.scale[-1]
+        i = self.shape.n_free
+        for end in self.transfer.excess_ends:  # a fixed vector: equal bounds; a bounded one: its box
+            ex = self.transfer.excess(end)
+            s = self.scale[i:i + 3]
+            if ex.free:
+                lbx[i:i + 3], ubx[i:i + 3] = -ex.max_speed / self.units.V / s, ex.max_speed / self.units.V / s
+            else:
+                lbx[i:i + 3] = ubx[i:i + 3] = np.asarray(ex.vector) / self.units.V / s
+            i += 3
         lbx[n + 6:] = 0.0
         if self.a_max is not None:
             ubx[n + 6:] = 1.0
@@ -383,13 +468,12 @@ class ShapingProblem:
         """Largest |residual| of the model's equality conditions at the nodes (0 for a model
         without them: the thrust free in direction)."""
         T = float(x[-1])
-        res = self.dynamics.residuals(self.shape.states(self.boundary.tau_conditions(T), x[:-1]), T)
+        res = self.dynamics.residuals(self.shape.states(self.conditions(x), self.coefficients(x)), T)
         return float(max((np.max(np.abs(r)) for r in res), default=0.0))
 
     def theta_f(self, x) -> float:
         """The final polar angle of decision vector ``x`` (rad; the target's unless it is free)."""
-        T = float(x[-1])
-        return float(self.shape.states(self.boundary.tau_conditions(T), x[:-1], [1.0]).th[0])
+        return float(self.shape.states(self.conditions(x), self.coefficients(x), [1.0]).th[0])
 
     def n_rev_flown(self, x) -> int:
         """Whole revolutions flown by decision vector ``x``."""
@@ -410,7 +494,7 @@ class ShapingProblem:
         above ``radius_floor`` DU at the nodes): the relaxed problem of the limit check and of
         the refinement pipeline's relaxed route. Same revolution class; the cached graph is
         shared unless a floor is asked for."""
-        transfer = replace(self.transfer, max_accel=None, n_rev=self.boundary.n_rev)
+        transfer = replace(self.transfer, max_accel=None, power=None, n_rev=self.boundary.n_rev)
         return ShapingProblem(transfer, self.shape, replace(self.options, radius_floor=radius_floor),
                               tof_ref=self.boundary.tof_ref)
 

@@ -13,9 +13,9 @@ import casadi as ca
 import numpy as np
 
 from ..core.backend import CASADI
-from ..core.constants import R_MIN
+from ..core.constants import AU, R_MIN
 from ..core.nodes import lgl_nodes
-from ..shapes.boundary import arrival_cylindrical, conditions
+from ..shapes.boundary import add_excess, arrival_cylindrical, conditions
 from ..shapes.shape import ShapeModel
 from . import graph_cache
 from .status import ipopt_options
@@ -23,11 +23,12 @@ from .status import ipopt_options
 GRAPHS: dict = {}
 
 
-def graph_for(key: tuple, shape: ShapeModel, kind: str, weights: np.ndarray, options, dynamics) -> Graph:
-    """The process's graph for ``key`` (the shape, kind, options and model it is built from),
-    built on first use."""
+def graph_for(key: tuple, shape: ShapeModel, kind: str, weights: np.ndarray, options, dynamics,
+              excess: tuple = (), power=None) -> Graph:
+    """The process's graph for ``key`` (the shape, kind, options, model, excess layout and
+    power limit it is built from), built on first use."""
     if key not in GRAPHS:
-        GRAPHS[key] = Graph(shape, kind, weights, options, dynamics)
+        GRAPHS[key] = Graph(shape, kind, weights, options, dynamics, excess, power)
     return GRAPHS[key]
 
 
@@ -57,15 +58,15 @@ class Graph:
     """
 
     def __init__(self, shape: ShapeModel, kind: str, weights: np.ndarray, options,
-                 dynamics) -> None:
+                 dynamics, excess: tuple = (), power=None) -> None:
         self.kind = kind
-        self._shape, self._weights, self._dynamics = shape, weights, dynamics
+        self._shape, self._weights, self._dynamics, self._excess = shape, weights, dynamics, excess
         n_q = 12 if kind == "orbit" else 6
-        eval_ex = expressions(ca.SX, shape, kind, weights, n_q, dynamics)
+        eval_ex = expressions(ca.SX, shape, kind, weights, n_q, dynamics, excess)
         xs, P = eval_ex["xs"], eval_ex["P"]
         self.eval_fn = ca.Function("shaping_eval", [xs, P], [*eval_ex["accel"], eval_ex["r"], eval_ex["delta_v"]])
 
-        ex = eval_ex if options.graph == "sx" else expressions(ca.MX, shape, kind, weights, n_q, dynamics)
+        ex = eval_ex if options.graph == "sx" else expressions(ca.MX, shape, kind, weights, n_q, dynamics, excess)
         xs, y, sig, P = ex["xs"], ex["y"], ex["sig"], ex["P"]
         a_ref, a_max = P[-2], P[-1]
         a2 = squares(ex["accel_y"])
@@ -90,8 +91,21 @@ class Graph:
             g.append(res)
         if options.limit_nodes:
             dense = ShapeModel(shape.families, lgl_nodes(options.limit_nodes)[0], shape.coordinates)
-            _, acc_dense = ex["accel_at"](dense)
-            g.append(squares(acc_dense) / a_max**2 - 1.0)
+            st_dense, acc_dense = ex["accel_at"](dense)
+            if power is None:
+                g.append(squares(acc_dense) / a_max**2 - 1.0)
+            else:  # |a|^2 <= a_lim(R)^2 in units of the peak limit
+                lim = power_limit(power, st_dense, dynamics)
+                g.append((squares(acc_dense) - lim * lim) / a_max**2)
+        # a bounded hyperbolic excess: |v / scale|^2 <= (v_max / scale)^2, one row per such end
+        self.excess_rows = len(ex["excess_rows"])
+        if self.excess_rows:
+            g.append(ca.vertcat(*ex["excess_rows"]))
+        # a power-limited thruster: s_k <= a_lim(R_k), the acceleration the array and thruster
+        # give at the node's distance from the Sun at the initial mass (units of a_ref)
+        self.power_rows = power is not None
+        if self.power_rows:
+            g.append(sig - power_limit(power, ex["states_y"], dynamics) / a_ref)
         self.sizes = [int(gi.shape[0]) for gi in g]
         self.dense_rows = bool(options.limit_nodes)
         objective = ca.sumsqr(res) if least_squares else ex["T"] * ca.dot(ca.DM(weights), s)
@@ -123,7 +137,7 @@ class Graph:
     @functools.cached_property
     def _bound_ex(self) -> dict:
         ex = expressions(ca.MX, self._shape, self.kind, self._weights, 12 if self.kind == "orbit" else 6,
-                          self._dynamics)
+                          self._dynamics, self._excess)
         a_ref = ex["P"][-2]
         f = ca.dot(ca.DM(self._weights), squares(ex["accel_y"])) / (float(np.sum(self._weights)) * a_ref**2)
         g = [ex["y"] - ca.vertcat(*ex["arrival"]) / ex["y_scale"]]
@@ -152,23 +166,43 @@ class Graph:
         self.solver, self.compiled = loaded, True
         return True
 
-    def constraint_bounds(self, limited: bool, r_floor: float = R_MIN) -> tuple[np.ndarray, np.ndarray]:
+    def constraint_bounds(self, limited: bool, r_floor: float = R_MIN,
+                          excess_bounds=()) -> tuple[np.ndarray, np.ndarray]:
         n = sum(self.sizes)
         lbg = np.full(n, -np.inf)
         ubg = np.zeros(n)
         lbg[:6] = 0.0
-        m = self.sizes[1]
-        start = 6 + m
+        sizes = iter(self.sizes[2:])
+        start = 6 + self.sizes[1]
         if self.guard_rows:
-            lbg[start:start + m] = r_floor
-            ubg[start:start + m] = np.inf
-            start += m
+            k = next(sizes)
+            lbg[start:start + k] = r_floor
+            ubg[start:start + k] = np.inf
+            start += k
         if self.residual_rows:
-            k = self.sizes[2 + int(self.guard_rows)]
+            k = next(sizes)
             lbg[start:start + k] = 0.0
-        if self.dense_rows and not limited:
-            ubg[-self.sizes[-1]:] = np.inf
+            start += k
+        if self.dense_rows:
+            k = next(sizes)
+            if not limited:
+                ubg[start:start + k] = np.inf
+            start += k
+        if self.excess_rows:
+            k = next(sizes)
+            ubg[start:start + k] = np.asarray(excess_bounds, dtype=float)
+            start += k
+        if self.power_rows and not limited:
+            ubg[start:start + next(sizes)] = np.inf
         return lbg, ubg
+
+
+def power_limit(power, st, dynamics):
+    """The acceleration (canonical) a power-limited thruster gives at the shaped points ``st``
+    (:class:`shaping.core.power.PowerLimit`, its distance R = sqrt(r^2 + z^2) in AU)."""
+    u = dynamics.units
+    R = ca.sqrt(st.r * st.r + st.z * st.z) * (u.L / AU)
+    return power.accel(R, CASADI) / u.A
 
 
 def squares(components):
@@ -176,10 +210,14 @@ def squares(components):
     return reduce(lambda s, c: s + c * c, components[1:], components[0] * components[0])
 
 
-def expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: int, dynamics) -> dict:
+def expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: int, dynamics,
+                excess: tuple = ()) -> dict:
     """The shaping NLP's symbols and expressions in ``sym`` (``ca.SX`` or ``ca.MX``): one
-    definition for the evaluation function and the solver's graph."""
-    n_x, m = shape.n_free + 1, shape.nodes.size
+    definition for the evaluation function and the solver's graph. ``excess`` is
+    :meth:`ShapingProblem.excess_key` (the ends with a hyperbolic excess and which are bounded)."""
+    ends, bounded = excess if excess else ((), ())
+    n_c = shape.n_free
+    n_x, m = n_c + 3 * len(ends) + 1, shape.nodes.size
     xs = sym.sym("xs", n_x)
     y = sym.sym("y", 6)
     sig = sym.sym("sigma", m)
@@ -193,14 +231,25 @@ def expressions(sym, shape: ShapeModel, kind: str, weights: np.ndarray, n_q: int
     T = x[-1]
     arrival = arrival_cylindrical(kind, q, turns, T, CASADI)
 
+    v = [x[n_c + 3 * k:n_c + 3 * k + 3] for k in range(len(ends))]
+
     def accel(arr, model):
-        st = model.states(conditions(dynamics, dep, arr, T), x[:-1], ops=CASADI)
+        d, a = dep, arr
+        for end, vk in zip(ends, v, strict=True):
+            if end == "departure":
+                d = add_excess(d, vk, CASADI)
+            else:
+                a = add_excess(a, vk, CASADI)
+        st = model.states(conditions(dynamics, d, a, T), x[:n_c], ops=CASADI)
         return st, dynamics.control(st, T, CASADI)
+
+    vs = [xs[n_c + 3 * k:n_c + 3 * k + 3] for k in range(len(ends))]
+    excess_rows = [ca.sumsqr(vk) for vk, b in zip(vs, bounded, strict=True) if b]
 
     st, acc = accel(arrival, shape)
     sty, acc_y = accel([y_phys[k] for k in range(6)], shape)
     return {"xs": xs, "y": y, "sig": sig, "P": P, "T": T, "y_scale": y_scale, "arrival": arrival,
             "accel": acc, "r": dynamics.radius(st), "delta_v": T * ca.dot(ca.DM(weights), ca.sqrt(squares(acc))),
-            "accel_y": acc_y, "r_y": dynamics.radius(sty),
+            "accel_y": acc_y, "r_y": dynamics.radius(sty), "excess_rows": excess_rows, "states_y": sty,
             "residual_y": tuple(dynamics.residuals(sty, T, CASADI)),
             "accel_at": lambda model: accel([y_phys[k] for k in range(6)], model)}

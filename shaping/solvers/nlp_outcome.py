@@ -42,11 +42,12 @@ def outcome(problem, runs, solve_time, nit, nfev, free) -> ShapingResult:
     ev = problem.evaluate(x)
     ipopt_status = str(stats.get("return_status", ""))
     ratio = ev["max_accel_ratio"]
-    dense_peak, dense_dv, r_min = problem.dense_check(x) if ev["physical"] else (math.inf, math.inf, math.nan)
+    dense_peak, dense_dv, r_min, dense_ratio = (problem.dense_check(x) if ev["physical"] else
+                                                (math.inf, math.inf, math.nan, math.inf))
     surface = problem.units.surface_du
     below = surface > 0 and not r_min > surface
     residual = problem.residual_max(x) if ev["physical"] else 0.0
-    dense_ratio = None if ratio is None else dense_peak / problem.transfer.max_accel
+    dense_ratio = None if ratio is None else dense_ratio
     limit_ok = within_limit(ratio)
     resolved = math.isfinite(dense_dv) and abs(dense_dv - ev["delta_v"]) <= RESOLUTION_TOL * max(dense_dv, 1.0)
     if not ev["physical"]:

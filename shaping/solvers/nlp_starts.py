@@ -215,7 +215,8 @@ def cubic_guess(problem, T: float) -> np.ndarray:
     eq. (4.21)) at time of flight T, sampled at n_APP Lobatto points and fitted by least
     squares with the boundary conditions forced (Taheri eq. (4.19)). Fourier z coefficients
     start at zero, as Taheri section 4.3 does."""
-    cond = problem.boundary.tau_conditions(T)
+    v0 = problem.excess_start()
+    cond = problem.boundary.tau_conditions(T, excess=v0 if v0.size else None)
     if problem.transfer.free_theta_f:
         # theta_f is free: the guess flies N_rev whole turns (theta_0 = 0, Taheri appendix B.2)
         th = list(cond[1])
@@ -228,7 +229,7 @@ def cubic_guess(problem, T: float) -> np.ndarray:
         samples[0] = radius_profile(problem, tau_app, cond, T)
     spec = family_spec(problem.shape.method)
     samples = [q if spec.fitted(c) else None for q, c in zip(samples, problem.shape.coordinates, strict=True)]
-    return np.concatenate([problem.shape.fit(tau_app, samples, cond), [T]])
+    return np.concatenate([problem.shape.fit(tau_app, samples, cond), v0, [T]])
 
 
 def radius_profile(problem, tau, cond, T: float) -> np.ndarray:

@@ -49,6 +49,7 @@ from .gpm_options import (
     BOUNDS,
     EPS,
     MIN_SEGMENTS,
+    POWER_EPS,
     PROBLEMS,
     SEGMENTS_PER_REV,
     Guess,
@@ -150,7 +151,9 @@ class GPMProblem:
         self.setup_time = time.perf_counter() - t0
         self.built = None  # the NLP built for a control scale (gpm_graph.build): solver, bounds, rows
         self.u_ref = None  # that control scale
-        self.eps = EPS
+        #: the cone's smoothing: a power-limited thruster's propellant is checked against its flight
+        #: to 0.1 %, and eps costs up to eps x F_max over every coast (0.2 % at 1e-3 on Earth-Mars)
+        self.eps = EPS if transfer.power is None else POWER_EPS
 
     # ------------------------------------------------------------------ guesses
     def node_times(self, T: float, durations=None) -> np.ndarray:
@@ -298,6 +301,18 @@ class GPMProblem:
             res["message"] = (f"{STATUS[Status.UNDER_RESOLVED]}: the mesh does not resolve the trajectory: the "
                               f"forward integration of the interpolated control misses the target by "
                               f"{v.position_error_km:.3g} km; use more LG points per segment")
+        elif res.transfer.power is not None:
+            from .verify import LAW_RTOL, PROPELLANT_RTOL, power_check
+
+            pc = power_check(res)
+            res["power_check"] = pc
+            bad = pc["thrust_law_ratio_max"] > 1.0 + LAW_RTOL or pc.get("propellant_rel_error", 0.0) > PROPELLANT_RTOL
+            if bad:
+                res["success"], res["status"] = False, Status.UNDER_RESOLVED
+                res["message"] = (f"{STATUS[Status.UNDER_RESOLVED]}: the mesh does not resolve the thrust law: flown, "
+                                  f"the thrust reaches {pc['thrust_law_ratio_max']:.4f} x what the array gives and "
+                                  f"burns {pc['propellant_flown_kg']:.3f} kg against the collocation's "
+                                  f"{pc.get('propellant_kg', math.nan):.3f} kg")
         return res
 
     def unsolved(self, guess, message: str, status: int = Status.INFEASIBLE) -> RefineResult:

@@ -7,6 +7,7 @@ import numpy as np
 from ..core.backend import NUMPY
 from ..core.constants import DAY
 from ..core.frames import cylindrical_to_cartesian
+from ..shapes.boundary import excess_report
 from .status import TEXT as STATUS  # noqa: F401  (the one table of outcomes, re-exported)
 from .status import Result
 
@@ -45,13 +46,13 @@ class ShapingResult(OfProblem, Result):
     solve_time, setup_time : float
         Wall-clock seconds in IPOPT (all starts) and in building the problem.
 
-    ``x`` is the decision vector ``[X_r, X_theta, X_z, T]`` in canonical units (the layout of
+    ``x`` is the decision vector ``[X_r, X_theta, X_z, v_inf, T]`` in canonical units (the layout of
     :class:`shaping.solvers.nlp.ShapingProblem`). The sampling methods take times in seconds from
     departure, anywhere in [0, tof].
     """
 
     FIELDS = {
-        "x": "the decision vector [X_r, X_theta, X_z, T] (canonical)",
+        "x": "the decision vector [X_r, X_theta, X_z, v_inf, T] (canonical)",
         "fun": "the objective at x (canonical delta-V)", "nit": "IPOPT iterations (all starts)",
         "nfev": "objective evaluations", "maxcv": "the peak |a| above the limit (m/s^2; 0 within it)",
         "delta_v": "m/s on the nodes", "delta_v_dense": "m/s on the dense grid", "tof": "time of flight (s)",
@@ -81,13 +82,18 @@ class ShapingResult(OfProblem, Result):
         width = max(map(len, shown), default=0) + 1
         return "\n".join(f"{k.rjust(width)}: {self[k]!r}" for k in shown)
 
+    @property
+    def vinf(self) -> dict:
+        """Each end's hyperbolic excess (m/s, Cartesian): ``{"departure": v, "arrival": v}``
+        (zeros at an end without one)."""
+        return self.problem.excess_si(self.x)
+
     def states_at(self, t):
         problem = self.problem
         t = np.atleast_1d(np.asarray(t, dtype=float))
         T = float(self.x[-1])
         tau = np.clip(t / (T * problem.units.TIME), 0.0, 1.0)
-        cond = problem.boundary.tau_conditions(T)
-        return problem.shape.states(cond, self.x[:-1], tau), T
+        return problem.shape.states(problem.conditions(self.x), problem.coefficients(self.x), tau), T
 
     def _z(self, st):
         """z and its tau-derivative (zeros for a planar model)."""
@@ -166,6 +172,7 @@ class ShapingResult(OfProblem, Result):
             "residual_max": float(self.get("residual_max", 0.0)),
             "model": tr.dynamics.name,
             **({"theta_f_rad": self.problem.theta_f(self.x)} if tr.free_theta_f else {}),
+            **excess_report(tr, self.vinf),
             "iterations": int(self.nit),
             "evaluations": int(self.nfev),
             "solve_time_s": self.solve_time,

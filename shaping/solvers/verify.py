@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import chebyshev
 
+from ..core.constants import AU
+
 #: Interpolation degrees tried per piece (Chebyshev points of the second kind nest, so each
 #: doubling reuses the previous samples), and the relative error at the next level's new points
 #: below which a piece counts as resolved.
@@ -217,6 +219,12 @@ class Flight:
         return np.array([self.dynamics.steer(yi[3:], self.accel(ti)) for ti, yi in zip(t, y, strict=True)])
 
 
+def excess_of(result) -> dict:
+    """A result's hyperbolic excess at each end (m/s, Cartesian; zeros for a rendezvous)."""
+    vinf = getattr(result, "vinf", None) if result.transfer.excess_ends else None
+    return vinf or {"departure": np.zeros(3), "arrival": np.zeros(3)}
+
+
 def fly(result, rtol: float = 1e-12, atol_km: float = 1e-6, dense: bool = True) -> Flight:
     """The forward flight behind :func:`verify` (see there), with the integrator's dense output
     unless ``dense`` is False (then :attr:`Flight.pieces` hold no solutions)."""
@@ -225,7 +233,8 @@ def fly(result, rtol: float = 1e-12, atol_km: float = 1e-6, dense: bool = True) 
     tr = result.transfer
     dyn = tr.dynamics
     jd0 = result.departure_jd
-    y0 = dyn.project(tr.departure.state_si(jd0))
+    vinf = excess_of(result)
+    y0 = dyn.project(tr.departure.state_si(jd0) + np.concatenate([np.zeros(3), vinf["departure"]]))
     tof = float(result.tof)
     accel = PiecewiseThrust(result.thrust, thrust_pieces(result))
     rhs = _rhs(dyn, accel, tr.units.mu)
@@ -252,7 +261,8 @@ def fly(result, rtol: float = 1e-12, atol_km: float = 1e-6, dense: bool = True) 
     elif tr.free_theta_f:  # on the arrival orbit where the shape ends (its r, r_dot, theta_dot are the orbit's)
         target = dyn.project(np.asarray(result.state(tof)).ravel())
     else:
-        target = dyn.project(tr.arrival.state_si(jd0 + tof / 86400.0))
+        target = dyn.project(tr.arrival.state_si(jd0 + tof / 86400.0)
+                             + np.concatenate([np.zeros(3), vinf["arrival"]]))
     v = Verification(float(np.linalg.norm(final[:3] - target[:3]) / 1e3),
                      float(np.linalg.norm(final[3:] - target[3:])), final, target, nfev, impact_s)
     return Flight(v, tuple(pieces), accel, dyn)
@@ -275,7 +285,8 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
     for X in result.X:
         pos, vel = cylindrical_to_cartesian(*X[0, :6])
         starts.append(np.array([*(p * u.L for p in pos), *(v * u.V for v in vel)], dtype=float))
-    ends = starts[1:] + [result.transfer.arrival.state_si(result.departure_jd + T * u.TIME / 86400.0)]
+    ends = starts[1:] + [result.transfer.arrival.state_si(result.departure_jd + T * u.TIME / 86400.0)
+                         + np.concatenate([np.zeros(3), excess_of(result)["arrival"]])]
 
     accel = PiecewiseThrust(result.thrust, edges)
     rhs = _rhs(result.transfer.dynamics, accel, u.mu)
@@ -286,3 +297,64 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
                         atol=np.array([1e-3] * 3 + [1e-9] * 3))
         errors[k] = np.linalg.norm(sol.y[:3, -1] - ends[k][:3]) / 1e3
     return errors
+
+
+#: Relative difference between a result's propellant and the mass flow integrated along its
+#: flight within which the two agree (the physics check of a power-limited thruster).
+PROPELLANT_RTOL = 1e-3
+#: Relative excess of a flown thrust over what the power law gives within which it counts as
+#: within the law.
+LAW_RTOL = 1e-3
+
+
+def power_check(result, rtol: float = 1e-12, atol_km: float = 1e-6, points: int = 2001) -> dict:
+    """One forward flight of a result with a power-limited thruster (``transfer.power``) with
+    the mass a state: position, velocity and mass by DOP853 from the departure state (its
+    excess included), restarted at the thrust's pieces, never reset.
+
+    The flight applies the result's thrust acceleration ``a(t)`` and integrates the rocket
+    equation along it, ``m' = -|a| m / c(R)``, with the exhaust velocity of the thruster at the
+    power the array gives at the flown distance R from the Sun. The report: the flight's miss
+    of the target (km, m/s), the propellant it burns against the result's own (GPM min-fuel,
+    its collocated final mass; a shape has none), and the largest ratio of the thrust
+    ``|a| m(t)`` to what the law gives at R, on ``points`` times per piece (within
+    ``1 + LAW_RTOL`` the law holds)."""
+    from scipy.integrate import solve_ivp
+
+    tr = result.transfer
+    power, dyn, mu = tr.power, tr.dynamics, tr.units.mu
+    m0 = power.mass_kg
+    vinf = excess_of(result)
+    jd0 = result.departure_jd
+    accel = PiecewiseThrust(result.thrust, thrust_pieces(result))
+
+    def rhs(t, y):
+        a = accel(t)
+        R = float(np.linalg.norm(y[:3])) / AU
+        rd, vd = dyn.rhs(y[:3], y[3:6], a, mu=mu)
+        return np.concatenate([rd, vd, [-float(np.linalg.norm(a)) * y[6] / float(power.exhaust_velocity(R))]])
+
+    y = np.concatenate([tr.departure.state_si(jd0) + np.concatenate([np.zeros(3), vinf["departure"]]), [m0]])
+    atol = np.array([atol_km * 1e3] * 3 + [atol_km * 1e-3] * 3 + [1e-9])
+    ratio, nfev = 0.0, 0
+    for a, b in zip(accel.edges[:-1], accel.edges[1:], strict=True):
+        sol = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
+        nfev += int(sol.nfev)
+        t = np.linspace(a, b, max(3, points))
+        ys = sol.sol(t)
+        F = np.array([np.linalg.norm(accel(ti)) for ti in t]) * ys[6]
+        avail = power.thrust(np.linalg.norm(ys[:3], axis=0) / AU)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = np.where(avail > 0.0, F / np.where(avail > 0.0, avail, 1.0), np.where(F > 1e-12, np.inf, 0.0))
+        ratio = max(ratio, float(np.max(q)))
+        y = sol.y[:, -1]
+    target = tr.arrival.state_si(jd0 + float(result.tof) / 86400.0) + np.concatenate([np.zeros(3), vinf["arrival"]])
+    out = {"position_error_km": float(np.linalg.norm(y[:3] - target[:3])) / 1e3,
+           "velocity_error_m_s": float(np.linalg.norm(y[3:6] - target[3:])),
+           "propellant_flown_kg": m0 - float(y[6]), "final_mass_flown_kg": float(y[6]),
+           "thrust_law_ratio_max": ratio, "nfev": nfev}
+    own = result.get("final_mass")
+    if own is not None:
+        out["propellant_kg"] = m0 - float(own)
+        out["propellant_rel_error"] = abs((m0 - float(own)) - (m0 - float(y[6]))) / max(m0 - float(y[6]), 1e-300)
+    return out

@@ -37,6 +37,9 @@ import numpy as np
 
 from ..config import Scenario
 from ..core import budget
+from ..core.backend import NUMPY
+from ..solvers.gpm_collocation import lagrange_interpolate
+from ..solvers.gpm_objectives import sun_distance
 from ..solvers.refine import GPMProblem, Guess, RefineResult
 from ..solvers.result import ShapingResult
 from ..solvers.status import SOLVED, Status, time_limited
@@ -100,10 +103,13 @@ def _start(gpm: GPMProblem, shaped: ShapingResult | None) -> tuple[Guess, list[s
 
 def _min_dv_twin(gpm: GPMProblem, guess: Guess) -> GPMProblem:
     """The min-dV problem with a_max = F_max / m0 on the same mesh (the objective homotopy)."""
-    fmax = gpm.spacecraft.max_thrust_n
-    if fmax is None:
-        fmax = gpm.peak_control(guess) * gpm.thrust_unit
-    transfer = replace(gpm.transfer, max_accel=fmax / gpm.spacecraft.mass_kg)
+    if gpm.transfer.power is not None:  # the array's thrust at the initial mass is the twin's limit
+        transfer = gpm.transfer
+    else:
+        fmax = gpm.spacecraft.max_thrust_n
+        if fmax is None:
+            fmax = gpm.peak_control(guess) * gpm.thrust_unit
+        transfer = replace(gpm.transfer, max_accel=fmax / gpm.spacecraft.mass_kg)
     return GPMProblem(transfer, replace(gpm.options, problem="min-dv"), gpm.spacecraft, breaks=gpm.breaks)
 
 
@@ -166,6 +172,48 @@ def split_breaks(breaks: np.ndarray, errors: np.ndarray, fraction: float = SPLIT
     return np.asarray(out)
 
 
+#: A break placed at a switch of a power-limited thrust closer than this fraction of the time of
+#: flight to an existing break moves that break instead.
+SWITCH_MIN_FRACTION = 2e-3
+
+
+def switch_breaks(result: RefineResult) -> np.ndarray:
+    """The mesh with a break at each switch of the throttle (the thrust over what the law gives
+    there crossing one half) inside a segment: a bang-bang thrust that switches inside a
+    segment is a polynomial ringing about the switch, which overshoots the law between the LG
+    points and spends propellant the collocation does not see. The crossing is taken on the
+    segment's control interpolant; a switch within ``SWITCH_MIN_FRACTION`` of a break moves it."""
+    problem = result.problem
+    breaks = np.asarray(problem.breaks, dtype=float)
+    edges = np.asarray(result.edges())
+    T = float(result.T)
+    tau = np.linspace(-1.0, 1.0, 201)
+    out = list(breaks)
+    for k, (X, U) in enumerate(zip(result.X, result.U, strict=True)):
+        Ui = lagrange_interpolate(problem.mesh.tau, U, tau)
+        Xi = lagrange_interpolate(problem.mesh.state_points, X, tau)
+        lim = problem.objective.power_limit(problem, sun_distance(problem, Xi), NUMPY)
+        throttle = np.linalg.norm(Ui, axis=1) / np.maximum(lim, 1e-300)
+        on = throttle > 0.5
+        for j in np.flatnonzero(on[1:] != on[:-1]):
+            t = edges[k] + (0.5 * (tau[j] + tau[j + 1]) + 1.0) / 2.0 * (edges[k + 1] - edges[k])
+            f = t / T
+            near = int(np.argmin(np.abs(np.asarray(out) - f)))
+            if abs(out[near] - f) < SWITCH_MIN_FRACTION:
+                if 0 < near < len(out) - 1:
+                    out[near] = f
+            else:
+                out.append(f)
+    out = np.unique(np.clip(out, 0.0, 1.0))
+    return out
+
+
+def _mesh_rank(result: RefineResult) -> tuple:
+    """Order of the meshes' results: resolved ones (the power check passed) first, then the
+    smaller miss."""
+    return (result.status == Status.UNDER_RESOLVED, result.verification.position_error_km)
+
+
 def adapt_mesh(result: RefineResult) -> RefineResult:
     """Verify ``result`` and refine its mesh until the forward integration meets the target
     within ``mesh_tol_km`` (see the module docstring); return the best verified result with
@@ -176,11 +224,18 @@ def adapt_mesh(result: RefineResult) -> RefineResult:
     history = [_mesh_row(result)]
     best = current = result
     for i in range(opts.mesh_rounds):
-        if current.get("verification") is None or current.verification.position_error_km <= opts.mesh_tol_km:
+        if current.get("verification") is None or (current.verification.position_error_km <= opts.mesh_tol_km
+                                                    and current.status != Status.UNDER_RESOLVED):
             break
         if budget.expired():
             break
-        breaks = split_breaks(current.problem.breaks, segment_errors(current))
+        breaks = None
+        if current.transfer.power is not None:  # switches inside segments first
+            breaks = switch_breaks(current)
+            if breaks.size == current.problem.breaks.size and np.allclose(breaks, current.problem.breaks):
+                breaks = None
+        if breaks is None:
+            breaks = split_breaks(current.problem.breaks, segment_errors(current))
         if breaks.size - 1 > opts.max_segments:
             break
         budget.report("refine", f"mesh round {i + 1}: {breaks.size - 1} segments (the last misses the target by "
@@ -195,7 +250,7 @@ def adapt_mesh(result: RefineResult) -> RefineResult:
         GPMProblem.check(nxt)
         history.append(_mesh_row(nxt))
         current = nxt
-        if nxt.verification.position_error_km < best.verification.position_error_km:
+        if _mesh_rank(nxt) < _mesh_rank(best):
             best = nxt
     for key in ("route", "shaped"):
         if key in result:
