@@ -1,6 +1,7 @@
 """pykep's Sims-Flanagan leg between two of its JPL low-precision planets with a departure and an
-arrival v-infinity bound (``pykep.trajopt.sf_pl2pl``), solved by pygmo's IPOPT from several
-random starts: the optional comparison column of ``benchmarks/vinf.py``.
+arrival v-infinity bound (``pykep.trajopt.sf_pl2pl``), solved from several random starts (pygmo's
+IPOPT, then NLopt's SLSQP) and from a given guess (SLSQP): the optional comparison column of
+``benchmarks/vinf.py``.
 
 It imports nothing of ``shaping`` so that it runs in any interpreter that has pykep and pygmo
 (``python benchmarks/pykep_leg.py --json ...``); pykep is never a dependency of the package.
@@ -35,6 +36,9 @@ def solve(departure: str, arrival: str, mjd2000: float, tof_days: tuple[float, f
     prob = pg.problem(udp)
     prob.c_tol = 1e-8
     algo = pg.algorithm(pg.ipopt())
+    polish = pg.nlopt("slsqp")  # IPOPT without a Hessian stalls near SF's mismatch; SLSQP closes it
+    polish.xtol_rel, polish.ftol_rel, polish.maxeval = 0.0, 0.0, 5000
+    polish = pg.algorithm(polish)
     best, feasible = None, 0
     t0 = time.perf_counter()
     pops = [pg.population(prob, 1, seed=seed) for seed in range(starts)]
@@ -45,7 +49,7 @@ def solve(departure: str, arrival: str, mjd2000: float, tof_days: tuple[float, f
         pops.insert(0, warm)
     warm_result = None
     for k, pop in enumerate(pops):  # z = [t0, mf, vinf_s (3), vinf_f (3), throttles, tof]
-        x = algo.evolve(pop).champion_x
+        x = polish.evolve(pop if guess is not None and k == 0 else algo.evolve(pop)).champion_x
         ok = prob.feasibility_x(x)
         if guess is not None and k == 0:
             warm_result = {"feasible": bool(ok), "final_mass_kg": float(x[1])}

@@ -10,8 +10,8 @@ Rows (each run in this process, ``OMP_NUM_THREADS=1``):
   700-1100 d: ``shaping solve``'s and ``shaping refine``'s delta-V, the departure v-infinity
   and whether it sits on its bound.
 - pykep 3's ``trajopt.sf_pl2pl`` (20 segments, |v_inf| <= 2 km/s at departure, 0 at arrival, the
-  same dates, TOF bounds, 1000 kg, 0.15 N = a_max m0, Isp 3000 s) by pygmo's IPOPT from our GPM
-  solution sampled onto its segments and from ``--starts`` random starts; its delta-V is
+  same dates, TOF bounds, 1000 kg, 0.15 N = a_max m0, Isp 3000 s) by NLopt's SLSQP from our GPM
+  solution sampled onto its segments and by IPOPT then SLSQP from ``--starts`` random starts; its delta-V is
   ``veff ln(m0 / mf)``. pykep is never a dependency: the column is filled when an interpreter
   with pykep and pygmo is at hand (``--pykep-python``, default this one).
 - ``earth-mars-sep``: the same launch with a NEXT thruster on a 10 kW (1 AU) array, min-fuel:
@@ -148,8 +148,8 @@ def main(argv=None) -> int:
         "Earth-Mars on the built-in dates (JD 2461102.0), TOF free in 700-1100 d, a_max = 1.5e-4 m/s^2, "
         "rendezvous at Mars. `earth-mars-c3` lets the launch give up to C3 = 4 km^2/s^2 (|v_inf| <= 2 km/s, "
         "any direction). Shape and GPM are `shaping refine`'s pipeline in one process. pykep: "
-        f"`trajopt.sf_pl2pl`, {SF_SEGMENTS} segments, 1000 kg, 0.15 N, Isp 3000 s, pygmo IPOPT from our GPM "
-        f"solution sampled onto the segments and from {args.starts} random starts (best feasible; "
+        f"`trajopt.sf_pl2pl`, {SF_SEGMENTS} segments, 1000 kg, 0.15 N, Isp 3000 s, NLopt's SLSQP from our GPM "
+        f"solution sampled onto the segments, and IPOPT then SLSQP from {args.starts} random starts (best feasible; "
         "its delta-V is veff ln(m0/mf), the thrust limit a force, so its acceleration limit grows as mass "
         "is spent).\n\n"
         + markdown_table(["scenario", "shape dV [km/s]", "GPM dV [km/s]", "GPM TOF [d]", "|v_inf| dep [km/s]",

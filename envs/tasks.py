@@ -98,7 +98,10 @@ class TaskDistribution:
         if lo > hi:
             raise ValueError(f"task.departure_window: inverted {self.departure_window!r}")
         if self.kind == "scenario":
-            load_scenario(self.scenario)
+            tr = load_scenario(self.scenario).transfer
+            if tr.excess_ends or tr.power is not None:  # the batched shapes pose rendezvous at a constant limit
+                raise ValueError(f"task.scenario: {self.scenario!r} has a hyperbolic excess or a power-limited "
+                                 "thruster, which the environments do not pose")
         if self.kind == "window":
             get_body(self.target)
 

@@ -595,7 +595,7 @@ def parse_scenario(data: dict, source: str = "", default_name: str = "scenario")
             if "max_accel_m_s2" in tr or "max_accel_du_tu2" in tr:
                 raise ConfigError("transfer.max_accel_m_s2: the power-limited thruster of [spacecraft] sets the "
                                   "limit; give none")
-            limit = _power_limit(power, vals["mass_kg"])
+            limit = _power_limit(sp, vals["mass_kg"])
             top = limit.thruster.throttle_kw[1]
             spacecraft = Spacecraft(vals["mass_kg"], float(limit.thruster.isp(top)), limit.max_thrust_n)
             try:

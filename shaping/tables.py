@@ -6,6 +6,31 @@ from __future__ import annotations
 import math
 
 
+def excess_text(p: dict) -> str | None:
+    """The ends' v-infinity of a payload (``vinf_departure`` / ``vinf_arrival``), or None."""
+    parts = []
+    for end in ("departure", "arrival"):
+        v = p.get(f"vinf_{end}")
+        if v:
+            on = ", on it" if v["at_bound"] else ""
+            bound = "" if v["bound_km_s"] is None else f" (bound {v['bound_km_s']:.4g}{on})"
+            parts.append(f"{end} {v['speed_km_s']:.4f} km/s{bound}")
+    if not parts:
+        return None
+    return ", ".join(parts) + (f"; C3 {p['c3_km2_s2']:.4f} km^2/s^2" if "c3_km2_s2" in p else "")
+
+
+def power_text(pv: dict) -> str | None:
+    """A power-limited flight's check (``verify.power``), or None."""
+    pw = pv.get("power")
+    if not pw:
+        return None
+    own = f" against {pw['propellant_kg']:.3f} kg collocated ({100 * pw['propellant_rel_error']:.3f} %)" \
+        if "propellant_kg" in pw else ""
+    return (f"flown with the rocket equation: {pw['propellant_flown_kg']:.3f} kg of propellant{own}; thrust at most "
+            f"{pw['thrust_law_ratio_max']:.5f} x what the array gives")
+
+
 def shaping_table(p: dict) -> str:
     def fmt(v, spec):
         return "n/a" if v is None else format(v, spec)
@@ -28,6 +53,10 @@ def shaping_table(p: dict) -> str:
         ("verification", f"{fmt(p['verify']['position_error_km'], '.3e')} km, "
                          f"{fmt(p['verify']['velocity_error_m_s'], '.3e')} m/s at arrival"),
     ]
+    if excess_text(p):
+        rows.append(("v-infinity", excess_text(p)))
+    if power_text(p.get("verify") or {}):
+        rows.append(("thrust law", power_text(p["verify"])))
     off = (p.get("verify") or {}).get("approx_vs_de421")
     if off:
         rows.append(("approx vs DE421", ", ".join(f"{k.replace('_km', '')} {v:,.0f} km" for k, v in off.items())
@@ -112,6 +141,10 @@ def refine_table(p: dict) -> str:
     if ends:
         rows.append(("ends vs DE421", "", ", ".join(f"{k} {ends[k + '_km']:.3f} km" for k in ("departure", "arrival")
                                                      if k + "_km" in ends)))
+    if excess_text(p):
+        rows.append(("v-infinity", excess_text(g) if g and excess_text(g) else "", excess_text(p)))
+    if power_text(pv):
+        rows.append(("thrust law", "", power_text(pv)))
     rows.append(("route", "", p.get("route", "")))
     rows.append(("mesh", "", f"{p['segments']} segments x {p['nodes']} LG points"))
     if p.get("refine_candidates"):  # each class on the mesh it was judged on (the best is then adapted)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.backend import NUMPY
-from ..core.constants import DAY
+from ..core.constants import AU, DAY
 from ..core.frames import cylindrical_to_cartesian
 from ..shapes.boundary import excess_report
 from .status import TEXT as STATUS  # noqa: F401  (the one table of outcomes, re-exported)
@@ -87,6 +87,25 @@ class ShapingResult(OfProblem, Result):
         """Each end's hyperbolic excess (m/s, Cartesian): ``{"departure": v, "arrival": v}``
         (zeros at an end without one)."""
         return self.problem.excess_si(self.x)
+
+    def mass(self, t):
+        """Mass (kg) at times ``t`` of a power-limited transfer: the rocket equation integrated
+        along the shape's thrust, ``m' = -|a| m / c(R)`` with the thruster's exhaust velocity at
+        each point's distance from the Sun (trapezoid on 4,001 points, interpolated); None
+        without a power law (the shape itself has no mass)."""
+        power = self.problem.transfer.power
+        if power is None:
+            return None
+        if getattr(self, "_mass_table", None) is None:
+            from scipy.integrate import cumulative_trapezoid
+
+            grid = np.linspace(0.0, float(self.tof), 4001)
+            a = np.linalg.norm(self.thrust_cylindrical(grid), axis=1)
+            R = np.linalg.norm(self.state(grid)[:, :3], axis=1) / AU
+            m = power.mass_kg * np.exp(-cumulative_trapezoid(a / power.exhaust_velocity(R), grid, initial=0.0))
+            self._mass_table = (grid, m)
+        grid, m = self._mass_table
+        return np.interp(np.atleast_1d(np.asarray(t, dtype=float)), grid, m)
 
     def states_at(self, t):
         problem = self.problem
