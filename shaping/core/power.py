@@ -58,6 +58,19 @@ def _positive(value, key: str, *, zero: bool = False) -> float:
     return float(value)
 
 
+#: Width (kW) of the smooth minimum that replaces a cap in the NLPs' expressions: a kink in the
+#: law (the array's cap, the throttle's top) is a jump in the derivatives IPOPT follows. The smooth
+#: form ``(a + b - sqrt((a - b)^2 + w^2)) / 2`` lies below the minimum by at most w / 2, so an NLP
+#: that meets it meets the law; numbers (the checks) take the exact minimum.
+SMOOTH_KW = 0.01
+
+
+def _min(a, b, ops: Ops):
+    if ops.symbolic:
+        return 0.5 * (a + b - ops.sqrt((a - b) * (a - b) + SMOOTH_KW * SMOOTH_KW))
+    return ops.fmin(a, b)
+
+
 def _poly(coefficients, x, ops: Ops):
     out = 0.0 * x + coefficients[-1]
     for c in reversed(coefficients[:-1]):  # Horner
@@ -103,7 +116,7 @@ class SolarArray:
         p = self.power_1au_kw * inv * inv * (c1 + c2 * inv + c3 * inv * inv) / (1.0 + c4 * R_au + c5 * R_au * R_au)
         p = p - self.bus_power_kw
         if self.power_max_kw is not None:
-            p = ops.fmin(p, self.power_max_kw)
+            p = _min(p, self.power_max_kw, ops)
         return ops.fmax(p, 0.0)
 
 
@@ -160,7 +173,7 @@ class Thruster:
         """The power (kW) the thruster runs at from ``p`` available (within the range; below
         p_min it does not run, and this is 0)."""
         lo, hi = self.throttle_kw
-        return ops.where(p < lo, 0.0 * p, ops.fmin(p, hi))
+        return ops.where(p < lo, 0.0 * p, _min(p, hi, ops))
 
     def thrust(self, p, ops: Ops = NUMPY):
         """Thrust (N) at ``p`` kW available."""
@@ -176,7 +189,7 @@ class Thruster:
         if self.model == "constant":
             return 0.0 * p + G0 * self.isp_s
         lo, hi = self.throttle_kw
-        q = ops.fmin(ops.fmax(p, lo), hi)
+        q = _min(ops.fmax(p, lo), hi, ops)
         return _poly(self.thrust_coefficients, q, ops) / _poly(self.mass_flow_coefficients, q, ops)
 
     def mass_flow(self, p, ops: Ops = NUMPY):

@@ -23,6 +23,7 @@ from .status import ipopt_options
 
 
 def build(problem, u_ref: float) -> None:
+    problem.u_ref = u_ref  # the objective's rows read it
     N, K, ns = problem.options.nodes, problem.K, problem.ns
     mesh = problem.mesh
     Xv = [ca.SX.sym(f"X{k}", N + 1, ns) for k in range(K)]

@@ -24,6 +24,13 @@ def guess_from_shaping(problem, result, kind: str = "shaping") -> Guess:
     # a planar source (a_r, a_theta) seeds the 3D transcription with zero out-of-plane thrust
     A = [a if a.shape[1] == 3 else np.pad(a, ((0, 0), (0, 3 - a.shape[1]))) for a in A]
     X, U = problem.objective.with_mass(problem, X, A, times, T, result)
+    if problem.transfer.power is not None:  # within the law at its points (another mesh's interpolant rings)
+        from ..core.backend import NUMPY
+        from .gpm_objectives import sun_distance
+
+        lim = [problem.objective.power_limit(problem, sun_distance(problem, x[1:]), NUMPY) for x in X]
+        U = [u * np.minimum(1.0, lk / np.maximum(np.linalg.norm(u, axis=1), 1e-300))[:, None]
+             for u, lk in zip(U, lim, strict=True)]
     return Guess(T, tuple(X), tuple(U), kind)
 
 
