@@ -137,10 +137,10 @@ def main(argv=None) -> int:
     R = np.linalg.norm(res.state(t)[:, :3], axis=1) / AU
     F = np.linalg.norm(res.thrust(t), axis=1) * res.mass(t)
     law = sc.transfer.power.thrust(R)
-    sep = []
-    for r in (1.0, 1.2, 1.4):
-        k = int(np.argmin(np.abs(R - r) + (F < 0.5 * law) * 10.0))  # a thrusting point near r
-        sep.append([f"{R[k]:.4f}", f"{F[k] * 1e3:.2f}", f"{law[k] * 1e3:.2f}", f"{F[k] / law[k]:.5f}"])
+    full = np.flatnonzero(F > (1 - 1e-3) * law)  # at full thrust: the nearest, a middle, the farthest point
+    order = full[np.argsort(R[full])]
+    sep = [[f"{R[k]:.4f}", f"{F[k] * 1e3:.2f}", f"{law[k] * 1e3:.2f}", f"{F[k] / law[k]:.5f}"]
+           for k in order[[0, order.size // 2, -1]]]
     print(sep, pc, flush=True)
 
     body = (
@@ -162,7 +162,8 @@ def main(argv=None) -> int:
         f"distance) misses by {pc['position_error_km']:.3f} km, burns {pc['propellant_flown_kg']:.4f} kg "
         f"against the collocation's {pc.get('propellant_kg', math.nan):.4f} kg "
         f"({100 * pc.get('propellant_rel_error', math.nan):.3f} %), and its thrust peaks at "
-        f"{pc['thrust_law_ratio_max']:.5f} x what the law gives. Thrust on three thrusting arcs:\n\n"
+        f"{pc['thrust_law_ratio_max']:.5f} x what the law gives. Full thrust at the nearest, a middle and the "
+        "farthest distance it is flown at:\n\n"
         + markdown_table(["R [AU]", "thrust flown [mN]", "law [mN]", "ratio"], sep))
     print(body)
     if not args.no_write:
