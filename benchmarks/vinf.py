@@ -152,7 +152,7 @@ def main(argv=None) -> int:
         f"solution sampled onto the segments, and IPOPT then SLSQP from {args.starts} random starts (best feasible; "
         "its delta-V is veff ln(m0/mf), the thrust limit a force, so its acceleration limit grows as mass "
         "is spent).\n\n"
-        + markdown_table(["scenario", "shape dV [km/s]", "GPM dV [km/s]", "GPM TOF [d]", "|v_inf| dep [km/s]",
+        + markdown_table(["scenario", "shape dV [km/s]", "GPM dV [km/s]", "GPM TOF [d]", "v_inf dep [km/s]",
                           "on bound", "flight miss [km]", "time [s]", "pykep SF dV [km/s]", "pykep TOF [d]",
                           "pykep feasible"], rows)
         + "\n\n### `earth-mars-sep`: NEXT on a 10 kW array, min-fuel\n\n"
