@@ -24,6 +24,7 @@ from shaping.core.power import (
     NEXT_MASS_FLOW,
     NEXT_THROTTLE_KW,
     NEXT_THRUST,
+    SMOOTH_KW,
     PowerLimit,
     SolarArray,
     Thruster,
@@ -107,12 +108,18 @@ def test_power_law_at_three_distances():
         thrusts.append(F)
     assert thrusts[0] > thrusts[1] > thrusts[2]
     assert thrusts[0] == pytest.approx(0.2343, abs=1e-4)  # 234 mN at the fit's top, 7.36 kW
-    R = ca.SX.sym("R")  # the same law as CasADi expressions (the NLPs' rows)
+    # the same law as CasADi expressions (the NLPs' rows): the caps are a smooth minimum at most
+    # SMOOTH_KW / 2 below the exact one each, so the NLPs' thrust is never above the law's
+    R = ca.SX.sym("R")
     f = ca.Function("f", [R], [limit.thrust(R, CASADI), limit.exhaust_velocity(R, CASADI)])
+    slope = max(abs(sum(i * k * p ** (i - 1) for i, k in enumerate(NEXT_THRUST) if i))
+                for p in np.linspace(0.64, 7.36, 50))  # dF/dP, N per kW
     for r in (0.7, 1.3, 4.0):
         F, v = (float(o) for o in f(r))
-        assert F == pytest.approx(float(limit.thrust(r)), rel=1e-14)
-        assert v == pytest.approx(float(limit.exhaust_velocity(r)), rel=1e-14)
+        exact = float(limit.thrust(r))
+        assert exact - slope * SMOOTH_KW <= F <= exact
+        assert v == pytest.approx(float(limit.exhaust_velocity(r)), rel=1e-3)
+    assert float(f(1.3)[0]) == pytest.approx(float(limit.thrust(1.3)), rel=1e-5)  # far from a cap
     assert float(limit.thrust(6.0)) == 0.0  # below the throttle range: it cannot run
 
 
