@@ -66,8 +66,12 @@ def main(argv=None) -> int:
                                        check=True).stdout)
     names = [r["name"] for r in listed if r["expected_time_s"] is None or r["expected_time_s"] <= args.max_time]
     skipped = [r["name"] for r in listed if r["name"] not in names]
+    # the longest first (an Earth-Moon case takes minutes; the rest share the other worker meanwhile)
+    expected = {r["name"]: r["expected_time_s"] or 0.0 for r in listed}
+    order = sorted(names, key=lambda n: -expected[n])
     with ThreadPoolExecutor(args.jobs) as pool:
-        rows = list(pool.map(lambda n: run(n, args.timeout), names))
+        done = dict(zip(order, pool.map(lambda n: run(n, args.timeout), order), strict=True))
+    rows = [done[n] for n in names]
     for r in rows:
         print(f"{'ok  ' if r['ok'] else 'FAIL'} {r['name']:<24} {r['time']:7.1f} s  {r.get('verify', '')}"
               + (f"  <- {r['why']}" if not r["ok"] else ""), flush=True)
