@@ -67,6 +67,8 @@ def supported(problem) -> str | None:
         return "limit_nodes is set"
     if problem.n_v:
         return "a hyperbolic excess at an end"
+    if problem.transfer.power is not None:
+        return "a power-limited thruster (the limit varies with distance)"
     if problem.graph.guard_rows:
         return "the radius guard rows (a Fourier shape)"
     return None

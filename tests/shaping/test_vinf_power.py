@@ -169,6 +169,18 @@ def test_fixed_departure_vector_is_flown():
     assert verify(res).position_error_km < 1.0
 
 
+def test_the_batch_leaves_excess_and_power_to_ipopt():
+    from shaping.solvers import batch_nlp
+
+    for name, why in (("earth-mars-c3", "excess"), ("earth-mars-sep", "excess")):
+        sc = load_scenario(name)
+        fixed = replace(sc, transfer=replace(sc.transfer, tof_days=(850.0, 850.0)))
+        assert why in batch_nlp.supported(fixed.problem())
+    sc = load_scenario("earth-mars-sep")
+    bare = replace(sc, transfer=replace(sc.transfer, tof_days=(850.0, 850.0), departure_vinf=None, arrival_vinf=None))
+    assert "power" in batch_nlp.supported(bare.problem())
+
+
 def test_power_limited_shape_follows_the_law():
     """earth-mars-sep's shape: its limit along the trajectory is what the array and NEXT give at
     each node's distance at the initial mass (falling with distance), and it stays within it."""
