@@ -29,6 +29,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .backend import NUMPY, Ops
 from .constants import G0
 
@@ -199,6 +201,15 @@ class Thruster:
     def isp(self, p, ops: Ops = NUMPY):
         """Specific impulse (s) at ``p`` kW available."""
         return self.exhaust_velocity(p, ops) / G0
+
+
+def law_ratio(value, limit, floor: float = 0.0) -> float:
+    """The largest ``value / limit`` (numpy arrays): where the law gives nothing (``limit`` 0, the
+    thruster cannot run) a value above ``floor`` is infinitely over it, one at or below is not."""
+    value, limit = np.asarray(value, dtype=float), np.asarray(limit, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.where(limit > 0.0, value / np.where(limit > 0.0, limit, 1.0), np.where(value > floor, np.inf, 0.0))
+    return float(np.max(q))
 
 
 @dataclass(frozen=True)

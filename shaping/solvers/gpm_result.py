@@ -13,6 +13,7 @@ from ..core.backend import NUMPY
 from ..core.constants import DAY
 from ..core.frames import cylindrical_to_cartesian, cylindrical_vector_to_cartesian
 from ..core.kepler import TWO_PI
+from ..core.power import law_ratio
 from ..shapes.boundary import Transfer, excess_report
 from .gpm_collocation import lagrange_interpolate
 from .gpm_graph import pack
@@ -59,9 +60,7 @@ def result_of(problem, w, stats, solve_time, setup, kind, err) -> RefineResult:
     if power is not None and math.isfinite(problem.u_limit):  # against the law at each LG point
         lim = np.concatenate([problem.objective.power_limit(problem, sun_distance(problem, x[1:]), NUMPY)
                               for x in X])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            q = np.where(lim > 0.0, umag / np.where(lim > 0.0, lim, 1.0), np.where(umag > 1e-12, np.inf, 0.0))
-        ratio = float(np.max(q))
+        ratio = law_ratio(umag, lim, 1e-12)
     n_rev = int(math.floor((float(end[1]) - float(X[0][0, 1])) / TWO_PI))
     return RefineResult(success=status in SOLVED, status=status, message=msg, nit=int(stats.get("iter_count", 0)),
                         fun=dv / problem.units.V, x=w, delta_v=dv, tof=T * problem.units.TIME, final_mass=final_mass,

@@ -14,6 +14,7 @@ import numpy as np
 from ..core.backend import NUMPY
 from ..core.constants import AU, R_MIN
 from ..core.nodes import lgl_nodes
+from ..core.power import law_ratio
 from ..core.resources import check_memory
 from ..shapes.boundary import BoundaryModel, Transfer
 from ..shapes.families import ShapeSpec
@@ -365,10 +366,7 @@ class ShapingProblem:
         or a power-limited thruster's acceleration at each point's distance from the Sun."""
         if self.transfer.power is None:
             return float(np.max(a)) / self.transfer.max_accel
-        lim = self.limit_at(st)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            q = np.where(lim > 0.0, a / np.where(lim > 0.0, lim, 1.0), np.where(a > 0.0, np.inf, 0.0))
-        return float(np.max(q))
+        return law_ratio(a, self.limit_at(st))
 
     def limit_at(self, st) -> np.ndarray:
         """The thrust-acceleration limit (m/s^2) at shaped points ``st``."""

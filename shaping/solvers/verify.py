@@ -17,6 +17,7 @@ import numpy as np
 from numpy.polynomial import chebyshev
 
 from ..core.constants import AU
+from ..core.power import law_ratio
 
 #: Interpolation degrees tried per piece (Chebyshev points of the second kind nest, so each
 #: doubling reuses the previous samples), and the relative error at the next level's new points
@@ -344,9 +345,7 @@ def power_check(result, rtol: float = 1e-12, atol_km: float = 1e-6, points: int 
         ys = sol.sol(t)
         F = np.array([np.linalg.norm(accel(ti)) for ti in t]) * ys[6]
         avail = power.thrust(np.linalg.norm(ys[:3], axis=0) / AU)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            q = np.where(avail > 0.0, F / np.where(avail > 0.0, avail, 1.0), np.where(F > 1e-12, np.inf, 0.0))
-        ratio = max(ratio, float(np.max(q)))
+        ratio = max(ratio, law_ratio(F, avail, 1e-12))
         y = sol.y[:, -1]
     target = tr.arrival.state_si(jd0 + float(result.tof) / 86400.0) + np.concatenate([np.zeros(3), vinf["arrival"]])
     out = {"position_error_km": float(np.linalg.norm(y[:3] - target[:3])) / 1e3,
