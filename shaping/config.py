@@ -66,6 +66,7 @@ and m/s: a fixed point, or with an epoch key the two-body orbit through that sta
 
 from __future__ import annotations
 
+import csv
 import math
 import tomllib
 import warnings
@@ -704,3 +705,69 @@ def expected_time(data: dict) -> float | None:
     if "expected_time_s" not in data:
         return None
     return number(data["expected_time_s"], "expected_time_s", positive=True)
+
+
+_CAT_NAME = ("full_name", "name", "pdes")
+
+
+_CAT_FIELDS = {"a": "a [au]", "e": "e", "i": "i [deg]", "om": "om (RAAN) [deg]", "w": "w (argp) [deg]",
+               "ma": "ma (mean anomaly) [deg]"}
+
+
+def read_catalogue(path: str | Path, key: str = "catalogue") -> list[KeplerianBody]:
+    """Bodies from a small-body catalogue in the column layout of the JPL Small-Body Database
+    CSV export: a header row, then one body per row with ``full_name`` (or ``name`` / ``pdes``),
+    ``a`` (au), ``e``, ``i``, ``om`` (RAAN), ``w`` (argument of perihelion), ``ma`` (mean
+    anomaly; degrees, ecliptic J2000) and ``epoch`` (JD, TDB) or ``epoch_mjd``; other columns are
+    ignored. A malformed row raises :class:`ConfigError` naming the row and the column (``key``:
+    the setting that named the file, for the message)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{key}: no such file {str(path)!r}")
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        header = reader.fieldnames or []
+        missing = [c for c in _CAT_FIELDS if c not in header]
+        if not any(c in header for c in _CAT_NAME):
+            missing.insert(0, "full_name")
+        if "epoch" not in header and "epoch_mjd" not in header:
+            missing.append("epoch")
+        if missing:
+            raise ConfigError(f"{path.name}: header lacks the column {missing[0]!r} (JPL SBDB CSV layout: "
+                              f"full_name, a, e, i, om, w, ma, epoch)")
+        bodies, seen = [], set()
+        for row_no, row in enumerate(reader, start=2):
+            where = f"{path.name} row {row_no}"
+            name = next((row[c].strip() for c in _CAT_NAME if c in row and row[c] and row[c].strip()), "")
+            if not name:
+                raise ConfigError(f"{where}: no name (full_name)")
+            where += f" ({name})"
+            vals = {}
+            for col, label in _CAT_FIELDS.items():
+                text = (row.get(col) or "").strip()
+                try:
+                    vals[col] = float(text)
+                except ValueError:
+                    raise ConfigError(f"{where}: column {col} ({label}) is not a number: {text!r}") from None
+                if not math.isfinite(vals[col]):
+                    raise ConfigError(f"{where}: column {col} ({label}) is not finite")
+            if row.get("epoch", "").strip():
+                epoch_col, offset = "epoch", 0.0
+            else:
+                epoch_col, offset = "epoch_mjd", 2400000.5
+            try:
+                epoch = float(row.get(epoch_col, "")) + offset
+            except ValueError:
+                raise ConfigError(f"{where}: column {epoch_col} is not a number: {row.get(epoch_col)!r}") from None
+            try:
+                body = KeplerianBody.from_elements(name, vals["a"], vals["e"], vals["i"], vals["om"], vals["w"],
+                                                   vals["ma"], epoch)
+            except ValueError as exc:
+                raise ConfigError(f"{where}: {exc}") from exc
+            if name in seen:
+                raise ConfigError(f"{where}: the name appears twice")
+            seen.add(name)
+            bodies.append(body)
+    if not bodies:
+        raise ConfigError(f"{path.name}: no bodies")
+    return bodies

@@ -285,3 +285,46 @@ def plot_earth_moon(result, out: str | Path) -> list[Path]:
     axes[0].set_ylabel("thrust acceleration [m/s^2]")
     files.append(_finish(plt, fig, out / "thrust.png"))
     return files
+
+
+def tour_axes(orbits: dict, legs: list, marks: list, title: str = ""):
+    """A figure of a tour in the ecliptic plane (AU): ``orbits`` name -> (n, 3) positions,
+    ``legs`` (label, (n, 3) positions) in flight order, ``marks`` (label, (3,) position) for the
+    visits. Returns the figure (closed by the caller)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 7.5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for name, xyz in orbits.items():
+        ax.plot(xyz[:, 0], xyz[:, 1], lw=0.6, color="0.7" if name != "earth" else "tab:blue", zorder=1)
+    for i, (label, xyz) in enumerate(legs):
+        ax.plot(xyz[:, 0], xyz[:, 1], lw=1.4, color=colors[i % len(colors)], label=label, zorder=2)
+    for label, p in marks:
+        ax.scatter(p[0], p[1], s=22, color="k", zorder=3)
+        ax.annotate(label, (p[0], p[1]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+    ax.scatter(0.0, 0.0, color="orange", s=60, zorder=3)
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("x [AU]")
+    ax.set_ylabel("y [AU]")
+    if legs:
+        ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_tour(orbits: dict, legs: list, marks: list, path: str | Path, title: str = "") -> Path:
+    """:func:`tour_axes` written to ``path`` (PNG, atomically)."""
+    fig = tour_axes(orbits, legs, marks, title)
+    path = Path(path)
+    _save(fig, path)
+    _pyplot().close(fig)
+    return path
+
+
+def figure_rgb(fig) -> np.ndarray:
+    """The figure as an (h, w, 3) uint8 image (closed afterwards)."""
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    _pyplot().close(fig)
+    return img
