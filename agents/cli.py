@@ -13,6 +13,13 @@
     the papers' guess.
 ``shaping-rl solve SCENARIO [--model MODEL] [--json]``
     the output of ``shaping solve --json`` plus ``warm_start``.
+``shaping-rl tour train [--steps N] [--out MODEL.zip] [--cache LEGS.json]``
+    MaskablePPO on ``shaping/AsteroidTour-v0`` (:mod:`agents.tour`).
+``shaping-rl tour evaluate POLICY [--n 100] [--seed-offset S] [--width W] [--cache LEGS.json]
+[--out TOURS.json] [--plot BEST.png] [--json]``
+    ``random``, ``greedy``, ``beam`` or a MaskablePPO model on held-out tours.
+``shaping-rl tour refine TOURS.json [--out DIR] [--cache LEGS.json] [--json]``
+    every leg of the best tour of an evaluation, re-solved and refined by the GPM and flown.
 """
 
 from __future__ import annotations
@@ -206,6 +213,73 @@ def cmd_solve(args) -> int:
     return 0 if payload["success"] else 1
 
 
+def cmd_tour_train(args: argparse.Namespace) -> int:
+    from .tour import train
+
+    meta = train(args.steps, args.out, cache_path=args.cache, progress=not args.no_progress)
+    print(f"trained {meta['steps']} steps ({meta['episodes']} tours) in {meta['wall_s']:.0f} s: {args.out}",
+          file=sys.stderr)
+    return 0
+
+
+def cmd_tour_evaluate(args: argparse.Namespace) -> int:
+    from .tour import evaluate
+
+    got = evaluate(args.policy, args.n, args.seed_offset, args.width, cache_path=args.cache,
+                   progress=not args.no_progress)
+    if args.cache:
+        from envs.tour import shared_solver
+
+        from .tour import settings_from_json
+
+        shared_solver(settings_from_json(got["settings"]), args.cache).save(args.cache)
+    if args.plot:
+        from shaping.missions.tour import plot_tour
+
+        from envs.tour import shared_solver
+
+        from .tour import settings_from_json, state_of
+
+        settings = settings_from_json(got["settings"])
+        solver = shared_solver(settings, args.cache)
+        got["plot"] = str(plot_tour(solver, state_of(settings, got["best"]), args.plot))
+    if args.out:
+        from shaping.core.io import write_json
+
+        write_json(Path(args.out), got)
+    s = got["summary"]
+    if args.json:
+        print(json.dumps(got if args.tours else {k: got[k] for k in ("summary", "best", "settings", "cache")},
+                         allow_nan=False))
+    else:
+        print(f"{s['policy']}: {s['n']} tours, bodies {s['bodies_mean']:.2f} (best {s['bodies_max']}), propellant "
+              f"{s['propellant_kg_mean']:.0f} kg, return {s['return_mean']:.3f}, {s['wall_s_median']:.2f} s and "
+              f"{s['legs_asked_mean']:.0f} legs per tour ({s['legs_solved_mean']:.0f} solved)")
+    return 0
+
+
+def cmd_tour_refine(args: argparse.Namespace) -> int:
+    from .tour import refine_tour
+
+    src = Path(args.tours)
+    if not src.is_file():
+        raise ValueError(f"TOURS: no such file {str(src)!r}")
+    got = json.loads(src.read_text())
+    if "best" not in got:
+        raise ValueError(f"TOURS: {src.name} holds no best tour (write it with `shaping-rl tour evaluate --out`)")
+    report = refine_tour(got["best"], got.get("settings"), args.out, args.cache)
+    if args.json:
+        print(json.dumps(report, allow_nan=False))
+    else:
+        for r in report["legs"]:
+            print(f"leg {r['leg']}: {r['from']} -> {r['to']}: shape {r['shape_delta_v_km_s']:.4f} km/s, GPM "
+                  f"{r['gpm_delta_v_km_s'] if r['gpm_delta_v_km_s'] is None else round(r['gpm_delta_v_km_s'], 4)}"
+                  f" km/s, flight miss {r['flight_miss_km']} km")
+        print(f"propellant: {report['propellant_from_legs_kg']:.3f} kg from the legs, "
+              f"{report['propellant_tour_kg']:.3f} kg in the tour")
+    return 0 if report["all_fly"] and report["propellant_agrees"] else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="shaping-rl", description="RL priors for the shaping NLP")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -246,6 +320,32 @@ def main(argv: list[str] | None = None) -> int:
     ps.add_argument("--model")
     ps.add_argument("--json", action="store_true")
     ps.set_defaults(func=cmd_solve)
+    pr = sub.add_parser("tour", help="the asteroid-tour benchmark (shaping/AsteroidTour-v0)")
+    tsub = pr.add_subparsers(dest="tour_command", required=True)
+    tt = tsub.add_parser("train", help="train MaskablePPO")
+    tt.add_argument("--steps", type=int, default=20_000)
+    tt.add_argument("--out", default="tour-ppo.zip")
+    tt.add_argument("--cache", help="the leg cache file (read and written)")
+    tt.add_argument("--no-progress", action="store_true")
+    tt.set_defaults(func=cmd_tour_train)
+    te = tsub.add_parser("evaluate", help="a policy on held-out tours")
+    te.add_argument("policy", help="random, greedy, beam or a MaskablePPO .zip")
+    te.add_argument("--n", type=int, default=100)
+    te.add_argument("--seed-offset", type=int, default=0)
+    te.add_argument("--width", type=int, default=5, help="the beam's width")
+    te.add_argument("--cache", help="the leg cache file (read and written)")
+    te.add_argument("--out", help="write every tour and the summary here (JSON)")
+    te.add_argument("--plot", help="draw the best tour to this PNG")
+    te.add_argument("--json", action="store_true", help="print the summary and the best tour as JSON")
+    te.add_argument("--tours", action="store_true", help="with --json: every tour too")
+    te.add_argument("--no-progress", action="store_true")
+    te.set_defaults(func=cmd_tour_evaluate)
+    tr = tsub.add_parser("refine", help="refine every leg of an evaluation's best tour by the GPM")
+    tr.add_argument("tours", help="the JSON of `shaping-rl tour evaluate --out`")
+    tr.add_argument("--out", default="tour-refine", help="the folder of the legs' scenarios")
+    tr.add_argument("--cache", help="the leg cache file")
+    tr.add_argument("--json", action="store_true")
+    tr.set_defaults(func=cmd_tour_refine)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

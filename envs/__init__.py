@@ -21,7 +21,8 @@ from .tasks import TaskDistribution
 from .tour import AsteroidTourEnv
 from .vector import BatchedRendezvousEnv
 
-__all__ = ["AsteroidTourEnv", "BatchedRendezvousEnv", "ShapedTask", "ShapingRendezvousEnv", "TaskDistribution", "ENV_IDS",
+__all__ = ["AsteroidTourEnv", "BatchedRendezvousEnv", "ShapedTask", "ShapingRendezvousEnv", "TaskDistribution",
+           "ENV_IDS",
            "TOUR_ID", "reward"]
 
 ENV_IDS = ("shaping/BezierRendezvous-v0", "shaping/FourierRendezvous-v0",

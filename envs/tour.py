@@ -15,11 +15,12 @@ near the limit; every leg cached). Rewards (docs/rl.md, "Asteroid tours"):
 
 The episode also ends when no action is left (the mission time is spent, or every candidate is
 out of reach). ``action_masks()`` (as sb3-contrib's MaskablePPO reads it) marks an action
-valid when its candidate exists, its leg arrives before the mission's end and the candidate's
-:func:`shaping.missions.tour.orbit_distance` is within the delta-V left; with
-``cost_observation=True`` each step solves all the candidates' legs (``candidates x n_tof``
+valid when its candidate exists (visited bodies are never candidates) and its leg arrives
+before the mission's end. Whether a leg can be flown at all is known only once it is solved:
+with ``cost_observation=True`` each step solves all the candidates' legs (``candidates x n_tof``
 solves, cached), the observation carries their delta-V and the mask also drops the legs that
-are infeasible or need more propellant than is left.
+are infeasible or need more propellant than is left. The cheap features (the orbit distance
+among them) are estimates, never used to mask: they are not bounds.
 
 Observation (float32): 8 global values (mission time used, propellant left, bodies visited / 10,
 the current orbit's a [AU], e, i [rad], delta-V left / 30 km/s, the time left / the mission), then
@@ -223,14 +224,11 @@ class AsteroidTourEnv(gymnasium.Env):
             for i, r in enumerate(res):
                 if r.feasible:
                     self._costs[i // self.n_tof, i % self.n_tof] = r.delta_v
-        for k, name in enumerate(self._candidates):
-            near = self.solver.distance(st.body, name, st.jd) * _U.V <= dv_left
+        for k in range(len(self._candidates)):
             for j, tof in enumerate(s.tof_days):
                 ok = time_fits(s, st, tof)
                 if self._costs is not None:
                     ok = ok and self._costs[k, j] <= dv_left
-                else:
-                    ok = ok and near
                 mask[k, j, :] = ok
         self._mask = mask.reshape(-1)
 

@@ -497,9 +497,21 @@ def greedy(settings: TourSettings, solver: LegSolver, state: TourState) -> TourS
         state = best
 
 
+def promise(settings: TourSettings, state: TourState) -> float:
+    """The beam's ranking of a partial tour: bodies visited plus half the sum of the fractions
+    of delta-V and of mission time left (each in [0, 1]), so that of two tours with as many
+    bodies the one with more of both left to spend ranks first. The propellant alone (the
+    score's tie-break) would favour the cheap long legs that spend the mission's time."""
+    sc = settings.spacecraft
+    dv = sc.delta_v_left(state.mass_kg) / sc.delta_v_left(sc.mass_kg)
+    t = max(0.0, 1.0 - (state.jd - state.start_jd) / settings.mission_days)
+    return state.bodies + 0.5 * (dv + t)
+
+
 def beam(settings: TourSettings, solver: LegSolver, state: TourState, width: int = 5) -> TourState:
-    """Beam search: the ``width`` best partial tours by :func:`score` (ties: the earlier epoch),
-    each expanded by every feasible leg and stay; returns the best tour seen."""
+    """Beam search: the ``width`` best partial tours by :func:`promise` (ties: the earlier
+    epoch), each expanded by every feasible leg and stay; returns the best tour seen by
+    :func:`score`."""
     if isinstance(width, bool) or not isinstance(width, int) or width < 1:
         raise ValueError(f"width: expected a whole number >= 1, got {width!r}")
     frontier, best = [state], state
@@ -517,10 +529,11 @@ def beam(settings: TourSettings, solver: LegSolver, state: TourState, width: int
                         key = (nxt.visited, round(nxt.jd, 4))
                         if key not in children or nxt.mass_kg > children[key].mass_kg:
                             children[key] = nxt
-        ranked = sorted(children.values(), key=lambda s: (-score(settings, s), s.jd))
+        ranked = sorted(children.values(), key=lambda s: (-promise(settings, s), s.jd))
         frontier = ranked[:width]
-        if frontier and score(settings, frontier[0]) > score(settings, best):
-            best = frontier[0]
+        for s in frontier:
+            if score(settings, s) > score(settings, best):
+                best = s
     return best
 
 
