@@ -626,4 +626,5 @@ def plot_tour(solver: LegSolver, state: TourState, path: str | Path) -> Path:
     """The tour's orbits, legs and visit dates in the ecliptic plane, as a PNG."""
     from ..plots import plot_tour as _plot
 
-    return _plot(*_tour_arrays(solver, state), path)
+    orbits, legs, marks, title = _tour_arrays(solver, state)
+    return _plot(orbits, legs, marks, path, title)
