@@ -234,9 +234,8 @@ def cmd_tour_evaluate(args: argparse.Namespace) -> int:
 
         shared_solver(settings_from_json(got["settings"]), args.cache).save(args.cache)
     if args.plot:
-        from shaping.missions.tour import plot_tour
-
         from envs.tour import shared_solver
+        from shaping.missions.tour import plot_tour
 
         from .tour import settings_from_json, state_of
 

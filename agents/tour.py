@@ -35,9 +35,16 @@ HELD_OUT_SEED = 0
 TRAIN_SEED = 100_000
 
 
-def make_env(settings=None, cache_path=None, cost_observation: bool = False):
-    from envs.tour import AsteroidTourEnv
+def make_env(settings=None, cache_path=None, cost_observation: bool = False, fresh: bool = False):
+    """The environment; ``fresh``: on a leg solver of its own (an empty cache unless
+    ``cache_path`` holds one), not the process's shared one."""
+    from envs.tour import AsteroidTourEnv, settings_of
+    from shaping.missions.tour import LegSolver
 
+    if fresh:
+        settings = settings_of(settings)
+        return AsteroidTourEnv(settings, cost_observation=cost_observation,
+                               solver=LegSolver(settings, cache_path))
     return AsteroidTourEnv(settings, cost_observation=cost_observation, cache_path=cache_path)
 
 
@@ -97,8 +104,9 @@ def run_policy(policy: str, env, seed: int, width: int = 5, model=None) -> dict:
 
 
 def evaluate(policy: str, n: int = 100, seed0: int = HELD_OUT_SEED, width: int = 5, settings=None,
-             cache_path=None, progress: bool = True) -> dict:
-    """``policy`` on the held-out seeds ``seed0 .. seed0 + n - 1``: per-tour rows and a summary."""
+             cache_path=None, progress: bool = True, fresh: bool = False) -> dict:
+    """``policy`` on the held-out seeds ``seed0 .. seed0 + n - 1``: per-tour rows and a summary
+    (``fresh``: on a leg solver of its own, so that its wall time is its own legs')."""
     from tqdm import tqdm
 
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
@@ -113,7 +121,7 @@ def evaluate(policy: str, n: int = 100, seed0: int = HELD_OUT_SEED, width: int =
         model = MaskablePPO.load(str(path), device="cpu")
         meta = _meta(path)
         settings = settings or meta.get("settings")
-    env = make_env(settings, cache_path)
+    env = make_env(settings, cache_path, fresh=fresh)
     rows = [run_policy(policy if model is None else "ppo", env, seed0 + k, width, model)
             for k in tqdm(range(n), desc=f"{Path(policy).name} tours", disable=not progress)]
     bodies = [r["bodies"] for r in rows]
@@ -245,6 +253,7 @@ def refine_tour(tour: dict, settings=None, out: str | Path = "tour-refine", cach
             mass_gpm = sc.final_mass(mass_gpm, dv_gpm)
         rows.append({"leg": i + 1, "from": leg.origin, "to": leg.target, "scenario": str(path),
                      "shape_delta_v_km_s": res.delta_v / 1e3, "tour_delta_v_km_s": leg_row["delta_v_km_s"],
+                     "refine_shape_delta_v_km_s": payload.get("guess", {}).get("delta_v_km_s"),
                      "gpm_success": bool(refined.success), "gpm_delta_v_km_s": None if dv_gpm is None else dv_gpm / 1e3,
                      "flight_miss_km": miss})
     prop_legs = sc.mass_kg - mass
@@ -261,7 +270,9 @@ def state_of(settings: TourSettings, tour: dict):
     visits = tuple(Visit(Leg(r["from"], r["to"], float(r["departure_jd"]), float(r["tof_days"])),
                          float(r["delta_v_km_s"]) * 1e3, float(r["mass_before_kg"]), float(r["mass_after_kg"]),
                          float(r["stay_days"])) for r in tour["legs"])
-    last = visits[-1] if visits else None
-    return TourState(last.leg.target if last else "earth", last.arrival_jd + last.stay_days if last else tour["start_jd"],
-                     last.mass_after if last else settings.spacecraft.mass_kg, float(tour["start_jd"]), visits,
+    start = float(tour["start_jd"])
+    if not visits:
+        return TourState("earth", start, settings.spacecraft.mass_kg, start, (), tour.get("failed"))
+    last = visits[-1]
+    return TourState(last.leg.target, last.arrival_jd + last.stay_days, last.mass_after, start, visits,
                      tour.get("failed"))

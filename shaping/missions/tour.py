@@ -600,8 +600,8 @@ def _tour_arrays(solver: LegSolver, state: TourState) -> tuple[dict, list, list,
     start = solver.bodies["earth"].state_si(state.start_jd)[:3] / AU
     legs, marks = [], [("Earth " + jd_to_iso(state.start_jd)[:10], start)]
     for v in state.visits:
-        res = solver.cached(v.leg)
-        if res is not None and res.x:
+        res = solver.solve([v.leg])[0]
+        if res.x:
             shaped = ShapingResult(problem=solver.problem(v.leg), x=np.asarray(res.x, float))
             xyz = shaped.position(np.linspace(0.0, v.leg.tof_days * DAY, 600)) / AU
         else:

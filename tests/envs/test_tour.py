@@ -14,7 +14,7 @@ import pytest
 import envs
 from envs.tour import AsteroidTourEnv, settings_of
 from shaping import load_scenario
-from shaping.missions import tour as T
+from shaping.missions import tour as tours
 
 #: A small tour for the tests: three candidates, two times of flight, one stay.
 SMALL = {"candidates": 3, "tof_days": (500.0, 700.0), "stay_days": (30.0,), "mission_days": 1600.0}
@@ -27,7 +27,7 @@ def settings():
 
 @pytest.fixture(scope="module")
 def solver(settings):
-    return T.LegSolver(settings)
+    return tours.LegSolver(settings)
 
 
 def make(settings, solver, **kw):
@@ -65,7 +65,7 @@ def _play(env, seed: int, actions_rng: int):
 def test_seeded_determinism(settings, solver):
     # the same seed and actions give the same tour, whether the legs come from the solver or the cache
     a, sa = _play(make(settings, solver), 7, 1)
-    b, sb = _play(make(settings, T.LegSolver(settings)), 7, 1)
+    b, sb = _play(make(settings, tours.LegSolver(settings)), 7, 1)
     c, sc = _play(make(settings, solver), 7, 1)
     assert sa == sb == sc
     for x, y, z in zip(a, b, c, strict=True):
@@ -100,7 +100,7 @@ def test_bad_actions(settings, solver):
 ])
 def test_bad_settings_name_the_field(bad, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
-        T.LegSolver(settings_of(bad))
+        tours.LegSolver(settings_of(bad))
 
 
 def test_bad_env_arguments(settings, solver):
@@ -122,7 +122,7 @@ def test_cost_observation_masks_infeasible_legs(settings, solver):
     st = env.state
     for a in range(env.action_space.n):
         k, j, _ = env.decode(a)
-        res = solver.cached(T.Leg(st.body, env.candidates[k], st.jd, settings.tof_days[j]))
+        res = solver.cached(tours.Leg(st.body, env.candidates[k], st.jd, settings.tof_days[j]))
         assert res is not None  # the observation solved every candidate's legs
         assert mask[a] == (res.feasible and res.delta_v <= settings.spacecraft.delta_v_left(st.mass_kg))
 
@@ -131,12 +131,12 @@ def test_cache_round_trip(settings, solver, tmp_path):
     env = make(settings, solver, cost_observation=True)
     env.reset(seed=5)
     path = solver.save(tmp_path / "legs.json")
-    again = T.LegSolver(settings, path)
+    again = tours.LegSolver(settings, path)
     assert again.cache.keys() == solver.cache.keys() and len(again.cache) > 0
     leg = next(iter(solver.cache))
     assert again.cache[leg] == solver.cache[leg]
     # a cache written for other settings is not read
-    other = T.LegSolver(settings_of({**SMALL, "spacecraft": {"thrust_n": 0.5}}), path)
+    other = tours.LegSolver(settings_of({**SMALL, "spacecraft": {"thrust_n": 0.5}}), path)
     assert not other.cache
     assert not list(tmp_path.glob("*.part"))
 
@@ -144,28 +144,28 @@ def test_cache_round_trip(settings, solver, tmp_path):
 def test_greedy_and_beam_replay_with_the_environments_accounting(settings, solver):
     from agents.tour import replay
 
-    start = T.start_state(settings, 12)
-    g = T.greedy(settings, solver, start)
-    b = T.beam(settings, solver, start, width=3)
+    start = tours.start_state(settings, 12)
+    g = tours.greedy(settings, solver, start)
+    b = tours.beam(settings, solver, start, width=3)
     env = make(settings, solver)
     for tour in (g, b):
         assert tour.failed is None
-        assert replay(env, tour) == pytest.approx(T.score(settings, tour), abs=1e-12)
+        assert replay(env, tour) == pytest.approx(tours.score(settings, tour), abs=1e-12)
         mass = settings.spacecraft.mass_kg
         for v in tour.visits:  # the rocket equation leg by leg
             mass *= math.exp(-v.delta_v / settings.spacecraft.exhaust_velocity)
         assert tour.mass_kg == pytest.approx(mass, rel=1e-12)
-    assert T.score(settings, b) >= T.score(settings, g) - 1.0  # the beam may trade, never collapse
+    assert tours.score(settings, b) >= tours.score(settings, g) - 1.0  # the beam may trade, never collapse
     with pytest.raises(ValueError, match="width"):
-        T.beam(settings, solver, start, width=0)
+        tours.beam(settings, solver, start, width=0)
 
 
 def test_a_leg_is_a_scenario(settings, solver, tmp_path):
-    leg = T.Leg("earth", solver.nearest("earth", T.start_state(settings, 0).jd, ())[0],
-                T.start_state(settings, 0).jd, 700.0)
+    leg = tours.Leg("earth", solver.nearest("earth", tours.start_state(settings, 0).jd, ())[0],
+                tours.start_state(settings, 0).jd, 700.0)
     res = solver.solve([leg])[0]
     path = tmp_path / "leg.toml"
-    path.write_text(T.leg_scenario(solver, leg, res))
+    path.write_text(tours.leg_scenario(solver, leg, res))
     sc = load_scenario(str(path))
     tr = sc.transfer
     assert tr.arrival.name == leg.target and tr.tof_days == (700.0, 700.0)
@@ -180,7 +180,7 @@ def test_render_and_summary_json(settings, solver, tmp_path):
     img = env.render()
     assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
     json.dumps(env.summary(), allow_nan=False)
-    out = T.plot_tour(solver, env.state, tmp_path / "tour.png")
+    out = tours.plot_tour(solver, env.state, tmp_path / "tour.png")
     assert out.stat().st_size > 0
 
 
