@@ -13,10 +13,10 @@
     the papers' guess.
 ``shaping-rl solve SCENARIO [--model MODEL] [--json]``
     the output of ``shaping solve --json`` plus ``warm_start``.
-``shaping-rl tour train [--steps N] [--out MODEL.zip] [--cache LEGS.json]``
+``shaping-rl tour train [--steps N] [--out MODEL.zip] [--cache LEGS.json] [--settings FILE]``
     MaskablePPO on ``shaping/AsteroidTour-v0`` (:mod:`agents.tour`).
 ``shaping-rl tour evaluate POLICY [--n 100] [--seed-offset S] [--width W] [--cache LEGS.json]
-[--out TOURS.json] [--plot BEST.png] [--json]``
+[--settings FILE] [--out TOURS.json] [--plot BEST.png] [--json]``
     ``random``, ``greedy``, ``beam`` or a MaskablePPO model on held-out tours.
 ``shaping-rl tour refine TOURS.json [--out DIR] [--cache LEGS.json] [--json]``
     every leg of the best tour of an evaluation, re-solved and refined by the GPM and flown.
@@ -214,19 +214,20 @@ def cmd_solve(args) -> int:
 
 
 def cmd_tour_train(args: argparse.Namespace) -> int:
-    from .tour import train
+    from .tour import load_settings, train
 
-    meta = train(args.steps, args.out, cache_path=args.cache, progress=not args.no_progress)
+    meta = train(args.steps, args.out, settings=load_settings(args.settings), cache_path=args.cache,
+                 progress=not args.no_progress)
     print(f"trained {meta['steps']} steps ({meta['episodes']} tours) in {meta['wall_s']:.0f} s: {args.out}",
           file=sys.stderr)
     return 0
 
 
 def cmd_tour_evaluate(args: argparse.Namespace) -> int:
-    from .tour import evaluate
+    from .tour import evaluate, load_settings
 
-    got = evaluate(args.policy, args.n, args.seed_offset, args.width, cache_path=args.cache,
-                   progress=not args.no_progress)
+    got = evaluate(args.policy, args.n, args.seed_offset, args.width, settings=load_settings(args.settings),
+                   cache_path=args.cache, progress=not args.no_progress)
     if args.cache:
         from envs.tour import shared_solver
 
@@ -325,6 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     tt.add_argument("--steps", type=int, default=20_000)
     tt.add_argument("--out", default="tour-ppo.zip")
     tt.add_argument("--cache", help="the leg cache file (read and written)")
+    tt.add_argument("--settings", help="tour settings (YAML/TOML, e.g. configs/rl/tour.yaml)")
     tt.add_argument("--no-progress", action="store_true")
     tt.set_defaults(func=cmd_tour_train)
     te = tsub.add_parser("evaluate", help="a policy on held-out tours")
@@ -333,6 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     te.add_argument("--seed-offset", type=int, default=0)
     te.add_argument("--width", type=int, default=5, help="the beam's width")
     te.add_argument("--cache", help="the leg cache file (read and written)")
+    te.add_argument("--settings", help="tour settings (YAML/TOML, e.g. configs/rl/tour.yaml); a model's own by default")
     te.add_argument("--out", help="write every tour and the summary here (JSON)")
     te.add_argument("--plot", help="draw the best tour to this PNG")
     te.add_argument("--json", action="store_true", help="print the summary and the best tour as JSON")

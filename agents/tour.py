@@ -140,6 +140,33 @@ def evaluate(policy: str, n: int = 100, seed0: int = HELD_OUT_SEED, width: int =
             "cache": {"legs": len(env.solver.cache), "solve_time_s": env.solver.solve_time}}
 
 
+def load_settings(name_or_path: str | None) -> TourSettings | None:
+    """Tour settings from a YAML or TOML file of :class:`TourSettings` fields (``configs/rl/tour.yaml``
+    holds the defaults); None: the defaults. Errors name the file and the field."""
+    if name_or_path is None:
+        return None
+    import tomllib
+
+    import yaml
+
+    from envs.tour import settings_of
+
+    path = Path(name_or_path)
+    if not path.is_file():
+        raise ValueError(f"--settings: no such file {str(name_or_path)!r}")
+    try:
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text) if path.suffix == ".toml" else yaml.safe_load(text)
+    except (OSError, tomllib.TOMLDecodeError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path.name}: cannot read it ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path.name}: expected a table of tour settings, got {type(data).__name__}")
+    try:
+        return settings_of(data)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path.name}: {exc}") from exc
+
+
 def _settings_json(settings: TourSettings) -> dict:
     from dataclasses import asdict
 
