@@ -17,7 +17,7 @@
     MaskablePPO on ``shaping/AsteroidTour-v0`` (:mod:`agents.tour`).
 ``shaping-rl tour evaluate POLICY [--n 100] [--seed-offset S] [--width W] [--cache LEGS.json]
 [--settings FILE] [--out TOURS.json] [--plot BEST.png] [--json]``
-    ``random``, ``greedy``, ``beam`` or a MaskablePPO model on held-out tours.
+    ``random``, ``greedy``, ``beam``, ``ppo`` (the shipped MaskablePPO) or a model on held-out tours.
 ``shaping-rl tour refine TOURS.json [--out DIR] [--cache LEGS.json] [--json]``
     every leg of the best tour of an evaluation, re-solved and refined by the GPM and flown.
 """
@@ -330,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     tt.add_argument("--no-progress", action="store_true")
     tt.set_defaults(func=cmd_tour_train)
     te = tsub.add_parser("evaluate", help="a policy on held-out tours")
-    te.add_argument("policy", help="random, greedy, beam or a MaskablePPO .zip")
+    te.add_argument("policy", help="random, greedy, beam, ppo (the shipped MaskablePPO) or a MaskablePPO .zip")
     te.add_argument("--n", type=int, default=100)
     te.add_argument("--seed-offset", type=int, default=0)
     te.add_argument("--width", type=int, default=5, help="the beam's width")

@@ -8,8 +8,9 @@ departure epoch):
 * ``greedy``: :func:`shaping.missions.tour.greedy`, the cheapest next leg among every candidate
   and time of flight (it solves all of them);
 * ``beam``: :func:`shaping.missions.tour.beam` of width ``width`` (5 by default);
-* a MaskablePPO model file (``.zip``, from :func:`train`): its deterministic action under the
-  mask, on the environment without the candidates' solved costs (one leg solved per step).
+* a MaskablePPO model file (``.zip``, from :func:`train`; ``ppo``: the shipped one,
+  ``agents/data/tour_ppo.zip``, 30,000 steps): its deterministic action under the mask, on the
+  environment without the candidates' solved costs (one leg solved per step).
 
 Every tour is replayed through the environment, so its reward is the environment's own
 accounting: a search's tour is flown action by action and its return checked against the
@@ -29,6 +30,13 @@ import numpy as np
 from shaping.missions.tour import TourSettings, beam, greedy, score, tour_summary
 
 BASELINES = ("random", "greedy", "beam")
+
+
+def shipped_model() -> Path:
+    """The shipped MaskablePPO model (``shaping-rl tour evaluate ppo``)."""
+    from importlib import resources
+
+    return Path(str(resources.files("agents") / "data" / "tour_ppo.zip"))
 
 #: Seeds of the held-out tours start here; training draws its departures from other seeds.
 HELD_OUT_SEED = 0
@@ -112,10 +120,13 @@ def evaluate(policy: str, n: int = 100, seed0: int = HELD_OUT_SEED, width: int =
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"n: expected a whole number >= 1, got {n!r}")
     model = None
+    if policy == "ppo":
+        policy = str(shipped_model())
     if policy not in BASELINES:
         path = Path(policy)
         if not path.is_file():
-            raise ValueError(f"policy: expected one of {', '.join(BASELINES)} or a MaskablePPO .zip, got {policy!r}")
+            raise ValueError(f"policy: expected one of {', '.join(BASELINES)}, ppo or a MaskablePPO .zip, "
+                             f"got {policy!r}")
         from sb3_contrib import MaskablePPO
 
         model = MaskablePPO.load(str(path), device="cpu")

@@ -3,8 +3,9 @@ MaskablePPO on the same held-out tours, then every leg of the best tour refined 
 flown. Writes the ``tour-baselines`` section of docs/rl.md, docs/img/tour-learning-curve.png and
 docs/img/tour-best.png.
 
-    python benchmarks/tour_baselines.py --model tour-ppo.zip      # a model of `shaping-rl tour train`
-    python benchmarks/tour_baselines.py --train-steps 30000        # train it first
+    python benchmarks/tour_baselines.py                            # the shipped model (agents/data/tour_ppo.zip)
+    python benchmarks/tour_baselines.py --model tour-ppo.zip       # a model of `shaping-rl tour train`
+    python benchmarks/tour_baselines.py --train-steps 30000        # train one first (tour-ppo.zip)
 
 Each policy runs on a leg solver of its own (an empty cache), so its wall time is that of its
 own legs; one core, ``OMP_NUM_THREADS=1``.
@@ -64,19 +65,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100, help="held-out tours (seeds 0..n-1)")
     ap.add_argument("--width", type=int, default=5)
-    ap.add_argument("--model", help="a MaskablePPO .zip of `shaping-rl tour train` (its .json beside it)")
-    ap.add_argument("--train-steps", type=int, default=30_000, help="train a model first when --model is not given")
+    ap.add_argument("--model", help="a MaskablePPO .zip of `shaping-rl tour train` (its .json beside it; "
+                                    "default: the shipped one)")
+    ap.add_argument("--train-steps", type=int, help="train a model of this many steps first (tour-ppo.zip)")
     ap.add_argument("--out", default="tour-baselines.json", help="every tour of every policy (JSON)")
     ap.add_argument("--no-refine", action="store_true")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
 
-    from agents.tour import evaluate, refine_tour, settings_from_json, state_of, train
+    from agents.tour import evaluate, refine_tour, settings_from_json, shipped_model, state_of, train
     from envs.tour import shared_solver
     from shaping.missions.tour import plot_tour
 
-    model = Path(args.model) if args.model else Path("tour-ppo.zip")
-    if not args.model:
+    model = Path(args.model) if args.model else shipped_model()
+    if args.train_steps:
+        model = Path("tour-ppo.zip")
         train(args.train_steps, model, progress=False)
     meta = json.loads(model.with_suffix(".json").read_text())
     got = {}

@@ -189,10 +189,11 @@ class Leg:
 
 
 @dataclass(frozen=True)
-class LegResult:
-    """A solved leg: whether the shape NLP found it within the limit (``feasible``), its delta-V
-    (m/s; inf when it has none), the solver's message, iterations, revolutions and decision
-    vector (for a later refinement)."""
+class LegRecord:
+    """What the cache keeps of a leg's :class:`shaping.solvers.result.ShapingResult` (a frozen,
+    JSON-ready record, not a result of its own): whether it succeeded (``feasible``), its delta-V
+    (m/s; inf when it has none), the solver's message, iterations, revolutions, decision vector
+    (for a later refinement) and the forward flight's miss (km)."""
 
     feasible: bool
     delta_v: float
@@ -209,7 +210,7 @@ class LegResult:
         return d
 
     @classmethod
-    def from_json(cls, d: dict) -> LegResult:
+    def from_json(cls, d: dict) -> LegRecord:
         d = dict(d)
         d["delta_v"] = math.inf if d.get("delta_v") is None else float(d["delta_v"])
         d["x"] = tuple(d.get("x") or ())
@@ -241,7 +242,7 @@ def _orbit_vectors(state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 class LegSolver:
-    """Solves tour legs and keeps every one it solved (``cache``: key -> :class:`LegResult`),
+    """Solves tour legs and keeps every one it solved (``cache``: key -> :class:`LegRecord`),
     optionally in a JSON file (:meth:`save`, loaded at construction when it exists and was
     written for the same :meth:`TourSettings.solver_key`)."""
 
@@ -254,7 +255,7 @@ class LegSolver:
         self.shape = settings.shape.build()
         self.options = SolverOptions(n_app=settings.n_app, max_iter=settings.max_iter, limit_check=False, graph="mx")
         self.key = settings.solver_key()
-        self.cache: dict[str, LegResult] = {}
+        self.cache: dict[str, LegRecord] = {}
         self.cache_path = None if cache_path is None else Path(cache_path)
         self.solved = 0  # legs this solver solved (cache misses)
         self.hits = 0
@@ -311,13 +312,13 @@ class LegSolver:
     def problem(self, leg: Leg) -> ShapingProblem:
         return ShapingProblem(self.transfer(leg), self.shape, self.options)
 
-    def cached(self, leg: Leg) -> LegResult | None:
+    def cached(self, leg: Leg) -> LegRecord | None:
         return self.cache.get(leg.key)
 
-    def solve(self, legs) -> list[LegResult]:
+    def solve(self, legs) -> list[LegRecord]:
         """The results of ``legs`` (cached ones free; the rest solved together)."""
         legs = list(legs)
-        out: list[LegResult | None] = [self.cache.get(leg.key) for leg in legs]
+        out: list[LegRecord | None] = [self.cache.get(leg.key) for leg in legs]
         self.hits += sum(r is not None for r in out)
         todo: dict[str, Leg] = {}
         for leg, r in zip(legs, out, strict=True):
@@ -332,7 +333,7 @@ class LegSolver:
             out = [self.cache[leg.key] for leg in legs]
         return out  # type: ignore[return-value]
 
-    def _solve_new(self, legs: list[Leg]) -> list[LegResult]:
+    def _solve_new(self, legs: list[Leg]) -> list[LegRecord]:
         problems = [self.problem(leg) for leg in legs]
         results = solve_batch(problems)
         done = []
@@ -366,11 +367,11 @@ class LegSolver:
         if payload.get("version") != CACHE_VERSION or payload.get("solver_key") != self.key:
             return 0
         for k, d in payload.get("legs", {}).items():
-            self.cache[k] = LegResult.from_json(d)
+            self.cache[k] = LegRecord.from_json(d)
         return len(payload.get("legs", {}))
 
 
-def _leg_result(problem: ShapingProblem, r) -> LegResult:
+def _leg_result(problem: ShapingProblem, r) -> LegRecord:
     v = r.get("verification")
     miss = getattr(v, "position_error_km", None)
     try:
@@ -378,7 +379,7 @@ def _leg_result(problem: ShapingProblem, r) -> LegResult:
     except (TypeError, ValueError):
         n_rev = None
     dv = float(r.delta_v) if math.isfinite(r.delta_v) else math.inf
-    return LegResult(bool(r.success), dv, str(r.message), int(r.nit), n_rev,
+    return LegRecord(bool(r.success), dv, str(r.message), int(r.nit), n_rev,
                      tuple(float(v) for v in np.asarray(r.x, float)), None if miss is None else float(miss))
 
 
@@ -450,7 +451,7 @@ def time_fits(settings: TourSettings, state: TourState, tof_days: float) -> bool
     return state.jd + tof_days <= state.start_jd + settings.mission_days + 1e-9
 
 
-def fly(settings: TourSettings, state: TourState, leg: Leg, result: LegResult, stay_days: float) -> TourState:
+def fly(settings: TourSettings, state: TourState, leg: Leg, result: LegRecord, stay_days: float) -> TourState:
     """The state after flying ``leg`` (``result``) and staying ``stay_days``; a leg that is not
     feasible, does not fit the mission time or needs more propellant than is left gives a state
     with ``failed`` set (the reason)."""
@@ -552,7 +553,7 @@ def tour_summary(settings: TourSettings, state: TourState) -> dict:
             "duration_days": (state.visits[-1].arrival_jd - state.start_jd) if state.visits else 0.0}
 
 
-def leg_scenario(solver: LegSolver, leg: Leg, result: LegResult | None = None) -> str:
+def leg_scenario(solver: LegSolver, leg: Leg, result: LegRecord | None = None) -> str:
     """A scenario TOML of ``leg`` (the bodies as elements, the tour's shape and limit, the
     spacecraft), for ``shaping solve`` / ``shaping refine``."""
     settings = solver.settings
