@@ -4,19 +4,22 @@ A spacecraft (:class:`shaping.missions.tour.TourSpacecraft`) leaves Earth at a d
 drawn from the window (a lattice of ``epoch_step_days``) and visits bodies of a catalogue. Each
 step picks, as one discrete action, the next body among the ``candidates`` nearest not-yet-
 visited ones, a time of flight bin and a stay bin:
-``action = (candidate * n_tof + tof_bin) * n_stay + stay_bin``. The leg is solved by
+``action = (candidate * n_tof + tof_bin) * n_stay + stay_bin``; the last action
+(``env.stop_action``) ends the tour where it is. The leg is solved by
 :class:`shaping.missions.tour.LegSolver` (the batched shape NLP, IPOPT for the legs it leaves
 near the limit; every leg cached). Rewards (docs/rl.md, "Asteroid tours"):
 
 * a flown leg: ``1 - 0.1 x propellant / propellant carried`` (bodies first, the mass left as the
   tie-break, GTOC 5's objective);
 * an infeasible leg, a leg that needs more propellant than is left, or a masked action:
-  ``-infeasible_penalty`` (0.5), and the episode ends (``info["failed"]`` says why).
+  ``-infeasible_penalty`` (0.5), and the episode ends (``info["failed"]`` says why);
+* the stop action: 0, and the episode ends (``info["stopped"]``): a tour ends when its designer
+  says so, as a search's does when it finds no leg worth flying.
 
-The episode also ends when no action is left (the mission time is spent, or every candidate is
-out of reach). ``action_masks()`` (as sb3-contrib's MaskablePPO reads it) marks an action
-valid when its candidate exists (visited bodies are never candidates) and its leg arrives
-before the mission's end. Whether a leg can be flown at all is known only once it is solved:
+The episode also ends when no leg is left to try (the mission time is spent, or every candidate
+is out of reach). ``action_masks()`` (as sb3-contrib's MaskablePPO reads it) marks the stop
+action always valid, and a leg's action valid when its candidate exists (visited bodies are
+never candidates) and its leg arrives before the mission's end. Whether a leg can be flown at all is known only once it is solved:
 with ``cost_observation=True`` each step solves all the candidates' legs (``candidates x n_tof``
 solves, cached), the observation carries their delta-V and the mask also drops the legs that
 are infeasible or need more propellant than is left. The cheap features (the orbit distance
@@ -121,7 +124,9 @@ class AsteroidTourEnv(gymnasium.Env):
         self.per_candidate = 8 + 2 * self.n_tof + (self.n_tof if cost_observation else 0)
         n_obs = GLOBAL_FEATURES + self.k * self.per_candidate
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float32)
-        self.action_space = spaces.Discrete(self.k * self.n_tof * self.n_stay)
+        #: The last action: end the tour where it is.
+        self.stop_action = self.k * self.n_tof * self.n_stay
+        self.action_space = spaces.Discrete(self.stop_action + 1)
         self.state: TourState | None = None
         self._candidates: list[str] = []
         self._costs: np.ndarray | None = None
@@ -144,11 +149,19 @@ class AsteroidTourEnv(gymnasium.Env):
         if self.state is None:
             raise RuntimeError("step: call reset() first")
         a = self._action(action)
-        k, j, st = self.decode(a)
+        if a == self.stop_action and self._mask[a]:
+            self._mask[:] = False
+            info = self._info()
+            info["stopped"] = True
+            return self._observation(), 0.0, True, False, info
         if not self._mask[a]:
+            if a == self.stop_action:
+                return self._fail(f"action {a}: the tour has ended")
+            k, j, st = self.decode(a)
             why = ("no candidate at this slot" if k >= len(self._candidates) else
                    "the action is masked (visited, out of reach or past the mission's end)")
             return self._fail(f"action {a}: {why}")
+        k, j, st = self.decode(a)
         leg = Leg(self.state.body, self._candidates[k], self.state.jd, self.settings.tof_days[j])
         res = self.solver.solve([leg])[0]
         nxt = fly(self.settings, self.state, leg, res, self.settings.stay_days[st])
@@ -157,7 +170,7 @@ class AsteroidTourEnv(gymnasium.Env):
         self.state = nxt
         reward = leg_reward(self.settings, nxt.visits[-1])
         self._refresh()
-        terminated = not self._mask.any()
+        terminated = not self._mask[:-1].any()  # no leg left to try
         info = self._info()
         info["leg"] = {"target": leg.target, "tof_days": leg.tof_days, "delta_v_km_s": res.delta_v / 1e3,
                        "propellant_kg": nxt.visits[-1].propellant_kg}
@@ -176,7 +189,9 @@ class AsteroidTourEnv(gymnasium.Env):
 
     # -- helpers ----------------------------------------------------------------------------
     def decode(self, action: int) -> tuple[int, int, int]:
-        """``(candidate, tof bin, stay bin)`` of a flat action."""
+        """``(candidate, tof bin, stay bin)`` of a leg's flat action (not the stop action)."""
+        if not 0 <= int(action) < self.stop_action:
+            raise ValueError(f"action: {action} is not a leg's action (0..{self.stop_action - 1})")
         k, rest = divmod(int(action), self.n_tof * self.n_stay)
         j, s = divmod(rest, self.n_stay)
         return k, j, s
@@ -230,7 +245,7 @@ class AsteroidTourEnv(gymnasium.Env):
                 if self._costs is not None:
                     ok = ok and self._costs[k, j] <= dv_left
                 mask[k, j, :] = ok
-        self._mask = mask.reshape(-1)
+        self._mask = np.append(mask.reshape(-1), True)  # the stop action is always valid
 
     def _observation(self) -> np.ndarray:
         s, st = self.settings, self.state
@@ -246,7 +261,7 @@ class AsteroidTourEnv(gymnasium.Env):
         out = [used, (st.mass_kg - sc.dry_mass_kg) / sc.propellant_kg, st.bodies / 10.0, a0,
                float(np.linalg.norm(e0)), inc0, sc.delta_v_left(st.mass_kg) / 30e3, max(0.0, 1.0 - used)]
         per = np.zeros((self.k, self.per_candidate))
-        mask = self._mask.reshape(self.k, self.n_tof, self.n_stay)
+        mask = self._mask[:-1].reshape(self.k, self.n_tof, self.n_stay)
         for k, name in enumerate(self._candidates):
             i1 = self.solver.index(name)
             r1, v1 = states[i1, :3], states[i1, 3:]

@@ -79,6 +79,8 @@ def test_bad_actions(settings, solver):
     for bad in (float("nan"), -1, env.action_space.n, 1.5, "a", [0, 1]):
         with pytest.raises(ValueError, match="action"):
             env.step(bad)
+    with pytest.raises(ValueError, match="not a leg"):
+        env.decode(env.stop_action)
     with pytest.raises(RuntimeError, match="reset"):
         make(settings, solver).step(0)
     # a masked action: the documented penalty and the end of the episode, never a crash
@@ -88,6 +90,16 @@ def test_bad_actions(settings, solver):
     assert masked.size, "some leg of the first state is out of reach"
     _, r, term, _, info = env.step(int(masked[0]))
     assert r == -env.infeasible_penalty and term and "masked" in info["failed"]
+
+
+def test_stop_ends_the_tour_with_nothing(settings, solver):
+    env = make(settings, solver)
+    env.reset(seed=4)
+    _, r, term, trunc, info = env.step(env.stop_action)
+    assert (r, term, trunc, info["stopped"], info["failed"]) == (0.0, True, False, True, None)
+    assert not env.action_masks().any()
+    _, r, term, _, info = env.step(env.stop_action)  # after the end: the documented penalty
+    assert r == -env.infeasible_penalty and term and "ended" in info["failed"]
 
 
 @pytest.mark.parametrize("bad, field", [
@@ -119,8 +131,9 @@ def test_cost_observation_masks_infeasible_legs(settings, solver):
     obs, _ = env.reset(seed=3)
     assert env.observation_space.contains(obs)
     mask = env.action_masks()
+    assert mask[env.stop_action]
     st = env.state
-    for a in range(env.action_space.n):
+    for a in range(env.stop_action):
         k, j, _ = env.decode(a)
         res = solver.cached(tours.Leg(st.body, env.candidates[k], st.jd, settings.tof_days[j]))
         assert res is not None  # the observation solved every candidate's legs
@@ -193,3 +206,23 @@ def test_maskable_ppo_learns_a_step(settings, solver):
     obs, _ = env.reset(seed=1)
     a = int(model.predict(obs, action_masks=env.action_masks(), deterministic=True)[0])
     assert env.action_masks()[a]
+
+
+def test_any_sbdb_csv_drops_in(tmp_path):
+    # a catalogue of one's own: the shipped export's header and ten of its rows, one renamed
+    src = tours.TourSettings().catalogue_path().read_text().splitlines()
+    rows = [src[0], *src[1:10], src[10].replace("Eros", "Erosion", 1) if "Eros" in src[10] else src[10]]
+    path = tmp_path / "mine.csv"
+    path.write_text("\n".join(rows) + "\n")
+    s = settings_of({**SMALL, "catalogue": str(path)})
+    solver = tours.LegSolver(s)
+    assert len(solver.names) == 10
+    env = AsteroidTourEnv(s, solver=solver, cost_observation=True)
+    env.reset(seed=0)
+    assert set(env.candidates) <= set(solver.names) and len(env.candidates) == 3
+    # a different catalogue is a different leg cache
+    assert s.solver_key() != settings_of(SMALL).solver_key()
+    bad = tmp_path / "bad.csv"
+    bad.write_text(src[0] + "\n" + src[1].replace("0.2229512647434280", "x", 1) + "\n")
+    with pytest.raises(ValueError, match="bad.csv row 2"):
+        tours.LegSolver(settings_of({**SMALL, "catalogue": str(bad)}))
