@@ -19,10 +19,11 @@ near the limit; every leg cached). Rewards (docs/rl.md, "Asteroid tours"):
 The episode also ends when no leg is left to try (the mission time is spent, or every candidate
 is out of reach). ``action_masks()`` (as sb3-contrib's MaskablePPO reads it) marks the stop
 action always valid, and a leg's action valid when its candidate exists (visited bodies are
-never candidates) and its leg arrives before the mission's end. Whether a leg can be flown at all is known only once it is solved:
-with ``cost_observation=True`` each step solves all the candidates' legs (``candidates x n_tof``
-solves, cached), the observation carries their delta-V and the mask also drops the legs that
-are infeasible or need more propellant than is left. The cheap features (the orbit distance
+never candidates) and its leg arrives before the mission's end. Whether a leg can be flown at
+all is known only once it is solved: with ``cost_observation=True`` each step solves all the
+candidates' legs (``candidates x n_tof`` solves, cached), the observation carries their
+delta-V and the mask also drops the legs that are infeasible or need more propellant than is
+left. The cheap features (the orbit distance
 among them) are estimates, never used to mask: they are not bounds.
 
 Observation (float32): 8 global values (mission time used, propellant left, bodies visited / 10,
