@@ -17,6 +17,12 @@ diagonal), one dense ``n x n`` system per problem, solved for every problem at o
 (``numpy.linalg``). Each problem keeps its own barrier parameter, step, merit and status;
 finished problems drop out of the arrays.
 
+A shape whose radius may leave its coefficients' range (a Fourier series) carries radius rows
+``r_k >= r_floor`` at the nodes in IPOPT's problem; the batch solves without them and keeps a
+point only where every node's radius meets the floor (the rows are then inactive, and a point
+that is optimal without them is optimal with them); a point below it is returned unsuccessful
+and its message says so, for IPOPT to solve with the rows.
+
 A point the method does not converge is left to IPOPT by the caller (:func:`solve_batch` returns
 its status); the outcome of every point is judged by the same :func:`shaping.solvers.nlp_outcome.outcome`
 as a single solve, so results have the same fields and status meanings.
@@ -56,7 +62,9 @@ S_MAX = 100.0
 
 def supported(problem) -> str | None:
     """Why ``problem`` is not one the batch solves (None: it is): a fixed time of flight, a
-    limit, a model with the thrust free in direction, no extra limit points, no radius rows."""
+    limit, a model with the thrust free in direction, no extra limit points, no hyperbolic
+    excess, a constant limit (the radius rows are checked after the solve: the module's
+    docstring)."""
     if problem.transfer.tof_free:
         return "the time of flight is free"
     if problem.a_max is None:
@@ -69,8 +77,6 @@ def supported(problem) -> str | None:
         return "a hyperbolic excess at an end"
     if problem.transfer.power is not None:
         return "a power-limited thruster (the limit varies with distance)"
-    if problem.graph.guard_rows:
-        return "the radius guard rows (a Fourier shape)"
     return None
 
 
@@ -194,6 +200,11 @@ class _Evaluator:
             psi = sum(c * c for c in a) * inv_a2[:, None]
         ok = np.all(st.r > 0, axis=1) & np.all(np.isfinite(psi), axis=1)
         return psi, ok
+
+    def radii(self, U0, X):
+        """The shaped radius (B, m) at the nodes."""
+        u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
+        return ShapedStates(self.coordinates, [u[:, :, i] for i in range(self.maps.nu)]).r
 
     def derivatives(self, U0, X, T, inv_a2):
         """psi (B, m), its gradient (B, m, nu) and Hessian (B, m, nu, nu) in ``u``."""
@@ -503,6 +514,8 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     elapsed = (time.perf_counter() - t0) / len(ps)
     names = {0: "Solve_Succeeded", 1: "Solved_To_Acceptable_Level", 3: "Maximum_Iterations_Exceeded",
              4: "Restoration_Failed"}
+    with np.errstate(all="ignore"):
+        r_low = ev.radii(U0, Xs * scale).min(axis=1)
     for j, (i, p) in enumerate(zip(idx, ps, strict=True)):
         x = np.concatenate([Xs[j] * scale[j], [T[j]]])
         if not np.all(np.isfinite(x)):
@@ -510,6 +523,10 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
         stats = {"return_status": names[int(status[j])], "iter_count": int(iters[j])}
         out[i] = outcome(p, [(x, stats)], elapsed, int(iters[j]), int(iters[j]), False)
         out[i]["n_solves"] = 1
+        if p.graph.guard_rows and out[i].success and not r_low[j] >= p.r_floor:
+            out[i]["success"], out[i]["status"] = False, Status.SOLVER_FAILED
+            out[i]["message"] = (f"{STATUS[Status.SOLVER_FAILED]}: the batch's point goes below the radius floor "
+                                 f"({r_low[j]:.4f} < {p.r_floor:.4f} DU at a node); IPOPT poses the radius rows")
     return out
 
 

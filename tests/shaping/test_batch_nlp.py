@@ -47,6 +47,29 @@ def test_the_batch_meets_ipopt_on_the_points_both_solve():
                                   "Restoration_Failed")
 
 
+def test_a_fourier_shape_meets_ipopt_and_its_radius_floor_is_checked():
+    """The scenario's own Fourier 6/6/4 on 40 nodes (Taheri 2014, Table 4.2 settings), whose IPOPT
+    problem carries radius rows: where IPOPT converges within the limit the batch does too, to
+    the same delta-V (the rows inactive at both points); a floor the trajectory must cross (1.2 AU,
+    above Earth's orbit) leaves every batch point unsuccessful, its message naming the floor."""
+    shape = build_shape("fourier", (6, 6, 4), 40)
+    points = [(0, 950.0, 1), (0, 800.0, 1), (100, 950.0, 1), (200, 1200.0, 1), (0, 1100.0, 2)]
+    probs = _problems(shape, points)
+    assert all(p.graph.guard_rows and batch_nlp.supported(p) is None for p in probs)
+    ref = [p.solve() for p in probs]
+    got = batch_nlp.solve_batch(probs)
+    assert sum(r.success for r in ref) >= 3
+    for r, b in zip(ref, got, strict=True):
+        if r.success and b.success:
+            assert b.delta_v == pytest.approx(r.delta_v, rel=1e-5)
+        assert not b.success or b.radius_min >= probs[0].r_floor * probs[0].units.L
+    assert sum(r.success and b.success for r, b in zip(ref, got, strict=True)) >= 3
+    bezier = build_shape("bezier", (12, 12, 8), 40)
+    high = [ShapingProblem(p.transfer, bezier, replace(OPTS, radius_floor=1.2)) for p in probs[:2]]
+    for b in batch_nlp.solve_batch(high):
+        assert not b.success and "radius floor" in b.message
+
+
 def test_what_the_batch_does_not_pose_is_left_to_ipopt():
     shape = build_shape("bezier", (8, 8, 6), 30)
     sc = load_scenario("earth-mars-ffs")
@@ -55,8 +78,6 @@ def test_what_the_batch_does_not_pose_is_left_to_ipopt():
     assert "free" in batch_nlp.supported(free)
     fixed = replace(sc.transfer, tof_days=(950.0, 950.0))
     assert "limit" in batch_nlp.supported(ShapingProblem(replace(fixed, max_accel=None), shape, OPTS))
-    fourier = ShapingProblem(fixed, build_shape("fourier", (6, 6, 4), 40), OPTS)
-    assert "radius" in batch_nlp.supported(fourier)
     assert batch_nlp.supported(ShapingProblem(fixed, shape, OPTS)) is None
     out = batch_nlp.solve_batch([free, ShapingProblem(fixed, shape, OPTS)])
     assert out[0] is None and out[1] is not None
