@@ -272,9 +272,10 @@ def cmd_tour_refine(args: argparse.Namespace) -> int:
         print(json.dumps(report, allow_nan=False))
     else:
         for r in report["legs"]:
-            print(f"leg {r['leg']}: {r['from']} -> {r['to']}: shape {r['shape_delta_v_km_s']:.4f} km/s, GPM "
-                  f"{r['gpm_delta_v_km_s'] if r['gpm_delta_v_km_s'] is None else round(r['gpm_delta_v_km_s'], 4)}"
-                  f" km/s, flight miss {r['flight_miss_km']} km")
+            gpm = "failed" if r["gpm_delta_v_km_s"] is None else f"{r['gpm_delta_v_km_s']:.4f} km/s"
+            miss = "none" if r["flight_miss_km"] is None else f"{r['flight_miss_km']:.3g} km"
+            print(f"leg {r['leg']}: {r['from']} -> {r['to']}: shape {r['shape_delta_v_km_s']:.4f} km/s, GPM {gpm}, "
+                  f"flight miss {miss}")
         print(f"propellant: {report['propellant_from_legs_kg']:.3f} kg from the legs, "
               f"{report['propellant_tour_kg']:.3f} kg in the tour")
     return 0 if report["all_fly"] and report["propellant_agrees"] else 1

@@ -288,8 +288,9 @@ def plot_earth_moon(result, out: str | Path) -> list[Path]:
 
 
 def tour_axes(orbits: dict, legs: list, marks: list, title: str = ""):
-    """A figure of a tour in the ecliptic plane (AU): ``orbits`` name -> (n, 3) positions,
-    ``legs`` (label, (n, 3) positions) in flight order, ``marks`` (label, (3,) position) for the
+    """A figure of a tour in the ecliptic plane (AU): ``orbits`` name -> (n, 3) positions (Earth's
+    in blue, the others grey), ``legs`` (label, (n, 3) positions) in flight order (from the
+    second colour of the cycle on), ``marks`` (label, (3,) position) for the
     visits. Returns the figure (closed by the caller)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 7.5))
@@ -297,7 +298,7 @@ def tour_axes(orbits: dict, legs: list, marks: list, title: str = ""):
     for name, xyz in orbits.items():
         ax.plot(xyz[:, 0], xyz[:, 1], lw=0.6, color="0.7" if name != "earth" else "tab:blue", zorder=1)
     for i, (label, xyz) in enumerate(legs):
-        ax.plot(xyz[:, 0], xyz[:, 1], lw=1.4, color=colors[i % len(colors)], label=label, zorder=2)
+        ax.plot(xyz[:, 0], xyz[:, 1], lw=1.4, color=colors[(i + 1) % len(colors)], label=label, zorder=2)
     for label, p in marks:
         ax.scatter(p[0], p[1], s=22, color="k", zorder=3)
         ax.annotate(label, (p[0], p[1]), fontsize=7, xytext=(4, 4), textcoords="offset points")
