@@ -9,7 +9,7 @@ departure epoch):
   and time of flight (it solves all of them);
 * ``beam``: :func:`shaping.missions.tour.beam` of width ``width`` (5 by default);
 * a MaskablePPO model file (``.zip``, from :func:`train`; ``ppo``: the shipped one,
-  ``agents/data/tour_ppo.zip``, 30,000 steps): its deterministic action under the mask, on the
+  ``agents/data/tour_ppo.zip``, 60,000 steps): its deterministic action under the mask, on the
   environment without the candidates' solved costs (one leg solved per step).
 
 Every tour is replayed through the environment, so its reward is the environment's own
