@@ -81,8 +81,8 @@ def run_policy(policy: str, env, seed: int, width: int = 5, model=None) -> dict:
     """One tour of ``policy`` from ``reset(seed=seed)``: its summary, return, wall time and legs."""
     solver = env.solver
     t0, solved0, hits0 = time.perf_counter(), solver.solved, solver.hits
-    obs, _ = env.reset(seed=seed)
     if policy in ("greedy", "beam"):
+        env.reset(seed=seed)
         start = env.state
         state = greedy(env.settings, solver, start) if policy == "greedy" else beam(env.settings, solver, start, width)
         wall = time.perf_counter() - t0
@@ -90,19 +90,11 @@ def run_policy(policy: str, env, seed: int, width: int = 5, model=None) -> dict:
         if abs(ret - score(env.settings, state)) > 1e-9:
             raise RuntimeError(f"{policy}: the environment's return {ret} differs from the search's score")
     else:
-        rng = np.random.default_rng(seed)
-        ret, done = 0.0, False
-        while not done:
-            mask = env.action_masks()
-            if not mask.any():
-                break
-            if policy == "random":
-                a = int(rng.choice(np.flatnonzero(mask)))
-            else:
-                a = int(model.predict(obs, action_masks=mask, deterministic=True)[0])
-            obs, r, term, trunc, _ = env.step(a)
-            ret += r
-            done = term or trunc
+        from envs.tour import play, random_valid
+
+        choose = (random_valid(np.random.default_rng(seed)) if policy == "random" else
+                  lambda o, mask: int(model.predict(o, action_masks=mask, deterministic=True)[0]))
+        ret = sum(r for _, r in play(env, choose, seed)[1:])
         state = env.state
         wall = time.perf_counter() - t0
     out = tour_summary(env.settings, state)

@@ -56,7 +56,7 @@ def vector_rate(venv, steps: int) -> float:
 def tour_rate(cost_observation: bool, tours: int, seed0: int) -> dict:
     """One run of ``tours`` random-valid-policy tours on a new solver (cold cache), then the same
     tours again (warm): steps/s, tours/s and legs solved for each."""
-    from envs.tour import AsteroidTourEnv
+    from envs.tour import AsteroidTourEnv, play, random_valid
     from shaping.missions.tour import LegSolver, TourSettings
 
     settings = TourSettings()
@@ -66,16 +66,7 @@ def tour_rate(cost_observation: bool, tours: int, seed0: int) -> dict:
         steps, solved0 = 0, env.solver.solved
         t0 = time.perf_counter()
         for k in range(tours):
-            rng = np.random.default_rng(seed0 + k)
-            env.reset(seed=seed0 + k)
-            done = False
-            while not done:
-                mask = env.action_masks()
-                if not mask.any():
-                    break
-                _, _, term, trunc, _ = env.step(int(rng.choice(np.flatnonzero(mask))))
-                steps += 1
-                done = term or trunc
+            steps += len(play(env, random_valid(np.random.default_rng(seed0 + k)), seed0 + k)) - 1
         wall = time.perf_counter() - t0
         out[label] = {"steps_s": steps / wall, "tours_s": tours / wall, "steps": steps,
                       "legs_solved": env.solver.solved - solved0}

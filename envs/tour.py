@@ -99,6 +99,27 @@ def settings_of(settings) -> TourSettings:
     return TourSettings(**d)
 
 
+def play(env: AsteroidTourEnv, choose, seed: int | None = None, options: dict | None = None) -> list:
+    """One episode of ``env`` from ``reset(seed, options)``, each action ``choose(obs, mask)``
+    (``mask``: :meth:`AsteroidTourEnv.action_masks`): the list of ``(observation, reward)``
+    after each step, the reset's observation first with reward None."""
+    obs, _ = env.reset(seed=seed, options=options)
+    out, done = [(obs, None)], False
+    while not done:
+        mask = env.action_masks()
+        if not mask.any():
+            break
+        obs, r, term, trunc, _ = env.step(choose(obs, mask))
+        out.append((obs, r))
+        done = term or trunc
+    return out
+
+
+def random_valid(rng: np.random.Generator):
+    """A chooser for :func:`play`: a uniformly random valid action."""
+    return lambda obs, mask: int(rng.choice(np.flatnonzero(mask)))
+
+
 class AsteroidTourEnv(gymnasium.Env):
     """See the module docstring. ``settings``: a :class:`TourSettings` or a dict of its fields;
     ``cache_path``: a JSON file the leg cache is read from (and written to by :meth:`save_cache`)."""
@@ -252,11 +273,10 @@ class AsteroidTourEnv(gymnasium.Env):
         s, st = self.settings, self.state
         sc = s.spacecraft
         states = self.solver.states(st.jd)
+        a, e, h = self.solver.orbits(st.jd)
         i0 = self.solver.index(st.body)
-        r0, v0 = states[i0, :3], states[i0, 3:]
-        h0 = np.cross(r0, v0)
-        e0 = np.cross(v0, h0) - r0 / np.linalg.norm(r0)
-        a0 = 1.0 / (2.0 / np.linalg.norm(r0) - v0 @ v0)
+        r0 = states[i0, :3]
+        a0, e0, h0 = a[i0], e[i0], h[i0]
         inc0 = math.acos(np.clip(h0[2] / np.linalg.norm(h0), -1.0, 1.0))
         used = (st.jd - st.start_jd) / s.mission_days
         out = [used, (st.mass_kg - sc.dry_mass_kg) / sc.propellant_kg, st.bodies / 10.0, a0,
@@ -265,10 +285,7 @@ class AsteroidTourEnv(gymnasium.Env):
         mask = self._mask[:-1].reshape(self.k, self.n_tof, self.n_stay)
         for k, name in enumerate(self._candidates):
             i1 = self.solver.index(name)
-            r1, v1 = states[i1, :3], states[i1, 3:]
-            h1 = np.cross(r1, v1)
-            e1 = np.cross(v1, h1) - r1 / np.linalg.norm(r1)
-            a1 = 1.0 / (2.0 / np.linalg.norm(r1) - v1 @ v1)
+            r1, a1, e1, h1 = states[i1, :3], a[i1], e[i1], h[i1]
             di = math.acos(np.clip(h1 @ h0 / (np.linalg.norm(h1) * np.linalg.norm(h0)), -1.0, 1.0))
             phase = math.atan2(np.cross(r0, r1) @ (h0 / np.linalg.norm(h0)), r0 @ r1)
             row = [float(mask[k].any()), self.solver.distance(st.body, name, st.jd) * _U.V / 10e3, a1 - a0,

@@ -262,11 +262,11 @@ class LegSolver:
         self.solve_time = 0.0
         if self.cache_path is not None and self.cache_path.is_file():
             self.load(self.cache_path)
-        self._states: dict[float, np.ndarray] = {}
+        self._states: dict[float, tuple] = {}
 
     # -- geometry -------------------------------------------------------------------------
-    def states(self, jd: float) -> np.ndarray:
-        """Canonical states (len(names) + 1, 6) at ``jd``: Earth first, then the catalogue."""
+    def _at(self, jd: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The states at ``jd`` and their orbits, computed once per epoch (the last 4096 kept)."""
         jd = round(float(jd), 6)
         got = self._states.get(jd)
         if got is None:
@@ -274,10 +274,20 @@ class LegSolver:
             for name in ("earth", *self.names):
                 pos, vel = self.bodies[name].state(jd)
                 rows.append(np.concatenate([np.ravel(pos), np.ravel(vel)]).astype(float))
-            got = self._states[jd] = np.array(rows)
+            st = np.array(rows)
+            got = self._states[jd] = (st, _orbit_vectors(st))
             if len(self._states) > 4096:
                 self._states.pop(next(iter(self._states)))
         return got
+
+    def states(self, jd: float) -> np.ndarray:
+        """Canonical states (len(names) + 1, 6) at ``jd``: Earth first, then the catalogue."""
+        return self._at(jd)[0]
+
+    def orbits(self, jd: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Semi-major axis (DU), eccentricity vector and angular momentum of every body's orbit
+        through its state at ``jd`` (the rows of :meth:`states`)."""
+        return self._at(jd)[1]
 
     def index(self, name: str) -> int:
         return 0 if name == "earth" else 1 + self.names.index(name)
@@ -285,8 +295,7 @@ class LegSolver:
     def nearest(self, origin: str, jd: float, exclude) -> list[str]:
         """The ``candidates`` bodies nearest ``origin``'s orbit at ``jd`` (:func:`orbit_distance`),
         the ones in ``exclude`` left out, nearest first."""
-        st = self.states(jd)
-        a, e, h = _orbit_vectors(st)
+        a, e, h = self.orbits(jd)
         i0 = self.index(origin)
         d = orbit_distance(a[i0], e[i0], h[i0], a[1:], e[1:], h[1:])
         order = np.argsort(d, kind="stable")
@@ -294,8 +303,8 @@ class LegSolver:
         return [self.names[i] for i in order if self.names[i] not in skip][:self.settings.candidates]
 
     def distance(self, origin: str, target: str, jd: float) -> float:
-        st = self.states(jd)
-        a, e, h = _orbit_vectors(st)
+        """:func:`orbit_distance` from ``origin``'s orbit to ``target``'s at ``jd`` (canonical speed)."""
+        a, e, h = self.orbits(jd)
         i0, i1 = self.index(origin), self.index(target)
         return float(orbit_distance(a[i0], e[i0], h[i0], a[i1:i1 + 1], e[i1:i1 + 1], h[i1:i1 + 1])[0])
 
@@ -581,10 +590,6 @@ def leg_scenario(solver: LegSolver, leg: Leg, result: LegRecord | None = None) -
             f'nodes = {settings.shape.nodes}\nn_app = {settings.n_app}\n\n'
             f'[spacecraft]\nmass_kg = {sc.mass_kg!r}\nisp_s = {sc.isp_s!r}\nmax_thrust_n = {sc.thrust_n!r}\n')
 
-
-def departure_index_of(settings: TourSettings, rng: np.random.Generator) -> int:
-    """A departure lattice index drawn uniformly from the window."""
-    return int(rng.integers(settings.departures))
 
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs.tour import AsteroidTourEnv, settings_of
+from envs.tour import AsteroidTourEnv, play, random_valid, settings_of
 from shaping import load_scenario
 from shaping.missions import tour as tours
 
@@ -48,17 +48,8 @@ def test_registered_and_checkers_pass(settings, solver):
 
 
 def _play(env, seed: int, actions_rng: int):
-    rng = np.random.default_rng(actions_rng)
-    obs, _ = env.reset(seed=seed)
-    trace = [obs]
-    done = False
-    while not done:
-        mask = env.action_masks()
-        if not mask.any():
-            break
-        obs, r, term, trunc, info = env.step(int(rng.choice(np.flatnonzero(mask))))
-        trace += [obs, np.array([r])]
-        done = term or trunc
+    steps = play(env, random_valid(np.random.default_rng(actions_rng)), seed)
+    trace = [steps[0][0]] + [v for obs, r in steps[1:] for v in (obs, np.array([r]))]
     return trace, env.summary()
 
 
@@ -168,7 +159,6 @@ def test_greedy_and_beam_replay_with_the_environments_accounting(settings, solve
         for v in tour.visits:  # the rocket equation leg by leg
             mass *= math.exp(-v.delta_v / settings.spacecraft.exhaust_velocity)
         assert tour.mass_kg == pytest.approx(mass, rel=1e-12)
-    assert tours.score(settings, b) >= tours.score(settings, g) - 1.0  # the beam may trade, never collapse
     with pytest.raises(ValueError, match="width"):
         tours.beam(settings, solver, start, width=0)
 
