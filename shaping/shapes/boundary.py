@@ -378,8 +378,18 @@ class BoundaryModel:
         self.turns = TWO_PI * (self.n_rev - math.floor(delta / TWO_PI))
 
     def arrival_state(self, T, ops: Ops = NUMPY):
-        """Cylindrical arrival state ``(r, theta, z, r_dot, theta_dot, z_dot)`` at T."""
-        return arrival_cylindrical(self.kind, self.target, self.turns, T, ops)
+        """Cylindrical arrival state ``(r, theta, z, r_dot, theta_dot, z_dot)`` at T (a number's
+        kept: a problem asks for the same times again, its guess, scales, solve and checks)."""
+        if ops is not NUMPY or not isinstance(T, float | int):
+            return arrival_cylindrical(self.kind, self.target, self.turns, T, ops)
+        key = (float(T), self.turns)
+        cache = self.__dict__.setdefault("_arrivals", {})
+        got = cache.get(key)
+        if got is None:
+            if len(cache) >= 8:
+                cache.pop(next(iter(cache)))
+            got = cache[key] = arrival_cylindrical(self.kind, self.target, self.turns, T, ops)
+        return got
 
     def auto_n_rev(self, T: float) -> int:
         """Revolutions by eq. (5) of Fan et al. (2020), rounded, with theta_f the target's

@@ -36,10 +36,12 @@ import time
 
 import casadi as ca
 import numpy as np
+from scipy.linalg.lapack import dpotrf
 
 from ..core.backend import CASADI, NUMPY
 from ..shapes.shape import ShapedStates, ShapeModel
 from . import graph_cache
+from .nlp import DENSE_POINTS
 from .nlp_outcome import outcome
 from .status import TEXT as STATUS
 from .status import Status
@@ -55,9 +57,13 @@ FILTER = 64
 #: IPOPT's acceptable level: this error for this many iterations in a row ends a solve.
 ACCEPTABLE_TOL, ACCEPTABLE_ITER = 1e-6, 15
 #: Nodes per call of the compiled node function.
-CHUNK = 2048
+CHUNK = 256
 BACKTRACKS = 30
+#: Trial steps of the line search evaluated together after the first.
+LS_BLOCK = 6
 S_MAX = 100.0
+#: Problems per block of the dense check.
+CHECK_BLOCK = 64
 
 
 def supported(problem) -> str | None:
@@ -92,6 +98,20 @@ def _node_function(dynamics, coordinates: tuple[str, ...]) -> ca.Function:
     psi = sum(c * c for c in a[1:]) + a[0] * a[0]
     H, g = ca.hessian(psi, u)
     return ca.Function("node_psi", [u, T], [psi, ca.densify(g), ca.densify(H)])
+
+
+@functools.lru_cache(maxsize=16)
+def _hessian_pattern(dynamics, coordinates: tuple[str, ...]) -> np.ndarray:
+    """Which entries of the node function's Hessian in ``u`` are not structurally zero (nu, nu)."""
+    nu = 3 * len(coordinates)
+    u, T = ca.SX.sym("u", nu), ca.SX.sym("T")
+    st = ShapedStates(coordinates, [u[i] for i in range(nu)])
+    a = dynamics.control(st, T, CASADI)
+    H, _ = ca.hessian(sum(c * c for c in a[1:]) + a[0] * a[0], u)
+    rows, cols = H.sparsity().get_triplet()
+    pattern = np.zeros((nu, nu), dtype=bool)
+    pattern[rows, cols] = True
+    return pattern
 
 
 class _Nodes:
@@ -152,16 +172,18 @@ def _compiled_nodes(dynamics, coordinates: tuple[str, ...]) -> _Nodes:
 
 
 class _Maps:
-    """A shape model's node maps: ``u_k = U0_k + H_k X`` with ``H`` of shape (m, nu, n_free)."""
+    """A shape model's maps at its nodes (or at the times ``tau``): ``u_k = U0_k + H_k X`` with
+    ``H`` of shape (m, nu, n_free)."""
 
-    def __init__(self, shape: ShapeModel) -> None:
-        m, n = shape.nodes.size, shape.n_free
+    def __init__(self, shape: ShapeModel, tau: np.ndarray | None = None) -> None:
+        blocks = shape._blocks if tau is None else shape._grid(np.asarray(tau, dtype=float))
+        m, n = (shape.nodes.size if tau is None else len(tau)), shape.n_free
         nc = len(shape.coordinates)
         self.m, self.n, self.nu = m, n, 3 * nc
         H = np.zeros((m, 3 * nc, n))
         self.G = []
         start = 0
-        for q, blk in enumerate(shape._blocks):
+        for q, blk in enumerate(blocks):
             size = shape.sizes[q]
             for d in range(3):
                 H[:, 3 * q + d, start:start + size] = blk.H[d]
@@ -169,6 +191,26 @@ class _Maps:
             start += size
         self.H = H
         self.Hflat = np.ascontiguousarray(H.reshape(m * 3 * nc, n))
+        self.cols = [slice(int(a), int(b)) for a, b in zip(np.cumsum([0, *shape.sizes[:-1]]), np.cumsum(shape.sizes),
+                                                              strict=True)]
+
+    def pairs(self, pattern: np.ndarray) -> list[tuple]:
+        """The blocks of the Hessian in X, one per pair of coordinates p <= q: the entries (i, j)
+        of the node Hessian that are not structurally zero with i a state of p and j of q, and
+        the matrix ``N`` (m * entries, n_p * n_q) of the products of the two coordinates' rows
+        of ``H`` at each node, so that the block is one product of the batch's entries with N."""
+        out = []
+        nc = len(self.cols)
+        for p in range(nc):
+            for q in range(p, nc):
+                ent = [(i, j) for i in range(3 * p, 3 * p + 3) for j in range(3 * q, 3 * q + 3) if pattern[i, j]]
+                if not ent:
+                    continue
+                hp, hq = self.H[:, :, self.cols[p]], self.H[:, :, self.cols[q]]
+                N = np.stack([(hp[:, i, :, None] * hq[:, j, None, :]).reshape(self.m, -1) for i, j in ent], axis=1)
+                lin = np.array([i * self.nu + j for i, j in ent])
+                out.append((p, q, lin, np.ascontiguousarray(N.reshape(self.m * len(ent), -1))))
+        return out
 
     def offsets(self, cond: np.ndarray) -> np.ndarray:
         """``U0`` (B, m, nu) from the conditions (B, n_coord, 4)."""
@@ -176,8 +218,9 @@ class _Maps:
 
 
 @functools.lru_cache(maxsize=16)
-def _maps(shape: ShapeModel) -> _Maps:
-    return _Maps(shape)
+def _maps(shape: ShapeModel, points: int | None = None) -> _Maps:
+    """The maps at the nodes, or at ``points`` evenly spaced times (the dense check's grid)."""
+    return _Maps(shape, None if points is None else np.linspace(0.0, 1.0, points))
 
 
 class _Evaluator:
@@ -185,6 +228,8 @@ class _Evaluator:
 
     def __init__(self, shape: ShapeModel, dynamics) -> None:
         self.maps = _maps(shape)
+        self.maps_shape = shape
+        self.pairs = self.maps.pairs(_hessian_pattern(dynamics, tuple(shape.coordinates)))
         self.fn = _node_function(dynamics, tuple(shape.coordinates))
         self.dynamics = dynamics
         self.coordinates = tuple(shape.coordinates)
@@ -201,21 +246,82 @@ class _Evaluator:
         ok = np.all(st.r > 0, axis=1) & np.all(np.isfinite(psi), axis=1)
         return psi, ok
 
+    def checks(self, ps, cond, U0, X, T) -> list[tuple[dict, tuple | None]]:
+        """Each problem's :meth:`ShapingProblem.evaluate` and :meth:`ShapingProblem.dense_check`
+        at its point (``X`` its free coefficients): the same numbers, for every problem at once
+        (the dense grid in blocks of :data:`CHECK_BLOCK` problems)."""
+        from scipy.integrate import simpson
+
+        B = X.shape[0]
+        units = [p.units for p in ps]
+        A = np.array([u.A for u in units])
+        V = np.array([u.V for u in units])
+        a_max = np.array([p.transfer.max_accel for p in ps], dtype=float)
+        psi, _ = self.values(U0, X, T, np.ones(B))
+        u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
+        st = ShapedStates(self.coordinates, [u[:, :, i] for i in range(self.maps.nu)])
+        r = np.asarray(self.dynamics.radius(st), dtype=float)
+        with np.errstate(all="ignore"):
+            a_c = np.sqrt(psi)
+            a = a_c * A[:, None]
+            physical = np.all(r > 0.0, axis=1) & np.all(np.isfinite(a), axis=1) & (T > 0)
+            dv = T * (a_c @ np.asarray(ps[0].weights)) * V
+            peak = a.max(axis=1)
+        dense = _maps(self.maps_shape, DENSE_POINTS)
+        tau = np.linspace(0.0, 1.0, DENSE_POINTS)
+        d_peak, d_dv, d_r = (np.full(B, np.nan) for _ in range(3))
+        for lo in range(0, B, CHECK_BLOCK):
+            sl = slice(lo, min(B, lo + CHECK_BLOCK))
+            ud = dense.offsets(cond[sl]) + (X[sl] @ dense.Hflat.T).reshape(-1, dense.m, dense.nu)
+            sd = ShapedStates(self.coordinates, [ud[:, :, i] for i in range(dense.nu)])
+            with np.errstate(all="ignore"):
+                ad = np.sqrt(sum(c * c for c in self.dynamics.control(sd, T[sl, None], NUMPY)))
+                d_peak[sl] = ad.max(axis=1) * A[sl]
+                d_dv[sl] = simpson(ad, x=tau, axis=1) * T[sl] * V[sl]
+                d_r[sl] = np.min(np.asarray(self.dynamics.radius(sd), dtype=float), axis=1)
+        out = []
+        for j, p in enumerate(ps):
+            ok = bool(physical[j])
+            pk = float(peak[j]) if ok else math.inf
+            ev = {"accel": a[j], "delta_v": float(dv[j]) if ok else math.inf,
+                  "tof_days": T[j] * p.units.TIME / 86400.0, "peak_accel": pk,
+                  "max_accel_ratio": None if p.transfer.max_accel is None else pk / a_max[j],
+                  "physical": ok, "r": r[j]}
+            dn = None
+            if ok:
+                dn = (float(d_peak[j]), float(d_dv[j]), float(d_r[j]),
+                      None if p.transfer.max_accel is None else float(d_peak[j]) / a_max[j])
+            out.append((ev, dn))
+        return out
+
+    def hessian(self, A: np.ndarray) -> np.ndarray:
+        """``sum_k H_k^T A_k H_k`` (b, n, n) for the node matrices ``A`` (b, m, nu, nu) that
+        share the node Hessian's pattern: one product per pair of coordinates (:meth:`_Maps.pairs`)."""
+        b, n, cols = A.shape[0], self.maps.n, self.maps.cols
+        Af = A.reshape(b, self.maps.m, -1)
+        W = np.zeros((b, n, n))
+        for p, q, lin, N in self.pairs:
+            blk = (Af[:, :, lin].reshape(b, -1) @ N).reshape(b, cols[p].stop - cols[p].start, -1)
+            W[:, cols[p], cols[q]] = blk
+            if p != q:
+                W[:, cols[q], cols[p]] = blk.transpose(0, 2, 1)
+        return W
+
     def radii(self, U0, X):
         """The shaped radius (B, m) at the nodes."""
         u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
         return ShapedStates(self.coordinates, [u[:, :, i] for i in range(self.maps.nu)]).r
 
     def derivatives(self, U0, X, T, inv_a2):
-        """psi (B, m), its gradient (B, m, nu) and Hessian (B, m, nu, nu) in ``u``."""
+        """psi (B, m) and its gradient (B, m, nu) in ``u``, and the Hessian (B, m, nu, nu) of
+        |a|^2 (not yet divided by a_ref^2: the caller folds that into the multipliers)."""
         B, m, nu = X.shape[0], self.maps.m, self.maps.nu
         u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
         psi, g, H = self.nodes(u.reshape(B * m, nu), np.repeat(T, m))
         s = np.repeat(inv_a2, m)
         psi = psi * s
         g = (g * s[:, None]).reshape(B, m, nu)
-        H = (H * s[:, None, None]).reshape(B, m, nu, nu)
-        return psi.reshape(B, m), g, H
+        return psi.reshape(B, m), g, H.reshape(B, m, nu, nu)
 
 
 def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last):
@@ -343,9 +449,7 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         f_th[a[reset]], f_ph[a[reset]] = -np.inf, 0.0
         mu[a] = mua
         # the Hessian of the Lagrangian in X: sum_k lam_k H_k^T (d2 psi_k) H_k
-        A = Hu * la[:, :, None, None]
-        Y = _per_node(A, maps.H)  # (b, m, nu, n)
-        W = np.matmul(maps.Hflat.T[None], Y.reshape(a.size, m * maps.nu, n)) * sc[:, :, None] * sc[:, None, :]
+        W = ev.hessian(Hu * (la * s2[keep, None])[:, :, None, None]) * sc[:, :, None] * sc[:, None, :]
         d_s = -2.0 * la + zla / sg + zua / (1.0 - sg)
         rhs_s = -ca_ + 2.0 * la * sg + mua[:, None] / sg - mua[:, None] / (1.0 - sg)
         rho_c = -c - mua[:, None] / la
@@ -371,28 +475,35 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         alpha = a_p.copy()
         accepted = np.zeros(a.size, dtype=bool)
         f_type = np.zeros(a.size, dtype=bool)
-        for _ in range(BACKTRACKS):
+        tried = 0
+        while tried < BACKTRACKS:  # the first trial for all, then LS_BLOCK halvings per evaluation
             todo = ~accepted & ~no_step
             if not todo.any():
                 break
+            k = 1 if tried == 0 else min(LS_BLOCK, BACKTRACKS - tried)
             i = np.flatnonzero(todo)
-            al = alpha[i, None]
-            st_, tt_ = sg[i] + al * ds[i], ta[i] + al * dt[i]
-            pt, okt = ev.values(U0[a[i]], (Xa[i] + al * dX[i]) * sc[i], T[a[i]], inv_a2[a[i]])
+            trial = alpha[i, None] * 0.5 ** np.arange(k)[None, :]  # (len(i), k)
+            ii, al = np.repeat(i, k), trial.reshape(-1, 1)
+            st_, tt_ = sg[ii] + al * ds[ii], ta[ii] + al * dt[ii]
+            pt, okt = ev.values(U0[a[ii]], (Xa[ii] + al * dX[ii]) * sc[ii], T[a[ii]], inv_a2[a[ii]])
             tht = np.abs(pt - st_ * st_ + tt_).sum(1)
-            pht = _barrier(ca_[i], mua[i], tt_, st_)
-            fin = okt & np.isfinite(pht) & np.isfinite(tht) & (tht <= th_max[i])
-            in_filter = np.any((tht[:, None] >= (1 - GAMMA_TH) * fa_th[i])
-                               & (pht[:, None] >= fa_ph[i] - GAMMA_PH * fa_th[i]), axis=1)
-            switch = (dphi[i] < 0) & (alpha[i] * np.maximum(-dphi[i], 0.0) ** S_PHI > th0[i] ** S_THETA) \
-                & (th0[i] <= th_min[i])
-            armijo = pht <= ph0[i] + ARMIJO * alpha[i] * dphi[i] + 1e-14 * np.abs(ph0[i])
-            decrease = (tht <= (1 - GAMMA_TH) * th0[i]) | (pht <= ph0[i] - GAMMA_PH * th0[i])
-            ok_f = fin & ~in_filter & switch & armijo
-            ok_h = fin & ~in_filter & ~switch & decrease
-            accepted[i] = ok_f | ok_h
-            f_type[i] = ok_f
-            alpha[i] = np.where(accepted[i], alpha[i], 0.5 * alpha[i])
+            pht = _barrier(ca_[ii], mua[ii], tt_, st_)
+            fin = okt & np.isfinite(pht) & np.isfinite(tht) & (tht <= th_max[ii])
+            in_filter = np.any((tht[:, None] >= (1 - GAMMA_TH) * fa_th[ii])
+                               & (pht[:, None] >= fa_ph[ii] - GAMMA_PH * fa_th[ii]), axis=1)
+            al = al[:, 0]
+            switch = (dphi[ii] < 0) & (al * np.maximum(-dphi[ii], 0.0) ** S_PHI > th0[ii] ** S_THETA) \
+                & (th0[ii] <= th_min[ii])
+            armijo = pht <= ph0[ii] + ARMIJO * al * dphi[ii] + 1e-14 * np.abs(ph0[ii])
+            decrease = (tht <= (1 - GAMMA_TH) * th0[ii]) | (pht <= ph0[ii] - GAMMA_PH * th0[ii])
+            ok_f = (fin & ~in_filter & switch & armijo).reshape(-1, k)
+            ok = ok_f | (fin & ~in_filter & ~switch & decrease).reshape(-1, k)
+            first = np.argmax(ok, axis=1)  # the longest acceptable trial step, as one halving at a time finds it
+            rows = np.arange(i.size)
+            accepted[i] = ok[rows, first]
+            f_type[i] = ok_f[rows, first] & accepted[i]
+            alpha[i] = np.where(accepted[i], trial[rows, first], alpha[i] * 0.5 ** k)
+            tried += k
         grow = accepted & ~f_type  # the filter keeps the point of an h-type step
         if grow.any():
             rows = a[grow]
@@ -434,14 +545,14 @@ def _per_node(A: np.ndarray, H: np.ndarray) -> np.ndarray:
 
 
 def _positive_definite(K: np.ndarray) -> np.ndarray:
-    """Whether each matrix of the stack is positive definite: one Cholesky of the whole stack,
-    and where that fails somewhere, the smallest eigenvalue of each."""
+    """Whether each matrix of the stack is positive definite: whether LAPACK's Cholesky
+    factorisation of it succeeds, the same test for a matrix alone or in any stack (one
+    factorisation of the whole stack; where that fails somewhere, one of each matrix)."""
     try:
         np.linalg.cholesky(K)
         return np.ones(K.shape[0], dtype=bool)
     except np.linalg.LinAlgError:
-        scale = np.abs(np.diagonal(K, axis1=1, axis2=2)).max(1)
-        return np.linalg.eigvalsh(K)[:, 0] > 1e-12 * np.maximum(scale, 1e-300)
+        return np.array([dpotrf(k, lower=1, clean=0)[1] == 0 for k in K], dtype=bool)
 
 
 def _start(problem, x0) -> np.ndarray:
@@ -514,14 +625,15 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     elapsed = (time.perf_counter() - t0) / len(ps)
     names = {0: "Solve_Succeeded", 1: "Solved_To_Acceptable_Level", 3: "Maximum_Iterations_Exceeded",
              4: "Restoration_Failed"}
+    finite = np.all(np.isfinite(Xs), axis=1)
+    Xs = np.where(finite[:, None], Xs * scale, np.stack([p.x_paper[:-1] for p in ps]))
     with np.errstate(all="ignore"):
-        r_low = ev.radii(U0, Xs * scale).min(axis=1)
+        r_low = ev.radii(U0, Xs).min(axis=1)
+    checked = ev.checks(ps, cond, U0, Xs, T)
     for j, (i, p) in enumerate(zip(idx, ps, strict=True)):
-        x = np.concatenate([Xs[j] * scale[j], [T[j]]])
-        if not np.all(np.isfinite(x)):
-            x = p.x_paper.copy()
+        x = np.concatenate([Xs[j], [T[j]]])
         stats = {"return_status": names[int(status[j])], "iter_count": int(iters[j])}
-        out[i] = outcome(p, [(x, stats)], elapsed, int(iters[j]), int(iters[j]), False)
+        out[i] = outcome(p, [(x, stats)], elapsed, int(iters[j]), int(iters[j]), False, checks=checked[j])
         out[i]["n_solves"] = 1
         if p.graph.guard_rows and out[i].success and not r_low[j] >= p.r_floor:
             out[i]["success"], out[i]["status"] = False, Status.SOLVER_FAILED

@@ -465,6 +465,8 @@ class ShapingProblem:
     def residual_max(self, x) -> float:
         """Largest |residual| of the model's equality conditions at the nodes (0 for a model
         without them: the thrust free in direction)."""
+        if not (self.graph.residual_rows or self.dynamics.residual_objective):
+            return 0.0
         T = float(x[-1])
         res = self.dynamics.residuals(self.shape.states(self.conditions(x), self.coefficients(x)), T)
         return float(max((np.max(np.abs(r)) for r in res), default=0.0))

@@ -16,7 +16,11 @@ from .status import IPOPT_CONVERGED as _CONVERGED
 from .status import TEXT as STATUS
 
 
-def outcome(problem, runs, solve_time, nit, nfev, free) -> ShapingResult:
+def outcome(problem, runs, solve_time, nit, nfev, free, checks=None) -> ShapingResult:
+    """The result of a solve's end points ``runs`` (``(x, IPOPT statistics)`` each): the best
+    one, judged. ``checks`` (one run only) is that point's :meth:`ShapingProblem.evaluate` and
+    :meth:`ShapingProblem.dense_check`, computed by the caller (the batch computes every point's
+    at once); without it they are computed here."""
     if not runs:
         return ShapingResult(x=problem.x_paper.copy(), success=False, status=Status.SOLVER_FAILED,
                              message=f"{STATUS[Status.SOLVER_FAILED]}: no start produced a point", fun=math.inf,
@@ -28,7 +32,18 @@ def outcome(problem, runs, solve_time, nit, nfev, free) -> ShapingResult:
                              delta_v_dense=math.inf,
                              solve_time=solve_time, setup_time=problem.setup_time, problem=problem,
                              ipopt_status="none", radius_min=math.nan)
-    # Prefer points within the limit, then converged ones, then the lowest delta-V.
+    if checks is not None and len(runs) == 1:
+        (x, stats), (ev, dense) = runs[0], checks
+    else:
+        x, stats = best_run(problem, runs)
+        ev = problem.evaluate(x)
+        dense = problem.dense_check(x) if ev["physical"] else None
+    return judged(problem, x, stats, ev, dense, solve_time, nit, nfev)
+
+
+def best_run(problem, runs):
+    """The run to keep: within the limit first, then converged, then the lowest delta-V (a
+    least-squares model's points that do not fly to the target last)."""
     scored = []
     # a least-squares model's points that do not fly to the target rank last
     check_flight = problem.dynamics.residual_objective and len(runs) > 1
@@ -38,12 +53,16 @@ def outcome(problem, runs, solve_time, nit, nfev, free) -> ShapingResult:
         grounded = check_flight and problem.evaluate(x)["physical"] and not flies(problem, x)
         scored.append((grounded, not ok, not converged, val, i, x, stats))
     scored.sort(key=lambda s: s[:5])
-    x, stats = scored[0][5], scored[0][6]
-    ev = problem.evaluate(x)
+    return scored[0][5], scored[0][6]
+
+
+def judged(problem, x, stats, ev, dense, solve_time, nit, nfev) -> ShapingResult:
+    """The result of point ``x``: its status and message from its evaluation ``ev`` and dense
+    check ``dense`` (None where it is not physical)."""
     ipopt_status = str(stats.get("return_status", ""))
     ratio = ev["max_accel_ratio"]
-    dense_peak, dense_dv, r_min, dense_ratio = (problem.dense_check(x) if ev["physical"] else
-                                                (math.inf, math.inf, math.nan, math.inf))
+    dense_peak, dense_dv, r_min, dense_ratio = dense if dense is not None else (math.inf, math.inf, math.nan,
+                                                                                 math.inf)
     surface = problem.units.surface_du
     below = surface > 0 and not r_min > surface
     residual = problem.residual_max(x) if ev["physical"] else 0.0

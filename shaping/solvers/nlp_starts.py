@@ -8,6 +8,8 @@ transcription and its one IPOPT run; these decide which runs it makes.
 
 from __future__ import annotations
 
+import functools
+
 import math
 import time
 from dataclasses import dataclass, replace
@@ -210,6 +212,14 @@ def relaxed_optimum(problem, totals: dict):
     return (xr, st) if xr is not None and st.get("return_status") in _CONVERGED else (None, st)
 
 
+@functools.lru_cache(maxsize=8)
+def _cubic_basis(n_app: int) -> np.ndarray:
+    """The cubic's basis at the n_APP Lobatto points (every guess samples the same points)."""
+    basis = CUBIC.basis(lgl_nodes(n_app)[0])
+    basis.setflags(write=False)
+    return basis
+
+
 def cubic_guess(problem, T: float) -> np.ndarray:
     """The cubic Bezier of eqs. (18)-(19) of Fan et al. (equal to Taheri's cubic polynomial,
     eq. (4.21)) at time of flight T, sampled at n_APP Lobatto points and fitted by least
@@ -223,8 +233,8 @@ def cubic_guess(problem, T: float) -> np.ndarray:
         th[1] = problem.boundary.departure[1] + 2.0 * math.pi * problem.boundary.n_rev
         cond = (cond[0], tuple(th), *cond[2:])
     tau_app = lgl_nodes(problem.options.n_app)[0]
-    cubic = CUBIC
-    samples = [cubic.basis(tau_app) @ cubic.coefficients(b, []) for b in cond]
+    basis = _cubic_basis(problem.options.n_app)
+    samples = [basis @ CUBIC.coefficients(b, []) for b in cond]
     if problem.options.guess != "cubic":
         samples[0] = radius_profile(problem, tau_app, cond, T)
     spec = family_spec(problem.shape.method)

@@ -14,7 +14,8 @@ import numpy as np
 from ..core.constants import DAY
 from ..ephem.epochs import jd_to_iso
 from ..shapes.families import ShapeSpec
-from ..strategies.starts import solve_point
+from ..solvers.status import within_limit
+from ..strategies.starts import better, solve_point
 from .files import SweepConfig
 
 
@@ -108,15 +109,16 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
                 iters = res["search_iterations"]
                 wall = time.perf_counter() - t0
             else:
-                starts = [] if got is None else [("batch", got.x)]  # the batch's end, within the limit
+                starts = []
                 if prev is not None and tof[0] == tof[1] and cfg.continuation:
                     x0 = prev.copy()
                     x0[-1] = tof[0] * DAY / tr.units.TIME
                     starts.append(("neighbour", x0))
                 starts.append(("paper", None))
-                res, start, iters = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)
-                if got is not None:  # the batch's work counts too
-                    iters += int(got.nit)
+                if got is None:
+                    res, start, iters = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)
+                else:
+                    res, start, iters = finish(cfg, tr, shape, opts, got, starts)
                 wall = time.perf_counter() - t0
             prev = res.x if res.success else None
             rows.append(result_row(col.first_id + i, target.name, col.method, col.limit, col.n_rev, col.departure_jd,
@@ -141,6 +143,29 @@ def promising(res) -> bool:
     :data:`BATCH_RETRY_RATIO` x a_max."""
     ratio = res.get("max_accel_ratio")
     return math.isfinite(res.delta_v) and (ratio is None or ratio <= BATCH_RETRY_RATIO)
+
+
+#: IPOPT's iterations from an unconverged batch point's end (the points it finishes converge in
+#: a median of 30 and at most about 100; one that is not converged by then is not near an optimum).
+FINISH_ITER = 150
+
+
+def finish(cfg: SweepConfig, tr, shape, opts, got, starts: list):
+    """IPOPT after an unconverged batch point within :data:`BATCH_RETRY_RATIO` x a_max: from the
+    batch's end (at most :data:`FINISH_ITER` iterations), then, for a point within the limit
+    (which the batch found but did not converge), from ``starts`` as a point the batch did not
+    pose. Returns ``(result, start label, iterations)``, the batch's iterations counted."""
+    quick = replace(opts, max_iter=min(opts.max_iter, FINISH_ITER))
+    res, start, iters = solve_point(tr, shape, quick, [("batch", got.x)], 0)
+    if not res.success and within_limit(got.get("max_accel_ratio")):
+        more, label, n = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)
+        iters += n
+        more["n_solves"] = int(more.get("n_solves", 1)) + int(res.get("n_solves", 1))
+        if better(more, res):
+            res, start = more, label
+        else:
+            res["n_solves"] = more["n_solves"]
+    return res, start, iters + int(got.nit)
 
 
 #: Rounds of the batched continuation (each: the unsolved points beside a solved one).

@@ -148,3 +148,51 @@ def test_a_bad_start_is_refused_alone():
     assert out[0].success
     for i in (1, 2):
         assert not out[i].success and f"problem {i}: x0s" in out[i].message
+
+
+def test_a_point_solves_the_same_alone_and_in_a_batch_with_points_that_need_regularising():
+    """Whether a condensed Newton matrix counts as positive definite is LAPACK's Cholesky of that
+    matrix, whatever else is in the stack: a nearly singular positive definite matrix passes
+    beside an indefinite one, and a point solved alone ends as it does among infeasible points
+    (same status, delta-V to 1e-8: the stack's products round alike to within a few ulps)."""
+    K = np.stack([np.diag([1.0, 1e-14, 1.0]), np.diag([1.0, -1.0, 1.0]), np.eye(3)])
+    assert batch_nlp._positive_definite(K).tolist() == [True, False, True]
+    assert batch_nlp._positive_definite(K[:1]).tolist() == [True]
+    shape = build_shape("bezier", (12, 12, 8), 40)
+    # 950 d N_rev 1 is feasible, 500 d N_rev 3 far over the limit (its Newton matrices indefinite)
+    probs = _problems(shape, [(0, 950.0, 1), (0, 500.0, 3), (50, 500.0, 3), (100, 520.0, 4)])
+    together = batch_nlp.solve_batch(probs)
+    alone = batch_nlp.solve_batch(probs[:1])[0]
+    assert alone.success and together[0].success
+    assert together[0].ipopt_status == alone.ipopt_status == "Solve_Succeeded"
+    assert together[0].delta_v == pytest.approx(alone.delta_v, rel=1e-8)
+    assert not any(r.success for r in together[1:])
+
+
+def test_the_batchs_checks_are_the_problems_own():
+    """The batch judges every point with the numbers of ShapingProblem.evaluate and dense_check,
+    computed for the whole batch at once: the same to 1e-12."""
+    shape = build_shape("bezier", (12, 12, 8), 40)
+    probs = _problems(shape, [(0, 950.0, 1), (0, 700.0, 1), (100, 520.0, 4)])
+    for p, r in zip(probs, batch_nlp.solve_batch(probs), strict=True):
+        ev = p.evaluate(r.x)
+        peak, dv, r_min, ratio = p.dense_check(r.x)
+        assert r.delta_v == pytest.approx(ev["delta_v"], rel=1e-12)
+        assert r.peak_accel == pytest.approx(ev["peak_accel"], rel=1e-12)
+        assert r.max_accel_ratio == pytest.approx(ev["max_accel_ratio"], rel=1e-12)
+        assert r.peak_accel_dense == pytest.approx(peak, rel=1e-12)
+        assert r.delta_v_dense == pytest.approx(dv, rel=1e-12)
+        assert r.radius_min == pytest.approx(r_min * p.units.L, rel=1e-12)
+        assert r.max_accel_ratio_dense == pytest.approx(ratio, rel=1e-12)
+
+
+def test_the_hessian_by_coordinate_pairs_is_the_whole_product():
+    """The Hessian in the free coefficients, assembled per pair of coordinates over the node
+    Hessian's pattern, equals sum_k H_k^T A_k H_k over the dense node matrices."""
+    shape = build_shape("bezier", (12, 12, 8), 40)
+    ev = batch_nlp._Evaluator(shape, TWO_BODY)
+    pattern = batch_nlp._hessian_pattern(TWO_BODY, ("r", "theta", "z"))
+    A = np.random.default_rng(5).normal(size=(4, 40, 9, 9))
+    A = (A + A.transpose(0, 1, 3, 2)) * pattern
+    dense = np.einsum("kip,bkij,kjq->bpq", ev.maps.H, A, ev.maps.H)
+    np.testing.assert_allclose(ev.hessian(A), dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
