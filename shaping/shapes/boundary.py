@@ -15,6 +15,8 @@ flown at any other T.
 
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import dataclass
 
@@ -178,7 +180,7 @@ class Transfer:
     power: PowerLimit | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.dynamics, Dynamics):
+        if not _is_dynamics(self.dynamics):
             raise ValueError(f"dynamics: expected a model of shaping.models, got {self.dynamics!r}")
         if not isinstance(self.departure, Body):
             raise ValueError(f"departure: expected a Body, got {self.departure!r}")
@@ -298,6 +300,19 @@ class Transfer:
         return float(np.clip(hohmann_tof_estimate(r1, r2, self.max_accel_canonical), lo, hi))
 
 
+def _is_dynamics(model) -> bool:
+    """``isinstance(model, Dynamics)``, decided once per type (a protocol's check is slow)."""
+    kind = type(model)
+    if kind not in _DYNAMICS_TYPES:
+        if not isinstance(model, Dynamics):
+            return False
+        _DYNAMICS_TYPES.add(kind)
+    return True
+
+
+_DYNAMICS_TYPES: set[type] = set()
+
+
 def _finite(v) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -305,6 +320,20 @@ def _finite(v) -> bool:
 def _radius(body: Body, jd: float) -> float:
     pos, _ = body.state(jd)
     return float(math.hypot(pos[0], pos[1]))
+
+
+def cylindrical_state(body: Body, jd: float) -> tuple[float, ...]:
+    """The cylindrical state ``(r, theta, z, r_dot, theta_dot, z_dot)`` of ``body`` at ``jd``
+    (kept per body and date: a grid's column departs from one state at every time of flight)."""
+    try:
+        return _cylindrical_state(body, float(jd))
+    except TypeError:  # a body that cannot be a key
+        return tuple(float(v) for v in cartesian_to_cylindrical(*body.state(jd)))
+
+
+@functools.lru_cache(maxsize=4096)
+def _cylindrical_state(body: Body, jd: float) -> tuple[float, ...]:
+    return tuple(float(v) for v in cartesian_to_cylindrical(*body.state(jd)))
 
 
 def arrival_parameters(body: Body, jd0: float) -> tuple[str, np.ndarray]:
@@ -365,7 +394,7 @@ class BoundaryModel:
         self.transfer = transfer
         self.tof_ref = transfer.tof_estimate() if tof_ref is None else float(tof_ref)
         jd0 = transfer.departure_jd
-        self.departure = tuple(float(v) for v in cartesian_to_cylindrical(*transfer.departure.state(jd0)))
+        self.departure = cylindrical_state(transfer.departure, jd0)
         if not self.departure[0] > 0.0:
             raise ValueError("departure: the departure point lies on the z axis (r = 0)")
         self.kind, self.target = arrival_parameters(transfer.arrival, jd0)
@@ -382,14 +411,13 @@ class BoundaryModel:
         kept: a problem asks for the same times again, its guess, scales, solve and checks)."""
         if ops is not NUMPY or not isinstance(T, float | int):
             return arrival_cylindrical(self.kind, self.target, self.turns, T, ops)
-        key = (float(T), self.turns)
         cache = self.__dict__.setdefault("_arrivals", {})
-        got = cache.get(key)
+        got = cache.get(float(T))
         if got is None:
             if len(cache) >= 8:
                 cache.pop(next(iter(cache)))
-            got = cache[key] = arrival_cylindrical(self.kind, self.target, self.turns, T, ops)
-        return got
+            got = cache[float(T)] = arrival_cylindrical(self.kind, self.target, 0.0, T, ops)
+        return (got[0], got[1] + self.turns, *got[2:])
 
     def auto_n_rev(self, T: float) -> int:
         """Revolutions by eq. (5) of Fan et al. (2020), rounded, with theta_f the target's

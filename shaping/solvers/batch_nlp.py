@@ -372,13 +372,15 @@ def _barrier(cs, mu, t, s):
         return (cs * s).sum(1) - mu * (np.log(t).sum(1) + np.log(s).sum(1) + np.log(1.0 - s).sum(1))
 
 
-def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_iter: int):
+def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_iter: int,
+                  start_psi: float = math.inf):
     # Long by design: one iteration of every problem at once (errors, barrier update, step, filter search, update)
     """The interior-point iterations over every problem at once. ``X0`` the scaled free
     coefficients (B, n), the solver's variables (the free coefficients are ``X0 * scale``),
     ``cs`` the objective's slack coefficients (B, m). Returns the final scaled ``X`` (B, n), the
     iterations and a status per problem (0 converged, 3 iteration limit, 4 failed: no
-    acceptable step or a non-physical point)."""
+    acceptable step or a non-physical point, 5 not solved: its start's largest node value of
+    |a|^2 / a_ref^2 exceeds ``start_psi``)."""
     B, n = X0.shape
     maps = ev.maps
     m = maps.m
@@ -399,6 +401,7 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
     acc_count = np.zeros(B, dtype=int)
     last_err = np.full(B, np.inf)
     status = np.where(ok, -1, 4)
+    status[ok & (psi.max(axis=1) > start_psi)] = 5  # screened: the start is too far over the limit
     iters = np.zeros(B, dtype=int)
     active = np.flatnonzero(status < 0)
     for it in range(max_iter + 1):
@@ -565,7 +568,8 @@ def _start(problem, x0) -> np.ndarray:
     return x0[:-1]
 
 
-def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | None = None) -> list:
+def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | None = None,
+                guess_ratio: float | None = None) -> list:
     """Solve ``problems`` (:class:`ShapingProblem` s of one shape model and model of motion, each
     at a fixed time of flight) at once, each from its ``x0s`` entry (a decision vector; None or
     no ``x0s``: its papers' guess).
@@ -577,7 +581,14 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     caller solves again with IPOPT what it wants to (:func:`shaping.sweep.grid.solve_task`:
     the unconverged points within the screen's ratio). A problem whose start or boundary
     conditions are not finite numbers gets an unsuccessful result whose message names it
-    (``problem i: ...``); the rest of the batch solves."""
+    (``problem i: ...``); the rest of the batch solves.
+
+    ``guess_ratio``: a problem whose start needs more than this multiple of a_max at a node is
+    not solved (``Not_Solved``; its result is its start's, infeasible, and its message says
+    so): the sweeps' screen of the points no start that far off has led to (None: solve every
+    problem)."""
+    if guess_ratio is not None and not (isinstance(guess_ratio, int | float) and guess_ratio >= 1.0):
+        raise ValueError(f"guess_ratio: expected a number >= 1 (a multiple of a_max) or None, got {guess_ratio!r}")
     problems = list(problems)
     out = [None] * len(problems)
     idx = [i for i, p in enumerate(problems) if supported(p) is None]
@@ -621,10 +632,11 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     cs = (T * a_ref)[:, None] * np.asarray(ps[0].weights)[None, :]
     tol = ps[0].options.tol if tol is None else tol
     max_iter = ps[0].options.max_iter if max_iter is None else max_iter
-    Xs, iters, status = _solve_arrays(ev, U0, X0 / scale, scale, T, cs, inv_a2, tol, max_iter)
+    start_psi = math.inf if guess_ratio is None else float(guess_ratio) ** 2  # a_ref is a_max here
+    Xs, iters, status = _solve_arrays(ev, U0, X0 / scale, scale, T, cs, inv_a2, tol, max_iter, start_psi)
     elapsed = (time.perf_counter() - t0) / len(ps)
     names = {0: "Solve_Succeeded", 1: "Solved_To_Acceptable_Level", 3: "Maximum_Iterations_Exceeded",
-             4: "Restoration_Failed"}
+             4: "Restoration_Failed", 5: "Not_Solved"}
     finite = np.all(np.isfinite(Xs), axis=1)
     Xs = np.where(finite[:, None], Xs * scale, np.stack([p.x_paper[:-1] for p in ps]))
     with np.errstate(all="ignore"):
@@ -635,6 +647,9 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
         stats = {"return_status": names[int(status[j])], "iter_count": int(iters[j])}
         out[i] = outcome(p, [(x, stats)], elapsed, int(iters[j]), int(iters[j]), False, checks=checked[j])
         out[i]["n_solves"] = 1
+        if status[j] == 5:
+            out[i]["n_solves"] = 0
+            out[i]["message"] += f" (not solved: its start needs more than {guess_ratio:g} x a_max)"
         if p.graph.guard_rows and out[i].success and not r_low[j] >= p.r_floor:
             out[i]["success"], out[i]["status"] = False, Status.SOLVER_FAILED
             out[i]["message"] = (f"{STATUS[Status.SOLVER_FAILED]}: the batch's point goes below the radius floor "

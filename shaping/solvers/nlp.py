@@ -216,8 +216,10 @@ class ShapingProblem:
         check_memory("shape.nodes", nlp_memory(ShapeSpec.of(shape), self.options.limit_nodes),
                      f"the shaping NLP on {m} nodes")
         tau, w = lgl_nodes(m)
-        if not np.allclose(tau, shape.nodes):
-            raise ValueError("shape: the NLP needs a shape model built on Lobatto nodes (build_shape)")
+        if not shape.__dict__.get("_on_lobatto_nodes"):
+            if not np.allclose(tau, shape.nodes):
+                raise ValueError("shape: the NLP needs a shape model built on Lobatto nodes (build_shape)")
+            shape.__dict__["_on_lobatto_nodes"] = True
         if self.options.n_app <= m:
             raise ValueError(f"n_app: must exceed the number of nodes ({m}), got {self.options.n_app}")
         self.weights = w

@@ -22,7 +22,8 @@ _SWEEP_TOP = {"name", "description", "scenario", "sweep"}
 
 
 _SWEEP_KEYS = {"departure", "tof_days", "n_rev", "targets", "catalogue", "methods", "max_accel_m_s2", "max_iter",
-               "points_per_task", "continuation", "screen_iter", "screen_ratio", "ipopt", "solver"}
+               "points_per_task", "continuation", "screen_iter", "screen_ratio", "ipopt", "solver",
+               "guess_ratio"}
 
 
 #: Largest grid a sweep file may define (a guard against a mistyped step).
@@ -65,6 +66,9 @@ class SweepConfig:
     #: (:mod:`shaping.solvers.batch_nlp`), IPOPT for the rest and for the unconverged points
     #: within the screen's ratio; ``"ipopt"``: every point by IPOPT
     solver: str = "batch"
+    #: The batch leaves unsolved a point whose papers' guess needs more than this multiple of
+    #: a_max at a node (None: it solves every point it poses); docs/conventions.md, "Sweeps"
+    guess_ratio: float | None = 200.0
 
     @property
     def ipopt_options(self) -> dict:
@@ -90,7 +94,7 @@ class SweepConfig:
             "max_iter": self.max_iter, "points_per_task": self.points_per_task, "continuation": self.continuation,
             "screen": [self.screen_iter, self.screen_ratio],
             "ipopt": self.ipopt_options,  # the solver's settings move the rows: a resume must not mix them
-            "solver": self.solver,
+            "solver": self.solver, "guess_ratio": self.guess_ratio,
         }
         return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -270,10 +274,17 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
     solver = sw.get("solver", "batch")
     if solver not in ("batch", "ipopt"):
         raise ConfigError(f"sweep.solver: expected 'batch' or 'ipopt', got {solver!r}")
+    guess_ratio = sw.get("guess_ratio", 200.0)
+    if guess_ratio is False:
+        guess_ratio = None
+    else:
+        guess_ratio = number(guess_ratio, "sweep.guess_ratio", positive=True)
+        if guess_ratio < 1.0:
+            raise ConfigError(f"sweep.guess_ratio: must be >= 1 (a multiple of a_max) or false, got {guess_ratio}")
     cfg = SweepConfig(str(data.get("name", Path(source).stem or "sweep")), scenario, tuple(deps), tuple(tofs),
                       tuple(n_revs), tuple(targets), tuple(methods), tuple(limits), max_iter, ppt, cont,
                       min(screen_iter, max_iter), screen_ratio, str(data.get("description", "")), source, catalogue,
-                      tuple(sorted(ipopt.items())), solver)
+                      tuple(sorted(ipopt.items())), solver, guess_ratio)
     if cfg.n_points > MAX_POINTS:
         raise ConfigError(f"sweep: {cfg.n_points} points exceed {MAX_POINTS}; coarsen the grid")
     # every (target, TOF) must make a valid transfer: fail here, not in a worker

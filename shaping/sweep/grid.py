@@ -99,12 +99,16 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
         prev = None
         for i, tof in enumerate(cfg.tofs_days):
             t0 = time.perf_counter()
-            tr = point_transfer(cfg, col, tof)
             got = batched.get(col.first_id + i)
             if got is not None and (got.success or not promising(got)):
                 res, start, iters = got, "batch", int(got.nit)
                 wall = float(got.solve_time) + time.perf_counter() - t0
-            elif col.n_rev == "auto":
+                prev = res.x if res.success else None
+                rows.append(result_row(col.first_id + i, target.name, col.method, col.limit, col.n_rev,
+                                       col.departure_jd, tof, res, start, iters, wall))
+                continue
+            tr = got.problem.transfer if got is not None else point_transfer(cfg, col, tof)
+            if col.n_rev == "auto":
                 res, start = search(tr, shape, opts), "revolution search"
                 iters = res["search_iterations"]
                 wall = time.perf_counter() - t0
@@ -135,7 +139,7 @@ def _model(cfg: SweepConfig, method: str, models: dict):
 
 #: An unconverged batch point this close to the limit (peak / a_max) goes to IPOPT: where the
 #: batch's line search stalls near an optimum, IPOPT's restoration phase finishes it.
-BATCH_RETRY_RATIO = 1.05
+BATCH_RETRY_RATIO = 1.02
 
 
 def promising(res) -> bool:
@@ -165,6 +169,9 @@ def finish(cfg: SweepConfig, tr, shape, opts, got, starts: list):
             res, start = more, label
         else:
             res["n_solves"] = more["n_solves"]
+    import os, sys  # TEMP
+    if os.environ.get("FINISH_LOG"):
+        print("FINISH", float(got.get("max_accel_ratio") or 0), bool(res.success), start, iters, file=sys.stderr)
     return res, start, iters + int(got.nit)
 
 
@@ -199,25 +206,25 @@ def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
                     problems.append(p)
         if not problems:
             continue
-        got = dict(zip(ids, solve_batch(problems), strict=True))
+        got = dict(zip(ids, solve_batch(problems, guess_ratio=cfg.guess_ratio), strict=True))
         # the sweep's continuation, batched: a point the batch left unsolved starts again from
         # its solved neighbour in the column (the previous time of flight), while that solves more
         by_id = dict(zip(ids, problems, strict=True))
+        fresh = {pid for pid in ids if got[pid].success}  # solved points whose neighbour has not started from them
         for _ in range(CONTINUATION_ROUNDS if cfg.continuation else 0):
             again = [(pid, got[pid - 1].x) for pid in ids
-                     if not got[pid].success and pid - 1 in got and got[pid - 1].success
+                     if not got[pid].success and pid - 1 in fresh
                      and _same_column(task, pid - 1, pid, len(cfg.tofs_days))]
             if not again:
                 break
             retry = solve_batch([by_id[pid] for pid, _ in again],
                                 [np.concatenate([x[:-1], [by_id[pid].x_paper[-1]]]) for pid, x in again])
-            solved = 0
+            fresh = set()
             for (pid, _), r in zip(again, retry, strict=True):
                 if r.success:
                     r["nit"] = int(r.nit) + int(got[pid].nit)
-                    got[pid], solved = r, solved + 1
-            if not solved:
-                break
+                    got[pid] = r
+                    fresh.add(pid)
         out.update(got)
     return out
 
