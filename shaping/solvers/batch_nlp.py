@@ -86,8 +86,7 @@ def supported(problem) -> str | None:
     return None
 
 
-@functools.lru_cache(maxsize=16)
-def _node_function(dynamics, coordinates: tuple[str, ...]) -> ca.Function:
+def _node_expressions(dynamics, coordinates: tuple[str, ...]):
     """|a|^2 at one node from its shaped states ``u`` (value, first and second tau-derivative per
     coordinate) and T, with its gradient and Hessian in ``u``: the model's own ``control``."""
     nu = 3 * len(coordinates)
@@ -97,21 +96,24 @@ def _node_function(dynamics, coordinates: tuple[str, ...]) -> ca.Function:
     a = dynamics.control(st, T, CASADI)
     psi = sum(c * c for c in a[1:]) + a[0] * a[0]
     H, g = ca.hessian(psi, u)
-    return ca.Function("node_psi", [u, T], [psi, ca.densify(g), ca.densify(H)])
+    return u, T, psi, g, H
 
 
 @functools.lru_cache(maxsize=16)
-def _hessian_pattern(dynamics, coordinates: tuple[str, ...]) -> np.ndarray:
-    """Which entries of the node function's Hessian in ``u`` are not structurally zero (nu, nu)."""
-    nu = 3 * len(coordinates)
-    u, T = ca.SX.sym("u", nu), ca.SX.sym("T")
-    st = ShapedStates(coordinates, [u[i] for i in range(nu)])
-    a = dynamics.control(st, T, CASADI)
-    H, _ = ca.hessian(sum(c * c for c in a[1:]) + a[0] * a[0], u)
+def _node_function(dynamics, coordinates: tuple[str, ...]) -> ca.Function:
+    """The node function: psi, its gradient (dense) and the Hessian's entries that are not
+    structurally zero (in the order of :func:`_hessian_pattern`)."""
+    u, T, psi, g, H = _node_expressions(dynamics, coordinates)
+    return ca.Function("node_psi", [u, T], [psi, ca.densify(g), ca.vertcat(*H.nonzeros())])
+
+
+@functools.lru_cache(maxsize=16)
+def _hessian_pattern(dynamics, coordinates: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The rows and columns of the node Hessian's entries that are not structurally zero, in
+    the order the node function returns them."""
+    *_, H = _node_expressions(dynamics, coordinates)
     rows, cols = H.sparsity().get_triplet()
-    pattern = np.zeros((nu, nu), dtype=bool)
-    pattern[rows, cols] = True
-    return pattern
+    return np.asarray(rows, dtype=int), np.asarray(cols, dtype=int)
 
 
 class _Nodes:
@@ -120,7 +122,7 @@ class _Nodes:
     CasADi's own evaluation."""
 
     def __init__(self, fn: ca.Function, nu: int) -> None:
-        self.nu = nu
+        self.nu, self.nnz = nu, fn.size1_out(2)
         self.mapped = fn.map(CHUNK, "serial")
         self._c = None
         ins = self.mapped.mx_in()
@@ -140,7 +142,7 @@ class _Nodes:
             self._c, self._dll = f, dll
 
     def __call__(self, u: np.ndarray, T: np.ndarray):
-        """psi (N,), gradient (N, nu) and Hessian (N, nu, nu) at the nodes ``u`` (N, nu)."""
+        """psi (N,), gradient (N, nu) and the Hessian's entries (N, nnz) at the nodes ``u`` (N, nu)."""
         N, nu = u.shape
         n_chunks = -(-N // CHUNK)
         pad = n_chunks * CHUNK
@@ -149,7 +151,7 @@ class _Nodes:
         U[N:, 0] = 1.0  # padding nodes: a harmless physical point
         Tp = np.ones(pad)
         Tp[:N] = T
-        psi, g, H = np.empty(pad), np.empty((pad, nu)), np.empty((pad, nu, nu))
+        psi, g, H = np.empty(pad), np.empty((pad, nu)), np.empty((pad, self.nnz))
         for c in range(n_chunks):
             sl = slice(c * CHUNK, (c + 1) * CHUNK)
             if self._c is not None:
@@ -162,7 +164,7 @@ class _Nodes:
                 out = self.mapped(U[sl].T, Tp[sl][None, :])
                 psi[sl] = np.asarray(out[0]).ravel()
                 g[sl] = np.asarray(out[1]).T
-                H[sl] = np.asarray(out[2]).reshape(nu, CHUNK, nu).transpose(1, 2, 0)
+                H[sl] = np.asarray(out[2]).T
         return psi[:N], g[:N], H[:N]
 
 
@@ -194,27 +196,30 @@ class _Maps:
         self.cols = [slice(int(a), int(b)) for a, b in zip(np.cumsum([0, *shape.sizes[:-1]]), np.cumsum(shape.sizes),
                                                               strict=True)]
 
-    def pairs(self, pattern: np.ndarray) -> list[tuple]:
-        """The blocks of the Hessian in X, one per pair of coordinates p <= q: the entries (i, j)
-        of the node Hessian that are not structurally zero with i a state of p and j of q, and
-        the matrix ``N`` (m * entries, n_p * n_q) of the products of the two coordinates' rows
-        of ``H`` at each node, so that the block is one product of the batch's entries with N."""
+    def pairs(self, pattern: tuple[np.ndarray, np.ndarray]) -> list[tuple]:
+        """The blocks of the Hessian in X, one per pair of coordinates p <= q: the positions in
+        ``pattern`` (the node Hessian's entries that are not structurally zero, as rows and
+        columns) of the entries (i, j) with i a state of p and j of q, and the matrix ``N``
+        (m * entries, n_p * n_q) of the products of the two coordinates' rows of ``H`` at each
+        node, so that the block is one product of the batch's entries with N."""
         out = []
         nc = len(self.cols)
         for p in range(nc):
             for q in range(p, nc):
-                ent = [(i, j) for i in range(3 * p, 3 * p + 3) for j in range(3 * q, 3 * q + 3) if pattern[i, j]]
-                if not ent:
+                pos = [k for k, (i, j) in enumerate(zip(*pattern, strict=True)) if i // 3 == p and j // 3 == q]
+                if not pos:
                     continue
                 hp, hq = self.H[:, :, self.cols[p]], self.H[:, :, self.cols[q]]
-                N = np.stack([(hp[:, i, :, None] * hq[:, j, None, :]).reshape(self.m, -1) for i, j in ent], axis=1)
-                lin = np.array([i * self.nu + j for i, j in ent])
-                out.append((p, q, lin, np.ascontiguousarray(N.reshape(self.m * len(ent), -1))))
+                N = np.stack([(hp[:, pattern[0][k], :, None] * hq[:, pattern[1][k], None, :]).reshape(self.m, -1)
+                              for k in pos], axis=1)
+                out.append((p, q, np.array(pos), np.ascontiguousarray(N.reshape(self.m * len(pos), -1))))
         return out
 
     def offsets(self, cond: np.ndarray) -> np.ndarray:
         """``U0`` (B, m, nu) from the conditions (B, n_coord, 4)."""
-        return np.concatenate([np.einsum("kdj,bj->bkd", G, cond[:, q, :]) for q, G in enumerate(self.G)], axis=2)
+        B = cond.shape[0]
+        return np.concatenate([(cond[:, q, :] @ G.reshape(-1, 4).T).reshape(B, self.m, 3)
+                               for q, G in enumerate(self.G)], axis=2)
 
 
 @functools.lru_cache(maxsize=16)
@@ -295,13 +300,13 @@ class _Evaluator:
         return out
 
     def hessian(self, A: np.ndarray) -> np.ndarray:
-        """``sum_k H_k^T A_k H_k`` (b, n, n) for the node matrices ``A`` (b, m, nu, nu) that
-        share the node Hessian's pattern: one product per pair of coordinates (:meth:`_Maps.pairs`)."""
+        """``sum_k H_k^T A_k H_k`` (b, n, n) for node matrices ``A_k`` of the node Hessian's
+        pattern, given as their entries ``A`` (b, m, nnz) in the pattern's order: one product
+        per pair of coordinates (:meth:`_Maps.pairs`)."""
         b, n, cols = A.shape[0], self.maps.n, self.maps.cols
-        Af = A.reshape(b, self.maps.m, -1)
         W = np.zeros((b, n, n))
-        for p, q, lin, N in self.pairs:
-            blk = (Af[:, :, lin].reshape(b, -1) @ N).reshape(b, cols[p].stop - cols[p].start, -1)
+        for p, q, pos, N in self.pairs:
+            blk = (A[:, :, pos].reshape(b, -1) @ N).reshape(b, cols[p].stop - cols[p].start, -1)
             W[:, cols[p], cols[q]] = blk
             if p != q:
                 W[:, cols[q], cols[p]] = blk.transpose(0, 2, 1)
@@ -313,15 +318,15 @@ class _Evaluator:
         return ShapedStates(self.coordinates, [u[:, :, i] for i in range(self.maps.nu)]).r
 
     def derivatives(self, U0, X, T, inv_a2):
-        """psi (B, m) and its gradient (B, m, nu) in ``u``, and the Hessian (B, m, nu, nu) of
-        |a|^2 (not yet divided by a_ref^2: the caller folds that into the multipliers)."""
+        """psi (B, m) and its gradient (B, m, nu) in ``u``, and the Hessian's entries (B, m, nnz)
+        of |a|^2 (not yet divided by a_ref^2: the caller folds that into the multipliers)."""
         B, m, nu = X.shape[0], self.maps.m, self.maps.nu
         u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
         psi, g, H = self.nodes(u.reshape(B * m, nu), np.repeat(T, m))
         s = np.repeat(inv_a2, m)
         psi = psi * s
         g = (g * s[:, None]).reshape(B, m, nu)
-        return psi.reshape(B, m), g, H.reshape(B, m, nu, nu)
+        return psi.reshape(B, m), g, H.reshape(B, m, -1)
 
 
 def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last):
@@ -452,7 +457,7 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         f_th[a[reset]], f_ph[a[reset]] = -np.inf, 0.0
         mu[a] = mua
         # the Hessian of the Lagrangian in X: sum_k lam_k H_k^T (d2 psi_k) H_k
-        W = ev.hessian(Hu * (la * s2[keep, None])[:, :, None, None]) * sc[:, :, None] * sc[:, None, :]
+        W = ev.hessian(Hu * (la * s2[keep, None])[:, :, None]) * sc[:, :, None] * sc[:, None, :]
         d_s = -2.0 * la + zla / sg + zua / (1.0 - sg)
         rhs_s = -ca_ + 2.0 * la * sg + mua[:, None] / sg - mua[:, None] / (1.0 - sg)
         rho_c = -c - mua[:, None] / la

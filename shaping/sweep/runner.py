@@ -138,6 +138,17 @@ def estimate(cfg: SweepConfig, n_points: int, n_workers: int, samples: int = EST
     cols = columns(cfg)
     picks = sorted({round(i * (len(cols) - 1) / max(1, samples - 1)) for i in range(samples)})
     tof = cfg.tofs_days[len(cfg.tofs_days) // 2]
+    if cfg.solver == "batch" and all(cols[i].n_rev != "auto" for i in picks):
+        # the batch solves a task's points together: the sampled columns' every time of flight
+        # solved as one task (the batch's cost per point falls with its size, so this errs high)
+        task = [cols[i] for i in picks]
+        solve_task(cfg, task)  # the first call builds the shape model and compiles the node function
+        t0 = time.perf_counter()
+        solve_task(cfg, task)
+        per_point = (time.perf_counter() - t0) / (len(task) * len(cfg.tofs_days))
+        return {"points": int(n_points), "workers": int(n_workers), "samples": len(task) * len(cfg.tofs_days),
+                "per_point_s": per_point, "expected_s": per_point * n_points / n_workers,
+                "memory_bytes": n_workers * worker_memory(cfg)}
     times = []
     for i in picks:
         col = cols[i]
@@ -165,7 +176,7 @@ def estimate_text(cfg: SweepConfig, n_points: int, n_workers: int) -> str:
     t = e["expected_s"]
     when = f"{t / 3600.0:.1f} h" if t >= 5400 else (f"{t / 60.0:.0f} min" if t >= 90 else f"{t:.0f} s")
     return (f"sweep: {e['points']} points to solve on {e['workers']} worker(s): expected about {when} "
-            f"({e['per_point_s'] * 1e3:.0f} ms per point, the median of {e['samples']} points solved here first; "
+            f"({e['per_point_s'] * 1e3:.0f} ms per point, from {e['samples']} points solved here first; "
             f"points differ several-fold) and about {e['memory_bytes'] / 1024.0**3:.1f} GB for the workers' NLPs")
 
 

@@ -191,8 +191,11 @@ def test_the_hessian_by_coordinate_pairs_is_the_whole_product():
     Hessian's pattern, equals sum_k H_k^T A_k H_k over the dense node matrices."""
     shape = build_shape("bezier", (12, 12, 8), 40)
     ev = batch_nlp._Evaluator(shape, TWO_BODY)
-    pattern = batch_nlp._hessian_pattern(TWO_BODY, ("r", "theta", "z"))
+    rows, cols = batch_nlp._hessian_pattern(TWO_BODY, ("r", "theta", "z"))
+    mask = np.zeros((9, 9), dtype=bool)
+    mask[rows, cols] = True
+    assert (mask == mask.T).all() and 0 < mask.sum() < 81  # a symmetric pattern with structural zeros
     A = np.random.default_rng(5).normal(size=(4, 40, 9, 9))
-    A = (A + A.transpose(0, 1, 3, 2)) * pattern
+    A = (A + A.transpose(0, 1, 3, 2)) * mask
     dense = np.einsum("kip,bkij,kjq->bpq", ev.maps.H, A, ev.maps.H)
-    np.testing.assert_allclose(ev.hessian(A), dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+    np.testing.assert_allclose(ev.hessian(A[:, :, rows, cols]), dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
