@@ -68,7 +68,7 @@ class SweepConfig:
     solver: str = "batch"
     #: The batch leaves unsolved a point whose papers' guess needs more than this multiple of
     #: a_max at a node (None: it solves every point it poses); docs/conventions.md, "Sweeps"
-    guess_ratio: float | None = 200.0
+    guess_ratio: float | None = 100.0
 
     @property
     def ipopt_options(self) -> dict:
@@ -274,7 +274,7 @@ def parse_sweep(data: dict, source: str = "", base_dir: Path | None = None) -> S
     solver = sw.get("solver", "batch")
     if solver not in ("batch", "ipopt"):
         raise ConfigError(f"sweep.solver: expected 'batch' or 'ipopt', got {solver!r}")
-    guess_ratio = sw.get("guess_ratio", 200.0)
+    guess_ratio = sw.get("guess_ratio", 100.0)
     if guess_ratio is False:
         guess_ratio = None
     else:

@@ -199,3 +199,36 @@ def test_the_hessian_by_coordinate_pairs_is_the_whole_product():
     A = (A + A.transpose(0, 1, 3, 2)) * mask
     dense = np.einsum("kip,bkij,kjq->bpq", ev.maps.H, A, ev.maps.H)
     np.testing.assert_allclose(ev.hessian(A[:, :, rows, cols]), dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+
+
+def test_a_start_far_over_the_limit_is_left_unsolved_and_says_so():
+    """``guess_ratio``: a problem whose start needs more than that multiple of a_max is returned
+    at its start, infeasible, with 0 iterations and a message saying it was not solved; the
+    others solve as without the screen."""
+    shape = build_shape("bezier", (12, 12, 8), 40)
+    probs = _problems(shape, [(0, 950.0, 1), (0, 500.0, 3)])
+    ratios = [p.evaluate(p.x_paper)["max_accel_ratio"] for p in probs]
+    assert ratios[0] < 30 < ratios[1]
+    got = batch_nlp.solve_batch(probs, guess_ratio=30)
+    assert got[0].success and got[0].delta_v == pytest.approx(batch_nlp.solve_batch(probs[:1])[0].delta_v, rel=1e-8)
+    assert not got[1].success and got[1].nit == 0 and got[1].ipopt_status == "Not_Solved"
+    assert "not solved" in got[1].message and got[1].max_accel_ratio == pytest.approx(ratios[1])
+    for bad in (0.5, -1, "x", float("nan")):
+        with pytest.raises(ValueError, match="guess_ratio"):
+            batch_nlp.solve_batch(probs, guess_ratio=bad)
+
+
+@pytest.mark.parametrize("value, ok", [(100, 100.0), (2.5, 2.5), (False, None), (0.5, None), (-3, None),
+                                       ("high", None), (True, None)])
+def test_the_sweeps_guess_ratio_is_checked(tmp_path, value, ok):
+    from shaping.sweep import load_sweep
+
+    f = tmp_path / "s.toml"
+    v = str(value).lower() if isinstance(value, bool) else (f'"{value}"' if isinstance(value, str) else value)
+    f.write_text('scenario = "earth-mars-ffs"\n[sweep]\ndeparture = {start = "2015-01-01 TDB", stop = "2015-02-01 TDB",'
+                 f' step_days = 30}}\ntof_days = [800]\nn_rev = [1]\nguess_ratio = {v}\n')
+    if ok is None and value is not False:
+        with pytest.raises(ConfigError, match="sweep.guess_ratio"):
+            load_sweep(f)
+    else:
+        assert load_sweep(f).guess_ratio == ok
