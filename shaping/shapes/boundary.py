@@ -16,7 +16,6 @@ flown at any other T.
 from __future__ import annotations
 
 import functools
-
 import math
 from dataclasses import dataclass
 

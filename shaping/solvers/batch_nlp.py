@@ -41,8 +41,7 @@ from scipy.linalg.lapack import dpotrf
 from ..core.backend import CASADI, NUMPY
 from ..shapes.shape import ShapedStates, ShapeModel
 from . import graph_cache
-from .nlp import DENSE_POINTS
-from .nlp_outcome import outcome
+from .nlp_outcome import DENSE_POINTS, outcome
 from .status import TEXT as STATUS
 from .status import Status
 

@@ -21,6 +21,7 @@ from ..shapes.families import ShapeSpec
 from ..shapes.shape import ShapeModel
 from .limit_check import limit_bound, limit_verdict
 from .nlp_graph import graph_for
+from .nlp_outcome import DENSE_POINTS
 from .nlp_starts import DEFAULT_STARTS, Starts, cubic_guess
 from .result import ShapingResult
 from .status import check_setup
@@ -28,8 +29,6 @@ from .status import check_setup
 #: CasADi expression kinds the NLP graph can be built in (:class:`SolverOptions`).
 GRAPH_KINDS = ("sx", "mx")
 
-#: Dense grid (points) on which the limit is checked after a solve.
-DENSE_POINTS = 2001
 
 
 

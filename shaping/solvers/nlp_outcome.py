@@ -15,6 +15,9 @@ from .status import ENDED, SOLVED, Status, within_limit
 from .status import IPOPT_CONVERGED as _CONVERGED
 from .status import TEXT as STATUS
 
+#: Dense grid (points) on which the limit is checked after a solve.
+DENSE_POINTS = 2001
+
 
 def outcome(problem, runs, solve_time, nit, nfev, free, checks=None) -> ShapingResult:
     """The result of a solve's end points ``runs`` (``(x, IPOPT statistics)`` each): the best

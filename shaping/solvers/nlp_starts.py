@@ -9,7 +9,6 @@ transcription and its one IPOPT run; these decide which runs it makes.
 from __future__ import annotations
 
 import functools
-
 import math
 import time
 from dataclasses import dataclass, replace

@@ -169,9 +169,6 @@ def finish(cfg: SweepConfig, tr, shape, opts, got, starts: list):
             res, start = more, label
         else:
             res["n_solves"] = more["n_solves"]
-    import os, sys  # TEMP
-    if os.environ.get("FINISH_LOG"):
-        print("FINISH", float(got.get("max_accel_ratio") or 0), bool(res.success), start, iters, file=sys.stderr)
     return res, start, iters + int(got.nit)
 
 
