@@ -182,7 +182,6 @@ class ShapeModel:
             start += n
         self._blocks = self._matrices(self.nodes)
         self._grids: dict[bytes, list[_Block]] = {}  # matrices at other time grids, by their bytes
-        self._pinvs: dict[tuple[bytes, int], np.ndarray] = {}  # the plain fit's pseudo-inverses, by grid
 
     @property
     def method(self) -> str:
@@ -217,17 +216,6 @@ class ShapeModel:
                 self._grids.pop(next(iter(self._grids)))
             blocks = self._grids[key] = self._matrices(tau)
         return blocks
-
-    def _pinv(self, tau: np.ndarray, k: int, H: np.ndarray) -> np.ndarray:
-        """The pseudo-inverse of coordinate ``k``'s fit matrix ``H`` at ``tau`` (the minimum-norm
-        least-squares solution of ``lstsq``), once per grid."""
-        key = (tau.tobytes(), k)
-        P = self._pinvs.get(key)
-        if P is None:
-            if len(self._pinvs) >= self.GRID_CACHE:
-                self._pinvs.pop(next(iter(self._pinvs)))
-            P = self._pinvs[key] = np.linalg.pinv(H)
-        return P
 
     def split(self, X):
         """Per coordinate views ``(X_r, X_theta, X_z)`` of a free-coefficient vector."""
@@ -279,10 +267,7 @@ class ShapeModel:
                 wd = np.broadcast_to(np.asarray(w[d], dtype=float), tau.shape)[:, None]
                 rows.append(wd * H)
                 rhs.append(wd[:, 0] * (np.asarray(qd, dtype=float) - G @ np.asarray(b, dtype=float)))
-            if len(parts) == 1 and weights is None:  # the plain fit: one pseudo-inverse per grid
-                X.append(self._pinv(tau, k, rows[0]) @ rhs[0])
-            else:
-                X.append(np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0])
+            X.append(np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0])
         return np.concatenate(X) if X else np.zeros(0)
 
     def __repr__(self) -> str:

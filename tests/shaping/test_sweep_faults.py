@@ -77,7 +77,8 @@ def test_workers_over_the_memory_limit_are_refused_before_the_grid(tmp_path, mon
 def test_the_expected_time_comes_from_points_solved_here(tmp_path):
     cfg = sweep.load_sweep(write(tmp_path, GRID))
     e = sweep.estimate(cfg, cfg.n_points, 2)
-    assert e["samples"] == sweep.ESTIMATE_SAMPLES and e["per_point_s"] > 0
+    # the batch solves the sampled columns' every time of flight as one task
+    assert e["samples"] == sweep.ESTIMATE_SAMPLES * len(cfg.tofs_days) and e["per_point_s"] > 0
     assert e["expected_s"] == pytest.approx(e["per_point_s"] * 100)
     assert 0 < e["memory_bytes"] < 2e9
     assert "expected about" in sweep.estimate_text(cfg, cfg.n_points, 2)
