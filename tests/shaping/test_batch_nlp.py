@@ -232,3 +232,20 @@ def test_the_sweeps_guess_ratio_is_checked(tmp_path, value, ok):
             load_sweep(f)
     else:
         assert load_sweep(f).guess_ratio == ok
+
+
+def test_bad_problems_are_refused_by_name_and_alone():
+    """Bad input never fails the rest of a batch: an inverted TOF range or a zero limit is
+    refused where the problem is made, naming the field; a problem whose boundary state turns
+    out NaN gets its own unsuccessful result naming it while the others solve."""
+    sc = load_scenario("earth-mars-ffs")
+    with pytest.raises(ValueError, match="tof_days: bounds are inverted"):
+        replace(sc.transfer, tof_days=(900.0, 800.0))
+    with pytest.raises(ValueError, match="max_accel_m_s2"):
+        replace(sc.transfer, tof_days=(900.0, 900.0), max_accel=0.0)
+    shape = build_shape("bezier", (12, 12, 8), 40)
+    probs = _problems(shape, [(0, 950.0, 1), (0, 950.0, 1), (0, 950.0, 1)])
+    probs[1].boundary.departure = (float("nan"), *probs[1].boundary.departure[1:])
+    out = batch_nlp.solve_batch(probs)
+    assert out[0].success and out[2].success
+    assert not out[1].success and "problem 1: the boundary conditions" in out[1].message
