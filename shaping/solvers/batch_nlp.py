@@ -58,6 +58,8 @@ ACCEPTABLE_TOL, ACCEPTABLE_ITER = 1e-6, 15
 #: Nodes per call of the compiled node function.
 CHUNK = 256
 BACKTRACKS = 30
+#: IPOPT's second-order correction of a rejected full step (one correction).
+SOC = True
 #: Trial steps of the line search evaluated together after the first.
 LS_BLOCK = 6
 S_MAX = 100.0
@@ -333,12 +335,13 @@ def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last):
     the slacks (pivots ``P = d_s + 4 sigma^2 lam / t``, positive for the right inertia); the
     condensed matrix must be positive definite, else the Hessian is regularised by ``delta``
     (IPOPT's inertia correction, from a third of the last one). Returns ``dX, dlam, dsigma``,
-    the problems without a step and the ``delta`` used."""
+    the problems without a step, the ``delta`` used and the condensed system (:func:`_step`
+    solves it again for another right-hand side: the second-order correction)."""
     b, n = r_x.shape
     m = sg.shape[1]
     q = la / ta
     delta = np.zeros(b)
-    dX, dl, ds = np.zeros((b, n)), np.zeros((b, m)), np.zeros((b, m))
+    K_all, P_all, dsr_all = np.zeros((b, n, n)), np.ones((b, m)), np.zeros((b, m))
     no_step = np.ones(b, dtype=bool)
     for _ in range(20):
         k = np.flatnonzero(no_step)
@@ -348,19 +351,34 @@ def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last):
         K = W[k] + np.matmul(Jk.transpose(0, 2, 1), Jk * (qk * dsr / P)[:, :, None]) + delta[k, None, None] * np.eye(n)
         good = (P.min(1) > 0) & _positive_definite(K)
         if good.any():
-            g_ = np.flatnonzero(good)
-            kk = k[g_]
-            w_ = (qk[g_] / P[g_]) * (dsr[g_] * rho_c[kk] + 2.0 * sg[kk] * rhs_s[kk])
-            rhs = -r_x[kk] + np.matmul(w_[:, None, :], Jk[g_])[:, 0, :]
-            dX[kk] = np.linalg.solve(K[g_], rhs[:, :, None])[:, :, 0]
-            JdX = np.matmul(Jk[g_], dX[kk][:, :, None])[:, :, 0]
-            ds[kk] = (rhs_s[kk] + 2.0 * sg[kk] * qk[g_] * (JdX - rho_c[kk])) / P[g_]
-            dl[kk] = qk[g_] * (JdX - 2.0 * sg[kk] * ds[kk] - rho_c[kk])
+            kk = k[good]
+            K_all[kk], P_all[kk], dsr_all[kk] = K[good], P[good], dsr[good]
             no_step[kk] = False
         if not no_step.any():
             break
         delta = np.where(no_step, np.maximum(np.maximum(1e-4, delta_last / 3.0), 8.0 * delta), delta)
-    return dX, dl, ds, no_step, delta
+    system = (K_all, P_all, dsr_all, q)
+    dX, dl, ds = _step(system, J, sg, rhs_s, rho_c, r_x, ~no_step)
+    return dX, dl, ds, no_step, delta, system
+
+
+def _step(system, J, sg, rhs_s, rho_c, r_x, rows):
+    """``dX, dlam, dsigma`` of the condensed system of :func:`_newton` for the right-hand side
+    ``rhs_s``, ``rho_c``, ``r_x``, at the problems ``rows`` (a mask; zero elsewhere)."""
+    K, P, dsr, q = system
+    b, n = r_x.shape
+    m = sg.shape[1]
+    dX, dl, ds = np.zeros((b, n)), np.zeros((b, m)), np.zeros((b, m))
+    kk = np.flatnonzero(rows)
+    if kk.size:
+        Jk, qk, Pk = J[kk], q[kk], P[kk]
+        w_ = (qk / Pk) * (dsr[kk] * rho_c[kk] + 2.0 * sg[kk] * rhs_s[kk])
+        rhs = -r_x[kk] + np.matmul(w_[:, None, :], Jk)[:, 0, :]
+        dX[kk] = np.linalg.solve(K[kk], rhs[:, :, None])[:, :, 0]
+        JdX = np.matmul(Jk, dX[kk][:, :, None])[:, :, 0]
+        ds[kk] = (rhs_s[kk] + 2.0 * sg[kk] * qk * (JdX - rho_c[kk])) / Pk
+        dl[kk] = qk * (JdX - 2.0 * sg[kk] * ds[kk] - rho_c[kk])
+    return dX, dl, ds
 
 
 def _max_step(v, dv, tau):
@@ -460,7 +478,7 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         d_s = -2.0 * la + zla / sg + zua / (1.0 - sg)
         rhs_s = -ca_ + 2.0 * la * sg + mua[:, None] / sg - mua[:, None] / (1.0 - sg)
         rho_c = -c - mua[:, None] / la
-        dX, dl, ds, no_step, delta = _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last[a])
+        dX, dl, ds, no_step, delta, system = _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last[a])
         delta_last[a] = np.where(delta > 0, delta, delta_last[a])
         dt = (mua[:, None] - la * ta - ta * dl) / la
         dzl = (mua[:, None] - zla * sg - zla * ds) / sg
@@ -482,6 +500,7 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         alpha = a_p.copy()
         accepted = np.zeros(a.size, dtype=bool)
         f_type = np.zeros(a.size, dtype=bool)
+        corrected = np.zeros(a.size, dtype=bool)
         tried = 0
         while tried < BACKTRACKS:  # the first trial for all, then LS_BLOCK halvings per evaluation
             todo = ~accepted & ~no_step
@@ -510,6 +529,43 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
             accepted[i] = ok[rows, first]
             f_type[i] = ok_f[rows, first] & accepted[i]
             alpha[i] = np.where(accepted[i], trial[rows, first], alpha[i] * 0.5 ** k)
+            if tried == 0 and SOC:
+                # IPOPT's second-order correction: a full step rejected without lowering theta
+                # is corrected once for the constraints' curvature (the same condensed system,
+                # the constraint residual of the trial point added), and the corrected point is
+                # judged as the full step would be
+                bad = ~accepted[i] & ~no_step[i] & np.isfinite(tht) & (tht >= th0[i])
+                if bad.any():
+                    sel = np.zeros(a.size, dtype=bool)
+                    sel[i[bad]] = True
+                    c_soc = np.zeros_like(c)
+                    c_soc[i[bad]] = a_p[i[bad], None] * (c[i[bad]] + ta[i[bad]]) \
+                        + (pt - st_ * st_ + tt_)[bad]
+                    rho_soc = -c_soc - mua[:, None] / la + ta
+                    dXs, dls, dss = _step(system, J, sg, rhs_s, rho_soc, r_x, sel)
+                    dts = (mua[:, None] - la * ta - ta * dls) / la
+                    j = np.flatnonzero(sel)
+                    a_s = np.minimum.reduce([_max_step(ta[j], dts[j], tau[j]), _max_step(sg[j], dss[j], tau[j]),
+                                             _max_step(1.0 - sg[j], -dss[j], tau[j])])[:, None]
+                    st_s, tt_s = sg[j] + a_s * dss[j], ta[j] + a_s * dts[j]
+                    ps_, oks = ev.values(U0[a[j]], (Xa[j] + a_s * dXs[j]) * sc[j], T[a[j]], inv_a2[a[j]])
+                    ths = np.abs(ps_ - st_s * st_s + tt_s).sum(1)
+                    phs = _barrier(ca_[j], mua[j], tt_s, st_s)
+                    fin_s = oks & np.isfinite(phs) & np.isfinite(ths) & (ths <= th_max[j])
+                    in_f = np.any((ths[:, None] >= (1 - GAMMA_TH) * fa_th[j])
+                                  & (phs[:, None] >= fa_ph[j] - GAMMA_PH * fa_th[j]), axis=1)
+                    a0 = a_p[j]
+                    sw = (dphi[j] < 0) & (a0 * np.maximum(-dphi[j], 0.0) ** S_PHI > th0[j] ** S_THETA) \
+                        & (th0[j] <= th_min[j])
+                    arm = phs <= ph0[j] + ARMIJO * a0 * dphi[j] + 1e-14 * np.abs(ph0[j])
+                    dec = (ths <= (1 - GAMMA_TH) * th0[j]) | (phs <= ph0[j] - GAMMA_PH * th0[j])
+                    okf = fin_s & ~in_f & sw & arm
+                    take = okf | (fin_s & ~in_f & ~sw & dec)
+                    if take.any():
+                        jt = j[take]
+                        dX[jt], dl[jt], ds[jt], dt[jt] = dXs[jt], dls[jt], dss[jt], dts[jt]
+                        accepted[jt], f_type[jt], alpha[jt] = True, okf[take], a_s[take, 0]
+                        corrected[jt] = True
             tried += k
         grow = accepted & ~f_type  # the filter keeps the point of an h-type step
         if grow.any():
@@ -518,6 +574,12 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
             f_th[rows, slot] = (1 - GAMMA_TH) * th0[grow]
             f_ph[rows, slot] = ph0[grow] - GAMMA_PH * th0[grow]
             f_next[rows] += 1
+        if corrected.any():  # the corrected steps' bound multipliers and dual step length
+            jc = np.flatnonzero(corrected)
+            dzl[jc] = (mua[jc, None] - zla[jc] * sg[jc] - zla[jc] * ds[jc]) / sg[jc]
+            dzu[jc] = (mua[jc, None] - zua[jc] * (1.0 - sg[jc]) + zua[jc] * ds[jc]) / (1.0 - sg[jc])
+            a_d[jc] = np.minimum.reduce([_max_step(la[jc], dl[jc], tau[jc]), _max_step(zla[jc], dzl[jc], tau[jc]),
+                                         _max_step(zua[jc], dzu[jc], tau[jc])])
         failed = ~accepted | no_step
         alpha = np.where(failed, 0.0, alpha)
         al = alpha[:, None]
