@@ -15,7 +15,11 @@ at once) chained with the shape's matrices. The Newton system is condensed onto 
 coefficients (the slacks, the constraint slacks and the bound multipliers eliminated: they are
 diagonal), one dense ``n x n`` system per problem, solved for every problem at once
 (``numpy.linalg``). Each problem keeps its own barrier parameter, step, merit and status;
-finished problems drop out of the arrays.
+finished problems drop out of the arrays. Whether a condensed matrix is positive definite is
+LAPACK's Cholesky of that matrix, so a problem takes the same steps alone as in any batch (up
+to rounding). The line search is IPOPT's filter search with its second-order correction of a
+rejected full step (the constraints' curvature at an active limit, where plain backtracking
+stalls); the trial steps after the first are evaluated several at a time.
 
 A shape whose radius may leave its coefficients' range (a Fourier series) carries radius rows
 ``r_k >= r_floor`` at the nodes in IPOPT's problem; the batch solves without them and keeps a
