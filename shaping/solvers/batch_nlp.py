@@ -501,6 +501,9 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         th_max = 1e4 * np.maximum(1.0, th0)
         th_min = 1e-4 * np.maximum(1.0, th0)
         fa_th, fa_ph = f_th[a], f_ph[a]
+
+        ls = {"sg": sg, "ta": ta, "Xa": Xa, "sc": sc, "cs": ca_, "mu": mua, "th_max": th_max, "th_min": th_min,
+              "f_th": fa_th, "f_ph": fa_ph, "dphi": dphi, "th0": th0, "ph0": ph0}
         alpha = a_p.copy()
         accepted = np.zeros(a.size, dtype=bool)
         f_type = np.zeros(a.size, dtype=bool)
@@ -514,20 +517,8 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
             i = np.flatnonzero(todo)
             trial = alpha[i, None] * 0.5 ** np.arange(k)[None, :]  # (len(i), k)
             ii, al = np.repeat(i, k), trial.reshape(-1, 1)
-            st_, tt_ = sg[ii] + al * ds[ii], ta[ii] + al * dt[ii]
-            pt, okt = ev.values(U0[a[ii]], (Xa[ii] + al * dX[ii]) * sc[ii], T[a[ii]], inv_a2[a[ii]])
-            tht = np.abs(pt - st_ * st_ + tt_).sum(1)
-            pht = _barrier(ca_[ii], mua[ii], tt_, st_)
-            fin = okt & np.isfinite(pht) & np.isfinite(tht) & (tht <= th_max[ii])
-            in_filter = np.any((tht[:, None] >= (1 - GAMMA_TH) * fa_th[ii])
-                               & (pht[:, None] >= fa_ph[ii] - GAMMA_PH * fa_th[ii]), axis=1)
-            al = al[:, 0]
-            switch = (dphi[ii] < 0) & (al * np.maximum(-dphi[ii], 0.0) ** S_PHI > th0[ii] ** S_THETA) \
-                & (th0[ii] <= th_min[ii])
-            armijo = pht <= ph0[ii] + ARMIJO * al * dphi[ii] + 1e-14 * np.abs(ph0[ii])
-            decrease = (tht <= (1 - GAMMA_TH) * th0[ii]) | (pht <= ph0[ii] - GAMMA_PH * th0[ii])
-            ok_f = (fin & ~in_filter & switch & armijo).reshape(-1, k)
-            ok = ok_f | (fin & ~in_filter & ~switch & decrease).reshape(-1, k)
+            resid, tht, ok_f, ok = _judge(ev, ls, U0, T, inv_a2, a, ii, dX[ii], ds[ii], dt[ii], al, al[:, 0])
+            ok_f, ok = ok_f.reshape(-1, k), ok.reshape(-1, k)
             first = np.argmax(ok, axis=1)  # the longest acceptable trial step, as one halving at a time finds it
             rows = np.arange(i.size)
             accepted[i] = ok[rows, first]
@@ -543,28 +534,14 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
                     sel = np.zeros(a.size, dtype=bool)
                     sel[i[bad]] = True
                     c_soc = np.zeros_like(c)
-                    c_soc[i[bad]] = a_p[i[bad], None] * (c[i[bad]] + ta[i[bad]]) \
-                        + (pt - st_ * st_ + tt_)[bad]
+                    c_soc[i[bad]] = a_p[i[bad], None] * (c[i[bad]] + ta[i[bad]]) + resid[bad]
                     rho_soc = -c_soc - mua[:, None] / la + ta
                     dXs, dls, dss = _step(system, J, sg, rhs_s, rho_soc, r_x, sel)
                     dts = (mua[:, None] - la * ta - ta * dls) / la
                     j = np.flatnonzero(sel)
                     a_s = np.minimum.reduce([_max_step(ta[j], dts[j], tau[j]), _max_step(sg[j], dss[j], tau[j]),
                                              _max_step(1.0 - sg[j], -dss[j], tau[j])])[:, None]
-                    st_s, tt_s = sg[j] + a_s * dss[j], ta[j] + a_s * dts[j]
-                    ps_, oks = ev.values(U0[a[j]], (Xa[j] + a_s * dXs[j]) * sc[j], T[a[j]], inv_a2[a[j]])
-                    ths = np.abs(ps_ - st_s * st_s + tt_s).sum(1)
-                    phs = _barrier(ca_[j], mua[j], tt_s, st_s)
-                    fin_s = oks & np.isfinite(phs) & np.isfinite(ths) & (ths <= th_max[j])
-                    in_f = np.any((ths[:, None] >= (1 - GAMMA_TH) * fa_th[j])
-                                  & (phs[:, None] >= fa_ph[j] - GAMMA_PH * fa_th[j]), axis=1)
-                    a0 = a_p[j]
-                    sw = (dphi[j] < 0) & (a0 * np.maximum(-dphi[j], 0.0) ** S_PHI > th0[j] ** S_THETA) \
-                        & (th0[j] <= th_min[j])
-                    arm = phs <= ph0[j] + ARMIJO * a0 * dphi[j] + 1e-14 * np.abs(ph0[j])
-                    dec = (ths <= (1 - GAMMA_TH) * th0[j]) | (phs <= ph0[j] - GAMMA_PH * th0[j])
-                    okf = fin_s & ~in_f & sw & arm
-                    take = okf | (fin_s & ~in_f & ~sw & dec)
+                    _, _, okf, take = _judge(ev, ls, U0, T, inv_a2, a, j, dXs[j], dss[j], dts[j], a_s, a_p[j])
                     if take.any():
                         jt = j[take]
                         dX[jt], dl[jt], ds[jt], dt[jt] = dXs[jt], dls[jt], dss[jt], dts[jt]
@@ -605,6 +582,28 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         status[a[failed]] = np.where(last_err[a[failed]] <= ACCEPTABLE_TOL, 1, 4)
         active = a[~failed]
     return X, iters, status
+
+
+def _judge(ev, ls: dict, U0, T, inv_a2, a, rows, dX, ds, dt, step, alpha_0):
+    """The trial points ``step`` along ``(dX, ds, dt)`` of the active problems ``rows`` (``a``
+    their indices in the batch, ``ls`` the iteration's line-search arrays): their constraint
+    residuals and theta, and whether each is acceptable as an f-type step (the switching
+    condition at step ``alpha_0`` and Armijo) and at all (IPOPT's filter tests)."""
+    g = {k: v[rows] for k, v in ls.items()}
+    st, tt = g["sg"] + step * ds, g["ta"] + step * dt
+    pt, okt = ev.values(U0[a[rows]], (g["Xa"] + step * dX) * g["sc"], T[a[rows]], inv_a2[a[rows]])
+    resid = pt - st * st + tt
+    tht = np.abs(resid).sum(1)
+    pht = _barrier(g["cs"], g["mu"], tt, st)
+    th0, ph0, dphi = g["th0"], g["ph0"], g["dphi"]
+    fin = okt & np.isfinite(pht) & np.isfinite(tht) & (tht <= g["th_max"])
+    in_filter = np.any((tht[:, None] >= (1 - GAMMA_TH) * g["f_th"])
+                       & (pht[:, None] >= g["f_ph"] - GAMMA_PH * g["f_th"]), axis=1)
+    switch = (dphi < 0) & (alpha_0 * np.maximum(-dphi, 0.0) ** S_PHI > th0 ** S_THETA) & (th0 <= g["th_min"])
+    armijo = pht <= ph0 + ARMIJO * alpha_0 * dphi + 1e-14 * np.abs(ph0)
+    decrease = (tht <= (1 - GAMMA_TH) * th0) | (pht <= ph0 - GAMMA_PH * th0)
+    ok_f = fin & ~in_filter & switch & armijo
+    return resid, tht, ok_f, ok_f | (fin & ~in_filter & ~switch & decrease)
 
 
 def _per_node(A: np.ndarray, H: np.ndarray) -> np.ndarray:
