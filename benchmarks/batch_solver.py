@@ -157,7 +157,8 @@ def main() -> None:
         f"largest miss {fr:.3g} km and {fv:.3g} m/s.",
     ])
     if w2 is not None:
-        body += ("\n\n" f"The batch on 2 workers (`--workers 2`, a local Dask cluster): {w2:.1f} s whole process "
+        body += ("\n\n" "The batch on 2 workers (`--workers 2`, local workers forked from the command): "
+                 f"{w2:.1f} s whole process "
                  f"(median of {', '.join(f'{w:.1f}' for w in two)} s), "
                  f"{n / w2:.1f} points/s, {wb / w2:.2f} x one worker; {int(b2.success.sum())} feasible "
                  f"({'the same points' if (b2.success == b.success).all() else 'other points than one worker'}).")

@@ -510,8 +510,9 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("config", nargs="?", help="a sweep file (.toml) or a built-in sweep name")
     pw.add_argument("--out", help="output folder (default: out/sweeps/<name>/)")
     grp = pw.add_mutually_exclusive_group()
-    grp.add_argument("--workers", type=int, help="worker processes of the local Dask cluster (default: the number "
-                                                 "of cores; 0: solve in this process)")
+    grp.add_argument("--workers", type=int, help="local worker processes, forked from this one on Linux, a local "
+                                                 "Dask cluster elsewhere (default: the number of cores; 0: solve in "
+                                                 "this process)")
     grp.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://host:port)")
     pw.add_argument("--resume", action="store_true", help="continue the sweep stored in --out")
     pw.add_argument("--refine", type=int, metavar="K", default=0,

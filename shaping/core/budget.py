@@ -72,6 +72,13 @@ def current() -> Budget | None:
     return _CURRENT.get()
 
 
+def detach() -> None:
+    """Leave the active budget in this context for good: a process forked inside a bounded
+    block (a sweep's local worker) then runs unbounded and silent, as a Dask worker does; the
+    process that forked it keeps the limit and stops it."""
+    _CURRENT.set(None)
+
+
 def expired() -> bool:
     """Whether the active budget's time is up (False without one). A caller that asks skips
     its next step when it is, so the work counts as cut (:func:`was_cut`)."""

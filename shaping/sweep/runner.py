@@ -39,8 +39,8 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     client
         A ``dask.distributed.Client`` to use (then ``workers`` / ``scheduler`` are ignored).
     workers
-        Worker processes of the local cluster (default: the number of cores); ``0`` solves in this
-        process without Dask.
+        Local worker processes (default: the number of cores), forked from this process on Linux
+        (:data:`FORK`), a local Dask cluster elsewhere; ``0`` solves in this process.
     scheduler
         Address of an existing Dask scheduler (``tcp://host:port``).
     resume
@@ -226,8 +226,9 @@ def schedule_compiles(cfg: SweepConfig) -> int:
 def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, client, workers, scheduler,
              key: str) -> None:
     """Run ``fn(payload, task)`` for every task not yet in ``store`` (in this process when
-    ``workers == 0`` and no client or scheduler is given, else on Dask) and store each task's rows
-    as it completes, with the progress bar."""
+    ``workers == 0`` and no client or scheduler is given, on forked local workers when
+    :data:`FORK` allows, else on Dask) and store each task's rows as it completes, with the
+    progress bar."""
     todo = [k for k in range(len(all_tasks)) if k not in store.done]
     if not todo:
         return
@@ -245,7 +246,94 @@ def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, cli
         finally:
             bar.close()
         return
+    if client is None and scheduler is None and FORK is not None:
+        _run_forked(fn, payload, all_tasks, todo, store, make_bar, workers or os.cpu_count() or 1)
+        return
     _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key)
+
+
+#: The start method of the local workers: forked from this process, which has imported the
+#: package and built the sweep's models, so a worker computes at once (a Dask worker spawns,
+#: imports and builds them again: 2-3 s of the whole window's 32 s; docs/conventions.md,
+#: "Sweeps"). Where the platform does not fork safely (not Linux) the local workers are a Dask
+#: cluster.
+FORK = "fork" if sys.platform.startswith("linux") else None
+
+#: How often the local pool is started again after a worker dies (the tasks it held are solved
+#: again; those already stored are kept).
+POOL_RESTARTS = 3
+
+_POOL_JOB: tuple = ()
+
+
+def _pool_start(fn, payload, all_tasks, cache: str) -> None:
+    """A forked worker's start: the sweep's function, configuration and tasks are this process's
+    (inherited, never pickled); compiled graphs are read, never compiled, as on Dask."""
+    global _POOL_JOB
+    from ..solvers import graph_cache
+
+    budget.detach()
+    os.environ[graph_cache.ENV_MODE] = cache
+    _POOL_JOB = (fn, payload, all_tasks)
+
+
+def _pool_task(k: int) -> list[dict]:
+    fn, payload, all_tasks = _POOL_JOB
+    return fn(payload, all_tasks[k])
+
+
+def _run_forked(fn, payload, all_tasks, todo, store, make_bar, n: int) -> None:
+    """Run ``fn(payload, task)`` for the tasks ``todo`` on ``n`` processes forked from this one,
+    at most ``n`` tasks handed out at a time (so the time limit stops the run within a task), and
+    store each task's rows as it completes. A worker that dies (a kill, the memory) loses only
+    its task's work: the pool starts again, up to :data:`POOL_RESTARTS` times."""
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    from ..solvers import graph_cache
+
+    cache = "off" if graph_cache.mode() == "off" else "read"
+    ctx = multiprocessing.get_context(FORK)
+    queue = list(todo)
+    restarts = 0
+    bar = make_bar()
+    try:
+        while queue:
+            pool = ProcessPoolExecutor(n, mp_context=ctx, initializer=_pool_start,
+                                       initargs=(fn, payload, all_tasks, cache))
+            running: dict = {}
+            try:
+                while queue or running:
+                    if budget.expired():
+                        queue.clear()
+                        break
+                    while queue and len(running) < n:
+                        k = queue.pop(0)
+                        running[pool.submit(_pool_task, k)] = k
+                    done, _ = wait(running, timeout=POLL_S, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        k = running[fut]
+                        rows = fut.result()  # a dead worker's task stays in running: solved again
+                        del running[fut]
+                        store.write(k, rows)
+                        store.done.add(k)
+                        bar.update(rows)
+            except BrokenProcessPool:
+                restarts += 1
+                if restarts > POOL_RESTARTS:
+                    raise RuntimeError(f"sweep: a worker died {restarts} times; {len(store.done)} of "
+                                       f"{len(all_tasks)} tasks are stored, run again with --resume") from None
+                queue = sorted(set(queue) | {k for k in running.values() if k not in store.done})
+                print(f"sweep: a worker died; starting the pool again ({restarts} of {POOL_RESTARTS})",
+                      file=sys.stderr, flush=True)
+            finally:
+                if running:  # the time is up, a worker died or the run was interrupted: stop the rest
+                    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                        proc.terminate()
+                pool.shutdown(wait=True, cancel_futures=True)
+    finally:
+        bar.close()
 
 
 def _solver_friendly_spawn():

@@ -104,3 +104,34 @@ def test_a_sweep_keeps_what_it_stored_and_resumes(tmp_path, capsys):
     assert not list(out.glob("part-*.parquet"))
     sweep.run(cfg, out, workers=0, progress=False, resume=True, plots=False)
     assert list(sweep.load(out)["point_id"]) == list(range(cfg.n_points))
+
+
+class _AfterParts(budget.Budget):
+    """A limit that runs out once ``parts`` tasks are stored in ``folder`` (a deterministic
+    stand-in for a deadline that falls mid-run)."""
+
+    def __init__(self, folder, parts: int) -> None:
+        super().__init__(None)
+        self.folder, self.parts = folder, parts
+
+    def expired(self) -> bool:
+        if len(list(self.folder.glob("part-*.parquet"))) < self.parts:
+            return False
+        self.cut = True
+        return True
+
+
+def test_forked_workers_stop_at_the_limit_and_store_only_whole_points(tmp_path):
+    from .test_sweep_faults import GRID
+
+    cfg = sweep.load_sweep(write(tmp_path, GRID))
+    out = tmp_path / "forked"
+    with budget.active(_AfterParts(out, 2)):
+        sweep.run(cfg, out, workers=2, progress=False, plots=False, compile_graphs=False)
+        assert budget.was_cut()
+    stored = sweep.load(out)
+    assert 2 <= len(list(out.glob("part-*.parquet"))) < len(sweep.tasks(cfg))
+    # the workers ran unbounded: no stored row is a point cut by the limit
+    assert not stored["message"].str.contains("time limit", case=False).any()
+    sweep.run(cfg, out, workers=2, progress=False, resume=True, plots=False, compile_graphs=False)
+    assert list(sweep.load(out)["point_id"]) == list(range(cfg.n_points))

@@ -264,7 +264,19 @@ def test_kill_and_resume_equals_an_uninterrupted_run(reference_run, tmp_path):
     assert comparable(resumed).equals(comparable(df))
 
 
-def test_dask_local_cluster_gives_the_same_points(reference_run, tmp_path):
+def test_forked_local_workers_give_the_same_points(reference_run, tmp_path):
+    from shaping.sweep import runner
+
+    assert runner.FORK == "fork"  # Linux, where the tests run
+    cfg, _, df = reference_run
+    out = sweep.run(cfg, tmp_path / "forked", workers=2, progress=False, plots=False)
+    assert comparable(sweep.load(out)).equals(comparable(df))
+
+
+def test_dask_local_cluster_gives_the_same_points(reference_run, tmp_path, monkeypatch):
+    from shaping.sweep import runner
+
+    monkeypatch.setattr(runner, "FORK", None)  # the local workers of a platform that does not fork
     cfg, _, df = reference_run
     out = sweep.run(cfg, tmp_path / "dask", workers=2, progress=False, plots=False)
     assert comparable(sweep.load(out)).equals(comparable(df))

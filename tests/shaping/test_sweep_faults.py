@@ -1,5 +1,6 @@
-"""A sweep on a Dask cluster that loses a worker mid-run: the scheduler re-runs the dead
-worker's tasks elsewhere and every point is stored exactly once."""
+"""A sweep that loses a worker mid-run, on a Dask cluster (the scheduler re-runs the dead
+worker's tasks elsewhere) and on the forked local workers (the pool starts again): every point
+is stored exactly once."""
 
 from __future__ import annotations
 
@@ -61,6 +62,37 @@ def test_a_killed_worker_loses_no_point_and_doubles_none(tmp_path):
     assert sorted(df["point_id"]) == list(range(cfg.n_points))  # every point, each once
     assert df["point_id"].is_unique
     assert (df.loc[~df["success"], "message"].str.len() > 0).all()
+    assert df["success"].sum() > 0
+
+
+def test_a_killed_forked_worker_loses_no_point_and_doubles_none(tmp_path, monkeypatch):
+    import multiprocessing
+
+    monkeypatch.setenv("SHAPING_GRAPH_CACHE", "off")
+    cfg = sweep.load_sweep(write(tmp_path, GRID))
+    out = tmp_path / "killed"
+    errors: list[BaseException] = []
+
+    def run():
+        try:
+            sweep.run(cfg, out, workers=2, progress=False, plots=False, compile_graphs=False)
+        except BaseException as exc:  # noqa: BLE001 (reported by the assertion below)
+            errors.append(exc)
+
+    runner = threading.Thread(target=run)
+    runner.start()
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("part-*.parquet"))) < 2:
+        time.sleep(0.05)
+    before = len(list(out.glob("part-*.parquet")))
+    victim = sorted(p.pid for p in multiprocessing.active_children())[0]
+    os.kill(victim, signal.SIGKILL)
+    runner.join(300)
+    assert not runner.is_alive() and not errors, errors
+    assert 2 <= before < len(sweep.tasks(cfg)), "the kill must land mid-run"
+    df = sweep.load(out)
+    assert sorted(df["point_id"]) == list(range(cfg.n_points))  # every point, each once
+    assert df["point_id"].is_unique
     assert df["success"].sum() > 0
 
 
