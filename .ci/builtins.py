@@ -33,15 +33,18 @@ def run(name: str, timeout: float) -> dict:
         p = json.loads(proc.stdout)
     except json.JSONDecodeError:
         return {**row, "ok": False, "why": f"rc {proc.returncode}, no JSON: {proc.stderr.strip()[-300:]}"}
-    if "phases" in p:  # the Earth-Moon CR3BP cases: the phases made one continuous flight
-        flight = (p.get("continuous") or {}).get("free-steering") or {}
-        a = flight.get("arrival") or {}
-        err = a.get("radius_error_km")
-        row["verify"] = ("not flown as one trajectory" if err is None else
-                         f"one flight: lunar orbit radius off by {err:.3g} km, e {a['eccentricity']:.2g} "
-                         "(< 1 km, 0.005)")
-        row["ok"] = (proc.returncode == 0 and p["success"] and flight.get("success") is True
-                     and abs(err) < TOL_KM["geocentric"] and a["eccentricity"] < 0.005)
+    if "phases" in p:  # the Earth-Moon CR3BP cases: the phases made one continuous flight per problem
+        row["ok"], texts = proc.returncode == 0 and bool(p["success"]), []
+        for problem in ("free-steering", "dissertation"):
+            flight = (p.get("continuous") or {}).get(problem) or {}
+            a = flight.get("arrival") or {}
+            err = a.get("radius_error_km")
+            texts.append(f"{problem}: not flown as one trajectory" if err is None else
+                         f"{problem}: one flight of {flight['tof_days']:.3f} d, lunar orbit radius off by "
+                         f"{err:.3g} km, e {a['eccentricity']:.2g}")
+            row["ok"] = row["ok"] and (flight.get("success") is True and abs(err) < TOL_KM["geocentric"]
+                                       and a["eccentricity"] < 0.005)
+        row["verify"] = "; ".join(texts) + " (< 1 km, 0.005)"
         row["why"] = "" if row["ok"] else p.get("message", "")
         return row
     centre = "geocentric" if p.get("central_body_radius_km") or (p.get("guess") or {}).get(

@@ -47,7 +47,7 @@ def main(argv=None) -> int:
                              f"{median(times):.1f} ({len(times)})"])
                 continue
             a = f.arrival
-            rows.append([case.name, name, steering, f"{bounds[0]:g}-{bounds[1]:g} TE", f"{res.tof_days:.3f}",
+            rows.append([case.name, name, steering, f"{bounds[0]:g}-{bounds[1]:g} TE", f"{f.shaped_tof_days:.3f}",
                          f"{f.tof_days:.3f}" if f.success else f"**{f.tof_days:.3f}, does not fly**",
                          f"{case.reference['tof_days']}",
                          f"{a['radius_error_km']:.3g} / {a['eccentricity']:.2g} / {a['periapsis_alt_km']:.1f}",
@@ -58,10 +58,16 @@ def main(argv=None) -> int:
         "## Earth-Moon CR3BP, one continuous flight (Taheri 2014, Table 5.6)",
         "",
         f"`python benchmarks/earth_moon_flight.py --cases {args.cases} --problems {args.problems} --repeats "
-        f"{args.repeats}` on {machine()}. The outer level's best point's phases, each flown, start one "
+        f"{args.repeats}` on {machine()}. The phases of an outer point, each flown, start one "
         "optimal-control problem (`shaping.solvers.cr3bp_flight`: multiple shooting in the Earth-centred "
         "rotating frame, "
-        "minimum time; docs/conventions.md, \"One continuous flight\"). Shaped: the three phases' total; flight: "
+        "minimum time; docs/conventions.md, \"One continuous flight\"): for free steering the outer level's best "
+        "point; for the dissertation's problem (tangential thrust in every phase, eq. (5.5); the spirals within "
+        "eq. (5.26)'s 0.8-1.0 TE) the best outer point whose spirals are within those bounds, and the tangential "
+        "law reached by continuation (the free flight within the bounds, then its thrust across the velocity "
+        "held at zero, then the law). Where the dissertation's row is shorter than Table 5.6, every phase sits "
+        "on its lower bound (0.8 TE, and T_m's 3 d, which the table's 4.24 d does not reach). "
+        "Shaped: the three phases' total of that point; flight: "
         "the continuous one's TOF, counted only when one DOP853 flight from the initial orbit through every "
         "interval arrives within 1 km of the lunar orbit's radius, e < 0.005, periapsis above 50 km. Arrival: "
         "radius error [km] / eccentricity / periapsis altitude [km] of that flight. Defect: the largest "

@@ -19,6 +19,10 @@ stretches with it. Controls:
   the direction following the velocity within the interval), ``|s| <= a_max``: the
   dissertation's problem in every phase.
 
+``side`` (free steering only) bounds the thrust across the rotating velocity at each interval's
+first edge to ``side x a_max``: ``0`` thrusts along (or against) that velocity, the step a
+continuation takes from free steering to the tangential law (:mod:`shaping.missions.earthmoon`).
+
 Conditions: the first state on the initial circular orbit at a free polar angle; the last on
 the target orbit about the Moon (radius, zero radial velocity, the circular speed in the
 prograde or retrograde sense, Moon-centred inertial velocity: the rotating velocity plus the
@@ -122,12 +126,30 @@ class FlightResult(Result):
         "substeps": "RK4 substeps per interval", "iterations": "IPOPT iterations over the mesh rounds",
         "solve_time": "wall-clock seconds", "arrival": "the flight's osculating lunar orbit at the end",
         "peak_ratio": "peak |a| over the limit", "mesh": "one row per mesh round",
+        "shaped_tof_days": "the total time of flight of the shaped phases it started from (days; NaN: not known)",
     }
-    DEFAULTS = {"iterations": 0, "solve_time": 0.0, "peak_ratio": math.nan}
+    DEFAULTS = {"iterations": 0, "solve_time": 0.0, "peak_ratio": math.nan, "shaped_tof_days": math.nan}
 
     @property
     def tof_days(self) -> float:
         return float(self.times[-1]) / 86400.0
+
+    @property
+    def converged(self) -> bool:
+        """Whether IPOPT converged on the last mesh (whether or not the flight then flies)."""
+        return self.status in (Status.CONVERGED, Status.UNDER_RESOLVED)
+
+    def as_guess(self, bounds: list[tuple[float, float]] | None = None) -> FlightGuess:
+        """This flight as the start of another :func:`solve` (its mesh, states and thrust
+        vectors; a tangential control along its interval's first velocity), with the phases'
+        duration ``bounds`` (default: each phase's own duration)."""
+        controls = np.array(self.controls, float)
+        if self.steering == "tangential":
+            v = self.states[:-1, 2:4]
+            controls = controls[:, :1] * v / np.linalg.norm(v, axis=1)[:, None]
+        bounds = bounds if bounds is not None else [(float(d), float(d)) for d in self.durations]
+        return FlightGuess(np.array(self.times, float), np.array(self.states, float), controls,
+                           np.array(self.phases, int), list(bounds), tuple(self.names))
 
     def sample(self, jd_tdb: float, step: float | None = None) -> dict:
         """:func:`sample`."""
@@ -136,7 +158,7 @@ class FlightResult(Result):
     def summary(self) -> dict:
         return {"success": bool(self.success), "status": int(self.status), "message": self.message,
                 "steering": self.steering,
-                "tof_days": self.tof_days,
+                "tof_days": self.tof_days, "shaped_tof_days": float(self.shaped_tof_days),
                 "phase_days": {n: float(d) / 86400.0 for n, d in zip(self.names, self.durations, strict=True)},
                 "intervals": int(len(self.controls)), "substeps": int(self.substeps),
                 "iterations": int(self.iterations), "solve_time_s": float(self.solve_time),
@@ -260,8 +282,9 @@ class _Transcription:
 
     def __init__(self, target: Target, steering: str, fractions: np.ndarray, phases: np.ndarray,
                  bounds: list[tuple[float, float]], substeps: int, max_iter: int, warm: bool = False,
-                 tolerances: tuple[float, float] = (1e-8, 1e-8)) -> None:
-        """``tolerances``: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical units)."""
+                 tolerances: tuple[float, float] = (1e-8, 1e-8), side: float | None = None) -> None:
+        """``tolerances``: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical units); ``side``:
+        the bound on the thrust across the velocity (see the module)."""
         u = EARTH_MOON
         self.n = n = len(fractions)
         self.n_phase = n_p = len(bounds)
@@ -295,6 +318,10 @@ class _Transcription:
         rows(X[:, 1:] - nxt, 0.0, 0.0)
         if n_c == 2:
             rows(ca.sum1(C * C), -ca.inf, 1.0)
+            if side is not None:  # the thrust across the velocity at the interval's first edge
+                v = X[2:4, :n]
+                across = (C[0, :] * v[1, :] - C[1, :] * v[0, :]) / ca.sqrt(ca.sum1(v * v))
+                rows(across, -side, side)
         # keep out of both bodies at the edges
         rows(ca.sum1(X[:2, :] ** 2) / r0**2, (R_EARTH / target.r_initial) ** 2, ca.inf)
         dm = ca.vertcat(X[0, :] - 1.0, X[1, :])
@@ -381,13 +408,19 @@ def fly(result: FlightResult, rtol: float = 1e-12):
 # Long by design: the mesh rounds and the tolerance retries share one transcription and its last
 # point.
 def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: int = 8,
-          max_iter: int = 3000, progress=None) -> FlightResult:
-    """Minimum time of flight from ``guess`` (see the module), then :func:`fly` and the mesh
-    rounds. The result is successful when IPOPT converged and the flight arrives within
-    ``RADIUS_TOL_KM`` of the target radius with eccentricity below ``ECC_TOL`` and above
-    ``LUNAR_FLOOR_KM`` at periapsis."""
+          max_iter: int = 3000, progress=None, side: float | None = None,
+          mesh_rounds: int = MESH_ROUNDS) -> FlightResult:
+    """Minimum time of flight from ``guess`` (see the module), then :func:`fly` and up to
+    ``mesh_rounds`` mesh rounds. The result is successful when IPOPT converged and the flight
+    arrives within ``RADIUS_TOL_KM`` of the target radius with eccentricity below ``ECC_TOL`` and
+    above ``LUNAR_FLOOR_KM`` at periapsis. ``side``: the bound on the free thrust across the
+    velocity (see the module)."""
     if steering not in STEERINGS:
         raise ValueError(f"steering: expected one of {', '.join(STEERINGS)}, got {steering!r}")
+    if side is not None and (steering != "free" or not (isinstance(side, int | float) and 0.0 <= side <= 1.0)):
+        raise ValueError(f"side: expected a number in [0, 1] with free steering, got {side!r} ({steering})")
+    if isinstance(mesh_rounds, bool) or not isinstance(mesh_rounds, int) or mesh_rounds < 1:
+        raise ValueError(f"mesh_rounds: expected a whole number >= 1, got {mesh_rounds!r}")
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"substeps: expected a whole number >= 1, got {substeps!r}")
     for key in ("r_initial", "r_final", "max_accel"):
@@ -406,11 +439,11 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
     durations = np.clip(durations, [b[0] for b in guess.bounds], [b[1] for b in guess.bounds])
     iterations, mesh = 0, []
     result = None
-    for rnd in range(MESH_ROUNDS):
+    for rnd in range(mesh_rounds):
         w0 = None
         for tolerances in TOLERANCES:
             tr = _Transcription(target, steering, fractions, phases, guess.bounds, substeps, max_iter,
-                                warm=rnd > 0, tolerances=tolerances)
+                                warm=rnd > 0, tolerances=tolerances, side=side)
             w0 = tr.pack(states, controls, durations, th0) if w0 is None else w0
             sol = tr.solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
             stats = tr.solver.stats()

@@ -95,6 +95,30 @@ def test_bad_input_is_named():
         cf.solve(cf.Target(6693e3, 1838e3, -1.0), g)
     with pytest.raises(ValueError, match="substeps"):
         cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, substeps=0)
+    for side, steering in ((-0.1, "free"), (1.5, "free"), (math.nan, "free"), (0.0, "tangential")):
+        with pytest.raises(ValueError, match="side"):
+            cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, steering=steering, side=side)
+    with pytest.raises(ValueError, match="mesh_rounds"):
+        cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, mesh_rounds=0)
+
+
+def test_a_flight_is_the_start_of_the_next():
+    """A result as the next solve's guess keeps its mesh, states and thrust: a tangential
+    control becomes the vector along its interval's first velocity."""
+    x0 = circular_orbit_state(20000e3, 0.0)[[0, 1, 3, 4]]
+    times = np.linspace(0.0, 0.5, 5) * EARTH_MOON.TIME
+    states = np.tile(x0, (5, 1))
+    res = cf.FlightResult(success=False, status=Status.CONVERGED, message="", steering="tangential",
+                          target=cf.Target(6693e3, 1838e3, 1e-2), times=times, states=states,
+                          controls=np.column_stack([[0.5, -0.5, 0.0, 1.0], np.zeros(4)]),
+                          phases=np.zeros(4, int), names=("arc",), durations=np.array([times[-1]]), substeps=8)
+    assert res.converged
+    g = res.as_guess()
+    v = x0[2:] / np.hypot(*x0[2:])
+    assert np.allclose(g.controls, np.outer([0.5, -0.5, 0.0, 1.0], v))
+    assert np.array_equal(g.times, times) and np.array_equal(g.states, states)
+    assert g.bounds == [(times[-1], times[-1])]
+    assert cf.FlightResult(**{**res, "status": Status.SOLVER_FAILED}).converged is False
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +143,26 @@ def test_case_1_flies_as_one_trajectory_to_the_lunar_orbit(case_1):
 
 
 @pytest.mark.slow
-def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lunar_orbit(case_1, tmp_path):
+def test_case_1_flies_the_dissertations_problem_as_one_trajectory(case_1):
+    """The dissertation's problem (Taheri 2014, eq. (5.5): the thrust along or against the
+    rotating velocity in every phase; eq. (5.26): the spirals within 0.8-1.0 of their escape
+    times) flies as one trajectory too, from the best outer point within those bounds; its
+    time is at most Table 5.6's 6.878 d."""
+    from shaping.missions.earthmoon import load_case
+
+    f = case_1.flights["dissertation"]
+    assert f.success and f.steering == "tangential", f.message
+    a = f.arrival
+    assert abs(a["radius_error_km"]) < 1.0 and a["eccentricity"] < 0.005 and a["periapsis_alt_km"] > 50.0
+    assert f.peak_ratio <= 1.0 + 1e-6 and f.tof_days <= 6.878
+    te, tc = load_case("earth-moon-1").escape_times()
+    for d, t in ((f.durations[0], te), (f.durations[2], tc)):
+        assert 0.8 - 1e-6 <= d / t <= 1.0 + 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("problem", ["free-steering", "dissertation"])
+def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lunar_orbit(case_1, tmp_path, problem):
     """The CSV of case 1's continuous flight, read alone: its velocity is the derivative of its
     positions, its thrust what the Earth-centred inertial equations of the two primaries need
     (the Moon on its circle in the file's ICRF axes), and its last row on the lunar orbit."""
@@ -129,7 +172,7 @@ def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lun
     from shaping.missions.earthmoon import EPOCH, load_case
     from shaping.models.cr3bp import MU_RATIO
 
-    f = case_1.flights["free-steering"]
+    f = case_1.flights[problem]
     path = write_earth_moon_csv(f, tmp_path / "flight.csv", EPOCH, step=60.0)
     rows = list(csv.reader(line for line in path.read_text().splitlines() if not line.startswith("#")))
     data = np.array([[float(v) for v in row[:11]] for row in rows[1:]])

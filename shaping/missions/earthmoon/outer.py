@@ -86,7 +86,7 @@ def _merit(r: EarthMoonResult) -> float:
 # progress and the polish.
 def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None, maxiter: int = 10,
           popsize: int = 4, polish: int = SETTINGS.polish_trials, progress=None,
-          flights: tuple[str, ...] = ("free-steering",)) -> EarthMoonResult:
+          flights: tuple[str, ...] = ("free-steering", "dissertation")) -> EarthMoonResult:
     """The outer level: choose T_e, T_m, T_c and theta_f,e (and theta_f,c for ``"de"``) for the shortest
     total time of flight with every phase feasible.
 
@@ -117,7 +117,9 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     command prints them on stderr: case 4 takes about an hour).
 
     ``flights``: the problems of :data:`PROBLEMS` whose continuous flight (:func:`continuous`)
-    follows from the best point when its phases fly (none: the phases alone)."""
+    follows when the best point's phases fly (none: the phases alone), each from
+    :func:`flight_point`: the best point, or for the dissertation's problem the best one whose
+    spirals last within eq. (5.26)'s bounds."""
     if method not in ("grid", "de", "screen"):
         raise ValueError(f"method: expected 'grid', 'de' or 'screen', got {method!r}")
     if isinstance(polish, bool) or not isinstance(polish, int) or polish < 0:
@@ -237,11 +239,45 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
             say(best.message)
             flights = ()
         for name in flights:
-            say(f"the phases as one continuous flight: {name} ({PROBLEMS[name][0]} thrust)")
-            best.add_flight(name, continuous(best, name, progress=say))
+            point = flight_point(best, evaluated, name, options, cache)
+            if point is None:
+                best.message += (f"; no continuous flight for the {name} problem: no feasible outer point "
+                                 "within its bounds")
+                say(best.message)
+                continue
+            say(f"the phases as one continuous flight: {name} ({PROBLEMS[name][0]} thrust, from the outer point of "
+                f"{point.tof_days:.3f} d)")
+            flight = continuous(point, name, progress=say)
+            flight.shaped_tof_days = point.tof_days
+            best.add_flight(name, flight)
             say(f"{name}: {best.flights[name].message}")
         best.time = time.perf_counter() - t0
     return best
+
+
+def within_bounds(point: EarthMoonResult, problem: str) -> bool:
+    """Whether the spirals of ``point`` last within the duration bounds of ``problem``
+    (:data:`PROBLEMS`: eq. (5.26)'s 0.8-1.0 TE for the dissertation's, none for free steering)."""
+    bounds = PROBLEMS[problem][1]
+    if bounds is None:
+        return True
+    te, tc = point.case.escape_times()
+    lo, hi = bounds[0] * (1 - 1e-9), bounds[1] * (1 + 1e-9)
+    return lo <= point.outer.T_e / te <= hi and lo <= point.outer.T_c / tc <= hi
+
+
+def flight_point(best: EarthMoonResult, evaluated: list, problem: str, options=None,
+                 cache: dict | None = None) -> EarthMoonResult | None:
+    """The outer point the continuous flight of ``problem`` starts from: ``best`` when its spirals
+    are within the problem's bounds, else the shortest feasible point of ``evaluated`` that is,
+    within the limit on the dense grid (:func:`densify`); None when no point is."""
+    if within_bounds(best, problem):
+        return best
+    for r in sorted((r for r in evaluated if r.success and within_bounds(r, problem)), key=_merit):
+        d = densify(r, options, cache)
+        if d.success:
+            return d
+    return None
 
 
 def _pieces(res) -> list:
@@ -303,7 +339,30 @@ def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
 
 def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=None) -> FlightResult:
     """The phases of ``point`` made one trajectory (:func:`shaping.solvers.cr3bp_flight.solve` from
-    :func:`flight_guess`) for ``problem`` (:data:`PROBLEMS`)."""
+    :func:`flight_guess`) for ``problem`` (:data:`PROBLEMS`).
+
+    The tangential law is reached by continuation, since the phases' thrust (the intermediate
+    arc's free) projected onto the velocity starts too far from it: the free flight within the
+    problem's duration bounds, its thrust across the velocity bounded to ``SETTINGS.flight_sides``
+    of the limit in turn (one mesh each), then the tangential flight from the last, with its
+    mesh rounds. A stage that does not converge ends the continuation with its result."""
     case = point.case
     target = FlightTarget(case.r_initial, case.r_final, case.max_accel, case.prograde)
-    return solve_flight(target, flight_guess(point, problem), PROBLEMS[problem][0], progress=progress)
+    guess = flight_guess(point, problem)
+    if PROBLEMS[problem][0] == "free":
+        return solve_flight(target, guess, "free", progress=progress)
+    rows, iterations, spent = [], 0, 0.0
+    for side in (None, *SETTINGS.flight_sides):
+        stage = solve_flight(target, guess, "free", side=side, mesh_rounds=1, progress=progress)
+        what = "free steering" if side is None else f"side thrust <= {side:g} x the limit"
+        rows += [{**m, "stage": f"continuation: {what}"} for m in stage.mesh]
+        iterations, spent = iterations + stage.iterations, spent + stage.solve_time
+        if not stage.converged:
+            stage.message = f"the tangential law's continuation stopped at {what}: {stage.message}"
+            stage.mesh, stage.iterations, stage.solve_time = rows, iterations, spent
+            return stage
+        guess = stage.as_guess(guess.bounds)
+    final = solve_flight(target, guess, "tangential", progress=progress)
+    final.mesh, final.iterations, final.solve_time = rows + final.mesh, iterations + final.iterations, \
+        spent + final.solve_time
+    return final

@@ -116,6 +116,10 @@ class EarthMoonSettings:
     flight_per_turn: int = 40
     flight_min_intervals: int = 30
     flight_max_intervals: int = 5000
+    #: The tangential law's continuation (the dissertation's problem): the free flight within
+    #: the problem's bounds, then its thrust across the velocity bounded to these shares of the
+    #: limit in turn, then the law itself, each from the last.
+    flight_sides: tuple[float, ...] = (0.0,)
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
