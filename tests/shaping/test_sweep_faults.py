@@ -30,52 +30,14 @@ max_iter = 150
 """
 
 
-def test_a_killed_worker_loses_no_point_and_doubles_none(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
-    cfg = sweep.load_sweep(write(tmp_path, GRID))
-    assert cfg.n_points == 200 and len(sweep.tasks(cfg)) == 20
-    out = tmp_path / "killed"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                  env={"OMP_NUM_THREADS": "1", "SHAPING_GRAPH_CACHE": "off"}) as cluster, \
-            distributed.Client(cluster) as client:
-        pids = client.run(os.getpid)
-        victim = sorted(pids.values())[0]
-        errors: list[BaseException] = []
-
-        def run():
-            try:
-                sweep.run(cfg, out, client=client, progress=False, plots=False, compile_graphs=False)
-            except BaseException as exc:  # noqa: BLE001 (reported by the assertion below)
-                errors.append(exc)
-
-        runner = threading.Thread(target=run)
-        runner.start()
-        deadline = time.time() + 120
-        while time.time() < deadline and len(list(out.glob("part-*.parquet"))) < 2:
-            time.sleep(0.05)
-        before = len(list(out.glob("part-*.parquet")))
-        os.kill(victim, signal.SIGKILL)
-        runner.join(300)
-        assert not runner.is_alive() and not errors, errors
-    assert 2 <= before < len(sweep.tasks(cfg)), "the kill must land mid-run"
-    df = sweep.load(out)
-    assert sorted(df["point_id"]) == list(range(cfg.n_points))  # every point, each once
-    assert df["point_id"].is_unique
-    assert (df.loc[~df["success"], "message"].str.len() > 0).all()
-    assert df["success"].sum() > 0
-
-
-def test_a_killed_forked_worker_loses_no_point_and_doubles_none(tmp_path, monkeypatch):
-    import multiprocessing
-
-    monkeypatch.setenv("SHAPING_GRAPH_CACHE", "off")
-    cfg = sweep.load_sweep(write(tmp_path, GRID))
-    out = tmp_path / "killed"
+def _kill_mid_run(cfg, out, victim, **run_kw) -> None:
+    """Run the sweep ``cfg`` into ``out`` in a thread, kill the worker ``victim()`` names once
+    two tasks are stored, and check that every point is stored exactly once."""
     errors: list[BaseException] = []
 
     def run():
         try:
-            sweep.run(cfg, out, workers=2, progress=False, plots=False, compile_graphs=False)
+            sweep.run(cfg, out, progress=False, plots=False, compile_graphs=False, **run_kw)
         except BaseException as exc:  # noqa: BLE001 (reported by the assertion below)
             errors.append(exc)
 
@@ -85,15 +47,35 @@ def test_a_killed_forked_worker_loses_no_point_and_doubles_none(tmp_path, monkey
     while time.time() < deadline and len(list(out.glob("part-*.parquet"))) < 2:
         time.sleep(0.05)
     before = len(list(out.glob("part-*.parquet")))
-    victim = sorted(p.pid for p in multiprocessing.active_children())[0]
-    os.kill(victim, signal.SIGKILL)
+    os.kill(victim(), signal.SIGKILL)
     runner.join(300)
     assert not runner.is_alive() and not errors, errors
     assert 2 <= before < len(sweep.tasks(cfg)), "the kill must land mid-run"
     df = sweep.load(out)
     assert sorted(df["point_id"]) == list(range(cfg.n_points))  # every point, each once
     assert df["point_id"].is_unique
+    assert (df.loc[~df["success"], "message"].str.len() > 0).all()
     assert df["success"].sum() > 0
+
+
+def test_a_killed_worker_loses_no_point_and_doubles_none(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    cfg = sweep.load_sweep(write(tmp_path, GRID))
+    assert cfg.n_points == 200 and len(sweep.tasks(cfg)) == 20
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                  env={"OMP_NUM_THREADS": "1", "SHAPING_GRAPH_CACHE": "off"}) as cluster, \
+            distributed.Client(cluster) as client:
+        pids = client.run(os.getpid)
+        _kill_mid_run(cfg, tmp_path / "killed", lambda: sorted(pids.values())[0], client=client)
+
+
+def test_a_killed_forked_worker_loses_no_point_and_doubles_none(tmp_path, monkeypatch):
+    import multiprocessing
+
+    monkeypatch.setenv("SHAPING_GRAPH_CACHE", "off")
+    cfg = sweep.load_sweep(write(tmp_path, GRID))
+    _kill_mid_run(cfg, tmp_path / "killed", lambda: sorted(p.pid for p in multiprocessing.active_children())[0],
+                  workers=2)
 
 
 def test_workers_over_the_memory_limit_are_refused_before_the_grid(tmp_path, monkeypatch):
