@@ -190,6 +190,9 @@ def cmd_earth_moon(args: argparse.Namespace) -> int:
     for name, flight in result.flights.items():
         if not flight.success:
             continue
+        files.append(write_json(out / f"flight-{name}.json", {"kind": EARTH_MOON_FLIGHT, "scenario": case.name,
+                                                               "problem": name, "epoch_jd_tdb": EPOCH,
+                                                               **flight.record()}))
         if "csv" in formats:
             files.append(write_earth_moon_csv(flight, out / f"flight-{name}.csv", EPOCH, args.export_step))
         if "oem" in formats:
@@ -238,6 +241,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         raise ConfigError(f"result: cannot read {path}: {exc}") from None
     if not isinstance(payload, dict):
         raise ConfigError(f"result: {path} is not a `shaping solve` result.json (not a JSON object)")
+    if payload.get("kind") == EARTH_MOON_FLIGHT:
+        return _export_earth_moon(args, payload, path, fmts)
     missing = [k for k in ("x", "method", "orders", "nodes", "n_rev") if k not in payload]
     if missing or "source" not in payload and "scenario" not in payload:
         raise ConfigError(f"result: {path} is not a `shaping solve` result.json "
@@ -270,6 +275,40 @@ def cmd_export(args: argparse.Namespace) -> int:
     except ExportError as exc:
         print(f"shaping: error: {exc}", file=sys.stderr)
         return 2
+    return 0
+
+
+#: The ``kind`` of the file ``shaping solve earth-moon-N`` writes per continuous flight.
+EARTH_MOON_FLIGHT = "earth-moon-flight"
+
+
+def _export_earth_moon(args: argparse.Namespace, payload: dict, path: Path, fmts: list[str]) -> int:
+    """``shaping export flight-<problem>.json``: an Earth-Moon continuous flight, rebuilt from its
+    record and sampled again, as CSV or OEM (errors name the field)."""
+    from .export import write_earth_moon_csv, write_earth_moon_oem
+    from .solvers.cr3bp_flight import from_record
+
+    if set(fmts) - {"csv", "oem"}:
+        raise ConfigError(f"--format: an Earth-Moon flight exports as csv or oem, got {args.format!r}")
+    try:
+        flight = from_record(payload)
+    except ValueError as exc:
+        raise ConfigError(f"result.{exc}") from None
+    epoch = payload.get("epoch_jd_tdb")
+    if isinstance(epoch, bool) or not isinstance(epoch, int | float) or not math.isfinite(epoch):
+        raise ConfigError(f"result.epoch_jd_tdb: expected a Julian date (TDB), got {epoch!r}")
+    if not flight.success:
+        raise ConfigError(f"result.success: {path} holds a flight that does not reach the lunar orbit")
+    try:
+        for f in fmts:
+            target = Path(args.out) if args.out and len(fmts) == 1 else path.with_suffix(f".{f}")
+            if f == "csv":
+                print(f"wrote {write_earth_moon_csv(flight, target, float(epoch), args.step)}")
+            else:
+                name = str(payload.get("scenario") or "earth-moon")
+                print(f"wrote {write_earth_moon_oem(flight, target, float(epoch), name, args.step)}")
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     return 0
 
 
@@ -528,7 +567,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="neither compile the sweep's NLP graphs nor load compiled ones (shaping.solvers.graph_cache)")
     pw.set_defaults(func=cmd_sweep)
     pe = sub.add_parser("export", help="write a solve's result.json as CSV or CCSDS OEM (KVN / XML)")
-    pe.add_argument("result", help="a result.json written by `shaping solve`")
+    pe.add_argument("result", help="a result.json written by `shaping solve`, or an Earth-Moon case's "
+                                   "flight-<problem>.json")
     pe.add_argument("--format", default="oem", help="csv, oem, oem-xml or spk (comma-separated for several)")
     pe.add_argument("--step", type=float, help="sample step in seconds (default: 2001 even samples)")
     pe.add_argument("--out", help="output file (one format only; default: beside the JSON)")

@@ -151,6 +151,18 @@ class FlightResult(Result):
         return FlightGuess(np.array(self.times, float), np.array(self.states, float), controls,
                            np.array(self.phases, int), list(bounds), tuple(self.names))
 
+    def record(self) -> dict:
+        """What :func:`from_record` rebuilds the flight from (plain JSON types): the steering,
+        the target, the mesh, the edge states, the controls and the phases, with the summary."""
+        t = self.target
+        return {**self.summary(), "target": {"r_initial_m": t.r_initial, "r_final_m": t.r_final,
+                                             "max_accel_m_s2": t.max_accel, "prograde": t.prograde},
+                "names": list(self.names), "times_s": np.asarray(self.times, float).tolist(),
+                "states": np.asarray(self.states, float).tolist(),
+                "controls": np.asarray(self.controls, float).tolist(),
+                "phases": np.asarray(self.phases, int).tolist(),
+                "durations_s": np.asarray(self.durations, float).tolist()}
+
     def sample(self, jd_tdb: float, step: float | None = None) -> dict:
         """:func:`sample`."""
         return sample(self, jd_tdb, step)
@@ -164,6 +176,61 @@ class FlightResult(Result):
                 "iterations": int(self.iterations), "solve_time_s": float(self.solve_time),
                 "peak_accel_ratio": float(self.peak_ratio), "arrival": dict(self.arrival),
                 "mesh": list(self.mesh)}
+
+
+def from_record(rec: dict) -> FlightResult:
+    """The flight a :meth:`FlightResult.record` describes, checked: a missing or malformed
+    entry raises ``ValueError`` naming it (``steering``, ``target.max_accel_m_s2``, ``states``,
+    ...). Its verification (``arrival``) is the record's; :func:`fly` flies it again."""
+    if not isinstance(rec, dict):
+        raise ValueError("flight: expected a JSON object")
+    missing = [k for k in ("steering", "target", "times_s", "states", "controls", "phases", "durations_s",
+                           "substeps") if k not in rec]
+    if missing:
+        raise ValueError(f"{missing[0]}: missing")
+    if rec["steering"] not in STEERINGS:
+        raise ValueError(f"steering: expected one of {', '.join(STEERINGS)}, got {rec['steering']!r}")
+    t = rec["target"]
+    if not isinstance(t, dict):
+        raise ValueError("target: expected an object")
+    vals = {}
+    for key in ("r_initial_m", "r_final_m", "max_accel_m_s2"):
+        v = t.get(key)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+            raise ValueError(f"target.{key}: expected a positive finite number, got {v!r}")
+        vals[key] = float(v)
+    target = Target(vals["r_initial_m"], vals["r_final_m"], vals["max_accel_m_s2"], bool(t.get("prograde", True)))
+    arrays = {}
+    for key, kind in (("times_s", float), ("states", float), ("controls", float), ("phases", int),
+                      ("durations_s", float)):
+        try:
+            arrays[key] = np.asarray(rec[key], dtype=kind)
+        except (TypeError, ValueError):
+            raise ValueError(f"{key}: expected a list of numbers (of lists)") from None
+    names = tuple(str(n) for n in rec.get("names") or ())
+    try:
+        g = FlightGuess(arrays["times_s"], arrays["states"], arrays["controls"], arrays["phases"],
+                        [(d, d) for d in arrays["durations_s"]], names or ("escape", "intermediate", "capture"))
+    except ValueError as exc:
+        raise ValueError(f"states/controls/phases: {str(exc).removeprefix('guess: ')}") from None
+    except IndexError:
+        raise ValueError("durations_s: expected one duration per phase") from None
+    if len(g.names) != len(g.bounds) or not np.all(np.isfinite(arrays["durations_s"])):
+        raise ValueError("names/durations_s: expected one name and one finite duration per phase")
+    substeps = rec["substeps"]
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps: expected a whole number >= 1, got {substeps!r}")
+    peak = rec.get("peak_accel_ratio")
+    try:
+        status = Status(int(rec.get("status", Status.CONVERGED)))
+    except (TypeError, ValueError):
+        raise ValueError(f"status: expected a status code, got {rec.get('status')!r}") from None
+    return FlightResult(success=bool(rec.get("success")), status=status,
+                        message=str(rec.get("message", "")), steering=rec["steering"], target=target,
+                        times=g.times, states=g.states, controls=g.controls, phases=g.phases, names=g.names,
+                        durations=arrays["durations_s"], substeps=substeps,
+                        arrival=dict(rec.get("arrival") or {}), mesh=list(rec.get("mesh") or []),
+                        peak_ratio=float(peak) if isinstance(peak, int | float) else math.nan)
 
 
 def _applied(steering: str, control, vel):

@@ -204,3 +204,59 @@ def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lun
     rr = np.linalg.norm(rel)
     e = np.linalg.norm(((w @ w) - mu_m / rr) * rel - (rel @ w) * w) / mu_m
     assert abs(rr - load_case("earth-moon-1").r_final) < 1e3 and e < 0.005
+
+
+def _coasting_record() -> dict:
+    """The record of a short coast on a 20,000 km orbit, marked as a flight that flies (for the
+    export path; what flies is checked by the slow case-1 tests)."""
+    x0 = circular_orbit_state(20000e3, 0.0)[[0, 1, 3, 4]]
+    times = np.linspace(0.0, 0.3, 7) * EARTH_MOON.TIME
+    res = cf.FlightResult(success=True, status=Status.CONVERGED, message="", steering="free",
+                          target=cf.Target(6693e3, R_MOON + 100e3, 1e-2), times=times, states=np.tile(x0, (7, 1)),
+                          controls=np.zeros((6, 2)), phases=np.array([0, 0, 1, 1, 2, 2]),
+                          names=("escape", "intermediate", "capture"),
+                          durations=np.diff(times)[[0, 2, 4]] * 2, substeps=8, arrival={}, mesh=[])
+    return {"kind": "earth-moon-flight", "scenario": "earth-moon-1", "problem": "free-steering",
+            "epoch_jd_tdb": 2461000.5, **res.record()}
+
+
+def test_shaping_export_writes_an_earth_moon_flight_from_its_file(tmp_path):
+    """``shaping export flight-<problem>.json`` rebuilds the flight from its record and writes
+    CSV and OEM; the CSV starts at the record's first state (Earth-centred ICRF axes)."""
+    import json
+
+    from shaping.cli import main
+    from shaping.core.io import write_json
+
+    rec = _coasting_record()
+    path = write_json(tmp_path / "flight-free-steering.json", rec)
+    flight = cf.from_record(json.loads(path.read_text()))
+    assert np.array_equal(flight.states, np.asarray(rec["states"])) and flight.steering == "free"
+    assert main(["export", str(path), "--format", "csv,oem", "--step", "600"]) == 0
+    rows = [ln for ln in path.with_suffix(".csv").read_text().splitlines() if not ln.startswith("#")]
+    first = np.array([float(v) for v in rows[1].split(",")[2:8]])
+    assert np.linalg.norm(first[:3]) == pytest.approx(20000e3, rel=1e-12)
+    assert "CCSDS_OEM_VERS = 2.0" in path.with_suffix(".oem").read_text()
+
+
+@pytest.mark.parametrize(("change", "field"), [
+    ({"steering": "sideways"}, "result.steering"),
+    ({"target": {"r_initial_m": 6693e3, "r_final_m": 1.8e6, "max_accel_m_s2": -1.0}}, "result.target.max_accel_m_s2"),
+    ({"states": [[float("nan")] * 4] * 7}, "result.states"),
+    ({"times_s": [0.0, 1.0]}, "result.states"),
+    ({"phases": "abc"}, "result.phases"),
+    ({"substeps": 0}, "result.substeps"),
+    ({"status": 99}, "result.status"),
+    ({"epoch_jd_tdb": None}, "result.epoch_jd_tdb"),
+    ({"success": False}, "result.success"),
+])
+def test_a_bad_earth_moon_flight_file_names_the_field_and_writes_nothing(tmp_path, capsys, change, field):
+    import json
+
+    from shaping.cli import main
+
+    path = tmp_path / "flight.json"
+    path.write_text(json.dumps({**_coasting_record(), **change}))
+    assert main(["export", str(path), "--format", "csv"]) == 2
+    assert field in capsys.readouterr().err
+    assert not path.with_suffix(".csv").exists()
