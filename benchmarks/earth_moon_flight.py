@@ -64,7 +64,7 @@ def main(argv=None) -> int:
         "minimum time; docs/conventions.md, \"One continuous flight\"): for free steering the outer level's best "
         "point; for the dissertation's problem (tangential thrust in every phase, eq. (5.5); the spirals within "
         "eq. (5.26)'s 0.8-1.0 TE) the best outer point whose spirals are within those bounds, and the tangential "
-        "law reached by continuation (the free flight within the bounds, then its thrust across the velocity "
+        "law reached by continuation (the free flight within the bounds with its thrust across the velocity "
         "held at zero, then the law). Where the dissertation's row is shorter than Table 5.6, every phase sits "
         "on its lower bound (0.8 TE, and T_m's 3 d, which the table's 4.24 d does not reach). "
         "Shaped: the three phases' total of that point; flight: "

@@ -343,25 +343,35 @@ def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=
 
     The tangential law is reached by continuation, since the phases' thrust (the intermediate
     arc's free) projected onto the velocity starts too far from it: the free flight within the
-    problem's duration bounds, its thrust across the velocity bounded to ``SETTINGS.flight_sides``
-    of the limit in turn (one mesh each), then the tangential flight from the last, with its
-    mesh rounds. A stage that does not converge ends the continuation with its result."""
+    problem's duration bounds with its thrust across the velocity bounded to
+    ``SETTINGS.flight_sides`` of the limit in turn (one mesh each; where that does not converge,
+    the same after an unbounded free flight), then the tangential flight from the last, with its
+    mesh rounds. A ladder that does not converge ends with its last stage's result."""
     case = point.case
     target = FlightTarget(case.r_initial, case.r_final, case.max_accel, case.prograde)
     guess = flight_guess(point, problem)
     if PROBLEMS[problem][0] == "free":
         return solve_flight(target, guess, "free", progress=progress)
     rows, iterations, spent = [], 0, 0.0
-    for side in (None, *SETTINGS.flight_sides):
-        stage = solve_flight(target, guess, "free", side=side, mesh_rounds=1, progress=progress)
-        what = "free steering" if side is None else f"side thrust <= {side:g} x the limit"
-        rows += [{**m, "stage": f"continuation: {what}"} for m in stage.mesh]
-        iterations, spent = iterations + stage.iterations, spent + stage.solve_time
-        if not stage.converged:
-            stage.message = f"the tangential law's continuation stopped at {what}: {stage.message}"
-            stage.mesh, stage.iterations, stage.solve_time = rows, iterations, spent
-            return stage
-        guess = stage.as_guess(guess.bounds)
+    start = guess
+    # the side-thrust bounds from the phases' thrust; where the first does not converge, the free
+    # flight first
+    for ladder in [lad for lad in (SETTINGS.flight_sides, (None, *SETTINGS.flight_sides)) if lad]:
+        guess = start
+        for side in ladder:
+            stage = solve_flight(target, guess, "free", side=side, mesh_rounds=1, progress=progress)
+            what = "free steering" if side is None else f"side thrust <= {side:g} x the limit"
+            rows += [{**m, "stage": f"continuation: {what}"} for m in stage.mesh]
+            iterations, spent = iterations + stage.iterations, spent + stage.solve_time
+            if not stage.converged:
+                break
+            guess = stage.as_guess(guess.bounds)
+        if stage.converged:
+            break
+    if not stage.converged:
+        stage.message = f"the tangential law's continuation stopped at {what}: {stage.message}"
+        stage.mesh, stage.iterations, stage.solve_time = rows, iterations, spent
+        return stage
     final = solve_flight(target, guess, "tangential", progress=progress)
     final.mesh, final.iterations, final.solve_time = rows + final.mesh, iterations + final.iterations, \
         spent + final.solve_time

@@ -117,7 +117,7 @@ class EarthMoonSettings:
     flight_min_intervals: int = 30
     flight_max_intervals: int = 5000
     #: The tangential law's continuation (the dissertation's problem): the free flight within
-    #: the problem's bounds, then its thrust across the velocity bounded to these shares of the
+    #: the problem's bounds with its thrust across the velocity bounded to these shares of the
     #: limit in turn, then the law itself, each from the last.
     flight_sides: tuple[float, ...] = (0.0,)
 
