@@ -53,7 +53,7 @@ def run(cfg: SweepConfig | str | Path, out: str | Path | None = None, client=Non
     """
     if not isinstance(cfg, SweepConfig):
         cfg = load_sweep(cfg)
-    require_extra(dask=client is not None or scheduler is not None or workers != 0)
+    require_extra(dask=_uses_dask(client, workers, scheduler))
     out = Path(out) if out is not None else default_out(cfg)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers: expected a whole number >= 0, got {workers!r}")
@@ -246,7 +246,7 @@ def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, cli
         finally:
             bar.close()
         return
-    if client is None and scheduler is None and FORK is not None:
+    if not _uses_dask(client, workers, scheduler):
         _run_forked(fn, payload, all_tasks, todo, store, make_bar, workers or os.cpu_count() or 1)
         return
     _run_dask(fn, payload, all_tasks, todo, store, make_bar, client, workers, scheduler, key)
@@ -258,6 +258,12 @@ def _execute(fn, payload, all_tasks, store, n_points, done_before, progress, cli
 #: "Sweeps"). Where the platform does not fork safely (not Linux) the local workers are a Dask
 #: cluster.
 FORK = "fork" if sys.platform.startswith("linux") else None
+
+def _uses_dask(client, workers: int | None, scheduler: str | None) -> bool:
+    """Whether the tasks run on Dask: a client or scheduler given, or local workers where the
+    platform does not fork (:data:`FORK`); in this process (``workers == 0``) or forked, not."""
+    return client is not None or scheduler is not None or (workers != 0 and FORK is None)
+
 
 #: How often the local pool is started again after a worker dies (the tasks it held are solved
 #: again; those already stored are kept).
@@ -496,7 +502,7 @@ def solve_transfers(transfers, shape: ShapeSpec, options=None, out: str | Path |
 
     from ..solvers.nlp import SolverOptions
 
-    require_extra(dask=client is not None or scheduler is not None or workers != 0)
+    require_extra(dask=_uses_dask(client, workers, scheduler))
     if not isinstance(shape, ShapeSpec):
         raise TypeError(f"shape: expected a ShapeSpec (method, orders, nodes), got {shape!r}")
     batch = TransferBatch(tuple(transfers), shape, options or SolverOptions(),
