@@ -68,14 +68,21 @@ def observations(transfers) -> np.ndarray:
     return eng.observe(b)
 
 
+#: Transfers per task of the oracle's rows: the batched solver takes every start of a task at once.
+ORACLE_TASK = 16
+
+
 def oracle_rows(transfers, out: str | Path | None = None, workers: int = 0, progress: bool = True,
-                resume: bool = False):
+                resume: bool = False, solver: str = "batch"):
     """Every start of :data:`ORACLE_STARTS` on every transfer, by the sweep runner (rows in
-    ``out``, resumable): a DataFrame with ``transfer`` and ``start_index`` columns."""
+    ``out``, resumable): a DataFrame with ``transfer`` and ``start_index`` columns. ``solver``
+    ``"batch"``: the starts of a task at once by the batched solver, IPOPT for those it leaves
+    (:func:`shaping.sweep.runner.starts_by_batch`); ``"solve"``: each start by IPOPT."""
     from shaping.sweep import solve_transfers
 
-    df = solve_transfers(transfers, SHAPE, solver_options(), out=out, workers=workers,
-                         progress=progress, resume=resume, starts=ORACLE_STARTS, points_per_task=len(ORACLE_STARTS) * 4)
+    df = solve_transfers(transfers, SHAPE, solver_options(), out=out, workers=workers, progress=progress,
+                         resume=resume, starts=ORACLE_STARTS, points_per_task=len(ORACLE_STARTS) * ORACLE_TASK,
+                         solver=solver)
     n = len(ORACLE_STARTS)
     return df.assign(transfer=df["point_id"] // n, start_index=df["point_id"] % n)
 

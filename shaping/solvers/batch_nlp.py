@@ -43,6 +43,7 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf
 
 from ..core.backend import CASADI, NUMPY
+from ..shapes.boundary import arrival_cylindrical, conditions
 from ..shapes.shape import ShapedStates, ShapeModel
 from . import graph_cache
 from .nlp_outcome import DENSE_POINTS, outcome
@@ -57,6 +58,11 @@ BOUND_PUSH = 1e-2
 ARMIJO = 1e-4
 GAMMA_TH, GAMMA_PH, S_PHI, S_THETA = 1e-5, 1e-8, 2.3, 1.1
 FILTER = 64
+#: Filter resets of a time-free problem whose line search finds no acceptable step, before it
+#: ends (IPOPT's filter reset heuristic). With the time fixed the batch ends such a point and the
+#: sweeps hand it to IPOPT (``shaping.sweep.grid.finish``), which is what the window's benchmark
+#: measures; with T free a reset takes 17 more of 480 oracle starts to IPOPT's optimum.
+FILTER_RESETS = 5
 #: IPOPT's acceptable level: this error for this many iterations in a row ends a solve.
 ACCEPTABLE_TOL, ACCEPTABLE_ITER = 1e-6, 15
 #: Nodes per call of the compiled node function.
@@ -72,12 +78,10 @@ CHECK_BLOCK = 64
 
 
 def supported(problem) -> str | None:
-    """Why ``problem`` is not one the batch solves (None: it is): a fixed time of flight, a
+    """Why ``problem`` is not one the batch solves (None: it is): a
     limit, a model with the thrust free in direction, no extra limit points, no hyperbolic
     excess, a constant limit (the radius rows are checked after the solve: the module's
     docstring)."""
-    if problem.transfer.tof_free:
-        return "the time of flight is free"
     if problem.a_max is None:
         return "no thrust limit"
     if problem.dynamics.residual_objective or problem.graph.residual_rows:
@@ -104,12 +108,43 @@ def _node_expressions(dynamics, coordinates: tuple[str, ...]):
     return u, T, psi, g, H
 
 
-@functools.lru_cache(maxsize=16)
-def _node_function(dynamics, coordinates: tuple[str, ...]) -> ca.Function:
+@functools.lru_cache(maxsize=32)
+def _node_function(dynamics, coordinates: tuple[str, ...], free_T: bool = False) -> ca.Function:
     """The node function: psi, its gradient (dense) and the Hessian's entries that are not
-    structurally zero (in the order of :func:`_hessian_pattern`)."""
+    structurally zero (in the order of :func:`_hessian_pattern`); with ``free_T`` also psi's
+    derivative in T, the T-column of its Hessian in ``u`` and its second derivative in T."""
     u, T, psi, g, H = _node_expressions(dynamics, coordinates)
-    return ca.Function("node_psi", [u, T], [psi, ca.densify(g), ca.vertcat(*H.nonzeros())])
+    out = [psi, ca.densify(g), ca.vertcat(*H.nonzeros())]
+    if free_T:
+        g_T = ca.gradient(psi, T)
+        out += [g_T, ca.densify(ca.jacobian(g, T)), ca.densify(ca.jacobian(g_T, T))]
+    return ca.Function("node_psi_t" if free_T else "node_psi", [u, T], out)
+
+
+@functools.lru_cache(maxsize=16)
+def _conditions_function(dynamics, kind: str) -> ca.Function:
+    """A problem's boundary conditions (n_coord * 4, as :meth:`BoundaryModel.tau_conditions`
+    orders them) and their first two derivatives in T, from its parameters ``[departure (6),
+    target, turns]`` (:meth:`ShapingProblem.parameters`' first entries) and T: the boundary
+    model's own :func:`arrival_cylindrical` and :func:`conditions`."""
+    n_q = 12 if kind == "orbit" else 6
+    P = ca.SX.sym("p", 7 + n_q)
+    T = ca.SX.sym("T")
+    arrival = arrival_cylindrical(kind, P[6:6 + n_q], P[6 + n_q], T, CASADI)
+    c = ca.vertcat(*(v for row in conditions(dynamics, [P[k] for k in range(6)], arrival, T) for v in row))
+    dc = ca.jacobian(c, T)
+    return ca.Function("tau_conditions", [P, T], [ca.densify(v) for v in (c, dc, ca.jacobian(dc, T))])
+
+
+#: Problems per call of the compiled conditions' function (a few: a batch of one pays for all).
+COND_CHUNK = 8
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled_conditions(dynamics, kind: str):
+    """:func:`_conditions_function` over many problems at once (:class:`_Nodes`)."""
+    fn = _conditions_function(dynamics, kind)
+    return _Nodes(fn, fn.size1_in(0), COND_CHUNK)
 
 
 @functools.lru_cache(maxsize=16)
@@ -126,56 +161,61 @@ class _Nodes:
     on numpy's memory (no copies), in chunks of :data:`CHUNK` nodes; without a compiler,
     CasADi's own evaluation."""
 
-    def __init__(self, fn: ca.Function, nu: int) -> None:
-        self.nu, self.nnz = nu, fn.size1_out(2)
-        self.mapped = fn.map(CHUNK, "serial")
+    def __init__(self, fn: ca.Function, nu: int, chunk: int = CHUNK) -> None:
+        self.nu, self.chunk = nu, chunk
+        self.sizes = [fn.size1_out(i) for i in range(fn.n_out())]
+        self.mapped = fn.map(chunk, "serial")
         self._c = None
         ins = self.mapped.mx_in()
-        lib = graph_cache.compiled_function(ca.Function("batch_node_psi", ins, self.mapped.call(ins)))
+        name = f"batch_{fn.name()}"
+        lib = graph_cache.compiled_function(ca.Function(name, ins, self.mapped.call(ins)))
         if lib is not None:
             import ctypes
 
             dll = ctypes.CDLL(str(lib))
-            f = dll.batch_node_psi
-            work = dll.batch_node_psi_work
+            f = getattr(dll, name)
+            work = getattr(dll, f"{name}_work")
             n = [ctypes.c_longlong() for _ in range(4)]
             work(*(ctypes.byref(v) for v in n))
-            self._arg = (ctypes.c_void_p * max(1, n[0].value))()
-            self._res = (ctypes.c_void_p * max(1, n[1].value))()
+            self._arg = (ctypes.c_void_p * max(2, n[0].value))()
+            self._res = (ctypes.c_void_p * max(len(self.sizes), n[1].value))()
             self._iw = (ctypes.c_longlong * max(1, n[2].value))()
             self._w = (ctypes.c_double * max(1, n[3].value))()
             self._c, self._dll = f, dll
 
     def __call__(self, u: np.ndarray, T: np.ndarray):
-        """psi (N,), gradient (N, nu) and the Hessian's entries (N, nnz) at the nodes ``u`` (N, nu)."""
+        """The node function's outputs at the nodes ``u`` (N, nu) and times ``T`` (N,): psi
+        (N,), its gradient (N, nu), the Hessian's entries (N, nnz) and (a free-T function) the
+        T-derivatives (N,), (N, nu), (N,)."""
         N, nu = u.shape
-        n_chunks = -(-N // CHUNK)
-        pad = n_chunks * CHUNK
+        chunk = self.chunk
+        n_chunks = -(-N // chunk)
+        pad = n_chunks * chunk
         U = np.zeros((pad, nu))
         U[:N] = u
         U[N:, 0] = 1.0  # padding nodes: a harmless physical point
         Tp = np.ones(pad)
         Tp[:N] = T
-        psi, g, H = np.empty(pad), np.empty((pad, nu)), np.empty((pad, self.nnz))
+        outs = [np.empty((pad, k)) for k in self.sizes]
         for c in range(n_chunks):
-            sl = slice(c * CHUNK, (c + 1) * CHUNK)
+            sl = slice(c * chunk, (c + 1) * chunk)
             if self._c is not None:
-                blocks = (U[sl], Tp[sl], psi[sl], g[sl], H[sl])
+                blocks = (U[sl], Tp[sl], *(o[sl] for o in outs))
                 self._arg[0], self._arg[1] = blocks[0].ctypes.data, blocks[1].ctypes.data
-                self._res[0], self._res[1], self._res[2] = (b.ctypes.data for b in blocks[2:])
+                for i, b in enumerate(blocks[2:]):
+                    self._res[i] = b.ctypes.data
                 if self._c(self._arg, self._res, self._iw, self._w, 0):
                     raise RuntimeError("the compiled node function failed")
             else:
-                out = self.mapped(U[sl].T, Tp[sl][None, :])
-                psi[sl] = np.asarray(out[0]).ravel()
-                g[sl] = np.asarray(out[1]).T
-                H[sl] = np.asarray(out[2]).T
-        return psi[:N], g[:N], H[:N]
+                got = self.mapped(U[sl].T, Tp[sl][None, :])
+                for o, v in zip(outs, got, strict=True):
+                    o[sl] = np.asarray(v).T
+        return [o[:N, 0] if k == 1 else o[:N] for o, k in zip(outs, self.sizes, strict=True)]
 
 
-@functools.lru_cache(maxsize=16)
-def _compiled_nodes(dynamics, coordinates: tuple[str, ...]) -> _Nodes:
-    return _Nodes(_node_function(dynamics, coordinates), 3 * len(coordinates))
+@functools.lru_cache(maxsize=32)
+def _compiled_nodes(dynamics, coordinates: tuple[str, ...], free_T: bool = False) -> _Nodes:
+    return _Nodes(_node_function(dynamics, coordinates, free_T), 3 * len(coordinates))
 
 
 class _Maps:
@@ -322,37 +362,88 @@ class _Evaluator:
         u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
         return ShapedStates(self.coordinates, [u[:, :, i] for i in range(self.maps.nu)]).r
 
-    def derivatives(self, U0, X, T, inv_a2):
+    def derivatives(self, U0, X, T, inv_a2, free_T: bool = False):
         """psi (B, m) and its gradient (B, m, nu) in ``u``, and the Hessian's entries (B, m, nnz)
-        of |a|^2 (not yet divided by a_ref^2: the caller folds that into the multipliers)."""
+        of |a|^2 (not yet divided by a_ref^2: the caller folds that into the multipliers); with
+        ``free_T`` also psi's T-derivative (B, m), and the T-column (B, m, nu) and T-entry
+        (B, m) of |a|^2's Hessian (not divided either)."""
         B, m, nu = X.shape[0], self.maps.m, self.maps.nu
         u = U0 + (X @ self.maps.Hflat.T).reshape(U0.shape)
-        psi, g, H = self.nodes(u.reshape(B * m, nu), np.repeat(T, m))
+        nodes = _compiled_nodes(self.dynamics, self.coordinates, True) if free_T else self.nodes
+        psi, g, H, *rest = nodes(u.reshape(B * m, nu), np.repeat(T, m))
         s = np.repeat(inv_a2, m)
-        psi = psi * s
-        g = (g * s[:, None]).reshape(B, m, nu)
-        return psi.reshape(B, m), g, H.reshape(B, m, -1)
+        out = [(psi * s).reshape(B, m), (g * s[:, None]).reshape(B, m, nu), H.reshape(B, m, -1)]
+        if free_T:
+            g_T, H_uT, H_TT = rest
+            out += [(g_T * s).reshape(B, m), H_uT.reshape(B, m, nu), H_TT.reshape(B, m)]
+        return out
+
+    def dense_hessian(self, entries: np.ndarray) -> np.ndarray:
+        """The node Hessians (b, m, nu, nu) from their entries (b, m, nnz) in the pattern's order."""
+        rows, cols = _hessian_pattern(self.dynamics, self.coordinates)
+        out = np.zeros((*entries.shape[:2], self.maps.nu, self.maps.nu))
+        out[:, :, rows, cols] = entries
+        return out
 
 
-def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last):
-    """The Newton step condensed onto X: the constraint rows eliminated (pivots -t/lam), then
-    the slacks (pivots ``P = d_s + 4 sigma^2 lam / t``, positive for the right inertia); the
-    condensed matrix must be positive definite, else the Hessian is regularised by ``delta``
-    (IPOPT's inertia correction, from a third of the last one). Returns ``dX, dlam, dsigma``,
-    the problems without a step, the ``delta`` used and the condensed system (:func:`_step`
-    solves it again for another right-hand side: the second-order correction)."""
+class _Times:
+    """The batch's times of flight. Fixed: ``T`` (B,) and the offsets ``U0`` (B, m, nu) of the
+    boundary conditions. Free (``params`` given): T is the NLP's last variable, scaled by the
+    problems' scales, within ``lo``..``hi`` (scaled), and the offsets and their T-derivatives
+    come from :func:`_conditions_function` at each point."""
+
+    def __init__(self, maps: _Maps, T, U0=None, params=None, fn=None, lo=None, hi=None) -> None:
+        self.maps, self.T, self.U0 = maps, T, U0
+        self.free = params is not None
+        self.params, self.fn, self.lo, self.hi = params, fn, lo, hi
+
+    def conditions(self, rows, T, order: int = 0):
+        """The conditions (b, n_coord, 4) of problems ``rows`` at times ``T`` (b,) and (order
+        1, 2) their T-derivatives."""
+        got = self.fn(self.params[rows], T)
+        nc = len(self.maps.G)
+        return [v.reshape(-1, nc, 4) for v in got[:order + 1]]
+
+    def at(self, rows, Zp, order: int = 0):
+        """The coefficients ``X`` (b, n), times ``T`` (b,) and offsets (b, m, nu) of problems
+        ``rows`` at points ``Zp`` (unscaled variables); ``order`` 2 (free T) adds the offsets'
+        first and second T-derivatives."""
+        if not self.free:
+            return Zp, self.T[rows], self.U0[rows], None, None
+        n = self.maps.n
+        X, T = Zp[:, :n], Zp[:, n]
+        offs = [self.maps.offsets(c) for c in self.conditions(rows, T, order)]
+        return (X, T, *offs, *([None] * (2 - order)))
+
+
+def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last, e=None):
+    """The Newton step condensed onto the variables: the constraint rows eliminated (pivots
+    -t/lam), then the slacks (pivots ``P = d_s + 4 sigma^2 lam / t``, positive for the right
+    inertia); the condensed matrix must be positive definite, else the Hessian is regularised
+    by ``delta`` (IPOPT's inertia correction, from a third of the last one). ``e`` (b, m): the
+    objective's second derivatives in the last variable (a free T) and each slack, whose
+    elimination adds a rank-one coupling to that variable's row and column. Returns ``dX,
+    dlam, dsigma``, the problems without a step, the ``delta`` used and the condensed system
+    (:func:`_step` solves it again for another right-hand side: the second-order correction)."""
     b, n = r_x.shape
     m = sg.shape[1]
     q = la / ta
     delta = np.zeros(b)
     K_all, P_all, dsr_all = np.zeros((b, n, n)), np.ones((b, m)), np.zeros((b, m))
     no_step = np.ones(b, dtype=bool)
+    eye = np.eye(n)
     for _ in range(20):
         k = np.flatnonzero(no_step)
         dsr = d_s[k] + delta[k, None]
         P = dsr + 4.0 * sg[k] ** 2 * q[k]
         Jk, qk = J[k], q[k]
-        K = W[k] + np.matmul(Jk.transpose(0, 2, 1), Jk * (qk * dsr / P)[:, :, None]) + delta[k, None, None] * np.eye(n)
+        K = W[k] + np.matmul(Jk.transpose(0, 2, 1), Jk * (qk * dsr / P)[:, :, None]) + delta[k, None, None] * eye
+        if e is not None:
+            ek = e[k]
+            v = 2.0 * np.matmul((sg[k] * qk * ek / P)[:, None, :], Jk)[:, 0, :]
+            K[:, :, -1] += v
+            K[:, -1, :] += v
+            K[:, -1, -1] -= (ek * ek / P).sum(1)
         good = (P.min(1) > 0) & _positive_definite(K)
         if good.any():
             kk = k[good]
@@ -361,7 +452,7 @@ def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last):
         if not no_step.any():
             break
         delta = np.where(no_step, np.maximum(np.maximum(1e-4, delta_last / 3.0), 8.0 * delta), delta)
-    system = (K_all, P_all, dsr_all, q)
+    system = (K_all, P_all, dsr_all, q, e)
     dX, dl, ds = _step(system, J, sg, rhs_s, rho_c, r_x, ~no_step)
     return dX, dl, ds, no_step, delta, system
 
@@ -369,19 +460,24 @@ def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last):
 def _step(system, J, sg, rhs_s, rho_c, r_x, rows):
     """``dX, dlam, dsigma`` of the condensed system of :func:`_newton` for the right-hand side
     ``rhs_s``, ``rho_c``, ``r_x``, at the problems ``rows`` (a mask; zero elsewhere)."""
-    K, P, dsr, q = system
+    K, P, dsr, q, e = system
     b, n = r_x.shape
     m = sg.shape[1]
     dX, dl, ds = np.zeros((b, n)), np.zeros((b, m)), np.zeros((b, m))
     kk = np.flatnonzero(rows)
     if kk.size:
-        Jk, qk, Pk = J[kk], q[kk], P[kk]
-        w_ = (qk / Pk) * (dsr[kk] * rho_c[kk] + 2.0 * sg[kk] * rhs_s[kk])
+        Jk, qk, Pk, sk = J[kk], q[kk], P[kk], sg[kk]
+        w_ = (qk / Pk) * (dsr[kk] * rho_c[kk] + 2.0 * sk * rhs_s[kk])
         rhs = -r_x[kk] + np.matmul(w_[:, None, :], Jk)[:, 0, :]
+        if e is not None:
+            rhs[:, -1] -= (e[kk] * (rhs_s[kk] - 2.0 * sk * qk * rho_c[kk]) / Pk).sum(1)
         dX[kk] = np.linalg.solve(K[kk], rhs[:, :, None])[:, :, 0]
         JdX = np.matmul(Jk, dX[kk][:, :, None])[:, :, 0]
-        ds[kk] = (rhs_s[kk] + 2.0 * sg[kk] * qk * (JdX - rho_c[kk])) / Pk
-        dl[kk] = qk * (JdX - 2.0 * sg[kk] * ds[kk] - rho_c[kk])
+        num = rhs_s[kk] + 2.0 * sk * qk * (JdX - rho_c[kk])
+        if e is not None:
+            num -= e[kk] * dX[kk][:, -1:]
+        ds[kk] = num / Pk
+        dl[kk] = qk * (JdX - 2.0 * sk * ds[kk] - rho_c[kk])
     return dX, dl, ds
 
 
@@ -392,26 +488,44 @@ def _max_step(v, dv, tau):
     return np.minimum(1.0, r.min(1))
 
 
+def _primal_step(t, sg, tau, dt, ds, time_bounds=None):
+    """The largest primal step (fraction to the boundary) of the slacks ``t`` and ``sigma`` and,
+    with ``time_bounds`` ``(T - lo, hi - T, dT)`` (a free time, scaled), of T."""
+    out = [_max_step(t, dt, tau), _max_step(sg, ds, tau), _max_step(1.0 - sg, -ds, tau)]
+    if time_bounds is not None:
+        dlo, dhi, dT = time_bounds
+        out += [_max_step(dlo[:, None], dT[:, None], tau), _max_step(dhi[:, None], -dT[:, None], tau)]
+    return np.minimum.reduce(out)
+
+
+def _t_duals(mu, zTl, zTu, dlo, dhi, dT):
+    """The Newton steps of the multipliers of T's bounds (primal-dual, as the slacks' bounds)."""
+    return (mu - zTl * dlo - zTl * dT) / dlo, (mu - zTu * dhi + zTu * dT) / dhi
+
+
 def _barrier(cs, mu, t, s):
     """The barrier objective: the slacks' cost and the logarithmic barriers of t, s and 1 - s."""
     with np.errstate(divide="ignore", invalid="ignore"):
         return (cs * s).sum(1) - mu * (np.log(t).sum(1) + np.log(s).sum(1) + np.log(1.0 - s).sum(1))
 
 
-def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_iter: int,
+def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float, max_iter: int,
                   start_psi: float = math.inf):
     # Long by design: one iteration of every problem at once (errors, barrier update, step, filter search, update)
-    """The interior-point iterations over every problem at once. ``X0`` the scaled free
-    coefficients (B, n), the solver's variables (the free coefficients are ``X0 * scale``),
-    ``cs`` the objective's slack coefficients (B, m). Returns the final scaled ``X`` (B, n), the
-    iterations and a status per problem (0 converged, 3 iteration limit, 4 failed: no
-    acceptable step or a non-physical point, 5 not solved: its start's largest node value of
-    |a|^2 / a_ref^2 exceeds ``start_psi``)."""
-    B, n = X0.shape
+    """The interior-point iterations over every problem at once. ``Z0`` the solver's variables
+    (B, nz), scaled: the free coefficients ``Z0[:, :n] * scale[:, :n]`` and, with the time free
+    (``tm.free``), T ``Z0[:, n] * scale[:, n]`` between ``tm.lo`` and ``tm.hi``; ``cw`` the
+    objective's slack coefficients per unit of T (B, m), the objective ``T sum_k cw_k sigma_k``.
+    Returns the final scaled ``Z``, the iterations and a status per problem (0 converged, 1
+    acceptable, 3 iteration limit, 4 failed: no acceptable step or a non-physical point, 5 not
+    solved: its start's largest node value of |a|^2 / a_ref^2 exceeds ``start_psi``)."""
+    B, nz = Z0.shape
     maps = ev.maps
-    m = maps.m
-    X = X0.copy()
-    psi, ok = ev.values(U0, X * scale, T, inv_a2)
+    m, n = maps.m, maps.n
+    free = tm.free
+    Z = Z0.copy()
+    Xp, T, U0, _, _ = tm.at(np.arange(B), Z * scale)
+    psi, ok = ev.values(U0, Xp, T, inv_a2)
     sig = np.clip(np.sqrt(np.maximum(psi, 0.0)), 0.0, 1.0)
     sig = np.clip(sig, BOUND_PUSH, 1.0 - BOUND_PUSH)
     c = psi - sig * sig
@@ -420,10 +534,14 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
     lam = mu[:, None] / t
     zl = mu[:, None] / sig
     zu = mu[:, None] / (1.0 - sig)
+    zTl = zTu = None
+    if free:  # the bounds of T and their multipliers
+        zTl, zTu = mu / (Z[:, -1] - tm.lo), mu / (tm.hi - Z[:, -1])
     f_th = np.full((B, FILTER), -np.inf)  # each problem's filter: (theta, phi) pairs, -inf empty
     f_ph = np.zeros((B, FILTER))
     f_next = np.zeros(B, dtype=int)
     delta_last = np.zeros(B)
+    resets = np.zeros(B, dtype=int)
     acc_count = np.zeros(B, dtype=int)
     last_err = np.full(B, np.inf)
     status = np.where(ok, -1, 4)
@@ -434,20 +552,35 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         if active.size == 0:
             break
         a = active
-        Xa, Ta, s2, sc = X[a], T[a], inv_a2[a], scale[a]
-        psi, g, Hu = ev.derivatives(U0[a], Xa * sc, Ta, s2)
-        J = _per_node(g[:, :, None, :], maps.H)[:, :, 0, :] * sc[:, None, :]  # (b, m, n), scaled variables
-        sg, ta, la, zla, zua, mua, ca_ = sig[a], t[a], lam[a], zl[a], zu[a], mu[a], cs[a]
-        c = psi - sg * sg
+        Za, s2, sc = Z[a], inv_a2[a], scale[a]
+        Xp, Ta, U0a, U1, U2 = tm.at(a, Za * sc, 2 if free else 0)
+        psi, g, Hu, *d_T = ev.derivatives(U0a, Xp, Ta, s2, free)
+        J = _per_node(g[:, :, None, :], maps.H)[:, :, 0, :] * sc[:, None, :n]  # (b, m, n), scaled variables
+        sg, ta, la, zla, zua, mua, cwa = sig[a], t[a], lam[a], zl[a], zu[a], mu[a], cw[a]
+        ca_ = Ta[:, None] * cwa  # the objective's slack coefficients
         r_x = np.matmul(la[:, None, :], J)[:, 0, :]
+        comps = [np.abs(la * ta).max(1), np.abs(zla * sg).max(1), np.abs(zua * (1 - sg)).max(1)]
+        mult = np.abs(la).sum(1) + zla.sum(1) + zua.sum(1)
+        if free:
+            sT = sc[:, -1]
+            J = np.concatenate([J, (((g * U1).sum(2) + d_T[0]) * sT[:, None])[:, :, None]], axis=2)
+            gfT = sT * (cwa * sg).sum(1)  # the objective's T-derivative
+            r_x = np.concatenate([r_x, (np.matmul(la[:, None, :], J[:, :, -1:])[:, 0, 0] + gfT)[:, None]], axis=1)
+            dlo, dhi, zTla, zTua = Za[:, -1] - tm.lo[a], tm.hi[a] - Za[:, -1], zTl[a], zTu[a]
+            r_xd = r_x.copy()
+            r_xd[:, -1] += zTua - zTla
+            comps += [np.abs(zTla * dlo), np.abs(zTua * dhi)]
+            mult = mult + zTla + zTua
+        else:
+            r_xd = r_x
+        c = psi - sg * sg
         r_s = ca_ - 2.0 * la * sg - zla + zua
         r_c = c + ta
         # the errors (IPOPT's scaled optimality error)
-        s_d = np.maximum(S_MAX, (np.abs(la).sum(1) + zla.sum(1) + zua.sum(1)) / (3 * m)) / S_MAX
-        dual = np.maximum(np.abs(r_x).max(1), np.abs(r_s).max(1)) / s_d
+        s_d = np.maximum(S_MAX, mult / (3 * m + 2 * free)) / S_MAX
+        dual = np.maximum(np.abs(r_xd).max(1), np.abs(r_s).max(1)) / s_d
         prim = np.abs(r_c).max(1)
-        comp0 = np.maximum.reduce([np.abs(la * ta).max(1), np.abs(zla * sg).max(1), np.abs(zua * (1 - sg)).max(1)])
-        err0 = np.maximum.reduce([dual, prim, comp0 / s_d])
+        err0 = np.maximum.reduce([dual, prim, np.maximum.reduce(comps) / s_d])
         done = err0 <= tol
         near = err0 <= ACCEPTABLE_TOL
         acc_count[a] = np.where(near, acc_count[a] + 1, 0)
@@ -461,9 +594,11 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
             break
         # the barrier parameter: down while the barrier problem is solved to its own tolerance
         for _ in range(4):
-            compm = np.maximum.reduce([np.abs(la * ta - mua[:, None]).max(1), np.abs(zla * sg - mua[:, None]).max(1),
-                                       np.abs(zua * (1 - sg) - mua[:, None]).max(1)])
-            errm = np.maximum.reduce([dual, prim, compm / s_d])
+            mc = mua[:, None]
+            compm = [np.abs(la * ta - mc).max(1), np.abs(zla * sg - mc).max(1), np.abs(zua * (1 - sg) - mc).max(1)]
+            if free:
+                compm += [np.abs(zTla * dlo - mua), np.abs(zTua * dhi - mua)]
+            errm = np.maximum.reduce([dual, prim, np.maximum.reduce(compm) / s_d])
             down = (errm <= KAPPA_EPS * mua) & (mua > tol / 10)
             if not down.any():
                 break
@@ -473,23 +608,48 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
             active = a[keep]
             continue
         a, J, g, Hu, psi, c = a[keep], J[keep], g[keep], Hu[keep], psi[keep], c[keep]
-        sg, ta, la, zla, zua, mua, ca_, r_x, Xa, sc = (v[keep] for v in (sg, ta, la, zla, zua, mua, ca_, r_x, Xa, sc))
+        sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta = (
+            v[keep] for v in (sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta))
         reset = mua != mu[a]  # a new barrier problem: its filter starts empty
         f_th[a[reset]], f_ph[a[reset]] = -np.inf, 0.0
         mu[a] = mua
-        # the Hessian of the Lagrangian in X: sum_k lam_k H_k^T (d2 psi_k) H_k
-        W = ev.hessian(Hu * (la * s2[keep, None])[:, :, None]) * sc[:, :, None] * sc[:, None, :]
+        # the Hessian of the Lagrangian: sum_k lam_k d2 psi_k, chained with the shape's maps
+        lw = la * s2[keep, None]
+        W_X = ev.hessian(Hu * lw[:, :, None]) * sc[:, :n, None] * sc[:, None, :n]
+        e = None
+        r_n = r_x
+        if free:
+            U1, U2, gfT, dlo, dhi, zTla, zTua, sT = (v[keep] for v in (U1, U2, gfT, dlo, dhi, zTla, zTua, sT))
+            g_T, H_uT, H_TT = (v[keep] for v in d_T)
+            v = np.matmul(ev.dense_hessian(Hu), U1[:, :, :, None])[:, :, :, 0] + H_uT
+            b_ = a.size
+            W = np.zeros((b_, nz, nz))
+            W[:, :n, :n] = W_X
+            W_XT = ((lw[:, :, None] * v).reshape(b_, -1) @ maps.Hflat) * sc[:, :n] * sT[:, None]
+            W[:, :n, n] = W[:, n, :n] = W_XT
+            W_TT = (lw * ((U1 * v).sum(2) + (H_uT * U1).sum(2) + H_TT)).sum(1) + (la * (g * U2).sum(2)).sum(1)
+            W[:, n, n] = W_TT * sT * sT + zTla / dlo + zTua / dhi
+            e = sT[:, None] * cwa
+            r_n = r_x.copy()
+            r_n[:, -1] += mua / dhi - mua / dlo
+        else:
+            W = W_X
         d_s = -2.0 * la + zla / sg + zua / (1.0 - sg)
         rhs_s = -ca_ + 2.0 * la * sg + mua[:, None] / sg - mua[:, None] / (1.0 - sg)
         rho_c = -c - mua[:, None] / la
-        dX, dl, ds, no_step, delta, system = _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last[a])
+        dX, dl, ds, no_step, delta, system = _newton(W, J, d_s, rhs_s, rho_c, r_n, sg, la, ta, delta_last[a], e)
         delta_last[a] = np.where(delta > 0, delta, delta_last[a])
         dt = (mua[:, None] - la * ta - ta * dl) / la
         dzl = (mua[:, None] - zla * sg - zla * ds) / sg
         dzu = (mua[:, None] - zua * (1.0 - sg) + zua * ds) / (1.0 - sg)
         tau = np.maximum(TAU_MIN, 1.0 - mua)[:, None]
-        a_p = np.minimum.reduce([_max_step(ta, dt, tau), _max_step(sg, ds, tau), _max_step(1.0 - sg, -ds, tau)])
-        a_d = np.minimum.reduce([_max_step(la, dl, tau), _max_step(zla, dzl, tau), _max_step(zua, dzu, tau)])
+
+        a_p = _primal_step(ta, sg, tau, dt, ds, (dlo, dhi, dX[:, -1]) if free else None)
+        duals = [_max_step(la, dl, tau), _max_step(zla, dzl, tau), _max_step(zua, dzu, tau)]
+        if free:
+            dzTl, dzTu = _t_duals(mua, zTla, zTua, dlo, dhi, dX[:, -1])
+            duals += [_max_step(zTla[:, None], dzTl[:, None], tau), _max_step(zTua[:, None], dzTu[:, None], tau)]
+        a_d = np.minimum.reduce(duals)
         # IPOPT's filter line search (Waechter and Biegler 2006): the barrier objective phi and
         # the infeasibility theta = ||c + t||_1, each trial point acceptable to the filter and
         # either an Armijo decrease of phi (a step that mainly optimises) or a sufficient
@@ -498,11 +658,14 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         th0 = np.abs(c + ta).sum(1)
         ph0 = _barrier(ca_, mua, ta, sg)
         dphi = (ca_ * ds).sum(1) - mua * ((dt / ta).sum(1) + (ds / sg).sum(1) - (ds / (1.0 - sg)).sum(1))
+        if free:
+            ph0 = ph0 - mua * (np.log(dlo) + np.log(dhi))
+            dphi = dphi + dX[:, -1] * (gfT - mua / dlo + mua / dhi)
         th_max = 1e4 * np.maximum(1.0, th0)
         th_min = 1e-4 * np.maximum(1.0, th0)
         fa_th, fa_ph = f_th[a], f_ph[a]
 
-        ls = {"sg": sg, "ta": ta, "Xa": Xa, "sc": sc, "cs": ca_, "mu": mua, "th_max": th_max, "th_min": th_min,
+        ls = {"sg": sg, "ta": ta, "Za": Za, "sc": sc, "cw": cwa, "mu": mua, "th_max": th_max, "th_min": th_min,
               "f_th": fa_th, "f_ph": fa_ph, "dphi": dphi, "th0": th0, "ph0": ph0}
         alpha = a_p.copy()
         accepted = np.zeros(a.size, dtype=bool)
@@ -517,7 +680,7 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
             i = np.flatnonzero(todo)
             trial = alpha[i, None] * 0.5 ** np.arange(k)[None, :]  # (len(i), k)
             ii, al = np.repeat(i, k), trial.reshape(-1, 1)
-            resid, tht, ok_f, ok = _judge(ev, ls, U0, T, inv_a2, a, ii, dX[ii], ds[ii], dt[ii], al, al[:, 0])
+            resid, tht, ok_f, ok = _judge(ev, tm, ls, inv_a2, a, ii, dX[ii], ds[ii], dt[ii], al, al[:, 0])
             ok_f, ok = ok_f.reshape(-1, k), ok.reshape(-1, k)
             first = np.argmax(ok, axis=1)  # the longest acceptable trial step, as one halving at a time finds it
             rows = np.arange(i.size)
@@ -536,12 +699,12 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
                     c_soc = np.zeros_like(c)
                     c_soc[i[bad]] = a_p[i[bad], None] * (c[i[bad]] + ta[i[bad]]) + resid[bad]
                     rho_soc = -c_soc - mua[:, None] / la + ta
-                    dXs, dls, dss = _step(system, J, sg, rhs_s, rho_soc, r_x, sel)
+                    dXs, dls, dss = _step(system, J, sg, rhs_s, rho_soc, r_n, sel)
                     dts = (mua[:, None] - la * ta - ta * dls) / la
                     j = np.flatnonzero(sel)
-                    a_s = np.minimum.reduce([_max_step(ta[j], dts[j], tau[j]), _max_step(sg[j], dss[j], tau[j]),
-                                             _max_step(1.0 - sg[j], -dss[j], tau[j])])[:, None]
-                    _, _, okf, take = _judge(ev, ls, U0, T, inv_a2, a, j, dXs[j], dss[j], dts[j], a_s, a_p[j])
+                    a_s = _primal_step(ta[j], sg[j], tau[j], dts[j], dss[j],
+                                       (dlo[j], dhi[j], dXs[j, -1]) if free else None)[:, None]
+                    _, _, okf, take = _judge(ev, tm, ls, inv_a2, a, j, dXs[j], dss[j], dts[j], a_s, a_p[j])
                     if take.any():
                         jt = j[take]
                         dX[jt], dl[jt], ds[jt], dt[jt] = dXs[jt], dls[jt], dss[jt], dts[jt]
@@ -559,12 +722,17 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
             jc = np.flatnonzero(corrected)
             dzl[jc] = (mua[jc, None] - zla[jc] * sg[jc] - zla[jc] * ds[jc]) / sg[jc]
             dzu[jc] = (mua[jc, None] - zua[jc] * (1.0 - sg[jc]) + zua[jc] * ds[jc]) / (1.0 - sg[jc])
-            a_d[jc] = np.minimum.reduce([_max_step(la[jc], dl[jc], tau[jc]), _max_step(zla[jc], dzl[jc], tau[jc]),
-                                         _max_step(zua[jc], dzu[jc], tau[jc])])
+            duals = [_max_step(la[jc], dl[jc], tau[jc]), _max_step(zla[jc], dzl[jc], tau[jc]),
+                     _max_step(zua[jc], dzu[jc], tau[jc])]
+            if free:
+                dzTl[jc], dzTu[jc] = _t_duals(mua[jc], zTla[jc], zTua[jc], dlo[jc], dhi[jc], dX[jc, -1])
+                duals += [_max_step(zTla[jc, None], dzTl[jc, None], tau[jc]),
+                          _max_step(zTua[jc, None], dzTu[jc, None], tau[jc])]
+            a_d[jc] = np.minimum.reduce(duals)
         failed = ~accepted | no_step
         alpha = np.where(failed, 0.0, alpha)
         al = alpha[:, None]
-        X[a] = Xa + al * dX
+        Z[a] = Za + al * dX
         sig[a] = sg + al * ds
         t[a] = ta + al * dt
         ad = np.where(failed, 0.0, np.minimum(a_d, 1.0))[:, None]
@@ -576,25 +744,41 @@ def _solve_arrays(ev: _Evaluator, U0, X0, scale, T, cs, inv_a2, tol: float, max_
         zl[a] = np.clip(zl[a], mua[:, None] / (k_s * sig[a]), k_s * mua[:, None] / sig[a])
         zu[a] = np.clip(zu[a], mua[:, None] / (k_s * (1 - sig[a])), k_s * mua[:, None] / (1 - sig[a]))
         lam[a] = np.clip(lam[a], mua[:, None] / (k_s * t[a]), k_s * mua[:, None] / t[a])
+        if free:
+            lo_n, hi_n = Z[a, -1] - tm.lo[a], tm.hi[a] - Z[a, -1]
+            zTl[a] = np.clip(zTla + ad[:, 0] * dzTl, mua / (k_s * lo_n), k_s * mua / lo_n)
+            zTu[a] = np.clip(zTua + ad[:, 0] * dzTu, mua / (k_s * hi_n), k_s * mua / hi_n)
         iters[a] += 1
-        # a step that finds no acceptable point ends the problem: acceptable where its last
-        # point was (IPOPT's acceptable level), else failed
+        # a step that finds no acceptable point: the problem's filter is reset (IPOPT's filter
+        # reset heuristic, at most FILTER_RESETS times) and the iteration taken again; after
+        # that it ends: acceptable where its last point was (IPOPT's acceptable level), else failed
+        stuck = failed & ~no_step & (resets[a] < (FILTER_RESETS if free else 0))
+        if stuck.any():
+            rows = a[stuck]
+            f_th[rows], f_ph[rows] = -np.inf, 0.0
+            resets[rows] += 1
+            failed = failed & ~stuck
         status[a[failed]] = np.where(last_err[a[failed]] <= ACCEPTABLE_TOL, 1, 4)
         active = a[~failed]
-    return X, iters, status
+    return Z, iters, status
 
 
-def _judge(ev, ls: dict, U0, T, inv_a2, a, rows, dX, ds, dt, step, alpha_0):
+def _judge(ev, tm: _Times, ls: dict, inv_a2, a, rows, dX, ds, dt, step, alpha_0):
     """The trial points ``step`` along ``(dX, ds, dt)`` of the active problems ``rows`` (``a``
     their indices in the batch, ``ls`` the iteration's line-search arrays): their constraint
     residuals and theta, and whether each is acceptable as an f-type step (the switching
     condition at step ``alpha_0`` and Armijo) and at all (IPOPT's filter tests)."""
     g = {k: v[rows] for k, v in ls.items()}
     st, tt = g["sg"] + step * ds, g["ta"] + step * dt
-    pt, okt = ev.values(U0[a[rows]], (g["Xa"] + step * dX) * g["sc"], T[a[rows]], inv_a2[a[rows]])
+    Zt = g["Za"] + step * dX
+    Xp, T, U0, _, _ = tm.at(a[rows], Zt * g["sc"])
+    pt, okt = ev.values(U0, Xp, T, inv_a2[a[rows]])
     resid = pt - st * st + tt
     tht = np.abs(resid).sum(1)
-    pht = _barrier(g["cs"], g["mu"], tt, st)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pht = _barrier(T[:, None] * g["cw"], g["mu"], tt, st)
+        if tm.free:
+            pht = pht - g["mu"] * (np.log(Zt[:, -1] - tm.lo[a[rows]]) + np.log(tm.hi[a[rows]] - Zt[:, -1]))
     th0, ph0, dphi = g["th0"], g["ph0"], g["dphi"]
     fin = okt & np.isfinite(pht) & np.isfinite(tht) & (tht <= g["th_max"])
     in_filter = np.any((tht[:, None] >= (1 - GAMMA_TH) * g["f_th"])
@@ -607,13 +791,11 @@ def _judge(ev, ls: dict, U0, T, inv_a2, a, rows, dX, ds, dt, step, alpha_0):
 
 
 def _per_node(A: np.ndarray, H: np.ndarray) -> np.ndarray:
-    """``A[b, k] @ H[k]`` for every problem b and node k: one matrix product per node over the
-    whole batch. ``A`` (B, m, r, nu), ``H`` (m, nu, n) -> (B, m, r, n)."""
+    """``A[b, k] @ H[k]`` for every problem b and node k: one stacked matrix product over the
+    nodes, each of the whole batch's rows. ``A`` (B, m, r, nu), ``H`` (m, nu, n) -> (B, m, r, n)."""
     B, m, r, nu = A.shape
-    out = np.empty((B, m, r, H.shape[2]))
-    for k in range(m):
-        out[:, k] = (A[:, k].reshape(B * r, nu) @ H[k]).reshape(B, r, -1)
-    return out
+    out = np.matmul(A.transpose(1, 0, 2, 3).reshape(m, B * r, nu), H)
+    return out.reshape(m, B, r, -1).transpose(1, 0, 2, 3)
 
 
 def _positive_definite(K: np.ndarray) -> np.ndarray:
@@ -639,9 +821,11 @@ def _start(problem, x0) -> np.ndarray:
 
 def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | None = None,
                 guess_ratio: float | None = None) -> list:
-    """Solve ``problems`` (:class:`ShapingProblem` s of one shape model and model of motion, each
-    at a fixed time of flight) at once, each from its ``x0s`` entry (a decision vector; None or
-    no ``x0s``: its papers' guess).
+    """Solve ``problems`` (:class:`ShapingProblem` s of one shape model and model of motion) at
+    once, each from its ``x0s`` entry (a decision vector; None or no ``x0s``: its papers'
+    guess). A problem's time of flight is fixed or free as its transfer says; with it free, T is
+    a variable within the transfer's bounds (the start's T clipped into them), as in
+    :meth:`ShapingProblem.run`.
 
     Returns one entry per problem: the :class:`shaping.solvers.result.ShapingResult` of the
     batch's end point, judged by :func:`shaping.solvers.nlp_outcome.outcome` as a single solve's
@@ -672,58 +856,99 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     t0 = time.perf_counter()
     ev = _Evaluator(shape, dyn)
     # each problem's numbers, checked one by one: a bad one is refused alone, the rest solve
-    good, rows = [], []
+    groups: dict[tuple, list] = {}
     for i in idx:
         p = problems[i]
         try:
-            T_i = float(p.x_paper[-1])
-            cond_i = np.asarray(p.boundary.tau_conditions(T_i), dtype=float)
-            if not (np.all(np.isfinite(cond_i)) and math.isfinite(T_i) and T_i > 0):
-                raise ValueError("the boundary conditions or the time of flight are not finite numbers")
-            X0_i = _start(p, starts[i])
+            row = _prepare(p, starts[i])
         except ValueError as exc:
             out[i] = outcome(p, [], 0.0, 0, 0, False)
             out[i]["message"] = f"{STATUS[Status.SOLVER_FAILED]}: problem {i}: {exc}"
             continue
-        good.append(i)
-        rows.append((T_i, cond_i, X0_i))
-    if not good:
-        return out
-    idx = good
-    ps = [problems[i] for i in idx]
-    T = np.array([r[0] for r in rows])
-    cond = np.stack([r[1] for r in rows])
-    U0 = ev.maps.offsets(cond)
+        key = (p.transfer.tof_free, p.boundary.kind if p.transfer.tof_free else None)
+        groups.setdefault(key, []).append((i, row))
+    n_solved = sum(len(g) for g in groups.values())
+    solved = []
+    for (free, kind), group in groups.items():
+        ids = [i for i, _ in group]
+        solved.append((ids, _solve_group(ev, [problems[i] for i in ids], [r for _, r in group], free, kind, tol,
+                                         max_iter, guess_ratio)))
+    elapsed = (time.perf_counter() - t0) / max(1, n_solved)
+    names = {0: "Solve_Succeeded", 1: "Solved_To_Acceptable_Level", 3: "Maximum_Iterations_Exceeded",
+             4: "Restoration_Failed", 5: "Not_Solved"}
+    for ids, (xs, iters, status, checked, r_low) in solved:
+        for j, i in enumerate(ids):
+            p = problems[i]
+            stats = {"return_status": names[int(status[j])], "iter_count": int(iters[j])}
+            out[i] = outcome(p, [(xs[j], stats)], elapsed, int(iters[j]), int(iters[j]), False, checks=checked[j])
+            out[i]["n_solves"] = 1
+            if status[j] == 5:
+                out[i]["n_solves"] = 0
+                out[i]["message"] += f" (not solved: its start needs more than {guess_ratio:g} x a_max)"
+            if p.graph.guard_rows and out[i].success and not r_low[j] >= p.r_floor:
+                out[i]["success"], out[i]["status"] = False, Status.SOLVER_FAILED
+                out[i]["message"] = (f"{STATUS[Status.SOLVER_FAILED]}: the batch's point goes below the radius floor "
+                                     f"({r_low[j]:.4f} < {p.r_floor:.4f} DU at a node); IPOPT poses the radius rows")
+    return out
+
+
+def _prepare(p, x0) -> tuple:
+    """A problem's start ``(X0, T0)`` and, with the time fixed, its conditions; ValueError where
+    a number is not finite."""
+    X0 = _start(p, x0)
+    T0 = float(p.x_paper[-1]) if x0 is None else float(x0[-1])
+    if p.transfer.tof_free:
+        lo, hi = (float(v) for v in p.transfer.tof_bounds)
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"tof_days: expected finite bounds 0 < min < max, got {p.transfer.tof_days!r}")
+        push = min(BOUND_PUSH * max(1.0, lo / p.scale[-1]), BOUND_PUSH * (hi - lo) / p.scale[-1]) * p.scale[-1]
+        T0 = min(max(T0, lo + push), hi - push)
+        if not np.all(np.isfinite(p.parameters())):
+            raise ValueError("the boundary conditions are not finite numbers")
+        return X0, T0, None
+    cond = np.asarray(p.boundary.tau_conditions(T0), dtype=float)
+    if not (np.all(np.isfinite(cond)) and math.isfinite(T0) and T0 > 0):
+        raise ValueError("the boundary conditions or the time of flight are not finite numbers")
+    return X0, T0, cond
+
+
+def _solve_group(ev: _Evaluator, ps: list, rows: list, free: bool, kind: str | None, tol, max_iter, guess_ratio):
+    """Solve problems ``ps`` of one kind (all fixed-T, or all free-T with one arrival kind) from
+    their :func:`_prepare` rows: their decision vectors, iterations, statuses, checks and the
+    lowest radii at the nodes."""
+    T = np.array([r[1] for r in rows])
+    X0 = np.stack([r[0] for r in rows])
     scale = np.stack([p.scale[:-1] for p in ps])
-    X0 = np.stack([r[2] for r in rows])
     a_ref = np.array([p.a_ref for p in ps])
     inv_a2 = 1.0 / a_ref**2
-    cs = (T * a_ref)[:, None] * np.asarray(ps[0].weights)[None, :]
+    cw = a_ref[:, None] * np.asarray(ps[0].weights)[None, :]
     tol = ps[0].options.tol if tol is None else tol
     max_iter = ps[0].options.max_iter if max_iter is None else max_iter
     start_psi = math.inf if guess_ratio is None else float(guess_ratio) ** 2  # a_ref is a_max here
-    Xs, iters, status = _solve_arrays(ev, U0, X0 / scale, scale, T, cs, inv_a2, tol, max_iter, start_psi)
-    elapsed = (time.perf_counter() - t0) / len(ps)
-    names = {0: "Solve_Succeeded", 1: "Solved_To_Acceptable_Level", 3: "Maximum_Iterations_Exceeded",
-             4: "Restoration_Failed", 5: "Not_Solved"}
-    finite = np.all(np.isfinite(Xs), axis=1)
-    Xs = np.where(finite[:, None], Xs * scale, np.stack([p.x_paper[:-1] for p in ps]))
+    if free:
+        sT = np.array([p.scale[-1] for p in ps])
+        bounds = np.array([p.transfer.tof_bounds for p in ps], dtype=float) / sT[:, None]
+        n_q = 12 if kind == "orbit" else 6
+        params = np.stack([p.parameters()[:7 + n_q] for p in ps])
+        tm = _Times(ev.maps, None, params=params, fn=_compiled_conditions(ev.dynamics, kind),
+                    lo=bounds[:, 0], hi=bounds[:, 1])
+        Z0 = np.concatenate([X0 / scale, (T / sT)[:, None]], axis=1)
+        scale = np.concatenate([scale, sT[:, None]], axis=1)
+    else:
+        cond = np.stack([r[2] for r in rows])
+        tm = _Times(ev.maps, T, U0=ev.maps.offsets(cond))
+        Z0 = X0 / scale
+    Zs, iters, status = _solve_arrays(ev, tm, Z0, scale, cw, inv_a2, tol, max_iter, start_psi)
+    finite = np.all(np.isfinite(Zs), axis=1)
+    start = np.concatenate([X0 / scale[:, :X0.shape[1]], (T / scale[:, -1])[:, None]], axis=1) if free else X0 / scale
+    Zp = np.where(finite[:, None], Zs, start) * scale
+    Xs, T, U0, _, _ = tm.at(np.arange(len(ps)), Zp)
+    cond = tm.conditions(np.arange(len(ps)), T)[0] if free else cond
     with np.errstate(all="ignore"):
         r_low = ev.radii(U0, Xs).min(axis=1)
     checked = ev.checks(ps, cond, U0, Xs, T)
-    for j, (i, p) in enumerate(zip(idx, ps, strict=True)):
-        x = np.concatenate([Xs[j], [T[j]]])
-        stats = {"return_status": names[int(status[j])], "iter_count": int(iters[j])}
-        out[i] = outcome(p, [(x, stats)], elapsed, int(iters[j]), int(iters[j]), False, checks=checked[j])
-        out[i]["n_solves"] = 1
-        if status[j] == 5:
-            out[i]["n_solves"] = 0
-            out[i]["message"] += f" (not solved: its start needs more than {guess_ratio:g} x a_max)"
-        if p.graph.guard_rows and out[i].success and not r_low[j] >= p.r_floor:
-            out[i]["success"], out[i]["status"] = False, Status.SOLVER_FAILED
-            out[i]["message"] = (f"{STATUS[Status.SOLVER_FAILED]}: the batch's point goes below the radius floor "
-                                 f"({r_low[j]:.4f} < {p.r_floor:.4f} DU at a node); IPOPT poses the radius rows")
-    return out
+    xs = [np.concatenate([Xs[j], [T[j]]]) for j in range(len(ps))]
+    return xs, iters, status, checked, r_low
 
 
 __all__ = ["solve_batch", "supported"]

@@ -61,19 +61,25 @@ def eq5_n_rev(transfer: Transfer) -> int:
     return BoundaryModel(replace(transfer, n_rev="auto")).n_rev
 
 
+def start_problem(transfer: Transfer, shape: ShapeModel, options: SolverOptions, start: Start):
+    """The problem and first decision vector of ``start`` on ``transfer``: ``(problem, x0,
+    n_rev)``. A class below zero revolutions is clipped to 0 (the start then repeats offset 0
+    at its TOF)."""
+    n_rev = max(0, eq5_n_rev(transfer) + start.offset)
+    problem = ShapingProblem(replace(transfer, n_rev=n_rev), shape, start_options(options))
+    if start.tof is None:
+        return problem, problem.x_paper, n_rev
+    lo, hi = transfer.tof_bounds
+    return problem, problem.cubic_guess(lo + start.tof * (hi - lo)), n_rev
+
+
 def solve_start(transfer: Transfer, shape: ShapeModel, options: SolverOptions, start: Start,
                 screen_iter: int = 60, screen_ratio: float = 2.0):
-    """Solve ``transfer`` from ``start``: ``(result, n_rev, iterations)``. A class below zero
-    revolutions is clipped to 0 (the start then repeats offset 0 at its TOF)."""
-    n_rev = max(0, eq5_n_rev(transfer) + start.offset)
-    opts = start_options(options)
-    problem = ShapingProblem(replace(transfer, n_rev=n_rev), shape, opts)
-    if start.tof is None:
-        x0 = problem.x_paper
-    else:
-        lo, hi = transfer.tof_bounds
-        x0 = problem.cubic_guess(lo + start.tof * (hi - lo))
-    res, _, iters = solve_point(problem.transfer, shape, opts, [(start.label, x0)], screen_iter, screen_ratio)
+    """Solve ``transfer`` from ``start`` (:func:`start_problem`) with IPOPT: ``(result, n_rev,
+    iterations)``."""
+    problem, x0, n_rev = start_problem(transfer, shape, options, start)
+    res, _, iters = solve_point(problem.transfer, shape, problem.options, [(start.label, x0)], screen_iter,
+                                screen_ratio)
     return res, n_rev, iters
 
 

@@ -427,7 +427,8 @@ class TransferBatch:
     shape: ShapeSpec
     options: object  # shaping.solvers.nlp.SolverOptions
     starts: tuple = ()  # shaping.strategies.multistart.Start per row of a transfer; () = one solve (papers' guess)
-    solver: str = "solve"  # without starts: "solve" (ShapingProblem.solve) or "search" (the revolution search)
+    solver: str = "solve"  # without starts: "solve" (ShapingProblem.solve) or "search" (the revolution search);
+    # with starts: "solve" (IPOPT, solve_start) or "batch" (starts_by_batch)
     screen: tuple[int, float] = (60, 2.0)  # (screen_iter, screen_ratio) of the starts
 
     @property
@@ -448,6 +449,8 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
     from ..solvers.nlp import ShapingProblem
 
     shape = shape_model(batch.shape)
+    if batch.starts and batch.solver == "batch":
+        return starts_by_batch(batch, shape, ids)
     rows = []
     for i in ids:
         tr = batch.transfers[i]
@@ -482,6 +485,45 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
     return rows
 
 
+def starts_by_batch(batch: TransferBatch, shape, ids: list[int]) -> list[dict]:
+    """The rows of transfers ``ids`` x ``batch.starts``, every start solved at once by the
+    batched interior-point method (:func:`shaping.solvers.batch_nlp.solve_batch`, the time
+    free, ``options.max_iter`` iterations, no screen: its iterations are cheap); a start the
+    batch does not pose, or leaves unconverged but physical within
+    :data:`shaping.sweep.grid.BATCH_RETRY_RATIO` x a_max, is solved again as IPOPT's oracle
+    solves it (:func:`shaping.strategies.multistart.solve_start`, with the screen)."""
+    from ..solvers.batch_nlp import solve_batch
+    from ..strategies.multistart import eq5_n_rev, solve_start, start_problem
+    from .grid import promising
+
+    t0 = time.perf_counter()
+    keys, posed, first = [], {}, {}
+    for i in ids:
+        n0 = eq5_n_rev(batch.transfers[i])
+        for j, start in enumerate(batch.starts):
+            key = (i, max(0, n0 + start.offset), start.tof)  # a class clipped at 0 repeats a start: solved once
+            keys.append((i, j, key))
+            if key not in posed:
+                posed[key] = start_problem(batch.transfers[i], shape, batch.options, start)
+                first[key] = j
+    order = list(posed)
+    results = solve_batch([posed[k][0] for k in order], [posed[k][1] for k in order])
+    share = (time.perf_counter() - t0) / max(1, len(order))
+    done: dict = {}
+    for key, res in zip(order, results, strict=True):
+        i, n_rev, _ = key
+        tr, start = batch.transfers[i], batch.starts[first[key]]
+        t1 = time.perf_counter()
+        iters = 0 if res is None else int(res.nit)
+        if res is None or (not res.success and promising(res)):
+            res, n_rev, more = solve_start(tr, shape, batch.options, start, *batch.screen)
+            iters += more
+        done[key] = result_row(0, tr.arrival.name, batch.shape.method, tr.max_accel, n_rev, tr.departure_jd,
+                               tr.tof_days, res, start.label, iters, share + time.perf_counter() - t1)
+    return [{**done[key], "point_id": i * len(batch.starts) + j, "start": batch.starts[j].label}
+            for i, j, key in keys]
+
+
 def solve_transfers(transfers, shape: ShapeSpec, options=None, out: str | Path | None = None,
                     client=None, workers: int | None = 0, scheduler: str | None = None, resume: bool = False,
                     points_per_task: int = 16, progress: bool = True, starts=(), screen=(60, 2.0),
@@ -497,7 +539,8 @@ def solve_transfers(transfers, shape: ShapeSpec, options=None, out: str | Path |
     :class:`shaping.strategies.multistart.Start`) each transfer gives one row per start, ``point_id =
     transfer index x len(starts) + start index``, solved by
     :func:`shaping.strategies.multistart.solve_start` with the iteration ``screen`` (the multistart oracle
-    and its labels)."""
+    and its labels), or with ``solver="batch"`` all of a task's starts at once by the batched
+    solver, IPOPT for the starts it leaves (:func:`starts_by_batch`)."""
     import tempfile
 
     from ..solvers.nlp import SolverOptions
@@ -507,8 +550,10 @@ def solve_transfers(transfers, shape: ShapeSpec, options=None, out: str | Path |
         raise TypeError(f"shape: expected a ShapeSpec (method, orders, nodes), got {shape!r}")
     batch = TransferBatch(tuple(transfers), shape, options or SolverOptions(),
                           tuple(starts), solver, (int(screen[0]), float(screen[1])))
-    if solver not in ("solve", "search"):
-        raise ValueError(f"solver: 'solve' or 'search', got {solver!r}")
+    if solver not in ("solve", "search", "batch"):
+        raise ValueError(f"solver: 'solve', 'search' or 'batch', got {solver!r}")
+    if solver == "batch" and not batch.starts:
+        raise ValueError("solver: 'batch' solves the starts of a multistart (give starts)")
     if not batch.transfers:
         raise ValueError("transfers: the list is empty")
     ids = list(range(len(batch.transfers)))

@@ -41,6 +41,29 @@ def test_multistart_rows_through_the_sweep_runner():
     assert (df["solves"] == 1).all()
 
 
+def test_multistart_rows_by_the_batch_are_ipopts_rows():
+    """The oracle's starts solved at once by the batched solver (``solver="batch"``, the time of
+    flight free): the same rows (ids, labels, a clipped class repeated) and the same feasible
+    starts as IPOPT's, the same delta-V to 1e-5; a batch without starts is refused."""
+    base = load_scenario("earth-mars").transfer
+    trs = [replace(base, tof_days=(700.0, 1100.0)),
+           replace(base, departure_jd=base.departure_jd + 60.0, tof_days=(150.0, 250.0)),
+           replace(base, departure_jd=base.departure_jd + 200.0)]
+    starts = (Start(0, None), Start(-1, 0.5), Start(0, 0.5), Start(1, 0.3))
+    kw = {"workers": 0, "progress": False, "starts": starts}
+    spec, opts = ShapeSpec("bezier", (8, 8, 6), 24), SolverOptions(n_app=80, max_iter=300, graph="mx")
+    b = solve_transfers(trs, spec, opts, solver="batch", **kw)
+    i = solve_transfers(trs, spec, opts, **kw)
+    assert list(b["point_id"]) == list(i["point_id"]) == list(range(12))
+    assert list(b["start"]) == list(i["start"]) and list(b["n_rev_set"]) == list(i["n_rev_set"])
+    assert b["success"].sum() >= 3 and list(b["success"]) == list(i["success"])
+    ok = i["success"].to_numpy(bool)
+    np.testing.assert_allclose(b["delta_v_km_s"][ok], i["delta_v_km_s"][ok], rtol=1e-5)
+    assert (b["max_accel_ratio"][ok] <= 1 + 1e-6).all()
+    with pytest.raises(ValueError, match="starts"):
+        solve_transfers(trs, spec, opts, solver="batch", workers=0, progress=False)
+
+
 def _labels(n, seed=0):
     k = len(ORACLE_STARTS)
     rng = np.random.default_rng(seed)

@@ -82,17 +82,90 @@ def test_a_fourier_shape_meets_ipopt_and_its_radius_floor_is_checked():
 def test_what_the_batch_does_not_pose_is_left_to_ipopt():
     shape = build_shape("bezier", (8, 8, 6), 30)
     sc = load_scenario("earth-mars-ffs")
-    free = ShapingProblem(sc.transfer if sc.transfer.tof_free else replace(sc.transfer, tof_days=(800.0, 1000.0)),
-                          shape, OPTS)
-    assert "free" in batch_nlp.supported(free)
     fixed = replace(sc.transfer, tof_days=(950.0, 950.0))
-    assert "limit" in batch_nlp.supported(ShapingProblem(replace(fixed, max_accel=None), shape, OPTS))
+    unlimited = ShapingProblem(replace(fixed, max_accel=None), shape, OPTS)
+    assert "limit" in batch_nlp.supported(unlimited)
     assert batch_nlp.supported(ShapingProblem(fixed, shape, OPTS)) is None
-    out = batch_nlp.solve_batch([free, ShapingProblem(fixed, shape, OPTS)])
+    out = batch_nlp.solve_batch([unlimited, ShapingProblem(fixed, shape, OPTS)])
     assert out[0] is None and out[1] is not None
     with pytest.raises(ValueError, match="one shape model"):
         batch_nlp.solve_batch([ShapingProblem(fixed, shape, OPTS),
                                ShapingProblem(fixed, build_shape("bezier", (8, 8, 6), 30), OPTS)])
+
+
+def test_the_time_free_earth_mars_solve_is_fans_table_1_point():
+    """Earth-Mars with T free (the earth-mars scenario: Fan et al. 2020, Table 1, Bezier 12/12/8 on
+    90 nodes, 1.5e-4 m/s^2), a batch of one from the papers' guess: IPOPT's point, 5705.638 m/s
+    at 873.84 d (this project's Table 1 row, 5.7056 km/s against the paper's 5.705), to 1e-6."""
+    p = load_scenario("earth-mars").problem()
+    assert batch_nlp.supported(p) is None and p.transfer.tof_free
+    ref = p.solve()
+    got = batch_nlp.solve_batch([p])[0]
+    assert got.success and got.ipopt_status == "Solve_Succeeded", got.message
+    assert got.delta_v == pytest.approx(5705.638, abs=0.01)
+    assert got.delta_v == pytest.approx(ref.delta_v, rel=1e-6)
+    assert got.tof / 86400.0 == pytest.approx(ref.tof / 86400.0, rel=1e-5)
+    assert got.n_rev == ref.n_rev
+
+
+def test_a_time_free_batch_mixes_with_fixed_times_and_keeps_its_bounds():
+    """Problems with T free and T fixed in one call: each solves as it would alone (delta-V to
+    1e-8), and a free T ends within its transfer's bounds; a window too short to fly ends
+    unsuccessful on its bound, not outside it."""
+    shape = build_shape("bezier", (12, 12, 8), 40)
+    sc = load_scenario("earth-mars-ffs")
+    free = ShapingProblem(replace(sc.transfer, tof_days=(800.0, 1100.0), n_rev=1), shape, OPTS)
+    short = ShapingProblem(replace(sc.transfer, tof_days=(300.0, 320.0), n_rev=1), shape, OPTS)
+    fixed = _problems(shape, [(0, 950.0, 1)])[0]
+    both = batch_nlp.solve_batch([free, fixed, short])
+    assert both[0].success and both[1].success and not both[2].success
+    assert both[0].delta_v == pytest.approx(batch_nlp.solve_batch([free])[0].delta_v, rel=1e-8)
+    assert both[1].delta_v == pytest.approx(batch_nlp.solve_batch([fixed])[0].delta_v, rel=1e-8)
+    for r, p in ((both[0], free), (both[2], short)):
+        lo, hi = p.transfer.tof_bounds
+        assert lo <= r.x[-1] <= hi
+    assert both[0].delta_v <= both[1].delta_v * (1 + 1e-9)  # 950 d lies in the free window
+
+
+def test_the_time_free_derivatives_are_the_conditions_and_the_nodes_own():
+    """The T-column of the Jacobian and the T-row of the Lagrangian's Hessian (the arrival state
+    and the scaled-time conditions moving with T, chained through the node function) against
+    central differences of the batch's own evaluation."""
+    p = load_scenario("earth-mars").problem()
+    ev = batch_nlp._Evaluator(p.shape, p.dynamics)
+    n, m = ev.maps.n, ev.maps.m
+    sT = p.scale[-1]
+    lo, hi = np.array(p.transfer.tof_bounds) / sT
+    tm = batch_nlp._Times(ev.maps, None, params=p.parameters()[None, :19],
+                          fn=batch_nlp._compiled_conditions(p.dynamics, p.boundary.kind),
+                          lo=np.array([lo]), hi=np.array([hi]))
+    scale = np.concatenate([p.scale[:-1], [sT]])[None]
+    Z = (p.x_paper / scale[0])[None]
+    s2 = np.array([1 / p.a_ref**2])
+    lam = np.random.default_rng(0).uniform(0.5, 1.5, m)
+
+    def jac(Z):
+        X, T, U0, U1, _ = tm.at(np.arange(1), Z * scale, 2)
+        _, g, _, g_T, _, _ = ev.derivatives(U0, X, T, s2, True)
+        J = batch_nlp._per_node(g[:, :, None, :], ev.maps.H)[:, :, 0, :] * scale[:, None, :n]
+        return np.concatenate([J, (((g * U1).sum(2) + g_T) * sT)[:, :, None]], axis=2)[0]
+
+    def psi(Z):
+        X, T, U0, _, _ = tm.at(np.arange(1), Z * scale)
+        return ev.values(U0, X, T, s2)[0][0]
+
+    X, T, U0, U1, U2 = tm.at(np.arange(1), Z * scale, 2)
+    _, g, Hu, g_T, H_uT, H_TT = ev.derivatives(U0, X, T, s2, True)
+    v = np.matmul(ev.dense_hessian(Hu), U1[:, :, :, None])[:, :, :, 0] + H_uT
+    lw = lam[None] * s2[:, None]
+    W_XT = ((lw[:, :, None] * v).reshape(1, -1) @ ev.maps.Hflat)[0] * scale[0, :n] * sT
+    W_TT = ((lw * ((U1 * v).sum(2) + (H_uT * U1).sum(2) + H_TT)).sum() + (lam * (g[0] * U2[0]).sum(1)).sum()) * sT**2
+    h, e = 1e-6, np.eye(n + 1)[n]
+    J_fd = (psi(Z + h * e) - psi(Z - h * e)) / (2 * h)
+    np.testing.assert_allclose(jac(Z)[:, -1], J_fd, rtol=1e-5, atol=1e-6 * np.abs(J_fd).max())
+    W_fd = (lam @ jac(Z + h * e) - lam @ jac(Z - h * e)) / (2 * h)
+    np.testing.assert_allclose(W_XT, W_fd[:n], rtol=1e-4, atol=1e-6 * np.abs(W_fd).max())
+    assert W_TT == pytest.approx(W_fd[n], rel=1e-5)
 
 
 def test_the_compiled_node_function_equals_casadis_own():
