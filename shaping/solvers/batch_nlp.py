@@ -58,10 +58,18 @@ BOUND_PUSH = 1e-2
 ARMIJO = 1e-4
 GAMMA_TH, GAMMA_PH, S_PHI, S_THETA = 1e-5, 1e-8, 2.3, 1.1
 FILTER = 64
+#: The barrier parameter of a time-free problem (IPOPT's mu_strategy = adaptive, with the LOQO
+#: oracle and the kkt-error globalization): chosen each iteration from the complementarity
+#: products, mu = 0.1 min(0.05 (1 - xi) / xi, 2)^3 x their average (xi: the smallest over the
+#: average), while the optimality error falls by KKT_RED over KKT_ITERS iterations; else
+#: monotone from MONOTONE_FACTOR x the average complementarity until that barrier problem is
+#: solved, then free again.
+MU_ADAPTIVE = True
+KKT_RED, KKT_ITERS, MONOTONE_FACTOR = 0.9999, 4, 0.8
 #: Filter resets of a time-free problem whose line search finds no acceptable step, before it
 #: ends (IPOPT's filter reset heuristic). With the time fixed the batch ends such a point and the
 #: sweeps hand it to IPOPT (``shaping.sweep.grid.finish``), which is what the window's benchmark
-#: measures; with T free a reset takes 17 more of 480 oracle starts to IPOPT's optimum.
+#: measures; with T free the resets take 17 more of 480 oracle starts to a feasible optimum.
 FILTER_RESETS = 5
 #: IPOPT's acceptable level: this error for this many iterations in a row ends a solve.
 ACCEPTABLE_TOL, ACCEPTABLE_ITER = 1e-6, 15
@@ -378,12 +386,15 @@ class _Evaluator:
             out += [(g_T * s).reshape(B, m), H_uT.reshape(B, m, nu), H_TT.reshape(B, m)]
         return out
 
-    def dense_hessian(self, entries: np.ndarray) -> np.ndarray:
-        """The node Hessians (b, m, nu, nu) from their entries (b, m, nnz) in the pattern's order."""
+    def hessian_times(self, entries: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """``A_k w_k`` (b, m, nu) for the node Hessians ``A_k`` given as their entries (b, m, nnz)
+        in the pattern's order and vectors ``w`` (b, m, nu): one product with the pattern's
+        0/1 row matrix."""
         rows, cols = _hessian_pattern(self.dynamics, self.coordinates)
-        out = np.zeros((*entries.shape[:2], self.maps.nu, self.maps.nu))
-        out[:, :, rows, cols] = entries
-        return out
+        R = self.__dict__.get("_rows")
+        if R is None:
+            R = self.__dict__["_rows"] = np.eye(self.maps.nu)[rows]  # (nnz, nu)
+        return (entries * w[:, :, cols]) @ R
 
 
 class _Times:
@@ -498,6 +509,27 @@ def _primal_step(t, sg, tau, dt, ds, time_bounds=None):
     return np.minimum.reduce(out)
 
 
+def _barrier_rhs(mu, cs, la, sg, c, r_x, time_bounds=None):
+    """The right-hand sides of the Newton system at barrier parameter ``mu`` (b,): the slacks'
+    and the constraints' rows and the variables' (with ``time_bounds`` ``(T - lo, hi - T)``
+    T's barrier added)."""
+    r_n = r_x
+    if time_bounds is not None:
+        dlo, dhi = time_bounds
+        r_n = r_x.copy()
+        r_n[:, -1] += mu / dhi - mu / dlo
+    m_ = mu[:, None]
+    return -cs + 2.0 * la * sg + m_ / sg - m_ / (1.0 - sg), -c - m_ / la, r_n
+
+
+def _average_complementarity(la, t, zl, zu, sg, time_bounds):
+    """The average of the complementarity products (constraint slacks, the slacks' bounds and, with
+    ``time_bounds`` ``(zTl, zTu, T - lo, hi - T)``, T's bounds) of each problem."""
+    total = (la * t).sum(1) + (zl * sg).sum(1) + (zu * (1.0 - sg)).sum(1)
+    zTl, zTu, dlo, dhi = time_bounds
+    return (total + zTl * dlo + zTu * dhi) / (3 * sg.shape[1] + 2)
+
+
 def _t_duals(mu, zTl, zTu, dlo, dhi, dT):
     """The Newton steps of the multipliers of T's bounds (primal-dual, as the slacks' bounds)."""
     return (mu - zTl * dlo - zTl * dT) / dlo, (mu - zTu * dhi + zTu * dT) / dhi
@@ -542,6 +574,9 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
     f_next = np.zeros(B, dtype=int)
     delta_last = np.zeros(B)
     resets = np.zeros(B, dtype=int)
+    adaptive = free and MU_ADAPTIVE
+    free_mode = np.full(B, adaptive)  # the barrier parameter chosen by the probing oracle (else monotone)
+    err_hist = np.full((B, KKT_ITERS), np.inf)
     acc_count = np.zeros(B, dtype=int)
     last_err = np.full(B, np.inf)
     status = np.where(ok, -1, 4)
@@ -592,6 +627,27 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
         if it == max_iter:
             status[a[~done]] = 3
             break
+        fm = free_mode[a]
+        if adaptive:
+            # the free mode ends where the optimality error has not fallen by KKT_RED over the
+            # last KKT_ITERS iterations (IPOPT's kkt-error globalization): monotone from 0.8 x
+            # the average complementarity
+            hist = err_hist[a]
+            stalled = fm & np.isfinite(hist).all(1) & (err0 > KKT_RED * hist.max(1))
+            if stalled.any():
+                avg = _average_complementarity(la, ta, zla, zua, sg, (zTla, zTua, dlo, dhi))
+                mua = np.where(stalled, np.maximum(tol / 10, MONOTONE_FACTOR * avg), mua)
+                free_mode[a[stalled]] = False
+                fm = fm & ~stalled
+            err_hist[a] = np.where(fm[:, None], np.concatenate([hist[:, 1:], err0[:, None]], axis=1), np.inf)
+            if fm.any():  # the LOQO rule (IPOPT's mu_oracle = loqo): from the complementarity's spread
+                avg = _average_complementarity(la, ta, zla, zua, sg, (zTla, zTua, dlo, dhi))
+                low = np.minimum.reduce([(la * ta).min(1), (zla * sg).min(1), (zua * (1 - sg)).min(1),
+                                         zTla * dlo, zTua * dhi])
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    xi = low / avg
+                    loqo = 0.1 * np.minimum(0.05 * (1 - xi) / xi, 2.0) ** 3 * avg
+                mua = np.where(fm & np.isfinite(loqo), np.clip(loqo, tol / 10, MU_INIT), mua)
         # the barrier parameter: down while the barrier problem is solved to its own tolerance
         for _ in range(4):
             mc = mua[:, None]
@@ -599,20 +655,19 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
             if free:
                 compm += [np.abs(zTla * dlo - mua), np.abs(zTua * dhi - mua)]
             errm = np.maximum.reduce([dual, prim, np.maximum.reduce(compm) / s_d])
-            down = (errm <= KAPPA_EPS * mua) & (mua > tol / 10)
+            down = (errm <= KAPPA_EPS * mua) & (mua > tol / 10) & ~fm
             if not down.any():
                 break
             mua = np.where(down, np.maximum(tol / 10, np.minimum(KAPPA_MU * mua, mua ** THETA_MU)), mua)
+            if adaptive:  # a barrier problem solved in the monotone mode: back to the free mode
+                free_mode[a[down]] = True
         keep = ~done
         if not keep.any():
             active = a[keep]
             continue
         a, J, g, Hu, psi, c = a[keep], J[keep], g[keep], Hu[keep], psi[keep], c[keep]
-        sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta = (
-            v[keep] for v in (sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta))
-        reset = mua != mu[a]  # a new barrier problem: its filter starts empty
-        f_th[a[reset]], f_ph[a[reset]] = -np.inf, 0.0
-        mu[a] = mua
+        sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm = (
+            v[keep] for v in (sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm))
         # the Hessian of the Lagrangian: sum_k lam_k d2 psi_k, chained with the shape's maps
         lw = la * s2[keep, None]
         W_X = ev.hessian(Hu * lw[:, :, None]) * sc[:, :n, None] * sc[:, None, :n]
@@ -621,7 +676,7 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
         if free:
             U1, U2, gfT, dlo, dhi, zTla, zTua, sT = (v[keep] for v in (U1, U2, gfT, dlo, dhi, zTla, zTua, sT))
             g_T, H_uT, H_TT = (v[keep] for v in d_T)
-            v = np.matmul(ev.dense_hessian(Hu), U1[:, :, :, None])[:, :, :, 0] + H_uT
+            v = ev.hessian_times(Hu, U1) + H_uT
             b_ = a.size
             W = np.zeros((b_, nz, nz))
             W[:, :n, :n] = W_X
@@ -630,15 +685,16 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
             W_TT = (lw * ((U1 * v).sum(2) + (H_uT * U1).sum(2) + H_TT)).sum(1) + (la * (g * U2).sum(2)).sum(1)
             W[:, n, n] = W_TT * sT * sT + zTla / dlo + zTua / dhi
             e = sT[:, None] * cwa
-            r_n = r_x.copy()
-            r_n[:, -1] += mua / dhi - mua / dlo
         else:
             W = W_X
         d_s = -2.0 * la + zla / sg + zua / (1.0 - sg)
-        rhs_s = -ca_ + 2.0 * la * sg + mua[:, None] / sg - mua[:, None] / (1.0 - sg)
-        rho_c = -c - mua[:, None] / la
+
+        rhs_s, rho_c, r_n = _barrier_rhs(mua, ca_, la, sg, c, r_x, (dlo, dhi) if free else None)
         dX, dl, ds, no_step, delta, system = _newton(W, J, d_s, rhs_s, rho_c, r_n, sg, la, ta, delta_last[a], e)
         delta_last[a] = np.where(delta > 0, delta, delta_last[a])
+        reset = mua != mu[a]  # a new barrier problem: its filter starts empty
+        f_th[a[reset]], f_ph[a[reset]] = -np.inf, 0.0
+        mu[a] = mua
         dt = (mua[:, None] - la * ta - ta * dl) / la
         dzl = (mua[:, None] - zla * sg - zla * ds) / sg
         dzu = (mua[:, None] - zua * (1.0 - sg) + zua * ds) / (1.0 - sg)

@@ -156,7 +156,7 @@ def test_the_time_free_derivatives_are_the_conditions_and_the_nodes_own():
 
     X, T, U0, U1, U2 = tm.at(np.arange(1), Z * scale, 2)
     _, g, Hu, g_T, H_uT, H_TT = ev.derivatives(U0, X, T, s2, True)
-    v = np.matmul(ev.dense_hessian(Hu), U1[:, :, :, None])[:, :, :, 0] + H_uT
+    v = ev.hessian_times(Hu, U1) + H_uT
     lw = lam[None] * s2[:, None]
     W_XT = ((lw[:, :, None] * v).reshape(1, -1) @ ev.maps.Hflat)[0] * scale[0, :n] * sT
     W_TT = ((lw * ((U1 * v).sum(2) + (H_uT * U1).sum(2) + H_TT)).sum() + (lam * (g[0] * U2[0]).sum(1)).sum()) * sT**2
