@@ -122,7 +122,7 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
                 if got is None:
                     res, start, iters = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)
                 else:
-                    res, start, iters = finish(cfg, tr, shape, opts, got, starts)
+                    res, start, iters = finish((cfg.screen_iter, cfg.screen_ratio), tr, shape, opts, got, starts)
                 wall = time.perf_counter() - t0
             prev = res.x if res.success else None
             rows.append(result_row(col.first_id + i, target.name, col.method, col.limit, col.n_rev, col.departure_jd,
@@ -154,15 +154,16 @@ def promising(res) -> bool:
 FINISH_ITER = 150
 
 
-def finish(cfg: SweepConfig, tr, shape, opts, got, starts: list):
+def finish(screen: tuple[int, float], tr, shape, opts, got, starts: list):
     """IPOPT after an unconverged batch point within :data:`BATCH_RETRY_RATIO` x a_max: from the
     batch's end (at most :data:`FINISH_ITER` iterations), then, for a point within the limit
     (which the batch found but did not converge), from ``starts`` as a point the batch did not
-    pose. Returns ``(result, start label, iterations)``, the batch's iterations counted."""
+    pose, with the iteration ``screen`` ``(iterations, ratio)``. Returns ``(result, start
+    label, iterations)``, the batch's iterations counted."""
     quick = replace(opts, max_iter=min(opts.max_iter, FINISH_ITER))
     res, start, iters = solve_point(tr, shape, quick, [("batch", got.x)], 0)
     if not res.success and within_limit(got.get("max_accel_ratio")):
-        more, label, n = solve_point(tr, shape, opts, starts, cfg.screen_iter, cfg.screen_ratio)
+        more, label, n = solve_point(tr, shape, opts, starts, *screen)
         iters += n
         more["n_solves"] = int(more.get("n_solves", 1)) + int(res.get("n_solves", 1))
         if better(more, res):

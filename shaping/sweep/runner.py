@@ -491,11 +491,13 @@ def starts_by_batch(batch: TransferBatch, shape, ids: list[int]) -> list[dict]:
     free, ``options.max_iter`` iterations, no screen: on 480 oracle starts the 60-iteration screen
     cost 8 feasible starts for 11 % fewer iterations); a start the
     batch does not pose, or leaves unconverged but physical within
-    :data:`shaping.sweep.grid.BATCH_RETRY_RATIO` x a_max, is solved again as IPOPT's oracle
-    solves it (:func:`shaping.strategies.multistart.solve_start`, with the screen)."""
+    :data:`shaping.sweep.grid.BATCH_RETRY_RATIO` x a_max, is solved by IPOPT: the first from its
+    start as IPOPT's oracle solves it (:func:`shaping.strategies.multistart.solve_start`, with
+    the screen), the second as the sweeps finish a batch point (:func:`shaping.sweep.grid.finish`:
+    from the batch's end, then from the start)."""
     from ..solvers.batch_nlp import solve_batch
     from ..strategies.multistart import eq5_n_rev, solve_start, start_problem
-    from .grid import promising
+    from .grid import finish, promising
 
     t0 = time.perf_counter()
     keys, posed, first = [], {}, {}
@@ -515,10 +517,13 @@ def starts_by_batch(batch: TransferBatch, shape, ids: list[int]) -> list[dict]:
         i, n_rev, _ = key
         tr, start = batch.transfers[i], batch.starts[first[key]]
         t1 = time.perf_counter()
-        iters = 0 if res is None else int(res.nit)
-        if res is None or (not res.success and promising(res)):
-            res, n_rev, more = solve_start(tr, shape, batch.options, start, *batch.screen)
-            iters += more
+        if res is None:
+            res, n_rev, iters = solve_start(tr, shape, batch.options, start, *batch.screen)
+        elif res.success or not promising(res):
+            iters = int(res.nit)
+        else:  # IPOPT from the batch's end, then from the start (the sweeps' finish)
+            p, x0, _ = posed[key]
+            res, _, iters = finish(batch.screen, p.transfer, shape, p.options, res, [(start.label, x0)])
         done[key] = result_row(0, tr.arrival.name, batch.shape.method, tr.max_accel, n_rev, tr.departure_jd,
                                tr.tof_days, res, start.label, iters, share + time.perf_counter() - t1)
     return [{**done[key], "point_id": i * len(batch.starts) + j, "start": batch.starts[j].label}
