@@ -69,6 +69,35 @@ def test_multistart_rows_by_the_batch_are_ipopts_rows():
         solve_transfers(trs, spec, opts, solver="batch", workers=0, progress=False)
 
 
+def test_a_start_the_batch_leaves_near_the_limit_is_finished_by_ipopt(monkeypatch):
+    """A start the batch ends unconverged within 1.02 x a_max goes to IPOPT (the sweeps' finish,
+    from the batch's end): every start the batch had solved, marked unconverged at 1.01 x a_max,
+    comes back solved by IPOPT to the batch's delta-V, its iterations counting both."""
+    from shaping.solvers import batch_nlp
+
+    tr = replace(load_scenario("earth-mars").transfer, tof_days=(700.0, 1100.0))
+    starts = (Start(0, None), Start(0, 0.5))
+    spec, opts = ShapeSpec("bezier", (8, 8, 6), 24), SolverOptions(n_app=80, max_iter=300, graph="mx")
+    real = batch_nlp.solve_batch
+    solved = {}
+
+    def unconverged(problems, x0s=None, **kw):
+        out = real(problems, x0s, **kw)
+        for j, r in enumerate(out):
+            if r.success:
+                solved[j] = (r.delta_v / 1e3, int(r.nit))
+                r["success"], r["max_accel_ratio"] = False, 1.01
+        return out
+
+    monkeypatch.setattr(batch_nlp, "solve_batch", unconverged)
+    df = solve_transfers([tr], spec, opts, solver="batch", workers=0, progress=False, starts=starts)
+    assert solved
+    for j, (dv, nit) in solved.items():
+        row = df.iloc[j]
+        assert row["success"] and row["iterations"] > nit
+        assert row["delta_v_km_s"] == pytest.approx(dv, rel=1e-6)
+
+
 def _labels(n, seed=0):
     k = len(ORACLE_STARTS)
     rng = np.random.default_rng(seed)
