@@ -129,29 +129,31 @@ def _node_function(dynamics, coordinates: tuple[str, ...], free_T: bool = False)
     return ca.Function("node_psi_t" if free_T else "node_psi", [u, T], out)
 
 
-@functools.lru_cache(maxsize=16)
-def _conditions_function(dynamics, kind: str) -> ca.Function:
+@functools.lru_cache(maxsize=32)
+def _conditions_function(dynamics, kind: str, order: int = 2) -> ca.Function:
     """A problem's boundary conditions (n_coord * 4, as :meth:`BoundaryModel.tau_conditions`
     orders them) and their first two derivatives in T, from its parameters ``[departure (6),
     target, turns]`` (:meth:`ShapingProblem.parameters`' first entries) and T: the boundary
-    model's own :func:`arrival_cylindrical` and :func:`conditions`."""
+    model's own :func:`arrival_cylindrical` and :func:`conditions` (``order`` 0: the conditions
+    alone)."""
     n_q = 12 if kind == "orbit" else 6
     P = ca.SX.sym("p", 7 + n_q)
     T = ca.SX.sym("T")
     arrival = arrival_cylindrical(kind, P[6:6 + n_q], P[6 + n_q], T, CASADI)
     c = ca.vertcat(*(v for row in conditions(dynamics, [P[k] for k in range(6)], arrival, T) for v in row))
     dc = ca.jacobian(c, T)
-    return ca.Function("tau_conditions", [P, T], [ca.densify(v) for v in (c, dc, ca.jacobian(dc, T))])
+    outs = (c, dc, ca.jacobian(dc, T))[:order + 1]
+    return ca.Function(f"tau_conditions_{order}", [P, T], [ca.densify(v) for v in outs])
 
 
 #: Problems per call of the compiled conditions' function (a few: a batch of one pays for all).
 COND_CHUNK = 8
 
 
-@functools.lru_cache(maxsize=16)
-def _compiled_conditions(dynamics, kind: str):
+@functools.lru_cache(maxsize=32)
+def _compiled_conditions(dynamics, kind: str, order: int = 2):
     """:func:`_conditions_function` over many problems at once (:class:`_Nodes`)."""
-    fn = _conditions_function(dynamics, kind)
+    fn = _conditions_function(dynamics, kind, order)
     return _Nodes(fn, fn.size1_in(0), COND_CHUNK)
 
 
@@ -403,15 +405,17 @@ class _Times:
     problems' scales, within ``lo``..``hi`` (scaled), and the offsets and their T-derivatives
     come from :func:`_conditions_function` at each point."""
 
-    def __init__(self, maps: _Maps, T, U0=None, params=None, fn=None, lo=None, hi=None) -> None:
+    def __init__(self, maps: _Maps, T, U0=None, params=None, fn=None, lo=None, hi=None, fn0=None) -> None:
         self.maps, self.T, self.U0 = maps, T, U0
         self.free = params is not None
         self.params, self.fn, self.lo, self.hi = params, fn, lo, hi
+        self.fn0 = fn if fn0 is None else fn0  # the conditions alone (the line search's trial points)
 
     def conditions(self, rows, T, order: int = 0):
         """The conditions (b, n_coord, 4) of problems ``rows`` at times ``T`` (b,) and (order
         1, 2) their T-derivatives."""
-        got = self.fn(self.params[rows], T)
+        fn = self.fn if order else self.fn0
+        got = fn(self.params[rows], T)
         nc = len(self.maps.G)
         return [v.reshape(-1, nc, 4) for v in got[:order + 1]]
 
@@ -987,7 +991,7 @@ def _solve_group(ev: _Evaluator, ps: list, rows: list, free: bool, kind: str | N
         n_q = 12 if kind == "orbit" else 6
         params = np.stack([p.parameters()[:7 + n_q] for p in ps])
         tm = _Times(ev.maps, None, params=params, fn=_compiled_conditions(ev.dynamics, kind),
-                    lo=bounds[:, 0], hi=bounds[:, 1])
+                    lo=bounds[:, 0], hi=bounds[:, 1], fn0=_compiled_conditions(ev.dynamics, kind, 0))
         Z0 = np.concatenate([X0 / scale, (T / sT)[:, None]], axis=1)
         scale = np.concatenate([scale, sT[:, None]], axis=1)
     else:
