@@ -183,28 +183,42 @@ def _same_column(task: list[Column], a: int, b: int, n: int) -> bool:
 
 
 def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
-    """The task's points that the batched solver poses (fixed revolutions and time of flight),
-    solved together per method: point id -> result."""
+    """The task's points that the batched solver poses (a fixed time of flight; a fixed class,
+    or every class of the revolution search: :func:`class_screen`), solved together per method:
+    point id -> result."""
+    from ..shapes.boundary import BoundaryModel
     from ..solvers.batch_nlp import solve_batch, supported
     from ..solvers.nlp import ShapingProblem
 
     out = {}
     for method in sorted({c.method for c in task}):
         shape, opts = _model(cfg, method, models)
-        ids, problems = [], []
+        ids, problems, searched = [], [], []
         for col in task:
-            if col.method != method or col.n_rev == "auto":
+            if col.method != method:
                 continue
             for i, tof in enumerate(cfg.tofs_days):
                 if tof[0] != tof[1]:
                     continue
-                p = ShapingProblem(point_transfer(cfg, col, tof), shape, opts)
+                tr = point_transfer(cfg, col, tof)
+                if col.n_rev == "auto":  # the revolution search's classes, each one problem
+                    classes = BoundaryModel(tr).revolution_classes()
+                    searched.append((col.first_id + i, [ShapingProblem(replace(tr, n_rev=k), shape, opts)
+                                                         for k in classes]))
+                    continue
+                p = ShapingProblem(tr, shape, opts)
                 if supported(p) is None:
                     ids.append(col.first_id + i)
                     problems.append(p)
+        searched = [(pid, ps) for pid, ps in searched if all(supported(p) is None for p in ps)]
+        n_fixed = len(problems)
+        problems += [p for _, ps in searched for p in ps]
         if not problems:
             continue
-        got = dict(zip(ids, solve_batch(problems, guess_ratio=cfg.guess_ratio), strict=True))
+        solved = solve_batch(problems, guess_ratio=cfg.guess_ratio)
+        out.update(class_screen(searched, solved[n_fixed:]))
+        problems, solved = problems[:n_fixed], solved[:n_fixed]
+        got = dict(zip(ids, solved, strict=True))
         # the sweep's continuation, batched: a point the batch left unsolved starts again from
         # its solved neighbour in the column (the previous time of flight), while that solves more
         by_id = dict(zip(ids, problems, strict=True))
@@ -224,6 +238,36 @@ def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
                     got[pid] = r
                     fresh.add(pid)
         out.update(got)
+    return out
+
+
+def class_screen(searched: list, results: list) -> dict:
+    """The revolution search of fixed-TOF points done by the batch: ``searched`` holds each
+    point's id and its problems, one per class of :meth:`BoundaryModel.revolution_classes`
+    (in that order), ``results`` the batch's results of those problems in the same order. A
+    point with a feasible class gets the best one (lowest delta-V), with the search's fields:
+    ``n_rev_candidates`` (every class, each solved once), ``class_results``, ``n_rev_class``,
+    ``search_iterations`` and ``n_solves``, ``nit`` counting every class's iterations. A point
+    with none is left out (the caller's revolution search solves it with IPOPT)."""
+    import copy
+
+    from ..strategies.revolutions import candidate
+
+    out, j = {}, 0
+    for pid, ps in searched:
+        rs = dict(zip((p.boundary.n_rev for p in ps), results[j:j + len(ps)], strict=True))
+        j += len(ps)
+        feasible = [k for k, r in rs.items() if r.success]
+        if not feasible:
+            continue
+        k_best = min(feasible, key=lambda k: (rs[k].delta_v, k))
+        best = copy.copy(rs[k_best])
+        total = sum(int(r.nit) for r in rs.values())
+        best["n_rev_candidates"] = [{**candidate(k, r), "screen_only": False} for k, r in sorted(rs.items())]
+        best["class_results"] = dict(sorted(rs.items()))
+        best["n_rev_class"], best["search_iterations"], best["nit"] = k_best, total, total
+        best["n_solves"] = len(rs)
+        out[pid] = best
     return out
 
 

@@ -209,6 +209,36 @@ max_iter = 300
     assert set(b.start) <= {"batch", "paper", "neighbour"} and "batch" in set(b.start)
 
 
+def test_a_sweeps_revolution_search_by_the_batch_finds_ipopts_classes(tmp_path):
+    """A grid with ``n_rev = "auto"`` at fixed times of flight (2 departures x 3 TOFs): the batch
+    solves every class of each point at once (``shaping.sweep.grid.class_screen``) and finds
+    every point IPOPT's revolution search finds, in the same class, to the same delta-V
+    (1e-5); a point without a feasible class goes to the search."""
+    from shaping import sweep
+
+    text = """
+name = "tiny-auto"
+scenario = "earth-mars-ffs"
+[sweep]
+departure = {start = "2015-04-01 TDB", stop = "2015-05-01 TDB", step_days = 30}
+tof_days = [600, 800, 1000]
+n_rev = "auto"
+methods = ["bezier"]
+max_iter = 300
+"""
+    (tmp_path / "b.toml").write_text(text)
+    (tmp_path / "i.toml").write_text(text.replace("max_iter = 300", 'max_iter = 300\nsolver = "ipopt"'))
+    kw = {"workers": 0, "progress": False, "plots": False, "compile_graphs": False}
+    b = sweep.load(sweep.run(tmp_path / "b.toml", out=tmp_path / "ob", **kw)).set_index("point_id")
+    i = sweep.load(sweep.run(tmp_path / "i.toml", out=tmp_path / "oi", **kw)).set_index("point_id")
+    assert i.success.sum() >= 4 and not (i.success & ~b.success).any()
+    ok = i.success
+    assert (b.n_rev[ok] == i.n_rev[ok]).all()
+    np.testing.assert_allclose(b.delta_v_km_s[ok], i.delta_v_km_s[ok], rtol=1e-5)
+    assert set(b.start[b.success]) <= {"batch", "revolution search"} and (b.start == "batch").sum() >= 4
+    assert set(b.start[~b.success]) <= {"revolution search"}
+
+
 def test_a_bad_solver_name_is_named(tmp_path):
     from shaping.sweep import load_sweep
 
