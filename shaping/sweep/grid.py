@@ -100,6 +100,8 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
         for i, tof in enumerate(cfg.tofs_days):
             t0 = time.perf_counter()
             got = batched.get(col.first_id + i)
+            if got is not None and got.success and got.problem.on_tof_bound(got.x):
+                got = None  # T free and on a bound: IPOPT's solve, with its fallback starts
             if got is not None and (got.success or not promising(got)):
                 res, start, iters = got, "batch", int(got.nit)
                 wall = float(got.solve_time) + time.perf_counter() - t0
@@ -183,9 +185,9 @@ def _same_column(task: list[Column], a: int, b: int, n: int) -> bool:
 
 
 def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
-    """The task's points that the batched solver poses (a fixed time of flight; a fixed class,
-    or every class of the revolution search: :func:`class_screen`), solved together per method:
-    point id -> result."""
+    """The task's points that the batched solver poses (a fixed class, the time of flight fixed
+    or free; or, at a fixed time, every class of the revolution search: :func:`class_screen`),
+    solved together per method: point id -> result."""
     from ..shapes.boundary import BoundaryModel
     from ..solvers.batch_nlp import solve_batch, supported
     from ..solvers.nlp import ShapingProblem
@@ -198,10 +200,10 @@ def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
             if col.method != method:
                 continue
             for i, tof in enumerate(cfg.tofs_days):
-                if tof[0] != tof[1]:
-                    continue
                 tr = point_transfer(cfg, col, tof)
                 if col.n_rev == "auto":  # the revolution search's classes, each one problem
+                    if tof[0] != tof[1]:
+                        continue
                     classes = BoundaryModel(tr).revolution_classes()
                     searched.append((col.first_id + i, [ShapingProblem(replace(tr, n_rev=k), shape, opts)
                                                          for k in classes]))
@@ -225,7 +227,7 @@ def batch_results(cfg: SweepConfig, task: list[Column], models: dict) -> dict:
         fresh = {pid for pid in ids if got[pid].success}  # solved points whose neighbour has not started from them
         for _ in range(CONTINUATION_ROUNDS if cfg.continuation else 0):
             again = [(pid, got[pid - 1].x) for pid in ids
-                     if not got[pid].success and pid - 1 in fresh
+                     if not got[pid].success and pid - 1 in fresh and not by_id[pid].transfer.tof_free
                      and _same_column(task, pid - 1, pid, len(cfg.tofs_days))]
             if not again:
                 break

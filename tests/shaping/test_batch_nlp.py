@@ -239,6 +239,33 @@ max_iter = 300
     assert set(b.start[~b.success]) <= {"revolution search"}
 
 
+def test_a_time_free_sweep_by_the_batch_stores_ipopts_points(tmp_path):
+    """A sweep without ``tof_days`` (the earth-mars scenario's 500-1500 d, T free) over 4
+    departures x 2 classes: the batch's points are IPOPT's (delta-V to 1e-6), and a point the
+    batch ends on a TOF bound is solved by IPOPT with its fallback starts."""
+    from shaping import sweep
+
+    text = """
+name = "tiny-free"
+scenario = "earth-mars"
+[sweep]
+departure = {start = "2026-05-01 TDB", stop = "2026-12-01 TDB", step_days = 60}
+n_rev = [1, 2]
+methods = ["bezier"]
+max_iter = 300
+"""
+    (tmp_path / "b.toml").write_text(text)
+    (tmp_path / "i.toml").write_text(text.replace("max_iter = 300", 'max_iter = 300\nsolver = "ipopt"'))
+    kw = {"workers": 0, "progress": False, "plots": False, "compile_graphs": False}
+    b = sweep.load(sweep.run(tmp_path / "b.toml", out=tmp_path / "ob", **kw)).set_index("point_id")
+    i = sweep.load(sweep.run(tmp_path / "i.toml", out=tmp_path / "oi", **kw)).set_index("point_id")
+    assert i.success.sum() >= 6 and (b.success == i.success).all()
+    np.testing.assert_allclose(b.delta_v_km_s[i.success], i.delta_v_km_s[i.success], rtol=1e-6)
+    assert (b.start == "batch").sum() >= 3
+    on_bound = (b.tof_days - 1500.0).abs() < 1.0
+    assert on_bound.any() and set(b.start[on_bound]) == {"paper"}
+
+
 def test_a_bad_solver_name_is_named(tmp_path):
     from shaping.sweep import load_sweep
 
