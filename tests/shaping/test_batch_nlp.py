@@ -182,11 +182,22 @@ def test_the_compiled_node_function_equals_casadis_own():
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
 
 
+def _both_ways(tmp_path, text: str):
+    """The sweep file ``text`` run by the batch (its default) and by IPOPT (``solver = "ipopt"``),
+    in this process: the two stored row sets, indexed by point id."""
+    from shaping import sweep
+
+    (tmp_path / "b.toml").write_text(text)
+    (tmp_path / "i.toml").write_text(text.replace("max_iter = 300", 'max_iter = 300\nsolver = "ipopt"'))
+    kw = {"workers": 0, "progress": False, "plots": False, "compile_graphs": False}
+    b = sweep.load(sweep.run(tmp_path / "b.toml", out=tmp_path / "ob", **kw)).set_index("point_id")
+    i = sweep.load(sweep.run(tmp_path / "i.toml", out=tmp_path / "oi", **kw)).set_index("point_id")
+    return b, i
+
+
 def test_a_sweep_by_the_batch_stores_the_points_ipopt_does(tmp_path):
     """A small Earth-Mars grid (3 departures x 4 TOFs x 2 classes) both ways: the same feasible
     points, the same delta-V to 1e-5."""
-    from shaping import sweep
-
     text = """
 name = "tiny"
 scenario = "earth-mars-ffs"
@@ -197,11 +208,7 @@ n_rev = [1, 2]
 methods = ["bezier"]
 max_iter = 300
 """
-    (tmp_path / "b.toml").write_text(text)
-    (tmp_path / "i.toml").write_text(text.replace("max_iter = 300", 'max_iter = 300\nsolver = "ipopt"'))
-    kw = {"workers": 0, "progress": False, "plots": False, "compile_graphs": False}
-    b = sweep.load(sweep.run(tmp_path / "b.toml", out=tmp_path / "ob", **kw)).set_index("point_id")
-    i = sweep.load(sweep.run(tmp_path / "i.toml", out=tmp_path / "oi", **kw)).set_index("point_id")
+    b, i = _both_ways(tmp_path, text)
     assert i.success.sum() >= 4
     assert (b.success == i.success).all()
     ok = i.success
@@ -214,8 +221,6 @@ def test_a_sweeps_revolution_search_by_the_batch_finds_ipopts_classes(tmp_path):
     solves every class of each point at once (``shaping.sweep.grid.class_screen``) and finds
     every point IPOPT's revolution search finds, in the same class, to the same delta-V
     (1e-5); a point without a feasible class goes to the search."""
-    from shaping import sweep
-
     text = """
 name = "tiny-auto"
 scenario = "earth-mars-ffs"
@@ -226,11 +231,7 @@ n_rev = "auto"
 methods = ["bezier"]
 max_iter = 300
 """
-    (tmp_path / "b.toml").write_text(text)
-    (tmp_path / "i.toml").write_text(text.replace("max_iter = 300", 'max_iter = 300\nsolver = "ipopt"'))
-    kw = {"workers": 0, "progress": False, "plots": False, "compile_graphs": False}
-    b = sweep.load(sweep.run(tmp_path / "b.toml", out=tmp_path / "ob", **kw)).set_index("point_id")
-    i = sweep.load(sweep.run(tmp_path / "i.toml", out=tmp_path / "oi", **kw)).set_index("point_id")
+    b, i = _both_ways(tmp_path, text)
     assert i.success.sum() >= 4 and not (i.success & ~b.success).any()
     ok = i.success
     assert (b.n_rev[ok] == i.n_rev[ok]).all()
@@ -243,8 +244,6 @@ def test_a_time_free_sweep_by_the_batch_stores_ipopts_points(tmp_path):
     """A sweep without ``tof_days`` (the earth-mars scenario's 500-1500 d, T free) over 4
     departures x 2 classes: the batch's points are IPOPT's (delta-V to 1e-6), and a point the
     batch ends on a TOF bound is solved by IPOPT with its fallback starts."""
-    from shaping import sweep
-
     text = """
 name = "tiny-free"
 scenario = "earth-mars"
@@ -254,11 +253,7 @@ n_rev = [1, 2]
 methods = ["bezier"]
 max_iter = 300
 """
-    (tmp_path / "b.toml").write_text(text)
-    (tmp_path / "i.toml").write_text(text.replace("max_iter = 300", 'max_iter = 300\nsolver = "ipopt"'))
-    kw = {"workers": 0, "progress": False, "plots": False, "compile_graphs": False}
-    b = sweep.load(sweep.run(tmp_path / "b.toml", out=tmp_path / "ob", **kw)).set_index("point_id")
-    i = sweep.load(sweep.run(tmp_path / "i.toml", out=tmp_path / "oi", **kw)).set_index("point_id")
+    b, i = _both_ways(tmp_path, text)
     assert i.success.sum() >= 6 and (b.success == i.success).all()
     np.testing.assert_allclose(b.delta_v_km_s[i.success], i.delta_v_km_s[i.success], rtol=1e-6)
     assert (b.start == "batch").sum() >= 3
