@@ -488,8 +488,7 @@ def _solve_transfers_task(batch: TransferBatch, ids: list[int]) -> list[dict]:
 def starts_by_batch(batch: TransferBatch, shape, ids: list[int]) -> list[dict]:
     """The rows of transfers ``ids`` x ``batch.starts``, every start solved at once by the
     batched interior-point method (:func:`shaping.solvers.batch_nlp.solve_batch`, the time
-    free, ``options.max_iter`` iterations, no screen: on 480 oracle starts the 60-iteration screen
-    cost 8 feasible starts for 11 % fewer iterations); a start the
+    free, every start up to ``options.max_iter`` iterations: no screen); a start the
     batch does not pose, or leaves unconverged but physical within
     :data:`shaping.sweep.grid.BATCH_RETRY_RATIO` x a_max, is solved by IPOPT: the first from its
     start as IPOPT's oracle solves it (:func:`shaping.strategies.multistart.solve_start`, with
