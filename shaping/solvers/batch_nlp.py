@@ -637,15 +637,14 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
             # last KKT_ITERS iterations (IPOPT's kkt-error globalization): monotone from 0.8 x
             # the average complementarity
             hist = err_hist[a]
+            avg = _average_complementarity(la, ta, zla, zua, sg, (zTla, zTua, dlo, dhi))
             stalled = fm & np.isfinite(hist).all(1) & (err0 > KKT_RED * hist.max(1))
             if stalled.any():
-                avg = _average_complementarity(la, ta, zla, zua, sg, (zTla, zTua, dlo, dhi))
                 mua = np.where(stalled, np.maximum(tol / 10, MONOTONE_FACTOR * avg), mua)
                 free_mode[a[stalled]] = False
                 fm = fm & ~stalled
             err_hist[a] = np.where(fm[:, None], np.concatenate([hist[:, 1:], err0[:, None]], axis=1), np.inf)
             if fm.any():  # the LOQO rule (IPOPT's mu_oracle = loqo): from the complementarity's spread
-                avg = _average_complementarity(la, ta, zla, zua, sg, (zTla, zTua, dlo, dhi))
                 low = np.minimum.reduce([(la * ta).min(1), (zla * sg).min(1), (zua * (1 - sg)).min(1),
                                          zTla * dlo, zTua * dhi])
                 with np.errstate(divide="ignore", invalid="ignore"):
@@ -1000,8 +999,7 @@ def _solve_group(ev: _Evaluator, ps: list, rows: list, free: bool, kind: str | N
         Z0 = X0 / scale
     Zs, iters, status = _solve_arrays(ev, tm, Z0, scale, cw, inv_a2, tol, max_iter, start_psi)
     finite = np.all(np.isfinite(Zs), axis=1)
-    start = np.concatenate([X0 / scale[:, :X0.shape[1]], (T / scale[:, -1])[:, None]], axis=1) if free else X0 / scale
-    Zp = np.where(finite[:, None], Zs, start) * scale
+    Zp = np.where(finite[:, None], Zs, Z0) * scale
     Xs, T, U0, _, _ = tm.at(np.arange(len(ps)), Zp)
     cond = tm.conditions(np.arange(len(ps)), T)[0] if free else cond
     with np.errstate(all="ignore"):
