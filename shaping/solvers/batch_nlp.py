@@ -248,6 +248,11 @@ class _Maps:
             start += size
         self.H = H
         self.Hflat = np.ascontiguousarray(H.reshape(m * 3 * nc, n))
+        # the offsets' map of every coordinate's conditions at once: (n_coord * 4, m * nu)
+        Gall = np.zeros((nc, 4, m, nc, 3))
+        for q, G in enumerate(self.G):
+            Gall[q, :, :, q, :] = G.transpose(2, 0, 1)
+        self.Gall = Gall.reshape(nc * 4, m * 3 * nc)
         self.cols = [slice(int(a), int(b)) for a, b in zip(np.cumsum([0, *shape.sizes[:-1]]), np.cumsum(shape.sizes),
                                                               strict=True)]
 
@@ -273,8 +278,7 @@ class _Maps:
     def offsets(self, cond: np.ndarray) -> np.ndarray:
         """``U0`` (B, m, nu) from the conditions (B, n_coord, 4)."""
         B = cond.shape[0]
-        return np.concatenate([(cond[:, q, :] @ G.reshape(-1, 4).T).reshape(B, self.m, 3)
-                               for q, G in enumerate(self.G)], axis=2)
+        return (cond.reshape(B, -1) @ self.Gall).reshape(B, self.m, self.nu)
 
 
 @functools.lru_cache(maxsize=16)

@@ -12,6 +12,14 @@ it (none feasible in the screen: of eq. (5)'s class and of the one closest to th
 returns the best feasible full solve with every class tried in ``n_rev_candidates``
 (``screen_only`` marks the classes that only had the screen).
 
+The screen is the batched solver's by default (``screen="batch"``, :func:`batch_screens`): every
+class of the plausible set at once, in one :func:`shaping.solvers.batch_nlp.solve_batch` call
+with the same start and iteration cap, so the walk reads classes already screened; a class the
+batch leaves unconverged but physical within :data:`RETRY_RATIO` x a_max gets IPOPT's screen, and
+a class the batch does not pose is screened by IPOPT when the walk reaches it. ``screen="ipopt"``
+screens every class by IPOPT, one at a time (the reference path, and the sweeps' search of a
+point whose classes the batch has screened already).
+
 With a thrust limit, the limit check (:meth:`ShapingProblem.limit_verdict`) runs once per
 problem before the search: one least-squares solve with the arrival azimuth free over every
 class the search may try, so its bound holds for all of them; when it shows the limit out of
@@ -45,6 +53,10 @@ SCREEN_ITER = 250
 
 #: Screened classes within this fraction of the best screened delta-V get the full solve too.
 RUNNER_UP = 0.02
+
+#: A class the batch leaves unconverged within this multiple of a_max (and physical) gets IPOPT's
+#: screen: from the batch's end, then from the papers' guess.
+RETRY_RATIO = 1.02
 
 
 def candidate(n_rev: int, result: ShapingResult) -> dict:
@@ -105,18 +117,51 @@ def span_verdict(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
     return verdict
 
 
+def batch_screens(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
+                  classes: list[int]) -> tuple[dict[int, ShapingResult], set[int]]:
+    """The screens of ``classes`` (``options``: the screen's, capped iterations and no fallback
+    start) by the batched solver, every class posed from its papers' guess in one batch: class
+    -> result, for the classes the batch poses. A class the batch leaves unconverged but physical
+    within :data:`RETRY_RATIO` x a_max is screened by IPOPT (from the batch's end, then from the
+    papers' guess), its iterations counting the batch's."""
+    from ..solvers.batch_nlp import solve_batch, supported
+
+    problems = {k: ShapingProblem(replace(transfer, n_rev=k), shape, options) for k in classes}
+    posed = [k for k, p in problems.items() if supported(p) is None]
+    if not posed:
+        return {}, set()
+    retried = set()
+    got = dict(zip(posed, solve_batch([problems[k] for k in posed], max_iter=options.max_iter), strict=True))
+    for k, r in got.items():
+        ratio = r.get("max_accel_ratio")
+        if r.success or not math.isfinite(r.delta_v) or (ratio is not None and ratio > RETRY_RATIO):
+            continue
+        again = problems[k].solve(r.x)
+        if not again.success:
+            again = problems[k].solve()
+        again["nit"] = int(again.nit) + int(r.nit)
+        again["solve_time"] = again.solve_time + r.solve_time
+        again["n_solves"] = int(again.get("n_solves", 1)) + 1
+        got[k] = again
+        retried.add(k)
+    return got, retried
+
+
 # Long by design: the screens, the full solves and the per-class checks share the caches of the
 # classes solved.
 def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None = None,
-           classes: list[int] | None = None) -> ShapingResult:
+           classes: list[int] | None = None, screen: str = "batch") -> ShapingResult:
     """Solve the plausible revolution classes of ``transfer`` (its ``n_rev`` is ignored) and
     return the best feasible result, or the best failure when none is feasible.
 
     The result carries ``n_rev_candidates`` (one :func:`candidate` row per class tried, in
     class order) and ``class_results`` (class -> :class:`ShapingResult`, for the refinement
     pipeline). ``classes`` overrides the plausible set (tried in the order given, no early
-    stop).
+    stop). ``screen``: ``"batch"`` (every class screened at once by the batched solver, IPOPT
+    for what it leaves: :func:`batch_screens`) or ``"ipopt"`` (one class at a time).
     """
+    if screen not in ("batch", "ipopt"):
+        raise ValueError(f"screen: 'batch' or 'ipopt', got {screen!r}")
     options = options or SolverOptions()
     base = BoundaryModel(replace(transfer, n_rev="auto"))
     order = list(classes) if classes is not None else base.revolution_classes()
@@ -136,8 +181,10 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
     # a class shown out of reach counts as a failed screen and a failed full solve, unsolved
     screened: dict[int, ShapingResult] = {}
     results: dict[int, ShapingResult] = {}
+    by_batch: set[int] = set()  # classes whose screen is the batch's own end point
+    spent: list[ShapingResult] = []  # full solves not kept (a batch screen was better)
 
-    def screen(k: int) -> ShapingResult:
+    def screen_one(k: int) -> ShapingResult:
         if k not in screened:
             so_far = budget.best_so_far({j: value(r) for j, r in screened.items()})
             budget.report("shape", f"screen of revolution class {k}{so_far}")
@@ -149,33 +196,46 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
             r = screened.get(k)
             # a screen that converged within the limit with T off its bounds is what the full
             # solve's first start would return, and it would try no fallback start: reuse it
-            settled = (r is not None and r.status in SOLVED and not r.problem.on_tof_bound(r.x)
-                       and not options.tof_starts and r.nit < screen_opts.max_iter)
+            # (IPOPT's screen only: the batch's path from the same start may end in another
+            # local minimum, so its class gets IPOPT's full solve and keeps the better of the two)
+            settled = (r is not None and k not in by_batch and r.status in SOLVED
+                       and not r.problem.on_tof_bound(r.x) and not options.tof_starts
+                       and r.nit < screen_opts.max_iter)
             opts = full_opts if k in checked else options
             if not settled:
                 so_far = budget.best_so_far({j: value(r) for j, r in results.items()})
                 budget.report("shape", f"full solve of revolution class {k}{so_far}")
-            results[k] = r if settled else ShapingProblem(replace(transfer, n_rev=k), shape, opts).solve()
+            got = r if settled else ShapingProblem(replace(transfer, n_rev=k), shape, opts).solve()
+            if k in by_batch and value(r) < value(got):
+                spent.append(got)
+                got = r
+            results[k] = got
         return results[k]
 
     def value(r: ShapingResult) -> float:
         return r.delta_v if r.success else math.inf
 
-    # 1. screen: one capped start per class, walking outward from eq. (5)'s class
+    # 1. screen: one capped start per class, walking outward from eq. (5)'s class (the batch's
+    # screens of every class first, when it poses them)
+    if screen == "batch":
+        budget.report("shape", f"screen of revolution classes {sorted(order)} by the batch")
+        screens, retried = batch_screens(transfer, shape, screen_opts, order)
+        screened.update(screens)
+        by_batch.update(set(screens) - retried)
     if classes is not None:
         for k in order:
             if screened and budget.expired():
                 break
-            screen(k)
+            screen_one(k)
     else:
         start = order[0]
-        screen(start)
+        screen_one(start)
         for step in (+1, -1):
             misses, k = 0, start + step
             while misses < PATIENCE and k in order and not budget.expired():
                 best = min(value(r) for r in screened.values())
                 prev = screened.get(k - step)
-                r = screen(k)
+                r = screen_one(k)
                 worse = not r.success or value(r) > best or (prev is not None and value(r) > value(prev))
                 misses = misses + 1 if worse else 0
                 k += step
@@ -215,7 +275,7 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
         best = copy.copy(best)
         best["limit_multiple_needed"] = None
     # the work done: every screen, and every full solve that was not a reused screen
-    work = [*screened.values(), *(r for k, r in results.items() if r is not screened.get(k))]
+    work = [*screened.values(), *(r for k, r in results.items() if r is not screened.get(k)), *spent]
     best["n_solves"] = sum(int(r.get("n_solves", 1)) for r in work)
     best["search_iterations"] = sum(int(r.nit) for r in work)
     tried = {**screened, **results}

@@ -110,8 +110,9 @@ def solve_task(cfg: SweepConfig, task: list[Column]) -> list[dict]:
                                        col.departure_jd, tof, res, start, iters, wall))
                 continue
             tr = got.problem.transfer if got is not None else point_transfer(cfg, col, tof)
-            if col.n_rev == "auto":
-                res, start = search(tr, shape, opts), "revolution search"
+            if col.n_rev == "auto":  # the batch's screens where batch_results left the classes (T free)
+                by = "batch" if cfg.solver == "batch" and tof[0] != tof[1] else "ipopt"
+                res, start = search(tr, shape, opts, screen=by), "revolution search"
                 iters = res["search_iterations"]
                 wall = time.perf_counter() - t0
             else:

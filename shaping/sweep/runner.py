@@ -158,7 +158,7 @@ def estimate(cfg: SweepConfig, n_points: int, n_workers: int, samples: int = EST
 
         def one(tr=tr, shape=shape, opts=opts, auto=col.n_rev == "auto"):
             if auto:
-                search(tr, shape, opts)
+                search(tr, shape, opts, screen="batch" if cfg.solver == "batch" else "ipopt")
             else:
                 solve_point(tr, shape, opts, [("paper", None)], cfg.screen_iter, cfg.screen_ratio)
 

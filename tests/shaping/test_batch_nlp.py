@@ -240,6 +240,31 @@ max_iter = 300
     assert set(b.start[~b.success]) <= {"revolution search"}
 
 
+@pytest.mark.parametrize("name, delta_v", [("earth-mars", 5705.638), ("earth-1989ml", 4086.35)])
+def test_the_revolution_search_screens_every_class_by_the_batch(name, delta_v):
+    """``search(screen="batch")`` (the default) screens every plausible class in one batch and
+    keeps IPOPT's full solve of the best unless the batch's screen is better: the class IPOPT's
+    one-at-a-time screen finds, to a delta-V no worse than it (relative 1e-6), every class of
+    ``revolution_classes`` screened. The delta-Vs are this project's (docs/benchmarks.md:
+    Earth-Mars Fan Table 1, 5.7056 km/s in class 1; Earth-1989ML, 4.0864 km/s in class 1), the
+    second where the batch's screen ends 0.03 m/s below IPOPT's."""
+    from shaping.shapes.boundary import BoundaryModel
+    from shaping.strategies.revolutions import search
+
+    sc = load_scenario(name).with_transfer(n_rev="auto")
+    p = sc.problem()
+    by_batch = search(sc.transfer, p.shape, p.options)
+    by_ipopt = search(sc.transfer, p.shape, p.options, screen="ipopt")
+    assert by_batch.success and by_ipopt.success
+    assert by_batch.n_rev_class == by_ipopt.n_rev_class == 1
+    assert by_batch.delta_v <= by_ipopt.delta_v * (1 + 1e-6)
+    assert by_batch.delta_v == pytest.approx(delta_v, abs=0.05)
+    tried = {c["n_rev"] for c in by_batch.n_rev_candidates}
+    assert tried == set(BoundaryModel(sc.transfer).revolution_classes())
+    with pytest.raises(ValueError, match="screen"):
+        search(sc.transfer, p.shape, p.options, screen="fast")
+
+
 def test_a_time_free_sweep_by_the_batch_stores_ipopts_points(tmp_path):
     """A sweep without ``tof_days`` (the earth-mars scenario's 500-1500 d, T free) over 4
     departures x 2 classes: the batch's points are IPOPT's (delta-V to 1e-6), and a point the
