@@ -78,7 +78,8 @@ CHUNK = 256
 BACKTRACKS = 30
 #: IPOPT's second-order correction of a rejected full step (one correction).
 SOC = True
-#: Trial steps of the line search evaluated together after the first.
+#: Trial steps of the line search evaluated together after the first; a problem that needs
+#: more has every remaining one evaluated at once (the same step is taken: the longest acceptable).
 LS_BLOCK = 6
 S_MAX = 100.0
 #: Problems per block of the dense check.
@@ -735,11 +736,11 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
         f_type = np.zeros(a.size, dtype=bool)
         corrected = np.zeros(a.size, dtype=bool)
         tried = 0
-        while tried < BACKTRACKS:  # the first trial for all, then LS_BLOCK halvings per evaluation
+        while tried < BACKTRACKS:  # the first trial for all, then LS_BLOCK halvings, then the rest
             todo = ~accepted & ~no_step
             if not todo.any():
                 break
-            k = 1 if tried == 0 else min(LS_BLOCK, BACKTRACKS - tried)
+            k = 1 if tried == 0 else LS_BLOCK if tried == 1 else BACKTRACKS - tried
             i = np.flatnonzero(todo)
             trial = alpha[i, None] * 0.5 ** np.arange(k)[None, :]  # (len(i), k)
             ii, al = np.repeat(i, k), trial.reshape(-1, 1)
