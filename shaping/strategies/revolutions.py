@@ -220,6 +220,9 @@ def search(transfer: Transfer, shape: ShapeModel, options: SolverOptions | None 
         screens, retried = batch_screens(transfer, shape, screen_opts, order)
         screened.update(screens)
         by_batch.update(set(screens) - retried)
+        if screens:
+            so_far = budget.best_so_far({j: value(r) for j, r in screened.items()})
+            budget.report("shape", f"screened {len(screens)} revolution classes{so_far}")
     if classes is not None:
         for k in order:
             if screened and budget.expired():
