@@ -55,7 +55,7 @@ SCREEN_ITER = 250
 RUNNER_UP = 0.02
 
 #: A class the batch leaves unconverged within this multiple of a_max (and physical) gets IPOPT's
-#: screen (from the papers' guess, as ``screen="ipopt"`` screens it).
+#: screen: from the batch's end, then from the papers' guess (as ``screen="ipopt"`` screens it).
 RETRY_RATIO = 1.02
 
 
@@ -122,8 +122,9 @@ def batch_screens(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
     """The screens of ``classes`` (``options``: the screen's, capped iterations and no fallback
     start) by the batched solver, every class posed from its papers' guess in one batch: class
     -> result, for the classes the batch poses. A class the batch leaves unconverged but physical
-    within :data:`RETRY_RATIO` x a_max is screened by IPOPT as ``screen="ipopt"`` screens it, its
-    iterations counting the batch's."""
+    within :data:`RETRY_RATIO` x a_max is screened by IPOPT from the batch's end and, where that
+    does not converge, from the papers' guess (as ``screen="ipopt"`` screens it), its iterations
+    counting the batch's."""
     from ..solvers.batch_nlp import solve_batch, supported
 
     problems = {k: ShapingProblem(replace(transfer, n_rev=k), shape, options) for k in classes}
@@ -136,7 +137,9 @@ def batch_screens(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
         ratio = r.get("max_accel_ratio")
         if r.success or not math.isfinite(r.delta_v) or (ratio is not None and ratio > RETRY_RATIO):
             continue
-        again = problems[k].solve()
+        again = problems[k].solve(r.x)
+        if not again.success:
+            again = problems[k].solve()
         again["nit"] = int(again.nit) + int(r.nit)
         again["solve_time"] = again.solve_time + r.solve_time
         again["n_solves"] = int(again.get("n_solves", 1)) + 1
