@@ -86,6 +86,18 @@ S_MAX = 100.0
 CHECK_BLOCK = 64
 
 
+#: An unconverged batch point this close to the limit (peak / a_max) is worth IPOPT's solve:
+#: where the batch's line search stalls near an optimum, IPOPT's restoration phase finishes it.
+RETRY_RATIO = 1.02
+
+
+def promising(res) -> bool:
+    """Whether an unconverged batch point is worth IPOPT's solve: physical and within
+    :data:`RETRY_RATIO` x a_max (the sweeps' finish, the oracle's, the revolution search's screen)."""
+    ratio = res.get("max_accel_ratio")
+    return math.isfinite(res.delta_v) and (ratio is None or ratio <= RETRY_RATIO)
+
+
 def supported(problem) -> str | None:
     """Why ``problem`` is not one the batch solves (None: it is): a
     limit, a model with the thrust free in direction, no extra limit points, no hyperbolic

@@ -15,10 +15,10 @@ returns the best feasible full solve with every class tried in ``n_rev_candidate
 The screen is the batched solver's by default (``screen="batch"``, :func:`batch_screens`): every
 class of the plausible set at once, in one :func:`shaping.solvers.batch_nlp.solve_batch` call
 with the same start and iteration cap, so the walk reads classes already screened; a class the
-batch leaves unconverged but physical within :data:`RETRY_RATIO` x a_max gets IPOPT's screen, and
-a class the batch does not pose is screened by IPOPT when the walk reaches it. ``screen="ipopt"``
-screens every class by IPOPT, one at a time (the reference path, and the sweeps' search of a
-point whose classes the batch has screened already).
+batch leaves unconverged but worth IPOPT's solve (:func:`shaping.solvers.batch_nlp.promising`)
+gets IPOPT's screen, and a class the batch does not pose is screened by IPOPT when the walk
+reaches it. ``screen="ipopt"`` screens every class by IPOPT, one at a time (the reference path,
+and the sweeps' search of a point whose classes the batch has screened already).
 
 With a thrust limit, the limit check (:meth:`ShapingProblem.limit_verdict`) runs once per
 problem before the search: one least-squares solve with the arrival azimuth free over every
@@ -53,10 +53,6 @@ SCREEN_ITER = 250
 
 #: Screened classes within this fraction of the best screened delta-V get the full solve too.
 RUNNER_UP = 0.02
-
-#: A class the batch leaves unconverged within this multiple of a_max (and physical) gets IPOPT's
-#: screen: from the batch's end, then from the papers' guess (as ``screen="ipopt"`` screens it).
-RETRY_RATIO = 1.02
 
 
 def candidate(n_rev: int, result: ShapingResult) -> dict:
@@ -122,10 +118,10 @@ def batch_screens(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
     """The screens of ``classes`` (``options``: the screen's, capped iterations and no fallback
     start) by the batched solver, every class posed from its papers' guess in one batch: class
     -> result, for the classes the batch poses. A class the batch leaves unconverged but physical
-    within :data:`RETRY_RATIO` x a_max is screened by IPOPT from the batch's end and, where that
-    does not converge, from the papers' guess (as ``screen="ipopt"`` screens it), its iterations
-    counting the batch's."""
-    from ..solvers.batch_nlp import solve_batch, supported
+    within :data:`shaping.solvers.batch_nlp.RETRY_RATIO` x a_max is screened by IPOPT from the
+    batch's end and, where that does not converge, from the papers' guess (as ``screen="ipopt"``
+    screens it), its iterations counting the batch's."""
+    from ..solvers.batch_nlp import promising, solve_batch, supported
 
     problems = {k: ShapingProblem(replace(transfer, n_rev=k), shape, options) for k in classes}
     posed = [k for k, p in problems.items() if supported(p) is None]
@@ -134,8 +130,7 @@ def batch_screens(transfer: Transfer, shape: ShapeModel, options: SolverOptions,
     retried = set()
     got = dict(zip(posed, solve_batch([problems[k] for k in posed], max_iter=options.max_iter), strict=True))
     for k, r in got.items():
-        ratio = r.get("max_accel_ratio")
-        if r.success or not math.isfinite(r.delta_v) or (ratio is not None and ratio > RETRY_RATIO):
+        if r.success or not promising(r):
             continue
         again = problems[k].solve(r.x)
         if not again.success:

@@ -14,6 +14,7 @@ import numpy as np
 from ..core.constants import DAY
 from ..ephem.epochs import jd_to_iso
 from ..shapes.families import ShapeSpec
+from ..solvers.batch_nlp import promising
 from ..solvers.status import within_limit
 from ..strategies.starts import better, solve_point
 from .files import SweepConfig
@@ -140,17 +141,6 @@ def _model(cfg: SweepConfig, method: str, models: dict):
     return models[method]
 
 
-#: An unconverged batch point this close to the limit (peak / a_max) goes to IPOPT: where the
-#: batch's line search stalls near an optimum, IPOPT's restoration phase finishes it.
-BATCH_RETRY_RATIO = 1.02
-
-
-def promising(res) -> bool:
-    """Whether an unconverged batch point is worth IPOPT's solve: physical and within
-    :data:`BATCH_RETRY_RATIO` x a_max."""
-    ratio = res.get("max_accel_ratio")
-    return math.isfinite(res.delta_v) and (ratio is None or ratio <= BATCH_RETRY_RATIO)
-
 
 #: IPOPT's iterations from an unconverged batch point's end (the points it finishes converge in
 #: a median of 30 and at most about 100; one that is not converged by then is not near an optimum).
@@ -158,7 +148,7 @@ FINISH_ITER = 150
 
 
 def finish(screen: tuple[int, float], tr, shape, opts, got, starts: list):
-    """IPOPT after an unconverged batch point within :data:`BATCH_RETRY_RATIO` x a_max: from the
+    """IPOPT after an unconverged batch point within :data:`shaping.solvers.batch_nlp.RETRY_RATIO` x a_max: from the
     batch's end (at most :data:`FINISH_ITER` iterations), then, for a point within the limit
     (which the batch found but did not converge), from ``starts`` as a point the batch did not
     pose, with the iteration ``screen`` ``(iterations, ratio)``. Returns ``(result, start

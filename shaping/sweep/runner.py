@@ -490,13 +490,13 @@ def starts_by_batch(batch: TransferBatch, shape, ids: list[int]) -> list[dict]:
     batched interior-point method (:func:`shaping.solvers.batch_nlp.solve_batch`, the time
     free, every start up to ``options.max_iter`` iterations: no screen); a start the
     batch does not pose, or leaves unconverged but physical within
-    :data:`shaping.sweep.grid.BATCH_RETRY_RATIO` x a_max, is solved by IPOPT: the first from its
+    :data:`shaping.solvers.batch_nlp.RETRY_RATIO` x a_max, is solved by IPOPT: the first from its
     start as IPOPT's oracle solves it (:func:`shaping.strategies.multistart.solve_start`, with
     the screen), the second as the sweeps finish a batch point (:func:`shaping.sweep.grid.finish`:
     from the batch's end, then from the start)."""
-    from ..solvers.batch_nlp import solve_batch
+    from ..solvers.batch_nlp import promising, solve_batch
     from ..strategies.multistart import eq5_n_rev, solve_start, start_problem
-    from .grid import finish, promising
+    from .grid import finish
 
     t0 = time.perf_counter()
     keys, posed, first = [], {}, {}

@@ -31,7 +31,7 @@ def test_the_batch_meets_ipopt_on_the_points_both_solve():
     unconverged within the sweeps' retry ratio for IPOPT to finish (``shaping.sweep.grid.finish``:
     a line search that stalls at the limit, where IPOPT's restoration phase goes on); an infeasible
     point is infeasible both ways."""
-    from shaping.sweep.grid import promising
+    from shaping.solvers.batch_nlp import promising
 
     shape = build_shape("bezier", (12, 12, 8), 40)
     points = [(0, 700.0, 1), (0, 950.0, 1), (100, 950.0, 1), (200, 700.0, 1), (200, 1200.0, 1), (0, 700.0, 3)]
@@ -58,7 +58,7 @@ def test_a_fourier_shape_meets_ipopt_and_its_radius_floor_is_checked():
     the same delta-V (the rows inactive at both points), or leaves the point unconverged within the
     sweeps' retry ratio for IPOPT to finish; a floor the trajectory must cross (1.2 AU, above
     Earth's orbit) leaves every batch point unsuccessful, its message naming the floor."""
-    from shaping.sweep.grid import promising
+    from shaping.solvers.batch_nlp import promising
 
     shape = build_shape("fourier", (6, 6, 4), 40)
     points = [(0, 950.0, 1), (0, 800.0, 1), (100, 950.0, 1), (200, 1200.0, 1), (0, 1100.0, 2)]
