@@ -69,7 +69,7 @@ def observations(transfers) -> np.ndarray:
 
 
 #: Transfers per task of the oracle's rows: the batched solver takes every start of a task at once.
-ORACLE_TASK = 16
+ORACLE_TASK = 64
 
 
 def oracle_rows(transfers, out: str | Path | None = None, workers: int = 0, progress: bool = True,

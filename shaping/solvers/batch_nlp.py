@@ -42,6 +42,11 @@ import casadi as ca
 import numpy as np
 from scipy.linalg.lapack import dpotrf
 
+try:  # numpy's stacked Cholesky (the gufunc behind np.linalg.cholesky): a failed matrix gives NaN
+    from numpy.linalg._umath_linalg import cholesky_lo as _CHOLESKY
+except ImportError:  # pragma: no cover - another numpy's layout
+    _CHOLESKY = None
+
 from ..core.backend import CASADI, NUMPY
 from ..shapes.boundary import arrival_cylindrical, conditions
 from ..shapes.shape import ShapedStates, ShapeModel
@@ -220,16 +225,20 @@ class _Nodes:
         Tp = np.ones(pad)
         Tp[:N] = T
         outs = [np.empty((pad, k)) for k in self.sizes]
-        for c in range(n_chunks):
-            sl = slice(c * chunk, (c + 1) * chunk)
-            if self._c is not None:
-                blocks = (U[sl], Tp[sl], *(o[sl] for o in outs))
-                self._arg[0], self._arg[1] = blocks[0].ctypes.data, blocks[1].ctypes.data
-                for i, b in enumerate(blocks[2:]):
-                    self._res[i] = b.ctypes.data
-                if self._c(self._arg, self._res, self._iw, self._w, 0):
+        if self._c is not None:  # each chunk's blocks by their addresses in the C-ordered arrays
+            arrays = (U, Tp, *outs)
+            bases = [v.ctypes.data for v in arrays]
+            strides = [chunk * v.strides[0] for v in arrays]
+            arg, res, n_res = self._arg, self._res, len(outs)
+            for c in range(n_chunks):
+                arg[0], arg[1] = bases[0] + c * strides[0], bases[1] + c * strides[1]
+                for i in range(n_res):
+                    res[i] = bases[2 + i] + c * strides[2 + i]
+                if self._c(arg, res, self._iw, self._w, 0):
                     raise RuntimeError("the compiled node function failed")
-            else:
+        else:
+            for c in range(n_chunks):
+                sl = slice(c * chunk, (c + 1) * chunk)
                 got = self.mapped(U[sl].T, Tp[sl][None, :])
                 for o, v in zip(outs, got, strict=True):
                     o[sl] = np.asarray(v).T
@@ -463,16 +472,20 @@ def _newton(W, J, d_s, rhs_s, rho_c, r_x, sg, la, ta, delta_last, e=None):
     delta = np.zeros(b)
     K_all, P_all, dsr_all = np.zeros((b, n, n)), np.ones((b, m)), np.zeros((b, m))
     no_step = np.ones(b, dtype=bool)
-    eye = np.eye(n)
+    diag = np.arange(n)
     for _ in range(20):
         k = np.flatnonzero(no_step)
-        dsr = d_s[k] + delta[k, None]
-        P = dsr + 4.0 * sg[k] ** 2 * q[k]
-        Jk, qk = J[k], q[k]
-        K = W[k] + np.matmul(Jk.transpose(0, 2, 1), Jk * (qk * dsr / P)[:, :, None]) + delta[k, None, None] * eye
+        pick = _rows(k, b)
+        dsr = pick(d_s) + delta[k, None]
+        sk, Jk, qk = pick(sg), pick(J), pick(q)
+        P = dsr + 4.0 * sk ** 2 * qk
+        K = np.matmul(Jk.transpose(0, 2, 1), Jk * (qk * dsr / P)[:, :, None])
+        K += pick(W)
+        if np.any(delta[k]):
+            K[:, diag, diag] += delta[k, None]
         if e is not None:
-            ek = e[k]
-            v = 2.0 * np.matmul((sg[k] * qk * ek / P)[:, None, :], Jk)[:, 0, :]
+            ek = pick(e)
+            v = 2.0 * np.matmul((sk * qk * ek / P)[:, None, :], Jk)[:, 0, :]
             K[:, :, -1] += v
             K[:, -1, :] += v
             K[:, -1, -1] -= (ek * ek / P).sum(1)
@@ -498,19 +511,30 @@ def _step(system, J, sg, rhs_s, rho_c, r_x, rows):
     dX, dl, ds = np.zeros((b, n)), np.zeros((b, m)), np.zeros((b, m))
     kk = np.flatnonzero(rows)
     if kk.size:
-        Jk, qk, Pk, sk = J[kk], q[kk], P[kk], sg[kk]
-        w_ = (qk / Pk) * (dsr[kk] * rho_c[kk] + 2.0 * sk * rhs_s[kk])
-        rhs = -r_x[kk] + np.matmul(w_[:, None, :], Jk)[:, 0, :]
+        pick = _rows(kk, b)
+        Jk, qk, Pk, sk, rck, rsk = (pick(v) for v in (J, q, P, sg, rho_c, rhs_s))
+        w_ = (qk / Pk) * (pick(dsr) * rck + 2.0 * sk * rsk)
+        rhs = -pick(r_x) + np.matmul(w_[:, None, :], Jk)[:, 0, :]
         if e is not None:
-            rhs[:, -1] -= (e[kk] * (rhs_s[kk] - 2.0 * sk * qk * rho_c[kk]) / Pk).sum(1)
-        dX[kk] = np.linalg.solve(K[kk], rhs[:, :, None])[:, :, 0]
-        JdX = np.matmul(Jk, dX[kk][:, :, None])[:, :, 0]
-        num = rhs_s[kk] + 2.0 * sk * qk * (JdX - rho_c[kk])
+            ek = pick(e)
+            rhs[:, -1] -= (ek * (rsk - 2.0 * sk * qk * rck) / Pk).sum(1)
+        dXk = np.linalg.solve(pick(K), rhs[:, :, None])[:, :, 0]
+        JdX = np.matmul(Jk, dXk[:, :, None])[:, :, 0]
+        num = rsk + 2.0 * sk * qk * (JdX - rck)
         if e is not None:
-            num -= e[kk] * dX[kk][:, -1:]
-        ds[kk] = num / Pk
-        dl[kk] = qk * (JdX - 2.0 * sk * ds[kk] - rho_c[kk])
+            num -= ek * dXk[:, -1:]
+        dsk = num / Pk
+        dX[kk], ds[kk] = dXk, dsk
+        dl[kk] = qk * (JdX - 2.0 * sk * dsk - rck)
     return dX, dl, ds
+
+
+def _rows(k: np.ndarray, b: int):
+    """The rows ``k`` (sorted indices) of arrays of ``b`` rows: the arrays themselves where ``k``
+    is every row (no copy), else their rows ``k``."""
+    if k.size == b:
+        return lambda v: v
+    return lambda v: v[k]
 
 
 def _max_step(v, dv, tau):
@@ -611,15 +635,16 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
         Za, s2, sc = Z[a], inv_a2[a], scale[a]
         Xp, Ta, U0a, U1, U2 = tm.at(a, Za * sc, 2 if free else 0)
         psi, g, Hu, *d_T = ev.derivatives(U0a, Xp, Ta, s2, free)
-        J = _per_node(g[:, :, None, :], maps.H)[:, :, 0, :] * sc[:, None, :n]  # (b, m, n), scaled variables
+        J = np.empty((a.size, m, nz))  # (b, m, nz): the scaled variables' columns, then (free T) T's
+        np.multiply(_per_node(g[:, :, None, :], maps.H)[:, :, 0, :], sc[:, None, :n], out=J[:, :, :n])
         sg, ta, la, zla, zua, mua, cwa = sig[a], t[a], lam[a], zl[a], zu[a], mu[a], cw[a]
         ca_ = Ta[:, None] * cwa  # the objective's slack coefficients
-        r_x = np.matmul(la[:, None, :], J)[:, 0, :]
+        r_x = np.matmul(la[:, None, :], J[:, :, :n])[:, 0, :]
         comps = [np.abs(la * ta).max(1), np.abs(zla * sg).max(1), np.abs(zua * (1 - sg)).max(1)]
         mult = np.abs(la).sum(1) + zla.sum(1) + zua.sum(1)
         if free:
             sT = sc[:, -1]
-            J = np.concatenate([J, (((g * U1).sum(2) + d_T[0]) * sT[:, None])[:, :, None]], axis=2)
+            J[:, :, n] = ((g * U1).sum(2) + d_T[0]) * sT[:, None]
             gfT = sT * (cwa * sg).sum(1)  # the objective's T-derivative
             r_x = np.concatenate([r_x, (np.matmul(la[:, None, :], J[:, :, -1:])[:, 0, 0] + gfT)[:, None]], axis=1)
             dlo, dhi, zTla, zTua = Za[:, -1] - tm.lo[a], tm.hi[a] - Za[:, -1], zTl[a], zTu[a]
@@ -685,17 +710,19 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
         if not keep.any():
             active = a[keep]
             continue
-        a, J, g, Hu, psi, c = a[keep], J[keep], g[keep], Hu[keep], psi[keep], c[keep]
-        sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm = (
-            v[keep] for v in (sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm))
+        keep_all = bool(keep.all())
+        if not keep_all:
+            a, J, g, Hu, psi, c = a[keep], J[keep], g[keep], Hu[keep], psi[keep], c[keep]
+            sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm = (
+                v[keep] for v in (sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm))
         # the Hessian of the Lagrangian: sum_k lam_k d2 psi_k, chained with the shape's maps
         lw = la * s2[keep, None]
         W_X = ev.hessian(Hu * lw[:, :, None]) * sc[:, :n, None] * sc[:, None, :n]
         e = None
         r_n = r_x
         if free:
-            U1, U2, gfT, dlo, dhi, zTla, zTua, sT = (v[keep] for v in (U1, U2, gfT, dlo, dhi, zTla, zTua, sT))
-            g_T, H_uT, H_TT = (v[keep] for v in d_T)
+            U1, U2, gfT, dlo, dhi, zTla, zTua, sT, g_T, H_uT, H_TT = (
+                v if keep_all else v[keep] for v in (U1, U2, gfT, dlo, dhi, zTla, zTua, sT, *d_T))
             v = ev.hessian_times(Hu, U1) + H_uT
             b_ = a.size
             W = np.zeros((b_, nz, nz))
@@ -876,8 +903,13 @@ def _per_node(A: np.ndarray, H: np.ndarray) -> np.ndarray:
 
 def _positive_definite(K: np.ndarray) -> np.ndarray:
     """Whether each matrix of the stack is positive definite: whether LAPACK's Cholesky
-    factorisation of it succeeds, the same test for a matrix alone or in any stack (one
-    factorisation of the whole stack; where that fails somewhere, one of each matrix)."""
+    factorisation of it succeeds, the same test for a matrix alone or in any stack (numpy's
+    stacked Cholesky, whose failed matrices come back as NaN; without it, one factorisation of
+    the whole stack and, where that fails somewhere, one of each matrix)."""
+    if _CHOLESKY is not None:
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+            L = _CHOLESKY(K, signature="d->d")
+        return ~np.isnan(L[:, :, 0]).any(axis=1)
     try:
         np.linalg.cholesky(K)
         return np.ones(K.shape[0], dtype=bool)
