@@ -43,9 +43,9 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf
 
 try:  # numpy's stacked Cholesky (the gufunc behind np.linalg.cholesky): a failed matrix gives NaN
-    from numpy.linalg._umath_linalg import cholesky_lo as _CHOLESKY
+    from numpy.linalg._umath_linalg import cholesky_lo as _cholesky
 except ImportError:  # pragma: no cover - another numpy's layout
-    _CHOLESKY = None
+    _cholesky = None
 
 from ..core.backend import CASADI, NUMPY
 from ..shapes.boundary import arrival_cylindrical, conditions
@@ -906,9 +906,9 @@ def _positive_definite(K: np.ndarray) -> np.ndarray:
     factorisation of it succeeds, the same test for a matrix alone or in any stack (numpy's
     stacked Cholesky, whose failed matrices come back as NaN; without it, one factorisation of
     the whole stack and, where that fails somewhere, one of each matrix)."""
-    if _CHOLESKY is not None:
+    if _cholesky is not None:
         with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
-            L = _CHOLESKY(K, signature="d->d")
+            L = _cholesky(K, signature="d->d")
         return ~np.isnan(L[:, :, 0]).any(axis=1)
     try:
         np.linalg.cholesky(K)
