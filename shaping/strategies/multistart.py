@@ -61,12 +61,17 @@ def eq5_n_rev(transfer: Transfer) -> int:
     return BoundaryModel(replace(transfer, n_rev="auto")).n_rev
 
 
-def start_problem(transfer: Transfer, shape: ShapeModel, options: SolverOptions, start: Start):
+def start_problem(transfer: Transfer, shape: ShapeModel, options: SolverOptions, start: Start,
+                  problems: dict | None = None):
     """The problem and first decision vector of ``start`` on ``transfer``: ``(problem, x0,
     n_rev)``. A class below zero revolutions is clipped to 0 (the start then repeats offset 0
-    at its TOF)."""
+    at its TOF). ``problems``: the problems already posed, by revolution count, for the starts
+    of one transfer (the starts of a class share one problem; filled as it goes)."""
     n_rev = max(0, eq5_n_rev(transfer) + start.offset)
-    problem = ShapingProblem(replace(transfer, n_rev=n_rev), shape, start_options(options))
+    problems = {} if problems is None else problems
+    problem = problems.get(n_rev)
+    if problem is None:
+        problem = problems[n_rev] = ShapingProblem(replace(transfer, n_rev=n_rev), shape, start_options(options))
     if start.tof is None:
         return problem, problem.x_paper, n_rev
     lo, hi = transfer.tof_bounds

@@ -502,11 +502,12 @@ def starts_by_batch(batch: TransferBatch, shape, ids: list[int]) -> list[dict]:
     keys, posed, first = [], {}, {}
     for i in ids:
         n0 = eq5_n_rev(batch.transfers[i])
+        classes: dict = {}  # the transfer's problems by revolution count, one per class
         for j, start in enumerate(batch.starts):
             key = (i, max(0, n0 + start.offset), start.tof)  # a class clipped at 0 repeats a start: solved once
             keys.append((i, j, key))
             if key not in posed:
-                posed[key] = start_problem(batch.transfers[i], shape, batch.options, start)
+                posed[key] = start_problem(batch.transfers[i], shape, batch.options, start, classes)
                 first[key] = j
     order = list(posed)
     results = solve_batch([posed[k][0] for k in order], [posed[k][1] for k in order])
