@@ -2,14 +2,15 @@
 IPOPT, in one run.
 
 Runs :func:`agents.basin.oracle_rows` on the first ``--n`` training problems (seeds 0..n-1 of
-the v2 task distribution, x the 16 starts of ``ORACLE_STARTS``) once with ``solver="solve"``
+the v2 task distribution, x the 16 starts of ``ORACLE_STARTS``) with ``solver="solve"``
 (each start by IPOPT with the 60-iteration screen: the labels as they were made before the
-batch) and once with ``solver="batch"`` (every start of a task at once by
+batch) and, before and after it, with ``solver="batch"`` (every start of a task at once by
 ``shaping.solvers.batch_nlp`` with the time of flight free, IPOPT for the starts it leaves
 unconverged within 1.02 x a_max), each a whole process on one core (``OMP_NUM_THREADS=1``,
-``workers=0``), and compares the labels: the oracle-solvable share (a problem with at least one
-feasible start), the feasible starts, the starts IPOPT solves that the batch run does not, and
-the best delta-V of each problem.
+``workers=0``; the batch's time the mean of its two runs, so that a drift of the host's
+speed over the IPOPT arm's half hour cancels), and compares the labels: the oracle-solvable
+share (a problem with at least one feasible start), the feasible starts, the starts IPOPT
+solves that the batch run does not, and the best delta-V of each problem.
 
     python benchmarks/basin_labels.py [--n 500] [--no-write]
 """
@@ -52,11 +53,15 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=500)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
-    from agents.basin import label_arrays
+    from agents.basin import ORACLE_TASK, label_arrays
 
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp:  # batch, IPOPT, batch: a drift of the host's speed cancels
+        wb1, b = run(args.n, Path(tmp) / "batch-1", "batch")
         wi, i = run(args.n, Path(tmp) / "ipopt", "solve")
-        wb, b = run(args.n, Path(tmp) / "batch", "batch")
+        wb2, b2 = run(args.n, Path(tmp) / "batch-2", "batch")
+    cols = ["success", "delta_v_km_s", "iterations"]
+    same = b[cols].fillna(-1.0).equals(b2[cols].fillna(-1.0))
+    wb = 0.5 * (wb1 + wb2)
     li, lb = label_arrays(i.reset_index(), args.n), label_arrays(b.reset_index(), args.n)
     si, sb = float(np.mean(li["solvable"])), float(np.mean(lb["solvable"]))
     lost = i.index[i.success & ~b.success]
@@ -78,8 +83,10 @@ def main() -> None:
         "## The basin labels by the batched solver (time free) beside IPOPT", "",
         f"`python benchmarks/basin_labels.py --n {args.n}`: `agents.basin.oracle_rows` on training problems "
         f"0..{args.n - 1} x the 16 oracle starts, each arm a whole process on one core, both in one run. "
-        "The batch solves every start of a task (16 problems x 16 starts) at once with the time of flight free "
-        "(`shaping.solvers.batch_nlp`), IPOPT the starts it leaves unconverged within 1.02 x a_max.", "",
+        f"The batch solves every start of a task ({ORACLE_TASK} problems x 16 starts) at once with the time of "
+        "flight free (`shaping.solvers.batch_nlp`), IPOPT the starts it leaves unconverged within 1.02 x a_max. "
+        f"The batch arm runs before and after IPOPT's ({wb1:.1f} s and {wb2:.1f} s, "
+        f"{'the same rows' if same else 'rows that differ'}); its time is their mean.", "",
         table, "",
         f"Where both solve a start: median delta-V difference {100 * float(np.median(rel)):.2e} %, "
         f"{int((rel.abs() > 1e-4).sum())} of {int(both.sum())} starts differ by more than 0.01 % "
