@@ -68,7 +68,9 @@ def observations(transfers) -> np.ndarray:
     return eng.observe(b)
 
 
-#: Transfers per task of the oracle's rows: the batched solver takes every start of a task at once.
+#: Transfers per task of the oracle's rows: the batched solver takes every start of a task at once
+#: (a larger task shares the few slowest starts' last iterations, whose fixed work each costs about
+#: a whole iteration's, among more starts).
 ORACLE_TASK = 64
 
 
