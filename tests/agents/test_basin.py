@@ -26,6 +26,24 @@ def test_oracle_starts_are_the_papers_then_offsets_by_tof_bins():
         Start(0, 1.5)
 
 
+def test_the_starts_of_a_revolution_class_share_one_problem():
+    """``start_problem`` with a transfer's dict of posed problems poses one problem per
+    revolution class (three for the oracle's 16 starts) and gives each start the same first
+    point as a start posed alone."""
+    from shaping import build_shape
+    from shaping.strategies.multistart import start_problem
+
+    tr = load_scenario("earth-mars").transfer
+    shape, opts = build_shape("bezier", (12, 12, 8), 40), SolverOptions()
+    posed: dict = {}
+    got = [start_problem(tr, shape, opts, s, posed) for s in ORACLE_STARTS]
+    assert sorted(posed) == sorted({n for _, _, n in got}) and len(posed) == 3
+    for s, (p, x0, n) in zip(ORACLE_STARTS, got, strict=True):
+        assert p is posed[n]
+        alone, x_alone, n_alone = start_problem(tr, shape, opts, s)
+        assert n_alone == n and alone is not p and np.array_equal(x_alone, x0)
+
+
 def test_multistart_rows_through_the_sweep_runner():
     """One row per start in start order; a class clipped at 0 repeats its solve's row (the
     earth-mars scenario flown in 150-250 days has eq. (5) class 0, so offset -1 is offset 0)."""

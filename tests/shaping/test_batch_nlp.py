@@ -408,3 +408,13 @@ def test_bad_problems_are_refused_by_name_and_alone():
     out = batch_nlp.solve_batch(probs)
     assert out[0].success and out[2].success
     assert not out[1].success and "problem 1: the boundary conditions" in out[1].message
+
+
+def test_the_positive_definite_test_is_the_same_without_numpys_stacked_cholesky(monkeypatch):
+    """Without numpy's stacked Cholesky (another numpy's layout) the test falls back to one
+    factorisation of the stack and, where that fails, LAPACK's of each matrix: the same answers."""
+    K = np.stack([np.diag([1.0, 1e-14, 1.0]), np.diag([1.0, -1.0, 1.0]), np.eye(3)])
+    stacked = batch_nlp._positive_definite(K).tolist()
+    monkeypatch.setattr(batch_nlp, "_cholesky", None)
+    assert batch_nlp._positive_definite(K).tolist() == stacked == [True, False, True]
+    assert batch_nlp._positive_definite(K[[0, 2]]).tolist() == [True, True]
