@@ -710,19 +710,17 @@ def _solve_arrays(ev: _Evaluator, tm: _Times, Z0, scale, cw, inv_a2, tol: float,
         if not keep.any():
             active = a[keep]
             continue
-        keep_all = bool(keep.all())
-        if not keep_all:
-            a, J, g, Hu, psi, c = a[keep], J[keep], g[keep], Hu[keep], psi[keep], c[keep]
-            sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm = (
-                v[keep] for v in (sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm))
+        pick = _rows(np.flatnonzero(keep), keep.size)
+        a, J, g, Hu, psi, c, sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm, s2 = (
+            pick(v) for v in (a, J, g, Hu, psi, c, sg, ta, la, zla, zua, mua, ca_, cwa, r_x, Za, sc, Ta, fm, s2))
         # the Hessian of the Lagrangian: sum_k lam_k d2 psi_k, chained with the shape's maps
-        lw = la * s2[keep, None]
+        lw = la * s2[:, None]
         W_X = ev.hessian(Hu * lw[:, :, None]) * sc[:, :n, None] * sc[:, None, :n]
         e = None
         r_n = r_x
         if free:
             U1, U2, gfT, dlo, dhi, zTla, zTua, sT, g_T, H_uT, H_TT = (
-                v if keep_all else v[keep] for v in (U1, U2, gfT, dlo, dhi, zTla, zTua, sT, *d_T))
+                pick(v) for v in (U1, U2, gfT, dlo, dhi, zTla, zTua, sT, *d_T))
             v = ev.hessian_times(Hu, U1) + H_uT
             b_ = a.size
             W = np.zeros((b_, nz, nz))
