@@ -130,7 +130,7 @@ def fly(problem, res: ShapingResult) -> None:
     if res.status in SOLVED:
         from .trim import trim
 
-        t = trim(res)
+        t = trim(res, v)
         res["trim"] = {"applied": t["applied"], "miss_before_km": t["miss_before_km"], "flights": t["flights"],
                        "peak_ratio": t["peak_ratio"], "shift": t.get("shift"), "reason": t["reason"],
                        "delta_v_flown_km_s": t["delta_v_flown"] / 1e3 if "delta_v_flown" in t else None,

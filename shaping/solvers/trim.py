@@ -79,17 +79,22 @@ def _miss(result, coefficients, index) -> tuple[np.ndarray, object]:
     return (v.final_state - v.target_state)[index], v
 
 
-def trim(result) -> dict:
+def trim(result, untrimmed=None) -> dict:
     """Solve the trim of ``result`` (a least-squares model's shape, planar): returns
     ``{"coefficients", "verification", "peak_ratio", "applied", "reason", "flights"}``, the
-    coefficients zero when the trim is not applied (``reason`` says why)."""
+    coefficients zero when the trim is not applied (``reason`` says why). ``untrimmed``: the
+    result's own verification when the caller has flown it (the flight with no trim is that
+    one: the zero trim adds exactly nothing to the thrust)."""
     tr = result.transfer
     units = tr.units
     index = np.array([0, 1, 3, 4])  # the planar arrival: x, y, vx, vy
     scale = np.array([units.L, units.L, units.V, units.V])
     m = index.size
     zero = np.zeros(m)
-    f0, v0 = _miss(result, zero, index)
+    if untrimmed is None:
+        f0, v0 = _miss(result, zero, index)
+    else:
+        f0, v0 = (untrimmed.final_state - untrimmed.target_state)[index], untrimmed
     flights = 1
     out = {"coefficients": zero, "verification": v0, "peak_ratio": None, "applied": False, "flights": flights,
            "miss_before_km": v0.position_error_km}

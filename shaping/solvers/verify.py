@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import chebyshev
 
+from ..core.backend import MATH
 from ..core.constants import AU
 from ..core.power import law_ratio
 
@@ -91,9 +92,8 @@ class PiecewiseThrust:
         a, b = self.knots[k], self.knots[k + 1]
         x, y, w = self.pieces[k]
         d = (2.0 * (t - a) / (b - a) - 1.0) - x
-        hit = np.flatnonzero(d == 0.0)
-        if hit.size:
-            return y[hit[0]]
+        if not d.all():
+            return y[np.flatnonzero(d == 0.0)[0]]
         q = w / d
         return (q @ y) / q.sum()
 
@@ -117,8 +117,10 @@ def _rhs(dynamics, accel, mu: float):
     """The integrator's right-hand side: the model's forward equations in SI with the fitted
     thrust ``accel(t)``."""
     def rhs(t, y):
-        rd, vd = dynamics.rhs(y[:3], y[3:], dynamics.steer(y[3:], accel(t)), mu=mu)
-        return np.concatenate([rd, vd])
+        s = y.tolist()  # Python floats through ``math``: a fraction of numpy's cost on one state
+        vel = s[3:]
+        rd, vd = dynamics.rhs(s[:3], vel, dynamics.steer(vel, accel(t).tolist()), MATH, mu=mu)
+        return np.array([*rd, *vd])
 
     return rhs
 
