@@ -67,7 +67,7 @@ class TangentialPlanar(TwoBodyPlanar):
     def steer(self, vel, accel):
         """The thrust magnitude along (or against) the integrated velocity (none where the
         thrust is square to it): three numbers, ``sign(a . v) |a| v / |v|`` with numpy's dot
-        products and the rest in floats (a tenth of the array expression's cost per call)."""
+        products (the same bits as the array expression) and the rest in floats."""
         v, a = np.asarray(vel, dtype=float), np.asarray(accel, dtype=float)
         dot = float(a @ v)
         if dot == 0.0:
