@@ -476,6 +476,10 @@ def cmd_cache(args: argparse.Namespace) -> int:
           "`--compile-graphs` or SHAPING_GRAPH_CACHE=on compiles)")
     for f in libs:
         print(f"  {f.name}  {f.stat().st_size / 1e6:.1f} MB")
+    objs = graph_cache.jit_entries()
+    if objs:
+        print(f"{graph_cache.jit_folder()}: {len(objs)} objects of CasADi's JIT compiles, "
+              f"{sum(f.stat().st_size for f in objs) / 1e6:.1f} MB (the continuous Earth-Moon flight's)")
     return 0
 
 

@@ -269,13 +269,19 @@ def _rhs_canonical(steering: str):
 def _jit(opt: str) -> dict:
     """CasADi options that compile a function and its derivatives with the system C compiler
     (13 x faster evaluations of the interval's Hessian than CasADi's virtual machine, for about
-    15 s of compiling once per process); none without a compiler."""
+    30 s of compiling the first time: the objects are kept in the graph cache's folder,
+    :func:`shaping.solvers.graph_cache.jit_compiler`, so a later process loads them); none without a
+    compiler."""
     import shutil
 
-    if shutil.which("gcc") is None and shutil.which("cc") is None:
+    from . import graph_cache
+
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
         return {}
     return {"jit": True, "compiler": "shell", "jit_cleanup": True,
-            "jit_options": {"flags": [opt], "verbose": False, "directory": _jit_dir()}}
+            "jit_options": {"flags": [opt], "verbose": False, "directory": _jit_dir(),
+                            "compiler": graph_cache.jit_compiler(cc)}}
 
 
 @functools.lru_cache(maxsize=1)

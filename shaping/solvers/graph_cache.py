@@ -64,6 +64,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from .jit_objects import digest as _digest
+
 ENV_DIR = "SHAPING_CACHE_DIR"
 ENV_MODE = "SHAPING_GRAPH_CACHE"
 MODES = ("off", "read", "on")
@@ -191,14 +193,6 @@ def library(name: str, key: str) -> Path:
 def checksum_file(lib: Path) -> Path:
     """Where the SHA-256 and size of ``lib`` are recorded."""
     return lib.with_suffix(".sha256")
-
-
-def _digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _record(lib: Path) -> None:
@@ -366,6 +360,29 @@ def compile_mx(built: ca.Function, lib: Path, flags: tuple[str, ...] | None = No
 def entries() -> list[Path]:
     d = cache_dir()
     return sorted(d.glob("*.so")) if d.is_dir() else []
+
+
+def jit_folder() -> Path:
+    """Where :func:`jit_compiler` keeps the objects of CasADi's just-in-time compiles."""
+    return cache_dir() / "jit"
+
+
+def jit_entries() -> list[Path]:
+    d = jit_folder()
+    return sorted(d.glob("*.o")) if d.is_dir() else []
+
+
+def jit_compiler(cc: str) -> str:
+    """The ``compiler`` of CasADi's shell JIT (``jit_options``): the C compiler ``cc`` through
+    :mod:`shaping.solvers.jit_objects`, which keeps each object in :func:`jit_folder` and copies it
+    when a later process compiles the same source; ``cc`` itself with the cache mode ``off``."""
+    import shlex
+
+    from . import jit_objects
+
+    if mode() == "off":
+        return cc
+    return " ".join(shlex.quote(v) for v in (sys.executable, jit_objects.__file__, "--dir", str(jit_folder()), cc))
 
 
 def clear() -> int:
