@@ -69,10 +69,17 @@ def _checksum(obj: Path) -> Path:
 
 
 def cached(folder: Path, k: str) -> Path | None:
-    """The kept object of key ``k`` when it matches its checksum (one that does not is removed)."""
+    """The kept object of key ``k`` when it matches its checksum. One that does not is removed;
+    one without a checksum is left (its writer may be between its two renames, and the next
+    :func:`keep` replaces it)."""
     obj = folder / f"{k}.o"
     try:
         digest_, size = _checksum(obj).read_text().split()[:2]
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        digest_, size = "", "-1"
+    try:
         if obj.stat().st_size == int(size) and digest(obj) == digest_:
             return obj
     except (OSError, ValueError):

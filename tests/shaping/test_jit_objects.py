@@ -62,6 +62,19 @@ def test_a_damaged_object_is_compiled_again(tmp_path, counting):
     assert jit_objects.cached(folder, kept.stem) is not None  # the cache holds a good copy again
 
 
+def test_an_object_whose_checksum_is_not_yet_written_is_not_used_nor_removed(tmp_path, counting):
+    cc, runs = counting
+    folder = tmp_path / "jit"
+    src = tmp_path / "a.c"
+    src.write_text(SOURCE)
+    assert _compile(folder, cc, src, tmp_path / "a.o", "-O1") == 0
+    kept = next(folder.glob("*.o"))
+    (folder / (kept.name + ".sha256")).unlink()  # as between the writer's two renames
+    assert jit_objects.cached(folder, kept.stem) is None and kept.exists()
+    assert _compile(folder, cc, src, tmp_path / "b.o", "-O1") == 0
+    assert runs() == 2 and jit_objects.cached(folder, kept.stem) is not None
+
+
 def test_a_cache_that_cannot_be_written_does_not_fail_the_compile(tmp_path, counting):
     cc, runs = counting
     blocked = tmp_path / "jit"
