@@ -104,11 +104,14 @@ def test_cache_command_lists_and_clears(cache, capsys):
     d = graph_cache.cache_dir()
     d.mkdir(parents=True)
     (d / "shaping-0123.so").write_bytes(b"x" * 1000)
+    graph_cache.jit_folder().mkdir()
+    (graph_cache.jit_folder() / "ab12.o").write_bytes(b"x" * 2000)  # a kept JIT object (jit_objects)
     assert main(["cache"]) == 0
     out = capsys.readouterr().out
     assert str(d) in out and "shaping-0123.so" in out and "1 compiled graphs" in out
+    assert "1 objects of CasADi's JIT compiles" in out
     assert main(["cache", "--clear"]) == 0
-    assert "removed 1 files" in capsys.readouterr().out
+    assert "removed 2 files" in capsys.readouterr().out
     assert not d.exists()
 
 
