@@ -48,13 +48,17 @@ def test_a_second_compile_of_the_same_source_is_a_copy(tmp_path, counting):
     assert runs() == 2 and len(list(folder.glob("*.o"))) == 2
 
 
-def test_a_damaged_object_is_compiled_again(tmp_path, counting):
-    cc, runs = counting
-    folder = tmp_path / "jit"
-    src = tmp_path / "a.c"
+def _kept_once(tmp_path, cc):
+    """One source compiled into a fresh cache: its folder, source and kept object."""
+    folder, src = tmp_path / "jit", tmp_path / "a.c"
     src.write_text(SOURCE)
     assert _compile(folder, cc, src, tmp_path / "a.o", "-O1") == 0
-    kept = next(folder.glob("*.o"))
+    return folder, src, next(folder.glob("*.o"))
+
+
+def test_a_damaged_object_is_compiled_again(tmp_path, counting):
+    cc, runs = counting
+    folder, src, kept = _kept_once(tmp_path, cc)
     kept.write_bytes(kept.read_bytes()[:100])  # truncated, as by a full disk
     assert _compile(folder, cc, src, tmp_path / "b.o", "-O1") == 0
     assert runs() == 2
@@ -64,11 +68,7 @@ def test_a_damaged_object_is_compiled_again(tmp_path, counting):
 
 def test_an_object_whose_checksum_is_not_yet_written_is_not_used_nor_removed(tmp_path, counting):
     cc, runs = counting
-    folder = tmp_path / "jit"
-    src = tmp_path / "a.c"
-    src.write_text(SOURCE)
-    assert _compile(folder, cc, src, tmp_path / "a.o", "-O1") == 0
-    kept = next(folder.glob("*.o"))
+    folder, src, kept = _kept_once(tmp_path, cc)
     (folder / (kept.name + ".sha256")).unlink()  # as between the writer's two renames
     assert jit_objects.cached(folder, kept.stem) is None and kept.exists()
     assert _compile(folder, cc, src, tmp_path / "b.o", "-O1") == 0
