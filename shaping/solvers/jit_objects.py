@@ -94,19 +94,27 @@ def cached(folder: Path, k: str) -> Path | None:
 
 def keep(folder: Path, k: str, made: Path) -> None:
     """Put the object ``made`` in the cache under ``k``: the copy renamed into place, then its
-    checksum (so a reader that finds the checksum finds the whole object)."""
+    checksum (so a reader that finds the checksum finds the whole object). A write that fails
+    leaves no temporary file behind."""
+    obj = folder / f"{k}.o"
+    tmp = None
     try:
         folder.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{k}.", dir=folder)
         os.close(fd)
         shutil.copyfile(made, tmp)
-        os.replace(tmp, folder / f"{k}.o")
+        os.replace(tmp, obj)
         fd, tmp = tempfile.mkstemp(prefix=f".{k}.", dir=folder)
         with os.fdopen(fd, "w") as fh:
-            fh.write(f"{digest(folder / f'{k}.o')} {(folder / f'{k}.o').stat().st_size}\n")
-        os.replace(tmp, _checksum(folder / f"{k}.o"))
+            fh.write(f"{digest(obj)} {obj.stat().st_size}\n")
+        os.replace(tmp, _checksum(obj))
+        tmp = None
     except OSError:
-        pass
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
 
 
 def main(argv: list[str]) -> int:
