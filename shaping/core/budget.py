@@ -12,6 +12,10 @@ a thread or a Dask worker that did not enter it runs unbounded and silent). Insi
 - :func:`report` sends one line of progress (stage, class, mesh round, best so far) to the
   budget's ``progress`` callable once the work has run for ``quiet_s`` seconds, so a solve of
   a second prints nothing.
+
+A long single IPOPT run (the Earth-Moon continuous flight: seconds to tens of minutes) speaks
+from inside: :class:`Heartbeat` is the deadline's callback with a line of its own every
+``every_s`` seconds (the iteration, the objective, the largest constraint violation).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import casadi as ca
+import numpy as np
 
 
 @dataclass
@@ -160,3 +165,40 @@ def ipopt_callback() -> _Stop:
     if _CALLBACK is None:
         _CALLBACK = _Stop()
     return _CALLBACK
+
+
+class Heartbeat(_Stop):
+    """:class:`_Stop` for one NLP that also calls ``say(iteration, f, violation)`` at most every
+    ``every_s`` seconds of its run (0: every iteration; restoration iterations count as IPOPT
+    counts them), ``violation`` the largest excess of the constraints ``g`` over ``[lbg, ubg]``
+    (0 where all hold). Keep a reference while the solver lives (CasADi does not)."""
+
+    def __init__(self, lbg, ubg, say: Callable[[int, float, float], None], every_s: float = 30.0) -> None:
+        if not (math.isfinite(every_s) and every_s >= 0):
+            raise ValueError(f"every_s: expected seconds >= 0, got {every_s!r}")
+        self.lbg, self.ubg = np.asarray(lbg, float).ravel(), np.asarray(ubg, float).ravel()
+        if self.lbg.shape != self.ubg.shape:
+            raise ValueError(f"lbg, ubg: expected bounds of one size, got {self.lbg.size} and {self.ubg.size}")
+        self.say, self.every_s = say, float(every_s)
+        self.calls, self.last = 0, time.monotonic()
+        ca.Callback.__init__(self)
+        self.construct("shaping_heartbeat", {})
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.dense(1, 1)
+        if name == "g":
+            return ca.Sparsity.dense(self.lbg.size, 1)
+        return ca.Sparsity.dense(0, 0)
+
+    def eval(self, arg) -> list:
+        iteration, self.calls = self.calls, self.calls + 1  # IPOPT's first call is iteration 0
+        now = time.monotonic()
+        if iteration > 0 and now - self.last >= self.every_s:
+            self.last = now
+            names = ca.nlpsol_out()
+            g = np.asarray(arg[names.index("g")], float).ravel()
+            excess = np.maximum(self.lbg - g, g - self.ubg) if g.size else np.zeros(1)
+            self.say(iteration, float(arg[names.index("f")]), float(max(np.max(excess, initial=0.0), 0.0)))
+        return [1 if expired() else 0]

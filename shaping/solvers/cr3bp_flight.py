@@ -50,7 +50,8 @@ import casadi as ca
 import numpy as np
 
 from ..core.backend import CASADI, NUMPY
-from ..core.constants import R_EARTH, R_MOON
+from ..core.budget import Heartbeat
+from ..core.constants import DAY, R_EARTH, R_MOON
 from ..models.cr3bp import CR3BP_EARTH, CR3BP_EARTH_FREE, EARTH_MOON, MU_RATIO
 from .status import Result, Status, from_ipopt, ipopt_options
 
@@ -71,6 +72,9 @@ JIT_OPT = {"free": "-O1", "tangential": "-O0"}
 #: the last bits of rounding (on case 1 each of these failed in one setting of the BLAS threads
 #: and converged in the other).
 TOLERANCES = ((1e-8, 1e-8), (1e-9, 1e-10))
+#: Seconds between the progress lines a running solve sends (its iteration, time of flight and
+#: largest constraint violation): case 1's solves take seconds, a struggling case 2 tens of minutes.
+HEARTBEAT_S = 30.0
 #: Mesh rounds: solve, fly, halve the worst intervals, solve again.
 MESH_ROUNDS = 4
 #: The share of intervals halved per round (those with the largest defects).
@@ -355,9 +359,11 @@ class _Transcription:
 
     def __init__(self, target: Target, steering: str, fractions: np.ndarray, phases: np.ndarray,
                  bounds: list[tuple[float, float]], substeps: int, max_iter: int, warm: bool = False,
-                 tolerances: tuple[float, float] = (1e-8, 1e-8), side: float | None = None) -> None:
+                 tolerances: tuple[float, float] = (1e-8, 1e-8), side: float | None = None,
+                 say=None) -> None:
         """``tolerances``: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical units); ``side``:
-        the bound on the thrust across the velocity (see the module)."""
+        the bound on the thrust across the velocity (see the module); ``say``: called with
+        ``(iteration, tof_days, violation)`` every ``HEARTBEAT_S`` s of the solve (None: silent)."""
         u = EARTH_MOON
         self.n = n = len(fractions)
         self.n_phase = n_p = len(bounds)
@@ -412,7 +418,9 @@ class _Transcription:
         f = ca.sum1(T)
         self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
         nlp = {"x": self.w, "f": f, "g": ca.vertcat(*g)}
-        opts = ipopt_options(tolerances[0], max_iter)
+        self.heartbeat = None if say is None else Heartbeat(
+            self.lbg, self.ubg, lambda k, f, v: say(k, f * u.TIME / DAY, v), HEARTBEAT_S)
+        opts = ipopt_options(tolerances[0], max_iter, callback=self.heartbeat)
         opts["ipopt.constr_viol_tol"] = tolerances[1]
         if warm:  # a re-solve from the last mesh's optimum: keep IPOPT near it
             opts.update({"ipopt.mu_init": 1e-6, "ipopt.warm_start_init_point": "yes",
@@ -515,8 +523,11 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
     for rnd in range(mesh_rounds):
         w0 = None
         for tolerances in TOLERANCES:
+            say = None if progress is None else (
+                lambda k, days, v, r=rnd: progress(f"continuous flight ({steering}) mesh {r + 1}: iteration {k}, "
+                                                   f"{days:.4f} d, constraint violation {v:.2g}"))
             tr = _Transcription(target, steering, fractions, phases, guess.bounds, substeps, max_iter,
-                                warm=rnd > 0, tolerances=tolerances, side=side)
+                                warm=rnd > 0, tolerances=tolerances, side=side, say=say)
             w0 = tr.pack(states, controls, durations, th0) if w0 is None else w0
             sol = tr.solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
             stats = tr.solver.stats()

@@ -169,12 +169,13 @@ def within_limit(ratio: float | None) -> bool:
     return ratio is None or ratio <= 1.0 + LIMIT_TOL
 
 
-def ipopt_options(tol: float, max_iter: int, extra: dict | None = None) -> dict:
+def ipopt_options(tol: float, max_iter: int, extra: dict | None = None, callback=None) -> dict:
     """CasADi ``nlpsol`` options of both NLPs: silent IPOPT, adaptive barrier, the active
-    time limit's stop (:func:`shaping.core.budget.ipopt_callback`), ``extra`` IPOPT options (without
-    the ``ipopt.`` prefix) last."""
+    time limit's stop (:func:`shaping.core.budget.ipopt_callback`, or ``callback``: a
+    :class:`shaping.core.budget.Heartbeat`), ``extra`` IPOPT options (without the ``ipopt.``
+    prefix) last."""
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
             "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
-            "iteration_callback": budget.ipopt_callback()}
+            "iteration_callback": callback if callback is not None else budget.ipopt_callback()}
     opts.update({f"ipopt.{k}": v for k, v in (extra or {}).items()})
     return opts

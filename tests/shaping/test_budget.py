@@ -135,3 +135,43 @@ def test_forked_workers_stop_at_the_limit_and_store_only_whole_points(tmp_path):
     assert not stored["message"].str.contains("time limit", case=False).any()
     sweep.run(cfg, out, workers=2, progress=False, resume=True, plots=False, compile_graphs=False)
     assert list(sweep.load(out)["point_id"]) == list(range(cfg.n_points))
+
+
+def _circle_nlp(heartbeat):
+    """min x0 + x1 on the disc x0^2 + x1^2 <= 2 from outside it (optimum (-1, -1)): IPOPT's
+    iterates start infeasible and end feasible."""
+    import casadi as ca
+
+    from shaping.solvers.status import ipopt_options
+
+    x = ca.MX.sym("x", 2)
+    solver = ca.nlpsol("disc", "ipopt", {"x": x, "f": x[0] + x[1], "g": ca.dot(x, x)},
+                       ipopt_options(1e-10, 100, callback=heartbeat))
+    return solver(x0=[3.0, 2.0], lbg=-math.inf, ubg=2.0), solver.stats()
+
+
+def test_a_heartbeat_reports_the_iterations_objective_and_violation():
+    """:class:`budget.Heartbeat` at every iteration: one line per iteration after the first,
+    counted as IPOPT counts, the objective as IPOPT's and the violation of g <= 2 falling to 0
+    at the optimum."""
+    lines = []
+    hb = budget.Heartbeat([-math.inf], [2.0], lambda k, f, v: lines.append((k, f, v)), every_s=0.0)
+    sol, stats = _circle_nlp(hb)
+    assert stats["success"]
+    assert [k for k, _, _ in lines] == list(range(1, stats["iter_count"] + 1))
+    k, f, v = lines[-1]
+    assert f == pytest.approx(float(sol["f"]), abs=1e-12) and f == pytest.approx(-2.0, abs=1e-6)
+    assert v == pytest.approx(max(float(sol["g"]) - 2.0, 0.0), abs=1e-12) and v < 1e-7
+    assert max(v for _, _, v in lines) > 0.0  # the path crosses the disc's edge from outside
+
+
+def test_a_heartbeat_still_stops_at_the_deadline_and_refuses_bad_input():
+    lines = []
+    hb = budget.Heartbeat([-math.inf], [2.0], lambda *a: lines.append(a), every_s=0.0)
+    with budget.active(expired_budget()):
+        _, stats = _circle_nlp(hb)
+    assert stats["return_status"] == "User_Requested_Stop" and lines == []
+    with pytest.raises(ValueError, match="every_s"):
+        budget.Heartbeat([0.0], [1.0], print, every_s=-1.0)
+    with pytest.raises(ValueError, match="lbg, ubg"):
+        budget.Heartbeat([0.0, 0.0], [1.0], print)
