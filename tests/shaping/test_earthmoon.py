@@ -289,6 +289,35 @@ def test_a_phase_meets_the_limit_on_the_dense_grid():
     assert r.phases["capture"].verification.position_error_km < 100.0
 
 
+@pytest.mark.parametrize("passes", [0, 1])
+def test_a_phase_over_the_limit_between_its_nodes_is_unsuccessful_and_says_why(monkeypatch, passes):
+    """A phase whose thrust stays over the limit between its nodes comes back unsuccessful with
+    ``Status.INFEASIBLE`` and the reason, never a crash: after the last of ``dense_passes``
+    (0 here), or where the phase does not solve at the lowered limit (its solve replaced by one
+    that fails). Case 3's densify met the second on its best point."""
+    from shaping.missions.earthmoon import phases as ph
+    from shaping.missions.earthmoon import settings as st
+
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    outer = Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY)
+    r = solve_inner(c, outer, dense=False)
+    res = copy.copy(r.phases["capture"])
+    assert res.success
+    res["max_accel_ratio_dense"] = 1.01
+    patch_everywhere(monkeypatch, "SETTINGS", replace(st.SETTINGS, dense_passes=passes))
+    if passes:
+        def failing(case, tight, x0):
+            out = copy.copy(res)
+            out["success"], out["status"], out["message"] = False, Status.SOLVER_FAILED, "no solve"
+            return out
+        monkeypatch.setattr(ph, "solved_phase", failing)
+    out = ph.within_dense(c, outer, "capture", res, legs(c, outer))
+    assert not out.success and out.status == Status.INFEASIBLE
+    assert "exceeds the limit between the nodes (1.0100 x a_max" in out.message
+    assert res.success  # the phase given is left as it was
+
+
 def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
     """Case 1's capture (2 turns) cut into one-turn windows (`solve_windows`, the rung of
     spirals under a strong tide: case 4's capture, docs/conventions.md): every window flies

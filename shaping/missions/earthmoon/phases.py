@@ -403,9 +403,9 @@ def within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, op
 
 
 def _unsuccessful(res, message: str):
-    """A copy of ``res`` marked unsuccessful (status 2, the limit not met) with ``message``."""
+    """A copy of ``res`` marked unsuccessful (``Status.INFEASIBLE``: the limit not met) with ``message``."""
     out = copy.copy(res)
-    out["success"], out["status"], out["message"] = False, 2, message
+    out["success"], out["status"], out["message"] = False, Status.INFEASIBLE, message
     return out
 
 
