@@ -13,8 +13,12 @@ forward equations (:meth:`shaping.models.cr3bp.CR3BPPlanar.rhs`, no second copy)
 interval is a fixed fraction of its phase; each phase's duration is a variable, so the grid
 stretches with it. Controls:
 
-- ``"free"``: the thrust acceleration ``(a_x, a_y)`` in the rotating frame, constant on the
-  interval, ``|a| <= a_max`` (the free-steering variant).
+- ``"free"``: the thrust acceleration in the rotating frame, constant on the interval, as its
+  magnitude (a fraction of a_max, bounded to [0, 1]: a bound of the variable, not a constraint)
+  and its direction (an angle, unbounded): the free-steering variant. The interval function takes
+  the Cartesian parts. As ``(a_x, a_y)`` under ``|a|^2 <= a_max^2`` IPOPT's path from case 2's
+  joins left feasibility within 25 iterations (violation 4.6e2 canonical); in this form it stays
+  within 1e-2 of it to the optimum's neighbourhood.
 - ``"tangential"``: a signed magnitude along the rotating-frame velocity (Taheri 2014, eq. (5.5),
   the direction following the velocity within the interval), ``|s| <= a_max``: the
   dissertation's problem in every phase.
@@ -22,6 +26,9 @@ stretches with it. Controls:
 ``side`` (free steering only) bounds the thrust across the rotating velocity at each interval's
 first edge to ``side x a_max``: ``0`` thrusts along (or against) that velocity, the step a
 continuation takes from free steering to the tangential law (:mod:`shaping.missions.earthmoon`).
+Under it the free thrust is held as its Cartesian parts with ``|a| <= a_max`` (a constraint): in
+magnitude and direction the bound reads ``u sin(phi - phi_v) = 0``, whose gradient vanishes at
+``u = 0``, and case 1's stage wandered to 12.5 d where the Cartesian one converges in 72 iterations.
 
 Conditions: the first state on the initial circular orbit at a free polar angle; the last on
 the target orbit about the Moon (radius, zero radial velocity, the circular speed in the
@@ -67,11 +74,14 @@ ECC_TOL = 0.005
 #: free-steering Hessian 4 x faster than -O0 for 15-30 s of compiling; the tangential law's
 #: derivatives (the direction through every Runge-Kutta stage) compile for minutes at -O1.
 JIT_OPT = {"free": "-O1", "tangential": "-O0"}
-#: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical: 1e-8 DU is 3.8 m, 1e-8 DU/TU 1e-5 m/s),
-#: tried in turn when a solve does not converge: IPOPT's path from the phases' joins depends on
-#: the last bits of rounding (on case 1 each of these failed in one setting of the BLAS threads
-#: and converged in the other).
-TOLERANCES = ((1e-8, 1e-8), (1e-9, 1e-10))
+#: The IPOPT settings tried in turn, each from the same start, until one converges: ``tol`` and
+#: ``constr_viol_tol`` (canonical: 1e-8 DU is 3.8 m, 1e-8 DU/TU 1e-5 m/s), the adaptive barrier's
+#: rule (``mu_oracle``) and the iterations allowed (at most ``solve``'s ``max_iter``). IPOPT's
+#: path from the phases' joins depends on the rule and on the last bits of rounding: on case 1
+#: the quality function converges in about 300 iterations where LOQO wanders; on case 2 LOQO
+#: converges in about 1,500 where the quality function, near the optimum, raises its barrier
+#: parameter and leaves (docs/conventions.md, "One continuous flight").
+ATTEMPTS = ((1e-8, 1e-8, "quality-function", 1000), (1e-8, 1e-8, "loqo", 3000), (1e-9, 1e-10, "quality-function", 3000))
 #: Seconds between the progress lines a running solve sends (its iteration, time of flight and
 #: largest constraint violation): case 1's solves take seconds, a struggling case 2 tens of minutes.
 HEARTBEAT_S = 30.0
@@ -360,8 +370,9 @@ class _Transcription:
     def __init__(self, target: Target, steering: str, fractions: np.ndarray, phases: np.ndarray,
                  bounds: list[tuple[float, float]], substeps: int, max_iter: int, warm: bool = False,
                  tolerances: tuple[float, float] = (1e-8, 1e-8), side: float | None = None,
-                 say=None) -> None:
-        """``tolerances``: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical units); ``side``:
+                 say=None, oracle: str = "quality-function") -> None:
+        """``tolerances``: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical units); ``oracle``:
+        the adaptive barrier's ``mu_oracle``; ``side``:
         the bound on the thrust across the velocity (see the module); ``say``: called with
         ``(iteration, tof_days, violation)`` every ``HEARTBEAT_S`` s of the solve (None: silent)."""
         u = EARTH_MOON
@@ -370,6 +381,9 @@ class _Transcription:
         self.steering, self.substeps = steering, substeps
         n_c = 2 if steering == "free" else 1
         self.n_c = n_c
+        # free steering as magnitude and direction; under a side bound (the continuation's stages)
+        # as Cartesian parts under |a| <= a_max: there u sin(phi - phi_v) = 0 loses its gradient at u = 0
+        self.polar = polar = n_c == 2 and side is None
         a_max = target.max_accel / u.A
         self.a_max = a_max
         # MX over the mapped interval function: the derivatives of one interval, evaluated n times
@@ -381,7 +395,12 @@ class _Transcription:
         select = np.zeros((n_p, n))
         select[phases.astype(int), np.arange(n)] = fractions
         h = T.T @ ca.DM(select)
-        Cfull = C * a_max if n_c == 2 else ca.vertcat(C * a_max, ca.DM.zeros(1, n))
+        if polar:  # magnitude and direction: the Cartesian thrust the interval function takes
+            Cfull = ca.vertcat(C[0, :] * ca.cos(C[1, :]), C[0, :] * ca.sin(C[1, :])) * a_max
+        elif n_c == 2:
+            Cfull = C * a_max
+        else:
+            Cfull = ca.vertcat(C * a_max, ca.DM.zeros(1, n))
         nxt = step(X[:, :n], Cfull, h)
         r0 = target.r_initial / u.L
         rf = target.r_final / u.L
@@ -395,12 +414,11 @@ class _Transcription:
 
         rows(X[:, 0] - _circular(r0, th0, 1.0 - MU_RATIO, True), 0.0, 0.0)
         rows(X[:, 1:] - nxt, 0.0, 0.0)
-        if n_c == 2:
+        if n_c == 2 and not polar:
             rows(ca.sum1(C * C), -ca.inf, 1.0)
-            if side is not None:  # the thrust across the velocity at the interval's first edge
-                v = X[2:4, :n]
-                across = (C[0, :] * v[1, :] - C[1, :] * v[0, :]) / ca.sqrt(ca.sum1(v * v))
-                rows(across, -side, side)
+            v = X[2:4, :n]  # the thrust across the velocity at the interval's first edge
+            across = (C[0, :] * v[1, :] - C[1, :] * v[0, :]) / ca.sqrt(ca.sum1(v * v))
+            rows(across, -side, side)
         # keep out of both bodies at the edges
         rows(ca.sum1(X[:2, :] ** 2) / r0**2, (R_EARTH / target.r_initial) ** 2, ca.inf)
         dm = ca.vertcat(X[0, :] - 1.0, X[1, :])
@@ -422,6 +440,7 @@ class _Transcription:
             self.lbg, self.ubg, lambda k, f, v: say(k, f * u.TIME / DAY, v), HEARTBEAT_S)
         opts = ipopt_options(tolerances[0], max_iter, callback=self.heartbeat)
         opts["ipopt.constr_viol_tol"] = tolerances[1]
+        opts["ipopt.mu_oracle"] = oracle
         if warm:  # a re-solve from the last mesh's optimum: keep IPOPT near it
             opts.update({"ipopt.mu_init": 1e-6, "ipopt.warm_start_init_point": "yes",
                          "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9})
@@ -431,6 +450,8 @@ class _Transcription:
         i_c = 4 * (n + 1)
         if n_c == 1:
             lbx[i_c:i_c + n], ubx[i_c:i_c + n] = -1.0, 1.0
+        elif polar:  # the magnitudes; the directions between them are free
+            lbx[i_c:i_c + 2 * n:2], ubx[i_c:i_c + 2 * n:2] = 0.0, 1.0
         i_t = i_c + n_c * n
         for k, (lo, hi) in enumerate(bounds):
             lbx[i_t + k], ubx[i_t + k] = lo / u.TIME, hi / u.TIME
@@ -438,16 +459,23 @@ class _Transcription:
         self.i_c, self.i_t = i_c, i_t
 
     def pack(self, states, controls, durations, th0) -> np.ndarray:
+        """The NLP's variables from edge states, Cartesian thrusts (canonical; magnitudes over
+        the limit clipped to it), phase durations (s) and the initial angle."""
         c = np.asarray(controls, float)[:, :self.n_c] / self.a_max
+        if self.polar:
+            c = np.column_stack([np.minimum(np.hypot(c[:, 0], c[:, 1]), 1.0), np.arctan2(c[:, 1], c[:, 0])])
         return np.concatenate([np.asarray(states, float).ravel(), c.ravel(),
                                np.asarray(durations, float) / EARTH_MOON.TIME, [th0]])
 
     def unpack(self, w):
         n = self.n
         X = w[:self.i_c].reshape(n + 1, 4)
-        C = w[self.i_c:self.i_t].reshape(n, self.n_c) * self.a_max
-        if self.n_c == 1:
+        C = w[self.i_c:self.i_t].reshape(n, self.n_c)
+        if self.polar:
+            C = C[:, :1] * np.column_stack([np.cos(C[:, 1]), np.sin(C[:, 1])])
+        elif self.n_c == 1:
             C = np.column_stack([C[:, 0], np.zeros(n)])
+        C = C * self.a_max
         T = w[self.i_t:self.i_t + self.n_phase] * EARTH_MOON.TIME
         return X, C, T, float(w[-1])
 
@@ -522,12 +550,12 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
     result = None
     for rnd in range(mesh_rounds):
         w0 = None
-        for tolerances in TOLERANCES:
+        for attempt, (tol, viol, oracle, cap) in enumerate(ATTEMPTS, 1):
             say = None if progress is None else (
                 lambda k, days, v, r=rnd: progress(f"continuous flight ({steering}) mesh {r + 1}: iteration {k}, "
                                                    f"{days:.4f} d, constraint violation {v:.2g}"))
-            tr = _Transcription(target, steering, fractions, phases, guess.bounds, substeps, max_iter,
-                                warm=rnd > 0, tolerances=tolerances, side=side, say=say)
+            tr = _Transcription(target, steering, fractions, phases, guess.bounds, substeps, min(cap, max_iter),
+                                warm=rnd > 0, tolerances=(tol, viol), side=side, say=say, oracle=oracle)
             w0 = tr.pack(states, controls, durations, th0) if w0 is None else w0
             sol = tr.solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
             stats = tr.solver.stats()
@@ -536,7 +564,8 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
                 break
             if progress is not None:
                 progress(f"continuous flight ({steering}) mesh {rnd + 1}: {stats.get('return_status')} at tolerances "
-                         f"{tolerances}; again at the next")
+                         f"({tol:g}, {viol:g}) with the {oracle} barrier rule"
+                         + ("; again at the next settings" if attempt < len(ATTEMPTS) else ""))
         states, controls, durations, th0 = tr.unpack(np.asarray(sol["x"]).ravel())
         times = np.concatenate([[0.0], np.cumsum(durations[phases] * fractions)])
         ok = bool(stats.get("success"))

@@ -52,6 +52,28 @@ def test_one_interval_is_runge_kutta_of_the_flight(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == []
 
 
+def test_free_thrust_is_a_bounded_magnitude_and_a_free_direction():
+    """The free-steering NLP holds each interval's thrust as its magnitude over the limit,
+    bounded to [0, 1] (a bound, not a constraint), and its direction, unbounded; the Cartesian
+    thrusts read back from the variables, a thrust over the limit at the limit in its direction."""
+    target = cf.Target(6693e3, 1838e3, 1e-2)
+    a_max = target.max_accel / EARTH_MOON.A
+    tr = cf._Transcription(target, "free", np.full(3, 1 / 3), np.zeros(3), [(1e4, 2e5)], 1, 10)
+    controls = np.array([[0.6, -0.3], [-0.2, 0.0], [3.0, 4.0]]) * a_max
+    states = np.arange(16.0).reshape(4, 4)
+    w = tr.pack(states, controls, np.array([5e4]), 0.25)
+    mags = slice(tr.i_c, tr.i_t, 2)
+    dirs = slice(tr.i_c + 1, tr.i_t, 2)
+    assert np.array_equal(tr.lbx[mags], np.zeros(3)) and np.array_equal(tr.ubx[mags], np.ones(3))
+    assert np.all(np.isinf(tr.lbx[dirs])) and np.all(np.isinf(tr.ubx[dirs]))
+    assert np.allclose(w[mags], [math.hypot(0.6, 0.3), 0.2, 1.0], rtol=1e-15)
+    X, C, T, th0 = tr.unpack(w)
+    assert np.array_equal(X, states) and T == pytest.approx([5e4], rel=1e-15) and th0 == 0.25
+    assert np.allclose(C[:2], controls[:2], rtol=1e-14, atol=1e-15 * a_max)
+    assert np.allclose(C[2], [0.6 * a_max, 0.8 * a_max], rtol=1e-14)
+    assert tr.lbg.size == tr.ubg.size and not np.any(np.isneginf(tr.lbg) & (tr.ubg == 1.0))  # no |a|^2 <= 1 row
+
+
 def test_the_lunar_orbit_reads_back_from_its_state():
     """A circular lunar orbit's rotating state (Moon-centred, moved to the Earth's frame) reads
     back as its radius, e = 0 and both altitudes equal; an Earth-centred flight without thrust
