@@ -9,6 +9,10 @@ A result's ``status`` is a :class:`Status` (an ``int``, so JSON keeps the number
 from __future__ import annotations
 
 import copy
+import ctypes
+import functools
+import glob
+import os
 from collections.abc import Mapping
 from enum import IntEnum
 from typing import ClassVar
@@ -169,11 +173,37 @@ def within_limit(ratio: float | None) -> bool:
     return ratio is None or ratio <= 1.0 + LIMIT_TOL
 
 
+@functools.lru_cache(maxsize=1)
+def one_ipopt_thread() -> int | None:
+    """Put IPOPT's linear algebra (CasADi's bundled OpenBLAS, under MUMPS) on one thread, once per
+    process; returns the thread count it had (None where the wheel ships no such library).
+
+    IPOPT's path on the Earth-Moon flights depends on the last bits of rounding, and the BLAS
+    threads change them: on a 2-core AMD EPYC case 1's tangential flight converged with
+    ``OMP_NUM_THREADS=1`` and wandered (3 s an iteration) without it. One thread makes a solve
+    the same whatever the user's environment; the NLPs here are small enough that MUMPS gains
+    little from more."""
+    import casadi as ca
+
+    for path in sorted(glob.glob(os.path.join(os.path.dirname(ca.__file__), "libcasadi-tp-openblas*"))):
+        try:
+            lib = ctypes.CDLL(path)
+            get, put = lib.openblas_get_num_threads, lib.openblas_set_num_threads
+        except (OSError, AttributeError):
+            continue
+        get.restype, put.argtypes = ctypes.c_int, [ctypes.c_int]
+        before = int(get())
+        put(1)
+        return before
+    return None
+
+
 def ipopt_options(tol: float, max_iter: int, extra: dict | None = None, callback=None) -> dict:
     """CasADi ``nlpsol`` options of both NLPs: silent IPOPT, adaptive barrier, the active
     time limit's stop (:func:`shaping.core.budget.ipopt_callback`, or ``callback``: a
     :class:`shaping.core.budget.Heartbeat`), ``extra`` IPOPT options (without the ``ipopt.``
-    prefix) last."""
+    prefix) last. Making them puts IPOPT on one thread (:func:`one_ipopt_thread`)."""
+    one_ipopt_thread()
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
             "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
             "iteration_callback": callback if callback is not None else budget.ipopt_callback()}

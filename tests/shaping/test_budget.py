@@ -175,3 +175,24 @@ def test_a_heartbeat_still_stops_at_the_deadline_and_refuses_bad_input():
         budget.Heartbeat([0.0], [1.0], print, every_s=-1.0)
     with pytest.raises(ValueError, match="lbg, ubg"):
         budget.Heartbeat([0.0, 0.0], [1.0], print)
+
+
+def test_ipopt_runs_on_one_thread_whatever_the_environment():
+    """Making IPOPT's options puts CasADi's bundled OpenBLAS (under MUMPS) on one thread, so a
+    solve's path does not depend on ``OMP_NUM_THREADS`` (status.one_ipopt_thread)."""
+    import ctypes
+    import glob
+    import os
+
+    import casadi as ca
+
+    from shaping.solvers.status import ipopt_options, one_ipopt_thread
+
+    paths = sorted(glob.glob(os.path.join(os.path.dirname(ca.__file__), "libcasadi-tp-openblas*")))
+    if not paths:
+        pytest.skip("this CasADi wheel ships no OpenBLAS of its own")
+    ipopt_options(1e-8, 10)
+    get = ctypes.CDLL(paths[0]).openblas_get_num_threads
+    get.restype = ctypes.c_int
+    assert get() == 1
+    assert one_ipopt_thread() is not None  # once per process: the count it had before
