@@ -69,8 +69,9 @@ def main(argv=None) -> int:
         f"`python benchmarks/earth_moon_process.py --cases {args.cases} --repeats {args.repeats}` on {machine()}: "
         "`shaping solve earth-moon-N --json` as a user runs it, whole process on one core (interpreter, imports, "
         "outer level, phases, the free-steering and the dissertation's continuous flights, JSON). First with an "
-        "empty cache folder (the continuous flight's interval functions compiled by gcc: the two rows' difference), then with "
-        "the folder that run filled (their objects copied: `shaping.solvers.jit_objects`; docs/conventions.md, "
+        "empty cache folder (the continuous flight's interval functions compiled by gcc: the two rows' "
+        "difference), then with the folder that run filled (their objects copied: "
+        "`shaping.solvers.jit_objects`; docs/conventions.md, "
         "\"Compiled graphs\"). Time: median (runs). Flights: each problem's continuous flight, TOF and arrival "
         "radius error; equal in both rows.", "",
         markdown_table(["case", "cache", "whole process [s]", "flights"], rows),
