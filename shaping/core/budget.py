@@ -199,6 +199,6 @@ class Heartbeat(_Stop):
             self.last = now
             names = ca.nlpsol_out()
             g = np.asarray(arg[names.index("g")], float).ravel()
-            excess = np.maximum(self.lbg - g, g - self.ubg) if g.size else np.zeros(1)
-            self.say(iteration, float(arg[names.index("f")]), float(max(np.max(excess, initial=0.0), 0.0)))
+            excess = np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0)  # 0 where every row holds
+            self.say(iteration, float(arg[names.index("f")]), float(excess))
         return [1 if expired() else 0]
