@@ -16,6 +16,12 @@ a thread or a Dask worker that did not enter it runs unbounded and silent). Insi
 A long single IPOPT run (the Earth-Moon continuous flight: seconds to tens of minutes) speaks
 from inside: :class:`Heartbeat` is the deadline's callback with a line of its own every
 ``every_s`` seconds (the iteration, the objective, the largest constraint violation).
+
+A run can also be cut short on what its iterate looks like: a :class:`Screen` made active with
+:func:`screening` is shown IPOPT's iterate once, at its iteration, by the callback of
+:func:`watcher` (the deadline's, with the iterate), and a screen that says stop ends the run
+there (``User_Requested_Stop``, :attr:`Screen.stopped` set). Up to that iteration the run is
+the one IPOPT takes without it.
 """
 
 from __future__ import annotations
@@ -165,6 +171,76 @@ def ipopt_callback() -> _Stop:
     if _CALLBACK is None:
         _CALLBACK = _Stop()
     return _CALLBACK
+
+
+@dataclass
+class Screen:
+    """A test of one IPOPT run's iterate at ``iteration``: the iterate of the run's
+    ``iteration``-th iteration callback (0: the start; IPOPT's own ``iter_count`` there can be a
+    few lower), ``stop(x)`` True ends the run there. Counts the callbacks it is shown
+    (:func:`watcher`'s)."""
+
+    iteration: int
+    stop: Callable[[np.ndarray], bool]
+    calls: int = 0
+    stopped: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.iteration, bool) or not isinstance(self.iteration, int) or self.iteration < 0:
+            raise ValueError(f"iteration: expected an IPOPT iteration >= 0, got {self.iteration!r}")
+        if not callable(self.stop):
+            raise ValueError(f"stop: expected a callable of the iterate, got {self.stop!r}")
+
+    def shown(self, x) -> bool:
+        """Whether the run stops at this iterate (the next of the run's iterations)."""
+        iteration, self.calls = self.calls, self.calls + 1
+        if iteration == self.iteration and self.stop(np.asarray(x, dtype=float).ravel()):
+            self.stopped = True
+        return self.stopped
+
+
+_SCREEN: contextvars.ContextVar[Screen | None] = contextvars.ContextVar("shaping_screen", default=None)
+
+
+@contextlib.contextmanager
+def screening(screen: Screen) -> Iterator[Screen]:
+    """Show ``screen`` the iterates of the IPOPT runs in the block (one run per screen)."""
+    token = _SCREEN.set(screen)
+    try:
+        yield screen
+    finally:
+        _SCREEN.reset(token)
+
+
+class _Watch(_Stop):
+    """:class:`_Stop` with IPOPT's iterate ``x`` (``n_x`` variables), shown to the active
+    :class:`Screen`."""
+
+    def __init__(self, n_x: int) -> None:
+        self.n_x = int(n_x)
+        ca.Callback.__init__(self)
+        self.construct(f"shaping_watch_{self.n_x}", {})
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self.n_x, 1) if ca.nlpsol_out(i) == "x" else ca.Sparsity.dense(0, 0)
+
+    def eval(self, arg) -> list:
+        screen = _SCREEN.get()
+        if screen is not None and screen.shown(arg[ca.nlpsol_out().index("x")]):
+            return [1]
+        return [1 if expired() else 0]
+
+
+_WATCHES: dict[int, _Watch] = {}
+
+
+def watcher(n_x: int) -> _Watch:
+    """The iteration callback of NLPs of ``n_x`` variables that can be screened (:class:`Screen`):
+    the deadline's stop, and the iterate shown to the active screen. One per size, kept for the
+    process (CasADi holds no reference)."""
+    if n_x not in _WATCHES:
+        _WATCHES[n_x] = _Watch(n_x)
+    return _WATCHES[n_x]
 
 
 class Heartbeat(_Stop):

@@ -5,12 +5,14 @@ with exact first and second derivatives.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..core import budget
 from ..core.backend import NUMPY
 from ..core.constants import AU, R_MIN
 from ..core.nodes import lgl_nodes
@@ -80,6 +82,13 @@ class SolverOptions:
         iteration. The two give the same derivatives up to rounding, which is enough to move
         IPOPT's path on the rounding-sensitive cases (docs/conventions.md, "The shaping
         NLP"): the benchmark tables are the SX graph's; the sweeps use MX.
+    screen
+        ``(iteration, ratio)``: an IPOPT run still going at ``iteration`` (its iteration
+        callback's count, :class:`shaping.core.budget.Screen`) stops there when its iterate needs
+        more than ``ratio`` x a_max at a node or is not physical (the run up to then is the one
+        it takes without the screen; the result is judged at that iterate and its message says
+        so). None (default): every run goes to ``max_iter``. Only a problem with a limit is
+        screened.
     """
 
     n_app: int = 300
@@ -96,10 +105,11 @@ class SolverOptions:
     guess_width: float = 2.0
     guess_join: float = 0.5
     guess_extreme: float | None = None
+    screen: tuple[int, float] | None = None
 
     #: Fields added after sweeps began storing option fingerprints: :meth:`fingerprint` names
     #: them only when they differ from their defaults, so stored sweeps stay resumable.
-    _LATER = ("guess", "guess_width", "guess_join", "guess_extreme")
+    _LATER = ("guess", "guess_width", "guess_join", "guess_extreme", "screen")
 
     def fingerprint(self) -> str:
         """A stable text of the settings (the sweeps' resume check): the dataclass repr of the
@@ -136,6 +146,12 @@ class SolverOptions:
         for f in (*self.tof_starts, *self.fallback_starts):
             if not (isinstance(f, int | float) and 0.0 <= f <= 1.0):
                 raise ValueError(f"tof_starts: fractions must lie in [0, 1], got {f!r}")
+        sc = self.screen
+        if sc is not None and not (isinstance(sc, tuple) and len(sc) == 2 and isinstance(sc[0], int)
+                                   and not isinstance(sc[0], bool) and sc[0] >= 1
+                                   and isinstance(sc[1], int | float) and not isinstance(sc[1], bool)
+                                   and math.isfinite(sc[1]) and sc[1] >= 1.0):
+            raise ValueError(f"screen: expected (iteration >= 1, ratio >= 1) or None, got {sc!r}")
         rf = self.radius_floor
         if rf is not None and (isinstance(rf, bool) or not isinstance(rf, int | float) or not math.isfinite(rf)
                                or rf <= 0):
@@ -424,15 +440,32 @@ class ShapingProblem:
         arr0 = np.array([float(v) for v in self.boundary.arrival_state(x0[-1])]) / self.y_scale
         w0 = np.concatenate([xs0, arr0, sig0])
         t0 = time.perf_counter()
+        screen = self._screen()
         try:
-            sol = self.graph.solver(x0=w0, p=self.params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            with budget.screening(screen) if screen is not None else contextlib.nullcontext():
+                sol = self.graph.solver(x0=w0, p=self.params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             stats = self.graph.solver.stats()
             check_setup(stats, self.options.ipopt)
         except RuntimeError as exc:  # CasADi raises on NaN in evaluation, among others
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             return None, {"return_status": f"evaluation error: {first}", "iter_count": 0}, time.perf_counter() - t0
+        if screen is not None and screen.stopped:
+            stats = {**stats, "screened": self.options.screen}
         x = np.asarray(sol["x"]).ravel()[: self.n_x] * self.scale
         return x, stats, time.perf_counter() - t0
+
+    def _screen(self) -> budget.Screen | None:
+        """The active screen of a run (``SolverOptions.screen``): the iterate's peak over the
+        limit at the nodes, or a shape that is not physical, at the screen's iteration."""
+        if self.options.screen is None or self.a_max is None or self.options.screen[0] >= self.options.max_iter:
+            return None
+        iteration, ratio = self.options.screen
+
+        def stop(w: np.ndarray) -> bool:
+            ev = self.evaluate(w[: self.n_x] * self.scale)
+            return not ev["physical"] or not ev["max_accel_ratio"] <= ratio
+
+        return budget.Screen(iteration, stop)
 
     def solve(self, x0=None, starts: Starts | None = None) -> ShapingResult:
         """Solve from ``x0`` (decision vector, canonical units) or from the papers' guess, with

@@ -12,6 +12,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..core import budget
 from ..core.backend import CASADI
 from ..core.constants import AU, R_MIN
 from ..core.nodes import lgl_nodes
@@ -112,7 +113,10 @@ class Graph:
         nlp = {"x": ca.vertcat(xs, y, sig), "p": P, "f": objective, "g": ca.vertcat(*g)}
         self.nlp = nlp
         self._solver_options = ipopt_options(options.tol, options.max_iter, options.ipopt)
-        self.solver, self._key, self.compiled = graph_cache.solver("shaping", nlp, self._solver_options)
+        # the NLP's own solver: its iteration callback sees the iterate (SolverOptions.screen)
+        self._main_options = {**self._solver_options,
+                              "iteration_callback": budget.watcher(int(nlp["x"].shape[0]))}
+        self.solver, self._key, self.compiled = graph_cache.solver("shaping", nlp, self._main_options)
 
     @functools.cached_property
     def bound_solver(self) -> ca.Function:
@@ -160,7 +164,7 @@ class Graph:
         (the same operations in the same order: results do not change); True if it did."""
         if self.compiled or graph_cache.mode() == "off":
             return False
-        loaded = graph_cache.load("shaping", self.library, self._solver_options)
+        loaded = graph_cache.load("shaping", self.library, self._main_options)
         if loaded is None:
             return False
         self.solver, self.compiled = loaded, True

@@ -83,7 +83,7 @@ def judged(problem, x, stats, ev, dense, solve_time, nit, nfev) -> ShapingResult
         msg = (f"{STATUS[Status.UNDER_RESOLVED]}: the nodes do not resolve the shape: delta-V is "
                f"{ev['delta_v'] / 1e3:.4f} km/s "
                f"on the nodes but {dense_dv / 1e3:.4f} km/s on a dense grid; use more nodes or lower orders")
-    elif ipopt_status == "User_Requested_Stop":
+    elif ipopt_status == "User_Requested_Stop" and not stats.get("screened"):
         status = Status.TIME_LIMIT
         msg = (f"{STATUS[Status.TIME_LIMIT]}: {budget.expiry_text()}; the last point, unconverged, needs "
                f"{'n/a' if ratio is None else format(ratio, '.3f')} x a_max")
@@ -92,6 +92,10 @@ def judged(problem, x, stats, ev, dense, solve_time, nit, nfev) -> ShapingResult
         msg = (f"{STATUS[Status.INFEASIBLE]}: {NO_LIMIT}: the best point found still needs {ratio:.3f} x a_max "
                f"({ev['peak_accel']:.3e} m/s^2 against {problem.transfer.max_accel:.3e}); "
                "raise the limit, lengthen the time of flight or change N_rev")
+        if stats.get("screened"):
+            it, most = stats["screened"]
+            msg += (f" (stopped by the screen at IPOPT's callback {it}: over {most:g} x a_max there, "
+                    "SolverOptions.screen)")
     elif ipopt_status in ("Solve_Succeeded",):
         status, msg = Status.CONVERGED, f"{STATUS[Status.CONVERGED]}: {LIMIT_MET}"
     elif ipopt_status in ("Solved_To_Acceptable_Level",):

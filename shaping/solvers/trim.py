@@ -39,28 +39,43 @@ TRIM_MAX_SHIFT = 0.05
 class Trimmed:
     """A result whose thrust magnitude carries the trim ``coefficients`` (one per Chebyshev
     term, of the headroom): ``thrust(t)`` is the result's plus ``delta(t)`` along the shaped
-    velocity; every other attribute is the result's."""
+    velocity; every other attribute is the result's. ``memo``: :func:`trimmed_thrust`'s
+    samples of the shape, shared by the trims of one result."""
 
-    def __init__(self, result, coefficients) -> None:
+    def __init__(self, result, coefficients, memo: dict | None = None) -> None:
         self._result = result
         self.coefficients = np.asarray(coefficients, dtype=float)
+        self._memo = memo
 
     def __getattr__(self, name):
         return getattr(self._result, name)
 
     def thrust(self, t) -> np.ndarray:
-        return trimmed_thrust(self._result, self.coefficients, t)
+        return trimmed_thrust(self._result, self.coefficients, t, self._memo)
 
 
-def trimmed_thrust(result, coefficients, t) -> np.ndarray:
-    """The result's Cartesian thrust (m/s^2) with the trim ``coefficients`` added to its
-    magnitude along the shaped velocity (the direction a tangential thrust takes)."""
-    t = np.atleast_1d(np.asarray(t, dtype=float))
+def _shape_samples(result, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The shape's thrust, its velocity's direction and the trim's weight at times ``t``."""
     base = np.asarray(result.shape_thrust(t), dtype=float)
     v = np.asarray(result.state(t), dtype=float)[:, 3:]
-    vhat = v / np.linalg.norm(v, axis=1)[:, None]
+    return base, v / np.linalg.norm(v, axis=1)[:, None], headroom(result, base)
+
+
+def trimmed_thrust(result, coefficients, t, memo: dict | None = None) -> np.ndarray:
+    """The result's Cartesian thrust (m/s^2) with the trim ``coefficients`` added to its
+    magnitude along the shaped velocity (the direction a tangential thrust takes). ``memo``: a
+    dict that keeps the shape's samples by their times, for the flights of one result's trims
+    (every flight fits its thrust at the same Chebyshev points: the same numbers, computed once)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    if memo is None:
+        base, vhat, room = _shape_samples(result, t)
+    else:
+        key = t.tobytes()
+        if key not in memo:
+            memo[key] = _shape_samples(result, t)
+        base, vhat, room = memo[key]
     series = chebyshev.chebval(2.0 * t / float(result.tof) - 1.0, np.asarray(coefficients, dtype=float))
-    return base + (headroom(result, base) * series)[:, None] * vhat
+    return base + (room * series)[:, None] * vhat
 
 
 def headroom(result, base) -> np.ndarray:
@@ -72,10 +87,10 @@ def headroom(result, base) -> np.ndarray:
     return np.maximum(a_max - np.linalg.norm(base, axis=1), 0.0)
 
 
-def _miss(result, coefficients, index) -> tuple[np.ndarray, object]:
+def _miss(result, coefficients, index, memo: dict | None = None) -> tuple[np.ndarray, object]:
     from .verify import fly
 
-    v = fly(Trimmed(result, coefficients), dense=False).verification
+    v = fly(Trimmed(result, coefficients, memo), dense=False).verification
     return (v.final_state - v.target_state)[index], v
 
 
@@ -91,8 +106,9 @@ def trim(result, untrimmed=None) -> dict:
     scale = np.array([units.L, units.L, units.V, units.V])
     m = index.size
     zero = np.zeros(m)
+    memo: dict = {}  # the shape's samples at the flights' fitting points, shared by every flight here
     if untrimmed is None:
-        f0, v0 = _miss(result, zero, index)
+        f0, v0 = _miss(result, zero, index, memo)
     else:
         f0, v0 = (untrimmed.final_state - untrimmed.target_state)[index], untrimmed
     flights = 1
@@ -109,7 +125,7 @@ def trim(result, untrimmed=None) -> dict:
     for j in range(m):
         c = zero.copy()
         c[j] = h
-        fj, _ = _miss(result, c, index)
+        fj, _ = _miss(result, c, index, memo)
         J[:, j] = (fj - f0) / h / scale
     flights += m
     c, f, v = zero.copy(), f0, v0
@@ -118,7 +134,7 @@ def trim(result, untrimmed=None) -> dict:
             c = c - np.linalg.solve(J, f / scale)
         except np.linalg.LinAlgError:
             break
-        f, v = _miss(result, c, index)
+        f, v = _miss(result, c, index, memo)
         flights += 1
         if v.impact_s is not None or not np.all(np.isfinite(f)):
             break

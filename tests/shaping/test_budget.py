@@ -9,6 +9,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from shaping import load_scenario, sweep
@@ -196,3 +197,42 @@ def test_ipopt_runs_on_one_thread_whatever_the_environment():
     get.restype = ctypes.c_int
     assert get() == 1
     assert one_ipopt_thread() is not None  # once per process: the count it had before
+
+
+def _disc_run(screen=None):
+    """:func:`_circle_nlp`'s problem with :func:`budget.watcher`'s callback, under ``screen``."""
+    import contextlib
+
+    import casadi as ca
+
+    from shaping.solvers.status import ipopt_options
+
+    x = ca.MX.sym("x", 2)
+    solver = ca.nlpsol("disc_watch", "ipopt", {"x": x, "f": x[0] + x[1], "g": ca.dot(x, x)},
+                       ipopt_options(1e-10, 100, callback=budget.watcher(2)))
+    with budget.screening(screen) if screen is not None else contextlib.nullcontext():
+        sol = solver(x0=[3.0, 2.0], lbg=-math.inf, ubg=2.0)
+    return np.asarray(sol["x"]).ravel(), solver.stats()
+
+
+def test_a_screen_sees_the_iterate_once_and_stops_the_run_there_or_leaves_it_alone():
+    """:class:`budget.Screen` through :func:`budget.watcher`: shown the iterate at its
+    iteration; a stop ends the run there (``User_Requested_Stop``, at that iterate), a pass
+    leaves IPOPT's run exactly as without the screen; the deadline still stops a watched run."""
+    free, stats = _disc_run()
+    assert stats["success"] and np.allclose(free, [-1.0, -1.0], atol=1e-6)
+    seen = []
+    passed, st_pass = _disc_run(budget.Screen(3, lambda x: seen.append(x.copy()) or False))
+    assert np.array_equal(passed, free) and st_pass["iter_count"] == stats["iter_count"]
+    assert len(seen) == 1 and seen[0].shape == (2,)
+    sc = budget.Screen(3, lambda x: True)
+    stopped, st_stop = _disc_run(sc)
+    assert sc.stopped and st_stop["return_status"] == "User_Requested_Stop" and st_stop["iter_count"] == 3
+    assert np.array_equal(stopped, seen[0])  # the run ends at the iterate the screen was shown
+    with budget.active(expired_budget()):
+        _, st_late = _disc_run()
+    assert st_late["return_status"] == "User_Requested_Stop"
+    with pytest.raises(ValueError, match="iteration"):
+        budget.Screen(-1, lambda x: True)
+    with pytest.raises(ValueError, match="stop"):
+        budget.Screen(2, None)

@@ -253,6 +253,26 @@ def test_an_arc_at_the_iteration_limit_within_every_constraint_is_kept():
     assert not verified_phase(far, 1e-9).success  # misses its end at this tolerance
 
 
+def test_an_arc_far_over_the_limit_is_stopped_at_the_screen():
+    """The intermediate arc's runs carry ``SETTINGS.arc_screen`` (the spirals' do not). Case 1
+    at T_e 0.6 TE, T_c 0.7 TE, theta_f,e 180 deg, theta_f,c 270 deg, T_m 3 d (AMD EPYC): without
+    the screen the arc runs IPOPT's 1,000 iterations and ends at 1.92 x the limit; with it the
+    run stops at the screen's iteration (IPOPT's 300th callback, its iteration 293) at 3.51 x,
+    infeasible, and says so."""
+    from shaping.missions.earthmoon.settings import SETTINGS
+
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    probs = phase_problems(c, Outer(0.6 * te, 0.7 * tc, math.radians(180.0), 3.0 * DAY, math.radians(270.0)))
+    assert probs["intermediate"][0].options.screen == SETTINGS.arc_screen == (300, 2.0)
+    assert probs["escape"][0].options.screen is None and probs["capture"][0].options.screen is None
+    prob, x0 = probs["intermediate"]
+    res = prob.solve(x0)
+    assert not res.success and res.status == Status.INFEASIBLE and res.nit <= SETTINGS.arc_screen[0]
+    assert res.ipopt_status == "User_Requested_Stop" and res.max_accel_ratio > SETTINGS.arc_screen[1]
+    assert "stopped by the screen" in res.message
+
+
 def test_richer_shapes_come_after_the_tables():
     ladder = shape_ladder(PhaseShape(4, 6, ppr=0.8))
     assert ladder[0] == PhaseShape(4, 6, ppr=0.8)

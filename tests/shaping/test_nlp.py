@@ -255,3 +255,31 @@ def test_an_option_ipopt_rejects_is_an_input_error():
     bad = ShapingProblem(p.transfer, p.shape, replace(p.options, ipopt={"linear_solver": "ma27"}))
     with pytest.raises(ValueError, match="ipopt: IPOPT rejected an option"):
         bad.solve()
+
+
+def test_a_screened_start_stops_over_its_ratio_and_runs_unchanged_within_it():
+    """``SolverOptions.screen``: a run whose iterate at the screen's iteration needs more than
+    its ratio x a_max ends there, judged infeasible at that point and saying so (not a time
+    limit); a run within it is IPOPT's run without the screen, to the bit (Earth-Mars, Bezier
+    6/6/5 on 20 nodes, the first start only)."""
+    from dataclasses import replace
+
+    from shaping.solvers.nlp_starts import FirstStart, Starts
+
+    one = Starts((FirstStart(),), recentre=False)
+    opts = SolverOptions(n_app=100)
+    shape = build_shape("bezier", (6, 6, 5), 20)
+    plain = ShapingProblem(em_transfer(), shape, opts).solve(starts=one)
+    assert plain.success and plain.nit > 3
+    wide = ShapingProblem(em_transfer(), shape, replace(opts, screen=(3, 1e6))).solve(starts=one)
+    assert np.array_equal(wide.x, plain.x) and wide.nit == plain.nit
+    p = ShapingProblem(em_transfer(), shape, replace(opts, screen=(1, 1.0)))
+    ratio_1 = ShapingProblem(em_transfer(), shape, replace(opts, max_iter=1)).solve(starts=one).max_accel_ratio
+    assert ratio_1 > 1.0  # the start's first iterate is over the limit: the screen stops it
+    cut = p.solve(starts=one)
+    assert not cut.success and cut.status == 2 and cut.nit == 1
+    assert cut.max_accel_ratio == pytest.approx(ratio_1, rel=1e-12)
+    assert "stopped by the screen at IPOPT's callback 1" in cut.message and "SolverOptions.screen" in cut.message
+    for bad in ((0, 2.0), (10, 0.5), (10, math.nan), (10,), (True, 2.0), [10, 2.0]):
+        with pytest.raises(ValueError, match="screen"):
+            SolverOptions(screen=bad)

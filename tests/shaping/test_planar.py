@@ -296,6 +296,40 @@ def test_trim_makes_the_built_in_tangential_shape_fly_within_its_limit(name):
     assert shift < 0.05 * sc.transfer.max_accel
 
 
+def test_a_trims_flights_share_the_shapes_samples_and_fly_the_same_bits():
+    """The trim's flights fit their thrust at the same times, so :func:`trimmed_thrust` keeps
+    the shape's samples in the trim's memo: the thrust is the same to the bit with and without
+    it, and the trim (Earth-Mars planar) gives the same coefficients and miss as its flights
+    computed without the memo."""
+    from shaping.solvers import trim as trim_mod
+
+    res = load_scenario("earth-mars-planar").problem().solve()
+    assert res.trim["applied"]
+    c = np.asarray(res.trim["coefficients"])
+    t = np.linspace(0.0, res.tof, 257)
+    memo: dict = {}
+    first = trim_mod.trimmed_thrust(res, c, t, memo)
+    assert len(memo) == 1 and np.array_equal(first, trim_mod.trimmed_thrust(res, c, t))
+    assert np.array_equal(trim_mod.trimmed_thrust(res, 2.0 * c, t, memo), trim_mod.trimmed_thrust(res, 2.0 * c, t))
+    assert len(memo) == 1  # the second call's samples came from the memo
+    again = trim_mod.trim(res)
+    assert np.array_equal(again["coefficients"], c)
+    plain = _trim_without_memo(trim_mod, res)
+    assert np.array_equal(again["coefficients"], plain["coefficients"])
+    assert again["verification"].position_error_km == plain["verification"].position_error_km
+    assert again["flights"] == plain["flights"]
+
+
+def _trim_without_memo(trim_mod, res):
+    """:func:`trim` with every flight sampling the shape afresh."""
+    keep = trim_mod._miss
+    try:
+        trim_mod._miss = lambda result, coefficients, index, memo=None: keep(result, coefficients, index, None)
+        return trim_mod.trim(res)
+    finally:
+        trim_mod._miss = keep
+
+
 def test_a_trim_beyond_the_limit_is_not_applied_and_says_why():
     """The 180-degree phasing (benchmarks/scenarios/: no built-in) misses by 264 km at 8/10
     terms; closing it would take 1.15 x its limit (`python benchmarks/planar.py`)."""

@@ -35,6 +35,8 @@ def phase_problem(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, 
     from ...solvers.nlp import ShapingProblem, SolverOptions, build_shape
 
     opts = options or SolverOptions(max_iter=1000, limit_check=False)
+    if name == "intermediate" and options is None:
+        opts = replace(opts, screen=SETTINGS.arc_screen)
     if name == "escape":
         ends, dyn, units, tof, n_rev, nmax, samples = (lg.escape, CR3BP_EARTH, EARTH_MOON, (outer.T_e / DAY,) * 2,
                                                        revolutions_of(lg.turns_e), case.n_rev_max()[0], lg.samples_e)

@@ -32,6 +32,13 @@ class EarthMoonSettings:
     dense_passes: int = 4
     dense_margin: float = 1e-4
 
+    #: The intermediate arc's IPOPT runs stop at iteration ``arc_screen[0]`` where their
+    #: iterate still needs more than ``arc_screen[1]`` x the limit at a node
+    #: (``SolverOptions.screen``; None: every run to its 1,000 iterations). The arcs that fly
+    #: converge before it or are within the limit there; most outer points' arcs do not fly,
+    #: and each such run to the cap costs seconds (docs/conventions.md, "Earth-Moon CR3BP").
+    arc_screen: tuple[int, float] | None = (300, 2.0)
+
     # -- the spirals' windows (the ladder's last rung) ------------------------------------
     #: Turns per window: each window is one shape of ``window_shape`` (n_r, n_theta, points)
     #: between two states of the spiral's CR3BP flight, short enough for a 10-term series.
