@@ -27,16 +27,19 @@ from .spirals import Legs, legs, polar_fit, polar_to_cartesian, revolutions_of
 
 
 def phase_problem(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, lg: Legs, options=None,
-           max_accel: float | None = None, window: tuple[int, int] | None = None):
+           max_accel: float | None = None, window: tuple[int, int] | None = None, limit_nodes: int | None = None):
     """One phase as a shape NLP of its CR3BP model on the shape ``ps`` (the limit
     ``max_accel``, default the case's) and its first guess ``x0`` (None: the papers' cubic);
-    ``window``: only the spiral's flight between those two samples (:func:`solve_windows`)."""
+    ``window``: only the spiral's flight between those two samples (:func:`solve_windows`);
+    ``limit_nodes``: the limit also at that many Lobatto points (``SolverOptions.limit_nodes``)."""
     from ...shapes.boundary import Transfer
     from ...solvers.nlp import ShapingProblem, SolverOptions, build_shape
 
     opts = options or SolverOptions(max_iter=1000, limit_check=False)
     if name == "intermediate" and options is None:
         opts = replace(opts, screen=SETTINGS.arc_screen)
+    if limit_nodes is not None:
+        opts = replace(opts, limit_nodes=limit_nodes)
     if name == "escape":
         ends, dyn, units, tof, n_rev, nmax, samples = (lg.escape, CR3BP_EARTH, EARTH_MOON, (outer.T_e / DAY,) * 2,
                                                        revolutions_of(lg.turns_e), case.n_rev_max()[0], lg.samples_e)
@@ -378,30 +381,58 @@ def _tide(mu: float, r):
 
 def within_dense(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, options=None):
     """``res`` solved again from its own solution with the NLP's limit lowered by its excess
-    on the dense grid until it meets the limit there (at most :data:`SETTINGS.dense_passes` times); a
-    phase that still exceeds it is unsuccessful and says so."""
+    on the dense grid until it meets the limit there (at most :data:`SETTINGS.dense_passes` times).
+    Where a lowered limit does not solve, the same again with the limit also at
+    ``SETTINGS.dense_extra`` x the phase's nodes of extra Lobatto points, from ``res`` at the
+    case's limit first (a converged least-squares spiral lowered by a few per cent can leave
+    for a shape that does not fly: case 3's capture). A phase that still exceeds it is
+    unsuccessful and says so."""
     from ...solvers.status import within_limit
 
     if not res.success or within_limit(res.get("max_accel_ratio_dense")):
         return res
-    for _ in range(SETTINGS.dense_passes):
+    out, solved = _lowered(case, outer, name, res, lg, options, None)
+    if out.success or solved or not SETTINGS.dense_extra:
+        return out
+    extra = int(math.ceil(SETTINGS.dense_extra * res.problem.shape.nodes.size))
+    again, _ = _lowered(case, outer, name, res, lg, options, extra)
+    if again.success:
+        again["message"] += (f" (the limit also at {extra} points: at a lower limit alone the phase does not "
+                             "solve)")
+        return again
+    out = copy.copy(out)
+    out["message"] += f"; nor with the limit also at {extra} points ({again.message})"
+    return out
+
+
+def _lowered(case: EarthMoonCase, outer: Outer, name: str, res, lg: Legs, options, extra: int | None):
+    """:func:`within_dense`'s passes from ``res``: each solved again from the last at the limit
+    lowered by the last pass's excess on the dense grid (with ``extra`` limit points, the first
+    pass at the case's limit): ``(result, whether every pass solved)``, the result unsuccessful
+    when a pass does not solve or the passes run out."""
+    from ...solvers.status import within_limit
+
+    for k in range(SETTINGS.dense_passes):
         ratio = res["max_accel_ratio_dense"]
-        a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - SETTINGS.dense_margin)
-        tight, _ = phase_problem(case, outer, name, res["shape"], lg, options, a_nlp, res.get("window"))
+        lower = extra is None or k > 0
+        a_nlp = res.problem.transfer.max_accel / ratio**2 * (1.0 - SETTINGS.dense_margin) if lower else None
+        tight, _ = phase_problem(case, outer, name, res["shape"], lg, options, a_nlp, res.get("window"), extra)
         new = solved_phase(case, tight, res.x)
         new["shape"], new["rung"], new["shapes_tried"] = res["shape"], res.get("rung", 0), res.get("shapes_tried", 1)
         new["window"] = res.get("window")
         logger.debug("%s %s at %.6g x the limit: %s", name, res["shape"], new["limit_factor"], new.message)
         if not new.success:
-            res = _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({ratio:.4f} x a_max on "
-                                      f"the dense grid) and the phase does not solve with a lower limit "
-                                      f"({new['limit_factor']:.4f} x: {new.message})")
-            return res
+            at = f"{new['limit_factor']:.4f} x" + (f", the limit also at {extra} points" if extra else "")
+            out = _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({ratio:.4f} x a_max on "
+                                     f"the dense grid) and the phase does not solve with a lower limit "
+                                     f"({at}: {new.message})")
+            return out, False
         res = new
         if within_limit(res["max_accel_ratio_dense"]):
-            return res
-    return _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({res['max_accel_ratio_dense']:.4f} "
-                               f"x a_max on the dense grid after {SETTINGS.dense_passes} passes with a lower limit)")
+            return res, True
+    out = _unsuccessful(res, f"the thrust exceeds the limit between the nodes ({res['max_accel_ratio_dense']:.4f} "
+                             f"x a_max on the dense grid after {SETTINGS.dense_passes} passes with a lower limit)")
+    return out, True
 
 
 def _unsuccessful(res, message: str):

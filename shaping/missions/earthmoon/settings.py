@@ -31,6 +31,12 @@ class EarthMoonSettings:
     #: shape), at most ``dense_passes`` times.
     dense_passes: int = 4
     dense_margin: float = 1e-4
+    #: Where a lowered limit does not solve, the passes again with the limit also at this
+    #: multiple of the phase's nodes of Lobatto points (``SolverOptions.limit_nodes``; 0: not
+    #: tried). Case 3's capture (10/12 terms, 88 nodes, 1.0231 x the limit on the dense grid):
+    #: at 0.9552 x it misses by 5,798 km; with 176 extra points at the limit it converges at
+    #: 1.0037 x, then at 0.9925 x it meets the limit on the dense grid (0.9981 x).
+    dense_extra: float = 2.0
 
     #: The intermediate arc's IPOPT runs stop at iteration ``arc_screen[0]`` where their
     #: iterate still needs more than ``arc_screen[1]`` x the limit at a node
