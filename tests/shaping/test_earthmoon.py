@@ -338,6 +338,39 @@ def test_a_phase_over_the_limit_between_its_nodes_is_unsuccessful_and_says_why(m
     assert res.success  # the phase given is left as it was
 
 
+def test_where_a_lower_limit_does_not_solve_the_limit_goes_to_extra_points(monkeypatch):
+    """within_dense's second route (``SETTINGS.dense_extra``): the phase's solve at a lowered
+    limit replaced by one that fails, the one with the limit also at 2 x the phase's nodes by
+    one that meets the limit on the dense grid; the first pass of that route is at the case's
+    limit, and the result says which route it took (case 3's capture, docs/conventions.md)."""
+    from shaping.missions.earthmoon import phases as ph
+
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    outer = Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY)
+    r = solve_inner(c, outer, dense=False)
+    res = copy.copy(r.phases["capture"])
+    assert res.success
+    res["max_accel_ratio_dense"] = 1.02
+    seen = []
+
+    def solve(case, tight, x0):
+        out = copy.copy(res)
+        extra = tight.options.limit_nodes
+        seen.append((extra, tight.transfer.max_accel / c.max_accel))
+        if extra is None:
+            out["success"], out["status"], out["message"] = False, Status.SOLVER_FAILED, "no solve"
+        else:
+            out["max_accel_ratio_dense"], out["limit_factor"], out["message"] = 0.999, 1.0, "converged"
+        return out
+
+    monkeypatch.setattr(ph, "solved_phase", solve)
+    out = ph.within_dense(c, outer, "capture", res, legs(c, outer))
+    n = res.problem.shape.nodes.size
+    assert out.success and "the limit also at" in out.message
+    assert seen == [(None, pytest.approx(1.0 / 1.02**2 * (1 - 1e-4))), (2 * n, 1.0)]
+
+
 def test_a_spiral_in_windows_flies_and_reads_as_one_phase(tmp_path):
     """Case 1's capture (2 turns) cut into one-turn windows (`solve_windows`, the rung of
     spirals under a strong tide: case 4's capture, docs/conventions.md): every window flies
