@@ -557,15 +557,17 @@ class _Res(dict):
     __getattr__ = dict.get
 
 
-def test_under_a_tide_windows_come_first_where_asked(monkeypatch):
-    """solve_phase under a strong tide: an escape tries its windows only; a capture its ladder
-    first, and its windows first with ``windows_first`` (the screen's regime), the ladder after
-    they fail; the windows are never solved twice."""
+@pytest.mark.parametrize("tide", [0.3, 1.0])
+def test_under_a_tide_windows_come_first_where_asked(monkeypatch, tide):
+    """solve_phase under a strong tide (``window_tide`` 0.25 and more): an escape tries its
+    windows only; a capture under less than ``windows_only_tide`` (0.4) its ladder first, and its
+    windows first with ``windows_first`` (the screen's regime), the ladder after they fail; a
+    capture under more its windows only; the windows are never solved twice."""
     import shaping.missions.earthmoon as em
 
     case = load_case("earth-moon-4")
     calls = []
-    patch_everywhere(monkeypatch, "tide_ratio", lambda c, name, lg: ("moon", 1.0))
+    patch_everywhere(monkeypatch, "tide_ratio", lambda c, name, lg: ("moon", tide))
     patch_everywhere(monkeypatch, "_turns", lambda name, lg: 10.0)
     patch_everywhere(monkeypatch, "solve_windows",
                         lambda *a, **k: calls.append("windows") or _Res(success=False, message="w"))
@@ -573,9 +575,9 @@ def test_under_a_tide_windows_come_first_where_asked(monkeypatch):
     patch_everywhere(monkeypatch, "solved_phase",
                      lambda *a, **k: calls.append("ladder") or _Res(success=False, message="l"))
     rungs = len(shape_ladder(case.capture))
+    capture = (["ladder"] * rungs + ["windows"], ["windows"] + ["ladder"] * rungs) if tide < 0.4 else (["windows"],) * 2
     for name, first, expect in (("escape", False, ["windows"]), ("escape", True, ["windows"]),
-                                ("capture", False, ["ladder"] * rungs + ["windows"]),
-                                ("capture", True, ["windows"] + ["ladder"] * rungs)):
+                                ("capture", False, capture[0]), ("capture", True, capture[1])):
         calls.clear()
         r = em.phases.solve_phase(case, None, name, None, windows_first=first)
         assert calls == expect, (name, first)

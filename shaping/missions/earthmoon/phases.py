@@ -141,24 +141,28 @@ def solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=
     (:func:`solve_windows`, rung ``len(shape_ladder(...))``): no single series follows the
     swings the tide drives there. An escape under such a tide goes to its windows only (its
     quiet head is solved on the ladder's shapes there, :func:`escape_head`): the ladder on the
-    whole spiral fails there, and costs more than the windows. ``windows_first``: a capture
+    whole spiral fails there, and costs more than the windows; so does a capture under at least
+    ``SETTINGS.windows_only_tide`` x the limit (case 4's). ``windows_first``: a capture
     under such a tide tries its windows before the ladder too (the screen's regime,
     :func:`solve`, where the spirals end near escape)."""
     shapes = [getattr(case, name)]
     spiral = name != "intermediate"
     if spiral or case.intermediate_steering == "tangential":
         shapes = shape_ladder(shapes[0])
-    tidal = (spiral and case.spirals_in == "cr3bp" and start <= len(shapes)
-             and tide_ratio(case, name, lg)[1] >= SETTINGS.window_tide)
+    tide = tide_ratio(case, name, lg)[1] if spiral and case.spirals_in == "cr3bp" and start <= len(shapes) else 0.0
+    tidal = tide >= SETTINGS.window_tide
+    # an escape under the Moon's tide, or a capture under a tide the whole spiral has not
+    # followed on any rung: windows only
+    windows_only = tidal and (name == "escape" or tide >= SETTINGS.windows_only_tide)
     windows = None
-    if tidal and start == 0 and (name == "escape" or windows_first):
+    if tidal and start == 0 and (windows_only or windows_first):
         # an escape under the Moon's tide: its quiet head on the ladder's shapes and the tidal
         # turns in windows (case 4 at 0.9 TE: the whole spiral fails on every rung, 31 min)
         windows = solve_windows(case, outer, name, lg, options)
         windows["rung"], windows["shapes_tried"] = len(shapes), 1
         if windows.success:
             return windows
-        if name == "escape":
+        if windows_only:
             windows = copy.copy(windows)
             windows["message"] += _tide_note(case, name, lg, "in windows (the ladder's shapes on the whole spiral "
                                                              "are not tried under such a tide)")
@@ -176,7 +180,7 @@ def solve_phase(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, options=
             res["shapes_tried"] = k + 1 + (windows is not None)
             return res
         first = first or res
-    if tidal and not (name == "escape" and start == 0):
+    if tidal and not (windows_only and start == 0):
         res = windows or solve_windows(case, outer, name, lg, options)
         res["rung"], res["shapes_tried"] = len(shapes), len(shapes) - start + 1
         if res.success:

@@ -54,6 +54,11 @@ class EarthMoonSettings:
     #: this fraction of the limit (case 4's capture, 0.52, flies only in windows; case 3's,
     #: 0.16-0.28, flies on the ladder's top rung).
     window_tide: float = 0.25
+    #: A capture whose Earth tide is at least this fraction of the limit is solved in windows
+    #: only, as an escape under the Moon's tide: the ladder's shapes on the whole spiral are
+    #: not tried (case 4's captures, 0.52-0.57, have flown only in windows; its rungs on the
+    #: whole spiral ran IPOPT's 1,000 iterations for 48, 62 and 249 s without flying).
+    windows_only_tide: float = 0.4
     #: A window that fails is solved first at this multiple of the limit, then at the limit
     #: from there (a continuation in the limit).
     window_loose: float = 100.0
