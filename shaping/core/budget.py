@@ -30,7 +30,7 @@ import contextlib
 import contextvars
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -70,13 +70,18 @@ _CURRENT: contextvars.ContextVar[Budget | None] = contextvars.ContextVar("shapin
 
 
 @contextlib.contextmanager
-def active(budget: Budget) -> Iterator[Budget]:
-    """Run the block under ``budget``."""
-    token = _CURRENT.set(budget)
+def _holding(var: contextvars.ContextVar, value):
+    """``var`` set to ``value`` for the block."""
+    token = var.set(value)
     try:
-        yield budget
+        yield value
     finally:
-        _CURRENT.reset(token)
+        var.reset(token)
+
+
+def active(budget: Budget) -> contextlib.AbstractContextManager[Budget]:
+    """Run the block under ``budget``."""
+    return _holding(_CURRENT, budget)
 
 
 def current() -> Budget | None:
@@ -202,14 +207,9 @@ class Screen:
 _SCREEN: contextvars.ContextVar[Screen | None] = contextvars.ContextVar("shaping_screen", default=None)
 
 
-@contextlib.contextmanager
-def screening(screen: Screen) -> Iterator[Screen]:
+def screening(screen: Screen) -> contextlib.AbstractContextManager[Screen]:
     """Show ``screen`` the iterates of the IPOPT runs in the block (one run per screen)."""
-    token = _SCREEN.set(screen)
-    try:
-        yield screen
-    finally:
-        _SCREEN.reset(token)
+    return _holding(_SCREEN, screen)
 
 
 class _Watch(_Stop):

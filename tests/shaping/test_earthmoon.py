@@ -309,6 +309,17 @@ def test_a_phase_meets_the_limit_on_the_dense_grid():
     assert r.phases["capture"].verification.position_error_km < 100.0
 
 
+def _capture_over_between_nodes(ratio: float):
+    """Case 1's capture at one outer point, solved, marked ``ratio`` x the limit on the dense grid."""
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    outer = Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY)
+    res = copy.copy(solve_inner(c, outer, dense=False).phases["capture"])
+    assert res.success
+    res["max_accel_ratio_dense"] = ratio
+    return c, outer, res
+
+
 @pytest.mark.parametrize("passes", [0, 1])
 def test_a_phase_over_the_limit_between_its_nodes_is_unsuccessful_and_says_why(monkeypatch, passes):
     """A phase whose thrust stays over the limit between its nodes comes back unsuccessful with
@@ -318,13 +329,7 @@ def test_a_phase_over_the_limit_between_its_nodes_is_unsuccessful_and_says_why(m
     from shaping.missions.earthmoon import phases as ph
     from shaping.missions.earthmoon import settings as st
 
-    c = load_case("earth-moon-1")
-    te, tc = c.escape_times()
-    outer = Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY)
-    r = solve_inner(c, outer, dense=False)
-    res = copy.copy(r.phases["capture"])
-    assert res.success
-    res["max_accel_ratio_dense"] = 1.01
+    c, outer, res = _capture_over_between_nodes(1.01)
     patch_everywhere(monkeypatch, "SETTINGS", replace(st.SETTINGS, dense_passes=passes))
     if passes:
         def failing(case, tight, x0):
@@ -345,13 +350,7 @@ def test_where_a_lower_limit_does_not_solve_the_limit_goes_to_extra_points(monke
     limit, and the result says which route it took (case 3's capture, docs/conventions.md)."""
     from shaping.missions.earthmoon import phases as ph
 
-    c = load_case("earth-moon-1")
-    te, tc = c.escape_times()
-    outer = Outer(0.9 * te, 0.9 * tc, math.radians(180.0), 3.0 * DAY)
-    r = solve_inner(c, outer, dense=False)
-    res = copy.copy(r.phases["capture"])
-    assert res.success
-    res["max_accel_ratio_dense"] = 1.02
+    c, outer, res = _capture_over_between_nodes(1.02)
     seen = []
 
     def solve(case, tight, x0):
