@@ -218,6 +218,7 @@ class _Watch(_Stop):
 
     def __init__(self, n_x: int) -> None:
         self.n_x = int(n_x)
+        self._x = ca.nlpsol_out().index("x")  # where the iterate is among the callback's inputs
         ca.Callback.__init__(self)
         self.construct(f"shaping_watch_{self.n_x}", {})
 
@@ -226,7 +227,7 @@ class _Watch(_Stop):
 
     def eval(self, arg) -> list:
         screen = _SCREEN.get()
-        if screen is not None and screen.shown(arg[ca.nlpsol_out().index("x")]):
+        if screen is not None and screen.shown(arg[self._x]):
             return [1]
         return [1 if expired() else 0]
 
