@@ -69,6 +69,21 @@ def remove_section(name: str, doc: Path = DOC) -> None:
         os.replace(tmp, doc)
 
 
+def section_rows(name: str, doc: Path = DOC) -> tuple[list[str], list[list[str]], str | None]:
+    """The first table of the section ``name`` as it stands: its headers, its rows (cells as
+    text) and the section's generation date (``YYYY-MM-DD``; None where it has none)."""
+    if not doc.exists():
+        return [], [], None
+    m = re.search(rf"<!-- begin {re.escape(name)} -->(.*?)<!-- end {re.escape(name)} -->", doc.read_text("utf-8"),
+                  re.S)
+    if m is None:
+        return [], [], None
+    lines = [ln for ln in m.group(1).splitlines() if ln.startswith("|")]
+    cells = [[c.strip() for c in ln.strip().strip("|").split("|")] for ln in lines]
+    date = re.search(r"_Generated (\d{4}-\d{2}-\d{2})", m.group(1))
+    return (cells[0] if cells else []), [c for c in cells[2:]], (date.group(1) if date else None)
+
+
 def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
     out = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     out += ["| " + " | ".join(r) + " |" for r in rows]

@@ -115,6 +115,10 @@ class FlightGuess:
     phases: np.ndarray
     bounds: list[tuple[float, float]]
     names: tuple[str, ...] = ("escape", "intermediate", "capture")
+    laws: np.ndarray | None = None
+    """Per interval whether it is a fixed law (tangential thrust of the interval's signed
+    magnitude, flown, not optimised): a leading and a trailing block at most, some interval
+    between them not (None: none)."""
 
     def __post_init__(self) -> None:
         n = len(self.times) - 1
@@ -127,6 +131,10 @@ class FlightGuess:
             raise ValueError("guess: states and controls must be finite")
         if len(self.bounds) != int(self.phases.max()) + 1 or np.any(np.diff(self.phases) < 0):
             raise ValueError("guess: phases must be 0, 1, ... in order with one duration range each")
+        self.laws = np.zeros(n, dtype=bool) if self.laws is None else np.asarray(self.laws, dtype=bool)
+        if self.laws.shape != (n,):
+            raise ValueError("guess: laws must have one entry per interval")
+        _law_blocks(self.laws)
 
 
 class FlightResult(Result):
@@ -141,8 +149,14 @@ class FlightResult(Result):
         "solve_time": "wall-clock seconds", "arrival": "the flight's osculating lunar orbit at the end",
         "peak_ratio": "peak |a| over the limit", "mesh": "one row per mesh round",
         "shaped_tof_days": "the total time of flight of the shaped phases it started from (days; NaN: not known)",
+        "laws": "per interval whether it is a fixed tangential law (its control the signed magnitude; None: none)",
     }
-    DEFAULTS = {"iterations": 0, "solve_time": 0.0, "peak_ratio": math.nan, "shaped_tof_days": math.nan}
+    DEFAULTS = {"iterations": 0, "solve_time": 0.0, "peak_ratio": math.nan, "shaped_tof_days": math.nan,
+                "laws": None}
+
+    def steering_of(self, k: int) -> str:
+        """The steering of interval ``k``: tangential on a law interval, else the flight's."""
+        return "tangential" if self.laws is not None and self.laws[k] else self.steering
 
     @property
     def tof_days(self) -> float:
@@ -158,12 +172,13 @@ class FlightResult(Result):
         vectors; a tangential control along its interval's first velocity), with the phases'
         duration ``bounds`` (default: each phase's own duration)."""
         controls = np.array(self.controls, float)
-        if self.steering == "tangential":
-            v = self.states[:-1, 2:4]
-            controls = controls[:, :1] * v / np.linalg.norm(v, axis=1)[:, None]
+        laws = np.zeros(len(controls), dtype=bool) if self.laws is None else np.asarray(self.laws, dtype=bool)
+        along = laws | (self.steering == "tangential")
+        v = self.states[:-1, 2:4]
+        controls[along] = controls[along, :1] * v[along] / np.linalg.norm(v[along], axis=1)[:, None]
         bounds = bounds if bounds is not None else [(float(d), float(d)) for d in self.durations]
         return FlightGuess(np.array(self.times, float), np.array(self.states, float), controls,
-                           np.array(self.phases, int), list(bounds), tuple(self.names))
+                           np.array(self.phases, int), list(bounds), tuple(self.names), laws.copy())
 
     def record(self) -> dict:
         """What :func:`from_record` rebuilds the flight from (plain JSON types): the steering,
@@ -175,7 +190,9 @@ class FlightResult(Result):
                 "states": np.asarray(self.states, float).tolist(),
                 "controls": np.asarray(self.controls, float).tolist(),
                 "phases": np.asarray(self.phases, int).tolist(),
-                "durations_s": np.asarray(self.durations, float).tolist()}
+                "durations_s": np.asarray(self.durations, float).tolist(),
+                **({"laws": np.asarray(self.laws, bool).tolist()}
+                   if self.laws is not None and np.any(self.laws) else {})}
 
     def sample(self, jd_tdb: float, step: float | None = None) -> dict:
         """:func:`sample`."""
@@ -222,9 +239,13 @@ def from_record(rec: dict) -> FlightResult:
         except (TypeError, ValueError):
             raise ValueError(f"{key}: expected a list of numbers (of lists)") from None
     names = tuple(str(n) for n in rec.get("names") or ())
+    laws = rec.get("laws")
+    if laws is not None and (not isinstance(laws, list) or not all(isinstance(v, bool) for v in laws)):
+        raise ValueError("laws: expected a list of true/false, one per interval")
     try:
         g = FlightGuess(arrays["times_s"], arrays["states"], arrays["controls"], arrays["phases"],
-                        [(d, d) for d in arrays["durations_s"]], names or ("escape", "intermediate", "capture"))
+                        [(d, d) for d in arrays["durations_s"]], names or ("escape", "intermediate", "capture"),
+                        None if laws is None else np.array(laws, dtype=bool))
     except ValueError as exc:
         raise ValueError(f"states/controls/phases: {str(exc).removeprefix('guess: ')}") from None
     except IndexError:
@@ -244,7 +265,8 @@ def from_record(rec: dict) -> FlightResult:
                         times=g.times, states=g.states, controls=g.controls, phases=g.phases, names=g.names,
                         durations=arrays["durations_s"], substeps=substeps,
                         arrival=dict(rec.get("arrival") or {}), mesh=list(rec.get("mesh") or []),
-                        peak_ratio=float(peak) if isinstance(peak, int | float) else math.nan)
+                        peak_ratio=float(peak) if isinstance(peak, int | float) else math.nan,
+                        laws=g.laws if np.any(g.laws) else None)
 
 
 def _applied(steering: str, control, vel):
@@ -370,11 +392,13 @@ class _Transcription:
     def __init__(self, target: Target, steering: str, fractions: np.ndarray, phases: np.ndarray,
                  bounds: list[tuple[float, float]], substeps: int, max_iter: int, warm: bool = False,
                  tolerances: tuple[float, float] = (1e-8, 1e-8), side: float | None = None,
-                 say=None, oracle: str = "quality-function") -> None:
+                 say=None, oracle: str = "quality-function", start=None, end=None) -> None:
         """``tolerances``: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical units); ``oracle``:
         the adaptive barrier's ``mu_oracle``; ``side``:
         the bound on the thrust across the velocity (see the module); ``say``: called with
-        ``(iteration, tof_days, violation)`` every ``HEARTBEAT_S`` s of the solve (None: silent)."""
+        ``(iteration, tof_days, violation)`` every ``HEARTBEAT_S`` s of the solve (None: silent);
+        ``start`` / ``end``: a fixed first / last state (canonical; a leading / trailing law's
+        end / start) in place of the initial orbit / the lunar orbit."""
         u = EARTH_MOON
         self.n = n = len(fractions)
         self.n_phase = n_p = len(bounds)
@@ -412,7 +436,7 @@ class _Transcription:
             lbg.extend([lo] * k)
             ubg.extend([hi] * k)
 
-        rows(X[:, 0] - _circular(r0, th0, 1.0 - MU_RATIO, True), 0.0, 0.0)
+        rows(X[:, 0] - (_circular(r0, th0, 1.0 - MU_RATIO, True) if start is None else ca.DM(start)), 0.0, 0.0)
         rows(X[:, 1:] - nxt, 0.0, 0.0)
         if n_c == 2 and not polar:
             rows(ca.sum1(C * C), -ca.inf, 1.0)
@@ -424,14 +448,17 @@ class _Transcription:
         dm = ca.vertcat(X[0, :] - 1.0, X[1, :])
         floor = (R_MOON + LUNAR_FLOOR_KM * 1e3) / target.r_final
         rows(ca.sum1(dm ** 2) / rf**2, floor**2, ca.inf)
-        # the target orbit
+        # the target orbit (or the trailing law's start)
         xe = X[:, n]
-        rho = ca.vertcat(xe[0] - 1.0, xe[1])
-        w = ca.vertcat(xe[2] - xe[1], xe[3] + xe[0] - 1.0)
-        h_t = math.sqrt(MU_RATIO * rf) * (1.0 if target.prograde else -1.0)
-        rows(ca.dot(rho, rho) / rf**2 - 1.0, 0.0, 0.0)
-        rows(ca.dot(rho, w) / (rf * abs(h_t) / rf), 0.0, 0.0)
-        rows((rho[0] * w[1] - rho[1] * w[0]) / h_t - 1.0, 0.0, 0.0)
+        if end is None:
+            rho = ca.vertcat(xe[0] - 1.0, xe[1])
+            w = ca.vertcat(xe[2] - xe[1], xe[3] + xe[0] - 1.0)
+            h_t = math.sqrt(MU_RATIO * rf) * (1.0 if target.prograde else -1.0)
+            rows(ca.dot(rho, rho) / rf**2 - 1.0, 0.0, 0.0)
+            rows(ca.dot(rho, w) / (rf * abs(h_t) / rf), 0.0, 0.0)
+            rows((rho[0] * w[1] - rho[1] * w[0]) / h_t - 1.0, 0.0, 0.0)
+        else:
+            rows(xe - ca.DM(end), 0.0, 0.0)
         self.w = ca.vertcat(ca.vec(X), ca.vec(C), T, th0)
         f = ca.sum1(T)
         self.lbg, self.ubg = np.array(lbg, float), np.array(ubg, float)
@@ -455,6 +482,8 @@ class _Transcription:
         i_t = i_c + n_c * n
         for k, (lo, hi) in enumerate(bounds):
             lbx[i_t + k], ubx[i_t + k] = lo / u.TIME, hi / u.TIME
+        if start is not None:  # the initial angle has no part
+            lbx[-1], ubx[-1] = 0.0, 0.0
         self.lbx, self.ubx = lbx, ubx
         self.i_c, self.i_t = i_c, i_t
 
@@ -487,6 +516,95 @@ def _tangential_controls(states: np.ndarray, controls: np.ndarray) -> np.ndarray
     return np.column_stack([s, np.zeros_like(s)])
 
 
+def _law_blocks(laws: np.ndarray) -> tuple[int, int]:
+    """``(i0, i1)``: the intervals before ``i0`` and from ``i1`` on are laws, those between not
+    (at least one); ``ValueError`` for laws anywhere else."""
+    n = len(laws)
+    i0 = int(np.argmin(laws)) if not np.all(laws) else n
+    i1 = n - (int(np.argmin(laws[::-1])) if not np.all(laws) else n)
+    if i0 >= i1 or np.any(laws[i0:i1]):
+        raise ValueError("guess: laws must be a leading and a trailing block of intervals with some interval "
+                         "between them optimised")
+    return i0, i1
+
+
+def _flown(steering: str, y0, times_c, controls, rtol: float = 1e-12, backward: bool = False) -> np.ndarray:
+    """The edge states of intervals of ``controls`` (canonical) flown from ``y0`` at the first
+    edge of ``times_c`` (canonical), or (``backward``) from ``y0`` at the last edge back."""
+    from scipy.integrate import solve_ivp
+
+    n = len(controls)
+    out = np.empty((n + 1, 4))
+    order = range(n - 1, -1, -1) if backward else range(n)
+    y = np.asarray(y0, float)
+    out[n if backward else 0] = y
+    for k in order:
+        span = (times_c[k + 1], times_c[k]) if backward else (times_c[k], times_c[k + 1])
+        sol = solve_ivp(lambda _t, s, c=controls[k]: _rhs_numpy(steering, s, c), span, y, method="DOP853",
+                        rtol=rtol, atol=1e-13)
+        y = sol.y[:, -1]
+        out[k if backward else k + 1] = y
+    return out
+
+
+def lunar_orbit_state(target: Target, angle: float) -> np.ndarray:
+    """The canonical Earth-centred rotating state on the target's circular lunar orbit at the
+    Moon-centred polar ``angle`` (rad)."""
+    rf = target.r_final / EARTH_MOON.L
+    w = math.sqrt(MU_RATIO / rf) * (1.0 if target.prograde else -1.0)
+    rho = rf * np.array([math.cos(angle), math.sin(angle)])
+    wv = w * np.array([-math.sin(angle), math.cos(angle)])  # Moon-centred inertial velocity
+    return np.array([1.0 + rho[0], rho[1], wv[0] + rho[1], wv[1] - rho[0]])
+
+
+def _energy(state, about_moon: bool) -> float:
+    """Two-body energy (canonical) of a rotating state about the Earth or the Moon."""
+    x, y, vx, vy = (float(v) for v in state[:4])
+    cx = 1.0 if about_moon else 0.0
+    w = (vx - y, vy + x - cx)
+    return 0.5 * (w[0] ** 2 + w[1] ** 2) - (MU_RATIO if about_moon else 1.0 - MU_RATIO) / math.hypot(x - cx, y)
+
+
+def _polar(state, about_moon: bool) -> float:
+    return math.atan2(float(state[1]), float(state[0]) - (1.0 if about_moon else 0.0))
+
+
+def matched_law(target: Target, state, magnitude: float, escape: bool, t_guess: float,
+                iterations: int = 6) -> tuple[np.ndarray, float]:
+    """A spiral's inner turns as one law interval (tangential thrust of signed ``magnitude``,
+    canonical) that meets ``state`` (canonical) in two-body energy and polar angle: for the
+    escape (``escape``) flown from the initial orbit to ``state``'s energy about the Earth, for
+    the capture backward from the lunar orbit to its energy about the Moon (the integration ends
+    there), the orbit's starting angle moved by the angle missed until it is met (to 1e-9 rad).
+    Returns the orbit's state and the law's duration (canonical); the search reaches at most
+    twice ``t_guess`` (canonical)."""
+    from scipy.integrate import solve_ivp
+
+    moon = not escape
+    goal_e, goal_a = _energy(state, moon), _polar(state, moon)
+    angle = goal_a
+    c = np.array([magnitude, 0.0])
+
+    def reached(_t, y):
+        return _energy(y, moon) - goal_e
+
+    reached.terminal = True
+    for _ in range(iterations):
+        y0 = (np.asarray(ca.DM(_circular(target.r_initial / EARTH_MOON.L, angle, 1.0 - MU_RATIO, True))).ravel()
+              if escape else lunar_orbit_state(target, angle))
+        span = (0.0, 2.0 * t_guess) if escape else (0.0, -2.0 * t_guess)
+        sol = solve_ivp(lambda _t, s: _rhs_numpy("tangential", s, c), span, y0, method="DOP853", rtol=1e-12,
+                        atol=1e-13, events=reached)
+        if not sol.t_events[0].size:
+            raise ValueError("the law does not reach the state's energy within twice the guess's time")
+        t_star, y_star = float(sol.t_events[0][0]), sol.y_events[0][0]
+        miss = (goal_a - _polar(y_star, moon) + math.pi) % (2.0 * math.pi) - math.pi
+        angle += miss
+        if abs(miss) < 1e-9:
+            break
+    return y0, abs(t_star)
+
+
 def fly(result: FlightResult, rtol: float = 1e-12):
     """The flight of ``result`` from its first state (on the initial orbit) through every
     interval with its control (DOP853, restarted at the edges, never reset): the final canonical
@@ -500,15 +618,18 @@ def fly(result: FlightResult, rtol: float = 1e-12):
     defects = np.empty(len(result.controls))
     lowest_e, lowest_m = math.inf, math.inf
     for k, c in enumerate(result.controls):
-        def rhs(_t, s, c=c):
-            return _rhs_numpy(result.steering, s, c)
+        steering = result.steering_of(k)
+
+        def rhs(_t, s, c=c, steering=steering):
+            return _rhs_numpy(steering, s, c)
 
         span = (t_c[k], t_c[k + 1])
+        same = np.array_equal(y, result.states[k])  # the chain is the interval's own flight
         sol = solve_ivp(rhs, span, y, method="DOP853", rtol=rtol, atol=1e-13)
         y = sol.y[:, -1]
         lowest_e = min(lowest_e, float(np.min(np.hypot(sol.y[0], sol.y[1]))))
         lowest_m = min(lowest_m, float(np.min(np.hypot(sol.y[0] - 1.0, sol.y[1]))))
-        own = solve_ivp(rhs, span, result.states[k], method="DOP853", rtol=rtol, atol=1e-13)
+        own = sol if same else solve_ivp(rhs, span, result.states[k], method="DOP853", rtol=rtol, atol=1e-13)
         defects[k] = float(np.linalg.norm(own.y[:2, -1] - result.states[k + 1][:2])) * EARTH_MOON.L / 1e3
     u = EARTH_MOON
     return y, defects, ((lowest_e * u.L - R_EARTH) / 1e3, (lowest_m * u.L - R_MOON) / 1e3)
@@ -523,7 +644,13 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
     ``mesh_rounds`` mesh rounds. The result is successful when IPOPT converged and the flight
     arrives within ``RADIUS_TOL_KM`` of the target radius with eccentricity below ``ECC_TOL`` and
     above ``LUNAR_FLOOR_KM`` at periapsis. ``side``: the bound on the free thrust across the
-    velocity (see the module)."""
+    velocity (see the module).
+
+    The guess's law intervals (``guess.laws``) are flown, not optimised: the leading block from
+    the guess's first state on the initial orbit, the trailing block backward from the lunar
+    orbit at the polar angle of the guess's last state about the Moon, each with its signed
+    magnitude along the velocity; the problem is the intervals between them, from the one's end
+    to the other's start, each phase's duration bounds less its laws' time."""
     if steering not in STEERINGS:
         raise ValueError(f"steering: expected one of {', '.join(STEERINGS)}, got {steering!r}")
     if side is not None and (steering != "free" or not (isinstance(side, int | float) and 0.0 <= side <= 1.0)):
@@ -537,15 +664,25 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
         if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
             raise ValueError(f"{key}: expected a positive finite number, got {v!r}")
     t0 = time.perf_counter()
-    phases = guess.phases.astype(int)
-    durations = np.array([np.sum(np.diff(guess.times)[phases == p]) for p in range(len(guess.bounds))])
-    fractions = np.diff(guess.times) / durations[phases]
-    states, controls = guess.states, guess.controls
+    a_max = target.max_accel / EARTH_MOON.A
+    laws = _Laws(target, guess, a_max)
+    n_p = len(guess.bounds)
+    i0, i1 = laws.i0, laws.i1
+    phases = guess.phases[i0:i1].astype(int)
+    steps = np.diff(guess.times)[i0:i1]
+    durations = np.array([np.sum(steps[phases == p]) for p in range(n_p)])
+    if np.any(durations <= 0.0):
+        raise ValueError("guess: every phase needs an interval that is not a law")
+    fractions = steps / durations[phases]
+    bounds = [(max(lo - laws.time[p], 0.0), max(hi - laws.time[p], 0.0)) for p, (lo, hi) in enumerate(guess.bounds)]
+    if laws.count:  # the phases keep their durations: a flight between fixed states, not a minimum
+        bounds = [(d, d) for d in np.clip(durations, [b[0] for b in bounds], [b[1] for b in bounds])]
+    states, controls = guess.states[i0:i1 + 1], guess.controls[i0:i1]
     if steering == "tangential":
         controls = _tangential_controls(states, controls)
-    controls = _clip(controls, target.max_accel / EARTH_MOON.A, steering)
-    th0 = math.atan2(states[0][1], states[0][0])
-    durations = np.clip(durations, [b[0] for b in guess.bounds], [b[1] for b in guess.bounds])
+    controls = _clip(controls, a_max, steering)
+    th0 = 0.0 if laws.start is not None else math.atan2(states[0][1], states[0][0])
+    durations = np.clip(durations, [b[0] for b in bounds], [b[1] for b in bounds])
     iterations, mesh = 0, []
     result = None
     for rnd in range(mesh_rounds):
@@ -553,9 +690,10 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
         for attempt, (tol, viol, oracle, cap) in enumerate(ATTEMPTS, 1):
             say = None if progress is None else (
                 lambda k, days, v, r=rnd: progress(f"continuous flight ({steering}) mesh {r + 1}: iteration {k}, "
-                                                   f"{days:.4f} d, constraint violation {v:.2g}"))
-            tr = _Transcription(target, steering, fractions, phases, guess.bounds, substeps, min(cap, max_iter),
-                                warm=rnd > 0, tolerances=(tol, viol), side=side, say=say, oracle=oracle)
+                                                   f"{days + laws.days:.4f} d, constraint violation {v:.2g}"))
+            tr = _Transcription(target, steering, fractions, phases, bounds, substeps, min(cap, max_iter),
+                                warm=rnd > 0, tolerances=(tol, viol), side=side, say=say, oracle=oracle,
+                                start=laws.start, end=laws.end)
             w0 = tr.pack(states, controls, durations, th0) if w0 is None else w0
             sol = tr.solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
             stats = tr.solver.stats()
@@ -567,29 +705,32 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
                          f"({tol:g}, {viol:g}) with the {oracle} barrier rule"
                          + ("; again at the next settings" if attempt < len(ATTEMPTS) else ""))
         states, controls, durations, th0 = tr.unpack(np.asarray(sol["x"]).ravel())
-        times = np.concatenate([[0.0], np.cumsum(durations[phases] * fractions)])
         ok = bool(stats.get("success"))
-        result = FlightResult(success=False, status=from_ipopt(stats.get("return_status")), message="",
-                              steering=steering, target=target, times=times, states=states, controls=controls,
-                              phases=phases, names=guess.names, durations=durations, substeps=substeps,
-                              iterations=iterations, arrival={}, mesh=[])
+        result = laws.assembled(steering, fractions, phases, states, controls, durations, substeps, iterations,
+                                guess.names)
+        result.status = from_ipopt(stats.get("return_status"))
         end, defects, lowest = fly(result)
         arrival = osculating_lunar(end)
         arrival["radius_error_km"] = arrival["radius_km"] - target.r_final / 1e3
         arrival["lowest_earth_alt_km"], arrival["lowest_moon_alt_km"] = lowest
         arrival["defect_max_km"] = float(np.max(defects))
         result.arrival = arrival
-        peak = np.max(np.abs(controls[:, 0])) if steering == "tangential" else np.max(np.hypot(*controls.T))
-        result.peak_ratio = float(peak / (target.max_accel / EARTH_MOON.A))
+        peak = np.max(np.where(result.laws, np.abs(result.controls[:, 0]), np.hypot(*result.controls.T))
+                      if steering == "free" else np.abs(result.controls[:, 0]))
+        result.peak_ratio = float(peak / a_max)
         flies = (abs(arrival["radius_error_km"]) <= RADIUS_TOL_KM and arrival["eccentricity"] < ECC_TOL
                  and arrival["periapsis_alt_km"] > LUNAR_FLOOR_KM and arrival["prograde"] == target.prograde)
-        mesh.append({"stage": "minimum time", "intervals": int(len(fractions)), "ipopt": stats.get("return_status"),
+        mesh.append({"stage": "the phases' times" if laws.count else "minimum time", "intervals": int(len(fractions)),
+                     "ipopt": stats.get("return_status"),
                      "iterations": int(stats.get("iter_count", 0)), "tof_days": result.tof_days,
                      "radius_error_km": arrival["radius_error_km"], "eccentricity": arrival["eccentricity"],
                      "defect_max_km": arrival["defect_max_km"]})
+        if laws.count:
+            mesh[-1]["law_intervals"] = laws.count
         if progress is not None:
-            progress(f"continuous flight ({steering}) mesh {rnd + 1}: {len(fractions)} intervals, "
-                     f"{stats.get('return_status')}, {result.tof_days:.4f} d, arrival radius off by "
+            progress(f"continuous flight ({steering}) mesh {rnd + 1}: {len(fractions)} intervals"
+                     + (f" (and {laws.count} law intervals)" if laws.count else "")
+                     + f", {stats.get('return_status')}, {result.tof_days:.4f} d, arrival radius off by "
                      f"{arrival['radius_error_km']:.3g} km, e = {arrival['eccentricity']:.2g}")
         if not ok:
             result.message = f"the continuous flight's NLP did not converge ({stats.get('return_status')})"
@@ -600,16 +741,70 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
                               f"{arrival['radius_error_km']:.3g} km, e = {arrival['eccentricity']:.2g}, periapsis "
                               f"{arrival['periapsis_alt_km']:.1f} km")
             break
-        # halve the intervals whose own defect is largest, and solve again from this point
-        order = np.argsort(defects)[::-1]
-        split = set(order[:max(1, int(SPLIT_SHARE * len(defects)))].tolist())
-        fractions, phases, states, controls = _split(fractions, phases, states, controls, split, result)
+        # halve the optimised intervals whose own defect is largest, and solve again from this point
+        own = defects[i0:i0 + len(fractions)]
+        order = np.argsort(own)[::-1]
+        split = set(order[:max(1, int(SPLIT_SHARE * len(own)))].tolist())
+        times_c = result.times[i0:i0 + len(fractions) + 1] / EARTH_MOON.TIME
+        fractions, phases, states, controls = _split(fractions, phases, states, controls, split, times_c, steering)
         result.status = Status.UNDER_RESOLVED
         result.message = (f"the continuous flight misses the lunar orbit: radius off by "
                           f"{arrival['radius_error_km']:.3g} km, e = {arrival['eccentricity']:.2g}")
     result.mesh = mesh
     result.solve_time = time.perf_counter() - t0
     return result
+
+
+class _Laws:
+    """A guess's law intervals, flown: the leading block's edge states from the guess's first
+    state, the trailing block's backward from the lunar orbit at the angle of the guess's last
+    state about the Moon; ``start`` / ``end`` the problem's fixed ends (None without such a
+    block), ``time`` each phase's law time (s)."""
+
+    def __init__(self, target: Target, guess: FlightGuess, a_max: float) -> None:
+        self.i0, self.i1 = _law_blocks(guess.laws)
+        n = len(guess.controls)
+        self.count = self.i0 + n - self.i1
+        law_c = _clip(_tangential_controls(guess.states, guess.controls), a_max, "tangential")
+        t_c = guess.times / EARTH_MOON.TIME
+        self.head_c, self.tail_c = law_c[:self.i0], law_c[self.i1:]
+        self.head_t, self.tail_t = guess.times[:self.i0 + 1], guess.times[self.i1:]
+        self.head = _flown("tangential", guess.states[0], t_c[:self.i0 + 1], self.head_c) if self.i0 else None
+        end = guess.states[-1]
+        self.angle = math.atan2(end[1], end[0] - 1.0)
+        self.tail = (_flown("tangential", lunar_orbit_state(target, self.angle), t_c[self.i1:], self.tail_c,
+                            backward=True) if self.i1 < n else None)
+        self.start = None if self.head is None else self.head[-1]
+        self.end = None if self.tail is None else self.tail[0]
+        self.phases = guess.phases.astype(int)
+        steps = np.diff(guess.times)
+        mask = guess.laws
+        self.time = np.array([float(np.sum(steps[mask & (self.phases == p)])) for p in range(len(guess.bounds))])
+        self.days = float(np.sum(self.time)) / DAY
+        self.target = target
+
+    def assembled(self, steering, fractions, phases, states, controls, durations, substeps, iterations, names):
+        """The whole flight: the leading law, the optimised intervals (``durations`` their phases'
+        times), the trailing law."""
+        mid = np.concatenate([[0.0], np.cumsum(durations[phases] * fractions)])
+        head_len = self.head_t[-1] - self.head_t[0] if self.head is not None else 0.0
+        times = [self.head_t[:-1] - self.head_t[0]] if self.head is not None else []
+        times.append(head_len + mid)
+        if self.tail is not None:
+            times.append(head_len + mid[-1] + (self.tail_t[1:] - self.tail_t[0]))
+        st = ([self.head[:-1]] if self.head is not None else []) + [states] + \
+            ([self.tail[1:]] if self.tail is not None else [])
+        ctl = np.column_stack([controls[:, 0], controls[:, 1]]) if steering == "free" else controls
+        law_rows = [np.column_stack([c[:, 0], np.zeros(len(c))]) for c in (self.head_c, self.tail_c)]
+        co = [law_rows[0], ctl, law_rows[1]]
+        ph = [self.phases[:self.i0], phases, self.phases[self.i1:]]
+        laws = np.concatenate([np.ones(self.i0, bool), np.zeros(len(fractions), bool),
+                               np.ones(len(self.tail_c), bool)])
+        return FlightResult(success=False, status=Status.CONVERGED, message="", steering=steering, target=self.target,
+                            times=np.concatenate(times), states=np.concatenate(st), controls=np.concatenate(co),
+                            phases=np.concatenate(ph).astype(int), names=names,
+                            durations=np.asarray(durations, float) + self.time, substeps=substeps,
+                            iterations=iterations, arrival={}, mesh=[], laws=laws if self.count else None)
 
 
 def _clip(controls: np.ndarray, a_max: float, steering: str) -> np.ndarray:
@@ -622,17 +817,16 @@ def _clip(controls: np.ndarray, a_max: float, steering: str) -> np.ndarray:
     return out
 
 
-def _split(fractions, phases, states, controls, split: set, result: FlightResult):
+def _split(fractions, phases, states, controls, split: set, t_c: np.ndarray, steering: str):
     """The mesh with each interval of ``split`` halved: the midpoint state flown from the
-    interval's start with its control, the control kept."""
+    interval's start with its control, the control kept (``t_c`` the edges, canonical)."""
     from scipy.integrate import solve_ivp
 
-    t_c = result.times / EARTH_MOON.TIME
     fr, ph, st, co = [], [], [states[0]], []
     for k in range(len(fractions)):
         if k in split:
             mid = 0.5 * (t_c[k] + t_c[k + 1])
-            sol = solve_ivp(lambda _t, s, c=controls[k]: _rhs_numpy(result.steering, s, c), (t_c[k], mid),
+            sol = solve_ivp(lambda _t, s, c=controls[k]: _rhs_numpy(steering, s, c), (t_c[k], mid),
                             states[k], method="DOP853", rtol=1e-12, atol=1e-13)
             fr += [0.5 * fractions[k]] * 2
             ph += [phases[k]] * 2
@@ -655,7 +849,8 @@ def dense_flight(result: FlightResult, rtol: float = 1e-12) -> list:
     y = result.states[0].copy()
     pieces = []
     for k, c in enumerate(result.controls):
-        sol = solve_ivp(lambda _t, s, c=c: _rhs_numpy(result.steering, s, c), (t_c[k], t_c[k + 1]), y,
+        st = result.steering_of(k)
+        sol = solve_ivp(lambda _t, s, c=c, st=st: _rhs_numpy(st, s, c), (t_c[k], t_c[k + 1]), y,
                         method="DOP853", rtol=rtol, atol=1e-13, dense_output=True)
         y = sol.y[:, -1]
         pieces.append((float(result.times[k]), float(result.times[k + 1]), sol.sol))
@@ -696,7 +891,7 @@ def sample(result: FlightResult, jd_tdb: float, step: float | None = None, point
     pieces = dense_flight(result)
     k = np.clip(np.searchsorted(result.times, t, side="right") - 1, 0, len(pieces) - 1)
     rot = np.array([pieces[j][2](ti / u.TIME) for ti, j in zip(t, k, strict=True)])
-    acc = np.array([_applied(result.steering, result.controls[j], s[2:4]) for s, j in zip(rot, k, strict=True)])
+    acc = np.array([_applied(result.steering_of(j), result.controls[j], s[2:4]) for s, j in zip(rot, k, strict=True)])
     ang = t / u.TIME
     c, s = np.cos(ang), np.sin(ang)
     x, y, vx, vy = rot.T

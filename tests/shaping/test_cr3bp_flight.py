@@ -143,6 +143,78 @@ def test_a_flight_is_the_start_of_the_next():
     assert cf.FlightResult(**{**res, "status": Status.SOLVER_FAILED}).converged is False
 
 
+def test_laws_are_a_leading_and_a_trailing_block():
+    """Law intervals stand before and after the optimised ones, never between them, and some
+    interval is optimised; a result's law intervals fly the tangential law whatever its steering."""
+    times = np.linspace(0.0, 1e5, 6)
+    good = dict(times=times, states=np.ones((6, 4)), controls=np.zeros((5, 2)), phases=np.zeros(5, int),
+                bounds=[(1e4, 2e5)])
+    assert cf._law_blocks(cf.FlightGuess(**good, laws=np.array([1, 0, 0, 0, 1], bool)).laws) == (1, 4)
+    assert cf._law_blocks(cf.FlightGuess(**good).laws) == (0, 5)
+    for bad in ([0, 1, 0, 0, 0], [1, 1, 1, 1, 1], [1, 0, 1, 0, 1]):
+        with pytest.raises(ValueError, match="laws"):
+            cf.FlightGuess(**good, laws=np.array(bad, bool))
+    with pytest.raises(ValueError, match="laws"):
+        cf.FlightGuess(**good, laws=np.ones(3, bool))
+    res = cf.FlightResult(success=False, status=Status.CONVERGED, message="", steering="free",
+                          target=cf.Target(6693e3, 1838e3, 1e-2), times=times, states=np.ones((6, 4)),
+                          controls=np.zeros((5, 2)), phases=np.zeros(5, int), names=("arc",),
+                          durations=np.array([1e5]), substeps=8, laws=np.array([1, 0, 0, 0, 0], bool),
+                          arrival={}, mesh=[])
+    assert [res.steering_of(k) for k in (0, 1)] == ["tangential", "free"]
+    assert cf.from_record(res.record()).laws.tolist() == [True, False, False, False, False]
+
+
+def _law_guess(target: cf.Target, s: float):
+    """A three-phase guess whose spirals are themselves the tangential law at ``s``: the escape
+    flown from the initial orbit at 0.4 rad for two turns, the capture flown back from the lunar
+    orbit at 1.1 rad for two, each on 80 intervals, and a 10-interval arc between them."""
+    from scipy.integrate import solve_ivp
+
+    u = EARTH_MOON
+    r0, rf = target.r_initial / u.L, target.r_final / u.L
+    y0 = np.asarray(cf.ca.DM(cf._circular(r0, 0.4, 1.0 - cf.MU_RATIO, True))).ravel()
+    te, tc = 2 * 2 * math.pi * r0 ** 1.5, 2 * 2 * math.pi * (rf ** 3 / cf.MU_RATIO) ** 0.5
+    c = np.array([s, 0.0])
+    esc = solve_ivp(lambda _t, y: cf._rhs_numpy("tangential", y, c), (0.0, te), y0, method="DOP853", rtol=1e-12,
+                    atol=1e-13, dense_output=True)
+    cap = solve_ivp(lambda _t, y: cf._rhs_numpy("tangential", y, -c), (0.0, -tc),
+                    cf.lunar_orbit_state(target, 1.1), method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
+    t_e, t_c = np.linspace(0.0, te, 81), np.linspace(-tc, 0.0, 81)
+    arc = np.linspace(0.0, 0.2, 11)
+    states = np.vstack([esc.sol(t_e).T, esc.sol(te).T + 0.0 * arc[1:, None], cap.sol(t_c).T[1:]])
+    times = np.concatenate([t_e, te + arc[1:], te + 0.2 + tc + t_c[1:]]) * u.TIME
+    v = states[:-1, 2:4] / np.linalg.norm(states[:-1, 2:4], axis=1)[:, None]
+    sign = np.concatenate([np.ones(80), np.zeros(10), -np.ones(80)])
+    phases = np.repeat([0, 1, 2], [80, 10, 80])
+    return cf.FlightGuess(times, states, s * sign[:, None] * v, phases, [(0.0, 1e9)] * 3)
+
+
+def test_a_spirals_inner_turns_become_laws_that_meet_the_rest():
+    """Over its budget of optimised intervals a guess keeps the arc and the spirals' outer turns
+    and flies the inner ones as the tangential law (outer.law_bodies): on a guess whose spirals
+    are that law, the laws found start where it does (the initial orbit at 0.4 rad, the lunar
+    orbit at 1.1 rad), last as long and end at its states to a metre; under the budget the guess
+    is unchanged."""
+    from shaping.missions.earthmoon.outer import law_bodies
+
+    target = cf.Target(6693e3, R_MOON + 100e3, 0.05)
+    s = target.max_accel / EARTH_MOON.A
+    g = _law_guess(target, s)
+    assert law_bodies(g, target, collocated=170) is g
+    lg = law_bodies(g, target, collocated=50)
+    assert lg.laws.tolist() == [True] + [False] * 50 + [True]
+    assert math.atan2(lg.states[0][1], lg.states[0][0]) == pytest.approx(0.4, abs=1e-8)
+    assert cf._polar(lg.states[-1], True) == pytest.approx(1.1, abs=1e-8)
+    assert lg.times[1] == pytest.approx(g.times[60], rel=1e-8)
+    assert lg.times[-1] - lg.times[-2] == pytest.approx(g.times[-1] - g.times[110], rel=1e-8)
+    laws = cf._Laws(target, lg, s)
+    m = EARTH_MOON.L
+    assert np.linalg.norm(laws.start[:2] - g.states[60][:2]) * m < 1.0
+    assert np.linalg.norm(laws.end[:2] - g.states[110][:2]) * m < 1.0
+    assert laws.time[0] == pytest.approx(g.times[60], rel=1e-8) and laws.time[1] == 0.0
+
+
 @pytest.fixture(scope="module")
 def case_1():
     from shaping.missions.earthmoon import load_case, solve

@@ -13,7 +13,7 @@ from ...core.constants import DAY
 from ...models.cr3bp import (
     EARTH_MOON,
 )
-from ...solvers.cr3bp_flight import FlightGuess, FlightResult
+from ...solvers.cr3bp_flight import FlightGuess, FlightResult, matched_law
 from ...solvers.cr3bp_flight import Target as FlightTarget
 from ...solvers.cr3bp_flight import solve as solve_flight
 from .case import (
@@ -232,9 +232,10 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     best.message = (f"{method}: {feasible} of {len(evaluated)} outer points feasible{note}; "
                     f"best: {best.message}")
     if best.phases_success and flights:
-        guess = flight_guess(best)
-        if len(guess.controls) > SETTINGS.flight_max_intervals:  # cases 3-4: tens of thousands of intervals
-            best.message += (f"; no continuous flight: its mesh would have {len(guess.controls)} intervals (at most "
+        i0, i1 = _law_split(flight_guess(best))
+        optimised = i1 - i0
+        if optimised > SETTINGS.flight_max_intervals:
+            best.message += (f"; no continuous flight: its mesh would have {optimised} intervals (at most "
                              f"{SETTINGS.flight_max_intervals})")
             say(best.message)
             flights = ()
@@ -337,6 +338,59 @@ def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
     return FlightGuess(np.array(times), np.array(states), np.array(controls), np.array(phases), bounds)
 
 
+def _law_split(guess: FlightGuess, collocated: int = SETTINGS.flight_collocated) -> tuple[int, int]:
+    """The intervals :func:`law_bodies` optimises: ``range(i0, i1)`` of the guess's."""
+    n = len(guess.controls)
+    if n <= collocated:
+        return 0, n
+    ph = guess.phases.astype(int)
+    last = int(ph.max())
+    keep = max((collocated - int(np.sum((ph > 0) & (ph < last)))) // 2, 1)
+    return max(int(np.sum(ph == 0)) - keep, 0), n - max(int(np.sum(ph == last)) - keep, 0)
+
+
+def law_bodies(guess: FlightGuess, target: FlightTarget, collocated: int = SETTINGS.flight_collocated,
+               thrust: float = SETTINGS.flight_law_thrust) -> FlightGuess:
+    """``guess`` with the inner turns of its spirals as fixed laws where it has more than
+    ``collocated`` intervals (cases 3-4): tangential thrust at ``thrust`` x the limit, one law
+    interval for the escape's first turns, flown from the initial orbit to the energy and polar
+    angle of the guess where the rest of it begins, and one for the capture's last, flown back
+    from the lunar orbit to the guess where the capture's optimised turns end
+    (:func:`shaping.solvers.cr3bp_flight.matched_law`); each spiral keeps
+    ``(collocated - arc) / 2`` optimised intervals beside the intermediate arc."""
+    n = len(guess.controls)
+    i0, i1 = _law_split(guess, collocated)
+    if (i0, i1) == (0, n):
+        return guess
+    ph = guess.phases.astype(int)
+    last = int(ph.max())
+    u = EARTH_MOON
+    s = thrust * target.max_accel / u.A
+    times, states, controls, phases, laws = [], [], [], [], []
+    t = 0.0
+    if i0 > 0:
+        y0, dur = matched_law(target, guess.states[i0], s, True, (guess.times[i0] - guess.times[0]) / u.TIME)
+        times, states = [0.0], [y0]
+        controls.append(s * y0[2:4] / np.linalg.norm(y0[2:4]))
+        phases.append(0)
+        laws.append(True)
+        t = dur * u.TIME
+    times.extend(t + guess.times[i0:i1 + 1] - guess.times[i0])
+    states.extend(guess.states[i0:i1 + 1])
+    controls.extend(guess.controls[i0:i1])
+    phases.extend(ph[i0:i1])
+    laws.extend([False] * (i1 - i0))
+    if i1 < n:
+        yf, dur = matched_law(target, guess.states[i1], -s, False, (guess.times[-1] - guess.times[i1]) / u.TIME)
+        times.append(times[-1] + dur * u.TIME)
+        states.append(yf)
+        controls.append(-s * guess.states[i1][2:4] / np.linalg.norm(guess.states[i1][2:4]))
+        phases.append(last)
+        laws.append(True)
+    return FlightGuess(np.array(times), np.array(states), np.array(controls), np.array(phases, dtype=int),
+                       list(guess.bounds), tuple(guess.names), np.array(laws))
+
+
 def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=None) -> FlightResult:
     """The phases of ``point`` made one trajectory (:func:`shaping.solvers.cr3bp_flight.solve` from
     :func:`flight_guess`) for ``problem`` (:data:`PROBLEMS`).
@@ -349,7 +403,7 @@ def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=
     mesh rounds. A ladder that does not converge ends with its last stage's result."""
     case = point.case
     target = FlightTarget(case.r_initial, case.r_final, case.max_accel, case.prograde)
-    guess = flight_guess(point, problem)
+    guess = law_bodies(flight_guess(point, problem), target)
     if PROBLEMS[problem][0] == "free":
         return solve_flight(target, guess, "free", progress=progress)
     rows, iterations, spent = [], 0, 0.0

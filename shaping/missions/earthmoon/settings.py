@@ -134,6 +134,11 @@ class EarthMoonSettings:
     flight_per_turn: int = 40
     flight_min_intervals: int = 30
     flight_max_intervals: int = 5000
+    #: Optimised intervals of a flight whose mesh has more (cases 3-4: 12,325 and 33,625): the
+    #: spirals' inner turns are then fixed laws, flown (``outer.law_bodies``).
+    flight_collocated: int = 1000
+    #: Those laws' tangential thrust (share of the limit: the dissertation's).
+    flight_law_thrust: float = 1.0
     #: The tangential law's continuation (the dissertation's problem): the free flight within
     #: the problem's bounds with its thrust across the velocity bounded to these shares of the
     #: limit in turn, then the law itself, each from the last.
