@@ -201,8 +201,8 @@ def test_a_spirals_inner_turns_become_laws_that_meet_the_rest():
     target = cf.Target(6693e3, R_MOON + 100e3, 0.05)
     s = target.max_accel / EARTH_MOON.A
     g = _law_guess(target, s)
-    assert law_bodies(g, target, collocated=170) is g
-    lg = law_bodies(g, target, collocated=50)
+    assert law_bodies(g, target, collocated=50, most=170) is g
+    lg = law_bodies(g, target, collocated=50, most=169)
     assert lg.laws.tolist() == [True] + [False] * 50 + [True]
     assert math.atan2(lg.states[0][1], lg.states[0][0]) == pytest.approx(0.4, abs=1e-8)
     assert cf._polar(lg.states[-1], True) == pytest.approx(1.1, abs=1e-8)

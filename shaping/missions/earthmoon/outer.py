@@ -232,13 +232,6 @@ def solve(case: EarthMoonCase, method: str = "grid", seed: int = 0, options=None
     best.message = (f"{method}: {feasible} of {len(evaluated)} outer points feasible{note}; "
                     f"best: {best.message}")
     if best.phases_success and flights:
-        i0, i1 = _law_split(flight_guess(best))
-        optimised = i1 - i0
-        if optimised > SETTINGS.flight_max_intervals:
-            best.message += (f"; no continuous flight: its mesh would have {optimised} intervals (at most "
-                             f"{SETTINGS.flight_max_intervals})")
-            say(best.message)
-            flights = ()
         for name in flights:
             point = flight_point(best, evaluated, name, options, cache)
             if point is None:
@@ -338,10 +331,12 @@ def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
     return FlightGuess(np.array(times), np.array(states), np.array(controls), np.array(phases), bounds)
 
 
-def _law_split(guess: FlightGuess, collocated: int = SETTINGS.flight_collocated) -> tuple[int, int]:
-    """The intervals :func:`law_bodies` optimises: ``range(i0, i1)`` of the guess's."""
+def _law_split(guess: FlightGuess, collocated: int = SETTINGS.flight_collocated,
+               most: int = SETTINGS.flight_max_intervals) -> tuple[int, int]:
+    """The intervals :func:`law_bodies` optimises: ``range(i0, i1)`` of the guess's (all of
+    them up to ``most``)."""
     n = len(guess.controls)
-    if n <= collocated:
+    if n <= most:
         return 0, n
     ph = guess.phases.astype(int)
     last = int(ph.max())
@@ -350,16 +345,16 @@ def _law_split(guess: FlightGuess, collocated: int = SETTINGS.flight_collocated)
 
 
 def law_bodies(guess: FlightGuess, target: FlightTarget, collocated: int = SETTINGS.flight_collocated,
-               thrust: float = SETTINGS.flight_law_thrust) -> FlightGuess:
+               thrust: float = SETTINGS.flight_law_thrust, most: int = SETTINGS.flight_max_intervals) -> FlightGuess:
     """``guess`` with the inner turns of its spirals as fixed laws where it has more than
-    ``collocated`` intervals (cases 3-4): tangential thrust at ``thrust`` x the limit, one law
+    ``most`` intervals (cases 3-4): tangential thrust at ``thrust`` x the limit, one law
     interval for the escape's first turns, flown from the initial orbit to the energy and polar
     angle of the guess where the rest of it begins, and one for the capture's last, flown back
     from the lunar orbit to the guess where the capture's optimised turns end
     (:func:`shaping.solvers.cr3bp_flight.matched_law`); each spiral keeps
     ``(collocated - arc) / 2`` optimised intervals beside the intermediate arc."""
     n = len(guess.controls)
-    i0, i1 = _law_split(guess, collocated)
+    i0, i1 = _law_split(guess, collocated, most)
     if (i0, i1) == (0, n):
         return guess
     ph = guess.phases.astype(int)

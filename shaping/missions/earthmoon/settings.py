@@ -130,13 +130,13 @@ class EarthMoonSettings:
 
     # -- the continuous flight ------------------------------------------------------------
     #: Intervals per turn about the nearer primary, the fewest per phase, and the largest mesh
-    #: tried (cases 3-4, whose spirals turn hundreds of times, would need 10,000-30,000).
+    #: optimised whole (cases 1-2: 300-700).
     flight_per_turn: int = 40
     flight_min_intervals: int = 30
     flight_max_intervals: int = 5000
-    #: Optimised intervals of a flight whose mesh has more (cases 3-4: 12,325 and 33,625): the
-    #: spirals' inner turns are then fixed laws, flown (``outer.law_bodies``).
-    flight_collocated: int = 1000
+    #: Optimised intervals of a flight whose mesh has more than that (cases 3-4: 12,325 and
+    #: 33,625): the spirals' inner turns are then fixed laws, flown (``outer.law_bodies``).
+    flight_collocated: int = 400
     #: Those laws' tangential thrust (share of the limit: the dissertation's).
     flight_law_thrust: float = 1.0
     #: The tangential law's continuation (the dissertation's problem): the free flight within
