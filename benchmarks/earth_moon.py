@@ -22,6 +22,7 @@ import math
 import os
 import sys
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -102,6 +103,7 @@ def main(argv=None) -> int:
             f"{sum(p.delta_v for p in ph.values()) / 1e3:.3f}",
             " / ".join(_shape(ph[n], getattr(case, n)) for n in ("escape", "intermediate", "capture")),
             f"{res.evaluations}", f"{median(times):.1f} ({len(times)})",
+            datetime.now(UTC).strftime("%Y-%m-%d"),
         ])
         print(" | ".join(rows[-1]), flush=True)
         if not res.success:
@@ -110,7 +112,8 @@ def main(argv=None) -> int:
     if args.keep_others:
         done = {r[0] for r in rows}
         kept = json.loads(record.read_text()) if record.exists() else {"rows": [], "de_rows": []}
-        rows = sorted(rows + [r for r in kept["rows"] if r[0] not in done], key=lambda r: r[0])
+        rows = sorted(rows + [r if len(r) > 15 else [*r, "-"] for r in kept["rows"] if r[0] not in done],
+                      key=lambda r: r[0])
         de_rows = de_rows or kept["de_rows"]
     if not args.no_write:
         record.parent.mkdir(parents=True, exist_ok=True)
@@ -145,7 +148,7 @@ def main(argv=None) -> int:
         markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "theta_f,e / theta_f,c [deg]",
                         "T_e [d]", "T_m [d]", "T_c [d]",
                         "TOF [d]", "peak / limit", "end error [km]", "dV [km/s]", "terms @ nodes", "outer points",
-                        "time [s]"],
+                        "time [s]", "measured"],
                        rows),
         "",
         "Outer level on case 1 (the dissertation: a genetic algorithm, population 20, 10 generations, with "
