@@ -260,19 +260,32 @@ def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lun
     """The CSV of case 1's continuous flight, read alone: its velocity is the derivative of its
     positions, its thrust what the Earth-centred inertial equations of the two primaries need
     (the Moon on its circle in the file's ICRF axes), and its last row on the lunar orbit."""
-    import csv
-
     from shaping.export import write_earth_moon_csv
     from shaping.missions.earthmoon import EPOCH, load_case
-    from shaping.models.cr3bp import MU_RATIO
 
     f = case_1.flights[problem]
     path = write_earth_moon_csv(f, tmp_path / "flight.csv", EPOCH, step=60.0)
+    v_err, resid, (rr, e) = _file_equations(path, EPOCH)
+    # central differences over +-60 s of a 91-minute orbit: O(h^2) = 1e-3 relative at most
+    assert v_err < 2e-4
+    assert resid < 0.02 * load_case("earth-moon-1").max_accel
+    assert abs(rr - load_case("earth-moon-1").r_final) < 1e3 and e < 0.005
+
+
+def _file_equations(path, epoch: float):
+    """An exported Earth-Moon CSV read alone: the median relative error of its velocity against
+    its positions' central differences, the median of |thrust - what the Earth-centred inertial
+    equations of the two primaries need| (m/s^2; the Moon on its circle in the file's axes), and
+    the last row's distance from the Moon (m) and eccentricity about it."""
+    import csv
+
+    from shaping.models.cr3bp import MU_RATIO
+
     rows = list(csv.reader(line for line in path.read_text().splitlines() if not line.startswith("#")))
     data = np.array([[float(v) for v in row[:11]] for row in rows[1:]])
     t, pos, vel, thr = data[:, 0], data[:, 2:5], data[:, 5:8], data[:, 8:11]
     u = EARTH_MOON
-    axes = cf.moon_axes(EPOCH)
+    axes = cf.moon_axes(epoch)
     ang = t / u.TIME
     moon = np.column_stack([np.cos(ang), np.sin(ang), 0.0 * ang]) @ axes.T * u.L
     mu_e, mu_m = (1.0 - MU_RATIO) * u.L**3 / u.TIME**2, MU_RATIO * u.L**3 / u.TIME**2
@@ -288,16 +301,40 @@ def test_an_exported_case_1_flight_satisfies_its_own_equations_and_meets_the_lun
     fd_v = (pos[inner + 1] - pos[inner - 1]) / (dt_f + dt_b)[:, None]
     fd_a = (vel[inner + 1] - vel[inner - 1]) / (dt_f + dt_b)[:, None]
     speed = np.linalg.norm(vel[inner], axis=1)
-    # central differences over +-60 s of a 91-minute orbit: O(h^2) = 1e-3 relative at most
-    assert np.median(np.linalg.norm(fd_v - vel[inner], axis=1) / speed) < 2e-4
     need = fd_a - gravity(pos[inner], moon[inner])
-    resid = np.linalg.norm(need - thr[inner], axis=1)
-    assert np.median(resid) < 0.02 * load_case("earth-moon-1").max_accel
     rel = pos[-1] - moon[-1]
     w = vel[-1] - np.cross(axes[:, 2] / u.TIME, moon[-1])  # the Moon's own velocity removed
     rr = np.linalg.norm(rel)
     e = np.linalg.norm(((w @ w) - mu_m / rr) * rel - (rel @ w) * w) / mu_m
-    assert abs(rr - load_case("earth-moon-1").r_final) < 1e3 and e < 0.005
+    return (float(np.median(np.linalg.norm(fd_v - vel[inner], axis=1) / speed)),
+            float(np.median(np.linalg.norm(need - thr[inner], axis=1))), (float(rr), float(e)))
+
+
+def test_an_exported_law_interval_thrusts_along_the_velocity(tmp_path):
+    """A flight's law interval is written as the tangential law it flies (the thrust along the
+    rotating velocity, its signed magnitude the control), its free interval as its thrust: the
+    CSV's thrust is what its own motion needs in both."""
+    from shaping.export import write_earth_moon_csv
+    from shaping.missions.earthmoon import EPOCH
+
+    a = 0.02 / EARTH_MOON.A
+    x0 = circular_orbit_state(20000e3, 0.0)[[0, 1, 3, 4]]
+    times = np.array([0.0, 0.3, 0.6]) * EARTH_MOON.TIME
+    res = cf.FlightResult(success=True, status=Status.CONVERGED, message="", steering="free",
+                          target=cf.Target(6693e3, 1838e3, 0.02), times=times, states=np.tile(x0, (3, 1)),
+                          controls=np.array([[a, 0.0], [0.0, -0.5 * a]]), phases=np.array([0, 1]),
+                          names=("escape", "arc"), durations=np.diff(times), substeps=8,
+                          laws=np.array([True, False]), arrival={}, mesh=[])
+    path = write_earth_moon_csv(res, tmp_path / "law.csv", EPOCH, step=60.0)
+    v_err, resid, _ = _file_equations(path, EPOCH)
+    assert v_err < 1e-5 and resid < 1e-3 * 0.02
+    rows = [line.split(",") for line in path.read_text().splitlines() if not line.startswith("#")][1:]
+    data = np.array([[float(v) for v in row[:11]] for row in rows])
+    law = data[:, 0] < times[1] - 1.0
+    pos, vel, thr = data[law, 2:5], data[law, 5:8], data[law, 8:11]
+    v_rot = vel - np.cross(cf.moon_axes(EPOCH)[:, 2] / EARTH_MOON.TIME, pos)  # the rotating frame's velocity
+    sin = np.linalg.norm(np.cross(thr, v_rot), axis=1) / (np.linalg.norm(thr, axis=1) * np.linalg.norm(v_rot, axis=1))
+    assert np.max(sin) < 1e-9 and np.allclose(np.linalg.norm(thr, axis=1), 0.02, rtol=1e-9)
 
 
 def _coasting_record() -> dict:
