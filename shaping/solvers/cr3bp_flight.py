@@ -530,9 +530,18 @@ def _law_blocks(laws: np.ndarray) -> tuple[int, int]:
 
 def _flown(steering: str, y0, times_c, controls, rtol: float = 1e-12, backward: bool = False) -> np.ndarray:
     """The edge states of intervals of ``controls`` (canonical) flown from ``y0`` at the first
-    edge of ``times_c`` (canonical), or (``backward``) from ``y0`` at the last edge back."""
+    edge of ``times_c`` (canonical), or (``backward``) from ``y0`` at the last edge back. The
+    continuation's stages fly the same laws: each flight is kept (:func:`_flown_kept`)."""
+    arrays = [np.ascontiguousarray(v, dtype=float) for v in (y0, times_c, controls)]
+    key = tuple((v.shape, v.tobytes()) for v in arrays)
+    return _flown_kept(steering, key, rtol, backward).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _flown_kept(steering: str, key: tuple, rtol: float, backward: bool) -> np.ndarray:
     from scipy.integrate import solve_ivp
 
+    y0, times_c, controls = (np.frombuffer(b, dtype=float).reshape(shape) for shape, b in key)
     n = len(controls)
     out = np.empty((n + 1, 4))
     order = range(n - 1, -1, -1) if backward else range(n)
