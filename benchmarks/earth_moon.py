@@ -41,10 +41,10 @@ def _shape(res, table) -> str:
     n_r, n_t = res.problem.shape.orders[:2]
     if "windows" in res:
         pieces = res["windows"]
-        if res.get("head_turns"):  # the escape's quiet turns as one shape, then the windows
-            w = pieces[1].problem.shape if len(pieces) > 1 else None
-            tail = f" + {len(pieces) - 1} x {w.orders[0]}/{w.orders[1]}@{w.nodes.size}" if w is not None else ""
-            return f"head {n_r}/{n_t}@{res.problem.shape.nodes.size} ({res['head_turns']:.0f} turns){tail} windows*"
+        if res.get("head_turns"):  # the escape's quiet turns flown as the law, then the windows
+            nodes = res.problem.shape.nodes.size
+            tail = f" + {len(pieces) - 1} x {n_r}/{n_t}@{nodes} windows*" if len(pieces) > 1 else ""
+            return f"law head ({res['head_turns']:.0f} turns){tail}"
         return f"{n_r}/{n_t}@{res.problem.shape.nodes.size} x {len(pieces)} windows*"
     star = "*" if (n_r, n_t) != (table.n_r, table.n_theta) or res.get("shapes_tried", 1) > 1 else ""
     return f"{n_r}/{n_t}@{res.problem.shape.nodes.size}{star}"
@@ -142,8 +142,9 @@ def main(argv=None) -> int:
         "each phase; * where the table's shape failed and a richer one of `shape_ladder` was used; `x N windows`: "
         "the spiral flown as N windows of about one turn, each its own shape between states of the spiral's "
         "CR3BP flight (where the other primary's tide reaches a quarter of the limit: "
-        "`SETTINGS.window_tide`); `head ... + N x ... windows`: an escape's turns where the Moon's tide stays below "
-        "`SETTINGS.head_tide` of the limit as one shape of the ladder, the windows after it (`escape_head`).",
+        "`SETTINGS.window_tide`); `law head (N turns) + N x ... windows`: an escape's turns where the Moon's tide "
+        "stays below `SETTINGS.head_tide` of the limit flown as the tangential law itself, no shape (`FlownHead`: "
+        "the spiral's own CR3BP flight at the legs' margin of the limit), the windows after it (`escape_head`).",
         "",
         markdown_table(["case", "T_a,max [m/s^2]", "feasible", "N_rev e / c", "theta_f,e / theta_f,c [deg]",
                         "T_e [d]", "T_m [d]", "T_c [d]",

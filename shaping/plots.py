@@ -267,7 +267,9 @@ def plot_earth_moon(result, out: str | Path) -> list[Path]:
         pieces = _pieces(res)
         for p in pieces:
             tp = np.linspace(0.0, p.tof, max(50, 3000 // len(pieces)))
-            if dyn.residual_objective:  # tangential: the signed T_a of eq. (5.10) / (5.12)
+            if callable(getattr(p, "signed_thrust", None)):  # a flown piece (the escape's head): its law
+                accs.append(p.signed_thrust(tp))
+            elif dyn.residual_objective:  # tangential: the signed T_a of eq. (5.10) / (5.12)
                 st, T = p.states_at(tp)
                 accs.append(dyn.thrust_magnitude(st, T, NUMPY) * p.problem.units.A)
             else:

@@ -621,37 +621,51 @@ def test_the_phase_cache_reads_one_direction_as_one_key():
         Outer(1.0, 2.0, 1.0, 3.0, 2.001), c)["capture"]
 
 
-def test_a_head_that_does_not_fly_is_tried_shorter(monkeypatch):
-    """solve_windows: an escape head that flies on none of the ladder's shapes (`_fly_head`
-    None) is tried again a window shorter, up to SETTINGS.head_backoff times and never below two
-    windows; the windows go on from the end of the head that flew, or from the start when none
-    did (case 4 in `solve`: 705 and 704 windows flew on no shape, 703 did; docs/conventions.md)."""
+def test_an_escapes_quiet_turns_fly_as_the_law(monkeypatch, tmp_path):
+    """solve_windows: the escape's head (`escape_head`) is the spiral's own CR3BP flight
+    (`FlownHead`), not a shape: it ends where the legs' flight does at the head's cut (so the
+    first window starts there), its time and turns are the flight's, its delta-V the integral of
+    the law's thrust (eq. (5.5): case.margin x the limit, switched on smoothly), the windows after
+    it are shapes, and the summary, the plots and the continuous flight's guess read it with them.
+    Case 1's 12-turn escape with its first 6 windows as the head (case 4's 702 turns in `solve`)."""
     import shaping.missions.earthmoon as em
+    from shaping.missions.earthmoon.spirals import escape_thrust
+    from shaping.plots import plot_earth_moon
 
-    case = load_case("earth-moon-4")
-    th = np.linspace(0.0, 10 * 2 * math.pi, 1001)
-    patch_everywhere(monkeypatch, "_flown", lambda name, lg: (th, None, None, None, th))
-    patch_everywhere(monkeypatch, "_turns", lambda name, lg: th[-1])
-    patch_everywhere(monkeypatch, "phase_problem", lambda *a, **k: (None, None))
-    patch_everywhere(monkeypatch, "solved_phase",
-                     lambda *a, **k: _Res(success=True, tof=1.0, delta_v=1.0, message="ok"))
-    patch_everywhere(monkeypatch, "within_dense", lambda c, o, name, res, lg, options=None: res)
-    cuts = em.window_cuts((th, None, None, None, th), em.SETTINGS.window_turns)
-    for head, flies, asked, pieces in ((6, 4, [6, 5, 4], 1 + 10 - 4), (6, None, [6, 5, 4], 10),
-                                       (3, None, [3, 2], 10), (0, None, [], 10)):
-        ends = []
-        patch_everywhere(monkeypatch, "escape_head", lambda c, polar, cs, head=head: head)
-
-        def fly(c, o, lg, options, end, flies=flies, ends=ends):
-            ends.append(end)
-            ok = flies is not None and end == cuts[flies]
-            return _Res(success=True, tof=1.0, delta_v=1.0, message="head") if ok else None
-
-        patch_everywhere(monkeypatch, "_fly_head", fly)
-        w = em.solve_windows(case, None, "escape", None)
-        assert ends == [cuts[k] for k in asked], head
-        assert w.success and len(w.pieces()) == pieces
-        assert ("a head of 4 turns" in w.message) == (flies is not None)
+    c = load_case("earth-moon-1")
+    te, tc = c.escape_times()
+    o = Outer(0.8 * te, 0.8 * tc, math.radians(180.0), 3.0 * DAY)
+    lg = legs(c, o, samples=int(SETTINGS.window_samples * 13))
+    cuts = window_cuts(lg.flown_e, SETTINGS.window_turns)
+    patch_everywhere(monkeypatch, "escape_head", lambda case, polar, cs: 6)
+    w = em.solve_windows(c, o, "escape", lg)
+    assert w.success, w.message
+    head, first = w.pieces()[0], w.pieces()[1]
+    assert isinstance(head, em.FlownHead) and len(w.pieces()) == 1 + len(cuts) - 1 - 6
+    t, r, th = lg.flown_e[0], lg.flown_e[1], lg.flown_e[4]
+    assert head.tof == pytest.approx(t[cuts[6]] - t[0], rel=1e-14)
+    assert head.n_rev == int(abs(th[cuts[6]] - th[0]) // (2 * math.pi))
+    end = head.flight().state(head.tof)[0]
+    assert np.hypot(end[0], end[1]) == pytest.approx(r[cuts[6]], rel=1e-9)  # where the first window starts
+    np.testing.assert_allclose(first.state(0.0)[0, :2], end[:2], rtol=0, atol=1e-3 * np.hypot(end[0], end[1]))
+    _, magnitude = escape_thrust(c.r_initial, c.margin * c.max_accel)
+    fine = np.linspace(0.0, head.tof, 200001)
+    assert head.delta_v == pytest.approx(np.trapezoid(magnitude(fine), fine), rel=1e-6)
+    assert head.max_accel_ratio == pytest.approx(c.margin, rel=1e-6)
+    assert w.tof == pytest.approx(o.T_e, rel=1e-12) and "a head of 6 turns" in w.message
+    assert w.problem is first.problem and w.verification.window >= 1
+    thrust = head.flight().thrust(np.array([0.5 * head.tof]))[0]
+    v = head.flight().state(0.5 * head.tof)[0, 3:]
+    along = np.linalg.norm(np.cross(thrust, v)) / (np.linalg.norm(thrust) * np.linalg.norm(v))
+    assert along == pytest.approx(0.0, abs=1e-9)  # along the flown velocity
+    r_in = solve_inner(c, o)
+    r_in.phases["escape"] = w
+    assert r_in.summary()["phases"]["escape"]["windows"] == len(w.pieces())
+    assert [f.name for f in plot_earth_moon(r_in, tmp_path)] == ["trajectory.png", "thrust.png"]
+    g = em.flight_guess(r_in)
+    head_edges = g.times <= head.tof * (1 + 1e-12)
+    turns = abs(th[cuts[6]] - th[0]) / (2 * math.pi)  # the head sampled as the shapes are: per turn
+    assert np.all(np.diff(g.times) > 0) and head_edges.sum() >= int(turns * SETTINGS.flight_per_turn)
 
 
 @pytest.mark.slow

@@ -42,6 +42,7 @@ from .case import (
 from .inner import EarthMoonResult, densify, solve_inner
 from .outer import continuous, flight_guess, polish_point, solve
 from .phases import (
+    FlownHead,
     WindowedPhase,
     escape_head,
     phase_problems,
@@ -60,7 +61,7 @@ __all__ = [
     "EPOCH", "SETTINGS", "EarthMoonSettings", "PHASES", "PROBLEMS", "EarthMoonCase",
     "Outer", "PhaseShape", "builtin_cases", "is_case", "load_case", "EarthMoonResult", "densify",
     "solve_inner", "continuous", "flight_guess", "solve",
-    "WindowedPhase", "phase_problems", "shape_ladder", "tide_ratio", "arc_need", "jacobi_time", "screen",
+    "FlownHead", "WindowedPhase", "phase_problems", "shape_ladder", "tide_ratio", "arc_need", "jacobi_time", "screen",
     "Legs", "legs", "coast_stm", "escape_head", "polish_point", "solve_windows", "verified_phase",
     "window_cuts",
 ]

@@ -26,6 +26,7 @@ from .case import (
     wrap_angle,
 )
 from .inner import EarthMoonResult, densify, solve_inner
+from .phases import FlownHead
 from .phasing import (
     jacobi_time,
     ruled_out,
@@ -300,8 +301,9 @@ def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
     for p, name in enumerate(PHASES):
         edges_p = []
         for piece in _pieces(point.phases[name]):
-            fl = fly(piece, dense=True)
-            moon = piece.problem.dynamics.primary == "moon"
+            law = isinstance(piece, FlownHead)  # the escape's quiet turns: already a flight
+            fl = piece.flight() if law else fly(piece, dense=True)
+            moon = not law and piece.problem.dynamics.primary == "moon"
             T = float(piece.tof)
             t = np.linspace(0.0, T, 4001)
             y = fl.state(t)

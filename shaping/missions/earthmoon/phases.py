@@ -1,6 +1,7 @@
 """The three phases as shaping problems of the CR3BP models: their problems, the ladder of richer
 shapes, a spiral under a strong tide solved in windows of about one turn (``WindowedPhase``),
-the escape's quiet head, each phase verified by its own flight, the limit on the dense grid."""
+the escape's quiet head as the spiral's own flight (``FlownHead``), each phase verified by its
+own flight, the limit on the dense grid."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from ...solvers.result import ShapingResult
 from ...solvers.status import ENDED, Result, Status
 from .case import EPOCH, PHASES, TWO_PI, EarthMoonCase, Outer, PhaseShape, logger
 from .settings import SETTINGS
-from .spirals import Legs, legs, polar_fit, polar_to_cartesian, revolutions_of
+from .spirals import Legs, SpiralFlight, escape_thrust, legs, polar_fit, polar_to_cartesian, revolutions_of
 
 
 def phase_problem(case: EarthMoonCase, outer: Outer, name: str, ps: PhaseShape, lg: Legs, options=None,
@@ -229,17 +230,22 @@ class WindowedPhase(Result):
         "n_rev": "whole revolutions of the spiral", "delta_v": "m/s (their sum)",
         "max_accel_ratio": "the worst on the nodes", "max_accel_ratio_dense": "the worst on the dense grid",
         "peak_accel": "the worst peak |a| (m/s^2)", "residual_max": "the worst residual",
-        "verification": "the worst window's flight (WindowFlight)", "problem": "the first window's problem",
+        "verification": "the worst window's flight (WindowFlight)",
+        "problem": "the first shaped window's problem",
         "shape": "the windows' PhaseShape", "limit_factor": "1: each window at the case's limit",
-        "head_turns": "turns of the escape's head (0: none)", "rung": "its rung (past shape_ladder's)",
+        "head_turns": "turns of the escape's head, flown (FlownHead; 0: none)",
+        "rung": "its rung (past shape_ladder's)",
         "shapes_tried": "shapes solved before this one flew",
     }
 
     def __init__(self, windows: list, turns: float, n_windows: int, head_turns: float = 0.0) -> None:
         bad = next((w for w in windows if not w.success), None)
+        # the worst flight of the shaped windows (a failed window without one first; a flown head has none)
         worst = max(range(len(windows)), key=lambda k: windows[k]["verification"].position_error_km
-                    if windows[k].get("verification") is not None else math.inf)
+                    if windows[k].get("verification") is not None
+                    else (-math.inf if isinstance(windows[k], FlownHead) else math.inf))
         v = windows[worst].get("verification")
+        shaped = next((w for w in windows if not isinstance(w, FlownHead)), windows[0])
         super().__init__(
             windows=windows, success=bad is None and len(windows) == n_windows,
             status=Status.CONVERGED if bad is None else bad.status,
@@ -256,7 +262,7 @@ class WindowedPhase(Result):
                 max(w["verification"].position_error_km for w in windows if w.get("verification") is not None),
                 max(w["verification"].velocity_error_m_s for w in windows if w.get("verification") is not None),
                 worst),
-            problem=windows[0].problem, shape=window_shape(), limit_factor=1.0, head_turns=head_turns)
+            problem=shaped.problem, shape=window_shape(), limit_factor=1.0, head_turns=head_turns)
 
     def pieces(self) -> list:
         """The windows, in time order (what the plots draw)."""
@@ -292,13 +298,9 @@ def solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, option
     cuts = window_cuts(polar, SETTINGS.window_turns)
     out = []
     head = escape_head(case, polar, cuts) if name == "escape" else 0
-    # the escape's quiet turns as one piece, the windows after it; a window shorter when it does not fly
-    for k in range(head, max(head - SETTINGS.head_backoff, 2) - 1, -1) if head else ():
-        res = _fly_head(case, outer, lg, options, cuts[k])
-        if res is not None:
-            out.append(res)
-            cuts = cuts[k:]
-            break
+    if head:  # the escape's quiet turns as the spiral's own flight, the windows after it
+        out.append(FlownHead(case, lg, cuts[head]))
+        cuts = cuts[head:]
     for i, j in zip(cuts[:-1], cuts[1:], strict=True):
         prob, x0 = phase_problem(case, outer, name, window_shape(), lg, options, window=(i, j))
         res = solved_phase(case, prob, x0)
@@ -319,25 +321,57 @@ def solve_windows(case: EarthMoonCase, outer: Outer, name: str, lg: Legs, option
     return WindowedPhase(out, _turns(name, lg), len(cuts) - 1 + (head_turns > 0), head_turns)
 
 
-def _fly_head(case: EarthMoonCase, outer: Outer, lg: Legs, options, end: int):
-    """The escape's head, its flight's samples up to ``end``, on the ladder's shapes, cheapest
-    first: the first that flies within the limit on its dense grid (at the limit, or from the fit
-    at ``SETTINGS.head_limit`` x the limit when it meets the limit at its nodes only); None when none does."""
-    for ps in shape_ladder(case.escape):
-        prob, x0 = phase_problem(case, outer, "escape", ps, lg, options, window=(0, end))
-        res = solved_phase(case, prob, x0)
-        res["shape"], res["window"] = ps, (0, end)
-        at_nodes = res.success
-        res = within_dense(case, outer, "escape", res, lg, options)
-        if at_nodes and not res.success:  # over the limit between the nodes: from the fit, a lower limit
-            tight, _ = phase_problem(case, outer, "escape", ps, lg, options, case.max_accel * SETTINGS.head_limit,
-                                     (0, end))
-            again = solved_phase(case, tight, x0)
-            again["shape"], again["window"] = ps, (0, end)
-            res = within_dense(case, outer, "escape", again, lg, options)
-        if res.success:
-            return res
-    return None
+class FlownHead(Result):
+    """An escape's quiet turns (:func:`escape_head`) as the spiral's own CR3BP flight: the
+    tangential thrust of :func:`legs` (``case.margin`` x the limit, switched on smoothly, eq.
+    (5.5)) flown from the circular orbit to the state the first window starts from. The turns
+    where the Moon's tide is below ``SETTINGS.head_tide`` of the limit are the two-body spiral
+    that a Fourier shape only approximates (case 4: 702 turns, which took up to 14 IPOPT solves
+    on the ladder's shapes and their trims' flights, three quarters of the case's time, to fit
+    one); the flight is the law itself, exact to DOP853's tolerance, and the continuous flight flies these turns as
+    its escape law (``outer.law_bodies``). A piece of :class:`WindowedPhase`, read as the
+    windows are: its time, delta-V, turns, peak."""
+
+    FIELDS = {
+        "tof": "time of flight (s): the spiral's flight to the first window's start",
+        "n_rev": "whole revolutions flown", "delta_v": "m/s (the thrust's integral)",
+        "max_accel_ratio": "the thrust's largest share of the limit",
+        "max_accel_ratio_dense": "the same (it is the flight's)",
+        "peak_accel": "the largest |a| (m/s^2)", "residual_max": "0: the equations of motion are integrated",
+        "verification": "None: the flight is the phase (the windows start where it ends)",
+        "problem": "None: no shape",
+        "shape": "None", "window": "(0, the flight's sample where it ends)", "limit_factor": "1",
+    }
+
+    def __init__(self, case: EarthMoonCase, lg: Legs, end: int) -> None:
+        polar = lg.flown_e
+        T = float(polar[0][end] - polar[0][0])
+        acc = case.margin * case.max_accel
+        _, magnitude = escape_thrust(case.r_initial, acc)
+        t = np.linspace(0.0, T, 20001)
+        a = magnitude(t)
+        turns = abs(float(polar[4][end] - polar[4][0]))
+        peak = float(np.max(a))
+        super().__init__(success=True, status=Status.CONVERGED,
+                         message=f"the escape's first {turns / TWO_PI:.0f} turns flown as the tangential law",
+                         tof=T, n_rev=revolutions_of(turns), delta_v=float(np.trapezoid(a, t)),
+                         max_accel_ratio=peak / case.max_accel, max_accel_ratio_dense=peak / case.max_accel,
+                         peak_accel=peak, residual_max=0.0, verification=None, problem=None, shape=None,
+                         window=(0, end), limit_factor=1.0)
+        self._start, self._magnitude, self._flight = lg.escape[0], magnitude, None
+
+    def flight(self) -> SpiralFlight:
+        """The head flown again with its dense output (once; Earth-centred rotating, SI)."""
+        if self._flight is None:
+            self._flight = SpiralFlight(CR3BP_EARTH, self._start, self.tof, self._magnitude)
+        return self._flight
+
+    def position(self, t) -> np.ndarray:
+        return self.flight().state(t)[:, :3]
+
+    def signed_thrust(self, t) -> np.ndarray:
+        """The thrust along the velocity (m/s^2, the escape's positive) at times ``t``."""
+        return self._magnitude(np.atleast_1d(np.asarray(t, float)))
 
 
 def escape_head(case: EarthMoonCase, polar, cuts: list[int]) -> int:

@@ -66,14 +66,9 @@ class EarthMoonSettings:
     #: coefficients); a spiral flown with fewer is flown again for its windows.
     window_samples: int = 40
     #: The escape's turns where the Moon's tide stays below this fraction of the limit are one
-    #: piece (the head) of its windowed flight: the two-body spiral holds there.
+    #: piece (the head) of its windowed flight, flown as the tangential law (``FlownHead``): the
+    #: two-body spiral holds there.
     head_tide: float = 0.05
-    #: A head over the limit between its nodes that does not solve again from its solution is
-    #: solved from its fit at this fraction of the limit (a margin the dense grid keeps).
-    head_limit: float = 0.99
-    #: A head that flies on none of the ladder's shapes is tried again up to this many windows
-    #: shorter, one at a time: its last turn, at the ``head_tide`` edge, decides.
-    head_backoff: int = 2
 
     # -- the spirals' flights -------------------------------------------------------------
     #: DOP853's relative tolerance for the spirals flown in the CR3BP.

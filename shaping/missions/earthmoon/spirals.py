@@ -74,6 +74,57 @@ def _spiral_rates(p: dict, mu: float, accel: float) -> tuple:
     return rdd, phid, phidd
 
 
+def _tangential(magnitude, sign: float):
+    """The thrust ``sign * magnitude(t)`` (m/s^2) along the rotating-frame velocity, as a
+    function of ``(t, vel)`` (eq. (5.5))."""
+    def thrust(t, vel):
+        v = np.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+        m = sign * magnitude(t) / v
+        return (m * vel[0], m * vel[1], m * vel[2])
+
+    return thrust
+
+
+def _spiral_ivp(model, y_start, t_span, thrust, **kwargs):
+    """DOP853 (``SETTINGS.spiral_rtol``) on ``model``'s forward equations in SI with ``thrust(t,
+    vel)``, from ``y_start`` (canonical); ``kwargs`` to ``solve_ivp``."""
+    from scipy.integrate import solve_ivp
+
+    u = model.units
+
+    def rhs(t, y):
+        y = y.tolist()  # Python floats: the model's scalar arithmetic at a third of numpy scalars' cost
+        rd, vd = model.rhs(y[:3], y[3:], thrust(t, y[3:]))
+        return [*rd, *vd]
+
+    y0 = np.asarray(y_start, float) * np.array([u.L] * 3 + [u.V] * 3)
+    sol = solve_ivp(rhs, t_span, y0, method="DOP853", rtol=SETTINGS.spiral_rtol,
+                    atol=np.array([1e-3] * 3 + [1e-9] * 3), **kwargs)
+    if sol.status != 0:
+        raise ValueError(f"the spiral's flight in the CR3BP failed: {sol.message}")
+    return sol
+
+
+class SpiralFlight:
+    """A tangential-thrust spiral flown forward in the CR3BP with DOP853's dense output (the
+    flight of :func:`flown_spiral`): :meth:`state` and :meth:`thrust` in SI, the model's
+    rotating frame about its primary."""
+
+    def __init__(self, model, y_start, duration: float, magnitude, sign: float = 1.0) -> None:
+        self._thrust = _tangential(magnitude, sign)
+        self._sol = _spiral_ivp(model, y_start, (0.0, float(duration)), self._thrust, dense_output=True).sol
+
+    def state(self, t) -> np.ndarray:
+        """``[x, y, z, vx, vy, vz]`` (m, m/s) at times ``t`` (s from the spiral's start)."""
+        return self._sol(np.atleast_1d(np.asarray(t, float))).T
+
+    def thrust(self, t) -> np.ndarray:
+        """The thrust acceleration (m/s^2) applied at times ``t`` to the flown state."""
+        t = np.atleast_1d(np.asarray(t, float))
+        y = self.state(t)
+        return np.array([self._thrust(float(ti), yi[3:]) for ti, yi in zip(t, y, strict=True)])
+
+
 def flown_spiral(model, y_start, t_span, magnitude, sign: float, samples: int, times=None):
     """Fly a tangential-thrust spiral in the CR3BP ``model`` (its own forward equations) from
     ``y_start`` (canonical rotating Cartesian about the model's primary) over ``t_span`` (s; a
@@ -83,27 +134,11 @@ def flown_spiral(model, y_start, t_span, magnitude, sign: float, samples: int, t
     the rotating-frame polar angle unwrapped) at ``samples`` times in increasing order (or at
     ``times``, increasing, within the span: :func:`screen`'s states at several fractions of one
     flight)."""
-    from scipy.integrate import solve_ivp
-
     u = model.units
     scale = np.array([u.L] * 3 + [u.V] * 3)
-
-    def thrust(t, vel):
-        v = np.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-        m = sign * magnitude(t) / v
-        return (m * vel[0], m * vel[1], m * vel[2])
-
-    def rhs(t, y):
-        y = y.tolist()  # Python floats: the model's scalar arithmetic at a third of numpy scalars' cost
-        rd, vd = model.rhs(y[:3], y[3:], thrust(t, y[3:]))
-        return [*rd, *vd]
-
-    y0 = np.asarray(y_start, float) * scale
+    thrust = _tangential(magnitude, sign)
     t = np.linspace(min(t_span), max(t_span), samples) if times is None else np.asarray(times, float)
-    sol = solve_ivp(rhs, t_span, y0, method="DOP853", rtol=SETTINGS.spiral_rtol, atol=np.array([1e-3] * 3 + [1e-9] * 3),
-                    t_eval=t if t_span[1] > t_span[0] else t[::-1])
-    if sol.status != 0:
-        raise ValueError(f"the spiral's flight in the CR3BP failed: {sol.message}")
+    sol = _spiral_ivp(model, y_start, t_span, thrust, t_eval=t if t_span[1] > t_span[0] else t[::-1])
     Y = sol.y if t_span[1] > t_span[0] else sol.y[:, ::-1]
     pos, vel = Y[:3], Y[3:]
     acc = np.array(model.rhs(pos, vel, thrust(t, vel))[1])
