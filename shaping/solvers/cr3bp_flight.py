@@ -56,7 +56,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..core.backend import CASADI, NUMPY
+from ..core.backend import CASADI, MATH
 from ..core.budget import Heartbeat
 from ..core.constants import DAY, R_EARTH, R_MOON
 from ..models.cr3bp import CR3BP_EARTH, CR3BP_EARTH_FREE, EARTH_MOON, MU_RATIO
@@ -352,8 +352,10 @@ def _step(steering: str, substeps: int, opt: str = "-O1") -> ca.Function:
 
 
 def _rhs_numpy(steering: str, state, control) -> np.ndarray:
-    """:func:`_derivative` in numbers (what :func:`fly` integrates)."""
-    return np.array(_derivative(steering, state, control, NUMPY), dtype=float)
+    """:func:`_derivative` in numbers (what :func:`fly` integrates): Python floats through
+    ``math``, a third of numpy scalars' cost and the same IEEE operations."""
+    return np.array(_derivative(steering, np.asarray(state, float).tolist(), np.asarray(control, float).tolist(),
+                                MATH), dtype=float)
 
 
 def _circular(r: float, angle, m_c: float, prograde: bool):
