@@ -8,7 +8,10 @@ folder: the flight's interval functions compiled), then ``--repeats`` runs with 
 cold and warm rows must print the same flights (TOF, arrival): the objects are the same
 compiler output. Writes the ``earth-moon-process`` section of docs/benchmarks.md.
 
-    python benchmarks/earth_moon_process.py [--cases 1] [--repeats 3] [--no-write]
+    python benchmarks/earth_moon_process.py [--cases 1] [--repeats 3] [--long-repeats N] [--no-write]
+
+``--long-repeats``: the warm runs of cases 3-4 (default ``--repeats``; 0: their cold run only,
+an upper bound of the warm time).
 """
 
 from __future__ import annotations
@@ -48,8 +51,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="1")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--long-repeats", type=int, default=None, help="warm runs of cases 3-4 (0: the cold run only)")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
+    if args.repeats < 1 or (args.long_repeats is not None and args.long_repeats < 0):
+        ap.error("--repeats must be >= 1 and --long-repeats >= 0")
     rows = []
     for k in [int(c) for c in args.cases.split(",")]:
         case = f"earth-moon-{k}"
@@ -57,8 +63,11 @@ def main(argv=None) -> int:
             cold, doc = _run(case, cache)
             rows.append([case, "empty: the flight's JIT compiled", f"{cold:.1f} (1)", _flights(doc)])
             print(" | ".join(rows[-1]), flush=True)
+            n = args.repeats if k <= 2 or args.long_repeats is None else args.long_repeats
+            if n == 0:
+                continue
             warm, last = [], None
-            for _ in range(max(1, args.repeats)):
+            for _ in range(n):
                 t, last = _run(case, cache)
                 warm.append(t)
             rows.append([case, "kept: the JIT objects copied", f"{median(warm):.1f} ({len(warm)}: "
@@ -66,14 +75,16 @@ def main(argv=None) -> int:
             print(" | ".join(rows[-1]), flush=True)
     body = "\n".join([
         "## Earth-Moon, the whole command (cold and warm JIT cache)", "",
-        f"`python benchmarks/earth_moon_process.py --cases {args.cases} --repeats {args.repeats}` on {machine()}: "
+        f"`python benchmarks/earth_moon_process.py --cases {args.cases} --repeats {args.repeats}"
+        + (f" --long-repeats {args.long_repeats}" if args.long_repeats is not None else "") + f"` on {machine()}: "
         "`shaping solve earth-moon-N --json` as a user runs it, whole process on one core (interpreter, imports, "
         "outer level, phases, the free-steering and the dissertation's continuous flights, JSON). First with an "
         "empty cache folder (the continuous flight's interval functions compiled by gcc: the two rows' "
         "difference), then with the folder that run filled (their objects copied: "
         "`shaping.solvers.jit_objects`; docs/conventions.md, "
-        "\"Compiled graphs\"). Time: median (runs). Flights: each problem's continuous flight, TOF and arrival "
-        "radius error; equal in both rows.", "",
+        "\"Compiled graphs\"; a case with the empty row alone was not repeated: its warm time is lower). "
+        "Time: median (runs). Flights: each problem's continuous flight, TOF and arrival radius error; equal in "
+        "both rows.", "",
         markdown_table(["case", "cache", "whole process [s]", "flights"], rows),
     ])
     print(body)
