@@ -284,8 +284,9 @@ def flight_guess(point: EarthMoonResult, problem: str = "free-steering",
     """The phases of ``point`` as the start of :func:`shaping.solvers.cr3bp_flight.solve`: each phase
     (each window; an escape's :class:`FlownHead` is its own flight) flown from its own start,
     sampled on intervals of at most 1 / ``per_turn`` of a turn about either primary (at least
-    ``SETTINGS.flight_min_intervals`` per phase), states in the Earth-centred rotating frame, the flown thrust at each interval's midpoint; the phases'
-    duration bounds those of ``problem`` (:data:`PROBLEMS`)."""
+    ``SETTINGS.flight_min_intervals`` per phase), states in the Earth-centred rotating frame,
+    the flown thrust at each interval's midpoint; the phases' duration bounds those of
+    ``problem`` (:data:`PROBLEMS`)."""
     from ...solvers.verify import fly
 
     if problem not in PROBLEMS:
