@@ -734,3 +734,37 @@ def test_the_command_names_a_bad_earth_moon_file(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
     assert main(["solve", "earth-moon-1", "--on-off", "--out", str(tmp_path / "o")]) == 2
     assert "--on-off" in capsys.readouterr().err
+
+
+def test_the_direct_continuation_is_capped_and_the_free_first_follows(monkeypatch):
+    """continuous (the dissertation's problem): the side-thrust stage straight from the phases'
+    thrust runs at most SETTINGS.flight_direct_iterations per IPOPT attempt; where it does not
+    converge, the free flight, the side stage from it (uncapped) and the tangential law follow
+    (case 2: its direct stage ran 7,000 iterations for 631 s without converging; capped, the
+    free-first ladder reaches the same flight, 14.375061 d; docs/benchmarks.md)."""
+    import shaping.missions.earthmoon.outer as outer
+
+    calls = []
+
+    class _Stage:
+        def __init__(self, converged):
+            self.converged, self.mesh, self.iterations, self.solve_time, self.message = converged, [], 1, 0.1, "m"
+
+        def as_guess(self, bounds):
+            return _G()
+
+    class _G:
+        bounds: list = []
+
+    def fake(target, guess, steering="free", **kw):
+        calls.append((steering, kw.get("side"), kw.get("max_iter")))
+        return _Stage(converged=len(calls) > 1)
+
+    monkeypatch.setattr(outer, "solve_flight", fake)
+    monkeypatch.setattr(outer, "law_bodies", lambda guess, target: guess)
+    monkeypatch.setattr(outer, "flight_guess", lambda point, problem: _G())
+    point = type("P", (), {"case": load_case("earth-moon-2")})()
+    outer.continuous(point, "dissertation")
+    cap = SETTINGS.flight_direct_iterations
+    assert calls == [("free", 0.0, cap), ("free", None, None), ("free", 0.0, None), ("tangential", None, None)]
+    assert cap < 7000

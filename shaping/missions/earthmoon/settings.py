@@ -138,6 +138,12 @@ class EarthMoonSettings:
     #: the problem's bounds with its thrust across the velocity bounded to these shares of the
     #: limit in turn, then the law itself, each from the last.
     flight_sides: tuple[float, ...] = (0.0,)
+    #: IPOPT iterations per attempt of that continuation straight from the phases' thrust (its
+    #: first ladder); where it does not converge within them, the free flight first. The direct
+    #: stages that converge take far fewer (cases 1, 3 and 4: 155, 33 and 67 iterations over all
+    #: their stages); case 2's ran its attempts' 7,000 iterations (631 s) without converging, and
+    #: from the free flight the same tangential flight converges (14.375061 d either way).
+    flight_direct_iterations: int = 600
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
