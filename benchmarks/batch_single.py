@@ -1,9 +1,11 @@
-"""One time-free Earth-Mars solve in process: the batched solver (a batch of one) beside IPOPT.
+"""One time-free Earth-Mars solve in process: the batched solver (a batch of one, numpy's arrays and
+the JAX-compiled iterations) beside IPOPT.
 
 The earth-mars scenario (Fan et al. 2020, Table 1: Bezier 12/12/8 on 90 nodes, 1.5e-4 m/s^2,
 T free in 500-1500 d) from the papers' guess, the problem, graphs and compiled kernels built
-before timing: ``solve_batch([problem])`` and IPOPT's single start (``ShapingProblem.run``, the
-first start of ``ShapingProblem.solve``), each the median of ``--repeats`` runs, alternating.
+before timing (the JAX program's compile time is reported beside): ``solve_batch([problem])``
+with each backend and IPOPT's single start (``ShapingProblem.run``, the first start of
+``ShapingProblem.solve``), each the median of ``--repeats`` runs, alternating.
 
     python benchmarks/batch_single.py [--repeats 21] [--no-write]
 """
@@ -31,25 +33,33 @@ def main() -> None:
     from shaping.solvers.batch_nlp import solve_batch
 
     p = load_scenario("earth-mars").problem()
-    got, (x, stats, _) = solve_batch([p])[0], p.run(p.x_paper, None)  # builds and compiles
-    tb, ti = [], []
+    solve_batch([p]), p.run(p.x_paper, None)  # builds and compiles the numpy path and IPOPT's graphs
+    t0 = time.perf_counter()
+    solve_batch([p], backend="jax")
+    compile_s = time.perf_counter() - t0
+    times = {"numpy": [], "jax": [], "ipopt": []}
+    out = {}
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        got = solve_batch([p])[0]
-        tb.append(time.perf_counter() - t0)
+        for backend in ("numpy", "jax"):
+            t0 = time.perf_counter()
+            out[backend] = solve_batch([p], backend=backend)[0]
+            times[backend].append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         x, stats, _ = p.run(p.x_paper, None)
-        ti.append(time.perf_counter() - t0)
+        times["ipopt"].append(time.perf_counter() - t0)
     ev = p.evaluate(x)
-    rows = [["batch (`solve_batch([problem])`)", f"{1e3 * float(np.median(tb)):.1f}", f"{got.nit}",
-             f"{got.delta_v:.3f}", f"{got.tof / 86400.0:.2f}", got.ipopt_status],
-            ["IPOPT (`ShapingProblem.run`, one start)", f"{1e3 * float(np.median(ti)):.1f}", f"{stats['iter_count']}",
-             f"{ev['delta_v']:.3f}", f"{ev['tof_days']:.2f}", stats["return_status"]]]
+    med = {k: 1e3 * float(np.median(v)) for k, v in times.items()}
+    rows = [[f"batch, {name} (`solve_batch([problem], backend=\"{b}\")`)", f"{med[b]:.1f}", f"{out[b].nit}",
+             f"{out[b].delta_v:.3f}", f"{out[b].tof / 86400.0:.2f}", out[b].ipopt_status]
+            for b, name in (("numpy", "numpy's arrays"), ("jax", "compiled by JAX"))]
+    rows.append(["IPOPT (`ShapingProblem.run`, one start)", f"{med['ipopt']:.1f}", f"{stats['iter_count']}",
+                 f"{ev['delta_v']:.3f}", f"{ev['tof_days']:.2f}", stats["return_status"]])
     body = "\n".join([
         "## One time-free Earth-Mars solve: the batch of one beside IPOPT", "",
         f"`python benchmarks/batch_single.py`: the earth-mars scenario (Fan et al. 2020 Table 1, Bezier 12/12/8 on "
         f"90 nodes, T free) from the papers' guess in one process, graphs and kernels built, medians of "
-        f"{args.repeats} alternating runs.", "",
+        f"{args.repeats} runs, the three alternating. The JAX program compiles once per process, shape model, "
+        f"model of motion and kind of time: {compile_s:.1f} s here, before the timed runs.", "",
         markdown_table(["solver", "time [ms]", "iterations", "delta-V [m/s]", "TOF [d]", "status"], rows),
     ])
     print(body)

@@ -51,42 +51,39 @@ from ..core.backend import CASADI, NUMPY
 from ..shapes.boundary import arrival_cylindrical, conditions
 from ..shapes.shape import ShapedStates, ShapeModel
 from . import graph_cache
+from .batch_settings import (
+    ACCEPTABLE_ITER,
+    ACCEPTABLE_TOL,
+    ARMIJO,
+    BACKTRACKS,
+    BOUND_PUSH,
+    FILTER,
+    FILTER_RESETS,
+    GAMMA_PH,
+    GAMMA_TH,
+    KAPPA_EPS,
+    KAPPA_MU,
+    KKT_ITERS,
+    KKT_RED,
+    MONOTONE_FACTOR,
+    MU_ADAPTIVE,
+    MU_INIT,
+    S_MAX,
+    S_PHI,
+    S_THETA,
+    SOC,
+    TAU_MIN,
+    THETA_MU,
+)
 from .nlp_outcome import DENSE_POINTS, outcome
 from .status import TEXT as STATUS
 from .status import Status
 
-#: Barrier and step settings (IPOPT's defaults where IPOPT has one).
-MU_INIT = 0.1
-KAPPA_MU, THETA_MU, KAPPA_EPS = 0.2, 1.5, 10.0
-TAU_MIN = 0.99
-BOUND_PUSH = 1e-2
-ARMIJO = 1e-4
-GAMMA_TH, GAMMA_PH, S_PHI, S_THETA = 1e-5, 1e-8, 2.3, 1.1
-FILTER = 64
-#: The barrier parameter of a time-free problem (IPOPT's mu_strategy = adaptive, with the LOQO
-#: oracle and the kkt-error globalization): chosen each iteration from the complementarity
-#: products, mu = 0.1 min(0.05 (1 - xi) / xi, 2)^3 x their average (xi: the smallest over the
-#: average), while the optimality error falls by KKT_RED over KKT_ITERS iterations; else
-#: monotone from MONOTONE_FACTOR x the average complementarity until that barrier problem is
-#: solved, then free again.
-MU_ADAPTIVE = True
-KKT_RED, KKT_ITERS, MONOTONE_FACTOR = 0.9999, 4, 0.8
-#: Filter resets of a time-free problem whose line search finds no acceptable step, before it
-#: ends (IPOPT's filter reset heuristic). With the time fixed the batch ends such a point and the
-#: sweeps hand it to IPOPT (``shaping.sweep.grid.finish``), which is what the window's benchmark
-#: measures; with T free the resets take 17 more of 480 oracle starts to a feasible optimum.
-FILTER_RESETS = 5
-#: IPOPT's acceptable level: this error for this many iterations in a row ends a solve.
-ACCEPTABLE_TOL, ACCEPTABLE_ITER = 1e-6, 15
 #: Nodes per call of the compiled node function.
 CHUNK = 256
-BACKTRACKS = 30
-#: IPOPT's second-order correction of a rejected full step (one correction).
-SOC = True
 #: Trial steps of the line search evaluated together after the first; a problem that needs
 #: more has every remaining one evaluated at once (the same step is taken: the longest acceptable).
 LS_BLOCK = 6
-S_MAX = 100.0
 #: Problems per block of the dense check.
 CHECK_BLOCK = 64
 
@@ -307,6 +304,12 @@ class _Maps:
 def _maps(shape: ShapeModel, points: int | None = None) -> _Maps:
     """The maps at the nodes, or at ``points`` evenly spaced times (the dense check's grid)."""
     return _Maps(shape, None if points is None else np.linspace(0.0, 1.0, points))
+
+
+@functools.lru_cache(maxsize=16)
+def _evaluator(shape: ShapeModel, dynamics) -> _Evaluator:
+    """The evaluator of a shape model and a model of motion, built once."""
+    return _Evaluator(shape, dynamics)
 
 
 class _Evaluator:
@@ -926,7 +929,7 @@ def _start(problem, x0) -> np.ndarray:
 
 
 def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | None = None,
-                guess_ratio: float | None = None) -> list:
+                guess_ratio: float | None = None, backend: str = "numpy") -> list:
     """Solve ``problems`` (:class:`ShapingProblem` s of one shape model and model of motion) at
     once, each from its ``x0s`` entry (a decision vector; None or no ``x0s``: its papers'
     guess). A problem's time of flight is fixed or free as its transfer says; with it free, T is
@@ -945,7 +948,13 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     ``guess_ratio``: a problem whose start needs more than this multiple of a_max at a node is
     not solved (``Not_Solved``; its result is its start's, infeasible, and its message says
     so): the sweeps' screen of the points no start that far off has led to (None: solve every
-    problem)."""
+    problem).
+
+    ``backend``: ``"numpy"`` (these arrays, the reference) or ``"jax"`` (the same iterations
+    compiled whole, :mod:`shaping.solvers.batch_jax`, the ``batch`` extra: seconds to compile
+    once per shape model, model of motion and kind of time in a process, then a few
+    milliseconds a solve)."""
+    backend = _backend(backend)
     if guess_ratio is not None and not (isinstance(guess_ratio, int | float) and guess_ratio >= 1.0):
         raise ValueError(f"guess_ratio: expected a number >= 1 (a multiple of a_max) or None, got {guess_ratio!r}")
     problems = list(problems)
@@ -960,7 +969,7 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     if len(starts) != len(problems):
         raise ValueError(f"x0s: expected one start per problem ({len(problems)}), got {len(starts)}")
     t0 = time.perf_counter()
-    ev = _Evaluator(shape, dyn)
+    ev = _evaluator(shape, dyn)
     # each problem's numbers, checked one by one: a bad one is refused alone, the rest solve
     groups: dict[tuple, list] = {}
     for i in idx:
@@ -978,7 +987,7 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
     for (free, kind), group in groups.items():
         ids = [i for i, _ in group]
         solved.append((ids, _solve_group(ev, [problems[i] for i in ids], [r for _, r in group], free, kind, tol,
-                                         max_iter, guess_ratio)))
+                                         max_iter, guess_ratio, backend)))
     elapsed = (time.perf_counter() - t0) / max(1, n_solved)
     names = {0: "Solve_Succeeded", 1: "Solved_To_Acceptable_Level", 3: "Maximum_Iterations_Exceeded",
              4: "Restoration_Failed", 5: "Not_Solved"}
@@ -996,6 +1005,20 @@ def solve_batch(problems, x0s=None, tol: float | None = None, max_iter: int | No
                 out[i]["message"] = (f"{STATUS[Status.SOLVER_FAILED]}: the batch's point goes below the radius floor "
                                      f"({r_low[j]:.4f} < {p.r_floor:.4f} DU at a node); IPOPT poses the radius rows")
     return out
+
+
+BACKENDS = ("numpy", "jax")
+
+
+def _backend(backend) -> str:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "jax":
+        from . import batch_jax
+
+        if not batch_jax.available():
+            raise ValueError('backend: "jax" needs JAX (pip install "lowthrust-shaping[batch]")')
+    return backend
 
 
 def _prepare(p, x0) -> tuple:
@@ -1018,7 +1041,8 @@ def _prepare(p, x0) -> tuple:
     return X0, T0, cond
 
 
-def _solve_group(ev: _Evaluator, ps: list, rows: list, free: bool, kind: str | None, tol, max_iter, guess_ratio):
+def _solve_group(ev: _Evaluator, ps: list, rows: list, free: bool, kind: str | None, tol, max_iter, guess_ratio,
+                 backend: str = "numpy"):
     """Solve problems ``ps`` of one kind (all fixed-T, or all free-T with one arrival kind) from
     their :func:`_prepare` rows: their decision vectors, iterations, statuses, checks and the
     lowest radii at the nodes."""
@@ -1044,7 +1068,12 @@ def _solve_group(ev: _Evaluator, ps: list, rows: list, free: bool, kind: str | N
         cond = np.stack([r[2] for r in rows])
         tm = _Times(ev.maps, T, U0=ev.maps.offsets(cond))
         Z0 = X0 / scale
-    Zs, iters, status = _solve_arrays(ev, tm, Z0, scale, cw, inv_a2, tol, max_iter, start_psi)
+    if backend == "jax":
+        from . import batch_jax
+
+        Zs, iters, status = batch_jax.solve_arrays(ev, tm, kind, Z0, scale, cw, inv_a2, tol, max_iter, start_psi)
+    else:
+        Zs, iters, status = _solve_arrays(ev, tm, Z0, scale, cw, inv_a2, tol, max_iter, start_psi)
     finite = np.all(np.isfinite(Zs), axis=1)
     Zp = np.where(finite[:, None], Zs, Z0) * scale
     Xs, T, U0, _, _ = tm.at(np.arange(len(ps)), Zp)
