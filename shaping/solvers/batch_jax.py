@@ -7,13 +7,13 @@ Where the numpy iterations pay Python's and numpy's per-call cost some 860 times
 here one call runs every iteration of a problem (``lax.while_loop``), its line search and its
 inertia correction inside compiled code. The equations are the model's own: the node values
 come from ``dynamics.control`` and the boundary conditions from
-:func:`shaping.shapes.boundary.arrival_cylindrical` evaluated on :data:`JAX` (the math backend
-of :mod:`shaping.core.backend`, symbolic so the Kepler solve takes the NLP's fixed Newton
-steps), and their exact first and second derivatives in the scaled variables are JAX's
-(forward over reverse). One problem's iterations are a function of its arrays; a batch maps it
-(``jax.vmap``), the same code on an accelerator. The numpy path stays the reference: a problem
-takes the same steps on either (up to rounding, the dense solve here by the Cholesky factor
-the inertia test has computed).
+:func:`shaping.shapes.boundary.arrival_cylindrical` evaluated on :func:`jax_ops` (a math
+backend of :mod:`shaping.core.backend` on JAX arrays, symbolic so the Kepler solve takes the
+NLP's fixed Newton steps), and their exact first and second derivatives are JAX's (forward
+over forward), chained with the shape's blocks as the numpy path chains them. One problem's
+iterations are a function of its arrays; a batch maps it (``jax.vmap``), the same code on an
+accelerator. The numpy path stays the reference: a problem takes the same steps on either (up
+to rounding: the step here is solved by the Cholesky factor the inertia test computed).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 from ..core.backend import Ops
 from ..shapes.boundary import arrival_cylindrical, conditions
 from ..shapes.shape import ShapedStates
-from . import batch_settings as ref
+from . import batch_settings as settings
 
 
 def available() -> bool:
@@ -253,11 +253,11 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
             pht = pht - it["mu"] * (jnp.log(Zt[-1] - d["lo"]) + jnp.log(d["hi"] - Zt[-1]))
         th0, ph0, dphi, f_th, f_ph = it["th0"], it["ph0"], it["dphi"], it["f_th"], it["f_ph"]
         fin = okt & jnp.isfinite(pht) & jnp.isfinite(tht) & (tht <= it["th_max"])
-        in_filter = jnp.any((tht >= (1 - ref.GAMMA_TH) * f_th) & (pht >= f_ph - ref.GAMMA_PH * f_th))
-        switch = (dphi < 0) & (alpha_0 * jnp.maximum(-dphi, 0.0) ** ref.S_PHI > th0 ** ref.S_THETA) & (
+        in_filter = jnp.any((tht >= (1 - settings.GAMMA_TH) * f_th) & (pht >= f_ph - settings.GAMMA_PH * f_th))
+        switch = (dphi < 0) & (alpha_0 * jnp.maximum(-dphi, 0.0) ** settings.S_PHI > th0 ** settings.S_THETA) & (
             th0 <= it["th_min"])
-        armijo = pht <= ph0 + ref.ARMIJO * alpha_0 * dphi + 1e-14 * jnp.abs(ph0)
-        decrease = (tht <= (1 - ref.GAMMA_TH) * th0) | (pht <= ph0 - ref.GAMMA_PH * th0)
+        armijo = pht <= ph0 + settings.ARMIJO * alpha_0 * dphi + 1e-14 * jnp.abs(ph0)
+        decrease = (tht <= (1 - settings.GAMMA_TH) * th0) | (pht <= ph0 - settings.GAMMA_PH * th0)
         ok_f = fin & ~in_filter & switch & armijo
         return resid, tht, ok_f, ok_f | (fin & ~in_filter & ~switch & decrease)
 
@@ -288,14 +288,14 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
         c = psi - sg * sg
         r_s = ca_ - 2.0 * la * sg - zl + zu
         r_c = c + ta
-        s_d = jnp.maximum(ref.S_MAX, mult / (3 * m + 2 * int(free))) / ref.S_MAX
+        s_d = jnp.maximum(settings.S_MAX, mult / (3 * m + 2 * int(free))) / settings.S_MAX
         dual = jnp.maximum(jnp.max(jnp.abs(r_xd)), jnp.max(jnp.abs(r_s))) / s_d
         prim = jnp.max(jnp.abs(r_c))
         err0 = jnp.maximum(jnp.maximum(dual, prim), comps / s_d)
         done = err0 <= tol
-        near = err0 <= ref.ACCEPTABLE_TOL
+        near = err0 <= settings.ACCEPTABLE_TOL
         acc_count = jnp.where(near, s["acc_count"] + 1, 0)
-        enough = ~done & (acc_count >= ref.ACCEPTABLE_ITER)
+        enough = ~done & (acc_count >= settings.ACCEPTABLE_ITER)
         status = jnp.where(enough, 1, jnp.where(done, 0, s["status"]))
         done = done | enough
         status = jnp.where(~done & (s["it"] >= max_iter), 3, status)
@@ -306,12 +306,12 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
             fm = s["free_mode"]
             free_mode = fm
             err_hist = s["err_hist"]
-            adaptive = free and ref.MU_ADAPTIVE
+            adaptive = free and settings.MU_ADAPTIVE
             if adaptive:
                 avg = (jnp.sum(la * ta) + jnp.sum(zl * sg) + jnp.sum(zu * (1.0 - sg)) + zTl * dlo + zTu * dhi) / (
                     3 * m + 2)
-                stalled = fm & jnp.all(jnp.isfinite(err_hist)) & (err0 > ref.KKT_RED * jnp.max(err_hist))
-                mua = jnp.where(stalled, jnp.maximum(tol / 10, ref.MONOTONE_FACTOR * avg), mua)
+                stalled = fm & jnp.all(jnp.isfinite(err_hist)) & (err0 > settings.KKT_RED * jnp.max(err_hist))
+                mua = jnp.where(stalled, jnp.maximum(tol / 10, settings.MONOTONE_FACTOR * avg), mua)
                 free_mode = fm & ~stalled
                 fm = free_mode
                 err_hist = jnp.where(fm, jnp.concatenate([err_hist[1:], err0[None]]), jnp.inf)
@@ -319,7 +319,7 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
                                          zTu * dhi]))
                 xi = low / avg
                 loqo = 0.1 * jnp.minimum(0.05 * (1 - xi) / xi, 2.0) ** 3 * avg
-                mua = jnp.where(fm & jnp.isfinite(loqo), jnp.clip(loqo, tol / 10, ref.MU_INIT), mua)
+                mua = jnp.where(fm & jnp.isfinite(loqo), jnp.clip(loqo, tol / 10, settings.MU_INIT), mua)
 
             def errm_of(mv):
                 cm = jnp.maximum(jnp.maximum(jnp.max(jnp.abs(la * ta - mv)), jnp.max(jnp.abs(zl * sg - mv))),
@@ -330,11 +330,11 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
 
             def mu_cond(c):
                 k, mv, _ = c
-                return (k < 4) & (errm_of(mv) <= ref.KAPPA_EPS * mv) & (mv > tol / 10) & ~fm
+                return (k < 4) & (errm_of(mv) <= settings.KAPPA_EPS * mv) & (mv > tol / 10) & ~fm
 
             def mu_body(c):
                 k, mv, fmode = c
-                return (k + 1, jnp.maximum(tol / 10, jnp.minimum(ref.KAPPA_MU * mv, mv ** ref.THETA_MU)),
+                return (k + 1, jnp.maximum(tol / 10, jnp.minimum(settings.KAPPA_MU * mv, mv ** settings.THETA_MU)),
                         fmode | adaptive)
 
             _, mua, free_mode = lax.while_loop(mu_cond, mu_body, (jnp.asarray(0), mua, free_mode))
@@ -356,7 +356,7 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
             reset = mua != mu
             f_th = jnp.where(reset, -jnp.inf, s["f_th"])
             f_ph = jnp.where(reset, 0.0, s["f_ph"])
-            tau = jnp.maximum(ref.TAU_MIN, 1.0 - mua)
+            tau = jnp.maximum(settings.TAU_MIN, 1.0 - mua)
 
             def dual_parts(dX, dl, ds):
                 dt = (mua - la * ta - ta * dl) / la
@@ -388,7 +388,7 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
             resid, tht, ok_f, ok = judge(d, ls, a_p, dX, ds, dt, a_p)
             accepted, f_type = ok & ~no_step, ok_f & ok & ~no_step
             corrected = jnp.asarray(False)
-            if ref.SOC:  # IPOPT's second-order correction of a rejected full step
+            if settings.SOC:  # IPOPT's second-order correction of a rejected full step
                 bad = ~accepted & ~no_step & jnp.isfinite(tht) & (tht >= th0)
 
                 def soc(_):
@@ -413,7 +413,7 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
             # then one halving at a time: the longest acceptable of a_p 2^-j, j < BACKTRACKS
             def ls_cond(c):
                 j, acc, *_ = c
-                return (~acc) & (~no_step) & (j < ref.BACKTRACKS)
+                return (~acc) & (~no_step) & (j < settings.BACKTRACKS)
 
             def ls_body(c):
                 j, _, _, _ = c
@@ -427,11 +427,11 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
             f_type = jnp.where(later, ft2, f_type)
             alpha = jnp.where(later, al2, alpha)
             grow = accepted & ~f_type
-            slot = s["f_next"] % ref.FILTER
-            f_th = jnp.where(grow, f_th.at[slot].set((1 - ref.GAMMA_TH) * th0), f_th)
-            f_ph = jnp.where(grow, f_ph.at[slot].set(ph0 - ref.GAMMA_PH * th0), f_ph)
+            slot = s["f_next"] % settings.FILTER
+            f_th = jnp.where(grow, f_th.at[slot].set((1 - settings.GAMMA_TH) * th0), f_th)
+            f_ph = jnp.where(grow, f_ph.at[slot].set(ph0 - settings.GAMMA_PH * th0), f_ph)
             f_next = s["f_next"] + grow.astype(int)
-            if ref.SOC:
+            if settings.SOC:
                 dt2, dzl2, dzu2, a_d2, dT2 = dual_parts(dX, dl, ds)
                 dzl, dzu, a_d = (jnp.where(corrected, u, v) for u, v in ((dzl2, dzl), (dzu2, dzu), (a_d2, a_d)))
                 if free:
@@ -453,12 +453,12 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
                 lo_n, hi_n = Zn[-1] - d["lo"], d["hi"] - Zn[-1]
                 out["zTl"] = jnp.clip(zTl + ad * dT[0], mua / (k_s * lo_n), k_s * mua / lo_n)
                 out["zTu"] = jnp.clip(zTu + ad * dT[1], mua / (k_s * hi_n), k_s * mua / hi_n)
-            stuck = failed & ~no_step & (s["resets"] < (ref.FILTER_RESETS if free else 0))
+            stuck = failed & ~no_step & (s["resets"] < (settings.FILTER_RESETS if free else 0))
             out["f_th"] = jnp.where(stuck, -jnp.inf, f_th)
             out["f_ph"] = jnp.where(stuck, 0.0, f_ph)
             out["resets"] = s["resets"] + stuck.astype(int)
             failed = failed & ~stuck
-            out["status"] = jnp.where(failed, jnp.where(s["last_err"] <= ref.ACCEPTABLE_TOL, 1, 4), s["status"])
+            out["status"] = jnp.where(failed, jnp.where(s["last_err"] <= settings.ACCEPTABLE_TOL, 1, 4), s["status"])
             return out
 
         s = lax.cond(status < 0, advance, lambda s: s, s)
@@ -469,16 +469,16 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
         psi, r_, _ = node_values(Z, d)
         ok = jnp.all(r_ > 0) & jnp.all(jnp.isfinite(psi))
         sig = jnp.clip(jnp.sqrt(jnp.maximum(psi, 0.0)), 0.0, 1.0)
-        sig = jnp.clip(sig, ref.BOUND_PUSH, 1.0 - ref.BOUND_PUSH)
+        sig = jnp.clip(sig, settings.BOUND_PUSH, 1.0 - settings.BOUND_PUSH)
         c = psi - sig * sig
-        t = jnp.maximum(-c, ref.BOUND_PUSH * jnp.maximum(1.0, jnp.abs(c)))
-        mu = jnp.asarray(ref.MU_INIT)
+        t = jnp.maximum(-c, settings.BOUND_PUSH * jnp.maximum(1.0, jnp.abs(c)))
+        mu = jnp.asarray(settings.MU_INIT)
         status = jnp.where(ok, jnp.where(jnp.max(psi) > d["start_psi"], 5, -1), 4)
         s = {"Z": Z, "sig": sig, "t": t, "lam": mu / t, "zl": mu / sig, "zu": mu / (1.0 - sig), "mu": mu,
-             "f_th": jnp.full(ref.FILTER, -jnp.inf), "f_ph": jnp.zeros(ref.FILTER), "f_next": jnp.asarray(0),
+             "f_th": jnp.full(settings.FILTER, -jnp.inf), "f_ph": jnp.zeros(settings.FILTER), "f_next": jnp.asarray(0),
              "delta_last": jnp.asarray(0.0), "resets": jnp.asarray(0),
-             "free_mode": jnp.asarray(bool(free and ref.MU_ADAPTIVE)),
-             "err_hist": jnp.full(ref.KKT_ITERS, jnp.inf), "acc_count": jnp.asarray(0),
+             "free_mode": jnp.asarray(bool(free and settings.MU_ADAPTIVE)),
+             "err_hist": jnp.full(settings.KKT_ITERS, jnp.inf), "acc_count": jnp.asarray(0),
              "last_err": jnp.asarray(jnp.inf), "status": status, "iters": jnp.asarray(0), "it": jnp.asarray(0)}
         if free:
             s["zTl"], s["zTu"] = mu / (Z[-1] - d["lo"]), mu / (d["hi"] - Z[-1])
