@@ -140,7 +140,8 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
         return jnp.stack(g), jnp.stack([jnp.stack(r) for r in H])
 
     def derivatives(Z, w, d):
-        """psi's Jacobian (m, nz) in the scaled variables and the Hessian of ``w . psi``: each
+        """psi (m,) and T at scaled ``Z`` (as :func:`node_values`), psi's Jacobian (m, nz) in the
+        scaled variables and the Hessian of ``w . psi``: each
         node's derivatives in (its states, T), chained with the shape's maps coordinate by
         coordinate (a coordinate's states depend on its own coefficients only) and (a free T)
         with the offsets' first two T-derivatives."""
@@ -162,6 +163,7 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
         u = U0 + (Hflat @ X).reshape(m, nu)
         V = jnp.concatenate([u.T, jnp.full((1, m), T)], axis=0)
         g, H = node_derivatives(V)
+        psi = psi_rows([V[i] for i in range(nu + 1)]) * d["inv_a2"]
         g, M = g * d["inv_a2"], H * (d["inv_a2"] * w)
         Bq = [blocks[q] * sc[cols[q]:cols[q + 1]][:, None, None] for q in range(nc)]  # (n_q, 3, m), scaled
         Jq = [jnp.sum(g[3 * q:3 * q + 3][None] * Bq[q], axis=1).T for q in range(nc)]
@@ -174,7 +176,7 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
                 Wb[q][p] = Wb[p][q].T
         W = jnp.block(Wb)
         if not free:
-            return jnp.concatenate(Jq, axis=1), W
+            return psi, T, jnp.concatenate(Jq, axis=1), W
         sT = sc[n]
         AT = jnp.concatenate([U1.T, jnp.ones((1, m))], axis=0) * sT  # d (states, T) / d Z_T: (nu + 1, m)
         JT = jnp.sum(g * AT, axis=0)
@@ -183,7 +185,7 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
         WTT = jnp.sum(AT * y) + jnp.sum(w * jnp.sum(g[:nu] * U2.T, axis=0)) * sT * sT  # with the offsets' curvature
         J = jnp.concatenate([*Jq, JT[:, None]], axis=1)
         W = jnp.block([[W, WXT[:, None]], [WXT[None, :], WTT[None, None]]])
-        return J, W
+        return psi, T, J, W
 
     def barrier(cs, mu, t, s):
         return jnp.sum(cs * s) - mu * (jnp.sum(jnp.log(t)) + jnp.sum(jnp.log(s)) + jnp.sum(jnp.log(1.0 - s)))
@@ -266,8 +268,7 @@ def _program(maps, shape, dynamics, free: bool, kind: str | None):
         tol, max_iter = d["tol"], d["max_iter"]
         Z, sg, ta, la, zl, zu = s["Z"], s["sig"], s["t"], s["lam"], s["zl"], s["zu"]
         mu = s["mu"]
-        psi, r_, T = node_values(Z, d)
-        J, W_L = derivatives(Z, la, d)
+        psi, T, J, W_L = derivatives(Z, la, d)
         cw = d["cw"]
         ca_ = T * cw
         r_x = la @ J
