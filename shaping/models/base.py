@@ -81,10 +81,11 @@ class Dynamics(Protocol):
     def control_cartesian(self, st, controls, ops):
         """The control as Cartesian (x, y, z) components at the shaped points."""
 
-    def steer(self, vel, accel):
+    def steer(self, vel, accel, ops=None):
         """The acceleration a forward integration applies at integrated velocity ``vel`` given
         the result's Cartesian thrust ``accel`` (the thrust itself when its direction is free;
-        realigned with the velocity when the model fixes the direction)."""
+        realigned with the velocity when the model fixes the direction): numbers, or on a
+        symbolic backend ``ops`` its expression (the compiled flight's stages)."""
 
     def bodies(self) -> tuple:
         """``((centre, radius), ...)`` (m, the model's frame): solid bodies a flight stops at."""

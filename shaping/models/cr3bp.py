@@ -95,8 +95,8 @@ class CR3BPPlanar(TangentialPlanar):
             return super().control_cartesian(st, controls, ops)
         return TwoBodyPlanar.control_cartesian(self, st, controls, ops)
 
-    def steer(self, vel, accel):
-        return super().steer(vel, accel) if self.tangential else accel
+    def steer(self, vel, accel, ops: Ops | None = None):
+        return super().steer(vel, accel, ops) if self.tangential else accel
 
     def flight_limits(self) -> list:
         return super().flight_limits() if self.tangential else TwoBodyPlanar.flight_limits(self)

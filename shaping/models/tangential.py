@@ -64,10 +64,16 @@ class TangentialPlanar(TwoBodyPlanar):
         tan_gamma = rd / rthd
         return cylindrical_vector_to_cartesian(st.th, a_th * tan_gamma, a_th, 0.0 * a_th, ops)
 
-    def steer(self, vel, accel):
+    def steer(self, vel, accel, ops: Ops | None = None):
         """The thrust magnitude along (or against) the integrated velocity (none where the
-        thrust is square to it): three numbers, ``sign(a . v) |a| v / |v|`` with numpy's dot
-        products (the same bits as the array expression) and the rest in floats."""
+        thrust is square to it): ``sign(a . v) |a| v / |v|``. Numbers: three floats, with
+        numpy's dot products (the same bits as the array expression); on a symbolic ``ops``
+        (the compiled flight, :mod:`shaping.solvers.dop853`) the same expression."""
+        if ops is not None:
+            dot = accel[0] * vel[0] + accel[1] * vel[1] + accel[2] * vel[2]
+            sa = ops.sign(dot) * ops.sqrt(accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2])
+            vn = ops.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+            return tuple(sa * vel[i] / vn for i in range(3))
         v, a = np.asarray(vel, dtype=float), np.asarray(accel, dtype=float)
         dot = float(a @ v)
         if dot == 0.0:

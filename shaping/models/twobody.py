@@ -61,8 +61,8 @@ class TwoBody:
     def control_cartesian(self, st, controls, ops: Ops = NUMPY):
         return cylindrical_vector_to_cartesian(st.th, *controls, ops)
 
-    def steer(self, vel, accel):
-        """The thrust as it is: its direction is free."""
+    def steer(self, vel, accel, ops: Ops | None = None):
+        """The thrust as it is: its direction is free (on any backend)."""
         return accel
 
     def rhs(self, pos, vel, accel, ops: Ops = NUMPY, mu: float = 1.0):

@@ -98,6 +98,36 @@ class PiecewiseThrust:
         return (q @ y) / q.sum()
 
 
+    def many(self, t: np.ndarray) -> np.ndarray:
+        """The thrust at an array of times (rows of 3 components): the compiled flight's stage
+        times (:class:`shaping.solvers.dop853.CompiledDOP853`)."""
+        t = np.asarray(t, dtype=float)
+        last = len(self.pieces) - 1
+        lo = min(max(bisect.bisect_right(self.knots, float(t.min())) - 1, 0), last)
+        if lo == min(max(bisect.bisect_right(self.knots, float(t.max())) - 1, 0), last):
+            return self._on_piece(lo, t)  # a step within one piece: the usual case
+        k = np.clip(np.searchsorted(self.knots, t, side="right") - 1, 0, last)
+        out = np.empty((t.size, 3))
+        for j in np.unique(k):
+            out[k == j] = self._on_piece(int(j), t[k == j])
+        return out
+
+    def _on_piece(self, k: int, t: np.ndarray) -> np.ndarray:
+        a, b = self.knots[k], self.knots[k + 1]
+        x, y, w = self.pieces[k]
+        d = (2.0 * (t - a) / (b - a) - 1.0)[:, None] - x[None, :]
+        exact = d == 0.0
+        if exact.any():  # a time on a node: the node's value (the formula divides by zero there)
+            out = np.empty((t.size, y.shape[1]))
+            on = exact.any(axis=1)
+            out[on] = y[np.argmax(exact[on], axis=1)]
+            if not on.all():
+                out[~on] = self._on_piece(k, t[~on])
+            return out
+        q = w / d
+        return (q @ y) / q.sum(axis=1)[:, None]
+
+
 def _weights(n: int) -> np.ndarray:
     """Barycentric weights of ``n`` Chebyshev points of the second kind: (-1)^j, halved at the ends."""
     w = np.ones(n)
@@ -113,9 +143,21 @@ def _barycentric(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
     return (q @ y) / q.sum(axis=1)[:, None]
 
 
+def _integrate(dynamics, accel: PiecewiseThrust, mu: float, span, y0, **options):
+    """``solve_ivp`` of the model's forward equations in SI with the fitted thrust over
+    ``span`` from ``y0``: DOP853 with each step's stages in one compiled call
+    (:class:`shaping.solvers.dop853.CompiledDOP853`, the same method as scipy's)."""
+    from scipy.integrate import solve_ivp
+
+    from .dop853 import CompiledDOP853, kernel
+
+    return solve_ivp(_rhs(dynamics, accel, mu), span, y0, method=CompiledDOP853,
+                     kernel=kernel(dynamics, float(mu)), thrust=accel.many, **options)
+
+
 def _rhs(dynamics, accel, mu: float):
     """The integrator's right-hand side: the model's forward equations in SI with the fitted
-    thrust ``accel(t)``."""
+    thrust ``accel(t)`` (the compiled flight's first step, the tests' reference)."""
     def rhs(t, y):
         s = y.tolist()  # Python floats through ``math``: a fraction of numpy's cost on one state
         vel = s[3:]
@@ -231,8 +273,6 @@ def excess_of(result) -> dict:
 def fly(result, rtol: float = 1e-12, atol_km: float = 1e-6, dense: bool = True) -> Flight:
     """The forward flight behind :func:`verify` (see there), with the integrator's dense output
     unless ``dense`` is False (then :attr:`Flight.pieces` hold no solutions)."""
-    from scipy.integrate import solve_ivp
-
     tr = result.transfer
     dyn = tr.dynamics
     jd0 = result.departure_jd
@@ -240,7 +280,6 @@ def fly(result, rtol: float = 1e-12, atol_km: float = 1e-6, dense: bool = True) 
     y0 = dyn.project(tr.departure.state_si(jd0) + np.concatenate([np.zeros(3), vinf["departure"]]))
     tof = float(result.tof)
     accel = PiecewiseThrust(result.thrust, thrust_pieces(result))
-    rhs = _rhs(dyn, accel, tr.units.mu)
 
     # piece by piece: the thrust of a GPM result jumps at segment edges, and an adaptive
     # integrator stepping across a jump measures its own step placement (Earth-Mars, components
@@ -252,8 +291,8 @@ def fly(result, rtol: float = 1e-12, atol_km: float = 1e-6, dense: bool = True) 
     impact_s = None
     pieces = []
     for a, b in zip(accel.edges[:-1], accel.edges[1:], strict=True):
-        sol = solve_ivp(rhs, (a, b), final, method="DOP853", rtol=rtol, atol=atol, events=events,
-                        dense_output=dense)
+        sol = _integrate(dyn, accel, tr.units.mu, (a, b), final, rtol=rtol, atol=atol, events=events,
+                         dense_output=dense)
         final, nfev = sol.y[:, -1], nfev + int(sol.nfev)
         pieces.append((float(a), float(sol.t[-1]), sol.sol))
         if events is not None and any(e.size for e in sol.t_events):
@@ -276,8 +315,6 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
     integrating the segment alone, from its collocated start state with the interpolated
     control, against its collocated end (the next segment's start; for the last, the target):
     where the mesh fails to resolve the trajectory (the error estimate of the adaptive mesh)."""
-    from scipy.integrate import solve_ivp
-
     from ..core.frames import cylindrical_to_cartesian
 
     problem = result.problem
@@ -292,12 +329,11 @@ def segment_errors(result, rtol: float = 1e-10) -> np.ndarray:
                          + np.concatenate([np.zeros(3), excess_of(result)["arrival"]])]
 
     accel = PiecewiseThrust(result.thrust, edges)
-    rhs = _rhs(result.transfer.dynamics, accel, u.mu)
 
     errors = np.empty(problem.K)
     for k in range(problem.K):
-        sol = solve_ivp(rhs, (edges[k], edges[k + 1]), starts[k], method="DOP853", rtol=rtol,
-                        atol=np.array([1e-3] * 3 + [1e-9] * 3))
+        sol = _integrate(result.transfer.dynamics, accel, u.mu, (edges[k], edges[k + 1]), starts[k], rtol=rtol,
+                         atol=np.array([1e-3] * 3 + [1e-9] * 3))
         errors[k] = np.linalg.norm(sol.y[:3, -1] - ends[k][:3]) / 1e3
     return errors
 
