@@ -87,6 +87,11 @@ ATTEMPTS = ((1e-8, 1e-8, "quality-function", 1000), (1e-8, 1e-8, "loqo", 3000), 
 HEARTBEAT_S = 30.0
 #: Mesh rounds: solve, fly, halve the worst intervals, solve again.
 MESH_ROUNDS = 4
+#: :func:`law_mesh`: an optimised interval whose tangential flight misses the next state of the
+#: free flight it starts from by more than ``LAW_DEFECT`` (canonical, 1e-3 DU = 384 km) is
+#: halved, in up to ``LAW_ROUNDS`` rounds.
+LAW_DEFECT = 1e-3
+LAW_ROUNDS = 2
 #: The share of intervals halved per round (those with the largest defects).
 SPLIT_SHARE = 0.25
 
@@ -849,6 +854,44 @@ def _split(fractions, phases, states, controls, split: set, t_c: np.ndarray, ste
             co.append(controls[k])
             st.append(states[k + 1])
     return np.array(fr), np.array(ph, int), np.array(st), np.array(co)
+
+
+def law_defects(guess: FlightGuess, substeps: int = 8) -> np.ndarray:
+    """Per interval of ``guess``, the largest component (canonical) of the defect the
+    tangential law's interval function (the NLP's own, :func:`_step`) leaves: flown from the
+    interval's first state with its thrust's signed magnitude along that state's velocity
+    (:func:`_tangential_controls`), against the next state."""
+    n = len(guess.controls)
+    c = _tangential_controls(guess.states, guess.controls)
+    h = np.diff(guess.times) / EARTH_MOON.TIME
+    step = _step("tangential", substeps, JIT_OPT["tangential"]).map(n)
+    ends = np.asarray(step(guess.states[:-1].T, c.T, h[None, :])).T
+    return np.max(np.abs(ends - guess.states[1:]), axis=1)
+
+
+def law_mesh(guess: FlightGuess, substeps: int = 8, tol: float = LAW_DEFECT, rounds: int = LAW_ROUNDS) -> FlightGuess:
+    """A free-steering ``guess`` whose thrust lies along each interval's first velocity (the
+    continuation's side-thrust stage) on a mesh fit for the tangential law: the optimised
+    intervals whose :func:`law_defects` exceed ``tol`` halved, up to ``rounds`` times (the
+    midpoint flown with the interval's free thrust, so the guess stays the free flight).
+
+    Along the velocity at an interval's start is not along it through the interval: where the
+    velocity turns within one (the intermediate arc's long intervals, the spirals' perigees) the
+    law's flight departs from the free one by up to 0.15 DU on case 1's mesh, and IPOPT's path
+    from such joins to a tangential flight depends on the last bits of the start; on the halved
+    mesh it converges from either (docs/conventions.md, "One continuous flight")."""
+    for _ in range(rounds):
+        d = law_defects(guess, substeps)
+        split = {k for k in np.flatnonzero(d > tol).tolist() if not guess.laws[k]}
+        if not split:
+            break
+        t_c = guess.times / EARTH_MOON.TIME
+        fractions = np.diff(t_c)
+        fr, ph, st, co = _split(fractions, guess.phases, guess.states, guess.controls, split, t_c, "free")
+        laws = np.concatenate([[guess.laws[k]] * (2 if k in split else 1) for k in range(len(fractions))])
+        times = guess.times[0] + np.concatenate([[0.0], np.cumsum(fr)]) * EARTH_MOON.TIME
+        guess = FlightGuess(times, st, co, ph, list(guess.bounds), tuple(guess.names), laws.astype(bool))
+    return guess
 
 
 def dense_flight(result: FlightResult, rtol: float = 1e-12) -> list:

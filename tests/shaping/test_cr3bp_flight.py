@@ -215,6 +215,45 @@ def test_a_spirals_inner_turns_become_laws_that_meet_the_rest():
     assert laws.time[0] == pytest.approx(g.times[60], rel=1e-8) and laws.time[1] == 0.0
 
 
+def test_the_tangential_mesh_halves_where_the_law_departs_from_the_free_flight():
+    """outer.continuous's last stage starts on ``law_mesh``: a free flight whose thrust lies along
+    each interval's first velocity (two turns of a low orbit on 8 intervals, a quarter turn
+    each, then 40 on 1/40 turns), with the first interval a law. The intervals whose tangential
+    flight misses the next state by more than the tolerance are halved, the law and the short
+    intervals kept; the halved guess is still the free flight (each interval flown free meets
+    the next state) over the same time, and the law's defects shrink."""
+    from scipy.integrate import solve_ivp
+
+    u = EARTH_MOON
+    r0 = 6693e3 / u.L
+    y = np.asarray(cf.ca.DM(cf._circular(r0, 0.4, 1.0 - cf.MU_RATIO, True))).ravel()
+    turn = 2.0 * math.pi * r0**1.5
+    steps = np.concatenate([np.full(8, turn / 4.0), np.full(40, turn / 40.0)])
+    times, states, controls = [0.0], [y], []
+    for h in steps:
+        c = 5.0 * y[2:4] / np.linalg.norm(y[2:4])
+        y = solve_ivp(lambda _t, s, c=c: cf._rhs_numpy("free", s, c), (0.0, h), y, method="DOP853", rtol=1e-12,
+                      atol=1e-13).y[:, -1]
+        times.append(times[-1] + h)
+        states.append(y)
+        controls.append(c)
+    laws = np.zeros(48, bool)
+    laws[0] = True
+    g = cf.FlightGuess(np.array(times) * u.TIME, np.array(states), np.array(controls), np.zeros(48, int),
+                       [(0.0, 1e9)], ("escape",), laws)
+    d = cf.law_defects(g)
+    assert np.all(d[:8] > 1e-3) and np.all(d[8:] < 1e-3)
+    m = cf.law_mesh(g, rounds=1)
+    assert len(m.controls) == 48 + 7 and m.laws.tolist() == [True] + [False] * 54
+    assert m.times[-1] == pytest.approx(g.times[-1], rel=1e-14)
+    t_c = m.times / u.TIME
+    for k in range(len(m.controls)):
+        end = solve_ivp(lambda _t, s, c=m.controls[k]: cf._rhs_numpy("free", s, c), (t_c[k], t_c[k + 1]),
+                        m.states[k], method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+        assert np.max(np.abs(end - m.states[k + 1])) < 1e-9
+    assert np.max(cf.law_defects(m)[1:]) < np.max(d[1:])
+
+
 @pytest.fixture(scope="module")
 def case_1():
     from shaping.missions.earthmoon import load_case, solve

@@ -763,8 +763,11 @@ def test_the_direct_continuation_is_capped_and_the_free_first_follows(monkeypatc
     monkeypatch.setattr(outer, "solve_flight", fake)
     monkeypatch.setattr(outer, "law_bodies", lambda guess, target: guess)
     monkeypatch.setattr(outer, "flight_guess", lambda point, problem: _G())
+    meshed = []
+    monkeypatch.setattr(outer, "law_mesh", lambda guess: meshed.append(guess) or guess)
     point = type("P", (), {"case": load_case("earth-moon-2")})()
     outer.continuous(point, "dissertation")
     cap = SETTINGS.flight_direct_iterations
     assert calls == [("free", 0.0, cap), ("free", None, None), ("free", 0.0, None), ("tangential", None, None)]
+    assert len(meshed) == 1  # the law's stage starts on the mesh fit for it (cr3bp_flight.law_mesh)
     assert cap < 7000

@@ -13,7 +13,7 @@ from ...core.constants import DAY
 from ...models.cr3bp import (
     EARTH_MOON,
 )
-from ...solvers.cr3bp_flight import FlightGuess, FlightResult, matched_law
+from ...solvers.cr3bp_flight import FlightGuess, FlightResult, law_mesh, matched_law
 from ...solvers.cr3bp_flight import Target as FlightTarget
 from ...solvers.cr3bp_flight import solve as solve_flight
 from .case import (
@@ -426,7 +426,7 @@ def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=
         stage.message = f"the tangential law's continuation stopped at {what}: {stage.message}"
         stage.mesh, stage.iterations, stage.solve_time = rows, iterations, spent
         return stage
-    final = solve_flight(target, guess, "tangential", progress=progress)
+    final = solve_flight(target, law_mesh(guess), "tangential", progress=progress)
     final.mesh, final.iterations, final.solve_time = rows + final.mesh, iterations + final.iterations, \
         spent + final.solve_time
     return final
