@@ -399,13 +399,15 @@ class _Transcription:
     def __init__(self, target: Target, steering: str, fractions: np.ndarray, phases: np.ndarray,
                  bounds: list[tuple[float, float]], substeps: int, max_iter: int, warm: bool = False,
                  tolerances: tuple[float, float] = (1e-8, 1e-8), side: float | None = None,
-                 say=None, oracle: str = "quality-function", start=None, end=None) -> None:
+                 say=None, oracle: str = "quality-function", start=None, end=None,
+                 max_seconds: float | None = None) -> None:
         """``tolerances``: IPOPT's ``tol`` and ``constr_viol_tol`` (canonical units); ``oracle``:
         the adaptive barrier's ``mu_oracle``; ``side``:
         the bound on the thrust across the velocity (see the module); ``say``: called with
         ``(iteration, tof_days, violation)`` every ``HEARTBEAT_S`` s of the solve (None: silent);
         ``start`` / ``end``: a fixed first / last state (canonical; a leading / trailing law's
-        end / start) in place of the initial orbit / the lunar orbit."""
+        end / start) in place of the initial orbit / the lunar orbit; ``max_seconds``: IPOPT's
+        wall-time limit (None: none)."""
         u = EARTH_MOON
         self.n = n = len(fractions)
         self.n_phase = n_p = len(bounds)
@@ -475,6 +477,8 @@ class _Transcription:
         opts = ipopt_options(tolerances[0], max_iter, callback=self.heartbeat)
         opts["ipopt.constr_viol_tol"] = tolerances[1]
         opts["ipopt.mu_oracle"] = oracle
+        if max_seconds is not None:
+            opts["ipopt.max_wall_time"] = float(max_seconds)
         if warm:  # a re-solve from the last mesh's optimum: keep IPOPT near it
             opts.update({"ipopt.mu_init": 1e-6, "ipopt.warm_start_init_point": "yes",
                          "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9})
@@ -655,12 +659,13 @@ def fly(result: FlightResult, rtol: float = 1e-12):
 # point.
 def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: int = 8,
           max_iter: int = 3000, progress=None, side: float | None = None,
-          mesh_rounds: int = MESH_ROUNDS) -> FlightResult:
+          mesh_rounds: int = MESH_ROUNDS, max_seconds: float | None = None) -> FlightResult:
     """Minimum time of flight from ``guess`` (see the module), then :func:`fly` and up to
     ``mesh_rounds`` mesh rounds. The result is successful when IPOPT converged and the flight
     arrives within ``RADIUS_TOL_KM`` of the target radius with eccentricity below ``ECC_TOL`` and
     above ``LUNAR_FLOOR_KM`` at periapsis. ``side``: the bound on the free thrust across the
-    velocity (see the module).
+    velocity (see the module); ``max_seconds``: the wall time each IPOPT attempt may take
+    (None: no limit; an attempt stopped there has not converged).
 
     The guess's law intervals (``guess.laws``) are flown, not optimised: the leading block from
     the guess's first state on the initial orbit, the trailing block backward from the lunar
@@ -671,6 +676,9 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
         raise ValueError(f"steering: expected one of {', '.join(STEERINGS)}, got {steering!r}")
     if side is not None and (steering != "free" or not (isinstance(side, int | float) and 0.0 <= side <= 1.0)):
         raise ValueError(f"side: expected a number in [0, 1] with free steering, got {side!r} ({steering})")
+    if max_seconds is not None and not (isinstance(max_seconds, int | float) and not isinstance(max_seconds, bool)
+                                        and math.isfinite(max_seconds) and max_seconds > 0):
+        raise ValueError(f"max_seconds: expected a positive number of seconds or None, got {max_seconds!r}")
     if isinstance(mesh_rounds, bool) or not isinstance(mesh_rounds, int) or mesh_rounds < 1:
         raise ValueError(f"mesh_rounds: expected a whole number >= 1, got {mesh_rounds!r}")
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -709,7 +717,7 @@ def solve(target: Target, guess: FlightGuess, steering: str = "free", substeps: 
                                                    f"{days + laws.days:.4f} d, constraint violation {v:.2g}"))
             tr = _Transcription(target, steering, fractions, phases, bounds, substeps, min(cap, max_iter),
                                 warm=rnd > 0, tolerances=(tol, viol), side=side, say=say, oracle=oracle,
-                                start=laws.start, end=laws.end)
+                                start=laws.start, end=laws.end, max_seconds=max_seconds)
             w0 = tr.pack(states, controls, durations, th0) if w0 is None else w0
             sol = tr.solver(x0=w0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
             stats = tr.solver.stats()

@@ -122,6 +122,9 @@ def test_bad_input_is_named():
             cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, steering=steering, side=side)
     with pytest.raises(ValueError, match="mesh_rounds"):
         cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, mesh_rounds=0)
+    for seconds in (0.0, -5.0, math.nan, True):
+        with pytest.raises(ValueError, match="max_seconds"):
+            cf.solve(cf.Target(6693e3, 1838e3, 1e-2), g, max_seconds=seconds)
 
 
 def test_a_flight_is_the_start_of_the_next():

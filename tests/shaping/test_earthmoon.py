@@ -738,13 +738,14 @@ def test_the_command_names_a_bad_earth_moon_file(tmp_path, capsys):
 
 def test_the_direct_continuation_is_capped_and_the_free_first_follows(monkeypatch):
     """continuous (the dissertation's problem): the side-thrust stage straight from the phases'
-    thrust runs at most SETTINGS.flight_direct_iterations per IPOPT attempt; where it does not
+    thrust runs at most SETTINGS.flight_direct_iterations and SETTINGS.flight_direct_seconds per
+    IPOPT attempt; where it does not
     converge, the free flight, the side stage from it (uncapped) and the tangential law follow
     (case 2: its direct stage ran 7,000 iterations for 631 s without converging; capped, the
     free-first ladder reaches the same flight, 14.375061 d; docs/benchmarks.md)."""
     import shaping.missions.earthmoon.outer as outer
 
-    calls = []
+    calls, seconds = [], []
 
     class _Stage:
         def __init__(self, converged):
@@ -758,6 +759,7 @@ def test_the_direct_continuation_is_capped_and_the_free_first_follows(monkeypatc
 
     def fake(target, guess, steering="free", **kw):
         calls.append((steering, kw.get("side"), kw.get("max_iter")))
+        seconds.append(kw.get("max_seconds"))
         return _Stage(converged=len(calls) > 1)
 
     monkeypatch.setattr(outer, "solve_flight", fake)
@@ -770,4 +772,5 @@ def test_the_direct_continuation_is_capped_and_the_free_first_follows(monkeypatc
     cap = SETTINGS.flight_direct_iterations
     assert calls == [("free", 0.0, cap), ("free", None, None), ("free", 0.0, None), ("tangential", None, None)]
     assert len(meshed) == 1  # the law's stage starts on the mesh fit for it (cr3bp_flight.law_mesh)
+    assert seconds == [SETTINGS.flight_direct_seconds, None, None, None]
     assert cap < 7000

@@ -398,8 +398,9 @@ def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=
     problem's duration bounds with its thrust across the velocity bounded to
     ``SETTINGS.flight_sides`` of the limit in turn (one mesh each; where that does not converge,
     the same after an unbounded free flight), then the tangential flight from the last, with its
-    mesh rounds. The first ladder's stages stop at ``SETTINGS.flight_direct_iterations`` per
-    attempt. A ladder that does not converge ends with its last stage's result."""
+    mesh rounds. The first ladder's stages stop at ``SETTINGS.flight_direct_iterations`` and
+    ``SETTINGS.flight_direct_seconds`` per attempt. A ladder that does not converge ends with its
+    last stage's result."""
     case = point.case
     target = FlightTarget(case.r_initial, case.r_final, case.max_accel, case.prograde)
     guess = law_bodies(flight_guess(point, problem), target)
@@ -411,7 +412,9 @@ def continuous(point: EarthMoonResult, problem: str = "free-steering", progress=
     # flight first
     for n, ladder in enumerate(lad for lad in (SETTINGS.flight_sides, (None, *SETTINGS.flight_sides)) if lad):
         guess = start
-        cap = {"max_iter": SETTINGS.flight_direct_iterations} if n == 0 else {}  # the direct ladder: capped
+        # the direct ladder: capped in iterations and in time
+        cap = {"max_iter": SETTINGS.flight_direct_iterations, "max_seconds": SETTINGS.flight_direct_seconds} \
+            if n == 0 else {}
         for side in ladder:
             stage = solve_flight(target, guess, "free", side=side, mesh_rounds=1, progress=progress, **cap)
             what = "free steering" if side is None else f"side thrust <= {side:g} x the limit"

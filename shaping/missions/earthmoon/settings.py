@@ -144,6 +144,11 @@ class EarthMoonSettings:
     #: their stages); case 2's ran its attempts' 7,000 iterations (631 s) without converging, and
     #: from the free flight the same tangential flight converges (14.375061 d either way).
     flight_direct_iterations: int = 600
+    #: Wall seconds per attempt of that first ladder too: a wandering stage's iterations can take
+    #: 15-30 s each (case 2's direct stage from phases that differ in their last bits: 407
+    #: iterations in 320 s at a constraint violation of 4.4e2), where one that converges takes
+    #: seconds (case 1's: about 10 s).
+    flight_direct_seconds: float = 60.0
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
