@@ -12,7 +12,9 @@ without Python's argument conversion.
 
 The method is scipy's: its Butcher tableau, error estimator, dense output and step-size
 controller (``SAFETY``, ``MIN_FACTOR``, ``MAX_FACTOR`` of ``scipy.integrate._ivp.rk``), so a
-flight takes the steps scipy's DOP853 takes on the same right-hand side, to rounding.
+flight takes the steps scipy's DOP853 takes on the same right-hand side, to rounding (where the
+error estimate itself is at rounding level, as in the first steps, the step factor follows the
+rounding, and the step counts differ by a few per cent).
 :func:`scipy.integrate.solve_ivp` drives it (``method=CompiledDOP853``, with the ``kernel``
 and the ``thrust`` as options): events, dense output and the solution object are its own.
 """
@@ -30,6 +32,13 @@ from ..core.backend import CASADI
 _STAGES = DOP853.n_stages  # 12: stage 0 is the step's start, stage 12 the end state's derivative
 _EXTRA = len(DOP853.C_EXTRA)  # 3 more for the dense output
 _N = 6  # Cartesian position and velocity
+
+
+def _combine(coefficients, columns):
+    """``sum_j c_j columns[j]`` over the nonzero coefficients (a CasADi column of 6)."""
+    import casadi as ca
+
+    return sum((c * columns[j] for j, c in enumerate(coefficients) if c != 0.0), ca.SX.zeros(_N))
 
 
 @lru_cache(maxsize=32)
@@ -56,13 +65,13 @@ def kernel(dynamics, mu: float) -> tuple:
     atol, rtol = ca.SX.sym("atol", _N), ca.SX.sym("rtol")
     K = [f]
     for s in range(1, _STAGES):
-        dy = sum((A[s, j] * K[j] for j in range(s) if A[s, j] != 0.0), ca.SX.zeros(_N)) * h
+        dy = _combine(A[s, :s], K) * h
         K.append(g(y + dy, a[:, s - 1]))
-    y_new = y + h * sum((B[j] * K[j] for j in range(_STAGES) if B[j] != 0.0), ca.SX.zeros(_N))
+    y_new = y + h * _combine(B, K)
     K.append(g(y_new, a[:, _STAGES - 1]))
     scale = atol + ca.fmax(ca.fabs(y), ca.fabs(y_new)) * rtol
-    err5 = sum((E5[j] * K[j] for j in range(_STAGES + 1) if E5[j] != 0.0), ca.SX.zeros(_N)) / scale
-    err3 = sum((E3[j] * K[j] for j in range(_STAGES + 1) if E3[j] != 0.0), ca.SX.zeros(_N)) / scale
+    err5 = _combine(E5, K) / scale
+    err3 = _combine(E3, K) / scale
     e5, e3 = ca.sumsqr(err5), ca.sumsqr(err3)
     norm = ca.if_else(e5 + e3 == 0.0, 0.0, ca.fabs(h) * e5 / ca.sqrt((e5 + 0.01 * e3) * _N))
     step = ca.Function("dop853_step", [y, f, h, a, atol, rtol], [y_new, ca.horzcat(*K), norm])
@@ -73,12 +82,12 @@ def kernel(dynamics, mu: float) -> tuple:
     cols = [Ks[:, j] for j in range(_STAGES + 1)]
     for i, row in enumerate(DOP853.A_EXTRA):
         s = _STAGES + 1 + i
-        dy = sum((row[j] * cols[j] for j in range(s) if row[j] != 0.0), ca.SX.zeros(_N)) * h
+        dy = _combine(row[:s], cols) * h
         cols.append(g(y_old + dy, ax[:, i]))
     dy_ = y1 - y_old
     F = [dy_, h * cols[0] - dy_, 2.0 * dy_ - h * (f1 + cols[0])]
     for d in DOP853.D:
-        F.append(h * sum((d[j] * cols[j] for j in range(len(cols)) if d[j] != 0.0), ca.SX.zeros(_N)))
+        F.append(h * _combine(d, cols))
     dense = ca.Function("dop853_dense", [Ks, y_old, y1, f1, h, ax], [ca.horzcat(*F)])
     return step, dense
 
@@ -124,6 +133,7 @@ class CompiledDOP853(DOP853):
         self._F = np.empty((_rk.dop853_coefficients.INTERPOLATOR_POWER, _N))
         self._dense = _Buffer(dense, (self.K, self._y_old, self._y1, self._f1, self._hd, self._ax), (self._F,))
         self._c = DOP853.C[1:_STAGES]
+        self._times = np.empty(_STAGES)
 
     def _step_impl(self):
         t, y = self.t, self.y
@@ -141,10 +151,9 @@ class CompiledDOP853(DOP853):
             h = t_new - t
             h_abs = abs(h)
             self._h[0] = h
-            times = np.empty(_STAGES)
-            times[:-1] = t + self._c * h
-            times[-1] = t + h
-            self._a[:] = self._thrust(times)
+            self._times[:-1] = t + self._c * h
+            self._times[-1] = t + h
+            self._a[:] = self._thrust(self._times)
             self._step.call()
             self.nfev += _STAGES
             err = float(self._norm[0])

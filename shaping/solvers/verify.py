@@ -97,7 +97,6 @@ class PiecewiseThrust:
         q = w / d
         return (q @ y) / q.sum()
 
-
     def many(self, t: np.ndarray) -> np.ndarray:
         """The thrust at an array of times (rows of 3 components): the compiled flight's stage
         times (:class:`shaping.solvers.dop853.CompiledDOP853`)."""
@@ -124,8 +123,7 @@ class PiecewiseThrust:
             if not on.all():
                 out[~on] = self._on_piece(k, t[~on])
             return out
-        q = w / d
-        return (q @ y) / q.sum(axis=1)[:, None]
+        return _barycentric(x, y, None, w, d)
 
 
 def _weights(n: int) -> np.ndarray:
@@ -136,10 +134,13 @@ def _weights(n: int) -> np.ndarray:
     return w
 
 
-def _barycentric(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+def _barycentric(x: np.ndarray, y: np.ndarray, at: np.ndarray | None, w: np.ndarray | None = None,
+                 d: np.ndarray | None = None) -> np.ndarray:
     """The interpolant through ``(x, y)`` (Chebyshev points of the second kind) at ``at`` (none
-    of them a node)."""
-    q = _weights(x.size)[None, :] / (at[:, None] - x[None, :])
+    of them a node); ``w`` the weights and ``d`` the differences ``at - x`` (rows) where the
+    caller has them."""
+    w = _weights(x.size) if w is None else w
+    q = w[None, :] / (at[:, None] - x[None, :] if d is None else d)
     return (q @ y) / q.sum(axis=1)[:, None]
 
 
